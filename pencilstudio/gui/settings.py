@@ -14,12 +14,24 @@ from pencilstudio.core.params import Params
 from pencilstudio.errors import PencilError
 
 MAX_RECENT = 8
+
+
+def _denoise(value):
+    return value if value in ("auto", "off") else float(value)
+
+
 _TYPES = {
     "kappa": float,
     "gamma": float,
     "neighborhood": int,
+    "neighborhood_shape": str,
     "texture": str,
+    "texture_strength": float,
+    "texture_direction": str,
+    "texture_angle": float,
     "smoothness": float,
+    "saturation": str,
+    "denoise": _denoise,
     "auto_mask": bool,
 }
 

@@ -335,8 +335,13 @@ def _params_from_json(data) -> Params:
         raise _Refused(f"unknown parameter {unknown[0]!r} (made by a newer PencilStudio?)")
     values = {}
     for name in known & set(data):
-        values[name] = _typed(data[name], type(getattr(defaults, name)), f"parameter {name}")
-    return Params(**values)  # missing ones take their defaults; Params validates ranges
+        value, default = data[name], getattr(defaults, name)
+        kind = float if name == "denoise" and not isinstance(value, str) else type(default)
+        values[name] = _typed(value, kind, f"parameter {name}")
+    try:
+        return Params(**values)  # missing ones take their defaults
+    except PencilError as error:
+        raise _Refused(str(error)) from None
 
 
 def _mask_from_png(data: bytes, shape: tuple[int, int], entry: str) -> np.ndarray:

@@ -21,6 +21,17 @@ def test_defaults_follow_the_paper():
         ({"smoothness": 0}, "smoothness"),
         ({"smoothness": 2.5}, "smoothness"),
         ({"texture": ""}, "texture"),
+        ({"kappa": "0.1"}, "kappa"),
+        ({"neighborhood_shape": "hexagon"}, "neighborhood_shape"),
+        ({"texture_strength": 2.5}, "texture_strength"),
+        ({"texture_strength": float("nan")}, "texture_strength"),
+        ({"texture_direction": "random"}, "texture_direction"),
+        ({"texture_angle": 180.0}, "texture_angle"),
+        ({"saturation": "hsv"}, "saturation"),
+        ({"denoise": "on"}, "denoise"),
+        ({"denoise": 0.0}, "denoise"),
+        ({"denoise": True}, "denoise"),
+        ({"auto_mask": 1}, "auto_mask"),
     ],
 )
 def test_bad_values_refused(change, match):
@@ -34,3 +45,8 @@ def test_frozen_and_hashable():
     assert p.replace(gamma=1.0).gamma == 1.0
     with pytest.raises(AttributeError):
         p.gamma = 3  # type: ignore[misc]
+
+
+def test_denoise_takes_a_mode_or_a_level():
+    assert Params(denoise="off").denoise == "off"
+    assert Params(denoise=0.05).denoise == 0.05
