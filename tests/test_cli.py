@@ -455,3 +455,19 @@ def test_cli_module_imports_little():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
     assert out.stdout.strip() == "[]", out.stderr
     assert cli.PROG == "pencilstudio"
+
+
+@pytest.mark.parametrize("mask", [[], ["--auto-mask"]], ids=["paper-rho", "auto-mask"])
+def test_same_photo_same_drawing_in_one_process_and_across_processes(tmp_path, mask):
+    """Every stage is a pure function of its inputs (GrabCut and k-means included)."""
+    sample = ROOT / "resources" / "sample.jpg"
+    copies = [tmp_path / "a.jpg", tmp_path / "b.jpg"]
+    for copy in copies:
+        copy.write_bytes(sample.read_bytes())
+    drawings = []
+    for k in range(2):  # twice in this process: OpenCV's random state has moved on
+        assert run("render", sample, "-o", tmp_path / f"here{k}.png", "-q", *mask) == 0
+        drawings.append((tmp_path / f"here{k}.png").read_bytes())
+    assert run("render", *copies, "--out-dir", tmp_path / "o", "--jobs", "2", "-q", *mask) == 0
+    drawings += [(tmp_path / "o" / f"{c.stem}.png").read_bytes() for c in copies]
+    assert all(d == drawings[0] for d in drawings)

@@ -12,6 +12,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from pencilstudio.core.selection import grabcut
+
 
 def _box_mean(values: np.ndarray, weight: np.ndarray, size: int) -> np.ndarray:
     num = cv2.boxFilter(values, -1, (size, size), normalize=False)
@@ -111,9 +113,7 @@ def foreground_from_saliency(image: np.ndarray, *, work_size: int = 200) -> np.n
     seeds[sal > np.quantile(sal, 0.95)] = cv2.GC_FGD
     b = max(2, min(sh, sw) // 40)
     seeds[:b], seeds[-b:], seeds[:, :b], seeds[:, -b:] = (cv2.GC_BGD,) * 4
-    models = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
-    cv2.grabCut(u8, seeds, None, *models, 4, cv2.GC_INIT_WITH_MASK)
-    fg = ((seeds == cv2.GC_FGD) | (seeds == cv2.GC_PR_FGD)).astype(np.uint8)
+    fg = grabcut(u8, seeds, 4).astype(np.uint8)
     count, comp, stats, _ = cv2.connectedComponentsWithStats(fg, connectivity=8)
     if count > 1:
         areas = stats[1:, cv2.CC_STAT_AREA]

@@ -9,6 +9,48 @@ import numpy as np
 UNKNOWN, BACKGROUND, FOREGROUND = -1, 0, 1
 
 
+#: OpenCV's random state is seeded with this before every GrabCut (its GMMs start
+#: from k-means++), so the same input always gives the same cut
+SEED = 20230601
+
+
+def grabcut(u8: np.ndarray, seeds: np.ndarray, iterations: int) -> np.ndarray:
+    """GrabCut (``cv2.grabCut``) from a seed mask, deterministic.
+
+    Parameters
+    ----------
+    u8 : (h, w, 3) uint8 ndarray
+    seeds : (h, w) uint8 ndarray
+        ``cv2.GC_BGD``, ``GC_FGD``, ``GC_PR_BGD`` or ``GC_PR_FGD`` per pixel, with
+        at least one (probable) foreground pixel. Refined in place.
+    iterations : int
+
+    Returns
+    -------
+    (h, w) bool ndarray
+        The (probable) foreground.
+
+    Notes
+    -----
+    OpenCV's random state is per thread and advances with every call, so an
+    unseeded GrabCut gives another cut the second time; it is seeded here before
+    each call. When no pixel is left to the background (a selection covering the
+    whole photo), the outermost border is taken as probable background, so the
+    background model has samples and the object can still be found inside.
+    """
+    if not ((seeds == cv2.GC_BGD) | (seeds == cv2.GC_PR_BGD)).any():
+        b = max(1, min(seeds.shape) // 40)
+        border = np.ones(seeds.shape, bool)
+        border[b:-b, b:-b] = False
+        seeds[border & (seeds == cv2.GC_PR_FGD)] = cv2.GC_PR_BGD
+        if not ((seeds == cv2.GC_BGD) | (seeds == cv2.GC_PR_BGD)).any():
+            return (seeds == cv2.GC_FGD) | (seeds == cv2.GC_PR_FGD)  # certain everywhere
+    models = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
+    cv2.setRNGSeed(SEED)
+    cv2.grabCut(u8, seeds, None, *models, iterations, cv2.GC_INIT_WITH_MASK)
+    return (seeds == cv2.GC_FGD) | (seeds == cv2.GC_PR_FGD)
+
+
 def grabcut_select(
     image: np.ndarray,
     *,
@@ -61,9 +103,7 @@ def grabcut_select(
         seeds[marks == BACKGROUND] = cv2.GC_BGD
     if not ((seeds == cv2.GC_FGD) | (seeds == cv2.GC_PR_FGD)).any():
         return np.zeros((h, w), bool)
-    models = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
-    cv2.grabCut(u8, seeds, None, *models, iterations, cv2.GC_INIT_WITH_MASK)
-    fg = ((seeds == cv2.GC_FGD) | (seeds == cv2.GC_PR_FGD)).astype(np.float32)
+    fg = grabcut(u8, seeds, iterations).astype(np.float32)
     # refine along the photograph's edges at up to 4x the working size
     rscale = min(1.0, 4 * work_size / max(h, w))
     rsize = (max(8, round(w * rscale)), max(8, round(h * rscale)))

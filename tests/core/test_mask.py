@@ -79,3 +79,11 @@ def test_saliency_finds_a_bright_blob():
     assert fg.shape == (120, 160) and fg.dtype == np.uint8
     iou = (fg.astype(bool) & blob).sum() / (fg.astype(bool) | blob).sum()
     assert iou > 0.9
+
+
+def test_saliency_foreground_is_the_same_every_time():
+    from skimage.data import astronaut
+
+    img = astronaut().astype(np.float32) / 255
+    first = foreground_from_saliency(img)
+    assert np.array_equal(first, foreground_from_saliency(img))

@@ -32,3 +32,22 @@ def test_scribbles_cut_the_object_out():
     marks[5:15, :] = BACKGROUND
     mask = grabcut_select(img, scribbles=marks, work_size=160)
     assert iou(mask, obj) > 0.9
+
+
+def test_rectangle_over_the_whole_photo_still_cuts_the_object_out():
+    img, obj = photo()
+    mask = grabcut_select(img, rect=(0, 0, 320, 240), work_size=160)
+    assert iou(mask, obj) > 0.95
+
+
+def test_the_same_selection_gives_the_same_mask_every_time():
+    from concurrent.futures import ThreadPoolExecutor
+
+    from skimage.data import astronaut
+
+    img = astronaut().astype(np.float32) / 255
+    first = grabcut_select(img, rect=(120, 20, 300, 480))
+    again = grabcut_select(img, rect=(120, 20, 300, 480))
+    with ThreadPoolExecutor(1) as pool:
+        elsewhere = pool.submit(grabcut_select, img, rect=(120, 20, 300, 480)).result()
+    assert np.array_equal(first, again) and np.array_equal(first, elsewhere)
