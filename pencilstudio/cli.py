@@ -5,7 +5,8 @@
 
 Exit status of ``render``: 0 when every input rendered, 1 when any failed (the
 others are still rendered, and a summary names the failures), 2 for a usage
-error. A user's mistake is one line on stderr, never a traceback.
+error, 130 when interrupted. A user's mistake is one line on stderr, never a
+traceback. Output folders (of -o, --out-dir and --layers) are created as needed.
 
 This module imports only the standard library at start, so ``--help`` is quick
 and a one-shot render pays for numpy and OpenCV alone (no Qt, scipy or
@@ -27,6 +28,8 @@ OUT_FORMATS = ("png", "jpg", "tif")
 LAYERED_SUFFIXES = (".ora", ".psd", ".tif", ".tiff")
 #: Params fields settable from the command line (None = keep the default / the project's)
 PARAM_FLAGS = ("kappa", "gamma", "neighborhood", "texture", "smoothness")
+#: the words that start a subcommand rather than name a photo
+SUBCOMMANDS = ("render",)
 
 
 class UsageError(Exception):
@@ -52,7 +55,19 @@ def main(argv: list[str] | None = None) -> int:
         args = _editor_parser().parse_args(argv)
     except SystemExit as e:  # argparse: --help (0) or a usage error (2)
         return e.code if isinstance(e.code, int) else 2
+    if args.photo is not None and not Path(args.photo).exists():
+        return _no_such_photo(args.photo)
     return _open_editor(args.photo)
+
+
+def _no_such_photo(word: str) -> int:
+    """A first word that is neither a subcommand nor a file: say so, suggest one."""
+    import difflib
+
+    close = difflib.get_close_matches(word, SUBCOMMANDS, n=1, cutoff=0.6)
+    hint = f" (did you mean '{PROG} {close[0]}'?)" if close else ""
+    print(f"{PROG}: {word}: no such file{hint}", file=sys.stderr)
+    return 2
 
 
 def _editor_parser() -> argparse.ArgumentParser:
@@ -72,7 +87,21 @@ def _version() -> str:
     return __version__
 
 
+def _no_display() -> bool:
+    """Whether Qt would find no screen to open a window on (it would abort)."""
+    if not sys.platform.startswith("linux") or os.environ.get("QT_QPA_PLATFORM"):
+        return False
+    return not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
 def _open_editor(photo: str | None) -> int:
+    if _no_display():
+        print(
+            f"{PROG}: no display found (DISPLAY and WAYLAND_DISPLAY are unset), so the "
+            f"editor cannot open; '{PROG} render PHOTO -o DRAWING' draws without one",
+            file=sys.stderr,
+        )
+        return 2
     try:
         from pencilstudio.gui.app import run
     except ImportError as e:
@@ -94,9 +123,9 @@ def _render_parser() -> argparse.ArgumentParser:
         prog=f"{PROG} render",
         description="Render photographs (or .pencil projects) as colour pencil drawings.",
         epilog=(
-            "Mask paths may contain {stem}, replaced by each input's name without its "
-            "extension (masks/{stem}.png). Exit status: 0 all rendered, 1 some failed, "
-            "2 usage error."
+            "Mask and layer paths may contain {stem}, replaced by each input's name without "
+            "its extension (masks/{stem}.png). Output folders are created as needed. "
+            "Exit status: 0 all rendered, 1 some failed, 2 usage error, 130 interrupted."
         ),
     )
     p.add_argument("inputs", nargs="+", metavar="INPUT", help="photos or .pencil projects")
@@ -117,7 +146,9 @@ def _render_parser() -> argparse.ArgumentParser:
         "--rho", metavar="MASK", help="grey: white = maximal operator, black = minimal"
     )
     rho.add_argument("--foreground", metavar="MASK", help="white = foreground")
-    rho.add_argument("--objects", metavar="LABELS", help="label image: 0 background, 1..N")
+    rho.add_argument(
+        "--objects", metavar="LABELS", help="label image: 0 background, 1..N, larger = nearer"
+    )
     rho.add_argument("--auto-mask", action="store_true", help="foreground from saliency")
 
     out = p.add_argument_group("output")
@@ -127,9 +158,21 @@ def _render_parser() -> argparse.ArgumentParser:
         help="also write the layers: FILE.ora, FILE.psd or FILE.tif (layered), else a folder "
         "of PNGs; with several inputs use {stem} in the name or give a folder",
     )
-    out.add_argument("--bit-depth", type=int, choices=(8, 16), default=8)
-    out.add_argument("--quality", type=int, default=95, help="JPEG quality 1-100 (95)")
-    out.add_argument("--max-pixels", type=int, default=100_000_000, metavar="N")
+    out.add_argument(
+        "--bit-depth",
+        type=int,
+        choices=(8, 16),
+        default=8,
+        help="bits per channel of the drawing and layers (8); JPEG holds 8 only",
+    )
+    out.add_argument("--quality", type=int, help="JPEG quality 1-100 (95); JPEG outputs only")
+    out.add_argument(
+        "--max-pixels",
+        type=int,
+        default=100_000_000,
+        metavar="N",
+        help="refuse larger images before decoding them (100000000: 100 megapixels)",
+    )
     out.add_argument("--jobs", type=int, default=1, metavar="N", help="files rendered at once")
     out.add_argument("-q", "--quiet", action="store_true", help="report failures only")
     return p
@@ -170,6 +213,8 @@ def _render_command(argv: list[str]) -> int:
     except (UsageError, PencilError) as e:  # kappa 0.9, an unknown texture, ...
         print(f"{PROG} render: error: {e}", file=sys.stderr)
         return 2
+    if args.quality is not None and not any(_is_jpeg(job.output) for job in jobs):
+        print(f"{PROG} render: note: --quality applies to JPEG outputs only", file=sys.stderr)
     report = _Report(len(jobs), quiet=args.quiet)
     try:
         if args.jobs == 1 or len(jobs) == 1:
@@ -201,7 +246,7 @@ def _plan(args: argparse.Namespace) -> list[Job]:
         raise UsageError("--format goes with --out-dir; -o takes the type from its extension")
     for name, low, high in (("quality", 1, 100), ("jobs", 1, 256), ("max-pixels", 1, None)):
         value = getattr(args, name.replace("-", "_"))
-        if value < low or (high is not None and value > high):
+        if value is not None and (value < low or (high is not None and value > high)):
             bounds = f"from {low} to {high}" if high is not None else f"at least {low}"
             raise UsageError(f"--{name} must be {bounds}, not {value}")
 
@@ -238,11 +283,20 @@ def _plan(args: argparse.Namespace) -> list[Job]:
                 objects=_per_input(args.objects, src),
                 auto_mask=args.auto_mask,
                 bit_depth=args.bit_depth,
-                quality=args.quality,
+                quality=95 if args.quality is None else args.quality,
                 max_pixels=args.max_pixels,
             )
         )
+    for job in jobs:  # everything checked: make the folders the outputs go to
+        _make_folder(job.output.parent)
+        if job.layers is not None:
+            layered = job.layers.suffix.lower() in LAYERED_SUFFIXES
+            _make_folder(job.layers.parent if layered else job.layers)
     return jobs
+
+
+def _is_jpeg(path: Path) -> bool:
+    return path.suffix.lower() in (".jpg", ".jpeg")
 
 
 def _check_params(given: dict, *, auto_mask: bool) -> None:
@@ -261,9 +315,8 @@ def _outputs(args: argparse.Namespace, inputs: list[Path]) -> list[Path]:
 
     if args.output is not None:
         outputs = [Path(args.output)]
-        folder = outputs[0].parent
-        if not folder.is_dir():
-            raise UsageError(f"the folder {folder} of {outputs[0]} does not exist")
+        if outputs[0].is_dir():
+            raise UsageError(f"-o {outputs[0]} is a folder; give a file name or use --out-dir")
     else:
         folder = Path(args.out_dir)
         if folder.exists() and not folder.is_dir():
@@ -285,18 +338,16 @@ def _outputs(args: argparse.Namespace, inputs: list[Path]) -> list[Path]:
         if key == Path(os.path.abspath(src)):
             raise UsageError(f"{src} would be overwritten by its own drawing")
         seen[key] = src
-    if args.out_dir is not None:
-        _make_folder(Path(args.out_dir))
     return outputs
 
 
 def _make_folder(folder: Path) -> None:
-    from pencilstudio.errors import PencilError
-
     try:
         folder.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise UsageError(f"cannot create the folder {folder}: a file has that name") from None
     except OSError as e:
-        raise PencilError(f"cannot create the folder {folder}: {e.strerror or e}") from None
+        raise UsageError(f"cannot create the folder {folder}: {e.strerror or e}") from None
 
 
 def _per_input(template: str | None, src: Path) -> Path | None:
@@ -342,8 +393,6 @@ def _render(job: Job, progress) -> None:
     if job.layers is not None:
         from pencilstudio.io.layers import LayerStack, write_layers
 
-        if job.layers.suffix.lower() not in LAYERED_SUFFIXES:
-            _make_folder(job.layers)
         stack = LayerStack.from_arrays(
             result, photo=sources.image, gamma=params.gamma, masks=_object_masks(sources.labels)
         )

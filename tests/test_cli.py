@@ -154,7 +154,8 @@ def test_usage_errors_found_before_rendering(photos, tmp_path, capsys):
         (["render", a, b, "-o", tmp_path / "x.png"], "-o takes one input, not 2"),
         (["render", a, "-o", tmp_path / "x.bmp"], "must end in one of .png, .jpg"),
         (["render", a, "-o", tmp_path / "x.jpg", "--bit-depth", "16"], "JPEG holds 8"),
-        (["render", a, "-o", tmp_path / "nowhere" / "x.png"], "nowhere of"),
+        (["render", a, "-o", tmp_path], "is a folder; give a file name or use --out-dir"),
+        (["render", a, "-o", a / "x.png"], f"cannot create the folder {a}: a file has that name"),
         (["render", a, "--out-dir", tmp_path], f"{a} would be overwritten by its own drawing"),
         (["render", a, tmp_path / "sub" / "a.jpg", "--out-dir", out], "would both be drawn into"),
         (["render", a, "--out-dir", a], "is a file, not a folder"),
@@ -337,9 +338,31 @@ def test_failed_save_leaves_no_file(photos, tmp_path, capsys, monkeypatch):
 def test_output_is_a_folder(photos, tmp_path, capsys):
     (photo,) = photos("in.png")
     (tmp_path / "d.png").mkdir()
-    assert run("render", photo, "-o", tmp_path / "d.png") == 1
+    assert run("render", photo, "-o", tmp_path / "d.png") == 2
     assert "is a folder" in stderr_lines(capsys)[-1]
     assert list((tmp_path / "d.png").iterdir()) == []
+
+
+def test_output_folders_are_created(photos, tmp_path):
+    """-o, --out-dir and --layers follow one rule: a missing folder is made."""
+    a, b = photos("a.png", "b.png")
+    assert run("render", a, "-o", tmp_path / "new" / "deep" / "a.png", "-q") == 0
+    assert (tmp_path / "new" / "deep" / "a.png").is_file()
+    layers = str(tmp_path / "layers" / "{stem}.ora")
+    assert run("render", a, b, "--out-dir", tmp_path / "out", "--layers", layers, "-q") == 0
+    assert sorted(p.name for p in (tmp_path / "layers").iterdir()) == ["a.ora", "b.ora"]
+    assert run("render", a, "-o", tmp_path / "c.png", "--layers", tmp_path / "f" / "g", "-q") == 0
+    assert (tmp_path / "f" / "g" / "drawing.png").is_file()
+
+
+def test_quality_with_png_says_it_applies_to_jpeg(photos, tmp_path, capsys):
+    (photo,) = photos("in.png")
+    assert run("render", photo, "-o", tmp_path / "out.png", "--quality", "80", "-q") == 0
+    assert stderr_lines(capsys) == [
+        "pencilstudio render: note: --quality applies to JPEG outputs only"
+    ]
+    assert run("render", photo, "-o", tmp_path / "out.jpg", "--quality", "80", "-q") == 0
+    assert stderr_lines(capsys) == []
 
 
 def test_internal_error_is_one_line(photos, tmp_path, capsys, monkeypatch):
@@ -401,20 +424,46 @@ def test_terminal_progress_redraws_one_line(photos, tmp_path, monkeypatch):
 # the editor branch
 
 
-def test_no_arguments_open_the_editor(monkeypatch):
+def test_no_arguments_open_the_editor(monkeypatch, photos):
+    monkeypatch.setenv("QT_QPA_PLATFORM", "offscreen")
+    (photo,) = photos("photo.png")
     opened = []
     fake = types.ModuleType("pencilstudio.gui.app")
     fake.run = lambda path=None: opened.append(path) or 0
     monkeypatch.setitem(sys.modules, "pencilstudio.gui.app", fake)
     assert main([]) == 0
-    assert main(["photo.jpg"]) == 0
-    assert opened == [None, "photo.jpg"]
+    assert main([str(photo)]) == 0
+    assert opened == [None, str(photo)]
 
 
 def test_editor_missing(monkeypatch, capsys):
+    monkeypatch.setenv("QT_QPA_PLATFORM", "offscreen")
     monkeypatch.setitem(sys.modules, "pencilstudio.gui.app", None)  # import fails
-    assert main(["photo.jpg"]) == 2
+    assert main([]) == 2
     assert "the editor cannot start" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("word", "message"),
+    [
+        ("rendr", "pencilstudio: rendr: no such file (did you mean 'pencilstudio render'?)"),
+        ("holiday.jpg", "pencilstudio: holiday.jpg: no such file"),
+    ],
+)
+def test_unknown_first_word(monkeypatch, capsys, word, message):
+    monkeypatch.setitem(sys.modules, "pencilstudio.gui.app", None)  # never reached
+    assert main([word]) == 2
+    assert stderr_lines(capsys) == [message]
+
+
+def test_no_display_is_one_line(monkeypatch, capsys):
+    monkeypatch.setattr(sys, "platform", "linux")
+    for name in ("DISPLAY", "WAYLAND_DISPLAY", "QT_QPA_PLATFORM"):
+        monkeypatch.delenv(name, raising=False)
+    monkeypatch.setitem(sys.modules, "pencilstudio.gui.app", None)  # never reached
+    assert main([]) == 2
+    (line,) = stderr_lines(capsys)
+    assert line.startswith("pencilstudio: no display found") and "pencilstudio render" in line
 
 
 def test_help_and_version(capsys):

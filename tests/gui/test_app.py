@@ -86,12 +86,21 @@ def test_quit_after_load_smoke_switch(tmp_path):
     )
     assert out.returncode == 0, out.stderr
     assert f"loaded {sample} 600x400" in out.stdout
-    env_bad = dict(env)
+    (tmp_path / "broken.jpg").write_bytes(b"not a photo")
     out = subprocess.run(
-        [sys.executable, "-m", "pencilstudio", str(tmp_path / "missing.jpg")],
-        env=env_bad,
+        [sys.executable, "-m", "pencilstudio", str(tmp_path / "broken.jpg")],
+        env=env,
         capture_output=True,
         text=True,
         timeout=120,
     )
-    assert out.returncode == 1
+    assert out.returncode == 1  # the editor started, could not load it, and said so
+    out = subprocess.run(
+        [sys.executable, "-m", "pencilstudio", str(tmp_path / "missing.jpg")],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert out.returncode == 2  # found before the editor starts
+    assert out.stderr == f"pencilstudio: {tmp_path / 'missing.jpg'}: no such file\n"
