@@ -272,8 +272,8 @@ def _decode_stream(f: BinaryIO, name: str | Path, max_pixels: int, palette_indic
 def _check_size(path: Path, width: int, height: int, max_pixels: int) -> None:
     if width * height > max_pixels:
         raise PencilError(
-            f"{path}: the image declares {width} x {height} pixels "
-            f"({width * height / 1e6:.0f} MP), over the limit of {max_pixels:,} pixels"
+            f"{path}: the image declares {width} x {height} = {width * height:,} pixels, "
+            f"over the limit of {max_pixels:,}"
         )
 
 

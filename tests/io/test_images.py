@@ -419,7 +419,9 @@ def test_truncated(tmp_path, writer, keep):
 
 def test_over_the_pixel_limit(tmp_path, photo):
     path = pil_save(tmp_path / "p.png", photo)
-    with pytest.raises(PencilError, match=r"p\.png: .*64 x 48 pixels.*limit of 3,000 pixels"):
+    with pytest.raises(
+        PencilError, match=r"p\.png: .*64 x 48 = 3,072 pixels, over the limit of 3,000$"
+    ):
         load_image(path, max_pixels=3000)
     assert load_image(path, max_pixels=64 * 48).shape == (48, 64, 3)
 
@@ -445,7 +447,9 @@ def test_small_file_declaring_a_huge_image_is_refused_at_once(
 
     for decoder in ("_decode_cv2", "_decode_pillow", "_tiff_pixels"):
         monkeypatch.setattr(images, decoder, no_decoding)
-    with pytest.raises(PencilError, match=r"30000 x 30000 pixels \(900 MP\), over the limit"):
+    with pytest.raises(
+        PencilError, match=r"30000 x 30000 = 900,000,000 pixels, over the limit of 100,000,000$"
+    ):
         load_image(tmp_path / f"bomb.{kind}")
 
 
