@@ -45,6 +45,7 @@ fail() {
 say "validating the desktop entry and the AppStream metainfo"
 if ! command -v desktop-file-validate >/dev/null || ! command -v appstreamcli >/dev/null; then
   if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+    say "installing the system packages desktop-file-utils and appstream with apt-get"
     apt-get update -qq
     DEBIAN_FRONTEND=noninteractive apt-get install -y -qq desktop-file-utils appstream >/dev/null
   else

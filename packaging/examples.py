@@ -4,7 +4,9 @@
 
 The photographs are scikit-image's sample pictures (``pip install -e ".[test]"``); each
 ``docs/examples/NAME.png`` is the photo on the left and ``pencilstudio.render`` of it with
-the default parameters on the right. Prints how long each render took.
+the default parameters on the right. Prints how long each render took. A picture whose
+pixels differ from the file already there by at most one 8-bit level (the rounding of the
+same render on another machine) is left alone, so only real changes show in git.
 """
 
 from __future__ import annotations
@@ -42,6 +44,14 @@ def side_by_side(photo: np.ndarray, drawing: np.ndarray) -> np.ndarray:
     return sheet
 
 
+def unchanged(path: Path, sheet: np.ndarray) -> bool:
+    """Whether ``path`` already holds ``sheet`` to within one 8-bit level."""
+    if not path.is_file():
+        return False
+    old = pencilstudio.load_image(path)
+    return old.shape == sheet.shape and float(np.abs(old - sheet).max()) <= 1.5 / 255
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "examples")
@@ -57,9 +67,14 @@ def main(argv: list[str] | None = None) -> int:
         drawing = pencilstudio.render(photo, params).drawing
         seconds = time.perf_counter() - start
         path = args.out / f"{name}.png"
-        pencilstudio.save_image(path, side_by_side(photo, drawing))
+        sheet = side_by_side(photo, drawing)
+        note = ""
+        if unchanged(path, sheet):
+            note = " (unchanged)"
+        else:
+            pencilstudio.save_image(path, sheet)
         size = f"{photo.shape[1]}x{photo.shape[0]}"
-        print(f"{name:<10} {size:>9} {seconds:9.2f}  {path}")
+        print(f"{name:<10} {size:>9} {seconds:9.2f}  {path}{note}")
     return 0
 
 

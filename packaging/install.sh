@@ -28,9 +28,26 @@ refresh() {
   fi
 }
 
+# After an uninstall: the caches refresh() wrote where nothing else is left to index, and
+# the folders install made that are empty now (never share/ or bin/ themselves).
+tidy() {
+  if ! compgen -G "$SHARE/applications/*.desktop" >/dev/null; then
+    rm -f "$SHARE/applications/mimeinfo.cache"
+  fi
+  if [ -d "$SHARE/icons/hicolor" ] &&
+     [ -z "$(find "$SHARE/icons/hicolor" -type f ! -name icon-theme.cache -print -quit)" ]; then
+    rm -f "$SHARE/icons/hicolor/icon-theme.cache"
+  fi
+  if [ -d "$SHARE/icons/hicolor" ]; then
+    find "$SHARE/icons/hicolor" -depth -type d -empty -delete
+  fi
+  rmdir "$SHARE/icons" "$SHARE/applications" "$SHARE/metainfo" 2>/dev/null || true
+}
+
 if [ "${1:-}" = "--uninstall" ]; then
   rm -f "${installed[@]}"
   refresh
+  tidy
   echo "removed PencilStudio's command, menu entry and icons from $PREFIX"
   exit 0
 fi

@@ -268,3 +268,51 @@ def test_readme_example_pictures_are_photo_beside_drawing():
         assert np.abs(sheet[:, :w] - photo).max() <= 1, f"{name}: the left half is not the photo"
         drawing = sheet[:, w + examples.GAP :]
         assert drawing.mean() > photo.mean() + 10, f"{name}: the drawing is not lighter"
+
+
+def test_install_then_uninstall_leaves_the_prefix_as_it_was(tmp_path):
+    """install.sh --uninstall removes its files, the caches it made and its empty folders."""
+    bundle, prefix, tools = tmp_path / "bundle", tmp_path / "prefix", tmp_path / "tools"
+    share = bundle / "share"
+    (share / "applications").mkdir(parents=True)
+    (share / "metainfo").mkdir()
+    (share / "icons" / "hicolor" / "48x48" / "apps").mkdir(parents=True)
+    (share / "applications" / DESKTOP.name).write_text(DESKTOP.read_text())
+    (share / "metainfo" / METAINFO.name).write_text(METAINFO.read_text())
+    (share / "icons" / "hicolor" / "48x48" / "apps" / f"{about.APP_ID}.png").write_bytes(
+        (ICONS / "pencilstudio-48.png").read_bytes()
+    )
+    (bundle / "install.sh").write_text((PACKAGING / "install.sh").read_text())
+    (bundle / "pencilstudio").write_text("#!/bin/sh\n")
+    (bundle / "pencilstudio").chmod(0o755)
+    # stand-ins for the desktop's cache tools, writing the caches the real ones write
+    tools.mkdir()
+    for name, cache in (
+        ("update-desktop-database", '"$2/mimeinfo.cache"'),
+        ("gtk-update-icon-cache", '"$3/icon-theme.cache"'),
+    ):
+        (tools / name).write_text(f"#!/bin/sh\ntouch {cache}\n")
+        (tools / name).chmod(0o755)
+    (prefix / "share" / "applications").mkdir(parents=True)  # the user's own, kept
+    (prefix / "share" / "applications" / "other.desktop").write_text("[Desktop Entry]\n")
+    env = {**os.environ, "PREFIX": str(prefix), "PATH": f"{tools}:{os.environ['PATH']}"}
+    before = sorted(p.relative_to(prefix) for p in prefix.rglob("*"))
+
+    def install(*args):
+        done = subprocess.run(
+            ["bash", str(bundle / "install.sh"), *args], capture_output=True, text=True, env=env
+        )
+        assert done.returncode == 0, done.stderr
+
+    install()
+    assert (prefix / "share" / "icons" / "hicolor" / "icon-theme.cache").exists()
+    install("--uninstall")
+    after = sorted(p.relative_to(prefix) for p in prefix.rglob("*") if p.name != "mimeinfo.cache")
+    assert after == sorted([*before, Path("bin")])
+    (prefix / "share" / "applications" / "other.desktop").unlink()
+    install()
+    install("--uninstall")
+    assert sorted(p.relative_to(prefix) for p in prefix.rglob("*")) == [
+        Path("bin"),
+        Path("share"),
+    ]
