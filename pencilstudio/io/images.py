@@ -2,8 +2,8 @@
 
 Every photograph leaves :func:`load_image` as (H, W, 3) float32 sRGB in [0, 1],
 upright (EXIF orientation applied), on white paper (alpha composited) and
-colour-managed (an embedded ICC profile converted to sRGB). Masks and label
-images are read as data: oriented, but never colour-managed.
+colour-managed (an embedded ICC profile converted to sRGB by :mod:`~pencilstudio.io.icc`).
+Masks and label images are read as data: oriented, but never colour-managed.
 
 Decoding picks the fastest faithful reader: OpenCV for JPEG and PNG (it keeps
 16 bits where Pillow drops them), tifffile for TIFF, Pillow for the rest and as
@@ -24,7 +24,6 @@ import warnings
 from collections.abc import Callable
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
-from functools import lru_cache
 from pathlib import Path
 from typing import BinaryIO
 
@@ -33,6 +32,7 @@ import numpy as np
 from PIL import Image, UnidentifiedImageError
 
 from pencilstudio.errors import PencilError
+from pencilstudio.io import icc
 from pencilstudio.io.atomic import atomic_file
 
 MAX_PIXELS = 100_000_000
@@ -576,15 +576,6 @@ def _to_float(a: np.ndarray) -> np.ndarray:
     return np.clip(out, 0.0, 1.0, out=out)
 
 
-def _to_uint8(a: np.ndarray) -> np.ndarray:
-    """Any stored type to uint8, rounded (for LittleCMS, which works at 8 bits here)."""
-    if a.dtype == np.uint8:
-        return a
-    scaled = a if a.dtype == np.uint16 else _to_float(a)
-    gain = 255 / 65535 if a.dtype == np.uint16 else 255.0
-    return cv2.convertScaleAbs(np.ascontiguousarray(scaled), alpha=gain).reshape(a.shape)
-
-
 def _composite(colour: np.ndarray, alpha: np.ndarray, premultiplied: bool, *, paper: float):
     """Colour over a plain paper value (1 = white)."""
     a = alpha[..., None] if colour.ndim == 3 else alpha
@@ -602,190 +593,17 @@ def _cmyk_to_rgb(cmyk: np.ndarray) -> np.ndarray:
 
 def _to_srgb(raw: _Raw) -> np.ndarray:
     """The colour channels as (H, W, 3) float32 sRGB."""
-    profile = _source_profile(raw.icc, raw.mode) if raw.icc else None
-    if profile is not None:
-        shaper = _matrix_shaper(raw.icc)
-        if shaper is not None:  # most RGB and grey profiles: in floats, fast and exact
-            return shaper(raw.colour)
-        return _to_float(_cms_to_srgb(_to_uint8(raw.colour), raw.mode, profile))
+    if raw.icc:
+        stored = raw.colour if raw.colour.dtype.kind == "u" else _to_float(raw.colour)
+        converted = icc.to_srgb(stored, raw.mode, raw.icc)
+        if converted is not None:
+            return converted
     colour = _to_float(raw.colour)
     if raw.mode == "L":
         return cv2.cvtColor(colour, cv2.COLOR_GRAY2RGB)
     if raw.mode == "CMYK":
         return _cmyk_to_rgb(colour)
     return colour
-
-
-# ---------------------------------------------------------------------------
-# ICC profiles
-
-_PROFILE_SPACE = {"L": b"GRAY", "RGB": b"RGB ", "CMYK": b"CMYK"}
-
-
-@lru_cache(maxsize=8)
-def _source_profile(icc: bytes, mode: str):
-    """The embedded profile, or None when it is sRGB, broken or for another colour space."""
-    from PIL import ImageCms
-
-    if icc[16:20] != _PROFILE_SPACE[mode]:
-        return None
-    try:
-        profile = ImageCms.ImageCmsProfile(io.BytesIO(icc))
-        description = ImageCms.getProfileDescription(profile)
-    except (ImageCms.PyCMSError, OSError, ValueError, TypeError):
-        return None  # viewers ignore a broken profile too
-    if mode == "RGB" and "sRGB" in description:
-        return None
-    return profile
-
-
-@lru_cache(maxsize=8)
-def _cms_transform(profile, mode: str):
-    from PIL import ImageCms
-
-    srgb = ImageCms.createProfile("sRGB")
-    return ImageCms.buildTransform(
-        profile, srgb, mode, "RGB", ImageCms.Intent.PERCEPTUAL, flags=ImageCms.Flags.NOCACHE
-    )
-
-
-def _cms_to_srgb(colour: np.ndarray, mode: str, profile) -> np.ndarray:
-    """8-bit colour through LittleCMS to 8-bit sRGB."""
-    from PIL import ImageCms
-
-    im = Image.fromarray(colour[..., 0] if mode == "L" else colour, mode)
-    try:
-        out = ImageCms.applyTransform(im, _cms_transform(profile, mode))
-    except ImageCms.PyCMSError:  # the profile cannot be used after all: take the numbers as sRGB
-        return colour if mode == "RGB" else np.asarray(im.convert("RGB"))
-    return np.asarray(out)
-
-
-def _icc_tags(icc: bytes) -> dict[bytes, bytes]:
-    (count,) = struct.unpack_from(">I", icc, 128)
-    tags = {}
-    for i in range(count):
-        sig, offset, size = struct.unpack_from(">4sII", icc, 132 + 12 * i)
-        tags[sig] = icc[offset : offset + size]
-    return tags
-
-
-def _xyz(tag: bytes) -> np.ndarray:
-    if tag[:4] != b"XYZ ":
-        raise ValueError("not an XYZ tag")
-    return np.array(struct.unpack_from(">3i", tag, 8), np.float64) / 65536.0
-
-
-def _tone_curve(tag: bytes) -> Callable[[np.ndarray], np.ndarray]:
-    """An ICC 'curv' or 'para' tag as a function on [0, 1]."""
-    kind = tag[:4]
-    if kind == b"curv":
-        (n,) = struct.unpack_from(">I", tag, 8)
-        if n == 0:
-            return lambda x: x
-        if n == 1:
-            gamma = np.float32(struct.unpack_from(">H", tag, 12)[0] / 256.0)
-            return lambda x: np.power(x, gamma)
-        table = np.frombuffer(tag, ">u2", n, 12).astype(np.float32) / 65535.0
-        grid = np.linspace(0.0, 1.0, n, dtype=np.float32)
-        return lambda x: np.interp(x, grid, table).astype(np.float32)
-    if kind == b"para":
-        (ftype,) = struct.unpack_from(">H", tag, 8)
-        count = {0: 1, 1: 3, 2: 4, 3: 5, 4: 7}[ftype]
-        p = [v / 65536.0 for v in struct.unpack_from(f">{count}i", tag, 12)]
-        # every type as Y = (aX + b)^g + e for X >= d, else cX + f (ICC.1:2010, 10.18)
-        g, a, b, c, d, e, f = {
-            0: lambda g: (g, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0),
-            1: lambda g, a, b: (g, a, b, 0.0, -b / a, 0.0, 0.0),
-            2: lambda g, a, b, c: (g, a, b, 0.0, -b / a, c, c),
-            3: lambda g, a, b, c, d: (g, a, b, c, d, 0.0, 0.0),
-            4: lambda g, a, b, c, d, e, f: (g, a, b, c, d, e, f),
-        }[ftype](*p)
-
-        def curve(x: np.ndarray) -> np.ndarray:
-            high = np.power(np.maximum(a * x + b, 0.0), np.float32(g)) + e
-            return np.where(x >= d, high, c * x + f).astype(np.float32)
-
-        return curve
-    raise ValueError(f"unknown curve type {kind!r}")
-
-
-def _srgb_encode(linear: np.ndarray) -> np.ndarray:
-    """Linear light to sRGB code values (IEC 61966-2-1), clipping out-of-gamut colours.
-
-    In OpenCV, whose element-wise operations use every core, on one channel view
-    (its scalar arguments apply to the first channel only).
-    """
-    flat = np.ascontiguousarray(linear).reshape(linear.shape[0], -1)
-    x = cv2.min(cv2.max(flat, 0.0), 1.0)
-    out = cv2.addWeighted(cv2.pow(x, 1 / 2.4), 1.055, x, 0.0, -0.055)
-    cv2.copyTo(cv2.multiply(x, 12.92), cv2.compare(x, 0.0031308, cv2.CMP_LE), out)
-    return out.reshape(linear.shape)
-
-
-@lru_cache(maxsize=1)
-def _srgb_matrix() -> np.ndarray:
-    """Linear sRGB -> PCS XYZ (D50), from LittleCMS's own sRGB profile."""
-    from PIL import ImageCms
-
-    tags = _icc_tags(ImageCms.ImageCmsProfile(ImageCms.createProfile("sRGB")).tobytes())
-    return np.stack([_xyz(tags[t]) for t in (b"rXYZ", b"gXYZ", b"bXYZ")], axis=1)
-
-
-class _MatrixShaper:
-    """A matrix/TRC profile (most RGB and grey ones) applied in floats.
-
-    Relative colorimetric, as LittleCMS does for such profiles: tone curves to
-    linear light, a 3 x 3 matrix through the D50 connection space into linear
-    sRGB, clipping, the sRGB curve. Integer data goes through the curves by table.
-    """
-
-    def __init__(self, curves: list[Callable], matrix: np.ndarray | None) -> None:
-        self.curves = curves
-        self.matrix = matrix  # None for grey: Y maps to R = G = B
-        self._tables: dict[np.dtype, np.ndarray] = {}
-
-    def _table(self, dtype: np.dtype) -> np.ndarray:
-        if dtype not in self._tables:
-            grid = np.linspace(0.0, 1.0, np.iinfo(dtype).max + 1, dtype=np.float32)
-            self._tables[dtype] = np.stack([curve(grid) for curve in self.curves], axis=-1)
-        return self._tables[dtype]
-
-    def __call__(self, colour: np.ndarray) -> np.ndarray:
-        """(H, W, C) stored values -> (H, W, 3) float32 sRGB."""
-        if colour.dtype == np.uint8:
-            linear = cv2.LUT(np.ascontiguousarray(colour), self._table(colour.dtype)[None])
-        elif colour.dtype == np.uint16:
-            table = self._table(colour.dtype)
-            linear = np.stack([table[colour[..., i], i] for i in range(colour.shape[2])], -1)
-        else:
-            x = _to_float(colour)
-            linear = np.stack([c(x[..., i]) for i, c in enumerate(self.curves)], -1)
-        linear = linear.reshape(*colour.shape[:2], -1).astype(np.float32, copy=False)
-        if self.matrix is None:
-            linear = cv2.cvtColor(linear[..., 0], cv2.COLOR_GRAY2RGB)
-        else:
-            linear = cv2.transform(linear, self.matrix)
-        return _srgb_encode(linear)
-
-
-@lru_cache(maxsize=8)
-def _matrix_shaper(icc: bytes) -> _MatrixShaper | None:
-    """The profile as a _MatrixShaper, or None for LUT-based profiles (and CMYK),
-    which go through LittleCMS at 8 bits."""
-    try:
-        tags = _icc_tags(icc)
-        if b"A2B0" in tags:
-            return None
-        if icc[16:20] == b"GRAY":
-            return _MatrixShaper([_tone_curve(tags[b"kTRC"])], None)
-        if icc[16:20] != b"RGB ":
-            return None
-        curves = [_tone_curve(tags[t]) for t in (b"rTRC", b"gTRC", b"bTRC")]
-        to_pcs = np.stack([_xyz(tags[t]) for t in (b"rXYZ", b"gXYZ", b"bXYZ")], axis=1)
-    except (KeyError, ValueError, struct.error, ZeroDivisionError):
-        return None
-    return _MatrixShaper(curves, (np.linalg.inv(_srgb_matrix()) @ to_pcs).astype(np.float32))
 
 
 # ---------------------------------------------------------------------------

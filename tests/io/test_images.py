@@ -13,7 +13,7 @@ import tifffile
 from PIL import Image, ImageCms, ImageOps
 
 from pencilstudio.errors import PencilError
-from pencilstudio.io import images
+from pencilstudio.io import icc, images
 from pencilstudio.io.images import decode_image, load_image, load_labels, load_mask, save_image
 
 # linear RGB -> XYZ (D65) of Adobe RGB (1998) and sRGB, for expectations computed
@@ -326,7 +326,7 @@ def test_16bit_float_path_keeps_16_bits(tmp_path, adobe_icc, noise16):
 def test_other_profiles_go_through_littlecms(tmp_path, adobe_icc, monkeypatch, depth):
     """Profiles our float code cannot apply (LUT-based ones) are converted by
     LittleCMS at 8 bits; simulated by declining the Adobe-like profile."""
-    monkeypatch.setattr(images, "_matrix_shaper", lambda icc: None)
+    monkeypatch.setattr(icc, "_matrix_shaper", lambda profile: None)
     values = PATCHES.astype(np.uint16) * 257 if depth == 16 else PATCHES
     tifffile.imwrite(tmp_path / "a.tif", values, iccprofile=adobe_icc)
     img = load_image(tmp_path / "a.tif")
@@ -351,9 +351,9 @@ def test_grey_profile(tmp_path, linear_grey_icc, depth):
 
 def test_srgb_and_broken_profiles_leave_pixels_alone(tmp_path, photo):
     srgb = ImageCms.ImageCmsProfile(ImageCms.createProfile("sRGB")).tobytes()
-    for name, icc in (("s.png", srgb), ("broken.png", b"\0" * 16 + b"RGB " + b"junk" * 40)):
+    for name, profile in (("s.png", srgb), ("broken.png", b"\0" * 16 + b"RGB " + b"junk" * 40)):
         assert np.array_equal(
-            load_image(pil_save(tmp_path / name, photo, icc_profile=icc)), as_float(photo)
+            load_image(pil_save(tmp_path / name, photo, icc_profile=profile)), as_float(photo)
         )
 
 
