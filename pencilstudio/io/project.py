@@ -21,7 +21,6 @@ import io
 import json
 import os
 import re
-import tempfile
 import warnings
 import zipfile
 from collections.abc import Callable, Sequence
@@ -542,17 +541,11 @@ def load_project(path: str | os.PathLike) -> Project:
 
 
 def decode_photo(project: Project) -> np.ndarray:
-    """The project's photograph as (H, W, 3) float32, read exactly as ``load_image`` reads
-    the original file (its bytes go through a temporary file of the same extension)."""
-    from pencilstudio.io.images import load_image
+    """The project's photograph as (H, W, 3) float32, decoded from its bytes exactly as
+    ``load_image`` reads the original file."""
+    from pencilstudio.io.images import decode_image
 
-    with tempfile.TemporaryDirectory(prefix="pencilstudio-") as folder:
-        tmp = Path(folder) / project.photo_entry
-        tmp.write_bytes(project.photo)
-        try:
-            image = load_image(tmp)
-        except PencilError as e:
-            raise PencilError(str(e).replace(str(tmp), project.photo_name)) from None
+    image = decode_image(project.photo, project.photo_name)
     shape = project.shape
     if shape is not None and image.shape[:2] != shape:
         raise PencilError(
