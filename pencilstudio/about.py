@@ -50,6 +50,7 @@ COMPONENTS = (
     Component("tifffile", "BSD-3-Clause", "TIFF files"),
     Component("psd-tools", "MIT", "layered PSD export"),
     Component("attrs", "MIT", "used by psd-tools"),
+    Component("psdtags", "BSD-3-Clause", "Photoshop layers in TIFF export"),
     Component("superqt", "BSD-3-Clause", "editor widgets"),
     Component("QtPy", "MIT", "used by superqt"),
     Component("Pygments", "BSD-2-Clause", "used by superqt"),

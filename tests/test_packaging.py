@@ -220,6 +220,7 @@ def test_about_text_names_the_paper_version_and_licences():
         ("Pillow", "MIT-CMU (HPND)"),
         ("tifffile", "BSD-3-Clause"),
         ("psd-tools", "MIT"),
+        ("psdtags", "BSD-3-Clause"),
         ("superqt", "BSD-3-Clause"),
         ("scikit-image", "BSD-3-Clause"),
         ("Sample photograph (resources/sample.jpg)", "CC0-1.0"),

@@ -610,6 +610,19 @@ def _to_srgb(raw: _Raw) -> np.ndarray:
 # writing
 
 
+def quantize(image: np.ndarray, bit_depth: int) -> np.ndarray:
+    """Float [0, 1] (or bool) to uint8 or uint16: clipped, rounded to nearest.
+
+    Every writer converts with this, so a layered file's merged image and the
+    drawing's PNG hold the same numbers.
+    """
+    top, depth = (255, cv2.CV_8U) if bit_depth == 8 else (65535, cv2.CV_16U)
+    if image.dtype == np.bool_:
+        return np.where(image, top, 0).astype(np.uint8 if bit_depth == 8 else np.uint16)
+    a = np.ascontiguousarray(image, dtype=np.float32)
+    return cv2.addWeighted(a, top, a, 0.0, 0.0, dtype=depth).reshape(a.shape)  # saturating
+
+
 def _to_integers(image: np.ndarray, bit_depth: int) -> np.ndarray:
     """Float [0, 1] to rounded, clipped uint8/uint16, in OpenCV's BGR order."""
     a = np.asarray(image)
@@ -619,9 +632,7 @@ def _to_integers(image: np.ndarray, bit_depth: int) -> np.ndarray:
         a = a[..., 0]
     if not (a.ndim == 2 or (a.ndim == 3 and a.shape[2] == 3)) or 0 in a.shape:
         raise ValueError(f"save_image takes (H, W, 3) or (H, W) images, not {a.shape}")
-    a = np.ascontiguousarray(a, dtype=np.float32)
-    scale, depth = (255.0, cv2.CV_8U) if bit_depth == 8 else (65535.0, cv2.CV_16U)
-    out = cv2.addWeighted(a, scale, a, 0.0, 0.0, dtype=depth)  # saturating, rounding
+    out = quantize(a, bit_depth)
     if out.ndim == 3:
         out = cv2.cvtColor(out, cv2.COLOR_RGB2BGR)
     return out

@@ -15,17 +15,22 @@ tone T                      normal      shown    the textured tone map of Eq. 7
 
 The two visible layers composite to the drawing: multiplying C^gamma over T is
 ``P = C^gamma T``, Eq. 12, so a layered file opens looking exactly like the
-flattened drawing, which is also stored as the merged image.
+flattened drawing, which is also stored as the merged image, number for number
+the drawing's own PNG. Object layers carry the objects' names.
+
+Every image in every format is tagged sRGB (an sRGB ICC profile, grey images a
+grey one with the sRGB curve: :mod:`~pencilstudio.io.icc`), so 16-bit files open
+in Krita and GIMP without a question and with the right colours.
 """
 
 from __future__ import annotations
 
-import json
 import os
 import re
 import xml.etree.ElementTree as ET
 import zipfile
-from collections.abc import Callable, Iterator, Mapping, Sequence
+import zlib
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import cached_property
@@ -37,6 +42,8 @@ import numpy as np
 
 from pencilstudio.errors import PencilError
 from pencilstudio.io.atomic import atomic_file
+from pencilstudio.io.icc import SRGB_PROFILE, tag_png
+from pencilstudio.io.images import quantize
 
 __all__ = [
     "LAYER_FORMATS",
@@ -44,6 +51,7 @@ __all__ = [
     "LayerStack",
     "atomic_file",
     "encode_png",
+    "object_masks",
     "thumbnail",
     "write_layers",
     "zip_entry",
@@ -181,12 +189,7 @@ class LayerStack:
     def layers(self) -> list[Layer]:
         """The stack from the top down (OpenRaster's order), without the merged image."""
         objects = [
-            Layer(
-                f"mask-{i:02d}-{_slug(name)}",
-                f"Object {i}: {name[:100]}",
-                m,
-                visible=False,
-            )
+            Layer(f"mask-{i:02d}-{_slug(name)}", _name(name, i), m, visible=False)
             for i, (name, m) in enumerate(self.masks, start=1)
         ]
         return [
@@ -199,20 +202,27 @@ class LayerStack:
         ]
 
 
+def object_masks(objects: Iterable) -> list[tuple[str, np.ndarray]]:
+    """(name, mask) of the visible objects, the ones that shaped rho, farthest first.
+
+    Parameters
+    ----------
+    objects : iterable of SceneObject
+        A project's or the editor's objects (anything with name, mask and visible).
+    """
+    return [(o.name, o.mask) for o in objects if o.visible]
+
+
+def _name(name: str, index: int) -> str:
+    """The object's own name (at most 100 characters), or "Object N" for none."""
+    return name.strip()[:100] or f"Object {index}"
+
+
 def _slug(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_-]+", "_", name).strip("_")[:40] or "object"
 
 
 # --- pixels --------------------------------------------------------------------------
-
-
-def quantize(image: np.ndarray, bit_depth: int) -> np.ndarray:
-    """Float [0, 1] to uint8 or uint16, rounding to nearest."""
-    top = 255.0 if bit_depth == 8 else 65535.0
-    scaled = np.multiply(image, top, dtype=np.float32)
-    np.clip(scaled, 0.0, top, out=scaled)
-    np.rint(scaled, out=scaled)
-    return scaled.astype(np.uint8 if bit_depth == 8 else np.uint16)
 
 
 # SUB filter + RLE strategy: about twice as fast as zlib's default and as small
@@ -227,10 +237,11 @@ _PNG_OPTIONS = [
 
 
 def encode_png(image: np.ndarray, bit_depth: int = 8) -> bytes:
-    """PNG bytes of an (H, W, 3) RGB or (H, W) grey image.
+    """PNG bytes of an (H, W, 3) RGB or (H, W) grey image, tagged sRGB.
 
     Floats in [0, 1] are rounded to ``bit_depth`` (8 or 16); uint8/uint16 are kept;
-    a bool array becomes a 1-bit PNG.
+    a bool array becomes a 1-bit PNG. The ``iCCP`` chunk holds the sRGB profile,
+    or for grey the grey profile with the sRGB curve.
     """
     options = _PNG_OPTIONS
     if image.dtype == np.bool_:
@@ -243,7 +254,7 @@ def encode_png(image: np.ndarray, bit_depth: int = 8) -> bytes:
     ok, data = cv2.imencode(".png", image, options)
     if not ok:
         raise ValueError(f"OpenCV could not encode a {image.dtype} {image.shape} PNG")
-    return data.tobytes()
+    return tag_png(data.tobytes())
 
 
 def thumbnail(image: np.ndarray, size: int = THUMBNAIL_SIZE) -> np.ndarray:
@@ -292,9 +303,9 @@ def write_layers(path: str | os.PathLike, layers: LayerStack, *, bit_depth: int 
     Parameters
     ----------
     path : str or path-like
-        ``.ora`` (OpenRaster), ``.psd`` (Photoshop), ``.tif``/``.tiff`` (one page a
-        layer, see :func:`write_tiff`), or a folder: an existing one or a path ending
-        in a separator, created if its parent exists (see :func:`write_png_folder`).
+        ``.ora`` (OpenRaster), ``.psd`` (Photoshop), ``.tif``/``.tiff`` (the drawing,
+        with Photoshop's layers in a tag), or a folder: an existing one or a path
+        ending in a separator, created if its parent exists (see :func:`write_png_folder`).
     layers : LayerStack
     bit_depth : {8, 16}
         Bits per channel of the layers (thumbnails are 8-bit).
@@ -308,7 +319,9 @@ def write_layers(path: str | os.PathLike, layers: LayerStack, *, bit_depth: int 
     Notes
     -----
     The visible layers composite to the merged drawing, Eq. 12: ``C^gamma``
-    multiplied over ``T``; within 1.5/255 of ``P`` at 8 bits, 1.5/65535 at 16.
+    multiplied over ``T``; within 1.5/255 of ``P`` at 8 bits, 1.5/65535 at 16. The
+    merged image itself is ``P`` rounded, as :func:`~pencilstudio.io.images.save_image`
+    rounds it.
     """
     if bit_depth not in (8, 16):
         raise PencilError(f"bit depth must be 8 or 16, not {bit_depth!r}")
@@ -373,85 +386,148 @@ def _write_ora(f: IO[bytes], stack: LayerStack, bit_depth: int) -> None:
 # --- Photoshop -------------------------------------------------------------------------
 
 
-def _write_psd(f: IO[bytes], stack: LayerStack, bit_depth: int) -> None:
-    """Photoshop RGB document at 8 or 16 bits per channel, layers bottom first.
+def _channels(pixels: np.ndarray) -> list[np.ndarray]:
+    """The R, G, B planes of an RGB document's layer (grey repeated)."""
+    if pixels.ndim == 2:
+        return [pixels] * 3
+    return [pixels[..., c] for c in range(3)]
 
-    psd-tools computes the merged image from the layers on save, as Photoshop
-    would show them: the visible tone and multiplied outline, so P within rounding.
-    """
+
+def _write_psd(f: IO[bytes], stack: LayerStack, bit_depth: int) -> None:
+    """Photoshop RGB document at 8 or 16 bits per channel, layers bottom first, tagged
+    sRGB (image resource 1039). The merged image is the drawing's own numbers, as the
+    drawing PNG holds them, not a composite recomputed from the rounded layers."""
     from psd_tools import PSDImage
     from psd_tools.api.layers import PixelLayer
-    from psd_tools.constants import BlendMode
+    from psd_tools.constants import BlendMode, Resource
+    from psd_tools.psd.image_resources import ImageResource
 
     h, w = stack.shape
     psd = PSDImage.new("RGB", (w, h), color=(1.0, 1.0, 1.0), depth=bit_depth)
+    psd.image_resources[Resource.ICC_PROFILE] = ImageResource(
+        key=Resource.ICC_PROFILE, data=SRGB_PROFILE
+    )
     for layer in reversed(stack.layers()):
-        pixels = quantize(layer.pixels, bit_depth)
-        if pixels.ndim == 2:
-            pixels = np.repeat(pixels[..., None], 3, axis=2)
+        pixels = np.stack(_channels(quantize(layer.pixels, bit_depth)), axis=-1)
         made = PixelLayer.fromarray(pixels, psd)
         made.name = layer.name  # the setter also stores the Unicode name
         if layer.blend == "multiply":
             made.blend_mode = BlendMode.MULTIPLY
         made.visible = layer.visible
-    psd.save(f)
+    # PSDImage.save would composite the layers again; write the record (psd-tools'
+    # documented low-level structure) with the drawing as its merged image instead
+    record = psd._record
+    big_endian = ">u1" if bit_depth == 8 else ">u2"
+    merged = _channels(quantize(stack.drawing, bit_depth))
+    record.image_data.set_data([c.astype(big_endian).tobytes() for c in merged], record.header)
+    record.write(f)
 
 
 # --- TIFF -------------------------------------------------------------------------------
 
 
+def _deflate(plane: np.ndarray) -> bytes:
+    """One channel as Photoshop's compression 2: big-endian, deflated at zlib's fast
+    level (its row prediction, compression 3, saves under 5 % on textured layers)."""
+    return zlib.compress(plane.astype(plane.dtype.newbyteorder(">")), 1)
+
+
 def _write_tiff(f: IO[bytes], stack: LayerStack, bit_depth: int) -> None:
-    """Multi-page TIFF: page 0 is the merged drawing, then one page per layer, bottom up.
+    """Layered TIFF as Photoshop writes it: one page, the drawing, tagged sRGB (tag
+    34675), and the layers in the Photoshop ImageSourceData tag (37724).
 
-    Each page carries its layer name in the PageName tag (285) and a JSON
-    ImageDescription ``{"layer", "name", "blend", "visible", "merged"}``; page 0's
-    also lists the whole stack. How programs read it:
-
-    - Photoshop, Preview, browsers and most viewers show page 0, the drawing.
-    - GIMP (File > Open, "Pages as layers") makes each page a layer named by
-      PageName; blend modes and visibility are not read: set the outline layer to
-      Multiply and hide the reference layers by hand.
-    - ImageJ/Fiji, tifffile and libtiff tools read every page.
+    Viewers and programs that do not read Photoshop layers (GIMP 2.10, browsers,
+    Preview) show the drawing; Photoshop, Krita and Affinity Photo open the stack
+    with its names, blend modes and visibility.
     """
     import tifffile
+    from psdtags import (
+        PsdBlendMode,
+        PsdChannel,
+        PsdChannelId,
+        PsdColorSpaceType,
+        PsdCompressionType,
+        PsdFormat,
+        PsdKey,
+        PsdLayer,
+        PsdLayerFlag,
+        PsdLayerMask,
+        PsdLayers,
+        PsdRectangle,
+        PsdString,
+        PsdUserMask,
+        TiffImageSourceData,
+    )
 
-    layers = list(reversed(stack.layers()))
+    class Packed(PsdChannel):
+        """A channel compressed here: on two cores, at zlib's fast level, equal planes
+        once (psdtags would deflate each at the default level, several times slower)."""
 
-    def describe(layer: Layer, merged: bool = False) -> dict:
-        return {
-            "layer": layer.key,
-            "name": layer.name,
-            "blend": layer.blend,
-            "visible": layer.visible,
-            "merged": merged,
-        }
+        def __init__(self, channelid: PsdChannelId, packed: bytes) -> None:
+            super().__init__(channelid, PsdCompressionType.ZIP)
+            self.packed = packed
 
-    drawing = Layer("drawing", "Drawing (merged)", stack.drawing)
-    first = {
-        "software": "PencilStudio",
-        **describe(drawing, merged=True),
-        "stack_bottom_up": [describe(layer) for layer in layers],
-    }
-    with tifffile.TiffWriter(f) as tif:
-        for layer, meta in [(drawing, first), *((la, describe(la)) for la in layers)]:
-            pixels = quantize(layer.pixels, bit_depth)
-            tif.write(
-                pixels,
-                photometric="rgb" if pixels.ndim == 3 else "minisblack",
-                compression="zlib",
-                compressionargs={"level": 1},
-                predictor=True,
-                rowsperstrip=64,
-                maxworkers=2,
-                description=json.dumps(meta),
-                metadata=None,
-                software="PencilStudio",
-                extratags=[(285, "s", 0, _ascii(layer.name), True)],
+        def tobytes(self, psdformat: PsdFormat, /, compression=None) -> tuple[bytes, bytes]:
+            data = psdformat.pack("H", self.compression) + self.packed
+            return psdformat.pack("h", self.channelid) + psdformat.pack_size(len(data)), data
+
+    h, w = stack.shape
+    top, dtype = (255, np.uint8) if bit_depth == 8 else (65535, np.uint16)
+    ids = [PsdChannelId(i) for i in (-1, 0, 1, 2)]  # transparency, R, G, B
+    records = []
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        opaque = _deflate(np.full((h, w), top, dtype))
+        for layer in reversed(stack.layers()):  # Photoshop lists the bottom layer first
+            planes = _channels(quantize(layer.pixels, bit_depth))
+            unique = {id(p): p for p in planes}  # a grey layer's three planes are one
+            packed = dict(zip(unique, pool.map(_deflate, unique.values()), strict=True))
+            flags = PsdLayerFlag.PHOTOSHOP5
+            if not layer.visible:
+                flags |= PsdLayerFlag.VISIBLE  # this bit set means hidden
+            blend = PsdBlendMode.MULTIPLY if layer.blend == "multiply" else PsdBlendMode.NORMAL
+            records.append(
+                PsdLayer(
+                    name=layer.name.encode("macroman", "replace").decode("macroman"),
+                    rectangle=PsdRectangle(0, 0, h, w),
+                    channels=[
+                        Packed(i, data)
+                        for i, data in zip(
+                            ids, [opaque, *(packed[id(p)] for p in planes)], strict=True
+                        )
+                    ],
+                    mask=PsdLayerMask(),
+                    blendmode=blend,
+                    flags=flags,
+                    info=[PsdString(PsdKey.UNICODE_LAYER_NAME, layer.name)],
+                )
             )
-
-
-def _ascii(text: str) -> str:
-    return text.encode("ascii", "backslashreplace").decode("ascii")
+    source = TiffImageSourceData(
+        name="PencilStudio drawing",
+        psdformat=PsdFormat.LE32BIT,
+        layers=PsdLayers(
+            key=PsdKey.LAYER if bit_depth == 8 else PsdKey.LAYER_16,
+            has_transparency=False,
+            layers=records,
+        ),
+        # the global mask overlay as Photoshop stores it: red at 50 %
+        usermask=PsdUserMask(
+            colorspace=PsdColorSpaceType.RGB, components=(65535, 0, 0, 0), opacity=50
+        ),
+    )
+    with tifffile.TiffWriter(f, byteorder="<") as tif:
+        tif.write(
+            quantize(stack.drawing, bit_depth),
+            photometric="rgb",
+            compression="zlib",
+            compressionargs={"level": 1},
+            predictor=True,
+            rowsperstrip=64,
+            maxworkers=2,
+            iccprofile=SRGB_PROFILE,
+            metadata=None,
+            software="PencilStudio",
+            extratags=[source.tifftag()],
+        )
 
 
 # --- folder of PNGs -----------------------------------------------------------------------

@@ -1,7 +1,7 @@
 """Layered export: each format's visible layers composite, as its specification says,
 to the rendered drawing P = C^gamma T (Eq. 12)."""
 
-import json
+import io
 import xml.etree.ElementTree as ET
 import zipfile
 
@@ -9,15 +9,19 @@ import cv2
 import numpy as np
 import pytest
 import tifffile
+from PIL import Image, ImageCms
 from psd_tools import PSDImage
-from psd_tools.constants import BlendMode
+from psd_tools.constants import BlendMode, Resource
+from psdtags import PsdBlendMode, PsdLayerFlag, TiffImageSourceData
 
 from pencilstudio.core.fusion import fuse
 from pencilstudio.core.params import Params
 from pencilstudio.core.pipeline import Pipeline, Sources
 from pencilstudio.errors import PencilError
 from pencilstudio.io import layers as layers_module
-from pencilstudio.io.layers import LayerStack, encode_png, write_layers
+from pencilstudio.io.icc import GREY_PROFILE, SRGB_PROFILE
+from pencilstudio.io.images import save_image
+from pencilstudio.io.layers import LayerStack, encode_png, object_masks, write_layers
 
 H, W = 90, 300  # wider than the 256 px thumbnail
 
@@ -60,6 +64,27 @@ def decode(data: bytes) -> np.ndarray:
     if a.shape[2] == 3:
         a = np.concatenate([a, np.ones((*a.shape[:2], 1))], axis=2)
     return a
+
+
+def profile_of(png: bytes) -> bytes:
+    """The PNG's embedded ICC profile, checked to parse (LittleCMS through Pillow)."""
+    with Image.open(io.BytesIO(png)) as im:
+        icc = im.info.get("icc_profile")
+    assert icc, "no iCCP chunk"
+    ImageCms.getProfileDescription(ImageCms.ImageCmsProfile(io.BytesIO(icc)))
+    return icc
+
+
+def expected_profile(png: bytes) -> bytes:
+    """Grey PNGs (IHDR colour type 0) carry the grey profile, the others sRGB."""
+    return GREY_PROFILE if png[25] == 0 else SRGB_PROFILE
+
+
+def drawing_png(tmp_path, stack, bit_depth) -> np.ndarray:
+    """The drawing as save_image writes it (the CLI's -o), read back as stored numbers."""
+    path = tmp_path / f"drawing-{bit_depth}.png"
+    save_image(path, stack.drawing, bit_depth=bit_depth)
+    return cv2.imread(str(path), cv2.IMREAD_UNCHANGED)[..., ::-1]
 
 
 def composite(stack_bottom_up):
@@ -137,8 +162,8 @@ def test_ora_container_follows_the_spec(tmp_path):
     assert (root.get("w"), root.get("h")) == (str(W), str(H))
     by_name = {el.get("name"): el for el in elements}
     assert [el.get("name") for el in elements] == [
-        "Object 2: cup ☕",
-        "Object 1: saucer",
+        "cup ☕",
+        "saucer",
         "rho (1 = max operator)",
         "Outline strength D",
         "Photograph",
@@ -175,7 +200,23 @@ def test_ora_hidden_layers_hold_the_photo_strength_rho_and_masks(tmp_path):
     d = images[src["Outline strength D"]][..., 0]
     assert np.abs(d - stack.outline_strength).max() <= 0.5 / 65535 + 1e-7
     assert np.array_equal(images[src["rho (1 = max operator)"]][..., 0], stack.rho)
-    assert np.array_equal(images[src["Object 2: cup ☕"]][..., 0] == 1, stack.masks[1][1])
+    assert np.array_equal(images[src["cup ☕"]][..., 0] == 1, stack.masks[1][1])
+
+
+@pytest.mark.parametrize("bit_depth", [8, 16])
+def test_ora_every_png_is_tagged_and_the_merged_image_is_the_drawing_png(tmp_path, bit_depth):
+    stack = synthetic()
+    path = tmp_path / "drawing.ora"
+    write_layers(path, stack, bit_depth=bit_depth)
+    with zipfile.ZipFile(path) as z:
+        pngs = {name: z.read(name) for name in z.namelist() if name.endswith(".png")}
+    assert len(pngs) == 7 + 2  # the layers, the merged image, the thumbnail
+    kinds = {name: png[25] for name, png in pngs.items()}
+    assert kinds["data/tone.png"] == 2 and kinds["data/rho.png"] == 0  # RGB, grey
+    for name, png in pngs.items():
+        assert profile_of(png) == expected_profile(png), name
+    merged = cv2.imdecode(np.frombuffer(pngs["mergedimage.png"], np.uint8), cv2.IMREAD_UNCHANGED)
+    assert np.array_equal(merged[..., ::-1], drawing_png(tmp_path, stack, bit_depth))
 
 
 # --- Photoshop ------------------------------------------------------------------------------
@@ -195,14 +236,17 @@ def test_psd_visible_layers_composite_to_the_drawing(tmp_path, bit_depth, tolera
         ("Photograph", BlendMode.NORMAL, False),
         ("Outline strength D", BlendMode.NORMAL, False),
         ("rho (1 = max operator)", BlendMode.NORMAL, False),
-        ("Object 1: saucer", BlendMode.NORMAL, False),
-        ("Object 2: cup ☕", BlendMode.NORMAL, False),
+        ("saucer", BlendMode.NORMAL, False),
+        ("cup ☕", BlendMode.NORMAL, False),
     ]
     color, alpha = psd_composite(psd)
     assert np.all(alpha == 1)
     assert np.abs(color - stack.drawing).max() <= tolerance
-    # the merged image data psd-tools stored, which viewers without layers show
-    assert np.abs(psd.numpy()[..., :3] - stack.drawing).max() <= tolerance
+    # the merged image, which viewers without layers show, is the drawing PNG's numbers
+    top = 255 if bit_depth == 8 else 65535
+    merged = np.rint(psd.numpy()[..., :3].astype(np.float64) * top)
+    assert np.array_equal(merged, drawing_png(tmp_path, stack, bit_depth))
+    assert psd.image_resources.get_data(Resource.ICC_PROFILE) == SRGB_PROFILE
 
 
 def test_psd_tools_own_composite_matches_the_drawing(tmp_path):
@@ -225,27 +269,45 @@ def test_psd_hidden_photo_layer_holds_the_photo(tmp_path):
 # --- TIFF ------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("bit_depth", [8, 16])
-def test_tiff_pages_are_the_merged_drawing_then_the_layers(tmp_path, bit_depth):
+@pytest.mark.parametrize(("bit_depth", "tolerance"), [(8, 2 / 255), (16, 2 / 65535)])
+def test_tiff_is_the_drawing_with_photoshop_layers_in_a_tag(tmp_path, bit_depth, tolerance):
     stack = synthetic()
     path = tmp_path / "drawing.tif"
     write_layers(path, stack, bit_depth=bit_depth)
-    top = 255 if bit_depth == 8 else 65535
     with tifffile.TiffFile(path) as tif:
-        pages = list(tif.pages)
-        names = [page.tags[285].value for page in pages]
-        meta = [json.loads(page.description) for page in pages]
-        data = [page.asarray() for page in pages]
-    assert names[:3] == ["Drawing (merged)", "Tone T", "Outline C^2"]
-    assert names[-1] == "Object 2: cup \\u2615"  # PageName is ASCII
-    assert meta[0]["merged"] and meta[0]["software"] == "PencilStudio"
-    assert [m["blend"] for m in meta[1:3]] == ["normal", "multiply"]
-    assert [m["visible"] for m in meta[1:]] == [True, True] + [False] * 5
-    assert [m["layer"] for m in meta[0]["stack_bottom_up"]] == [m["layer"] for m in meta[1:]]
-    assert all(d.dtype == (np.uint8 if bit_depth == 8 else np.uint16) for d in data)
-    merged, tone, outline = (d.astype(np.float64) / top for d in data[:3])
-    assert np.abs(merged - stack.drawing).max() <= 0.5 / top + 1e-6
-    assert np.abs(tone * outline - stack.drawing).max() <= 2 / top
+        assert len(tif.pages) == 1  # readers that ignore the layers show the drawing
+        page = tif.pages.first
+        assert np.array_equal(page.asarray(), drawing_png(tmp_path, stack, bit_depth))
+        assert page.tags.valueof(34675) == SRGB_PROFILE
+
+    layers = TiffImageSourceData.fromtiff(path).layers.layers  # bottom first
+    hidden = [bool(layer.flags & PsdLayerFlag.VISIBLE) for layer in layers]  # set = hidden
+    assert [layer.name for layer in layers][-1] == "cup ?"  # MacRoman; the Unicode name:
+    assert [layer.info[0].value for layer in layers] == [
+        "Tone T",
+        "Outline C^2",
+        "Photograph",
+        "Outline strength D",
+        "rho (1 = max operator)",
+        "saucer",
+        "cup ☕",
+    ]
+    assert [layer.blendmode for layer in layers[:2]] == [PsdBlendMode.NORMAL, PsdBlendMode.MULTIPLY]
+    assert hidden == [False, False] + [True] * 5
+    top = 255 if bit_depth == 8 else 65535
+
+    def rgba(layer):
+        pixels = layer.asarray().astype(np.float64) / top
+        assert pixels.shape == (H, W, 4)  # R, G, B and the transparency channel
+        return pixels
+
+    bottom_up = [(rgba(la), "multiply" if i else "normal", 1.0) for i, la in enumerate(layers[:2])]
+    color, alpha = composite(bottom_up)
+    assert np.all(alpha == 1)
+    assert np.abs(color - stack.drawing).max() <= tolerance
+    photo = rgba(layers[2])[..., :3]
+    assert np.abs(photo - stack.photo).max() <= 0.5 / top + 1e-7
+    assert np.array_equal(rgba(layers[-1])[..., 0] == 1, stack.masks[1][1])
 
 
 # --- folder of PNGs -----------------------------------------------------------------------------
@@ -282,6 +344,9 @@ def test_png_folder_holds_every_layer(tmp_path, spelling):
     assert np.abs(outline - stack.outline).max() <= 0.5 / 255 + 1e-6  # C itself
     drawing = decode((folder / "drawing.png").read_bytes())[..., :3]
     assert np.abs(drawing - stack.drawing).max() <= 0.5 / 255 + 1e-6
+    for name in files:
+        png = (folder / name).read_bytes()
+        assert profile_of(png) == expected_profile(png), name
 
 
 # --- errors and atomicity ---------------------------------------------------------------------
@@ -355,6 +420,25 @@ def test_layer_stack_checks_shapes():
         LayerStack.from_arrays(
             vars(stack), photo=stack.photo, gamma=2.0, masks=[("x", np.zeros((3, 3), bool))]
         )
+
+
+def test_object_layers_are_named_after_the_visible_objects():
+    from pencilstudio.io.project import SceneObject
+
+    mask = np.zeros((H, W), bool)
+    mask[:5, :5] = True
+    objects = [
+        SceneObject("  ", (0, 0, 0), True, mask),
+        SceneObject("hidden", (0, 0, 0), False, ~mask),
+        SceneObject("x" * 150, (0, 0, 0), True, ~mask),
+    ]
+    plain = synthetic(masks=False)
+    stack = LayerStack.from_arrays(
+        vars(plain), photo=plain.photo, gamma=2.0, masks=object_masks(objects)
+    )
+    top = stack.layers()[:2]
+    assert [layer.name for layer in top] == ["x" * 100, "Object 1"]  # nearest first
+    assert np.array_equal(top[0].pixels, ~mask) and np.array_equal(top[1].pixels, mask)
 
 
 def test_rho_none_means_ones():
