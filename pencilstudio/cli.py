@@ -386,7 +386,7 @@ def _render(job: Job, progress) -> None:
     from pencilstudio.core.pipeline import LAYERS, Pipeline
     from pencilstudio.io.images import save_image
 
-    sources, params = _sources(job)
+    sources, params, objects = _sources(job)
     outputs = LAYERS if job.layers is not None else ("drawing",)
     report = None if progress is None else lambda *stage: progress(job.input, *stage)
     result = Pipeline(cache_bytes=0).run(sources, params, outputs, progress=report)
@@ -394,23 +394,24 @@ def _render(job: Job, progress) -> None:
         from pencilstudio.io.layers import LayerStack, write_layers
 
         stack = LayerStack.from_arrays(
-            result, photo=sources.image, gamma=params.gamma, masks=_object_masks(sources.labels)
+            result, photo=sources.image, gamma=params.gamma, masks=objects
         )
         write_layers(job.layers, stack, bit_depth=job.bit_depth)
     save_image(job.output, result["drawing"], bit_depth=job.bit_depth, quality=job.quality)
 
 
-def _object_masks(labels) -> list:
-    """(name, mask) per object of a label image, farthest first, for hidden layers."""
+def _label_masks(labels) -> list:
+    """(name, mask) per object of a label image, farthest first: "Object N" for label N."""
     if labels is None:
         return []
     import numpy as np
 
-    return [(f"object {v}", labels == v) for v in np.unique(labels) if v != 0]
+    return [(f"Object {v}", labels == v) for v in np.unique(labels) if v != 0]
 
 
 def _sources(job: Job):
-    """The pipeline's Sources and Params for a job; the seam between files and engine."""
+    """The pipeline's Sources and Params for a job, and the objects' (name, mask) for
+    layers; the seam between files and engine."""
     from pencilstudio.core.params import Params
 
     if job.input.suffix.lower() == PROJECT_SUFFIX:
@@ -429,18 +430,20 @@ def _sources(job: Job):
     if job.objects is not None:
         labels = load_labels(job.objects, shape, max_pixels=job.max_pixels)
     sources = sources_for(image, params, rho=rho, foreground=foreground, labels=labels)
-    return sources, params
+    return sources, params, _label_masks(labels)
 
 
 def _project_sources(job: Job):
     """A .pencil project: its photo, masks and parameters, with the flags given on top."""
     from dataclasses import replace
 
+    from pencilstudio.io.layers import object_masks
     from pencilstudio.io.project import decode_photo, load_project, project_sources
 
     project = load_project(job.input)
     project = replace(project, params=project.params.replace(**job.params))
-    return project_sources(project, decode_photo(project)), project.params
+    sources = project_sources(project, decode_photo(project))
+    return sources, project.params, object_masks(project.objects)
 
 
 # ---------------------------------------------------------------------------

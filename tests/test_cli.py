@@ -384,6 +384,61 @@ def test_internal_error_is_one_line(photos, tmp_path, capsys, monkeypatch):
 # projects
 
 
+def layer_names(path: Path) -> list[str]:
+    """The layer names of a layered file or PNG folder, top first."""
+    if path.is_dir():
+        return sorted((p.stem for p in path.iterdir()), reverse=True)
+    if path.suffix == ".ora":
+        import xml.etree.ElementTree as ET
+        import zipfile
+
+        with zipfile.ZipFile(path) as z:
+            return [el.get("name") for el in ET.fromstring(z.read("stack.xml")).iter("layer")]
+    if path.suffix == ".psd":
+        from psd_tools import PSDImage
+
+        return [layer.name for layer in reversed(list(PSDImage.open(path)))]
+    from psdtags import TiffImageSourceData
+
+    layers = TiffImageSourceData.fromtiff(path).layers.layers
+    return [layer.info[0].value for layer in reversed(layers)]  # the Unicode names
+
+
+@pytest.mark.parametrize("target", ["layers.ora", "layers.psd", "layers.tif", "layers/"])
+def test_project_layers_carry_the_object_names(photos, tmp_path, target):
+    from pencilstudio.core.params import Params
+    from pencilstudio.io.project import Project, SceneObject, save_project
+
+    (photo,) = photos("in.png")
+    near, far, spoon = (np.zeros((H, W), bool) for _ in range(3))
+    far[H // 2 :] = near[10:30, 20:40] = spoon[:4, :4] = True
+    objects = (
+        SceneObject("Saucer", (200, 40, 40), True, far),
+        SceneObject("Spoon", (0, 0, 255), False, spoon),
+        SceneObject("Tasse ☕", (40, 200, 40), True, near),
+    )
+    project = Project(photo.read_bytes(), "in.png", Params(texture="none"), objects=objects)
+    save_project(tmp_path / "scene.pencil", project)
+    out = f"{tmp_path}/{target}"
+    assert run("render", tmp_path / "scene.pencil", "-o", tmp_path / "d.png", "--layers", out) == 0
+    names = layer_names(Path(out))
+    if target.endswith("/"):  # file names: depth rank and the name made file-safe
+        assert [n for n in names if n.startswith("mask")] == ["mask-02-Tasse", "mask-01-Saucer"]
+    else:  # the hidden spoon shaped nothing and is left out, as the editor does
+        assert names[:3] == ["Tasse ☕", "Saucer", "rho (1 = max operator)"]
+
+
+def test_label_image_objects_are_named_by_their_label(photos, tmp_path):
+    (photo,) = photos("in.png")
+    labels = np.zeros((H, W), np.uint8)
+    labels[:10], labels[20:30] = 1, 3
+    Image.fromarray(labels).save(tmp_path / "labels.png")
+    out = tmp_path / "layers.ora"
+    args = ["render", photo, "-o", tmp_path / "d.png", "--objects", tmp_path / "labels.png"]
+    assert run(*args, "--layers", out, "-q") == 0
+    assert layer_names(out)[:2] == ["Object 3", "Object 1"]
+
+
 def test_project_input(photos, tmp_path, capsys):
     from pencilstudio.core.params import Params
     from pencilstudio.io.project import Project, save_project

@@ -38,10 +38,10 @@ def object_copies(document: Document) -> tuple:
 
 def export_layers(document: Document, path):
     """The layers, with the visible objects' masks as hidden layers."""
-    from pencilstudio.io.layers import LayerStack, write_layers
+    from pencilstudio.io.layers import LayerStack, object_masks, write_layers
 
     sources, params = snapshot(document)
-    masks = [(o.name, o.mask) for o in object_copies(document) if o.visible]
+    masks = object_masks(object_copies(document))
 
     def job(pipeline):
         layers = pipeline.run(sources, params, LAYERS)

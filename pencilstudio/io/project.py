@@ -593,5 +593,7 @@ def render_project(
     result = Pipeline(cache_bytes=0).run(
         sources, project.params, cancelled=cancelled, progress=progress
     )
-    masks = [(o.name, o.mask.astype(bool, copy=False)) for o in project.objects]
+    from pencilstudio.io.layers import object_masks
+
+    masks = object_masks(project.objects)
     return LayerStack.from_arrays(result, photo=image, gamma=project.params.gamma, masks=masks)

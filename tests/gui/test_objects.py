@@ -1,6 +1,7 @@
 """Depth-ordered objects in the editor: list edits, the object brush, rho from
 the depth order, GrabCut, saliency, projects and layers, each with undo."""
 
+import xml.etree.ElementTree as ET
 import zipfile
 
 import cv2
@@ -268,5 +269,14 @@ def test_projects_and_layers_keep_the_objects(doc_window, make_window, qtbot, ui
     with qtbot.waitSignal(w.files.exported, timeout=20000):
         w.files.export_layers(layers)
     with zipfile.ZipFile(layers) as z:
-        stack = z.read("stack.xml").decode()
-    assert "Front" in stack and "Object 1" in stack and "Hidden" not in stack
+        elements = list(ET.fromstring(z.read("stack.xml")).iter("layer"))
+        masks = [z.read(el.get("src")) for el in elements[:2]]
+    # top first: the names moved with their masks; the hidden object is left out
+    assert [el.get("name") for el in elements[:3]] == [
+        "Object 1",
+        "Front",
+        "rho (1 = max operator)",
+    ]
+    for png, obj in zip(masks, reversed(w.document.objects[:2]), strict=True):
+        mask = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_UNCHANGED) > 0
+        np.testing.assert_array_equal(mask, obj.mask)

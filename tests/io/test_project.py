@@ -167,7 +167,7 @@ def test_reopened_project_renders_the_same_drawing_bit_for_bit(tmp_path, orienta
     for name in LAYERS:
         assert np.array_equal(getattr(reopened, name), expected[name]), name
     assert np.array_equal(reopened.photo, load_image(photo_path))
-    assert [name for name, _ in reopened.masks] == ["saucer", "tasse à café ☕", "spoon"]
+    assert [name for name, _ in reopened.masks] == ["saucer", "tasse à café ☕"]  # spoon is hidden
 
 
 def test_rendered_project_exports_layers(tmp_path, saved):
