@@ -26,7 +26,7 @@ import cv2
 import numpy as np
 from PIL import Image
 
-__all__ = ["GREY_PROFILE", "SRGB_PROFILE", "tag_png", "to_srgb"]
+__all__ = ["GREY_PROFILE", "SRGB_PROFILE", "tag_jpeg", "tag_png", "to_srgb"]
 
 # --- writing --------------------------------------------------------------------------
 
@@ -154,6 +154,33 @@ def tag_png(png: bytes) -> bytes:
         raise ValueError("not a PNG: it does not start with a header chunk")
     grey = png[25] in (0, 4)  # IHDR colour type
     return png[:_IHDR_END] + _ICCP[grey] + png[_IHDR_END:]
+
+
+def tag_jpeg(jpeg: bytes, *, grey: bool = False) -> bytes:
+    """The JPEG with the sRGB (or grey) profile in an ``APP2 ICC_PROFILE`` segment.
+
+    The segment goes after the start of image and a JFIF ``APP0``, as ICC.1
+    Annex B places it; our profiles fit one segment.
+
+    Parameters
+    ----------
+    jpeg : bytes
+        A JPEG without colour information (as OpenCV writes it).
+    grey : bool
+        Tag with the grey profile (a one-channel JPEG).
+
+    Returns
+    -------
+    bytes
+    """
+    if jpeg[:2] != b"\xff\xd8":
+        raise ValueError("not a JPEG: it does not start with SOI")
+    at = 2
+    if jpeg[2:4] == b"\xff\xe0":  # JFIF APP0 first
+        at = 4 + struct.unpack(">H", jpeg[4:6])[0]
+    payload = b"ICC_PROFILE\0" + bytes((1, 1)) + (GREY_PROFILE if grey else SRGB_PROFILE)
+    segment = b"\xff\xe2" + struct.pack(">H", len(payload) + 2) + payload
+    return jpeg[:at] + segment + jpeg[at:]
 
 
 # --- reading ---------------------------------------------------------------------------

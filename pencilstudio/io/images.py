@@ -16,6 +16,7 @@ temporary file in the destination folder, which then replaces the target.
 
 from __future__ import annotations
 
+import functools
 import io
 import os
 import struct
@@ -199,7 +200,8 @@ def save_image(
     ----------
     path : str or path-like
         The extension picks the format: .png (8/16 bit), .jpg/.jpeg (8 bit),
-        .tif/.tiff (8/16 bit, LZW).
+        .tif/.tiff (8/16 bit, deflated); every file is tagged sRGB (an ICC
+        profile; grey images a grey profile with the sRGB curve).
     image : (H, W, 3) or (H, W) float ndarray
         RGB or grey in [0, 1]; values outside are clipped, then rounded.
     bit_depth : {8, 16}
@@ -232,12 +234,38 @@ def save_image(
         )
     _check_folder(path)
     pixels = _to_integers(image, bit_depth)
-    params = [cv2.IMWRITE_JPEG_QUALITY, quality] if ext in (".jpg", ".jpeg") else []
-    ok, encoded = cv2.imencode(ext, pixels, params)
-    if not ok:
-        raise PencilError(f"{path}: the {ext[1:].upper()} encoder failed")
+    grey = pixels.ndim == 2
     with atomic_file(path) as f:
-        f.write(encoded)
+        if ext in (".tif", ".tiff"):
+            _write_tiff(f, pixels, grey)
+            return
+        params = [cv2.IMWRITE_JPEG_QUALITY, quality] if ext in (".jpg", ".jpeg") else []
+        ok, encoded = cv2.imencode(ext, pixels, params)
+        if not ok:
+            raise PencilError(f"{path}: the {ext[1:].upper()} encoder failed")
+        # tagged sRGB, so that colour-managed readers (Krita, GIMP) take the numbers as sRGB
+        tag = icc.tag_png if ext == ".png" else functools.partial(icc.tag_jpeg, grey=grey)
+        f.write(tag(encoded.tobytes()))
+
+
+def _write_tiff(f: BinaryIO, bgr: np.ndarray, grey: bool) -> None:
+    """A deflated, predicted TIFF in RGB order with the sRGB (or grey) profile."""
+    import tifffile
+
+    pixels = bgr if grey else cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+    tifffile.imwrite(
+        f,
+        pixels,
+        photometric="minisblack" if grey else "rgb",
+        compression="zlib",
+        compressionargs={"level": 1},
+        predictor=True,
+        rowsperstrip=64,
+        maxworkers=2,
+        iccprofile=icc.GREY_PROFILE if grey else icc.SRGB_PROFILE,
+        metadata=None,
+        software="PencilStudio",
+    )
 
 
 # ---------------------------------------------------------------------------

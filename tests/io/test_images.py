@@ -641,3 +641,24 @@ def test_interrupted_save_removes_its_temporary(tmp_path, monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         save_image(tmp_path / "o.png", np.zeros((4, 4), np.float32))
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    ("name", "bit_depth"),
+    [("d.png", 8), ("d.png", 16), ("d.jpg", 8), ("d.tif", 8), ("d.tif", 16)],
+)
+@pytest.mark.parametrize("channels", [3, 1], ids=["rgb", "grey"])
+def test_saved_drawings_are_tagged_srgb(tmp_path, name, bit_depth, channels):
+    """Colour-managed readers take the numbers as sRGB (untagged 16 bits reads as linear)."""
+    from pencilstudio.io.icc import GREY_PROFILE, SRGB_PROFILE
+
+    y, x = np.mgrid[0:24, 0:32].astype(np.float32)
+    rgb = np.stack([x / 31, y / 23, (x + y) / 54], axis=-1)
+    image = rgb if channels == 3 else rgb[..., 0]
+    save_image(tmp_path / name, image, bit_depth=bit_depth)
+    with Image.open(tmp_path / name) as im:
+        assert im.info.get("icc_profile") == (SRGB_PROFILE if channels == 3 else GREY_PROFILE)
+    back = load_image(tmp_path / name)
+    want = np.repeat(image[..., None], 3, axis=2) if channels == 1 else image
+    tolerance = 0.02 if name.endswith(".jpg") else 0.51 / (255 if bit_depth == 8 else 65535)
+    assert np.abs(back - want).mean() < tolerance
