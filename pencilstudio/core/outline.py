@@ -21,16 +21,39 @@ def gray(rgb: np.ndarray) -> np.ndarray:
     return cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY, dst=np.empty(rgb.shape[:2], np.float32))
 
 
-def _window(n: int) -> np.ndarray:
+def window(n: int, shape: str = "square") -> np.ndarray:
+    """The neighbourhood N(p) of Eq. 8, 9 as a structuring element.
+
+    Parameters
+    ----------
+    n : int
+        Odd diameter.
+    shape : {"square", "round"}
+        The n x n square (the paper's example), or the disc of diameter n: the
+        offsets (x, y) with ``x^2 + y^2 <= r^2 + r``, r = (n - 1) / 2, which is the
+        square without its corners (for n = 3, the square itself).
+
+    Returns
+    -------
+    (n, n) uint8 ndarray of 0 and 1
+    """
     if n < 1 or n % 2 == 0:
         raise ValueError(f"the neighborhood must be odd and positive, not {n}")
-    return np.ones((n, n), np.uint8)
+    if shape == "square":
+        return np.ones((n, n), np.uint8)
+    if shape != "round":
+        raise ValueError(f"the neighborhood shape must be square or round, not {shape!r}")
+    r = (n - 1) // 2
+    y, x = np.ogrid[-r : r + 1, -r : r + 1]
+    return (x * x + y * y <= r * r + r).astype(np.uint8)
 
 
-def max_difference(g: np.ndarray, neighborhood: int) -> np.ndarray:
+def max_difference(
+    g: np.ndarray, neighborhood: int, neighborhood_shape: str = "square"
+) -> np.ndarray:
     """Maximal gray difference operator, Eq. 8.
 
-    ``D_M(p) = max{G(q), q in N(p)} - G(p)`` over the n x n window N(p); pixels
+    ``D_M(p) = max{G(q), q in N(p)} - G(p)`` over the window N(p); pixels
     outside the image are ignored.
 
     Parameters
@@ -38,22 +61,26 @@ def max_difference(g: np.ndarray, neighborhood: int) -> np.ndarray:
     g : (H, W) float32 ndarray
         Gray map in [0, 1].
     neighborhood : int
-        Odd window side n.
+        Odd window diameter n.
+    neighborhood_shape : {"square", "round"}
+        N(p) is the n x n square or the disc of diameter n (:func:`window`).
 
     Returns
     -------
     (H, W) float32 ndarray in [0, 1]
     """
-    out = cv2.dilate(g, _window(neighborhood), dst=np.empty_like(g))
+    out = cv2.dilate(g, window(neighborhood, neighborhood_shape), dst=np.empty_like(g))
     return np.subtract(out, g, out=out)
 
 
-def min_difference(g: np.ndarray, neighborhood: int) -> np.ndarray:
+def min_difference(
+    g: np.ndarray, neighborhood: int, neighborhood_shape: str = "square"
+) -> np.ndarray:
     """Minimal gray difference operator, Eq. 9: ``D_m(p) = G(p) - min{G(q), q in N(p)}``.
 
     Parameters and returns as :func:`max_difference`.
     """
-    out = cv2.erode(g, _window(neighborhood), dst=np.empty_like(g))
+    out = cv2.erode(g, window(neighborhood, neighborhood_shape), dst=np.empty_like(g))
     return np.subtract(g, out, out=out)
 
 

@@ -9,6 +9,7 @@ from pencilstudio.core.outline import (
     max_difference,
     min_difference,
     outline_strength,
+    window,
 )
 
 
@@ -72,3 +73,43 @@ def test_dark_line_gets_outline_on_its_pixels():
     assert d[:, 10].min() == pytest.approx(0.8)
     assert d[:, :8].max() == 0 and d[:, 13:].max() == 0
     assert cv2.countNonZero((d > 0).astype(np.uint8)) == 21
+
+
+def test_round_window_is_the_disc_of_the_same_diameter():
+    np.testing.assert_array_equal(window(3, "round"), np.ones((3, 3), np.uint8))
+    disc = window(5, "round")
+    assert disc.sum() == 21 and disc[0, 0] == 0 and disc[0, 1] == 1
+    big = window(11, "round")
+    np.testing.assert_array_equal(big, big.T)
+    np.testing.assert_array_equal(big, big[::-1])
+    y, x = np.nonzero(big)
+    assert np.hypot(x - 5, y - 5).max() <= 5.5
+    with pytest.raises(ValueError, match="square or round"):
+        window(5, "hexagon")
+
+
+@pytest.mark.parametrize("n", [5, 9])
+def test_round_operators_take_extrema_over_the_disc(n):
+    g = np.random.default_rng(n).random((23, 31), dtype=np.float32)
+    r = n // 2
+    win = np.lib.stride_tricks.sliding_window_view(np.pad(g, r, mode="edge"), (n, n))
+    disc = window(n, "round").astype(bool)
+    np.testing.assert_allclose(
+        max_difference(g, n, "round"), win[..., disc].max(axis=-1) - g, atol=1e-7
+    )
+    np.testing.assert_allclose(
+        min_difference(g, n, "round"), g - win[..., disc].min(axis=-1), atol=1e-7
+    )
+
+
+def test_a_speck_gets_a_round_mark_not_a_square_one():
+    g = np.ones((21, 21), np.float32)
+    g[10, 10] = 0.0  # dust on a clean photo
+    # D_m marks every pixel whose window reaches the speck: the window's shape
+    square = min_difference(g, 9) > 0
+    disc = min_difference(g, 9, "round") > 0
+    assert square.sum() == 80 and square[6:15, 6:15].sum() == 80
+    expect = np.zeros_like(disc)
+    expect[6:15, 6:15] = window(9, "round")
+    expect[10, 10] = False
+    np.testing.assert_array_equal(disc, expect)
