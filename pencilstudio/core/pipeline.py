@@ -4,8 +4,10 @@ Each stage's cache key folds the keys of its inputs with the values of the
 parameters it reads (as darktable's pixel pipe does): a change to one parameter
 changes the keys of that stage and everything downstream, and nothing upstream.
 
-    image -> photo_lightness -> lightness -> texture -> tone ---------------------.
-    image -> gray -> dmax, dmin -----------------> strength -> outline -> drawing
+    image -> photo_lightness -> lightness -> texture -> tone -------------------------.
+    image -> gray -> noise -> noise_level                                              |
+             gray + noise_level -> denoised -> dmax, dmin -> strength -> outline -> drawing
+             gray + noise_level -> gate ------------------'  |
              gray + labels (or saliency) -> auto_rho -> rho -'
 
 """
@@ -23,10 +25,12 @@ from types import MappingProxyType
 
 import numpy as np
 
-from pencilstudio.core import color, fusion, mask, outline, texture, tone
+from pencilstudio.core import color, fusion, mask, noise, outline, texture, tone
 from pencilstudio.core.params import Params
 
 LAYERS = ("drawing", "tone", "outline", "outline_strength", "rho")
+#: outputs that are numbers, not layers: the gray map's estimated noise (sigma in [0, 1])
+MEASURES = ("noise",)
 #: result name -> stage name
 _LAYER_STAGE = {
     "drawing": "drawing",
@@ -34,6 +38,7 @@ _LAYER_STAGE = {
     "outline": "outline",
     "outline_strength": "strength",
     "rho": "rho",
+    "noise": "noise",
 }
 SOURCES = ("image", "texture", "labels", "rho_paint")
 
@@ -64,6 +69,7 @@ def _auto_rho(g, labels, salient, *, neighborhood):
     return mask.rho_from_labels(g, regions, neighborhood)
 
 
+_WINDOW = ("neighborhood", "neighborhood_shape")
 STAGES: tuple[Stage, ...] = (
     Stage("photo_lightness", color.lightness, ("image",), pointwise=True),
     Stage("lightness", tone.map_lightness, ("photo_lightness",), ("kappa",), pointwise=True),
@@ -80,12 +86,21 @@ STAGES: tuple[Stage, ...] = (
         pointwise=True,
     ),
     Stage("gray", outline.gray, ("image",)),
-    Stage("dmax", outline.max_difference, ("gray",), ("neighborhood",)),
-    Stage("dmin", outline.min_difference, ("gray",), ("neighborhood",)),
+    Stage("noise", noise.estimate_noise, ("gray",)),
+    Stage("noise_level", noise.noise_level, ("noise",), ("denoise",)),
+    Stage("denoised", noise.denoise_gray, ("gray", "noise_level")),
+    Stage("dmax", outline.max_difference, ("denoised",), _WINDOW),
+    Stage("dmin", outline.min_difference, ("denoised",), _WINDOW),
+    Stage("gate", noise.contour_gate, ("gray", "noise_level"), _WINDOW),
     Stage("saliency", _saliency, ("image", "source:labels"), ("auto_mask",)),
     Stage("auto_rho", _auto_rho, ("gray", "source:labels", "saliency"), ("neighborhood",)),
     Stage("rho", mask.compose_rho, ("auto_rho", "source:rho_paint"), pointwise=True),
-    Stage("strength", outline.outline_strength, ("dmax", "dmin", "rho"), pointwise=True),
+    Stage(
+        "strength",
+        noise.contour_strength,
+        ("dmax", "dmin", "rho", "gate", "noise_level"),
+        pointwise=True,
+    ),
     Stage("outline", outline.color_outline, ("strength", "image"), pointwise=True),
     Stage("drawing", fusion.fuse, ("outline", "tone"), ("gamma",), pointwise=True),
 )
@@ -145,11 +160,9 @@ class Sources:
 
 
 def _nbytes(value) -> int:
-    if value is None:
-        return 0
     if isinstance(value, tuple):
         return sum(_nbytes(v) for v in value)
-    return value.nbytes
+    return getattr(value, "nbytes", 0)  # None and numbers: nothing worth counting
 
 
 def _freeze(value):
@@ -162,8 +175,8 @@ def _freeze(value):
 
 
 def _crop(value, box):
-    if value is None:
-        return None
+    if not isinstance(value, np.ndarray):
+        return value
     y0, y1, x0, x1 = box
     return value[y0:y1, x0:x1]
 
@@ -262,7 +275,7 @@ class Pipeline:
         sources, params
             What to render.
         outputs : tuple of str
-            Names from :data:`LAYERS`.
+            Names from :data:`LAYERS` and :data:`MEASURES`.
         cancelled : callable, optional
             Checked before each stage; when it returns True, :class:`Cancelled` is raised.
         progress : callable, optional
@@ -275,11 +288,13 @@ class Pipeline:
         Returns
         -------
         dict
-            Layer name -> read-only array (``rho`` is None when it is 1 everywhere).
+            Layer name -> read-only array (``rho`` is None when it is 1 everywhere);
+            ``noise`` -> float.
         """
-        unknown = set(outputs) - set(LAYERS)
+        unknown = set(outputs) - set(_LAYER_STAGE)
         if unknown:
-            raise ValueError(f"unknown outputs {sorted(unknown)}; choose from {LAYERS}")
+            known = (*LAYERS, *MEASURES)
+            raise ValueError(f"unknown outputs {sorted(unknown)}; choose from {known}")
         keys = self.stage_keys(sources, params)
         old_keys = self.stage_keys(update_from, params) if update_from is not None else None
         wanted = [_LAYER_STAGE[o] for o in outputs]

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from pencilstudio.core.params import Params
-from pencilstudio.core.pipeline import LAYERS, Cancelled, Pipeline, Sources
+from pencilstudio.core.pipeline import LAYERS, STAGES, Cancelled, Pipeline, Sources
 
 H, W = 48, 64
 TONE = ["lightness", "texture", "tone"]
@@ -31,7 +31,7 @@ def test_first_run_computes_every_stage(image, texture):
     pipe = Pipeline()
     out = pipe.run(Sources(image, texture), Params())
     assert set(out) == set(LAYERS)
-    assert len(pipe.last_computed) == 13
+    assert len(pipe.last_computed) == len(STAGES) == 17
     assert out["rho"] is None  # rho = 1 everywhere by default
     assert out["drawing"].dtype == np.float32 and out["drawing"].shape == (H, W, 3)
     assert not out["drawing"].flags.writeable
@@ -75,7 +75,7 @@ def test_neighborhood_recomputes_outline_not_tone(image, texture):
     pipe = Pipeline()
     run(pipe, Sources(image, texture))
     done = run(pipe, Sources(image, texture), Params(neighborhood=3))
-    assert done == ["dmax", "dmin", "auto_rho", *OUTLINE, "drawing"]
+    assert done == ["dmax", "dmin", "gate", "auto_rho", *OUTLINE, "drawing"]
 
 
 def test_foreground_builds_rho(image, texture):
@@ -111,7 +111,7 @@ def test_region_update_equals_full_render(image, texture):
 def test_progress_and_cancel(image, texture):
     seen = []
     Pipeline().run(Sources(image, texture), Params(), progress=lambda *a: seen.append(a))
-    assert seen[0] == ("photo_lightness", 1, 13) and seen[-1] == ("drawing", 13, 13)
+    assert seen[0] == ("photo_lightness", 1, 17) and seen[-1] == ("drawing", 17, 17)
 
     calls = []
 
@@ -125,13 +125,13 @@ def test_progress_and_cancel(image, texture):
     assert len(pipe.last_computed) == 3
     # the stages finished before the cancel are cached
     pipe.run(Sources(image, texture), Params())
-    assert len(pipe.last_computed) == 10
+    assert len(pipe.last_computed) == 14
 
 
 def test_cache_budget_evicts(image, texture):
     pipe = Pipeline(cache_bytes=0)
     run(pipe, Sources(image, texture))
-    assert len(run(pipe, Sources(image, texture))) == 13
+    assert len(run(pipe, Sources(image, texture))) == 17
 
 
 def test_explicit_keys_skip_hashing(image, texture):

@@ -1,0 +1,221 @@
+"""Outlines that survive noise: the paper's outline map is "sensitive to noise"
+(Section 4.4, Fig. 18), since the gray differences of Eq. 8-9 fire on every grain.
+
+Everything here follows one number, the standard deviation of the noise of the gray
+map G, estimated once per photo (:func:`estimate_noise`) or given by the user:
+
+1. :func:`denoise_gray` smooths G with an edge-preserving (bilateral) filter before
+   the operators D_M and D_m see it;
+2. :func:`contour_gate` and :func:`contour_strength` keep the responses of Eq. 10
+   that stand out from the noise: strong by themselves, and near an edge whose
+   smoothed gradient is significant against the noise.
+
+Below :data:`CLEAN_NOISE`, the level of an ordinary clean photo, "auto" does nothing:
+the outline is the paper's, bit for bit. The tone map, the colour of C and the texture
+always use the photo as it is.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+
+import cv2
+import numpy as np
+
+from pencilstudio.core.outline import outline_strength, window
+
+#: gray-map noise (standard deviation in [0, 1]) below which "auto" leaves the
+#: outline alone: clean photos measure 0.002-0.007, sigma 0.02 RGB noise 0.013
+CLEAN_NOISE = 0.01
+#: residuals sampled by the estimate, from rows spread over the photo
+SAMPLES = 1 << 20
+#: bilateral filter: window diameter, range sigma (in noise levels), spatial sigma (px)
+BILATERAL_DIAMETER, BILATERAL_RANGE, BILATERAL_SPACE = 5, 1.2, 2.0
+#: the gate's gradient scale (px) and its ramp, in standard deviations of the
+#: gradient noise: pure noise exceeds 3.5 of them at 0.2 % of pixels, 5.5 at 3 in 10^7
+GATE_SCALE, GATE_LOW, GATE_HIGH = 2.0, 3.5, 5.5
+#: strength ramp, in noise levels: D below LOW is dropped, above HIGH kept whole
+#: (D of denoised pure noise: median 1.0, 90th percentile 2.0 noise levels)
+STRENGTH_LOW, STRENGTH_HIGH = 1.2, 2.4
+
+
+def estimate_noise(g: np.ndarray) -> float:
+    """Standard deviation of the noise of a gray map.
+
+    The median absolute deviation of a fine-scale high-pass (Immerkaer's
+    Laplacian-difference mask, whose response to a linear ramp is 0), over rows
+    spread across the photo: robust to edges and texture as long as they cover
+    less than half of it.
+
+    Parameters
+    ----------
+    g : (H, W) float32 ndarray
+        Gray map G in [0, 1].
+
+    Returns
+    -------
+    float
+        sigma: 0 for a flat or tiny image; 0.002-0.007 for clean photos.
+
+    Notes
+    -----
+    With ``M = [1, -2, 1]^T [1, -2, 1]`` the residual ``M * G`` of white noise of
+    standard deviation sigma has standard deviation ``6 sigma``, so
+    ``sigma = median |M * G| / (6 * 0.6745)``.
+
+    Examples
+    --------
+    >>> g = np.random.default_rng(0).normal(0.5, 0.05, (256, 256)).astype(np.float32)
+    >>> round(estimate_noise(g), 2)
+    0.05
+    """
+    h, w = g.shape
+    if h < 3 or w < 3:
+        return 0.0
+    rows = np.arange(1, h - 1, max(1, -(-h * w // SAMPLES)))
+    v = g[rows - 1] + g[rows + 1] - 2 * g[rows]
+    r = v[:, :-2] + v[:, 2:] - 2 * v[:, 1:-1]
+    return float(np.median(np.abs(r, out=r))) / (6 * 0.6745)
+
+
+def noise_level(sigma: float, *, denoise: str | float) -> float | None:
+    """The noise level the outline is made robust to, from ``Params.denoise``.
+
+    Parameters
+    ----------
+    sigma : float
+        The photo's estimated noise (:func:`estimate_noise`).
+    denoise : "auto", "off" or float
+        "auto": ``sigma`` when it is at least :data:`CLEAN_NOISE`; "off": none;
+        a number: that level, whatever was measured.
+
+    Returns
+    -------
+    float or None
+        None means the paper's outline.
+    """
+    if denoise == "off":
+        return None
+    if denoise == "auto":
+        return sigma if sigma >= CLEAN_NOISE else None
+    return float(denoise)
+
+
+def denoise_gray(g: np.ndarray, level: float | None) -> np.ndarray:
+    """The gray map the operators of Eq. 8-9 see: G itself, or G denoised.
+
+    A bilateral filter (5 px, spatial sigma 2 px, range sigma 1.2 noise levels)
+    averages the grain away while edges, whose steps exceed the range, stay
+    sharp. Of bilateral, guided, domain-transform, total-variation and non-local
+    means filters it kept the strongest contours best for its time; non-local
+    means keeps more, at ten times the cost (bench/noise.py compares them).
+
+    Parameters
+    ----------
+    g : (H, W) float32 ndarray
+        Gray map G.
+    level : float or None
+        Noise level (:func:`noise_level`); None returns ``g`` unchanged.
+
+    Returns
+    -------
+    (H, W) float32 ndarray
+    """
+    if level is None:
+        return g
+    return cv2.bilateralFilter(
+        g,
+        BILATERAL_DIAMETER,
+        BILATERAL_RANGE * level,
+        BILATERAL_SPACE,
+        dst=np.empty_like(g),
+    )
+
+
+@cache
+def _gradient_gain() -> float:
+    """Standard deviation of the gate's gradient for white noise of deviation 1."""
+    impulse = np.zeros((81, 81), np.float32)
+    impulse[40, 40] = 1.0
+    smooth = cv2.GaussianBlur(impulse, (0, 0), GATE_SCALE)
+    gx = cv2.Sobel(smooth, cv2.CV_32F, 1, 0, scale=1 / 8)
+    return float(np.sqrt(np.square(gx, dtype=np.float64).sum()))
+
+
+def contour_gate(
+    g: np.ndarray,
+    level: float | None,
+    *,
+    neighborhood: int,
+    neighborhood_shape: str = "square",
+) -> np.ndarray | None:
+    """Where an outline may be drawn: near an edge that noise alone would not make.
+
+    The gradient of G smoothed at 2 px, in standard deviations of the same
+    gradient of pure noise, ramps from 0 (3.5 deviations) to 1 (5.5 deviations);
+    the ramp is spread over the operators' window, so that it covers all of D's band.
+
+    Parameters
+    ----------
+    g : (H, W) float32 ndarray
+        Gray map G (as photographed: its noise statistics are known).
+    level : float or None
+        Noise level; None returns None (no gate).
+    neighborhood, neighborhood_shape
+        The window of Eq. 8-9.
+
+    Returns
+    -------
+    (H, W) float32 ndarray in [0, 1], or None
+    """
+    if level is None:
+        return None
+    smooth = cv2.GaussianBlur(g, (0, 0), GATE_SCALE)
+    gx = cv2.Sobel(smooth, cv2.CV_32F, 1, 0, scale=1 / 8)
+    gy = cv2.Sobel(smooth, cv2.CV_32F, 0, 1, scale=1 / 8)
+    # |grad| by numpy: cv2.magnitude rounds differently with the arrays' alignment
+    z = np.sqrt(np.multiply(gx, gx, out=gx) + np.multiply(gy, gy, out=gy), out=gx)
+    unit = level * _gradient_gain()
+    z -= GATE_LOW * unit
+    z *= 1.0 / ((GATE_HIGH - GATE_LOW) * unit)
+    np.clip(z, 0.0, 1.0, out=z)
+    return cv2.dilate(z, window(neighborhood, neighborhood_shape), dst=smooth)
+
+
+def contour_strength(
+    dmax: np.ndarray,
+    dmin: np.ndarray,
+    rho: np.ndarray | None,
+    gate: np.ndarray | None,
+    level: float | None,
+) -> np.ndarray:
+    """Outline strength D of Eq. 10, without the responses that noise makes.
+
+    Parameters
+    ----------
+    dmax, dmin, rho
+        As :func:`~pencilstudio.core.outline.outline_strength`.
+    gate : (H, W) float32 ndarray or None
+        :func:`contour_gate`; None gives Eq. 10 exactly.
+    level : float or None
+        Noise level.
+
+    Returns
+    -------
+    (H, W) float32 ndarray in [0, 1]
+
+    Notes
+    -----
+    ``D' = D w s``, with w the gate and s the strength ramp
+    ``s = clip((D - a L) / ((b - a) L), 0, 1)`` from a = 1.2 to b = 2.4 noise
+    levels L (:data:`STRENGTH_LOW`, :data:`STRENGTH_HIGH`).
+    """
+    d = outline_strength(dmax, dmin, rho)
+    if gate is None or level is None:
+        return d
+    s = d - STRENGTH_LOW * level
+    s *= 1.0 / ((STRENGTH_HIGH - STRENGTH_LOW) * level)
+    np.clip(s, 0.0, 1.0, out=s)
+    s *= gate
+    d *= s
+    return d
