@@ -52,13 +52,17 @@ def preview_params(params: Params, scale: float) -> Params:
 
     The neighborhood reaches as far in the photo; the texture's smoothness
     weight lambda is a per-pixel gradient weight, so it scales with ``scale**2``
-    to keep the same continuous energy.
+    to keep the same continuous energy. A given denoising level scales with
+    ``scale``, as downscaling averages white noise down ("auto" measures the
+    preview itself).
     """
     if scale >= 1.0:
         return params
+    denoise = params.denoise
     return params.replace(
         neighborhood=scaled_neighborhood(params.neighborhood, scale),
         smoothness=params.smoothness * scale * scale,
+        denoise=denoise if isinstance(denoise, str) else denoise * scale,
     )
 
 

@@ -31,6 +31,8 @@ def test_preview_params_scale_what_is_measured_in_pixels():
     assert q.neighborhood == 5 and q.smoothness == pytest.approx(0.05)
     assert (q.kappa, q.gamma, q.texture) == (p.kappa, p.gamma, p.texture)
     assert preview.preview_params(p, 1.0) is p
+    assert preview.preview_params(p.replace(denoise=0.04), 0.5).denoise == pytest.approx(0.02)
+    assert preview.preview_params(p, 0.5).denoise == "auto"
 
 
 def test_sync_region_matches_a_whole_downscale():
