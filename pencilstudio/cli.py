@@ -27,7 +27,15 @@ PROJECT_SUFFIX = ".pencil"
 OUT_FORMATS = ("png", "jpg", "tif")
 LAYERED_SUFFIXES = (".ora", ".psd", ".tif", ".tiff")
 #: Params fields settable from the command line (None = keep the default / the project's)
-PARAM_FLAGS = ("kappa", "gamma", "neighborhood", "texture", "smoothness")
+PARAM_FLAGS = (
+    "kappa",
+    "gamma",
+    "neighborhood",
+    "neighborhood_shape",
+    "denoise",
+    "texture",
+    "smoothness",
+)
 #: the words that start a subcommand rather than name a photo
 SUBCOMMANDS = ("render",)
 
@@ -138,6 +146,18 @@ def _render_parser() -> argparse.ArgumentParser:
     method.add_argument("--kappa", type=float, help="slope of the tone curve at white (0.15)")
     method.add_argument("--gamma", type=float, help="outline strength, 0 = none (2.0)")
     method.add_argument("--neighborhood", type=int, help="odd window of the outline (5)")
+    method.add_argument(
+        "--neighborhood-shape",
+        choices=("square", "round"),
+        help="the outline window: the paper's square, or a disc (square)",
+    )
+    method.add_argument(
+        "--denoise",
+        type=_denoise,
+        metavar="auto|off|LEVEL",
+        help="denoise what the outline sees: as the photo's measured noise needs, not at "
+        "all, or for noise of LEVEL, e.g. 0.03 or 3%% (auto)",
+    )
     method.add_argument("--texture", metavar="NAME|PATH|none", help="pencil texture (hatching)")
     method.add_argument("--smoothness", type=float, help="texture solve lambda (0.2)")
 
@@ -176,6 +196,18 @@ def _render_parser() -> argparse.ArgumentParser:
     out.add_argument("--jobs", type=int, default=1, metavar="N", help="files rendered at once")
     out.add_argument("-q", "--quiet", action="store_true", help="report failures only")
     return p
+
+
+def _denoise(text: str) -> str | float:
+    """--denoise: auto, off, or a noise level as a fraction (0.03) or percentage (3%)."""
+    if text in ("auto", "off"):
+        return text
+    try:
+        return float(text[:-1]) / 100 if text.endswith("%") else float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected auto, off or a noise level such as 0.03 or 3%, not {text!r}"
+        ) from None
 
 
 @dataclass(frozen=True)

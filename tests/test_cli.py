@@ -91,6 +91,25 @@ def test_parameters_change_the_drawing(photos, tmp_path):
     assert run("render", photo, "-o", tmp_path / "e.png", "--smoothness", "0.5", "-q") == 0
 
 
+def test_outline_window_and_denoising(photos, tmp_path):
+    (photo,) = photos("in.png")  # grain of sigma 0.02: "auto" denoises it
+    for name, flags in {
+        "auto": [],
+        "off": ["--denoise", "off"],
+        "level": ["--denoise", "0.05"],
+        "percent": ["--denoise", "5%"],
+        "round": ["--neighborhood-shape", "round", "--denoise", "off"],
+    }.items():
+        out = tmp_path / f"{name}.png"
+        assert run("render", photo, "-o", out, "--texture", "none", *flags, "-q") == 0
+    auto, off, level, percent, round_ = (
+        load_image(tmp_path / f"{n}.png") for n in ("auto", "off", "level", "percent", "round")
+    )
+    assert auto.mean() > off.mean()  # the grain draws no outline
+    np.testing.assert_array_equal(level, percent)
+    assert not np.array_equal(level, auto) and not np.array_equal(round_, off)
+
+
 def test_sixteen_bits(photos, tmp_path):
     (photo,) = photos("in.png")
     assert run("render", photo, "-o", tmp_path / "d.tif", "--bit-depth", "16", "-q") == 0
@@ -120,6 +139,7 @@ def test_jpeg_quality(photos, tmp_path):
         (["--jobs", "0"], "--jobs must be from 1 to 256, not 0"),
         (["--max-pixels", "0"], "--max-pixels must be at least 1, not 0"),
         (["--format", "jpg"], "--format goes with --out-dir"),
+        (["--denoise", "150%"], "denoise must be auto, off or a noise level in (0, 1], not 1.5"),
     ],
 )
 def test_bad_values(photos, tmp_path, capsys, flags, message):
@@ -138,6 +158,8 @@ def test_bad_values(photos, tmp_path, capsys, flags, message):
         ["render", "in.png", "-o", "a.png", "--out-dir", "d"],  # both
         ["render", "in.png", "-o", "a.png", "--kappa", "steep"],  # not a number
         ["render", "in.png", "-o", "a.png", "--bit-depth", "12"],
+        ["render", "in.png", "-o", "a.png", "--denoise", "loud"],
+        ["render", "in.png", "-o", "a.png", "--neighborhood-shape", "hexagon"],
         ["render", "in.png", "-o", "a.png", "--rho", "m.png", "--auto-mask"],  # two masks
         ["--frobnicate"],
     ],

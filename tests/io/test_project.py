@@ -69,7 +69,15 @@ def paint(shape=(H, W), seed=0) -> np.ndarray:
     return np.stack([value, alpha], axis=-1)
 
 
-PARAMS = Params(kappa=0.1, gamma=1.7, neighborhood=7, texture="grain", smoothness=0.3)
+PARAMS = Params(
+    kappa=0.1,
+    gamma=1.7,
+    neighborhood=7,
+    neighborhood_shape="round",
+    texture="grain",
+    smoothness=0.3,
+    denoise=0.04,
+)
 
 
 @pytest.fixture
