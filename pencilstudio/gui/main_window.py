@@ -277,6 +277,17 @@ class MainWindow(QMainWindow):
         self.outline.neighborhoodChanged.connect(
             lambda v: self._edit("neighborhood", "Change neighborhood", neighborhood=v)
         )
+        self.outline.shapeChanged.connect(
+            lambda v: self._edit("neighborhood_shape", "Change window shape", neighborhood_shape=v)
+        )
+        self.outline.noiseModeChanged.connect(
+            lambda v: self._edit("noise_mode", "Change noise setting", denoise=v)
+        )
+        self.outline.noiseStrengthChanged.connect(
+            lambda v: self._edit("denoise", "Change noise strength", denoise=v)
+        )
+        r.noiseReady.connect(self.outline.set_noise)
+        doc.photoChanged.connect(lambda: self.outline.set_noise(None))
         self.outline.gammaChanged.connect(lambda v: self._edit("gamma", "Change γ", gamma=v))
         self.outline.viewChanged.connect(self.set_view)
         for panel in (self.tone, self.outline):

@@ -40,6 +40,7 @@ class Renderer(QObject):
     """Signals: frameReady(Frame), progressed(tuple), failed(str),
     beforeReady(level, BGRX array) with the photo to compare against,
     histogramReady(ndarray) with the photo's lightness histogram,
+    noiseReady(float) with the photo's measured noise (the full pipeline's, cached),
     tintReady(BGRA array or None) with the objects in their colours (preview size)."""
 
     frameReady = Signal(object)
@@ -47,6 +48,7 @@ class Renderer(QObject):
     failed = Signal(str)
     beforeReady = Signal(str, object)
     histogramReady = Signal(object)
+    noiseReady = Signal(object)
     tintReady = Signal(object)
 
     def __init__(self, document: Document, parent=None, *, full_delay_ms: int = FULL_DELAY_MS):
@@ -136,6 +138,10 @@ class Renderer(QObject):
                 self.beforeReady.emit("half", result[1])
 
         self.call("full", before, show)
+        sources, params = self.document.sources(), self.document.params
+        self.call(
+            "full", lambda p: p.run(sources, params, ("noise",))["noise"], self.noiseReady.emit
+        )
         self.invalidate()
 
     def _wants_half(self) -> bool:

@@ -36,6 +36,16 @@ def photo(photo_dir) -> Path:
 
 
 @pytest.fixture(scope="session")
+def noisy_photo(photo_dir) -> Path:
+    """A dim phone shot: the coffee photo with grain of sigma 0.05 (13 levels)."""
+    grain = np.random.default_rng(0).normal(0, 13, data.coffee().shape)
+    image = np.clip(data.coffee() + grain, 0, 255).astype(np.uint8)
+    path = photo_dir / "noisy.png"
+    cv2.imwrite(str(path), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+    return path
+
+
+@pytest.fixture(scope="session")
 def small_photo(photo_dir) -> Path:
     return _write_photo(photo_dir / "astronaut.png", data.astronaut(), (240, 240))
 

@@ -5,6 +5,11 @@ import pytest
 from PySide6.QtCore import QPointF, Qt
 from PySide6.QtGui import QKeySequence
 
+from pencilstudio.core.noise import estimate_noise
+from pencilstudio.core.outline import gray
+from pencilstudio.gui.panels.outline import noise_text
+from pencilstudio.io.images import load_image
+
 
 def drag_slider(slider, values):
     """A slider drag as the user makes it: press, move through values, release."""
@@ -71,6 +76,57 @@ def test_preview_neighborhood_is_scaled_to_look_like_the_full_render(opened):
     request = r.threads["preview"]._pending or r.threads["preview"]._base
     assert request.params.neighborhood < 11
     assert request.params.neighborhood % 2 == 1
+
+
+def test_a_noisy_photo_is_measured_and_the_noise_setting_undoes(window, qtbot, ui, noisy_photo):
+    panel = window.outline
+    shown = ui.wait_frames(qtbot, window, lambda: window.open_photo(noisy_photo))
+    qtbot.waitUntil(lambda: panel.noise_estimate.text() != noise_text(None), timeout=5000)
+    sigma = estimate_noise(gray(load_image(noisy_photo)))
+    assert 0.03 < sigma < 0.04
+    assert panel.noise_estimate.text() == f"Measured noise: {100 * sigma:.1f} %"
+    robust = shown["preview"].layers["outline_strength"].mean()
+    ui.screenshot(window, "noise_auto")
+
+    mode = panel.noise_mode
+    off = ui.wait_frames(qtbot, window, lambda: mode.setCurrentIndex(mode.findText("Off")))
+    assert window.document.params.denoise == "off"
+    assert off["preview"].layers["outline_strength"].mean() > 1.5 * robust  # the grain draws
+    assert panel.noise_strength.isHidden()
+
+    mode.setCurrentIndex(mode.findText("Strength"))  # starts from the measured level
+    assert not panel.noise_strength.isHidden()
+    assert window.document.params.denoise == pytest.approx(sigma, abs=5e-4)
+    panel.noise_strength.setValue(6.0)
+    assert window.document.params.denoise == pytest.approx(0.06)
+    ui.screenshot(window, "noise_strength")
+    assert window.undo.count() == 3  # Off, Strength, 6 %
+    window.undo.undo()
+    assert mode.currentText() == "Strength" and panel.noise_strength.value() == pytest.approx(
+        100 * sigma, abs=0.05
+    )
+    window.undo.undo()
+    assert window.document.params.denoise == "off" and mode.currentText() == "Off"
+    window.undo.undo()
+    assert window.document.params.denoise == "auto" and mode.currentText() == "Auto"
+    assert panel.noise_strength.isHidden()
+    for _ in range(3):
+        window.undo.redo()
+    assert panel.noise_strength.value() == pytest.approx(6.0)
+
+
+def test_a_clean_photo_measures_low_noise(opened, qtbot):
+    estimate = opened.outline.noise_estimate
+    qtbot.waitUntil(lambda: estimate.text().startswith("Measured noise: low"), timeout=5000)
+
+
+def test_the_window_shape_is_one_undo_step(opened, qtbot, ui):
+    shape = opened.outline.shape
+    ui.wait_frames(qtbot, opened, lambda: shape.setCurrentIndex(shape.findData("round")))
+    assert opened.document.params.neighborhood_shape == "round"
+    opened.undo.undo()
+    assert opened.document.params.neighborhood_shape == "square"
+    assert shape.currentData() == "square"
 
 
 def paint_stroke(window, qtbot, ui, points, tool="min"):
