@@ -32,8 +32,8 @@ SAMPLES = 1 << 20
 #: bilateral filter: window diameter, range sigma (in noise levels), spatial sigma (px)
 BILATERAL_DIAMETER, BILATERAL_RANGE, BILATERAL_SPACE = 5, 1.2, 2.0
 #: the gate's gradient scale (px) and its ramp, in standard deviations of the
-#: gradient noise: pure noise exceeds 3.5 of them at 0.2 % of pixels, 5.5 at 3 in 10^7
-GATE_SCALE, GATE_LOW, GATE_HIGH = 2.0, 3.5, 5.5
+#: gradient noise: pure noise exceeds 3 of them at 1 % of pixels, 5 at 4 in a million
+GATE_SCALE, GATE_LOW, GATE_HIGH = 2.0, 3.0, 5.0
 #: strength ramp, in noise levels: D below LOW is dropped, above HIGH kept whole
 #: (D of denoised pure noise: median 1.0, 90th percentile 2.0 noise levels)
 STRENGTH_LOW, STRENGTH_HIGH = 1.2, 2.4
@@ -132,14 +132,29 @@ def denoise_gray(g: np.ndarray, level: float | None) -> np.ndarray:
     )
 
 
+def _gradient(g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The gate's gradient of G (x and y, per pixel of half size).
+
+    G smoothed at :data:`GATE_SCALE` px varies slowly, so it is taken on a
+    half-size copy: a quarter of the work, and of the memory.
+    """
+    h, w = g.shape
+    half = cv2.resize(g, ((w + 1) // 2, (h + 1) // 2), interpolation=cv2.INTER_AREA)
+    smooth = cv2.GaussianBlur(half, (0, 0), GATE_SCALE / 2)
+    return (
+        cv2.Sobel(smooth, cv2.CV_32F, 1, 0, scale=1 / 8),
+        cv2.Sobel(smooth, cv2.CV_32F, 0, 1, scale=1 / 8),
+    )
+
+
 @cache
-def _gradient_gain() -> float:
-    """Standard deviation of the gate's gradient for white noise of deviation 1."""
-    impulse = np.zeros((81, 81), np.float32)
-    impulse[40, 40] = 1.0
-    smooth = cv2.GaussianBlur(impulse, (0, 0), GATE_SCALE)
-    gx = cv2.Sobel(smooth, cv2.CV_32F, 1, 0, scale=1 / 8)
-    return float(np.sqrt(np.square(gx, dtype=np.float64).sum()))
+def _gradient_noise() -> float:
+    """Standard deviation of one component of :func:`_gradient` for white noise of
+    deviation 1, measured on seeded noise."""
+    white = np.random.default_rng(0).standard_normal((1024, 1024), dtype=np.float32)
+    gx, gy = _gradient(white)
+    inner = (slice(16, -16), slice(16, -16))
+    return float(np.sqrt((np.var(gx[inner], dtype=np.float64) + np.var(gy[inner])) / 2))
 
 
 def contour_gate(
@@ -152,7 +167,7 @@ def contour_gate(
     """Where an outline may be drawn: near an edge that noise alone would not make.
 
     The gradient of G smoothed at 2 px, in standard deviations of the same
-    gradient of pure noise, ramps from 0 (3.5 deviations) to 1 (5.5 deviations);
+    gradient of pure noise, ramps from 0 (3 deviations) to 1 (5 deviations);
     the ramp is spread over the operators' window, so that it covers all of D's band.
 
     Parameters
@@ -167,19 +182,24 @@ def contour_gate(
     Returns
     -------
     (H, W) float32 ndarray in [0, 1], or None
+
+    Notes
+    -----
+    For noise alone the two components are independent and Gaussian, so the
+    magnitude is Rayleigh: it exceeds t deviations with probability exp(-t^2 / 2).
     """
     if level is None:
         return None
-    smooth = cv2.GaussianBlur(g, (0, 0), GATE_SCALE)
-    gx = cv2.Sobel(smooth, cv2.CV_32F, 1, 0, scale=1 / 8)
-    gy = cv2.Sobel(smooth, cv2.CV_32F, 0, 1, scale=1 / 8)
+    gx, gy = _gradient(g)
     # |grad| by numpy: cv2.magnitude rounds differently with the arrays' alignment
     z = np.sqrt(np.multiply(gx, gx, out=gx) + np.multiply(gy, gy, out=gy), out=gx)
-    unit = level * _gradient_gain()
+    unit = level * _gradient_noise()
     z -= GATE_LOW * unit
     z *= 1.0 / ((GATE_HIGH - GATE_LOW) * unit)
     np.clip(z, 0.0, 1.0, out=z)
-    return cv2.dilate(z, window(neighborhood, neighborhood_shape), dst=smooth)
+    h, w = g.shape
+    full = cv2.resize(z, (w, h), interpolation=cv2.INTER_LINEAR)
+    return cv2.dilate(full, window(neighborhood, neighborhood_shape), dst=full)
 
 
 def contour_strength(

@@ -85,7 +85,8 @@ def test_gate_opens_on_edges_only():
     g[:, 32:] = 0.5
     gate = noise.contour_gate(noisy(g, 0.03), 0.03, neighborhood=5)
     assert gate[:, 30:34].min() == 1.0
-    assert (gate[:, :20] > 0).mean() < 0.05
+    flat = gate[:, :20]
+    assert flat.mean() < 0.02 and (flat > 0.5).mean() < 0.005
     assert noise.contour_gate(g, None, neighborhood=5) is None
 
 
