@@ -28,7 +28,7 @@ from pencilstudio.core.outline import outline_strength, window
 #: outline alone: clean photos measure 0.002-0.007, sigma 0.02 RGB noise 0.013
 CLEAN_NOISE = 0.01
 #: residuals sampled by the estimate, from rows spread over the photo
-SAMPLES = 1 << 20
+SAMPLES = 1 << 19
 #: bilateral filter: window diameter, range sigma (in noise levels), spatial sigma (px)
 BILATERAL_DIAMETER, BILATERAL_RANGE, BILATERAL_SPACE = 5, 1.2, 2.0
 #: the gate's gradient scale (px) and its ramp, in standard deviations of the
