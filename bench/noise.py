@@ -55,6 +55,18 @@ def add_noise(image: np.ndarray, sigma: float, seed: int = 0) -> np.ndarray:
     return np.clip(image + grain, 0, 1)
 
 
+def camera_noise(image: np.ndarray, sigma: float, seed: int = 0) -> np.ndarray:
+    """Noise as a camera leaves it: sigma per channel but correlated over a pixel or
+    two (blurred at 0.8 px, as demosaicking and in-camera denoising do), then JPEG
+    quality 85."""
+    grain = np.random.default_rng(seed).normal(0, 1, image.shape).astype(np.float32)
+    grain = cv2.GaussianBlur(grain, (0, 0), 0.8)
+    rough = np.clip(image + grain * (sigma / grain.std()), 0, 1)
+    bgr = cv2.cvtColor((rough * 255 + 0.5).astype(np.uint8), cv2.COLOR_RGB2BGR)
+    _, jpeg = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, 85])
+    return cv2.cvtColor(cv2.imdecode(jpeg, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB) / np.float32(255)
+
+
 def disc_scene(size: int = 256, radius: float = 80, dark: float = 0.2, light: float = 0.85):
     """The dark disc (anti-aliased) and its boundary band, 2 px either side."""
     ss = 4
@@ -81,21 +93,33 @@ def band_share(d: np.ndarray, band: np.ndarray) -> float:
     return float(d[band].sum() / max(d.sum(), 1e-12))
 
 
-def figures(outline) -> dict:
-    """The issue's figures for ``outline(image) -> D``."""
+def figures(outline, noisy=add_noise, sigmas=SIGMAS) -> dict:
+    """The issue's figures for ``outline(image) -> D``, the photos made ``noisy``."""
     image, band = disc_scene()
     out = {"disc": band_share(outline(add_noise(image, 0.1)), band)}
     for name in PHOTOS:
         clean = photo(name)
         d0 = strength(clean, denoise="off")
         flat, top = d0 <= np.median(d0), d0 >= np.quantile(d0, 0.95)
-        for sigma in SIGMAS:
-            d = outline(add_noise(clean, sigma))
+        for sigma in sigmas:
+            d = outline(noisy(clean, sigma))
             out[name, sigma] = (
                 float(d[flat].mean() - d0[flat].mean()),
                 float(d[top].mean() / d0[top].mean()),
             )
     return out
+
+
+def print_photo_rows(rows: dict, sigmas) -> None:
+    head = " | ".join(f"{name} {sigma}" for sigma in sigmas for name in PHOTOS)
+    print(f"| outline | {head} |\n|---|" + "---|" * (len(PHOTOS) * len(sigmas)))
+    for label, f in rows.items():
+        cells = " | ".join(
+            f"{f[name, sigma][0]:+.3f} / {f[name, sigma][1]:.2f}"
+            for sigma in sigmas
+            for name in PHOTOS
+        )
+        print(f"| {label} | {cells} |")
 
 
 def print_figures() -> None:
@@ -116,16 +140,55 @@ def print_figures() -> None:
         print(f"| {label} | {f['disc']:.2f} |")
     print("\nPhotos: rise of mean D on the clean flat half (target <= 0.025) / strength kept")
     print("by the strongest 5 % of contours (target >= 0.85)\n")
-    head = " | ".join(f"{name} {sigma}" for sigma in SIGMAS for name in PHOTOS)
-    print(f"| outline | {head} |\n|---|" + "---|" * (len(PHOTOS) * len(SIGMAS)))
-    for label in ("bare", "auto"):
-        f = rows[label]
-        cells = " | ".join(
-            f"{f[name, sigma][0]:+.3f} / {f[name, sigma][1]:.2f}"
-            for sigma in SIGMAS
-            for name in PHOTOS
+    print_photo_rows({label: rows[label] for label in ("bare", "auto")}, SIGMAS)
+    print("\nThe same with camera-like noise (correlated over ~1 px, then JPEG quality 85):\n")
+    camera = {
+        label: figures(outline, camera_noise, (0.04, 0.06))
+        for label, outline in (
+            ("bare", lambda im: strength(im, denoise="off")),
+            ("auto", strength),
         )
-        print(f"| {label} | {cells} |")
+    }
+    print_photo_rows(camera, (0.04, 0.06))
+
+
+# ---------------------------------------------------------------------------
+# noise estimators compared
+
+
+def laplacian_mad(g: np.ndarray) -> float:
+    """Immerkaer's fine-scale high-pass, with a median: the finest scale only."""
+    v = g[:-2] + g[2:] - 2 * g[1:-1]
+    r = v[:, :-2] + v[:, 2:] - 2 * v[:, 1:-1]
+    return float(np.median(np.abs(r))) / (6 * 0.6745)
+
+
+def print_estimators() -> None:
+    print("\n## Noise estimates of the gray map, % (grey sigma of RGB noise s: 0.668 s)\n")
+    try:
+        from skimage.restoration import estimate_sigma  # needs PyWavelets
+    except ImportError:
+        estimate_sigma = None
+    names = ["ours (flattest blocks)", "Laplacian MAD"]
+    if estimate_sigma is not None:
+        names.append("skimage estimate_sigma")
+    cases = {
+        "clean": lambda im: im,
+        "white 0.02": lambda im: add_noise(im, 0.02),
+        "white 0.05": lambda im: add_noise(im, 0.05),
+        "camera 0.04": lambda im: camera_noise(im, 0.04),
+    }
+    print("| photo | " + " | ".join(cases) + " |\n|---|" + "---|" * len(cases))
+    for name in PHOTOS:
+        cells = []
+        for make in cases.values():
+            g = gray(np.ascontiguousarray(make(photo(name))))
+            values = [noise.estimate_noise(g), laplacian_mad(g)]
+            if estimate_sigma is not None:
+                values.append(estimate_sigma(g))
+            cells.append(" / ".join(f"{100 * v:.1f}" for v in values))
+        print(f"| {name} | " + " | ".join(cells) + " |")
+    print(f"\nEach cell: {' / '.join(names)}.")
 
 
 # ---------------------------------------------------------------------------
@@ -250,6 +313,7 @@ def print_costs(repeat: int) -> np.ndarray:
     sigma = noise.estimate_noise(g)
     print(f"Estimate: {timed(lambda: noise.estimate_noise(g), repeat) * 1000:.0f} ms ", end="")
     print(f"(sigma {sigma:.4f} noisy, {noise.estimate_noise(gray(clean)):.4f} clean)", end="")
+    print(f"; Laplacian MAD {timed(lambda: laplacian_mad(g), repeat) * 1000:.0f} ms", end="")
     try:
         from skimage.restoration import estimate_sigma  # needs PyWavelets
 
@@ -317,6 +381,7 @@ def main() -> None:
     ap.add_argument("--picture", type=Path, help="write the before/after picture here")
     args = ap.parse_args()
     print_figures()
+    print_estimators()
     big_gray = None if args.quick else print_costs(args.repeat)
     print_denoisers(big_gray, args.repeat)
     if args.picture is not None:

@@ -25,10 +25,13 @@ import numpy as np
 from pencilstudio.core.outline import outline_strength, window
 
 #: gray-map noise (standard deviation in [0, 1]) below which "auto" leaves the
-#: outline alone: clean photos measure 0.002-0.007, sigma 0.02 RGB noise 0.013
+#: outline alone: clean photos measure 0.001-0.009, grain of sigma 0.02 per RGB channel 0.014
 CLEAN_NOISE = 0.01
-#: residuals sampled by the estimate, from rows spread over the photo
-SAMPLES = 1 << 19
+#: the estimate's blocks (px), how many it samples at most (rows of blocks spread
+#: over the photo), the mean gray of a block clipped at black or white, and the 10th
+#: percentile of a block's deviation for white noise of deviation 1 (Notes of
+#: :func:`estimate_noise`)
+BLOCK, SAMPLES, CLIPPED, FLOOR = 8, 20_000, 0.04, 0.8600673549
 #: bilateral filter: window diameter, range sigma (in noise levels), spatial sigma (px)
 BILATERAL_DIAMETER, BILATERAL_RANGE, BILATERAL_SPACE = 5, 1.2, 2.0
 #: the gate's gradient scale (px) and its ramp, in standard deviations of the
@@ -39,13 +42,33 @@ GATE_SCALE, GATE_LOW, GATE_HIGH = 2.0, 3.0, 5.0
 STRENGTH_LOW, STRENGTH_HIGH = 1.2, 2.4
 
 
-def estimate_noise(g: np.ndarray) -> float:
-    """Standard deviation of the noise of a gray map.
+def _block_deviations(g: np.ndarray, step: int) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and standard deviation about its least-squares plane of each 8 x 8 block
+    of every ``step``-th row of blocks."""
+    b = BLOCK
+    h, w = g.shape[0] // b * b, g.shape[1] // b * b
+    blocks = g[:h, :w].reshape(h // b, b, w // b, b)[::step]
+    blocks = blocks.transpose(0, 2, 1, 3).reshape(-1, b * b)  # a copy, one block a row
+    mean = blocks.mean(axis=1)
+    blocks -= mean[:, None]
+    # the plane's slopes: x and y are centred and orthogonal on the block's grid
+    t = np.arange(b, dtype=np.float32) - (b - 1) / 2
+    x, y = np.tile(t, b), np.repeat(t, b)
+    slopes = np.square(blocks @ x) + np.square(blocks @ y)
+    var = np.einsum("ij,ij->i", blocks, blocks) - slopes / ((t * t).sum() * b)
+    return mean, np.sqrt(np.maximum(var, 0.0) / (b * b))
 
-    The median absolute deviation of a fine-scale high-pass (Immerkaer's
-    Laplacian-difference mask, whose response to a linear ramp is 0), over rows
-    spread across the photo: robust to edges and texture as long as they cover
-    less than half of it.
+
+def estimate_noise(g: np.ndarray) -> float:
+    """Standard deviation of the noise of a gray map: its floor in the flattest blocks.
+
+    Each 8 x 8 block's deviation about its least-squares plane is measured (a smooth
+    shading gradient is no noise); the 10th percentile of the deviations over blocks
+    that are not clipped at black or white, scaled by the same percentile for white
+    noise, is the estimate. Any photo has flat patches somewhere, where the deviation
+    is noise only; unlike a fine-scale high-pass (the median absolute Laplacian, or
+    the finest wavelet band), it also sees the spatially correlated noise of
+    demosaicked, denoised and JPEG-compressed camera photos.
 
     Parameters
     ----------
@@ -55,27 +78,32 @@ def estimate_noise(g: np.ndarray) -> float:
     Returns
     -------
     float
-        sigma: 0 for a flat or tiny image; 0.002-0.007 for clean photos.
+        sigma: 0 for a flat image or one with fewer than 16 unclipped blocks;
+        clean photos measure 0.001-0.009, grain of sigma 0.02 per RGB channel 0.014.
 
     Notes
     -----
-    With ``M = [1, -2, 1]^T [1, -2, 1]`` the residual ``M * G`` of white noise of
-    standard deviation sigma has standard deviation ``6 sigma``, so
-    ``sigma = median |M * G| / (6 * 0.6745)``.
+    The residual of a block of white noise of deviation sigma about its plane has
+    61 degrees of freedom, so its deviation is ``sigma sqrt(chi2_61 / 64)``, whose
+    10th percentile is :data:`FLOOR` sigma. Photos made of texture alone (grass,
+    gravel) measure their texture.
 
     Examples
     --------
     >>> g = np.random.default_rng(0).normal(0.5, 0.05, (256, 256)).astype(np.float32)
-    >>> round(estimate_noise(g), 2)
+    >>> round(estimate_noise(g), 3)
     0.05
     """
-    h, w = g.shape
-    if h < 3 or w < 3:
+    blocks = (g.shape[0] // BLOCK) * (g.shape[1] // BLOCK)
+    if blocks == 0:
         return 0.0
-    rows = np.arange(1, h - 1, max(1, -(-h * w // SAMPLES)))
-    v = g[rows - 1] + g[rows + 1] - 2 * g[rows]
-    r = v[:, :-2] + v[:, 2:] - 2 * v[:, 1:-1]
-    return float(np.median(np.abs(r, out=r))) / (6 * 0.6745)
+    step = max(1, blocks // SAMPLES)
+    mean, dev = _block_deviations(g, step)
+    dev = dev[(mean > CLIPPED) & (mean < 1 - CLIPPED)]
+    if dev.size < 16:
+        return 0.0
+    k = dev.size // 10
+    return float(np.partition(dev, k)[k]) / FLOOR
 
 
 def noise_level(sigma: float, *, denoise: str | float) -> float | None:

@@ -1,3 +1,4 @@
+import cv2
 import numpy as np
 import pytest
 
@@ -52,14 +53,28 @@ def test_estimate_finds_the_noise_of_a_photo_with_edges(sigma):
 def test_estimate_of_clean_pictures_is_below_the_clean_level():
     image, _ = scene()
     assert noise.estimate_noise(gray(image)) < 0.1 * noise.CLEAN_NOISE
-    assert noise.estimate_noise(np.full((50, 50), 0.3, np.float32)) == 0.0
+    assert noise.estimate_noise(np.full((50, 50), 0.3, np.float32)) < 1e-6
     assert noise.estimate_noise(np.zeros((2, 9), np.float32)) == 0.0
+    assert noise.estimate_noise(np.zeros((50, 50), np.float32)) == 0.0  # clipped black
 
 
-def test_estimate_of_a_large_photo_samples_rows(monkeypatch):
-    g = np.random.default_rng(1).normal(0.5, 0.04, (400, 300)).astype(np.float32)
-    monkeypatch.setattr(noise, "SAMPLES", 10_000)
-    assert noise.estimate_noise(g) == pytest.approx(0.04, rel=0.05)
+def test_estimate_sees_camera_noise_through_jpeg():
+    """Demosaicking and JPEG leave noise that is correlated over a few pixels: a
+    fine-scale high-pass misses most of it, the flattest blocks do not."""
+    image, _ = scene(size=256, radius=70)
+    grain = cv2.GaussianBlur(np.random.default_rng(3).normal(0, 1, image.shape), (0, 0), 0.8)
+    rough = np.clip(image + 0.04 * grain / grain.std(), 0, 1)
+    ok, jpeg = cv2.imencode(
+        ".jpg", (rough * 255 + 0.5).astype(np.uint8), [cv2.IMWRITE_JPEG_QUALITY, 85]
+    )
+    g = gray(cv2.imdecode(jpeg, cv2.IMREAD_COLOR).astype(np.float32) / 255)
+    assert noise.estimate_noise(g) > 2 * noise.CLEAN_NOISE
+
+
+def test_estimate_of_a_large_photo_samples_rows_of_blocks(monkeypatch):
+    g = np.random.default_rng(1).normal(0.5, 0.04, (800, 600)).astype(np.float32)
+    monkeypatch.setattr(noise, "SAMPLES", 500)
+    assert noise.estimate_noise(g) == pytest.approx(0.04, rel=0.08)
 
 
 def test_level_follows_the_setting():
