@@ -134,9 +134,10 @@ def denoise_gray(g: np.ndarray, level: float | None) -> np.ndarray:
 
     A bilateral filter (5 px, spatial sigma 2 px, range sigma 1.2 noise levels)
     averages the grain away while edges, whose steps exceed the range, stay
-    sharp. Of bilateral, guided, domain-transform, total-variation and non-local
-    means filters it kept the strongest contours best for its time; non-local
-    means keeps more, at ten times the cost (bench/noise.py compares them).
+    sharp. Against guided, domain-transform, total-variation and non-local means
+    filters (bench/noise.py) it kept the strongest contours best but for non-local
+    means, which keeps 4 % more at sigma 0.05 and 6 % less at 0.1 for a hundred
+    times the time (3-6 s at 12 MP; the bilateral filter takes 20-50 ms).
 
     Parameters
     ----------
@@ -225,9 +226,11 @@ def contour_gate(
     z -= GATE_LOW * unit
     z *= 1.0 / ((GATE_HIGH - GATE_LOW) * unit)
     np.clip(z, 0.0, 1.0, out=z)
+    # spread over the window, at half size too: its radius halved, rounded up
+    half_radius = ((neighborhood - 1) // 2 + 1) // 2
+    z = cv2.dilate(z, window(2 * half_radius + 1, neighborhood_shape), dst=z)
     h, w = g.shape
-    full = cv2.resize(z, (w, h), interpolation=cv2.INTER_LINEAR)
-    return cv2.dilate(full, window(neighborhood, neighborhood_shape), dst=full)
+    return cv2.resize(z, (w, h), interpolation=cv2.INTER_LINEAR)
 
 
 def contour_strength(
