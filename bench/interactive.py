@@ -1,6 +1,6 @@
 """How the editor feels on a 12 MP photograph: the real window, offscreen.
 
-    python bench/interactive.py [--megapixels 12] [--repeats 7]
+    python bench/interactive.py [--megapixels 12] [--repeats 7] [--noise SIGMA]
 
 Times, from the input event to the canvas having painted the new frame:
 
@@ -43,8 +43,9 @@ from pencilstudio.gui.main_window import MainWindow  # noqa: E402
 BUDGET_MS = {"dab": 30, "stroke move": 30, "gamma": 100, "neighborhood": 100, "kappa": 400}
 
 
-def test_photo(path: Path, megapixels: float) -> Path:
-    """A detailed photo of about ``megapixels``: scikit-image's photos in a grid."""
+def test_photo(path: Path, megapixels: float, noise: float = 0.0) -> Path:
+    """A detailed photo of about ``megapixels``: scikit-image's photos in a grid,
+    with Gaussian grain of ``noise`` per channel (0 to 1) if given."""
     from skimage import data
 
     width = round(math.sqrt(megapixels * 1e6 * 4 / 3))
@@ -65,6 +66,9 @@ def test_photo(path: Path, megapixels: float) -> Path:
         canvas[r * th : (r + 1) * th, c * tw : (c + 1) * tw] = cv2.resize(
             tile, (tw, th), interpolation=cv2.INTER_CUBIC
         )
+    if noise:
+        grain = np.random.default_rng(0).normal(0, 255 * noise, canvas.shape)
+        canvas = np.clip(canvas + grain, 0, 255).astype(np.uint8)
     cv2.imwrite(str(path), cv2.cvtColor(canvas, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, 92])
     return path
 
@@ -147,11 +151,12 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--megapixels", type=float, default=12.0)
     parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument("--noise", type=float, default=0.0, help="grain per channel (0.05)")
     args = parser.parse_args()
 
     app = QApplication.instance() or QApplication([])
     folder = Path(tempfile.mkdtemp(prefix="pencilstudio-bench-"))
-    photo = test_photo(folder / "photo.jpg", args.megapixels)
+    photo = test_photo(folder / "photo.jpg", args.megapixels, args.noise)
     window = MainWindow(QSettings(str(folder / "settings.ini"), QSettings.Format.IniFormat))
     window.resize(1280, 820)
     window.show()
