@@ -313,7 +313,8 @@ def print_costs(repeat: int) -> np.ndarray:
     sigma = noise.estimate_noise(g)
     print(f"Estimate: {timed(lambda: noise.estimate_noise(g), repeat) * 1000:.0f} ms ", end="")
     print(f"(sigma {sigma:.4f} noisy, {noise.estimate_noise(gray(clean)):.4f} clean)", end="")
-    print(f"; Laplacian MAD {timed(lambda: laplacian_mad(g), repeat) * 1000:.0f} ms", end="")
+    t = timed(lambda: laplacian_mad(g), repeat)
+    print(f"; Laplacian MAD of every pixel {t * 1000:.0f} ms", end="")
     try:
         from skimage.restoration import estimate_sigma  # needs PyWavelets
 
