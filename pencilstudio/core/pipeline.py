@@ -181,8 +181,9 @@ def _crop(value, box):
     return value[y0:y1, x0:x1]
 
 
-#: rows per strip of a pointwise stage: its temporaries stay small and in cache
-STRIP_ROWS = 64
+#: pixels per strip of a pointwise stage: its temporaries (of up to three channels)
+#: stay in the cores' caches (64 rows of a 12 MP photo were 4x this, and 2x slower)
+STRIP_PIXELS = 1 << 16
 _STRIPS = ThreadPoolExecutor(max(1, min(4, os.cpu_count() or 1)), "pencilstudio-strip")
 
 
@@ -194,24 +195,27 @@ def _in_strips(func, args, kwargs):
     once per operation, and no large temporary is page-faulted in.
     """
     ref = next((a for a in args if isinstance(a, np.ndarray)), None)
-    if ref is None or ref.shape[0] < 4 * STRIP_ROWS:
+    if ref is None:
         return func(*args, **kwargs)
     h = ref.shape[0]
+    step = max(1, STRIP_PIXELS // ref.shape[1])
+    if h < 4 * step:
+        return func(*args, **kwargs)
 
     def rows(y0, y1):
         return [a[y0:y1] if isinstance(a, np.ndarray) else a for a in args]
 
-    first = func(*rows(0, STRIP_ROWS), **kwargs)
+    first = func(*rows(0, step), **kwargs)
     if first is None:  # e.g. rho = 1 everywhere
         return None
     out = np.empty((h, *first.shape[1:]), first.dtype)
-    out[:STRIP_ROWS] = first
+    out[:step] = first
 
     def strip(y0):
-        y1 = min(y0 + STRIP_ROWS, h)
+        y1 = min(y0 + step, h)
         out[y0:y1] = func(*rows(y0, y1), **kwargs)
 
-    for _ in _STRIPS.map(strip, range(STRIP_ROWS, h, STRIP_ROWS)):
+    for _ in _STRIPS.map(strip, range(step, h, step)):
         pass
     return out
 

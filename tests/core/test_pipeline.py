@@ -168,13 +168,14 @@ def test_pointwise_stages_in_strips_equal_whole_images(monkeypatch, texture):
     import pencilstudio.core.pipeline as pipeline
 
     rng = np.random.default_rng(3)
-    tall = rng.random((pipeline.STRIP_ROWS * 5 + 7, 40, 3), dtype=np.float32)
+    monkeypatch.setattr(pipeline, "STRIP_PIXELS", 40 * 64)  # strips of 64 rows
+    tall = rng.random((64 * 5 + 7, 40, 3), dtype=np.float32)
     labels = np.zeros(tall.shape[:2], np.uint8)
     labels[50:250, 10:30] = 1
     sources = Sources(tall, texture, labels=labels)
     params = Params(gamma=1.7)
     strips = Pipeline(cache_bytes=0).run(sources, params)
-    monkeypatch.setattr(pipeline, "STRIP_ROWS", 10**6)
+    monkeypatch.setattr(pipeline, "STRIP_PIXELS", 10**9)
     whole = Pipeline(cache_bytes=0).run(sources, params)
     for name in LAYERS:
         np.testing.assert_allclose(strips[name], whole[name], atol=1e-6)
