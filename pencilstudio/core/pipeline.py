@@ -83,6 +83,7 @@ STAGES: tuple[Stage, ...] = (
         "tone",
         tone.tone_map,
         ("image", "photo_lightness", "lightness", "texture"),
+        ("saturation",),
         pointwise=True,
     ),
     Stage("gray", outline.gray, ("image",)),

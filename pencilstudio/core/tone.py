@@ -2,7 +2,8 @@
 
 The lightness curve is Eq. 2, ``f(l) = (1 - exp(-l / (a l + b))) / gamma`` with
 ``gamma = 1 - exp(-1 / (a + b))``; its coefficients solve Eq. 3 for the user's
-slope ``kappa = f'(1)``. The saturation follows Eq. 6.
+slope ``kappa = f'(1)``. The saturation follows Eq. 6: on HSL saturation as in the
+paper, or (``saturation="perceptual"``) the same factor on OKLab chroma.
 """
 
 from __future__ import annotations
@@ -13,10 +14,17 @@ import math
 import cv2
 import numpy as np
 
+from pencilstudio.core import color
 from pencilstudio.core.params import KAPPA_MAX
 from pencilstudio.errors import PencilError
 
 _L = np.linspace(0.0, 1.0, 513)
+
+# Near a grey of lightness L an sRGB offset d has OKLab (a, b) = s(L) A d: the sRGB
+# curve and the cube root have one derivative for all three channels there.
+# pinv(A) (a, b) is the offset of least norm with that (a, b).
+_AB = color.OKLAB_LAB[1:]
+_CHROMA_OFFSET = (np.linalg.pinv(_AB @ color.OKLAB_LMS) @ _AB).astype(np.float32)
 
 
 def lightness_curve(l, a: float, b: float):
@@ -177,10 +185,69 @@ def map_saturation(s: np.ndarray, l: np.ndarray, l_mapped: np.ndarray) -> np.nda
     return ratio
 
 
+def _channel_max(x: np.ndarray) -> np.ndarray:
+    """max over the three channels (np.max(axis=2) is 30x slower)."""
+    out = np.maximum(x[..., 0], x[..., 1])
+    return np.maximum(out, x[..., 2], out=out)
+
+
+def _channel_min(x: np.ndarray) -> np.ndarray:
+    out = np.minimum(x[..., 0], x[..., 1])
+    return np.minimum(out, x[..., 2], out=out)
+
+
+def perceptual_chroma(image: np.ndarray) -> np.ndarray:
+    """The photo's OKLab chroma as an sRGB offset, for the perceptual saturation mode.
+
+    Parameters
+    ----------
+    image : (H, W, 3) float32 ndarray
+        The photograph I in [0, 1].
+
+    Returns
+    -------
+    (H, W, 3) float32 ndarray
+        ``D = pinv(A) (a, b)``: (a, b) are the photo's OKLab chroma coordinates, and
+        ``A`` maps an sRGB offset at a grey to (a, b) up to a scalar s(L). A grey of
+        lightness L plus ``t (D - mid(D)) / s(L)``, ``mid = (max + min) / 2`` over
+        the channels, has the photo's OKLab hue and t times its chroma, to first order
+        in the offset, and the HSL lightness L exactly (see :func:`tone_map`).
+    """
+    lms = color.oklab_lms(image)
+    return cv2.transform(lms, _CHROMA_OFFSET, dst=lms)  # (in place: per pixel)
+
+
+def _offset_per_chroma(l: np.ndarray) -> np.ndarray:
+    """1 / s(L): the sRGB offset at a grey of lightness L per unit of OKLab chroma.
+
+    ``s(L) = lin'(L) / (3 lin(L)^(2/3))``, the derivative of OKLab's cube root of
+    the linear light lin(L) at the grey; above the sRGB curve's toe,
+    ``1 / s = 3 (1.055 / 2.4) u^0.2`` with ``u = (L + 0.055) / 1.055``.
+    """
+    out = cv2.addWeighted(l, 1.0 / 1.055, l, 0.0, 0.055 / 1.055)
+    cv2.log(out, dst=out)
+    out *= np.float32(0.2)
+    cv2.exp(out, dst=out)
+    out *= np.float32(3.0 * 1.055 / 2.4)
+    toe = l <= 0.04045
+    if toe.any():  # lin = L / 12.92: 1 / s = 3 12.92^(1/3) L^(2/3)
+        low = np.maximum(l[toe], 0.0) ** np.float32(2.0 / 3.0)
+        out[toe] = low * np.float32(3.0 * 12.92 ** (1.0 / 3.0))
+    return out
+
+
 def tone_map(
-    image: np.ndarray, l: np.ndarray, l_mapped: np.ndarray, l_textured: np.ndarray
+    image: np.ndarray,
+    l: np.ndarray,
+    l_mapped: np.ndarray,
+    l_textured: np.ndarray,
+    *,
+    saturation: str = "paper",
 ) -> np.ndarray:
     """The tone map T of Eq. 7: HSL ``(I_H, T_S, T_L)`` back in RGB.
+
+    With ``saturation="perceptual"`` the factor of Eq. 6 scales the OKLab chroma
+    instead of the HSL saturation; the lightness is T_L in both modes.
 
     ``T_H = I_H``, ``T_S = g(I_S, I_L, T_L*)`` (Eq. 6) and the textured lightness
     ``T_L``. In HSL a colour is ``L + C (f(H) - 1/2)`` per channel, with chroma
@@ -203,11 +270,29 @@ def tone_map(
         T_L* = f(I_L), which sets the saturation (Eq. 6).
     l_textured : (H, W) float32 ndarray
         T_L, the lightness after texture mapping.
+    saturation : {"paper", "perceptual"}
+        Eq. 6 on the HSL saturation (the paper's), or its factor on the OKLab
+        chroma.
 
     Returns
     -------
     (H, W, 3) float32 ndarray in [0, 1]
+
+    Notes
+    -----
+    The perceptual mode (not the paper's): ``T = T_L + k (D - mid(D))``, D the
+    photo's :func:`perceptual_chroma`. Its HSL lightness is T_L exactly (the offset
+    has mid value 0); to first order its OKLab hue is the photo's and its chroma
+    ``k s(T_L)`` times the photo's, so
+
+    ``k = min((1 - T_L*) / (1 - I_L) / s(T_L), min(T_L, 1 - T_L) / r)``,
+    ``r = (max(D) - min(D)) / 2``:
+
+    Eq. 6's factor on the chroma, reduced where the colour would leave sRGB (along
+    the same offset, so the hue does not move).
     """
+    if saturation == "perceptual":
+        return _perceptual_tone(l, l_mapped, l_textured, perceptual_chroma(image))
     # 1 - |2x - 1| = 2 min(x, 1 - x); the factors 2 cancel
     num = np.subtract(1.0, l_textured, dtype=np.float32)
     np.minimum(num, l_textured, out=num)
@@ -224,10 +309,36 @@ def tone_map(
     # T = k I + (T_L - k I_L): one multiply and one add over three channels
     offset = np.multiply(k, l, out=den)
     np.subtract(l_textured, offset, out=offset)
+    return _scaled_plus(image, k, offset)
+
+
+def _perceptual_tone(l, l_mapped, l_textured, chroma):
+    # Eq. 6's factor; where I_L = 1 the pixel is white (D = 0), so it does not matter
+    k = np.subtract(1.0, l, dtype=np.float32)
+    np.maximum(k, 1e-6, out=k)
+    np.divide(_offset_per_chroma(l_textured), k, out=k)
+    k *= 1.0 - l_mapped
+    high, low = _channel_max(chroma), _channel_min(chroma)
+    mid = np.add(high, low, out=high)
+    mid *= np.float32(0.5)
+    reach = np.subtract(mid, low, out=low)  # (max - min) / 2
+    np.maximum(reach, 1e-7, out=reach)
+    room = np.subtract(1.0, l_textured, dtype=np.float32)
+    np.minimum(room, l_textured, out=room)
+    np.minimum(k, np.divide(room, reach, out=room), out=k)
+    # T = k D + (T_L - k mid(D))
+    offset = np.multiply(k, mid, out=mid)
+    np.subtract(l_textured, offset, out=offset)
+    return _scaled_plus(chroma, k, offset, out=chroma)
+
+
+def _scaled_plus(x, k, offset, out=None) -> np.ndarray:
+    """``k x + offset`` per pixel over three channels, clipped to [0, 1]."""
     # (OpenCV allocates slowly: give it every output)
-    out, spread = np.empty_like(image), np.empty_like(image)
+    out = np.empty_like(x) if out is None else out
+    spread = np.empty_like(x)
     cv2.merge([k, k, k], spread)
-    cv2.multiply(image, spread, dst=out)
+    cv2.multiply(x, spread, dst=out)
     cv2.merge([offset, offset, offset], spread)
     cv2.add(out, spread, dst=out)
     return np.clip(out, 0.0, 1.0, out=out)  # rounding only: T is in [0, 1] by construction

@@ -56,6 +56,13 @@ def test_kappa_never_recomputes_the_outline(image, texture):
     assert run(pipe, Sources(image, texture), Params(kappa=0.3)) == [*TONE, "drawing"]
 
 
+def test_saturation_mode_recomputes_tone_and_drawing(image, texture):
+    pipe = Pipeline()
+    run(pipe, Sources(image, texture))
+    perceptual = Params(saturation="perceptual")
+    assert run(pipe, Sources(image, texture), perceptual) == ["tone", "drawing"]
+
+
 def test_texture_recomputes_texture_and_after(image, texture):
     pipe = Pipeline()
     run(pipe, Sources(image, texture))
@@ -164,7 +171,8 @@ def test_render_api_checks_float_images():
             as_image(broken)
 
 
-def test_pointwise_stages_in_strips_equal_whole_images(monkeypatch, texture):
+@pytest.mark.parametrize("saturation", ["paper", "perceptual"])
+def test_pointwise_stages_in_strips_equal_whole_images(monkeypatch, texture, saturation):
     import pencilstudio.core.pipeline as pipeline
 
     rng = np.random.default_rng(3)
@@ -173,7 +181,7 @@ def test_pointwise_stages_in_strips_equal_whole_images(monkeypatch, texture):
     labels = np.zeros(tall.shape[:2], np.uint8)
     labels[50:250, 10:30] = 1
     sources = Sources(tall, texture, labels=labels)
-    params = Params(gamma=1.7)
+    params = Params(gamma=1.7, saturation=saturation)
     strips = Pipeline(cache_bytes=0).run(sources, params)
     monkeypatch.setattr(pipeline, "STRIP_PIXELS", 10**9)
     whole = Pipeline(cache_bytes=0).run(sources, params)

@@ -113,3 +113,112 @@ def test_tone_map_equals_the_hsl_round_trip():
     diff = np.abs(h2 - h)[chromatic]
     assert np.minimum(diff, 360 - diff).max() < 0.1  # hue unchanged
     assert np.all(s2[chromatic] <= s[chromatic] + 1e-5)  # s' <= s
+
+
+# -- the perceptual saturation mode ----------------------------------------------------
+
+
+def _hsl_ramp(lo, hi, saturation):
+    """Every hue (columns, 3 degrees apart) at 20 HSL lightnesses from lo to hi (rows)."""
+    from pencilstudio.core.color import hsl_to_rgb
+
+    h = np.tile(np.arange(0, 360, 3, dtype=np.float32), (20, 1))
+    l = np.repeat(np.linspace(lo, hi, 20, dtype=np.float32)[:, None], h.shape[1], axis=1)
+    return hsl_to_rgb(h, np.full_like(h, saturation), l)
+
+
+RAMPS = {
+    "dark saturated": _hsl_ramp(0.05, 0.3, 0.9),
+    "bright saturated": _hsl_ramp(0.45, 0.85, 1.0),
+    "mid": _hsl_ramp(0.3, 0.6, 0.6),
+}
+
+
+def _perceptual(img, kappa=0.15, textured=None):
+    from pencilstudio.core.color import lightness
+    from pencilstudio.core.tone import tone_map
+
+    l = lightness(img)
+    lm = map_lightness(l, kappa)
+    lt = lm if textured is None else textured(lm)
+    return tone_map(img, l, lm, lt, saturation="perceptual"), l, lm, lt
+
+
+def _chroma_hue(rgb):
+    from pencilstudio.core.color import rgb_to_oklab
+
+    lab = rgb_to_oklab(rgb).astype(np.float64)
+    return np.hypot(lab[..., 1], lab[..., 2]), np.degrees(np.arctan2(lab[..., 2], lab[..., 1]))
+
+
+@pytest.mark.parametrize("name", RAMPS)
+def test_perceptual_lightness_equals_the_papers(name):
+    from pencilstudio.core.color import lightness
+    from pencilstudio.core.tone import tone_map
+
+    rng = np.random.default_rng(4)
+    img = RAMPS[name]
+    out, l, lm, lt = _perceptual(img, textured=lambda lm: lm * rng.uniform(0.5, 1, lm.shape))
+    paper = tone_map(img, l, lm, lt)
+    assert out.dtype == np.float32 and out.min() >= 0 and out.max() <= 1
+    np.testing.assert_allclose(lightness(out), lt, atol=1e-6)  # T_L, textured
+    np.testing.assert_allclose(lightness(out), lightness(paper), atol=1e-6)
+
+
+@pytest.mark.parametrize("name", RAMPS)
+@pytest.mark.parametrize(("kappa", "degrees"), [(0.05, 1.5), (0.15, 3.5), (0.3, 6.0)])
+def test_perceptual_hue_unchanged(name, kappa, degrees):
+    img = RAMPS[name]
+    out, l, lm, _ = _perceptual(img, kappa)
+    c0, h0 = _chroma_hue(img)
+    c1, h1 = _chroma_hue(out)
+    seen = c1 > 0.02  # (a hue without chroma means nothing)
+    assert seen.mean() > 0.2
+    turn = np.abs(h1 - h0)
+    turn = np.minimum(turn, 360 - turn)[seen]
+    # exact to first order in the offset: a larger kappa keeps more chroma, and turns
+    # the hue a little more (a few degrees of a pale colour are below what one sees)
+    assert turn.max() < degrees
+
+
+@pytest.mark.parametrize("name", RAMPS)
+def test_perceptual_chroma_follows_eq6_and_stays_in_gamut(name):
+    img = RAMPS[name]
+    out, l, lm, _ = _perceptual(img)
+    c0, _ = _chroma_hue(img)
+    c1, _ = _chroma_hue(out)
+    target = (1 - lm) / (1 - l) * c0  # Eq. 6's factor
+    edge = (out.max(axis=2) > 1 - 1e-5) | (out.min(axis=2) < 1e-5)  # gamut-mapped
+    assert np.all(c1 <= c0 + 1e-3)  # never more colourful than the photo
+    assert np.all(c1[~edge] == pytest.approx(target[~edge], rel=0.08, abs=2e-3))
+    assert np.all(c1[edge] <= target[edge] * 1.08 + 2e-3)  # reduced, not clipped up
+
+
+def _chroma_both_modes(img):
+    """OKLab chroma of the photo, its paper tone map and its perceptual one."""
+    from pencilstudio.core.color import lightness
+    from pencilstudio.core.tone import tone_map
+
+    l = lightness(img)
+    lm = map_lightness(l, 0.15)
+    paper = tone_map(img, l, lm, lm)
+    return _chroma_hue(img)[0], _chroma_hue(paper)[0], _chroma_hue(_perceptual(img)[0])[0]
+
+
+def test_paper_mode_makes_dark_saturated_colours_more_colourful():
+    """What the perceptual mode fixes (issue 11): lifted dark colours gain chroma in HSL."""
+    photo, paper, perceptual = _chroma_both_modes(RAMPS["dark saturated"])
+    assert np.mean(paper > photo + 0.01) > 0.3
+    assert np.mean(perceptual > photo + 0.01) == 0
+
+
+def test_perceptual_keeps_more_of_bright_colours_than_paper():
+    photo, paper, perceptual = _chroma_both_modes(RAMPS["bright saturated"])
+    assert perceptual.sum() > 2 * paper.sum()
+
+
+def test_perceptual_greys_stay_grey():
+    levels = np.linspace(0, 1, 101, dtype=np.float32)
+    img = np.repeat(levels[None, :, None], 3, axis=2)
+    out, _, lm, _ = _perceptual(img)
+    np.testing.assert_allclose(out, np.repeat(lm[..., None], 3, axis=2), atol=1e-6)
