@@ -7,7 +7,7 @@ only when one of *its* parameters changes.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 
 from pencilstudio.errors import PencilError
 
@@ -18,8 +18,10 @@ SMOOTHNESS_MAX = 2.0
 TEXTURE_STRENGTH_MAX = 2.0
 NEIGHBORHOOD_SHAPES = ("square", "round")
 TEXTURE_DIRECTIONS = ("follow", "fixed")
-SATURATIONS = ("paper", "perceptual")
+SATURATIONS = ("paper", "perceptual", "grey")
 DENOISE_MODES = ("auto", "off")
+#: fields that belong to one photo, not to a drawing style (presets leave them out)
+PER_PHOTO = ("auto_mask",)
 
 
 def _number(value) -> bool:
@@ -59,8 +61,9 @@ class Params:
         when ``texture_direction`` is "fixed"; in [0, 180).
     smoothness : float
         lambda of the Lu et al. texture solve (0.2 in their paper), at most 2.
-    saturation : {"paper", "perceptual"}
-        Eq. 6 on HSL saturation (the paper's), or the same factor on perceptual chroma.
+    saturation : {"paper", "perceptual", "grey"}
+        Eq. 6 on HSL saturation (the paper's), the same factor on perceptual
+        (OKLab) chroma, or none: the photo's saturation taken as 0 (a grey pencil).
     denoise : "auto", "off" or float
         Denoising of the gray map the outline operators see: from the photo's
         estimated noise, none, or as for noise of this standard deviation (0, 1].
@@ -128,3 +131,38 @@ class Params:
     def pick(self, names: tuple[str, ...]) -> tuple:
         """The values of the named fields, for a stage's cache key."""
         return tuple((name, getattr(self, name)) for name in names)
+
+    def to_json(self) -> dict:
+        """The fields as a JSON table."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    @classmethod
+    def from_json(cls, data, *, base: Params | None = None, names=None) -> Params:
+        """Params from a JSON table (a project's or a preset's), validated.
+
+        Parameters
+        ----------
+        data : dict
+            Field name -> value; missing fields keep ``base``'s values.
+        base : Params, optional
+            Defaults for the missing fields (``Params()``).
+        names : collection of str, optional
+            The fields the table may hold (all by default).
+
+        Raises
+        ------
+        PencilError
+            Naming the first unknown field or bad value.
+        """
+        if not isinstance(data, dict):
+            raise PencilError("the parameters are not a table")
+        allowed = {f.name for f in fields(cls)} if names is None else set(names)
+        unknown = sorted(set(data) - allowed)
+        if unknown:
+            raise PencilError(f"unknown parameter {unknown[0]!r} (made by a newer PencilStudio?)")
+        floats = {f.name for f in fields(cls) if "float" in str(f.type)}
+        values = {}
+        for name, value in data.items():  # whole numbers where a float goes: 2 -> 2.0
+            whole = isinstance(value, int) and not isinstance(value, bool)
+            values[name] = float(value) if whole and name in floats else value
+        return (base if base is not None else cls()).replace(**values)

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 from functools import cached_property
 from types import MappingProxyType
 
+import cv2
 import numpy as np
 
 from pencilstudio.core import color, fusion, mask, noise, outline, texture, tone
@@ -60,6 +61,12 @@ def _saliency(image, labels, *, auto_mask):
     if labels is not None or not auto_mask:
         return None
     return mask.foreground_from_saliency(image)
+
+
+def _outline(strength, image, l, *, saturation):
+    if saturation == "grey":  # the photo with its saturation at 0, as in the tone map
+        image = cv2.merge([l, l, l])
+    return outline.color_outline(strength, image)
 
 
 def _auto_rho(g, labels, salient, *, neighborhood):
@@ -102,7 +109,13 @@ STAGES: tuple[Stage, ...] = (
         ("dmax", "dmin", "rho", "gate", "noise_level"),
         pointwise=True,
     ),
-    Stage("outline", outline.color_outline, ("strength", "image"), pointwise=True),
+    Stage(
+        "outline",
+        _outline,
+        ("strength", "image", "photo_lightness"),
+        ("saturation",),
+        pointwise=True,
+    ),
     Stage("drawing", fusion.fuse, ("outline", "tone"), ("gamma",), pointwise=True),
 )
 _BY_NAME = {s.name: s for s in STAGES}

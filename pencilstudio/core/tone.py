@@ -247,7 +247,8 @@ def tone_map(
     """The tone map T of Eq. 7: HSL ``(I_H, T_S, T_L)`` back in RGB.
 
     With ``saturation="perceptual"`` the factor of Eq. 6 scales the OKLab chroma
-    instead of the HSL saturation; the lightness is T_L in both modes.
+    instead of the HSL saturation; with "grey", T_S = 0 (T = T_L). The lightness is
+    T_L in every mode.
 
     ``T_H = I_H``, ``T_S = g(I_S, I_L, T_L*)`` (Eq. 6) and the textured lightness
     ``T_L``. In HSL a colour is ``L + C (f(H) - 1/2)`` per channel, with chroma
@@ -270,9 +271,9 @@ def tone_map(
         T_L* = f(I_L), which sets the saturation (Eq. 6).
     l_textured : (H, W) float32 ndarray
         T_L, the lightness after texture mapping.
-    saturation : {"paper", "perceptual"}
-        Eq. 6 on the HSL saturation (the paper's), or its factor on the OKLab
-        chroma.
+    saturation : {"paper", "perceptual", "grey"}
+        Eq. 6 on the HSL saturation (the paper's), its factor on the OKLab chroma,
+        or no colour.
 
     Returns
     -------
@@ -293,6 +294,8 @@ def tone_map(
     """
     if saturation == "perceptual":
         return _perceptual_tone(l, l_mapped, l_textured, perceptual_chroma(image))
+    if saturation == "grey":
+        return cv2.merge([l_textured, l_textured, l_textured])
     # 1 - |2x - 1| = 2 min(x, 1 - x); the factors 2 cancel
     num = np.subtract(1.0, l_textured, dtype=np.float32)
     np.minimum(num, l_textured, out=num)

@@ -24,7 +24,7 @@ import re
 import warnings
 import zipfile
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -214,10 +214,6 @@ def _photo_thumbnail(photo: bytes) -> np.ndarray | None:
         return None
 
 
-def _params_to_json(params: Params) -> dict:
-    return {f.name: getattr(params, f.name) for f in fields(Params)}
-
-
 def save_project(
     path: str | os.PathLike, project: Project, *, drawing: np.ndarray | None = None
 ) -> None:
@@ -267,7 +263,7 @@ def save_project(
             "sha256": _sha256(project.photo),
         },
         "shape": None if shape is None else list(shape),
-        "params": _params_to_json(project.params),
+        "params": project.params.to_json(),
         "rho_paint": None if paint is None else {"entry": RHO_ENTRY},
         "objects": objects,
         "thumbnail": None if preview is None else THUMBNAIL_ENTRY,
@@ -325,20 +321,8 @@ def _typed(value, kind: type, what: str):
 
 
 def _params_from_json(data) -> Params:
-    if not isinstance(data, dict):
-        raise _Refused("its parameters are not a table")
-    defaults = Params()
-    known = {f.name for f in fields(Params)}
-    unknown = sorted(set(data) - known)
-    if unknown:
-        raise _Refused(f"unknown parameter {unknown[0]!r} (made by a newer PencilStudio?)")
-    values = {}
-    for name in known & set(data):
-        value, default = data[name], getattr(defaults, name)
-        kind = float if name == "denoise" and not isinstance(value, str) else type(default)
-        values[name] = _typed(value, kind, f"parameter {name}")
     try:
-        return Params(**values)  # missing ones take their defaults
+        return Params.from_json(data)  # missing ones take their defaults
     except PencilError as error:
         raise _Refused(str(error)) from None
 

@@ -50,3 +50,29 @@ def test_frozen_and_hashable():
 def test_denoise_takes_a_mode_or_a_level():
     assert Params(denoise="off").denoise == "off"
     assert Params(denoise=0.05).denoise == 0.05
+
+
+def test_json_round_trip_and_whole_numbers():
+    p = Params(kappa=0.2, texture="none", saturation="perceptual", denoise=0.05)
+    assert Params.from_json(p.to_json()) == p
+    q = Params.from_json({"gamma": 3, "denoise": 1, "neighborhood": 7})
+    assert (q.gamma, q.denoise, q.neighborhood) == (3.0, 1.0, 7)
+    assert isinstance(q.gamma, float) and isinstance(q.neighborhood, int)
+    assert Params.from_json({}, base=p) == p  # missing fields keep the base's
+
+
+@pytest.mark.parametrize(
+    "data, match",
+    [
+        ([1, 2], "not a table"),
+        ({"colour_boost": 2}, "unknown parameter 'colour_boost'"),
+        ({"auto_mask": True}, "unknown parameter 'auto_mask'"),  # not among the names
+        ({"kappa": "0.1"}, "kappa must be a finite number"),
+        ({"gamma": True}, "gamma must be a finite number"),
+        ({"texture": ["hatching"]}, "texture must be"),
+    ],
+)
+def test_json_refused(data, match):
+    names = [n for n in Params().to_json() if n != "auto_mask"]
+    with pytest.raises(PencilError, match=match):
+        Params.from_json(data, names=names)

@@ -56,11 +56,24 @@ def test_kappa_never_recomputes_the_outline(image, texture):
     assert run(pipe, Sources(image, texture), Params(kappa=0.3)) == [*TONE, "drawing"]
 
 
-def test_saturation_mode_recomputes_tone_and_drawing(image, texture):
+def test_saturation_mode_recomputes_tone_and_after(image, texture):
     pipe = Pipeline()
     run(pipe, Sources(image, texture))
     perceptual = Params(saturation="perceptual")
-    assert run(pipe, Sources(image, texture), perceptual) == ["tone", "drawing"]
+    assert run(pipe, Sources(image, texture), perceptual) == ["tone", "outline", "drawing"]
+
+
+def test_grey_saturation_draws_in_grey(image, texture):
+    from pencilstudio.core.color import lightness
+
+    out = Pipeline().run(Sources(image, texture), Params(saturation="grey"))
+    colour = Pipeline().run(Sources(image, texture), Params())
+    for name in ("drawing", "tone", "outline"):
+        layer = out[name]
+        assert np.array_equal(layer[..., 0], layer[..., 1]), name
+        assert np.array_equal(layer[..., 0], layer[..., 2]), name
+    # the paper's lightness, only without colour
+    np.testing.assert_allclose(out["tone"][..., 0], lightness(colour["tone"]), atol=1e-6)
 
 
 def test_texture_recomputes_texture_and_after(image, texture):
@@ -171,7 +184,7 @@ def test_render_api_checks_float_images():
             as_image(broken)
 
 
-@pytest.mark.parametrize("saturation", ["paper", "perceptual"])
+@pytest.mark.parametrize("saturation", ["paper", "perceptual", "grey"])
 def test_pointwise_stages_in_strips_equal_whole_images(monkeypatch, texture, saturation):
     import pencilstudio.core.pipeline as pipeline
 

@@ -441,9 +441,9 @@ def test_damaged_photo_bytes(tmp_path, saved):
     ("params", "message"),
     [
         ({"kappa": 0.1, "colour_boost": 2}, "unknown parameter 'colour_boost'"),
-        ({"kappa": "0.1"}, "parameter kappa must be float, not '0.1'"),
-        ({"neighborhood": 5.0}, "parameter neighborhood must be int"),
-        ({"auto_mask": 1}, "parameter auto_mask must be bool"),
+        ({"kappa": "0.1"}, "kappa must be a finite number, not '0.1'"),
+        ({"neighborhood": 5.0}, "neighborhood must be an odd whole number from 1 to 99, not 5.0"),
+        ({"auto_mask": 1}, "auto_mask must be true or false, not 1"),
         ({"kappa": 5.0}, "kappa must lie strictly between 0 and"),
     ],
 )
