@@ -2,6 +2,7 @@
 
     pencilstudio [PHOTO]
     pencilstudio render INPUT... (-o OUTPUT | --out-dir DIR) [options]
+    pencilstudio presets
 
 Exit status of ``render``: 0 when every input rendered, 1 when any failed (the
 others are still rendered, and a summary names the failures), 2 for a usage
@@ -35,9 +36,10 @@ PARAM_FLAGS = (
     "denoise",
     "texture",
     "smoothness",
+    "saturation",
 )
 #: the words that start a subcommand rather than name a photo
-SUBCOMMANDS = ("render",)
+SUBCOMMANDS = ("render", "presets")
 
 
 class UsageError(Exception):
@@ -60,6 +62,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if argv and argv[0] == "render":
             return _render_command(argv[1:])
+        if argv and argv[0] == "presets":
+            return _presets_command(argv[1:])
         args = _editor_parser().parse_args(argv)
     except SystemExit as e:  # argparse: --help (0) or a usage error (2)
         return e.code if isinstance(e.code, int) else 2
@@ -82,7 +86,10 @@ def _editor_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog=PROG,
         description="Turn photographs into colour pencil drawings (Wang et al., CVM 2023).",
-        epilog="Batch rendering without the editor: pencilstudio render --help",
+        epilog=(
+            "Batch rendering without the editor: pencilstudio render --help; "
+            "the drawing styles: pencilstudio presets"
+        ),
     )
     parser.add_argument("photo", nargs="?", help="a photo to open in the editor")
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
@@ -127,6 +134,8 @@ def _open_editor(photo: str | None) -> int:
 
 
 def _render_parser() -> argparse.ArgumentParser:
+    from pencilstudio.core.params import SATURATIONS  # (no numpy: --help stays quick)
+
     p = argparse.ArgumentParser(
         prog=f"{PROG} render",
         description="Render photographs (or .pencil projects) as colour pencil drawings.",
@@ -142,7 +151,12 @@ def _render_parser() -> argparse.ArgumentParser:
     where.add_argument("--out-dir", metavar="DIR", help="write DIR/<input stem>.<format>")
     p.add_argument("--format", choices=OUT_FORMATS, help="file type for --out-dir (png)")
 
-    method = p.add_argument_group("method (defaults: the editor's, or the project's)")
+    method = p.add_argument_group(
+        "method (defaults: the paper's, or the project's; a preset, then each flag, on top)"
+    )
+    method.add_argument(
+        "--preset", metavar="NAME|FILE.json", help="a drawing style (pencilstudio presets)"
+    )
     method.add_argument("--kappa", type=float, help="slope of the tone curve at white (0.15)")
     method.add_argument("--gamma", type=float, help="outline strength, 0 = none (2.0)")
     method.add_argument("--neighborhood", type=int, help="odd window of the outline (5)")
@@ -160,6 +174,12 @@ def _render_parser() -> argparse.ArgumentParser:
     )
     method.add_argument("--texture", metavar="NAME|PATH|none", help="pencil texture (hatching)")
     method.add_argument("--smoothness", type=float, help="texture solve lambda (0.2)")
+    method.add_argument(
+        "--saturation",
+        choices=SATURATIONS,
+        help="Eq. 6 on HSL saturation (paper), its factor on OKLab chroma (perceptual), "
+        "or no colour (grey)",
+    )
 
     rho = p.add_argument_group("mask rho (one of)").add_mutually_exclusive_group()
     rho.add_argument(
@@ -283,6 +303,10 @@ def _plan(args: argparse.Namespace) -> list[Job]:
             raise UsageError(f"--{name} must be {bounds}, not {value}")
 
     given = {k: getattr(args, k) for k in PARAM_FLAGS if getattr(args, k) is not None}
+    if args.preset is not None:  # the flags override the preset
+        from pencilstudio.io.presets import find_preset
+
+        given = {**find_preset(args.preset).values(), **given}
     _check_params(given, auto_mask=args.auto_mask)
     projects = [p for p in inputs if p.suffix.lower() == PROJECT_SUFFIX]
     if projects and (args.rho or args.foreground or args.objects or args.auto_mask):
@@ -384,6 +408,33 @@ def _make_folder(folder: Path) -> None:
 
 def _per_input(template: str | None, src: Path) -> Path | None:
     return None if template is None else Path(template.replace("{stem}", src.stem))
+
+
+# ---------------------------------------------------------------------------
+# presets
+
+
+def _presets_command(argv: list[str]) -> int:
+    p = argparse.ArgumentParser(
+        prog=f"{PROG} presets",
+        description="List the drawing styles: the bundled presets, then your own.",
+        epilog=f"Use one with '{PROG} render --preset NAME' (or --preset FILE.json).",
+    )
+    p.parse_args(argv)
+    from pencilstudio.io.presets import BUNDLED, presets_dir, user_presets
+
+    own, refused = user_presets()
+    width = max(len(preset.name) for preset in (*BUNDLED, *own))
+    for preset in BUNDLED:
+        print(f"{preset.name:<{width}}  {preset.description}")
+    print(
+        f"\nyour presets ({presets_dir()}):" if own else f"\nno presets of yours in {presets_dir()}"
+    )
+    for preset in own:
+        print(f"{preset.name:<{width}}  {preset.description or preset.path.name}")
+    for reason in refused:
+        print(f"{PROG} presets: {reason}", file=sys.stderr)
+    return 0
 
 
 # ---------------------------------------------------------------------------

@@ -1,5 +1,7 @@
-"""Where the bundled resources live, installed or in a source checkout."""
+"""Where the bundled resources and the user's data live."""
 
+import os
+import sys
 from pathlib import Path
 
 _PACKAGE = Path(__file__).resolve().parent
@@ -12,3 +14,24 @@ def resources_dir() -> Path:
         if candidate.is_dir():
             return candidate
     raise FileNotFoundError("PencilStudio's resources folder is missing from this installation")
+
+
+def data_dir() -> Path:
+    """The user's data folder for PencilStudio (presets, autosaves).
+
+    ``PENCILSTUDIO_DATA_DIR`` when set; otherwise the folder Qt names
+    ``AppDataLocation`` for the editor (organisation and application
+    "PencilStudio"), found without Qt so the command line shares it:
+    ``$XDG_DATA_HOME/PencilStudio/PencilStudio`` (``~/.local/share/...``) on Linux,
+    ``~/Library/Application Support/...`` on macOS, ``%APPDATA%\\...`` on Windows.
+    """
+    own = os.environ.get("PENCILSTUDIO_DATA_DIR")
+    if own:
+        return Path(own)
+    if sys.platform == "win32":
+        base = Path(os.environ.get("APPDATA") or Path.home() / "AppData" / "Roaming")
+    elif sys.platform == "darwin":
+        base = Path.home() / "Library" / "Application Support"
+    else:
+        base = Path(os.environ.get("XDG_DATA_HOME") or Path.home() / ".local" / "share")
+    return base / "PencilStudio" / "PencilStudio"

@@ -16,6 +16,7 @@ from PIL import Image
 
 from pencilstudio import cli
 from pencilstudio.cli import main
+from pencilstudio.core.params import Params
 from pencilstudio.io.images import load_image, save_image
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -400,6 +401,107 @@ def test_internal_error_is_one_line(photos, tmp_path, capsys, monkeypatch):
     assert "Traceback" not in err
     assert "pencilstudio render: internal error: RuntimeError: boom" in err.splitlines()
     assert err.splitlines()[-1].startswith("0 of 2 rendered; failed: ")
+
+
+# ---------------------------------------------------------------------------
+# saturation and presets
+
+
+def test_saturation_modes(photos, tmp_path):
+    (photo,) = photos("in.png")
+    for mode in ("paper", "perceptual", "grey"):
+        args = ("render", photo, "-o", tmp_path / f"{mode}.png", "--saturation", mode, "-q")
+        assert run(*args) == 0
+    paper, perceptual, grey = (
+        load_image(tmp_path / f"{m}.png") for m in ("paper", "perceptual", "grey")
+    )
+    assert np.abs(paper - perceptual).max() > 0.05
+    assert np.array_equal(grey[..., 0], grey[..., 1]) and np.array_equal(grey[..., 0], grey[..., 2])
+
+
+def rendered(photo, out, *flags) -> np.ndarray:
+    assert run("render", photo, "-o", out, "-q", *flags) == 0
+    return load_image(out)
+
+
+def test_preset_then_flags(photos, tmp_path):
+    """Override order: the defaults, then the preset, then each flag given."""
+    from pencilstudio.io.presets import find_preset
+
+    (photo,) = photos("in.png")
+    graphite = find_preset("Graphite").params
+    flags = ["--kappa", graphite.kappa, "--gamma", graphite.gamma, "--texture", graphite.texture]
+    by_hand = rendered(photo, tmp_path / "a.png", *flags, "--saturation", "grey")
+    by_preset = rendered(photo, tmp_path / "b.png", "--preset", "graphite")
+    assert np.array_equal(by_hand, by_preset)
+    # a flag overrides the preset's value, the rest of the preset stays
+    mixed = rendered(photo, tmp_path / "c.png", "--preset", "Graphite", "--saturation", "paper")
+    expect = rendered(photo, tmp_path / "d.png", *flags, "--saturation", "paper")
+    assert np.array_equal(mixed, expect) and not np.array_equal(mixed, by_preset)
+
+
+def test_preset_file_and_project(photos, tmp_path):
+    from pencilstudio.io.presets import Preset, save_preset
+    from pencilstudio.io.project import Project, save_project
+
+    (photo,) = photos("in.png")
+    style = Params(kappa=0.4, gamma=0.5, texture="none", saturation="perceptual")
+    save_preset(tmp_path / "mine.json", Preset("Mine", style))
+    from_file = rendered(photo, tmp_path / "a.png", "--preset", tmp_path / "mine.json")
+    flags = ["--kappa", "0.4", "--gamma", "0.5", "--texture", "none", "--saturation", "perceptual"]
+    assert np.array_equal(from_file, rendered(photo, tmp_path / "b.png", *flags))
+    # a project's parameters, then the preset, then the flags
+    save_project(tmp_path / "p.pencil", Project(photo.read_bytes(), "in.png", Params(kappa=0.05)))
+    project = rendered(
+        tmp_path / "p.pencil", tmp_path / "c.png", "--preset", tmp_path / "mine.json"
+    )
+    assert np.array_equal(project, from_file)
+    project = rendered(
+        tmp_path / "p.pencil",
+        tmp_path / "d.png",
+        "--preset",
+        tmp_path / "mine.json",
+        "--gamma",
+        "2",
+    )
+    assert np.array_equal(project, rendered(photo, tmp_path / "e.png", *flags, "--gamma", "2"))
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        (None, "no preset is named 'velvet' ('pencilstudio presets' lists them)"),
+        ("{", "it is not JSON"),
+        ('{"kappa": 0.1}', "it is not a PencilStudio preset"),
+    ],
+)
+def test_bad_preset_is_one_line_and_writes_nothing(photos, tmp_path, capsys, content, message):
+    (photo,) = photos("in.png")
+    spec = "velvet"
+    if content is not None:
+        spec = tmp_path / "bad.json"
+        spec.write_text(content)
+    assert run("render", photo, "-o", tmp_path / "out.png", "--preset", spec) == 2
+    (line,) = stderr_lines(capsys)
+    assert line.startswith("pencilstudio render: error: ") and message in line
+    assert not (tmp_path / "out.png").exists()
+
+
+def test_presets_lists_bundled_and_own(data_dir, capsys):
+    from pencilstudio.io.presets import Preset, save_user_preset
+
+    assert run("presets") == 0
+    out = capsys.readouterr().out
+    assert out.startswith("Paper (Wang et al. 2023)  Every default")
+    assert "Graphite" in out and f"no presets of yours in {data_dir / 'presets'}" in out
+    save_user_preset(Preset("Mine", Params(kappa=0.3), "my portraits"))
+    (data_dir / "presets" / "broken.json").write_text("[")
+    assert run("presets") == 0
+    captured = capsys.readouterr()
+    assert f"your presets ({data_dir / 'presets'}):" in captured.out
+    assert "\nMine" in captured.out and "my portraits" in captured.out
+    (line,) = captured.err.splitlines()
+    assert line.startswith("pencilstudio presets: cannot read preset ") and "not JSON" in line
 
 
 # ---------------------------------------------------------------------------

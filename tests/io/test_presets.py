@@ -1,0 +1,177 @@
+import json
+import subprocess
+import sys
+
+import pytest
+
+from pencilstudio.core.params import Params
+from pencilstudio.errors import PencilError
+from pencilstudio.io.presets import (
+    BUNDLED,
+    DEFAULT,
+    FIELDS,
+    Preset,
+    all_presets,
+    delete_preset,
+    find_preset,
+    import_preset,
+    load_preset,
+    presets_dir,
+    save_preset,
+    save_user_preset,
+    user_presets,
+)
+
+STYLE = Params(kappa=0.3, gamma=3.0, texture="grain", saturation="perceptual", denoise=0.05)
+
+
+def test_bundled_presets():
+    names = [p.name for p in BUNDLED]
+    assert DEFAULT == names[0] == "Paper (Wang et al. 2023)"
+    assert BUNDLED[0].params == Params()  # every default
+    assert {"Soft colour", "Bold outline", "Graphite"} <= set(names)
+    assert len({p.values().__repr__() for p in BUNDLED}) == len(BUNDLED)  # all different
+    assert next(p for p in BUNDLED if p.name == "Graphite").params.saturation == "grey"
+    assert all(p.bundled and p.description for p in BUNDLED)
+
+
+def test_a_preset_sets_every_drawing_field_and_keeps_the_photos():
+    assert "auto_mask" not in FIELDS and {"kappa", "saturation", "denoise"} <= set(FIELDS)
+    mine = Params(kappa=0.4, auto_mask=True)
+    applied = Preset("x", STYLE).apply(mine)
+    assert applied.auto_mask is True  # per photo: kept
+    assert applied.replace(auto_mask=False) == STYLE
+
+
+def test_round_trip(tmp_path):
+    preset = Preset("My style", STYLE, "for portraits")
+    save_preset(tmp_path / "mine.json", preset)
+    back = load_preset(tmp_path / "mine.json")
+    assert (back.name, back.params, back.description) == ("My style", STYLE, "for portraits")
+    assert back.path == tmp_path / "mine.json" and not back.bundled
+    data = json.loads((tmp_path / "mine.json").read_text())
+    assert data["format"] == "pencilstudio-preset" and data["version"] == 1
+    assert set(data["params"]) == set(FIELDS)  # no photo, no masks, no auto_mask
+
+
+def write(path, data) -> str:
+    path.write_text(data if isinstance(data, str) else json.dumps(data))
+    return str(path)
+
+
+GOOD = {"format": "pencilstudio-preset", "version": 1, "name": "x", "params": {}}
+
+
+@pytest.mark.parametrize(
+    ("content", "reason"),
+    [
+        ("{not json", "it is not JSON"),
+        ("\xff\xfe", "it is not JSON"),
+        ({"kappa": 0.1}, "it is not a PencilStudio preset"),
+        ([1, 2, 3], "it is not a PencilStudio preset"),
+        ({**GOOD, "format": "photoshop-action"}, "it is not a PencilStudio preset"),
+        ({**GOOD, "version": 7}, "it is version 7, newer than this PencilStudio reads"),
+        ({**GOOD, "version": "1"}, "its version '1' is not a version number"),
+        ({**GOOD, "name": ""}, "a preset needs a name"),
+        ({**GOOD, "name": 3}, "a preset needs a name"),
+        ({**GOOD, "params": {"kappa": 0.9}}, "kappa must lie strictly between"),
+        ({**GOOD, "params": {"kappa": "0.1"}}, "kappa must be a finite number"),
+        ({**GOOD, "params": {"glow": 1}}, "unknown parameter 'glow'"),
+        ({**GOOD, "params": {"auto_mask": True}}, "unknown parameter 'auto_mask'"),
+        ({**GOOD, "params": [0.1]}, "the parameters are not a table"),
+        ("x" * 70_000, "larger than a preset"),
+    ],
+)
+def test_broken_or_foreign_files_are_refused(tmp_path, content, reason):
+    path = write(tmp_path / "bad.json", content)
+    with pytest.raises(PencilError) as error:
+        load_preset(path)
+    message = str(error.value)
+    assert message.startswith(f"cannot read preset {path}: ") and reason in message
+    assert "\n" not in message
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(PencilError, match="cannot read preset .*nope.json: No such file"):
+        load_preset(tmp_path / "nope.json")
+
+
+def test_missing_fields_take_the_defaults(tmp_path):
+    path = write(tmp_path / "old.json", {**GOOD, "params": {"gamma": 3}})
+    assert load_preset(path).params == Params(gamma=3.0)
+
+
+def test_user_presets_save_list_overwrite_delete(tmp_path):
+    folder = tmp_path / "presets"
+    assert user_presets(folder) == ([], [])  # no folder yet
+    saved = save_user_preset(Preset("  My   style ", STYLE), folder)
+    assert saved.name == "My style" and saved.path == folder / "My style.json"
+    with pytest.raises(PencilError, match="a preset named 'my style' exists"):
+        save_user_preset(Preset("my style", Params()), folder)
+    save_user_preset(Preset("my style", Params(gamma=1.0)), folder, overwrite=True)
+    (only,), refused = user_presets(folder)
+    assert only.name == "my style" and only.params.gamma == 1.0 and refused == []
+    save_user_preset(Preset("a/b: c?", Params()), folder)  # unsafe characters in the name
+    assert (folder / "a_b_ c_.json").exists()
+    assert [p.name for p in user_presets(folder)[0]] == ["a/b: c?", "my style"]
+    delete_preset(only)
+    assert [p.name for p in user_presets(folder)[0]] == ["a/b: c?"]
+
+
+def test_bundled_names_are_taken(tmp_path):
+    with pytest.raises(PencilError, match="'graphite' is a bundled preset"):
+        save_user_preset(Preset("graphite", Params()), tmp_path)
+    with pytest.raises(PencilError, match="cannot be deleted"):
+        delete_preset(BUNDLED[0])
+
+
+def test_a_broken_file_in_the_folder_is_reported_not_fatal(tmp_path):
+    save_user_preset(Preset("Fine", STYLE), tmp_path)
+    write(tmp_path / "broken.json", "{")
+    found, refused = user_presets(tmp_path)
+    assert [p.name for p in found] == ["Fine"]
+    (reason,) = refused
+    assert "broken.json: it is not JSON" in reason
+
+
+def test_find_by_name_or_file(tmp_path):
+    folder = tmp_path / "presets"
+    save_user_preset(Preset("Fine", STYLE), folder)
+    assert [p.name for p in all_presets(folder)] == [*(b.name for b in BUNDLED), "Fine"]
+    assert find_preset("graphite", folder).name == "Graphite"
+    assert find_preset("FINE", folder).params == STYLE
+    save_preset(tmp_path / "elsewhere.json", Preset("Other", STYLE))
+    assert find_preset(str(tmp_path / "elsewhere.json"), folder).name == "Other"
+    with pytest.raises(PencilError, match="no preset is named 'Velvet'"):
+        find_preset("Velvet", folder)
+
+
+def test_import_and_export(tmp_path):
+    save_preset(tmp_path / "shared.json", Preset("From a friend", STYLE))
+    got = import_preset(tmp_path / "shared.json", tmp_path / "mine")
+    assert got.path.parent == tmp_path / "mine" and got.params == STYLE
+    write(tmp_path / "bad.json", {**GOOD, "params": {"gamma": -1}})
+    with pytest.raises(PencilError, match="gamma must lie between"):
+        import_preset(tmp_path / "bad.json", tmp_path / "mine")
+    assert [p.name for p in user_presets(tmp_path / "mine")[0]] == ["From a friend"]
+
+
+def test_presets_live_in_the_data_folder(data_dir):
+    assert presets_dir() == data_dir / "presets"
+
+
+@pytest.mark.skipif(sys.platform in ("win32", "darwin"), reason="the Linux folder")
+def test_data_folder_is_the_editors(monkeypatch, tmp_path):
+    """The command line finds the folder Qt gives the editor (AppDataLocation)."""
+    from pencilstudio.paths import data_dir
+
+    monkeypatch.delenv("PENCILSTUDIO_DATA_DIR")
+    monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path))
+    assert data_dir() == tmp_path / "PencilStudio" / "PencilStudio"
+    code = (
+        "from PySide6.QtCore import QCoreApplication as A, QStandardPaths as S; a = A([]); "
+        "a.setOrganizationName('PencilStudio'); a.setApplicationName('PencilStudio'); "
+        "print(S.writableLocation(S.StandardLocation.AppDataLocation))"
+    )
+    qt = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert qt.stdout.strip() == str(data_dir())
