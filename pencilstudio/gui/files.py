@@ -128,8 +128,10 @@ class Files(QObject):
             return image, photo_bytes
 
         image, photo_bytes = off_gui_thread(read)
+        params = self.window.presets.new_photo_params()  # a fresh start, or None: keep
         self.window.show_document(
-            image.shape, lambda: self.document.set_photo(image, path, photo_bytes=photo_bytes)
+            image.shape,
+            lambda: self.document.set_photo(image, path, photo_bytes=photo_bytes, params=params),
         )
 
     def restore(self, path) -> bool:

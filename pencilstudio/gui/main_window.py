@@ -31,6 +31,8 @@ from pencilstudio.gui.painting import TARGETS, BrushSettings, Painter
 from pencilstudio.gui.panels.mask import MaskPanel
 from pencilstudio.gui.panels.outline import VIEWS, OutlinePanel
 from pencilstudio.gui.panels.tone import TonePanel
+from pencilstudio.gui.preferences import PreferencesDialog
+from pencilstudio.gui.presets import Presets
 from pencilstudio.gui.renderer import Renderer
 from pencilstudio.gui.settings import Store
 from pencilstudio.gui.status import StatusBar
@@ -54,6 +56,8 @@ class MainWindow(QMainWindow):
         user's data folder otherwise. See :mod:`pencilstudio.gui.autosave`.
     autosave_ms : int
         Time between autosaves.
+    presets_dir : path-like, optional
+        The user's presets (tests pass a temporary folder); the data folder's otherwise.
 
     File operations live in :attr:`files` (:class:`~pencilstudio.gui.files.Files`).
     """
@@ -65,6 +69,7 @@ class MainWindow(QMainWindow):
         *,
         autosave_dir=None,
         autosave_ms: int = AUTOSAVE_MS,
+        presets_dir=None,
     ) -> None:
         super().__init__(parent)
         self.setObjectName("mainWindow")
@@ -93,8 +98,10 @@ class MainWindow(QMainWindow):
         self.outline = OutlinePanel()
         self.mask = MaskPanel(self.brush)
         self.objects = Objects(self)  # the Objects section, object brush, GrabCut
+        self.presets = Presets(self, presets_dir)
         self.docks = {
             "tone": self._dock("Tone", self.tone),
+            "presets": self._dock("Presets", self.presets.panel),
             "outline": self._dock("Outline", self.outline),
             "mask": self._dock("Mask ρ", self.mask),
         }
@@ -102,7 +109,10 @@ class MainWindow(QMainWindow):
         # every panel fits the default window without scrolling
         self.setTabPosition(Qt.DockWidgetArea.RightDockWidgetArea, QTabWidget.TabPosition.North)
         self.tabifyDockWidget(self.docks["outline"], self.docks["mask"])
+        self.tabifyDockWidget(self.docks["mask"], self.docks["presets"])
         self.docks["outline"].raise_()
+        tone_height = self.tone.sizeHint().height() + 24  # its title bar
+        self.resizeDocks([self.docks["tone"]], [tone_height], Qt.Orientation.Vertical)
         self._build_actions()
         self._connect()
         self._restore()
@@ -204,6 +214,9 @@ class MainWindow(QMainWindow):
         file_menu.addAction(self.quit_action)
         edit_menu = bar.addMenu("&Edit")
         edit_menu.addActions([self.undo_action, self.redo_action])
+        edit_menu.addSeparator()
+        self.preferences_action = edit_menu.addAction("&Preferences…", self.show_preferences)
+        self.preferences_action.setShortcut(QKeySequence.StandardKey.Preferences)
         view_menu = bar.addMenu("&View")
         view_menu.addActions(
             [self.fit_action, self.actual_action, self.zoom_in_action, self.zoom_out_action]
@@ -273,6 +286,9 @@ class MainWindow(QMainWindow):
         self.tone.kappaChanged.connect(lambda v: self._edit("kappa", "Change κ", kappa=v))
         self.tone.textureChosen.connect(
             lambda v: self._edit("texture", "Change texture", texture=v)
+        )
+        self.tone.saturationChosen.connect(
+            lambda v: self._edit("saturation", "Change colour", saturation=v)
         )
         self.outline.neighborhoodChanged.connect(
             lambda v: self._edit("neighborhood", "Change neighborhood", neighborhood=v)
@@ -368,6 +384,11 @@ class MainWindow(QMainWindow):
         self.about_box = AboutDialog(self)
         self.about_box.setAttribute(Qt.WidgetAttribute.WA_DeleteOnClose)
         self.about_box.open()
+
+    def show_preferences(self) -> None:
+        self.preferences = PreferencesDialog(self.presets, self)
+        self.preferences.setAttribute(Qt.WidgetAttribute.WA_DeleteOnClose)
+        self.preferences.open()
 
     def report_error(self, title: str, message: str) -> None:
         """Tell the user what went wrong (a window-modal box that does not block)."""
@@ -478,6 +499,7 @@ class MainWindow(QMainWindow):
         self._save()
         self.renderer.shutdown()
         self.tone.plot.shutdown()
+        self.presets.shutdown()
         super().closeEvent(event)
 
 

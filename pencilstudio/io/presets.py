@@ -35,6 +35,10 @@ FIELDS = tuple(name for name in Params().to_json() if name not in PER_PHOTO)
 _UNSAFE = set('<>:"/\\|?*')
 
 
+class PresetExists(PencilError):
+    """A preset of that name is in the user's folder (save again to overwrite it)."""
+
+
 @dataclass(frozen=True)
 class Preset:
     """A named drawing style.
@@ -170,7 +174,7 @@ def check_name(name) -> str:
     return name
 
 
-def _file_name(name: str) -> str:
+def file_name(name: str) -> str:
     """A file name for the preset ``name``: unsafe characters become ``_``."""
     stem = "".join("_" if c in _UNSAFE or ord(c) < 32 else c for c in name).strip(". ")
     return (stem or "preset") + SUFFIX
@@ -220,17 +224,17 @@ def save_user_preset(
     Raises
     ------
     PencilError
-        If the name is a bundled preset's, or a user's preset of that name exists
-        and ``overwrite`` is false (``exists`` in the message), or the write fails.
+        If the name is a bundled preset's, or the write fails; PresetExists if a
+        user's preset of that name exists and ``overwrite`` is false.
     """
     name = check_name(preset.name)
     if any(b.name.casefold() == name.casefold() for b in BUNDLED):
         raise PencilError(f"{name!r} is a bundled preset; choose another name")
     folder = Path(folder) if folder is not None else presets_dir()
-    path = folder / _file_name(name)
+    path = folder / file_name(name)
     same = [p for p in user_presets(folder)[0] if p.name.casefold() == name.casefold()]
     if not overwrite and (same or path.exists()):
-        raise PencilError(f"a preset named {name!r} exists")
+        raise PresetExists(f"a preset named {name!r} exists")
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as e:

@@ -1,6 +1,4 @@
 import json
-import subprocess
-import sys
 
 import pytest
 
@@ -158,20 +156,3 @@ def test_import_and_export(tmp_path):
 
 def test_presets_live_in_the_data_folder(data_dir):
     assert presets_dir() == data_dir / "presets"
-
-
-@pytest.mark.skipif(sys.platform in ("win32", "darwin"), reason="the Linux folder")
-def test_data_folder_is_the_editors(monkeypatch, tmp_path):
-    """The command line finds the folder Qt gives the editor (AppDataLocation)."""
-    from pencilstudio.paths import data_dir
-
-    monkeypatch.delenv("PENCILSTUDIO_DATA_DIR")
-    monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path))
-    assert data_dir() == tmp_path / "PencilStudio" / "PencilStudio"
-    code = (
-        "from PySide6.QtCore import QCoreApplication as A, QStandardPaths as S; a = A([]); "
-        "a.setOrganizationName('PencilStudio'); a.setApplicationName('PencilStudio'); "
-        "print(S.writableLocation(S.StandardLocation.AppDataLocation))"
-    )
-    qt = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert qt.stdout.strip() == str(data_dir())

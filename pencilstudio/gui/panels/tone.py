@@ -1,4 +1,5 @@
-"""Tone panel: kappa (Eq. 3), the lightness curve, and the pencil texture."""
+"""Tone panel: kappa (Eq. 3), the lightness curve, the colour (Eq. 6) and the
+pencil texture."""
 
 from __future__ import annotations
 
@@ -7,7 +8,9 @@ from pathlib import Path
 from PySide6.QtCore import QSize, Qt, Signal
 from PySide6.QtGui import QIcon, QImage, QPixmap
 from PySide6.QtWidgets import (
+    QComboBox,
     QFileDialog,
+    QHBoxLayout,
     QLabel,
     QListWidget,
     QListWidgetItem,
@@ -25,6 +28,21 @@ KAPPA_RANGE = (0.005, round(KAPPA_MAX - 0.005, 3))
 THUMB = 44
 #: at most one kappa edit per this many ms while the slider moves
 THROTTLE_MS = 30
+#: (Params.saturation, menu text, tip)
+SATURATIONS = (
+    (
+        "paper",
+        "As in the paper (HSL)",
+        "Eq. 6 on HSL saturation: lifted dark colours get stronger, bright ones pale.",
+    ),
+    (
+        "perceptual",
+        "True to the photo (OKLab)",
+        "Eq. 6's factor on perceptual chroma: "
+        "colour falls evenly with the lightness gain, hue kept.",
+    ),
+    ("grey", "Grey pencil", "No colour: the lightness alone."),
+)
 
 
 def _thumbnail(path: Path | None) -> QIcon:
@@ -55,12 +73,13 @@ def _label(text: str) -> QLabel:
 
 class TonePanel(QWidget):
     """Signals: kappaChanged(float) while it moves (throttled), editStarted() and
-    editFinished() around a drag, textureChosen(str) with a ``Params.texture``
-    value."""
+    editFinished() around a drag, saturationChosen(str) and textureChosen(str) with
+    a ``Params.saturation`` / ``Params.texture`` value."""
 
     kappaChanged = Signal(float)
     editStarted = Signal()
     editFinished = Signal()
+    saturationChosen = Signal(str)
     textureChosen = Signal(str)
 
     def __init__(self, textures: dict[str, Path], parent=None) -> None:
@@ -81,6 +100,16 @@ class TonePanel(QWidget):
         self.kappa.sliderPressed.connect(self.editStarted)
         self.kappa.sliderReleased.connect(self._finish)
         self.kappa.editingFinished.connect(self._finish)
+
+        self.saturation = QComboBox()
+        self.saturation.setObjectName("saturation")
+        for i, (value, text, tip) in enumerate(SATURATIONS):
+            self.saturation.addItem(text, value)
+            self.saturation.setItemData(i, tip, Qt.ItemDataRole.ToolTipRole)
+        self.saturation.setToolTip("How colour falls as the lightness rises (Eq. 6)")
+        self.saturation.activated.connect(
+            lambda i: self.saturationChosen.emit(self.saturation.itemData(i))
+        )
 
         self.textures = QListWidget()
         self.textures.setObjectName("textures")
@@ -106,7 +135,10 @@ class TonePanel(QWidget):
         layout.addWidget(self.plot)
         layout.addWidget(_label("Lightness slope κ"))
         layout.addWidget(self.kappa)
-        layout.addSpacing(4)
+        colour = QHBoxLayout()
+        colour.addWidget(_label("Colour"))
+        colour.addWidget(self.saturation, 1)
+        layout.addLayout(colour)
         layout.addWidget(_label("Pencil texture"))
         layout.addWidget(self.textures)
         layout.addWidget(self.texture_file)
@@ -131,6 +163,8 @@ class TonePanel(QWidget):
         with signals_blocked(self.kappa):
             self.kappa.setValue(params.kappa)
         self.plot.set_kappa(params.kappa)
+        with signals_blocked(self.saturation):
+            self.saturation.setCurrentIndex(self.saturation.findData(params.saturation))
         item = self._item_for(params.texture)
         if item is None:  # a file of one's own
             item = self._add_texture(

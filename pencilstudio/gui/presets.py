@@ -1,0 +1,268 @@
+"""Presets in the editor: the panel, applying one as an undo step, saving, importing,
+exporting and deleting the user's, their thumbnails, and what a new photo starts
+from (Preferences).
+
+The files are :mod:`pencilstudio.io.presets`' (shared with the command line); this
+module only shows them and turns clicks into edits.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from PySide6.QtCore import QObject, Signal
+from PySide6.QtWidgets import QFileDialog, QInputDialog, QMessageBox
+
+from pencilstudio.core.params import Params
+from pencilstudio.errors import PencilError
+from pencilstudio.gui.commands import SetParams, seal
+from pencilstudio.gui.panels.presets import THUMB, PresetsPanel
+from pencilstudio.gui.worker import LatestCall
+from pencilstudio.io import presets as files
+from pencilstudio.io.presets import Preset
+
+PRESET_FILTER = "PencilStudio presets (*.json)"
+#: settings keys
+DEFAULT_KEY = "presets/new_photo"
+KEEP_KEY = "presets/keep_settings"
+
+
+def thumbnails(request) -> list[np.ndarray | None]:
+    """Draw ``photo`` (full size, or None for the sample) in each preset, THUMB-sized.
+
+    Runs on a worker thread; each drawing is a preview of the whole photo (the
+    window and texture scaled as the canvas' preview scales them).
+    """
+    from pencilstudio.core.pipeline import Pipeline, Sources
+    from pencilstudio.gui.preview import downscale, preview_params, scale_texture
+    from pencilstudio.io.textures import load_texture
+
+    photo, styles = request
+    if photo is None:
+        from pencilstudio.io.images import load_image
+        from pencilstudio.paths import resources_dir
+
+        photo = load_image(resources_dir() / "sample.jpg")
+    h, w = photo.shape[:2]
+    scale = min(THUMB[0] / w, THUMB[1] / h, 1.0)
+    small = downscale(photo, (max(1, round(h * scale)), max(1, round(w * scale))))
+    out = []
+    for params in styles:
+        try:
+            texture = scale_texture(load_texture(params.texture), scale)
+        except PencilError:  # a preset's texture file is gone: nothing to show
+            out.append(None)
+            continue
+        layers = Pipeline(cache_bytes=0).run(
+            Sources(small, texture), preview_params(params, scale), ("drawing",)
+        )
+        drawing = np.clip(layers["drawing"] * 255 + 0.5, 0, 255).astype(np.uint8)
+        canvas = np.full((THUMB[1], THUMB[0], 3), 255, np.uint8)  # centred on white
+        y, x = (THUMB[1] - drawing.shape[0]) // 2, (THUMB[0] - drawing.shape[1]) // 2
+        canvas[y : y + drawing.shape[0], x : x + drawing.shape[1]] = drawing
+        out.append(canvas)
+    return out
+
+
+class Presets(QObject):
+    """The presets of one window.
+
+    Parameters
+    ----------
+    window : MainWindow
+    folder : path-like, optional
+        The user's presets (tests pass a temporary folder); the data folder's otherwise.
+
+    Signals: changed() when the list of presets changed, thumbnailsShown() when
+    their thumbnails are drawn.
+    """
+
+    changed = Signal()
+    thumbnailsShown = Signal()
+
+    def __init__(self, window, folder=None) -> None:
+        super().__init__(window)
+        self.window = window
+        self.document = window.document
+        self.store = window.store
+        self.folder = Path(folder) if folder is not None else files.presets_dir()
+        self.panel = PresetsPanel()
+        self.panel.chosen.connect(self.apply)
+        self.panel.saveRequested.connect(self.choose_name)
+        self.panel.importRequested.connect(self.choose_import)
+        self.panel.exportRequested.connect(self.choose_export)
+        self.panel.deleteRequested.connect(self.confirm_delete)
+        self._painter = LatestCall(thumbnails, self)
+        self._painter.done.connect(self._on_thumbnails)
+        self._painter.start()
+        self._request = None
+        self.document.photoChanged.connect(self._draw_thumbnails)
+        self.document.paramsChanged.connect(lambda old, new: self._show_current())
+        self.reload()
+
+    def shutdown(self) -> None:
+        self._painter.stop()
+
+    # -- the list ---------------------------------------------------------------------
+    def reload(self) -> None:
+        """Read the user's presets again (a file refused is said in the status bar)."""
+        own, refused = files.user_presets(self.folder)
+        self.presets = [*files.BUNDLED, *own]
+        self.panel.set_presets(self.presets)
+        if refused:
+            self.window.status.showMessage(refused[0], 10000)
+        self._show_current()
+        self._draw_thumbnails()
+        self.changed.emit()
+
+    def named(self, name: str) -> Preset | None:
+        return next((p for p in self.presets if p.name.casefold() == name.casefold()), None)
+
+    def _show_current(self) -> None:
+        values = Preset("", self.document.params).values()
+        self.panel.show_current(next((p for p in self.presets if p.values() == values), None))
+
+    def _draw_thumbnails(self) -> None:
+        self._request = (self.document.image, tuple(p.params for p in self.presets))
+        self._painter.submit(self._request)
+
+    def _on_thumbnails(self, request, images) -> None:
+        if request is self._request:  # else a newer photo or list is being drawn
+            self.panel.set_thumbnails(images)
+            self.thumbnailsShown.emit()
+
+    # -- applying ---------------------------------------------------------------------
+    def apply(self, preset: Preset) -> bool:
+        """Apply ``preset`` to the document as one undo step; False if it cannot."""
+        try:
+            new = preset.apply(self.document.params)
+            if new.texture != self.document.params.texture:
+                self.document.load_texture(new.texture)  # a missing file fails here
+        except PencilError as error:
+            self.window.report_error("Cannot apply the preset", str(error))
+            self._show_current()
+            return False
+        if new != self.document.params:
+            undo = self.window.undo
+            undo.push(SetParams(self.document, new, f"Apply Preset “{preset.name}”", "preset"))
+            seal(undo)  # the next preset is a step of its own
+        return True
+
+    # -- the user's presets -----------------------------------------------------------
+    def save_current(self, name: str, *, overwrite: bool = False) -> Preset:
+        """Save the current settings as the user's preset ``name`` (PencilError if not)."""
+        preset = files.save_user_preset(
+            Preset(name, self.document.params), self.folder, overwrite=overwrite
+        )
+        self.reload()
+        return preset
+
+    def choose_name(self) -> None:
+        selected = self.panel.selected()
+        suggestion = "" if selected is None or selected.bundled else selected.name
+        name, ok = QInputDialog.getText(
+            self.window, "Save as Preset", "Name of the preset:", text=suggestion
+        )
+        if ok:
+            self._save_as(name)
+
+    def _save_as(self, name: str) -> None:
+        if self._ask_to_overwrite(
+            lambda overwrite: self.save_current(name, overwrite=overwrite), "save"
+        ):
+            self.window.status.showMessage(f"Saved the preset “{' '.join(name.split())}”", 8000)
+
+    def _ask_to_overwrite(self, action, verb: str) -> bool:
+        """``action(overwrite=False)``; if the name is taken, ask, then ``action(True)``.
+        Says what went wrong and returns False when nothing was written."""
+        try:
+            action(False)
+            return True
+        except files.PresetExists as error:
+            answer = QMessageBox.question(
+                self.window, "Replace the preset?", f"{error}. Replace it?"
+            )
+            if answer != QMessageBox.StandardButton.Yes:
+                return False
+            return self._report(lambda: action(True), verb)
+        except PencilError as error:
+            self.window.report_error(f"Cannot {verb} the preset", str(error))
+            return False
+
+    def delete(self, preset: Preset) -> None:
+        files.delete_preset(preset)
+        self.reload()
+
+    def confirm_delete(self, preset: Preset | None) -> None:
+        if preset is None or preset.bundled:
+            return
+        answer = QMessageBox.question(
+            self.window, "Delete the preset?", f"Delete your preset “{preset.name}”?"
+        )
+        if answer == QMessageBox.StandardButton.Yes:
+            self._report(lambda: self.delete(preset), "delete")
+
+    def import_file(self, path, *, overwrite: bool = False) -> Preset:
+        preset = files.import_preset(path, self.folder, overwrite=overwrite)
+        self.reload()
+        return preset
+
+    def choose_import(self) -> None:
+        path, _ = QFileDialog.getOpenFileName(
+            self.window, "Import a preset", self.store.last_folder(), PRESET_FILTER
+        )
+        if not path:
+            return
+        self._ask_to_overwrite(
+            lambda overwrite: self.import_file(path, overwrite=overwrite), "import"
+        )
+
+    def choose_export(self, preset: Preset | None) -> None:
+        if preset is None:
+            return
+        suggestion = Path(self.store.last_folder()) / files.file_name(preset.name)
+        path, _ = QFileDialog.getSaveFileName(
+            self.window, "Export the preset", str(suggestion), PRESET_FILTER
+        )
+        if path:
+            if not path.lower().endswith(files.SUFFIX):
+                path += files.SUFFIX
+            self._report(lambda: files.save_preset(path, preset), "export")
+
+    def _report(self, action, verb: str) -> bool:
+        try:
+            action()
+            return True
+        except PencilError as error:
+            self.window.report_error(f"Cannot {verb} the preset", str(error))
+            return False
+
+    # -- new photos -------------------------------------------------------------------
+    @property
+    def keep_settings(self) -> bool:
+        return self.store.get(KEEP_KEY, False)
+
+    @property
+    def default_name(self) -> str:
+        name = self.store.get(DEFAULT_KEY, files.DEFAULT)
+        return name if self.named(name) is not None else files.DEFAULT
+
+    def set_new_photo(self, name: str, keep: bool) -> None:
+        """What a new photo starts from: the preset ``name``, or (``keep``) the settings
+        of the photo before."""
+        self.store.set(DEFAULT_KEY, name)
+        self.store.set(KEEP_KEY, keep)
+
+    def new_photo_params(self) -> Params | None:
+        """The parameters a newly opened photo starts from; None keeps the current ones."""
+        if self.keep_settings:
+            return None
+        preset = self.named(self.default_name)
+        params = preset.apply(Params())
+        try:
+            self.document.load_texture(params.texture)
+        except PencilError as error:  # the preset's texture file is gone
+            self.window.status.showMessage(f"{preset.name}: {error}", 10000)
+            return Params()
+        return params
