@@ -104,9 +104,10 @@ def big_photo(megapixels: float) -> np.ndarray:
 
 
 def cost_table(megapixels: float, repeat: int) -> None:
+    """One-shot renders in each mode, interleaved; wall and CPU seconds (all threads)."""
     image = big_photo(megapixels)
-    runs: dict[str, list[float]] = {mode: [] for mode in MODES}
-    stages: dict[str, dict[str, list[float]]] = {mode: {} for mode in MODES}
+    runs: dict[str, list[tuple[float, float]]] = {mode: [] for mode in MODES}
+    tone: dict[str, list[float]] = {mode: [] for mode in MODES}
     for _ in range(repeat):
         for mode in MODES:  # interleaved: both modes see the same load
             params = Params(saturation=mode)
@@ -115,20 +116,25 @@ def cost_table(megapixels: float, repeat: int) -> None:
 
             def tick(name, done, total, mode=mode, last=last):
                 now = time.perf_counter()
-                stages[mode].setdefault(name, []).append(now - last[0])
+                if name == "tone":
+                    tone[mode].append(now - last[0])
                 last[0] = now
 
-            start = time.perf_counter()
+            wall, cpu = time.perf_counter(), time.process_time()
             Pipeline(cache_bytes=0).run(sources, params, ("drawing",), progress=tick)
-            runs[mode].append(time.perf_counter() - start)
+            runs[mode].append((time.perf_counter() - wall, time.process_time() - cpu))
     h, w = image.shape[:2]
     print(f"\none-shot render of a {w}x{h} photo (hatching), medians of {repeat}")
-    print(f"{'mode':<11} {'render s':>9} {'tone s':>7}")
+    print(f"{'mode':<11} {'wall s':>7} {'cpu s':>7} {'tone stage s':>13}")
     for mode in MODES:
-        tone = statistics.median(stages[mode]["tone"])
-        print(f"{mode:<11} {statistics.median(runs[mode]):9.2f} {tone:7.3f}")
-    extra = [q - p for p, q in zip(runs["paper"], runs["perceptual"], strict=True)]
-    print(f"perceptual - paper, median of the paired runs: {statistics.median(extra):+.3f} s")
+        wall, cpu = (statistics.median(v) for v in zip(*runs[mode], strict=True))
+        print(f"{mode:<11} {wall:7.2f} {cpu:7.2f} {statistics.median(tone[mode]):13.3f}")
+    pairs = list(zip(runs["paper"], runs["perceptual"], strict=True))
+    extra = [(q[0] - p[0], q[1] - p[1], q[0] / p[0]) for p, q in pairs]
+    wall, cpu, ratio = (statistics.median(v) for v in zip(*extra, strict=True))
+    print(
+        f"perceptual - paper, paired medians: {wall:+.3f} s wall ({ratio:.3f}x), {cpu:+.3f} s cpu"
+    )
 
 
 def picture(path: Path, names=("coffee", "astronaut", "hubble_deep_field")) -> None:

@@ -7,6 +7,7 @@ The photographs are scikit-image's sample pictures (``pip install -e ".[test]"``
 the default parameters on the right. Prints how long each render took. A picture whose
 pixels differ from the file already there by at most one 8-bit level (the rounding of the
 same render on another machine) is left alone, so only real changes show in git.
+``docs/examples/presets.png`` is a row per photo: the photo, then each bundled preset.
 """
 
 from __future__ import annotations
@@ -52,6 +53,39 @@ def unchanged(path: Path, sheet: np.ndarray) -> bool:
     return old.shape == sheet.shape and float(np.abs(old - sheet).max()) <= 1.5 / 255
 
 
+def write(path: Path, sheet: np.ndarray) -> str:
+    """Save ``sheet`` unless ``path`` holds it already; a note for the table."""
+    if unchanged(path, sheet):
+        return " (unchanged)"
+    pencilstudio.save_image(path, sheet)
+    return ""
+
+
+def presets_sheet(names=("coffee", "chelsea"), width: int = 300) -> np.ndarray:
+    """A row per photo: the photo, then its drawing in each bundled preset."""
+    import cv2
+
+    from pencilstudio.io.presets import BUNDLED
+
+    rows = []
+    for name in names:
+        photo = photograph(name)
+        photo = cv2.resize(
+            photo,
+            None,
+            fx=width / photo.shape[1],
+            fy=width / photo.shape[1],
+            interpolation=cv2.INTER_AREA,
+        )
+        cells = [photo] + [pencilstudio.render(photo, p.params).drawing for p in BUNDLED]
+        row = np.ones((photo.shape[0], len(cells) * (width + GAP) - GAP, 3), np.float32)
+        for i, cell in enumerate(cells):
+            row[:, i * (width + GAP) : i * (width + GAP) + width] = cell
+        rows.append(row)
+    gap = np.ones((GAP, rows[0].shape[1], 3), np.float32)
+    return np.concatenate([part for row in rows for part in (row, gap)][:-1])
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "examples")
@@ -67,14 +101,12 @@ def main(argv: list[str] | None = None) -> int:
         drawing = pencilstudio.render(photo, params).drawing
         seconds = time.perf_counter() - start
         path = args.out / f"{name}.png"
-        sheet = side_by_side(photo, drawing)
-        note = ""
-        if unchanged(path, sheet):
-            note = " (unchanged)"
-        else:
-            pencilstudio.save_image(path, sheet)
+        note = write(path, side_by_side(photo, drawing))
         size = f"{photo.shape[1]}x{photo.shape[0]}"
         print(f"{name:<10} {size:>9} {seconds:9.2f}  {path}{note}")
+    path = args.out / "presets.png"
+    note = write(path, presets_sheet())
+    print(f"{'presets':<10} {'':>9} {'':>9}  {path}{note}")
     return 0
 
 
