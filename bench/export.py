@@ -26,12 +26,12 @@ from PIL import Image
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from pencilstudio.core.objects import labels_from_masks  # noqa: E402
+from pencilstudio.core.objects import SceneObject, labels_from_masks  # noqa: E402
 from pencilstudio.core.params import Params  # noqa: E402
 from pencilstudio.core.pipeline import Pipeline, Sources  # noqa: E402
 from pencilstudio.core.texture import generate_texture  # noqa: E402
 from pencilstudio.io.layers import LayerStack, write_layers  # noqa: E402
-from pencilstudio.io.project import Project, SceneObject, load_project, save_project  # noqa: E402
+from pencilstudio.io.project import Project, load_project, save_project  # noqa: E402
 
 
 def photo(megapixels: float) -> np.ndarray:

@@ -27,11 +27,14 @@ Points are ``(x, y)`` in layer pixels, with pixel ``(i, j)`` covering
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 Box = tuple[int, int, int, int]
+#: Side of the tiles whose old values an edit keeps for undo.
+TILE = 128
 
 
 @dataclass(frozen=True)
@@ -75,6 +78,30 @@ def union(a: Box | None, b: Box | None) -> Box | None:
     if b is None:
         return a
     return (min(a[0], b[0]), max(a[1], b[1]), min(a[2], b[2]), max(a[3], b[3]))
+
+
+def bounding_box(region: np.ndarray) -> Box | None:
+    """The smallest box holding every true pixel of ``region`` (None if there is none)."""
+    ys = np.flatnonzero(region.any(axis=1))
+    if ys.size == 0:
+        return None
+    xs = np.flatnonzero(region.any(axis=0))
+    return int(ys[0]), int(ys[-1]) + 1, int(xs[0]), int(xs[-1]) + 1
+
+
+def tiles_of(box: Box, tile: int = TILE) -> Iterator[tuple[int, int]]:
+    """The (row, column) of every tile that ``box`` touches."""
+    y0, y1, x0, x1 = box
+    for ty in range(y0 // tile, (y1 - 1) // tile + 1):
+        for tx in range(x0 // tile, (x1 - 1) // tile + 1):
+            yield ty, tx
+
+
+def tile_box(shape: tuple[int, ...], key: tuple[int, int], tile: int = TILE) -> Box:
+    """The pixels of tile ``key`` = (row, column), clipped to ``shape``."""
+    ty, tx = key
+    h, w = shape[:2]
+    return ty * tile, min((ty + 1) * tile, h), tx * tile, min((tx + 1) * tile, w)
 
 
 def segment_box(shape: tuple[int, ...], p0, p1, radius: float) -> Box | None:
@@ -153,17 +180,18 @@ def composite(old: np.ndarray, coverage: np.ndarray, target: float | None) -> np
 
 @dataclass
 class Patch:
-    """What one edit changed: the touched tiles' other values, and their union box.
+    """What one edit changed: the other values of some layers' tiles, and their union box.
 
-    :meth:`swap` exchanges the stored values with the layer's, so the same patch
-    undoes and then redoes the edit.
+    :meth:`swap` exchanges the stored values with the layers', so the same patch
+    undoes and then redoes the edit. Layers are named by identity (the rho paint
+    layer, object masks), so a patch still finds its masks after a reorder.
     """
 
     box: Box
-    tiles: list[tuple[Box, np.ndarray]]
+    tiles: list[tuple[np.ndarray, Box, np.ndarray]]  # (layer, tile box, other values)
 
-    def swap(self, layer: np.ndarray) -> Box:
-        for (y0, y1, x0, x1), stored in self.tiles:
+    def swap(self) -> Box:
+        for layer, (y0, y1, x0, x1), stored in self.tiles:
             current = layer[y0:y1, x0:x1].copy()
             layer[y0:y1, x0:x1] = stored
             stored[...] = current
@@ -171,13 +199,13 @@ class Patch:
 
     @property
     def nbytes(self) -> int:
-        return sum(values.nbytes for _, values in self.tiles)
+        return sum(values.nbytes for _, _, values in self.tiles)
 
     @classmethod
-    def of_box(cls, layer: np.ndarray, box: Box) -> Patch:
-        """A patch holding the layer's current values inside ``box``."""
+    def of_box(cls, layers: Sequence[np.ndarray], box: Box) -> Patch:
+        """A patch holding the layers' current values inside ``box``."""
         y0, y1, x0, x1 = box
-        return cls(box, [(box, layer[y0:y1, x0:x1].copy())])
+        return cls(box, [(layer, box, layer[y0:y1, x0:x1].copy()) for layer in layers])
 
 
 class Stroke:
@@ -201,12 +229,12 @@ class Stroke:
     >>> patch = stroke.finish()
     >>> bool(layer[10, 30, 1] == 1.0)
     True
-    >>> _ = patch.swap(layer)  # undo
+    >>> _ = patch.swap()  # undo
     >>> float(layer[..., 1].max())
     0.0
     """
 
-    def __init__(self, layer: np.ndarray, brush: Brush, *, tile: int = 128) -> None:
+    def __init__(self, layer: np.ndarray, brush: Brush, *, tile: int = TILE) -> None:
         if layer.ndim != 3 or layer.shape[2] != 2 or layer.dtype != np.float32:
             raise ValueError(f"the paint layer must be float32 (H, W, 2), not {layer.shape}")
         self.layer = layer
@@ -216,11 +244,6 @@ class Stroke:
         self._last = None
         self._old: dict[tuple[int, int], np.ndarray] = {}
         self._cover: dict[tuple[int, int], np.ndarray] = {}
-
-    def _tile_box(self, ty: int, tx: int) -> Box:
-        h, w = self.layer.shape[:2]
-        t = self.tile
-        return (ty * t, min((ty + 1) * t, h), tx * t, min((tx + 1) * t, w))
 
     def to(self, point) -> Box | None:
         """Extend the stroke to ``point`` (the first call paints one dab).
@@ -254,31 +277,31 @@ class Stroke:
             return None
         weights = capsule_weights(box, p0, p1, b.radius, b.hardness)
         y0, y1, x0, x1 = box
-        t = self.tile
-        for ty in range(y0 // t, (y1 - 1) // t + 1):
-            for tx in range(x0 // t, (x1 - 1) // t + 1):
-                ty0, ty1, tx0, tx1 = self._tile_box(ty, tx)
-                # the part of this tile inside the segment box
-                sy0, sy1, sx0, sx1 = max(ty0, y0), min(ty1, y1), max(tx0, x0), min(tx1, x1)
-                w = weights[sy0 - y0 : sy1 - y0, sx0 - x0 : sx1 - x0]
-                key = (ty, tx)
-                if key not in self._old:
-                    if not w.any():
-                        continue
-                    self._old[key] = self.layer[ty0:ty1, tx0:tx1].copy()
-                    self._cover[key] = np.zeros((ty1 - ty0, tx1 - tx0), np.float32)
-                local = (slice(sy0 - ty0, sy1 - ty0), slice(sx0 - tx0, sx1 - tx0))
-                cover = self._cover[key][local]
-                np.maximum(cover, w, out=cover)
-                self.layer[sy0:sy1, sx0:sx1] = composite(
-                    self._old[key][local], cover * np.float32(b.opacity), b.target
-                )
+        for key in tiles_of(box, self.tile):
+            ty0, ty1, tx0, tx1 = tile_box(self.layer.shape, key, self.tile)
+            # the part of this tile inside the segment box
+            sy0, sy1, sx0, sx1 = max(ty0, y0), min(ty1, y1), max(tx0, x0), min(tx1, x1)
+            w = weights[sy0 - y0 : sy1 - y0, sx0 - x0 : sx1 - x0]
+            if key not in self._old:
+                if not w.any():
+                    continue
+                self._old[key] = self.layer[ty0:ty1, tx0:tx1].copy()
+                self._cover[key] = np.zeros((ty1 - ty0, tx1 - tx0), np.float32)
+            local = (slice(sy0 - ty0, sy1 - ty0), slice(sx0 - tx0, sx1 - tx0))
+            cover = self._cover[key][local]
+            np.maximum(cover, w, out=cover)
+            self.layer[sy0:sy1, sx0:sx1] = composite(
+                self._old[key][local], cover * np.float32(b.opacity), b.target
+            )
         return box
 
     def finish(self) -> Patch | None:
         """End the stroke: the patch that undoes it, None if it painted nothing."""
         if self.box is None:
             return None
-        tiles = [(self._tile_box(ty, tx), old) for (ty, tx), old in self._old.items()]
+        shape = self.layer.shape
+        tiles = [
+            (self.layer, tile_box(shape, key, self.tile), old) for key, old in self._old.items()
+        ]
         self._old, self._cover = {}, {}
         return Patch(self.box, tiles)

@@ -1,17 +1,73 @@
 """Depth-ordered objects: the fix for the paper's Fig. 20 limitation.
 
-A document holds an ordered list of object masks, the last nearest the viewer.
-:func:`labels_from_masks` turns them into the depth labels that
+A document holds an ordered list of :class:`SceneObject` masks, the last nearest
+the viewer. :func:`labels_from_masks` turns them into the depth labels that
 :func:`pencilstudio.core.mask.rho_from_labels` reads, and :func:`contour_coherence`
 measures how much of the outline lies on the nearer side of each boundary.
+
+Masks are edited in place: :func:`paint_object` (the rule: painting takes pixels
+from the objects behind), :class:`ObjectStroke` (the object brush) and
+:func:`set_mask` (a cut-out); each edit returns a :class:`~pencilstudio.core.brush.Patch`
+of the touched tiles that undoes and redoes it.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
+
+from pencilstudio.core.brush import (
+    Box,
+    Patch,
+    bounding_box,
+    capsule_weights,
+    segment_box,
+    tile_box,
+    tiles_of,
+    union,
+)
+from pencilstudio.errors import PencilError
+
+
+@dataclass(frozen=True, eq=False)
+class SceneObject:
+    """One object of the depth-ordered object list.
+
+    Parameters
+    ----------
+    name : str
+    colour : (r, g, b) ints in 0..255
+        Its overlay colour in the editor.
+    visible : bool
+        Hidden objects are left out of the labels (``labels_from_masks``).
+    mask : (H, W) bool ndarray
+        (uint8 0/1 is accepted and saved as bool.)
+    """
+
+    name: str
+    colour: tuple[int, int, int]
+    visible: bool
+    mask: np.ndarray
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str):
+            raise PencilError(f"an object's name must be text, not {self.name!r}")
+        c = self.colour
+        if (
+            not isinstance(c, Sequence)
+            or len(c) != 3
+            or not all(isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= 255 for v in c)
+        ):
+            raise PencilError(f"object {self.name!r}: colour must be three whole numbers 0-255")
+        object.__setattr__(self, "colour", tuple(c))
+        if not isinstance(self.visible, bool):
+            raise PencilError(f"object {self.name!r}: visible must be true or false")
+        m = self.mask
+        if not isinstance(m, np.ndarray) or m.ndim != 2 or m.dtype not in (np.bool_, np.uint8):
+            raise PencilError(f"object {self.name!r}: its mask must be an (H, W) bool array")
 
 
 def labels_from_masks(
@@ -54,6 +110,105 @@ def paint_object(masks: list[np.ndarray], index: int, region: np.ndarray, *, era
     masks[index][region] = 1
     for behind in masks[:index]:
         behind[region] = 0
+
+
+def affected(masks: Sequence[np.ndarray], index: int, erase: bool) -> list[np.ndarray]:
+    """The masks an edit of object ``index`` may change (:func:`paint_object`'s rule)."""
+    return [masks[index]] if erase else list(masks[: index + 1])
+
+
+def set_mask(masks: Sequence[np.ndarray], index: int, new: np.ndarray) -> Patch | None:
+    """Make object ``index`` exactly ``new``, in place: what it gains is taken from
+    the objects behind, what it loses goes back to the background.
+
+    Returns the patch that undoes it, None if nothing changed.
+    """
+    old = masks[index]
+    changed = old != new
+    if not changed.any():
+        return None
+    behind = np.logical_or.reduce(masks[:index]) if index else None
+    box = bounding_box(changed if behind is None else changed | (new & behind))
+    patch = Patch.of_box(masks[: index + 1], box)
+    y0, y1, x0, x1 = box
+    crops = [m[y0:y1, x0:x1] for m in masks]
+    part = new[y0:y1, x0:x1]
+    paint_object(crops, index, crops[index] & ~part, erase=True)
+    paint_object(crops, index, part)
+    return patch
+
+
+class ObjectStroke:
+    """A brush stroke on object ``index`` (the object brush): dabs joined by
+    capsules (:func:`pencilstudio.core.brush.capsule_weights`); a pixel is in where
+    the soft coverage exceeds one half. The masks are painted in place.
+
+    Examples
+    --------
+    >>> masks = [np.zeros((64, 64), bool), np.zeros((64, 64), bool)]
+    >>> stroke = ObjectStroke(masks, 1, radius=4, hardness=1.0, erase=False)
+    >>> stroke.to((10, 10))
+    (6, 15, 6, 15)
+    >>> patch = stroke.finish()
+    >>> bool(masks[1][10, 10])
+    True
+    >>> _ = patch.swap()  # undo
+    >>> bool(masks[1].any())
+    False
+    """
+
+    def __init__(
+        self, masks: Sequence[np.ndarray], index: int, radius: float, hardness: float, erase: bool
+    ) -> None:
+        self.masks = list(masks)
+        self.index = index
+        self.radius = radius
+        self.hardness = hardness
+        self.erase = erase
+        self.box: Box | None = None
+        self._last = None
+        self._old: dict[tuple[int, int], list[np.ndarray]] = {}
+
+    def to(self, point) -> Box | None:
+        """Extend the stroke to ``point`` = (x, y); the box it changed, or None."""
+        p1 = (float(point[0]), float(point[1]))
+        p0 = self._last if self._last is not None else p1
+        self._last = p1
+        box = segment_box(self.masks[0].shape, p0, p1, self.radius)
+        if box is None:
+            return None
+        region = capsule_weights(box, p0, p1, self.radius, self.hardness) > 0.5
+        if not region.any():
+            return None
+        self._remember(box)
+        y0, y1, x0, x1 = box
+        crops = [m[y0:y1, x0:x1] for m in self.masks]
+        paint_object(crops, self.index, region, erase=self.erase)
+        self.box = union(self.box, box)
+        return box
+
+    def _remember(self, box: Box) -> None:
+        shape = self.masks[0].shape
+        for key in tiles_of(box):
+            if key not in self._old:
+                y0, y1, x0, x1 = tile_box(shape, key)
+                masks = affected(self.masks, self.index, self.erase)
+                self._old[key] = [m[y0:y1, x0:x1].copy() for m in masks]
+
+    def finish(self) -> Patch | None:
+        """The patch that undoes the stroke, None if it changed nothing."""
+        if self.box is None:
+            return None
+        shape = self.masks[0].shape
+        masks = affected(self.masks, self.index, self.erase)
+        tiles = []
+        for key, olds in self._old.items():
+            tb = tile_box(shape, key)
+            for mask, old in zip(masks, olds, strict=True):
+                if not np.array_equal(mask[tb[0] : tb[1], tb[2] : tb[3]], old):
+                    tiles.append((mask, tb, old))
+        self._old = {}
+        return Patch(self.box, tiles) if tiles else None
 
 
 def contour_coherence(strength: np.ndarray, labels: np.ndarray, neighborhood: int) -> float:

@@ -86,5 +86,5 @@ class PaintPatch(QUndoCommand):
         self._swap()
 
     def _swap(self) -> None:
-        box = self.patch.swap(self.document.ensure_paint())
+        box = self.patch.swap()
         self.document.paint_edited(box)

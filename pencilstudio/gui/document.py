@@ -48,7 +48,7 @@ class Document(QObject):
         self.image: np.ndarray | None = None
         self.params = params if params is not None else Params()
         self.paint: np.ndarray | None = None
-        self.objects: tuple = ()  # io.project.SceneObject records, farthest first
+        self.objects: tuple = ()  # core.objects.SceneObject records, farthest first
         self.labels: np.ndarray | None = None  # depth labels of the visible objects
         self.revision = {"image": 0, "paint": 0, "labels": 0}
 

@@ -23,8 +23,8 @@ import numpy as np
 from PySide6.QtCore import QObject, QPointF, Signal
 from PySide6.QtGui import QUndoCommand
 
-from pencilstudio.core.brush import Box, capsule_weights, segment_box, union
-from pencilstudio.core.objects import paint_object
+from pencilstudio.core.brush import Patch
+from pencilstudio.core.objects import ObjectStroke, SceneObject, set_mask
 from pencilstudio.gui.document import Document
 
 #: Swatch colours given to new objects, in turn (no orange: the rho overlay's).
@@ -39,123 +39,6 @@ PALETTE = (
     (140, 110, 70),
 )
 SALIENT_NAME = "Salient object"
-TILE = 128
-
-
-def scene_object(name: str, colour, mask: np.ndarray, visible: bool = True):
-    from pencilstudio.io.project import SceneObject
-
-    return SceneObject(name, tuple(int(c) for c in colour), visible, mask)
-
-
-# -- pixel edits -------------------------------------------------------------------------
-@dataclasses.dataclass
-class MaskPatch:
-    """Old values of some masks inside some tiles; :meth:`swap` undoes and redoes."""
-
-    box: Box
-    tiles: list[tuple[np.ndarray, Box, np.ndarray]]  # (mask, tile box, other values)
-
-    def swap(self) -> Box:
-        for mask, (y0, y1, x0, x1), stored in self.tiles:
-            current = mask[y0:y1, x0:x1].copy()
-            mask[y0:y1, x0:x1] = stored
-            stored[...] = current
-        return self.box
-
-    @classmethod
-    def of_box(cls, masks, box: Box) -> MaskPatch:
-        y0, y1, x0, x1 = box
-        return cls(box, [(m, box, m[y0:y1, x0:x1].copy()) for m in masks])
-
-
-def affected(masks: list[np.ndarray], index: int, erase: bool) -> list[np.ndarray]:
-    """The masks an edit of object ``index`` may change (``paint_object``'s rule)."""
-    return [masks[index]] if erase else masks[: index + 1]
-
-
-def set_mask(masks: list[np.ndarray], index: int, new: np.ndarray) -> MaskPatch | None:
-    """Make object ``index`` exactly ``new``: what it gains is taken from the
-    objects behind, what it loses goes back to the background (in place)."""
-    old = masks[index]
-    changed = old != new
-    if not changed.any():
-        return None
-    box = _bbox(changed | (new & np.logical_or.reduce(masks[:index]) if index else changed))
-    patch = MaskPatch.of_box(masks[: index + 1], box)
-    y0, y1, x0, x1 = box
-    crops = [m[y0:y1, x0:x1] for m in masks]
-    part = new[y0:y1, x0:x1]
-    paint_object(crops, index, crops[index] & ~part, erase=True)
-    paint_object(crops, index, part)
-    return patch
-
-
-def _bbox(region: np.ndarray) -> Box:
-    ys = np.flatnonzero(region.any(axis=1))
-    xs = np.flatnonzero(region.any(axis=0))
-    return int(ys[0]), int(ys[-1]) + 1, int(xs[0]), int(xs[-1]) + 1
-
-
-class MaskStroke:
-    """A brush stroke on object ``index``: dabs joined by capsules (core.brush),
-    a pixel is in where the soft coverage exceeds one half."""
-
-    def __init__(self, masks, index: int, radius: float, hardness: float, erase: bool) -> None:
-        self.masks = list(masks)
-        self.index = index
-        self.radius = radius
-        self.hardness = hardness
-        self.erase = erase
-        self.box: Box | None = None
-        self._last = None
-        self._old: dict[tuple[int, int], list[np.ndarray]] = {}
-
-    def to(self, point) -> Box | None:
-        p1 = (float(point[0]), float(point[1]))
-        p0 = self._last if self._last is not None else p1
-        self._last = p1
-        box = segment_box(self.masks[0].shape, p0, p1, self.radius)
-        if box is None:
-            return None
-        region = capsule_weights(box, p0, p1, self.radius, self.hardness) > 0.5
-        if not region.any():
-            return None
-        self._remember(box)
-        y0, y1, x0, x1 = box
-        crops = [m[y0:y1, x0:x1] for m in self.masks]
-        paint_object(crops, self.index, region, erase=self.erase)
-        self.box = union(self.box, box)
-        return box
-
-    def _remember(self, box: Box) -> None:
-        y0, y1, x0, x1 = box
-        for ty in range(y0 // TILE, (y1 - 1) // TILE + 1):
-            for tx in range(x0 // TILE, (x1 - 1) // TILE + 1):
-                if (ty, tx) not in self._old:
-                    tb = self._tile(ty, tx)
-                    self._old[ty, tx] = [
-                        m[tb[0] : tb[1], tb[2] : tb[3]].copy()
-                        for m in affected(self.masks, self.index, self.erase)
-                    ]
-
-    def _tile(self, ty: int, tx: int) -> Box:
-        h, w = self.masks[0].shape
-        return ty * TILE, min((ty + 1) * TILE, h), tx * TILE, min((tx + 1) * TILE, w)
-
-    def finish(self) -> MaskPatch | None:
-        """The patch that undoes the stroke, None if it changed nothing."""
-        if self.box is None:
-            return None
-        masks = affected(self.masks, self.index, self.erase)
-        tiles = []
-        for key, olds in self._old.items():
-            tb = self._tile(*key)
-            for mask, old in zip(masks, olds, strict=True):
-                if not np.array_equal(mask[tb[0] : tb[1], tb[2] : tb[3]], old):
-                    tiles.append((mask, tb, old))
-        self._old = {}
-        return MaskPatch(self.box, tiles) if tiles else None
 
 
 # -- undo -------------------------------------------------------------------------------
@@ -163,7 +46,7 @@ class ObjectsEdit(QUndoCommand):
     """An object edit already made: the list went from ``old`` to ``new``
     (records sharing their masks) and/or ``patch`` changed mask pixels."""
 
-    def __init__(self, document: Document, text: str, old, new, patch: MaskPatch | None = None):
+    def __init__(self, document: Document, text: str, old, new, patch: Patch | None = None):
         super().__init__(text)
         self.document = document
         self.old, self.new = tuple(old), tuple(new)
@@ -211,7 +94,7 @@ class Objects(QObject):
         self.document: Document = window.document
         self.undo = window.undo
         self.current = -1
-        self._stroke: MaskStroke | None = None
+        self._stroke: ObjectStroke | None = None
         self.marks: list[tuple[str, list[QPointF]]] = []  # this selection's scribbles
         self.rect: tuple[int, int, int, int] | None = None  # and its rectangle
         self._pending = 0  # cut-outs under way
@@ -231,7 +114,7 @@ class Objects(QObject):
     def masks(self) -> list[np.ndarray]:
         return [o.mask for o in self.document.objects]
 
-    def _push(self, text: str, new, patch: MaskPatch | None = None, old=None) -> None:
+    def _push(self, text: str, new, patch: Patch | None = None, old=None) -> None:
         old = self.document.objects if old is None else old
         if new is not None:
             self.document.set_objects(new)
@@ -276,7 +159,7 @@ class Objects(QObject):
             )
         if mask is None:
             mask = np.zeros(self.document.shape, bool)
-        return scene_object(name, colour, mask)
+        return SceneObject(name, colour, True, mask)
 
     def add(self, name: str | None = None) -> None:
         """A new empty object, nearest the viewer, selected for the brush."""
@@ -344,7 +227,7 @@ class Objects(QObject):
                 return
             self.add()
         brush = self.window.brush
-        self._stroke = MaskStroke(
+        self._stroke = ObjectStroke(
             self.masks, self.current, max(brush.size / 2, 0.5), brush.hardness, erase
         )
         self.extend(pos)

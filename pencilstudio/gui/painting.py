@@ -11,7 +11,7 @@ import numpy as np
 from PySide6.QtCore import QObject, QPointF, Signal
 from PySide6.QtGui import QUndoStack
 
-from pencilstudio.core.brush import Brush, Patch, Stroke
+from pencilstudio.core.brush import Brush, Patch, Stroke, bounding_box
 from pencilstudio.gui.commands import PaintPatch
 from pencilstudio.gui.document import Document
 
@@ -128,12 +128,10 @@ class Painter(QObject):
     def clear(self) -> None:
         """Remove all hand paint: rho goes back to the automatic value."""
         layer = self.document.paint
-        if layer is None or not layer[..., 1].any():
+        box = None if layer is None else bounding_box(layer[..., 1] != 0)
+        if box is None:
             return
-        ys = np.flatnonzero(layer[..., 1].any(axis=1))
-        xs = np.flatnonzero(layer[..., 1].any(axis=0))
-        box = (int(ys[0]), int(ys[-1]) + 1, int(xs[0]), int(xs[-1]) + 1)
-        patch = Patch.of_box(layer, box)
+        patch = Patch.of_box([layer], box)
         layer[box[0] : box[1], box[2] : box[3]] = 0.0
         self.document.paint_edited(box)
         self.stack.push(PaintPatch(self.document, patch, "Clear ρ paint"))
@@ -145,7 +143,7 @@ class Painter(QObject):
         layer = self.document.ensure_paint()
         h, w = layer.shape[:2]
         box = (0, h, 0, w)
-        patch = Patch.of_box(layer, box)
+        patch = Patch.of_box([layer], box)
         layer[..., 0] = 0.0 if rho is None else 1.0 - rho
         layer[..., 1] = 1.0
         self.document.paint_edited(box)

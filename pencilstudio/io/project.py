@@ -23,14 +23,14 @@ import os
 import re
 import warnings
 import zipfile
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from PIL import Image, ImageOps
 
-from pencilstudio.core.objects import labels_from_masks
+from pencilstudio.core.objects import SceneObject, labels_from_masks
 from pencilstudio.core.params import Params
 from pencilstudio.core.pipeline import Pipeline, Sources
 from pencilstudio.errors import PencilError
@@ -40,7 +40,6 @@ __all__ = [
     "FORMAT",
     "FORMAT_VERSION",
     "Project",
-    "SceneObject",
     "load_project",
     "project_sources",
     "render_project",
@@ -71,44 +70,6 @@ def _mask_budget(n: int) -> int:
 
 def _rho_budget(n: int) -> int:
     return 8 * n + 4096  # float32 x 2, plus the .npy header
-
-
-@dataclass(frozen=True, eq=False)
-class SceneObject:
-    """One object of the depth-ordered object list.
-
-    Parameters
-    ----------
-    name : str
-    colour : (r, g, b) ints in 0..255
-        Its overlay colour in the editor.
-    visible : bool
-        Hidden objects are left out of the labels (``labels_from_masks``).
-    mask : (H, W) bool ndarray
-        (uint8 0/1 is accepted and saved as bool.)
-    """
-
-    name: str
-    colour: tuple[int, int, int]
-    visible: bool
-    mask: np.ndarray
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.name, str):
-            raise PencilError(f"an object's name must be text, not {self.name!r}")
-        c = self.colour
-        if (
-            not isinstance(c, Sequence)
-            or len(c) != 3
-            or not all(isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= 255 for v in c)
-        ):
-            raise PencilError(f"object {self.name!r}: colour must be three whole numbers 0-255")
-        object.__setattr__(self, "colour", tuple(c))
-        if not isinstance(self.visible, bool):
-            raise PencilError(f"object {self.name!r}: visible must be true or false")
-        m = self.mask
-        if not isinstance(m, np.ndarray) or m.ndim != 2 or m.dtype not in (np.bool_, np.uint8):
-            raise PencilError(f"object {self.name!r}: its mask must be an (H, W) bool array")
 
 
 @dataclass(frozen=True, eq=False)

@@ -100,9 +100,9 @@ def test_patch_undoes_and_redoes_exactly():
     after = layer.copy()
     patch = stroke.finish()
     assert not np.array_equal(after, before)
-    patch.swap(layer)
+    patch.swap()
     np.testing.assert_array_equal(layer, before)
-    patch.swap(layer)
+    patch.swap()
     np.testing.assert_array_equal(layer, after)
 
 
@@ -127,9 +127,14 @@ def test_stroke_outside_the_layer_changes_nothing():
 
 def test_patch_of_box_round_trips():
     layer = np.ones((10, 10, 2), np.float32)
-    patch = Patch.of_box(layer, (2, 5, 3, 7))
+    patch = Patch.of_box([layer], (2, 5, 3, 7))
     layer[2:5, 3:7] = 0
-    patch.swap(layer)
+    edited = layer.copy()
+    assert patch.swap() == (2, 5, 3, 7)  # undo
+    assert layer.all()
+    patch.swap()  # redo
+    np.testing.assert_array_equal(layer, edited)
+    patch.swap()  # and undo again
     assert layer.all()
 
 

@@ -2,8 +2,16 @@ import numpy as np
 import pytest
 
 from pencilstudio.core.mask import rho_from_labels
-from pencilstudio.core.objects import contour_coherence, labels_from_masks, paint_object
+from pencilstudio.core.objects import (
+    ObjectStroke,
+    SceneObject,
+    contour_coherence,
+    labels_from_masks,
+    paint_object,
+    set_mask,
+)
 from pencilstudio.core.outline import max_difference, min_difference, outline_strength
+from pencilstudio.errors import PencilError
 
 
 def scene(kind: int, size=96, noise=0.003):
@@ -77,3 +85,71 @@ def test_painting_takes_pixels_from_objects_behind():
     assert masks[2][1, 1] == 1  # the nearer object keeps its pixels
     paint_object(masks, 1, region, erase=True)
     assert not masks[1].any()
+
+
+def test_a_scene_object_checks_its_fields():
+    mask = np.zeros((4, 4), bool)
+    assert SceneObject("cup", [1, 2, 3], True, mask).colour == (1, 2, 3)
+    with pytest.raises(PencilError, match="colour must be three whole numbers"):
+        SceneObject("cup", (300, 0, 0), True, mask)
+    with pytest.raises(PencilError, match="visible must be true or false"):
+        SceneObject("cup", (1, 2, 3), 1, mask)
+    with pytest.raises(PencilError, match=r"its mask must be an \(H, W\) bool array"):
+        SceneObject("cup", (1, 2, 3), True, np.zeros((4, 4), np.float32))
+
+
+def disc(shape, cx, cy, r):
+    yy, xx = np.mgrid[: shape[0], : shape[1]]
+    return (xx + 0.5 - cx) ** 2 + (yy + 0.5 - cy) ** 2 <= r * r
+
+
+def test_an_object_stroke_takes_pixels_from_behind_and_its_patch_undoes_and_redoes_it():
+    shape = (600, 800)  # 5 x 7 tiles
+    back, front = np.ones(shape, bool), np.zeros(shape, bool)
+    before = [back.copy(), front.copy()]
+    stroke = ObjectStroke([back, front], 1, radius=20, hardness=1.0, erase=False)
+    assert stroke.to((50, 60)) == (40, 81, 30, 71)
+    stroke.to((750, 560))
+    patch = stroke.finish()
+    after = [back.copy(), front.copy()]
+    assert front[60, 50] and front[560, 750] and not back[60, 50]
+    np.testing.assert_array_equal(back, ~front)  # taken from the object behind
+    assert patch.box == stroke.box
+    patch.swap()  # undo
+    np.testing.assert_array_equal(back, before[0])
+    np.testing.assert_array_equal(front, before[1])
+    patch.swap()  # redo
+    np.testing.assert_array_equal(back, after[0])
+    np.testing.assert_array_equal(front, after[1])
+    # only tiles that changed are kept, of the masks the stroke could change
+    assert {id(layer) for layer, _, _ in patch.tiles} == {id(back), id(front)}
+    assert patch.nbytes < (back.nbytes + front.nbytes) / 2  # the diagonal's tiles only
+
+
+def test_erasing_an_object_gives_pixels_to_the_background_only():
+    back, front = np.zeros((64, 64), bool), disc((64, 64), 32, 32, 20)
+    stroke = ObjectStroke([back, front], 1, radius=5, hardness=1.0, erase=True)
+    stroke.to((32, 32))
+    patch = stroke.finish()
+    assert not front[30:34, 30:34].any() and not back.any()
+    assert {id(layer) for layer, _, _ in patch.tiles} == {id(front)}
+    assert ObjectStroke([back], 0, 5, 1.0, False).finish() is None  # never moved
+    outside = ObjectStroke([back], 0, 5, 1.0, False)
+    assert outside.to((-50, -50)) is None and outside.finish() is None
+
+
+def test_set_mask_makes_an_object_exactly_the_cut_out_and_undoes():
+    shape = (40, 50)
+    back, front = disc(shape, 20, 20, 15), disc(shape, 35, 20, 10)
+    before = [back.copy(), front.copy()]
+    new = np.zeros(shape, bool)
+    new[5:35, 10:30] = True
+    patch = set_mask([back, front], 1, new)
+    np.testing.assert_array_equal(front, new)
+    np.testing.assert_array_equal(back, before[0] & ~new)  # gains taken from behind
+    patch.swap()
+    np.testing.assert_array_equal(back, before[0])
+    np.testing.assert_array_equal(front, before[1])
+    patch.swap()
+    np.testing.assert_array_equal(front, new)
+    assert set_mask([back, front], 1, new.copy()) is None  # no change, no patch

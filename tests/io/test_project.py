@@ -15,7 +15,7 @@ import pytest
 from PIL import Image
 from skimage.data import coffee
 
-from pencilstudio.core.objects import labels_from_masks
+from pencilstudio.core.objects import SceneObject, labels_from_masks
 from pencilstudio.core.params import Params
 from pencilstudio.core.pipeline import LAYERS, Pipeline, Sources
 from pencilstudio.errors import PencilError
@@ -25,7 +25,6 @@ from pencilstudio.io.layers import write_layers
 from pencilstudio.io.project import (
     FORMAT_VERSION,
     Project,
-    SceneObject,
     load_project,
     render_project,
     save_project,
@@ -266,8 +265,6 @@ def test_save_refuses_masks_of_another_size(tmp_path):
 
 
 def test_project_checks_its_fields():
-    with pytest.raises(PencilError, match="colour must be three whole numbers"):
-        SceneObject("cup", (300, 0, 0), True, np.zeros((4, 4), bool))
     with pytest.raises(PencilError, match="masks and the rho paint differ in size"):
         Project(b"x", "a.jpg", rho_paint=paint((4, 4)), objects=objects((5, 5)))
     with pytest.raises(PencilError, match="rho paint layer must be a float32"):
