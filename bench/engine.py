@@ -22,7 +22,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from pencilstudio.api import sources_for  # noqa: E402
+from pencilstudio import engine  # noqa: E402
 from pencilstudio.core.params import Params  # noqa: E402
 from pencilstudio.core.pipeline import Pipeline  # noqa: E402
 
@@ -71,7 +71,6 @@ def stage_times(img: np.ndarray, repeat: int) -> dict[str, float]:
     params = Params()
     per_stage: dict[str, list[float]] = {}
     for _ in range(repeat):
-        pipe = Pipeline(cache_bytes=0)
         last = [time.perf_counter()]
 
         def tick(name, done, total, last=last):
@@ -79,22 +78,23 @@ def stage_times(img: np.ndarray, repeat: int) -> dict[str, float]:
             per_stage.setdefault(name, []).append(now - last[0])
             last[0] = now
 
-        pipe.run(sources_for(rgb, params), params, ("drawing",), progress=tick)
+        sources = engine.sources_from(rgb, params.texture)
+        engine.render(sources, params, ("drawing",), progress=tick)
     return {k: statistics.median(v) for k, v in per_stage.items()}
 
 
 def cached_gamma(img: np.ndarray, repeat: int) -> tuple[float, float]:
     rgb = cv2.cvtColor(img, cv2.COLOR_BGR2RGB).astype(np.float32) / 255
     params = Params()
-    src = sources_for(rgb, params)
+    src = engine.sources_from(rgb, params.texture)
     pipe = Pipeline(cache_bytes=4 << 30)
     t = time.perf_counter()
-    pipe.run(src, params, ("drawing",))
+    engine.render(src, params, ("drawing",), pipeline=pipe)
     full = time.perf_counter() - t
     again = []
     for i in range(repeat):
         t = time.perf_counter()
-        pipe.run(src, params.replace(gamma=1.0 + 0.1 * (i + 1)), ("drawing",))
+        engine.render(src, params.replace(gamma=1.0 + 0.1 * (i + 1)), ("drawing",), pipeline=pipe)
         again.append(time.perf_counter() - t)
     return full, statistics.median(again)
 

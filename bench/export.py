@@ -26,11 +26,10 @@ from PIL import Image
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from pencilstudio.core.objects import SceneObject, labels_from_masks  # noqa: E402
+from pencilstudio import engine  # noqa: E402
+from pencilstudio.core.objects import SceneObject  # noqa: E402
 from pencilstudio.core.params import Params  # noqa: E402
-from pencilstudio.core.pipeline import Pipeline, Sources  # noqa: E402
-from pencilstudio.core.texture import generate_texture  # noqa: E402
-from pencilstudio.io.layers import LayerStack, write_layers  # noqa: E402
+from pencilstudio.io.layers import write_layers  # noqa: E402
 from pencilstudio.io.project import Project, load_project, save_project  # noqa: E402
 
 
@@ -86,14 +85,9 @@ def main() -> None:
 
     params = Params()
     t = time.perf_counter()
-    sources = Sources(
-        image, generate_texture(params.texture), labels_from_masks([saucer, cup]), paint
-    )
-    result = Pipeline(cache_bytes=0).run(sources, params)
+    sources = engine.sources_from(image, params.texture, objects=objects, paint=paint)
+    stack = engine.layer_stack(sources, params, objects=objects)
     render_s = time.perf_counter() - t
-    stack = LayerStack.from_arrays(
-        result, photo=image, gamma=params.gamma, masks=[("saucer", saucer), ("cup", cup)]
-    )
     print(f"{w} x {h} ({w * h / 1e6:.1f} MP), render {render_s:.1f} s, {args.repeat} runs each\n")
 
     folder = Path(tempfile.mkdtemp(prefix="pencil-bench-"))

@@ -35,8 +35,8 @@ from PySide6.QtWidgets import QApplication  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from pencilstudio import engine  # noqa: E402
 from pencilstudio.core.params import Params  # noqa: E402
-from pencilstudio.core.pipeline import Pipeline  # noqa: E402
 from pencilstudio.gui.jobs import snapshot  # noqa: E402
 from pencilstudio.gui.main_window import MainWindow  # noqa: E402
 
@@ -250,7 +250,7 @@ def main() -> int:
     # peers in the same process
     sources, params = snapshot(window.document)
     t = time.perf_counter()
-    Pipeline(cache_bytes=0).run(sources, Params(), ("drawing",))
+    engine.render(sources, Params(), ("drawing",))
     full_render = time.perf_counter() - t
     image8 = (window.document.image * 255).astype(np.uint8)
     t = time.perf_counter()

@@ -30,11 +30,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from pencilstudio.api import sources_for  # noqa: E402
+from pencilstudio import engine  # noqa: E402
 from pencilstudio.core import noise  # noqa: E402
 from pencilstudio.core.outline import gray, max_difference, min_difference  # noqa: E402
 from pencilstudio.core.params import Params  # noqa: E402
-from pencilstudio.core.pipeline import Pipeline, Sources  # noqa: E402
 
 PHOTOS = ("astronaut", "coffee", "camera", "chelsea", "rocket")
 SIGMAS = (0.05, 0.1)
@@ -82,7 +81,8 @@ def disc_scene(size: int = 256, radius: float = 80, dark: float = 0.2, light: fl
 
 def strength(image: np.ndarray, **params) -> np.ndarray:
     p = Params(texture="none", **params)
-    return Pipeline(cache_bytes=0).run(Sources(image), p, ("outline_strength",))["outline_strength"]
+    sources = engine.sources_from(image, p.texture)
+    return engine.render(sources, p, ("outline_strength",))["outline_strength"]
 
 
 # ---------------------------------------------------------------------------
@@ -297,9 +297,9 @@ def stage_times(image: np.ndarray, params: Params) -> tuple[float, dict[str, flo
         per_stage[name] = now - last[0]
         last[0] = now
 
-    sources = sources_for(image, params)
+    sources = engine.sources_from(image, params.texture)
     start = last[0] = time.perf_counter()
-    Pipeline(cache_bytes=0).run(sources, params, ("drawing",), progress=tick)
+    engine.render(sources, params, ("drawing",), progress=tick)
     return time.perf_counter() - start, per_stage
 
 
@@ -355,11 +355,11 @@ def picture(path: Path, name: str = "coffee", sigma: float = 0.1, box=(0, 330, 9
     y0, y1, x0, x1 = box
     clean = np.ascontiguousarray(photo(name)[y0:y1, x0:x1])
     noisy = add_noise(clean, sigma)
-    render = Pipeline(cache_bytes=0)
     top, bottom = [noisy], [1 - strength(clean)]
     for mode in ("off", "auto"):
         params = Params(denoise=mode)
-        layers = render.run(sources_for(noisy, params), params, ("drawing", "outline_strength"))
+        sources = engine.sources_from(noisy, params.texture)
+        layers = engine.render(sources, params, ("drawing", "outline_strength"))
         top.append(layers["drawing"])
         bottom.append(1 - layers["outline_strength"])
     gap = np.ones((clean.shape[0], 8, 3), np.float32)

@@ -29,10 +29,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from pencilstudio.api import as_image, render, sources_for  # noqa: E402
+from pencilstudio import engine  # noqa: E402
+from pencilstudio.api import as_image, render  # noqa: E402
 from pencilstudio.core.color import lightness, rgb_to_oklab  # noqa: E402
 from pencilstudio.core.params import Params  # noqa: E402
-from pencilstudio.core.pipeline import Pipeline  # noqa: E402
 
 PHOTOS = (
     "astronaut",
@@ -111,7 +111,7 @@ def cost_table(megapixels: float, repeat: int) -> None:
     for _ in range(repeat):
         for mode in MODES:  # interleaved: both modes see the same load
             params = Params(saturation=mode)
-            sources = sources_for(image, params)
+            sources = engine.sources_from(image, params.texture)
             last = [time.perf_counter()]
 
             def tick(name, done, total, mode=mode, last=last):
@@ -121,7 +121,7 @@ def cost_table(megapixels: float, repeat: int) -> None:
                 last[0] = now
 
             wall, cpu = time.perf_counter(), time.process_time()
-            Pipeline(cache_bytes=0).run(sources, params, ("drawing",), progress=tick)
+            engine.render(sources, params, ("drawing",), progress=tick)
             runs[mode].append((time.perf_counter() - wall, time.process_time() - cpu))
     h, w = image.shape[:2]
     print(f"\none-shot render of a {w}x{h} photo (hatching), medians of {repeat}")

@@ -1,15 +1,14 @@
-"""The Python API: load a photo, render it, save the drawing."""
+"""The Python API: load a photo, render it, save the drawing (via :mod:`pencilstudio.engine`)."""
 
 from __future__ import annotations
 
-import uuid
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
+from pencilstudio import engine
 from pencilstudio.core.params import Params
-from pencilstudio.core.pipeline import LAYERS, Pipeline, Sources
 from pencilstudio.errors import PencilError
 
 
@@ -47,41 +46,6 @@ def as_image(image: np.ndarray) -> np.ndarray:
     return a
 
 
-def _plane(a, shape, what) -> np.ndarray:
-    a = np.asarray(a, dtype=np.float32)
-    if a.shape != shape:
-        raise PencilError(f"the {what} is {a.shape[1::-1]} but the image is {shape[::-1]}")
-    return a
-
-
-def sources_for(
-    image: np.ndarray,
-    params: Params,
-    *,
-    rho: np.ndarray | None = None,
-    foreground: np.ndarray | None = None,
-    labels: np.ndarray | None = None,
-) -> Sources:
-    """Sources for a one-shot render; the texture comes from ``params.texture``."""
-    from pencilstudio.io.textures import load_texture
-
-    image = as_image(image)
-    hw = image.shape[:2]
-    paint = None
-    if rho is not None:
-        value = _plane(rho, hw, "rho mask")
-        paint = np.stack([value, np.ones_like(value)], axis=-1)
-    if foreground is not None:
-        labels = (_plane(foreground, hw, "foreground mask") > 0.5).astype(np.uint8)
-    elif labels is not None and labels.shape != hw:
-        raise PencilError(
-            f"the object labels are {labels.shape[1::-1]} but the image is {hw[::-1]}"
-        )
-    # a one-shot render never reuses its cache: unique keys spare hashing the arrays
-    keys = {name: uuid.uuid4().hex for name in ("image", "texture", "labels", "rho_paint")}
-    return Sources(image, load_texture(params.texture), labels, paint, keys=keys)
-
-
 def render(
     image: np.ndarray,
     params: Params | None = None,
@@ -116,8 +80,10 @@ def render(
     (32, 32, 3)
     """
     params = params or Params()
-    sources = sources_for(image, params, rho=rho, foreground=foreground, labels=labels)
-    layers = Pipeline(cache_bytes=0).run(sources, params, LAYERS)
+    sources = engine.sources_from(
+        as_image(image), params.texture, rho=rho, foreground=foreground, labels=labels
+    )
+    layers = engine.render(sources, params)
     if layers["rho"] is None:
         layers["rho"] = np.ones(sources.image.shape[:2], np.float32)
     return Result(**layers)

@@ -24,9 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 PROG = "pencilstudio"
-PROJECT_SUFFIX = ".pencil"
 OUT_FORMATS = ("png", "jpg", "tif")
-LAYERED_SUFFIXES = (".ora", ".psd", ".tif", ".tiff")
 #: Params fields settable from the command line (None = keep the default / the project's)
 PARAM_FLAGS = (
     "kappa",
@@ -209,7 +207,6 @@ def _render_parser() -> argparse.ArgumentParser:
     out.add_argument(
         "--max-pixels",
         type=int,
-        default=100_000_000,
         metavar="N",
         help="refuse larger images before decoding them (100000000: 100 megapixels)",
     )
@@ -244,7 +241,7 @@ class Job:
     auto_mask: bool = False
     bit_depth: int = 8
     quality: int = 95
-    max_pixels: int = 100_000_000
+    max_pixels: int | None = None  # None: the loaders' own limit
 
 
 @dataclass(frozen=True)
@@ -302,6 +299,9 @@ def _plan(args: argparse.Namespace) -> list[Job]:
             bounds = f"from {low} to {high}" if high is not None else f"at least {low}"
             raise UsageError(f"--{name} must be {bounds}, not {value}")
 
+    from pencilstudio.io.layers import LAYER_FORMATS
+    from pencilstudio.io.project import PROJECT_SUFFIX
+
     given = {k: getattr(args, k) for k in PARAM_FLAGS if getattr(args, k) is not None}
     if args.preset is not None:  # the flags override the preset
         from pencilstudio.io.presets import find_preset
@@ -314,7 +314,7 @@ def _plan(args: argparse.Namespace) -> list[Job]:
 
     outputs = _outputs(args, inputs)
     several = len(inputs) > 1
-    layered = args.layers is not None and Path(args.layers).suffix.lower() in LAYERED_SUFFIXES
+    layered = args.layers is not None and Path(args.layers).suffix.lower() in LAYER_FORMATS
     if layered and several and "{stem}" not in args.layers:
         raise UsageError(
             "with several inputs, --layers needs {stem} in its file name "
@@ -346,7 +346,7 @@ def _plan(args: argparse.Namespace) -> list[Job]:
     for job in jobs:  # everything checked: make the folders the outputs go to
         _make_folder(job.output.parent)
         if job.layers is not None:
-            layered = job.layers.suffix.lower() in LAYERED_SUFFIXES
+            layered = job.layers.suffix.lower() in LAYER_FORMATS
             _make_folder(job.layers.parent if layered else job.layers)
     return jobs
 
@@ -466,67 +466,53 @@ def render_job(job: Job, progress=None) -> Outcome:
 
 
 def _render(job: Job, progress) -> None:
-    from pencilstudio.core.pipeline import LAYERS, Pipeline
+    from pencilstudio import engine
     from pencilstudio.io.images import save_image
 
-    sources, params, objects = _sources(job)
-    outputs = LAYERS if job.layers is not None else ("drawing",)
+    sources, params, objects = _inputs(job)
     report = None if progress is None else lambda *stage: progress(job.input, *stage)
-    result = Pipeline(cache_bytes=0).run(sources, params, outputs, progress=report)
-    if job.layers is not None:
-        from pencilstudio.io.layers import LayerStack, write_layers
+    if job.layers is None:
+        drawing = engine.render(sources, params, ("drawing",), progress=report)["drawing"]
+    else:
+        from pencilstudio.io.layers import write_layers
 
-        stack = LayerStack.from_arrays(
-            result, photo=sources.image, gamma=params.gamma, masks=objects
-        )
+        stack = engine.layer_stack(sources, params, objects=objects, progress=report)
         write_layers(job.layers, stack, bit_depth=job.bit_depth)
-    save_image(job.output, result["drawing"], bit_depth=job.bit_depth, quality=job.quality)
+        drawing = stack.drawing
+    save_image(job.output, drawing, bit_depth=job.bit_depth, quality=job.quality)
 
 
-def _label_masks(labels) -> list:
-    """(name, mask) per object of a label image, farthest first: "Object N" for label N."""
-    if labels is None:
-        return []
-    import numpy as np
+def _inputs(job: Job):
+    """The Sources, Params and objects (None for a photo) of a job: the seam between
+    files and the engine. A project brings its own; the flags given go on top."""
+    from dataclasses import replace
 
-    return [(f"Object {v}", labels == v) for v in np.unique(labels) if v != 0]
-
-
-def _sources(job: Job):
-    """The pipeline's Sources and Params for a job, and the objects' (name, mask) for
-    layers; the seam between files and engine."""
+    from pencilstudio import engine
     from pencilstudio.core.params import Params
+    from pencilstudio.io.project import PROJECT_SUFFIX, load_project
 
     if job.input.suffix.lower() == PROJECT_SUFFIX:
-        return _project_sources(job)
-    from pencilstudio.api import sources_for
-    from pencilstudio.io.images import load_image, load_labels, load_mask
+        project = load_project(job.input)
+        project = replace(project, params=project.params.replace(**job.params))
+        return engine.project_sources(project), project.params, project.objects
+
+    from pencilstudio.io.images import MAX_PIXELS, load_image, load_labels, load_mask
 
     params = Params(**job.params, auto_mask=job.auto_mask)
-    image = load_image(job.input, max_pixels=job.max_pixels)
+    limit = MAX_PIXELS if job.max_pixels is None else job.max_pixels
+    image = load_image(job.input, max_pixels=limit)
     shape = image.shape[:2]
     rho = foreground = labels = None
     if job.rho is not None:
-        rho = load_mask(job.rho, shape, max_pixels=job.max_pixels)
+        rho = load_mask(job.rho, shape, max_pixels=limit)
     if job.foreground is not None:
-        foreground = load_mask(job.foreground, shape, max_pixels=job.max_pixels)
+        foreground = load_mask(job.foreground, shape, max_pixels=limit)
     if job.objects is not None:
-        labels = load_labels(job.objects, shape, max_pixels=job.max_pixels)
-    sources = sources_for(image, params, rho=rho, foreground=foreground, labels=labels)
-    return sources, params, _label_masks(labels)
-
-
-def _project_sources(job: Job):
-    """A .pencil project: its photo, masks and parameters, with the flags given on top."""
-    from dataclasses import replace
-
-    from pencilstudio.io.layers import object_masks
-    from pencilstudio.io.project import decode_photo, load_project, project_sources
-
-    project = load_project(job.input)
-    project = replace(project, params=project.params.replace(**job.params))
-    sources = project_sources(project, decode_photo(project))
-    return sources, project.params, object_masks(project.objects)
+        labels = load_labels(job.objects, shape, max_pixels=limit)
+    sources = engine.sources_from(
+        image, params.texture, rho=rho, foreground=foreground, labels=labels
+    )
+    return sources, params, None
 
 
 # ---------------------------------------------------------------------------

@@ -530,8 +530,9 @@ def layer_names(path: Path) -> list[str]:
 
 @pytest.mark.parametrize("target", ["layers.ora", "layers.psd", "layers.tif", "layers/"])
 def test_project_layers_carry_the_object_names(photos, tmp_path, target):
+    from pencilstudio.core.objects import SceneObject
     from pencilstudio.core.params import Params
-    from pencilstudio.io.project import Project, SceneObject, save_project
+    from pencilstudio.io.project import Project, save_project
 
     (photo,) = photos("in.png")
     near, far, spoon = (np.zeros((H, W), bool) for _ in range(3))

@@ -44,16 +44,16 @@ def default_folder() -> Path:
 def project_job(document, path: Path) -> Callable[[], None]:
     """A job that saves ``document`` as it is now to ``path`` (run it off the GUI
     thread). The paint layer is copied now: strokes change it in place."""
+    from pencilstudio.engine import project_from
     from pencilstudio.gui.jobs import object_copies
-    from pencilstudio.io.project import Project, save_project
+    from pencilstudio.io.project import save_project
 
     paint = None if document.paint is None else document.paint.copy()
     photo, name, params = document.photo_bytes, document.photo_name, document.params
     objects = object_copies(document)
 
     def job() -> None:
-        unpainted = paint is None or not paint[..., 1].any()
-        project = Project(photo, name, params, None if unpainted else paint, objects)
+        project = project_from(photo, name, params, paint, objects)
         save_project(path, project)  # the photo's thumbnail: no render needed
 
     return job

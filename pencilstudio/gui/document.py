@@ -18,6 +18,7 @@ from PySide6.QtCore import QObject, Signal
 from pencilstudio.core.brush import Box
 from pencilstudio.core.params import Params
 from pencilstudio.core.pipeline import Sources
+from pencilstudio.engine import sources_from
 
 _revisions = itertools.count(1)
 
@@ -59,11 +60,11 @@ class Document(QObject):
 
     def sources(self) -> Sources:
         """The full-resolution sources, keyed by revision."""
-        return Sources(
+        return sources_from(
             self.image,
-            self.texture,
-            self.labels,
-            self.paint,
+            self.params.texture,
+            labels=self.labels,
+            paint=self.paint,
             keys={
                 "image": ("image", self.revision["image"]),
                 "texture": ("texture", self.params.texture),

@@ -5,8 +5,9 @@ from __future__ import annotations
 
 import dataclasses
 
+from pencilstudio import engine
 from pencilstudio.core.params import Params
-from pencilstudio.core.pipeline import LAYERS, Sources
+from pencilstudio.core.pipeline import Sources
 from pencilstudio.gui.document import Document
 
 
@@ -25,7 +26,7 @@ def export_drawing(document: Document, path):
     sources, params = snapshot(document)
 
     def job(pipeline):
-        save_image(path, pipeline.run(sources, params, ("drawing",))["drawing"])
+        save_image(path, engine.render(sources, params, ("drawing",), pipeline=pipeline)["drawing"])
         return path
 
     return job
@@ -38,15 +39,13 @@ def object_copies(document: Document) -> tuple:
 
 def export_layers(document: Document, path):
     """The layers, with the visible objects' masks as hidden layers."""
-    from pencilstudio.io.layers import LayerStack, object_masks, write_layers
+    from pencilstudio.io.layers import write_layers
 
     sources, params = snapshot(document)
-    masks = object_masks(object_copies(document))
+    objects = object_copies(document)
 
     def job(pipeline):
-        layers = pipeline.run(sources, params, LAYERS)
-        stack = LayerStack.from_arrays(layers, photo=sources.image, gamma=params.gamma, masks=masks)
-        write_layers(path, stack)
+        write_layers(path, engine.layer_stack(sources, params, objects=objects, pipeline=pipeline))
         return path
 
     return job
@@ -55,24 +54,19 @@ def export_layers(document: Document, path):
 def full_rho(document: Document):
     """The composed rho at full resolution (None when it is 1 everywhere)."""
     sources, params = snapshot(document)
-    return lambda pipeline: pipeline.run(sources, params, ("rho",))["rho"]
+    return lambda pipeline: engine.render(sources, params, ("rho",), pipeline=pipeline)["rho"]
 
 
 def save_project(document: Document, path):
     """Save photo, parameters, hand paint and objects as a project file."""
-    from pencilstudio.io.project import Project, save_project
+    from pencilstudio.io.project import save_project
 
     sources, params = snapshot(document)
     photo, name, objects = document.photo_bytes, document.photo_name, object_copies(document)
 
     def job(pipeline):
-        paint = sources.rho_paint
-        if paint is not None and not paint[..., 1].any():
-            paint = None  # nothing painted
-        project = Project(
-            photo=photo, photo_name=name, params=params, rho_paint=paint, objects=objects
-        )
-        drawing = pipeline.run(sources, params, ("drawing",))["drawing"]
+        project = engine.project_from(photo, name, params, sources.rho_paint, objects)
+        drawing = engine.render(sources, params, ("drawing",), pipeline=pipeline)["drawing"]
         save_project(path, project, drawing=drawing)
         return path
 

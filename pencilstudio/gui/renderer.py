@@ -27,6 +27,7 @@ from PySide6.QtCore import QObject, QTimer, Signal
 from pencilstudio.core.brush import Box, union
 from pencilstudio.core.color import lightness
 from pencilstudio.core.pipeline import Sources
+from pencilstudio.engine import sources_from
 from pencilstudio.gui import preview
 from pencilstudio.gui.document import Document
 from pencilstudio.gui.worker import Frame, RenderRequest, RenderThread, half_size, to_bgrx
@@ -225,11 +226,11 @@ class Renderer(QObject):
         if small.get("texture_spec") != spec:  # scale each tile once
             small["texture"] = preview.scale_texture(doc.texture, scale)
             small["texture_spec"] = spec
-        return Sources(
+        return sources_from(
             small["image"],
             small["texture"],
-            small["labels"],
-            small["paint"],
+            labels=small["labels"],
+            paint=small["paint"],
             keys={
                 "image": ("image", doc.revision["image"], shape),
                 "texture": ("texture", doc.params.texture, shape),

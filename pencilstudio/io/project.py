@@ -11,7 +11,8 @@ A project is a zip archive::
 Saving is atomic. Opening trusts nothing in the file: names, sizes, types and
 shapes are checked before anything large is read, so a damaged, hostile or
 newer file is refused with a :class:`~pencilstudio.errors.PencilError` and the
-caller's open document stays as it was.
+caller's open document stays as it was. This module reads and writes the format;
+:func:`pencilstudio.engine.project_sources` renders a project.
 """
 
 from __future__ import annotations
@@ -23,33 +24,31 @@ import os
 import re
 import warnings
 import zipfile
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from PIL import Image, ImageOps
 
-from pencilstudio.core.objects import SceneObject, labels_from_masks
+from pencilstudio.core.objects import SceneObject
 from pencilstudio.core.params import Params
-from pencilstudio.core.pipeline import Pipeline, Sources
 from pencilstudio.errors import PencilError
-from pencilstudio.io.layers import LayerStack, atomic_file, encode_png, thumbnail, zip_entry
+from pencilstudio.io.images import MAX_PIXELS
+from pencilstudio.io.layers import atomic_file, encode_png, thumbnail, zip_entry
 
 __all__ = [
     "FORMAT",
     "FORMAT_VERSION",
+    "PROJECT_SUFFIX",
     "Project",
+    "decode_photo",
     "load_project",
-    "project_sources",
-    "render_project",
     "save_project",
 ]
 
 FORMAT = "pencilstudio-project"
 FORMAT_VERSION = 1
 PROJECT_SUFFIX = ".pencil"
-MAX_PIXELS = 100_000_000  # as load_image's default
 MAX_OBJECTS = 65535  # labels are uint16
 MANIFEST = "manifest.json"
 RHO_ENTRY = "rho_paint.npy"
@@ -482,7 +481,7 @@ def load_project(path: str | os.PathLike) -> Project:
         raise PencilError(f"cannot open {path}: not enough memory") from None
 
 
-# --- rendering --------------------------------------------------------------------------------
+# --- the photograph ----------------------------------------------------------------------------
 
 
 def decode_photo(project: Project) -> np.ndarray:
@@ -498,47 +497,3 @@ def decode_photo(project: Project) -> np.ndarray:
             f"but the project's masks are {shape[1]} x {shape[0]}"
         )
     return image
-
-
-def project_sources(project: Project, image: np.ndarray) -> Sources:
-    """The engine's ``Sources`` for a project: photo, texture, object labels, rho paint.
-
-    The editor should build its render sources the same way, so that an open
-    document and its reopened file give the same drawing.
-    """
-    from pencilstudio.io.textures import load_texture
-
-    objects = project.objects
-    labels = labels_from_masks([o.mask for o in objects], [o.visible for o in objects])
-    texture = load_texture(project.params.texture)
-    return Sources(image, texture, labels, project.rho_paint)
-
-
-def render_project(
-    project: Project,
-    *,
-    cancelled: Callable[[], bool] | None = None,
-    progress: Callable[[str, int, int], None] | None = None,
-) -> LayerStack:
-    """Render a project headless, ready for :func:`~pencilstudio.io.layers.write_layers`.
-
-    Parameters
-    ----------
-    project : Project
-    cancelled, progress : callable, optional
-        Passed to ``Pipeline.run``.
-
-    Returns
-    -------
-    LayerStack
-        The drawing P (Eq. 12), T, C, D, rho, the photo and the object masks.
-    """
-    image = decode_photo(project)
-    sources = project_sources(project, image)
-    result = Pipeline(cache_bytes=0).run(
-        sources, project.params, cancelled=cancelled, progress=progress
-    )
-    from pencilstudio.io.layers import object_masks
-
-    masks = object_masks(project.objects)
-    return LayerStack.from_arrays(result, photo=image, gamma=project.params.gamma, masks=masks)

@@ -423,7 +423,7 @@ def test_layer_stack_checks_shapes():
 
 
 def test_object_layers_are_named_after_the_visible_objects():
-    from pencilstudio.io.project import SceneObject
+    from pencilstudio.core.objects import SceneObject
 
     mask = np.zeros((H, W), bool)
     mask[:5, :5] = True

@@ -15,6 +15,7 @@ import pytest
 from PIL import Image
 from skimage.data import coffee
 
+from pencilstudio import engine
 from pencilstudio.core.objects import SceneObject, labels_from_masks
 from pencilstudio.core.params import Params
 from pencilstudio.core.pipeline import LAYERS, Pipeline, Sources
@@ -26,7 +27,6 @@ from pencilstudio.io.project import (
     FORMAT_VERSION,
     Project,
     load_project,
-    render_project,
     save_project,
 )
 from pencilstudio.io.textures import load_texture
@@ -174,7 +174,15 @@ def test_reopened_project_renders_the_same_drawing_bit_for_bit(tmp_path, orienta
     for name in LAYERS:
         assert np.array_equal(getattr(reopened, name), expected[name]), name
     assert np.array_equal(reopened.photo, load_image(photo_path))
-    assert [name for name, _ in reopened.masks] == ["saucer", "tasse à café ☕"]  # spoon is hidden
+    # the visible objects, as the editor exports them ("spoon" is hidden)
+    assert [name for name, _ in reopened.masks] == ["saucer", "tasse à café ☕"]
+    np.testing.assert_array_equal(reopened.masks[1][1], things[1].mask)
+
+
+def render_project(project):
+    return engine.layer_stack(
+        engine.project_sources(project), project.params, objects=project.objects
+    )
 
 
 def test_rendered_project_exports_layers(tmp_path, saved):
@@ -187,7 +195,16 @@ def test_rendered_project_exports_layers(tmp_path, saved):
 def test_render_refuses_a_photo_that_does_not_match_its_masks(project):
     other = Project(jpeg_bytes(), "x.jpg", objects=objects((W, H)))
     with pytest.raises(PencilError, match=r"x\.jpg is 96 x 64 but the project's masks are 64 x 96"):
-        render_project(other)
+        engine.project_sources(other)
+
+
+def test_an_empty_paint_layer_is_not_saved():
+    empty = np.zeros((H, W, 2), np.float32)
+    assert engine.project_from(jpeg_bytes(), "a.jpg", PARAMS, empty, ()).rho_paint is None
+    painted = empty.copy()
+    painted[3, 4] = (0.0, 0.25)
+    kept = engine.project_from(jpeg_bytes(), "a.jpg", PARAMS, painted, objects())
+    assert kept.rho_paint is painted and len(kept.objects) == 3
 
 
 # --- saving ---------------------------------------------------------------------------------
