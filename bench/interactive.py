@@ -37,7 +37,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from pencilstudio import engine  # noqa: E402
 from pencilstudio.core.params import Params  # noqa: E402
-from pencilstudio.gui.jobs import snapshot  # noqa: E402
 from pencilstudio.gui.main_window import MainWindow  # noqa: E402
 
 BUDGET_MS = {"dab": 30, "stroke move": 30, "gamma": 100, "neighborhood": 100, "kappa": 400}
@@ -248,7 +247,7 @@ def main() -> int:
     bench.idle()
 
     # peers in the same process
-    sources, params = snapshot(window.document)
+    sources = window.document.snapshot().sources
     t = time.perf_counter()
     engine.render(sources, Params(), ("drawing",))
     full_render = time.perf_counter() - t

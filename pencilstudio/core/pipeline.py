@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import threading
 from collections import OrderedDict
 from collections.abc import Callable, Hashable, Mapping
 from concurrent.futures import ThreadPoolExecutor
@@ -198,7 +199,17 @@ def _crop(value, box):
 #: pixels per strip of a pointwise stage: its temporaries (of up to three channels)
 #: stay in the cores' caches (64 rows of a 12 MP photo were 4x this, and 2x slower)
 STRIP_PIXELS = 1 << 16
-_STRIPS = ThreadPoolExecutor(max(1, min(4, os.cpu_count() or 1)), "pencilstudio-strip")
+_STRIPS: ThreadPoolExecutor | None = None
+_STRIPS_LOCK = threading.Lock()  # renders run on several threads
+
+
+def _strip_pool() -> ThreadPoolExecutor:
+    """The threads of pointwise stages, started by the first render that needs them."""
+    global _STRIPS
+    with _STRIPS_LOCK:
+        if _STRIPS is None:
+            _STRIPS = ThreadPoolExecutor(max(1, min(4, os.cpu_count() or 1)), "pencilstudio-strip")
+        return _STRIPS
 
 
 def _in_strips(func, args, kwargs):
@@ -229,7 +240,7 @@ def _in_strips(func, args, kwargs):
         y1 = min(y0 + step, h)
         out[y0:y1] = func(*rows(y0, y1), **kwargs)
 
-    for _ in _STRIPS.map(strip, range(step, h, step)):
+    for _ in _strip_pool().map(strip, range(step, h, step)):
         pass
     return out
 

@@ -18,17 +18,17 @@ from __future__ import annotations
 
 import json
 import time
-import traceback
 import uuid
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
 
-from PySide6.QtCore import QLockFile, QObject, QStandardPaths, Qt, QThread, QTimer, Signal
+from PySide6.QtCore import QLockFile, QObject, QStandardPaths, Qt, QTimer, Signal
 from PySide6.QtGui import QPixmap
 from PySide6.QtWidgets import QMessageBox
 
 from pencilstudio.errors import PencilError
+from pencilstudio.gui.jobs import Job
 
 #: How often unsaved changes are autosaved (milliseconds).
 AUTOSAVE_MS = 60_000
@@ -39,46 +39,6 @@ def default_folder() -> Path:
     """``autosave`` in the user's data folder (QStandardPaths.AppDataLocation)."""
     location = QStandardPaths.StandardLocation.AppDataLocation
     return Path(QStandardPaths.writableLocation(location)) / "autosave"
-
-
-def project_job(document, path: Path) -> Callable[[], None]:
-    """A job that saves ``document`` as it is now to ``path`` (run it off the GUI
-    thread). The paint layer is copied now: strokes change it in place."""
-    from pencilstudio.engine import project_from
-    from pencilstudio.gui.jobs import object_copies
-    from pencilstudio.io.project import save_project
-
-    paint = None if document.paint is None else document.paint.copy()
-    photo, name, params = document.photo_bytes, document.photo_name, document.params
-    objects = object_copies(document)
-
-    def job() -> None:
-        project = project_from(photo, name, params, paint, objects)
-        save_project(path, project)  # the photo's thumbnail: no render needed
-
-    return job
-
-
-class _Writer(QThread):
-    """Runs one job, then sets :attr:`error` (None on success) and emits ``done()``."""
-
-    done = Signal()
-
-    def __init__(self, job: Callable[[], None], parent=None) -> None:
-        super().__init__(parent)
-        self.setObjectName("autosave")
-        self.job = job
-        self.error: str | None = None
-
-    def run(self) -> None:
-        try:
-            self.job()
-        except PencilError as error:
-            self.error = str(error)
-        except Exception as error:  # a bug: say so, keep the editor running
-            traceback.print_exc()
-            self.error = f"{type(error).__name__}: {error}"
-        self.done.emit()
 
 
 class Autosave(QObject):
@@ -113,7 +73,7 @@ class Autosave(QObject):
         self._folder = Path(folder) if folder is not None else None
         self.session = uuid.uuid4().hex[:12]
         self._lock: QLockFile | None = None  # held while our autosave file exists
-        self._writer: _Writer | None = None
+        self._job: Job | None = None  # the autosave being written
         self._changes = 0  # undo index moves so far
         self._written = 0  # ... when the last autosave was taken
         self._taking = 0
@@ -150,7 +110,7 @@ class Autosave(QObject):
     @property
     def busy(self) -> bool:
         """Whether an autosave is being written."""
-        return self._writer is not None
+        return self._job is not None
 
     @property
     def up_to_date(self) -> bool:
@@ -172,14 +132,19 @@ class Autosave(QObject):
             return
         try:
             self._hold_lock()
-            job = project_job(self.document, self.path)
         except PencilError as error:
             self._report(str(error))
             return
+        from pencilstudio.io.project import save_project
+
+        state, path = self.document.snapshot(), self.path
         self._taking = self._changes
-        writer = self._writer = _Writer(job, self)
-        writer.done.connect(lambda: self._on_written(writer))
-        writer.start()
+        self._job = self.window.jobs.run(
+            lambda: save_project(path, state.project()),  # the photo's thumbnail: no render
+            self._on_written,
+            self._on_failed,
+            bound=False,
+        )
 
     def _hold_lock(self) -> None:
         if self._lock is not None:
@@ -199,19 +164,15 @@ class Autosave(QObject):
 
     def _settle(self) -> None:
         """Wait for a running autosave and take its result now."""
-        if self._writer is not None:
-            self._writer.wait()
-            self._on_written(self._writer)
+        if self._job is not None:
+            self.window.jobs.wait(self._job)
 
-    def _on_written(self, writer: _Writer) -> None:
-        if writer is not self._writer:  # settled already
-            return
-        self._writer = None
-        writer.wait()  # it has emitted; let run() return
-        writer.deleteLater()
-        if writer.error is not None:
-            self._report(writer.error)
-            return
+    def _on_failed(self, message: str) -> None:
+        self._job = None
+        self._report(message)
+
+    def _on_written(self, _) -> None:
+        self._job = None
         self._written = self._taking
         if self._finished or not self.unsaved:  # closed, saved or undone meanwhile
             self._remove()

@@ -9,6 +9,7 @@ a big array per edit, and a new photo never collides with an old one.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 from pathlib import Path
 
@@ -16,11 +17,30 @@ import numpy as np
 from PySide6.QtCore import QObject, Signal
 
 from pencilstudio.core.brush import Box
+from pencilstudio.core.objects import SceneObject
 from pencilstudio.core.params import Params
 from pencilstudio.core.pipeline import Sources
-from pencilstudio.engine import sources_from
+from pencilstudio.engine import project_from, sources_from
+from pencilstudio.io.project import Project
 
 _revisions = itertools.count(1)
+
+
+@dataclasses.dataclass(frozen=True)
+class Snapshot:
+    """The document as it was at one moment, for work on another thread while
+    editing goes on: the paint layer and the masks are copies."""
+
+    sources: Sources
+    params: Params
+    objects: tuple[SceneObject, ...]
+    photo: bytes | None
+    photo_name: str
+
+    def project(self) -> Project:
+        """The project this state saves as."""
+        paint = self.sources.rho_paint
+        return project_from(self.photo, self.photo_name, self.params, paint, self.objects)
 
 
 class Document(QObject):
@@ -49,7 +69,7 @@ class Document(QObject):
         self.image: np.ndarray | None = None
         self.params = params if params is not None else Params()
         self.paint: np.ndarray | None = None
-        self.objects: tuple = ()  # core.objects.SceneObject records, farthest first
+        self.objects: tuple[SceneObject, ...] = ()  # farthest first
         self.labels: np.ndarray | None = None  # depth labels of the visible objects
         self.revision = {"image": 0, "paint": 0, "labels": 0}
 
@@ -72,6 +92,14 @@ class Document(QObject):
                 "rho_paint": ("paint", self.revision["paint"]) if self.paint is not None else None,
             },
         )
+
+    def snapshot(self) -> Snapshot:
+        """The document as it is now (strokes keep changing the live layers in place)."""
+        sources = self.sources()
+        if sources.rho_paint is not None:
+            sources = dataclasses.replace(sources, rho_paint=sources.rho_paint.copy())
+        objects = tuple(dataclasses.replace(o, mask=o.mask.copy()) for o in self.objects)
+        return Snapshot(sources, self.params, objects, self.photo_bytes, self.photo_name)
 
     # -- edits --------------------------------------------------------------------
     def set_photo(
@@ -187,8 +215,6 @@ class Document(QObject):
 
 def _writable(obj):
     """The object with a bool mask the editor may paint in place."""
-    import dataclasses
-
     mask = obj.mask
     if mask.dtype == np.bool_ and mask.flags.writeable and mask.flags.c_contiguous:
         return obj

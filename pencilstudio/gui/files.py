@@ -7,14 +7,13 @@ document stays as it was.
 
 from __future__ import annotations
 
-import threading
 from pathlib import Path
 
-from PySide6.QtCore import QEventLoop, QObject, Qt, QTimer, Signal
-from PySide6.QtWidgets import QApplication, QFileDialog
+from PySide6.QtCore import QObject, Signal
+from PySide6.QtWidgets import QFileDialog
 
+from pencilstudio import engine
 from pencilstudio.errors import PencilError
-from pencilstudio.gui import jobs
 
 PROJECT_SUFFIX = ".pencil"
 PHOTO_FILTER = (
@@ -24,41 +23,6 @@ PHOTO_FILTER = (
 PROJECT_FILTER = "PencilStudio projects (*.pencil)"
 DRAWING_FILTER = "PNG (*.png);;JPEG (*.jpg *.jpeg);;TIFF (*.tif *.tiff)"
 LAYERS_FILTER = "OpenRaster (*.ora);;Photoshop (*.psd);;Layered TIFF (*.tif *.tiff)"
-
-
-def off_gui_thread(read):
-    """``read()`` on a thread of its own while the window keeps painting.
-
-    Decoding a 12 MP photo takes a few tenths of a second; meanwhile the event loop
-    runs without user input (so nothing can start over the half-open file) and the
-    window repaints. Returns what ``read`` returns, or raises what it raised.
-    """
-    result = {}
-
-    def work():
-        try:
-            result["value"] = read()
-        except BaseException as error:  # handed to the GUI thread below
-            result["error"] = error
-
-    thread = threading.Thread(target=work, name="pencilstudio-open", daemon=True)
-    thread.start()
-    thread.join(0.03)  # small files never spin an event loop
-    if thread.is_alive():
-        loop = QEventLoop()
-        poll = QTimer(interval=10)
-        poll.timeout.connect(lambda: thread.is_alive() or loop.quit())
-        QApplication.setOverrideCursor(Qt.CursorShape.BusyCursor)
-        poll.start()
-        try:
-            loop.exec(QEventLoop.ProcessEventsFlag.ExcludeUserInputEvents)
-        finally:
-            poll.stop()
-            QApplication.restoreOverrideCursor()
-        thread.join()
-    if "error" in result:
-        raise result["error"]
-    return result["value"]
 
 
 class Files(QObject):
@@ -127,7 +91,7 @@ class Files(QObject):
                 raise PencilError(f"cannot read {path}: {error.strerror or error}") from None
             return image, photo_bytes
 
-        image, photo_bytes = off_gui_thread(read)
+        image, photo_bytes = self.window.jobs.result(read)
         params = self.window.presets.new_photo_params()  # a fresh start, or None: keep
         self.window.show_document(
             image.shape,
@@ -147,14 +111,14 @@ class Files(QObject):
     def _open_project(self, path: Path, *, keep_path: bool = True) -> None:
         from pencilstudio.io.project import decode_photo, load_project
 
-        project = off_gui_thread(lambda: load_project(path))
+        project = self.window.jobs.result(lambda: load_project(path))
         h, w = project.shape or (0, 0)
         if h * w > self.window.max_pixels:
             raise PencilError(
                 f"cannot open {path}: {w} x {h} pixels is more than the editor "
                 f"opens ({self.window.max_pixels:,})"
             )
-        image = off_gui_thread(lambda: decode_photo(project))
+        image = self.window.jobs.result(lambda: decode_photo(project))
         if image.shape[0] * image.shape[1] > self.window.max_pixels:
             raise PencilError(
                 f"cannot open {path}: its photo has more pixels than the editor "
@@ -209,9 +173,17 @@ class Files(QObject):
     def write_project(self, path, *, then=None) -> None:
         """Save photo, parameters, paint and objects as a ``.pencil`` file;
         then call ``then()`` (if given; not after a failure)."""
+        from pencilstudio.io.project import save_project
+
         path = Path(path)
         undo = self.window.undo
         clean_at = undo.index()
+        state = self.document.snapshot()
+
+        def write():
+            with self.window.renderer.full_pipeline() as pipeline:
+                layers = engine.render(state.sources, state.params, ("drawing",), pipeline=pipeline)
+            save_project(path, state.project(), drawing=layers["drawing"])
 
         def done(_):
             self.document.project_path = path
@@ -224,9 +196,7 @@ class Files(QObject):
             if then is not None:
                 then()
 
-        self._run(
-            jobs.save_project(self.document, path), f"Saving {path.name}…", done, "Saving failed"
-        )
+        self._run(write, f"Saving {path.name}…", done, "Saving failed")
 
     # -- exporting ------------------------------------------------------------------------
     def choose_export(self) -> None:
@@ -249,11 +219,32 @@ class Files(QObject):
 
     def export_drawing(self, path) -> None:
         """Render at full resolution and save (PNG, JPEG or TIFF by extension)."""
-        self._export(path, jobs.export_drawing(self.document, path))
+        from pencilstudio.io.images import save_image
+
+        state = self.document.snapshot()
+
+        def export():
+            with self.window.renderer.full_pipeline() as pipeline:
+                layers = engine.render(state.sources, state.params, ("drawing",), pipeline=pipeline)
+            save_image(path, layers["drawing"])
+
+        self._export(path, export)
 
     def export_layers(self, path) -> None:
-        """Render at full resolution and write a layered file (ORA, PSD, TIFF)."""
-        self._export(path, jobs.export_layers(self.document, path))
+        """Render at full resolution and write a layered file (ORA, PSD, TIFF), with
+        the visible objects' masks as hidden layers."""
+        from pencilstudio.io.layers import write_layers
+
+        state = self.document.snapshot()
+
+        def export():
+            with self.window.renderer.full_pipeline() as pipeline:
+                stack = engine.layer_stack(
+                    state.sources, state.params, objects=state.objects, pipeline=pipeline
+                )
+            write_layers(path, stack)
+
+        self._export(path, export)
 
     def _export(self, path, job) -> None:
         def done(_):
@@ -262,8 +253,6 @@ class Files(QObject):
 
         self._run(job, f"Exporting {Path(path).name}…", done, "Export failed")
 
-    def _run(self, job, message: str, done, failure: str) -> None:
+    def _run(self, work, message: str, done, failure: str) -> None:
         self.window.status.showMessage(message)
-        self.window.renderer.call(
-            "full", job, done, lambda error: self.window.report_error(failure, error)
-        )
+        self.window.jobs.run(work, done, lambda error: self.window.report_error(failure, error))

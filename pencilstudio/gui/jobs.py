@@ -1,73 +1,189 @@
-"""One-off jobs for the full-resolution worker: each takes a snapshot of the
-document now and returns a ``job(pipeline)`` to run on the worker thread."""
+"""One-off background work: ``jobs.run(work, done, failed)``.
+
+``work()`` runs on a pool thread (created on first use); ``done(result)`` or
+``failed(message)`` then runs on the GUI thread, once. Renders have their own
+newest-wins worker (:mod:`pencilstudio.gui.worker`); everything else that must
+not hold up the GUI thread is a job: decoding a photo, exports, saves and
+autosaves, GrabCut, saliency, the tone curve's solve. A job that needs the
+full-size pipeline borrows it (``Renderer.full_pipeline``). :class:`Latest` runs
+jobs for a value that keeps changing (a slider's), for the newest value only.
+
+:func:`describe` is the one place that turns a worker's exception into the line
+the user reads.
+"""
 
 from __future__ import annotations
 
-import dataclasses
+import logging
+from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor, wait
+from dataclasses import dataclass, field
 
-from pencilstudio import engine
-from pencilstudio.core.params import Params
-from pencilstudio.core.pipeline import Sources
-from pencilstudio.gui.document import Document
+from PySide6.QtCore import QEventLoop, QObject, Qt, QTimer, Signal
+from PySide6.QtWidgets import QApplication
 
+from pencilstudio.errors import PencilError
 
-def snapshot(document: Document) -> tuple[Sources, Params]:
-    """The sources and parameters as they are now (the paint layer copied, as
-    strokes keep changing it in place)."""
-    sources = document.sources()
-    if sources.rho_paint is not None:
-        sources = dataclasses.replace(sources, rho_paint=sources.rho_paint.copy())
-    return sources, document.params
+log = logging.getLogger("pencilstudio")
+
+_UNBOUND = object()
 
 
-def export_drawing(document: Document, path):
-    from pencilstudio.io.images import save_image
-
-    sources, params = snapshot(document)
-
-    def job(pipeline):
-        save_image(path, engine.render(sources, params, ("drawing",), pipeline=pipeline)["drawing"])
-        return path
-
-    return job
-
-
-def object_copies(document: Document) -> tuple:
-    """The objects with copies of their masks (the brush paints them in place)."""
-    return tuple(dataclasses.replace(o, mask=o.mask.copy()) for o in document.objects)
+def describe(error: BaseException) -> str:
+    """What the user reads when background work fails: a PencilError's reason,
+    or, for a bug, its type and message (the traceback goes to the log)."""
+    if isinstance(error, PencilError):
+        return str(error)
+    if isinstance(error, MemoryError):
+        return "not enough memory"
+    log.error("background work failed", exc_info=error)
+    return f"{type(error).__name__}: {error}"
 
 
-def export_layers(document: Document, path):
-    """The layers, with the visible objects' masks as hidden layers."""
-    from pencilstudio.io.layers import write_layers
+@dataclass(eq=False)
+class Job:
+    """One piece of background work and what to do with its outcome."""
 
-    sources, params = snapshot(document)
-    objects = object_copies(document)
-
-    def job(pipeline):
-        write_layers(path, engine.layer_stack(sources, params, objects=objects, pipeline=pipeline))
-        return path
-
-    return job
-
-
-def full_rho(document: Document):
-    """The composed rho at full resolution (None when it is 1 everywhere)."""
-    sources, params = snapshot(document)
-    return lambda pipeline: engine.render(sources, params, ("rho",), pipeline=pipeline)["rho"]
+    work: Callable[[], object]
+    done: Callable[[object], None] | None
+    failed: Callable[[str], None] | None
+    epoch: object
+    future: Future | None = None
+    result: object = None
+    error: str | None = field(default=None)
 
 
-def save_project(document: Document, path):
-    """Save photo, parameters, hand paint and objects as a project file."""
-    from pencilstudio.io.project import save_project
+class Jobs(QObject):
+    """Runs one-off work on a small thread pool and hands the outcome back.
 
-    sources, params = snapshot(document)
-    photo, name, objects = document.photo_bytes, document.photo_name, object_copies(document)
+    Parameters
+    ----------
+    parent : QObject, optional
+    threads : int
+        Pool size.
+    epoch : callable, optional
+        ``epoch()`` names the current document (the photo's revision): the outcome
+        of a job started under another epoch is dropped, unless it was run with
+        ``bound=False``.
 
-    def job(pipeline):
-        project = engine.project_from(photo, name, params, sources.rho_paint, objects)
-        drawing = engine.render(sources, params, ("drawing",), pipeline=pipeline)["drawing"]
-        save_project(path, project, drawing=drawing)
-        return path
+    Signals
+    -------
+    failed(str)   a job without its own ``failed`` failed, for this reason
+    """
 
-    return job
+    failed = Signal(str)
+    _finished = Signal(object)
+
+    def __init__(self, parent=None, *, threads: int = 2, epoch=None) -> None:
+        super().__init__(parent)
+        self._threads = threads
+        self._epoch = epoch or (lambda: None)
+        self._pool: ThreadPoolExecutor | None = None
+        self._running: set[Job] = set()
+        self._finished.connect(self._deliver, Qt.ConnectionType.QueuedConnection)
+
+    @property
+    def busy(self) -> bool:
+        """Whether any job's outcome is still to come."""
+        return bool(self._running)
+
+    def _executor(self) -> ThreadPoolExecutor:
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(self._threads, "pencilstudio-job")
+        return self._pool
+
+    def run(
+        self,
+        work: Callable[[], object],
+        done: Callable[[object], None] | None = None,
+        failed: Callable[[str], None] | None = None,
+        *,
+        bound: bool = True,
+    ) -> Job:
+        """Run ``work()`` on a pool thread; then ``done(result)`` or ``failed(message)``
+        on this thread (``failed`` defaults to the :attr:`failed` signal)."""
+        job = Job(work, done, failed, self._epoch() if bound else _UNBOUND)
+        self._running.add(job)
+        job.future = self._executor().submit(self._work, job)
+        return job
+
+    def _work(self, job: Job) -> None:  # on a pool thread
+        try:
+            job.result = job.work()
+        except Exception as error:
+            job.error = describe(error)
+        self._finished.emit(job)
+
+    def _deliver(self, job: Job) -> None:
+        if job not in self._running:  # delivered already by wait(), or shut down
+            return
+        self._running.discard(job)
+        if job.epoch is not _UNBOUND and job.epoch != self._epoch():
+            return  # another photo was opened meanwhile
+        if job.error is None:
+            if job.done is not None:
+                job.done(job.result)
+        elif job.failed is not None:
+            job.failed(job.error)
+        else:
+            self.failed.emit(job.error)
+
+    def wait(self, job: Job) -> None:
+        """Block until ``job`` has run, and hand its outcome over now."""
+        wait([job.future])
+        self._deliver(job)
+
+    def result(self, work: Callable[[], object]):
+        """``work()`` on a pool thread while the window keeps painting (user input is
+        held meanwhile, so nothing can start over what it prepares); returns what it
+        returns, or raises what it raised."""
+        future = self._executor().submit(work)
+        if not wait([future], timeout=0.03).done:  # quick work never spins a loop
+            loop = QEventLoop()
+            poll = QTimer(interval=10)
+            poll.timeout.connect(lambda: future.done() and loop.quit())
+            QApplication.setOverrideCursor(Qt.CursorShape.BusyCursor)
+            poll.start()
+            try:
+                loop.exec(QEventLoop.ProcessEventsFlag.ExcludeUserInputEvents)
+            finally:
+                poll.stop()
+                QApplication.restoreOverrideCursor()
+        return future.result()
+
+    def shutdown(self) -> None:
+        """Wait for the jobs that run, drop those not started; no outcome is delivered."""
+        self._running.clear()
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+
+class Latest:
+    """``func(value)`` in a job for the newest value only, one at a time: values
+    submitted while one runs replace each other, and ``done(value, result)`` is
+    called for the newest (for the tone curve of a dragged kappa, thumbnails)."""
+
+    def __init__(self, jobs: Jobs, func: Callable, done: Callable) -> None:
+        self.jobs, self.func, self.done = jobs, func, done
+        self._value, self._serial, self._running = None, 0, False
+
+    def submit(self, value) -> None:
+        self._value, self._serial = value, self._serial + 1
+        if not self._running:
+            self._start()
+
+    def _start(self) -> None:
+        value, serial, self._running = self._value, self._serial, True
+        self.jobs.run(
+            lambda: self.func(value),
+            lambda result: self._ended(serial, value, result),
+            lambda reason: self._ended(serial, value, None, failed=True),  # (logged)
+        )
+
+    def _ended(self, serial: int, value, result, *, failed: bool = False) -> None:
+        self._running = False
+        if serial != self._serial:
+            self._start()  # a newer value came meanwhile
+        elif not failed:
+            self.done(value, result)

@@ -17,15 +17,16 @@ from PySide6.QtWidgets import (
     QToolBar,
 )
 
+from pencilstudio import engine
 from pencilstudio.core.params import Params
 from pencilstudio.errors import PencilError
-from pencilstudio.gui import jobs
 from pencilstudio.gui.about_dialog import AboutDialog
 from pencilstudio.gui.autosave import AUTOSAVE_MS, Autosave
 from pencilstudio.gui.canvas import Canvas
 from pencilstudio.gui.commands import SetParams, seal
 from pencilstudio.gui.document import Document
 from pencilstudio.gui.files import Files
+from pencilstudio.gui.jobs import Jobs
 from pencilstudio.gui.objects import Objects
 from pencilstudio.gui.painting import TARGETS, BrushSettings, Painter
 from pencilstudio.gui.panels.mask import MaskPanel
@@ -79,7 +80,8 @@ class MainWindow(QMainWindow):
         self.store = Store(settings if settings is not None else QSettings())
         self.document = Document(self._saved_params(), self)
         self.undo = QUndoStack(self)
-        self.renderer = Renderer(self.document, self)
+        self.jobs = Jobs(self, epoch=lambda: self.document.revision["image"])
+        self.renderer = Renderer(self.document, self.jobs, self)
         self.brush = BrushSettings(self)
         self.painter = Painter(self.document, self.undo, self.brush, self)
         self.files = Files(self)
@@ -274,6 +276,7 @@ class MainWindow(QMainWindow):
         r.histogramReady.connect(self.tone.set_histogram)
         r.progressed.connect(lambda info: self.status.show_progress(info[0], *info[2:]))
         r.failed.connect(lambda message: self.report_error("Rendering failed", message))
+        self.jobs.failed.connect(lambda message: self.report_error("Something failed", message))
         canvas.viewResized.connect(r.set_view_size)
         canvas.zoomChanged.connect(self.status.set_zoom)
         canvas.strokeStarted.connect(r.begin_gesture)
@@ -431,7 +434,13 @@ class MainWindow(QMainWindow):
         """Swap rho = 1 and 0 (needs the full-resolution rho first)."""
         if self.document.image is None:
             return
-        self.renderer.call("full", jobs.full_rho(self.document), self.painter.invert)
+        sources, params = self.document.snapshot().sources, self.document.params
+
+        def full_rho():
+            with self.renderer.full_pipeline() as pipeline:
+                return engine.render(sources, params, ("rho",), pipeline=pipeline)["rho"]
+
+        self.jobs.run(full_rho, self.painter.invert)
 
     # -- view ------------------------------------------------------------------------------
     def set_view(self, view: str) -> None:
@@ -498,6 +507,7 @@ class MainWindow(QMainWindow):
             return
         self._save()
         self.renderer.shutdown()
+        self.jobs.shutdown()
         self.tone.plot.shutdown()
         self.presets.shutdown()
         super().closeEvent(event)

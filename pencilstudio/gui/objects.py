@@ -287,11 +287,11 @@ class Objects(QObject):
         width = max(2, round(self.window.brush.size / 4))
         target = self.document.objects[self.current].mask if self.current >= 0 else None
 
-        def job(pipeline):
+        def cut():
             scribbles = scribble_map(image.shape[:2], marks, width) if marks else None
             return grabcut_select(image, rect=rect, scribbles=scribbles)
 
-        self._run(job, "Cutting out the object…", lambda mask: self._apply(mask, target))
+        self._run(cut, "Cutting out the object…", lambda mask: self._apply(mask, target))
 
     def from_saliency(self) -> None:
         """Start an object from the salient region (``core.mask.foreground_from_saliency``)."""
@@ -301,12 +301,12 @@ class Objects(QObject):
 
         image = self.document.image
         self._run(
-            lambda pipeline: foreground_from_saliency(image).astype(bool),
+            lambda: foreground_from_saliency(image).astype(bool),
             "Finding the salient object…",
             lambda mask: self._apply(mask, None, SALIENT_NAME),
         )
 
-    def _run(self, job, message: str, done) -> None:
+    def _run(self, work, message: str, done) -> None:
         self._pending += 1
         self.busy.emit(message)
 
@@ -320,7 +320,7 @@ class Objects(QObject):
             self.busy.emit("")
             self.window.report_error("Selection failed", error)
 
-        self.window.renderer.call("full", job, finished, failed)
+        self.window.jobs.run(work, finished, failed)
 
     def _apply(self, mask: np.ndarray, target: np.ndarray | None, name: str | None = None):
         """Put a cut-out into the object holding ``target`` (if it still exists),

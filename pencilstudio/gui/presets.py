@@ -17,8 +17,8 @@ from PySide6.QtWidgets import QFileDialog, QInputDialog, QMessageBox
 from pencilstudio.core.params import Params
 from pencilstudio.errors import PencilError
 from pencilstudio.gui.commands import SetParams, seal
+from pencilstudio.gui.jobs import Jobs, Latest
 from pencilstudio.gui.panels.presets import THUMB, PresetsPanel
-from pencilstudio.gui.worker import LatestCall
 from pencilstudio.io import presets as files
 from pencilstudio.io.presets import Preset
 
@@ -34,7 +34,7 @@ def thumbnails(request) -> list[np.ndarray | None]:
     Runs on a worker thread; each drawing is a preview of the whole photo (the
     window and texture scaled as the canvas' preview scales them).
     """
-    from pencilstudio.core.pipeline import Pipeline, Sources
+    from pencilstudio import engine
     from pencilstudio.gui.preview import downscale, preview_params, scale_texture
     from pencilstudio.io.textures import load_texture
 
@@ -54,9 +54,8 @@ def thumbnails(request) -> list[np.ndarray | None]:
         except PencilError:  # a preset's texture file is gone: nothing to show
             out.append(None)
             continue
-        layers = Pipeline(cache_bytes=0).run(
-            Sources(small, texture), preview_params(params, scale), ("drawing",)
-        )
+        sources = engine.sources_from(small, texture)
+        layers = engine.render(sources, preview_params(params, scale), ("drawing",))
         drawing = np.clip(layers["drawing"] * 255 + 0.5, 0, 255).astype(np.uint8)
         canvas = np.full((THUMB[1], THUMB[0], 3), 255, np.uint8)  # centred on white
         y, x = (THUMB[1] - drawing.shape[0]) // 2, (THUMB[0] - drawing.shape[1]) // 2
@@ -93,16 +92,15 @@ class Presets(QObject):
         self.panel.importRequested.connect(self.choose_import)
         self.panel.exportRequested.connect(self.choose_export)
         self.panel.deleteRequested.connect(self.confirm_delete)
-        self._painter = LatestCall(thumbnails, self)
-        self._painter.done.connect(self._on_thumbnails)
-        self._painter.start()
+        self._jobs = Jobs(self, threads=1)
+        self._painter = Latest(self._jobs, thumbnails, self._on_thumbnails)
         self._request = None
         self.document.photoChanged.connect(self._draw_thumbnails)
         self.document.paramsChanged.connect(lambda old, new: self._show_current())
         self.reload()
 
     def shutdown(self) -> None:
-        self._painter.stop()
+        self._jobs.shutdown()
 
     # -- the list ---------------------------------------------------------------------
     def reload(self) -> None:

@@ -17,8 +17,7 @@ latest of its channel, so a stale render never reaches the screen.
 
 from __future__ import annotations
 
-import itertools
-from collections.abc import Callable
+from contextlib import AbstractContextManager
 
 import cv2
 import numpy as np
@@ -26,10 +25,11 @@ from PySide6.QtCore import QObject, QTimer, Signal
 
 from pencilstudio.core.brush import Box, union
 from pencilstudio.core.color import lightness
-from pencilstudio.core.pipeline import Sources
-from pencilstudio.engine import sources_from
+from pencilstudio.core.pipeline import Pipeline, Sources
+from pencilstudio.engine import render, sources_from
 from pencilstudio.gui import preview
 from pencilstudio.gui.document import Document
+from pencilstudio.gui.jobs import Jobs
 from pencilstudio.gui.worker import Frame, RenderRequest, RenderThread, half_size, to_bgrx
 
 FULL_DELAY_MS = 300
@@ -52,9 +52,12 @@ class Renderer(QObject):
     noiseReady = Signal(object)
     tintReady = Signal(object)
 
-    def __init__(self, document: Document, parent=None, *, full_delay_ms: int = FULL_DELAY_MS):
+    def __init__(
+        self, document: Document, jobs: Jobs, parent=None, *, full_delay_ms: int = FULL_DELAY_MS
+    ):
         super().__init__(parent)
         self.document = document
+        self.jobs = jobs
         self.view = "drawing"
         self.generation = 0
         self.latest = {"preview": 0, "full": 0}
@@ -69,13 +72,10 @@ class Renderer(QObject):
             "preview": RenderThread("preview", cache_bytes=PREVIEW_CACHE),
             "full": RenderThread("full", cache_bytes=FULL_CACHE),
         }
-        self._jobs: dict[int, tuple] = {}
-        self._job_ids = itertools.count()
         for thread in self.threads.values():
             thread.frameReady.connect(self._on_frame)
             thread.progressed.connect(self.progressed)
             thread.failed.connect(self._on_failed)
-            thread.jobDone.connect(self._on_job)
             thread.start()
         self.threads["preview"].settled.connect(self._on_preview_settled)
         self._full_timer = QTimer(self, singleShot=True, interval=full_delay_ms)
@@ -129,7 +129,7 @@ class Renderer(QObject):
         image = self.document.image
         half = self._wants_half()
 
-        def before(pipeline):
+        def before():
             full = to_bgrx(image)
             return full, half_size(full) if half else None
 
@@ -138,11 +138,14 @@ class Renderer(QObject):
             if result[1] is not None:
                 self.beforeReady.emit("half", result[1])
 
-        self.call("full", before, show)
+        self.jobs.run(before, show)
         sources, params = self.document.sources(), self.document.params
-        self.call(
-            "full", lambda p: p.run(sources, params, ("noise",))["noise"], self.noiseReady.emit
-        )
+
+        def noise():  # measured by the full-size pipeline, which caches it for its renders
+            with self.full_pipeline() as pipeline:
+                return render(sources, params, ("noise",), pipeline=pipeline)["noise"]
+
+        self.jobs.run(noise, self.noiseReady.emit)
         self.invalidate()
 
     def _wants_half(self) -> bool:
@@ -161,7 +164,7 @@ class Renderer(QObject):
         }
         self._small_labels()
         self.beforeReady.emit("preview", to_bgrx(small))
-        self.call("preview", lambda pipeline: lightness_histogram(small), self.histogramReady.emit)
+        self.jobs.run(lambda: lightness_histogram(small), self.histogramReady.emit)
 
     def _small_labels(self) -> None:
         """The labels at preview size (never averaged), and their tint."""
@@ -309,24 +312,10 @@ class Renderer(QObject):
             self.failed.emit(message)
 
     # -- one-off jobs ------------------------------------------------------------------------
-    def call(self, channel: str, job: Callable, done: Callable, failed: Callable | None = None):
-        """Run ``job(pipeline)`` on a worker; then ``done(result)`` or ``failed(message)``
-        on the GUI thread, unless another photo was opened meanwhile."""
-        token = next(self._job_ids)
-        self._jobs[token] = (self.document.revision["image"], done, failed)
-        self.threads[channel].call(token, job)
-
-    def _on_job(self, info) -> None:
-        token, result, error = info
-        revision, done, failed = self._jobs.pop(token)
-        if revision != self.document.revision["image"]:
-            return
-        if error is None:
-            done(result)
-        elif failed is not None:
-            failed(error)
-        else:
-            self.failed.emit(error)
+    def full_pipeline(self) -> AbstractContextManager[Pipeline]:
+        """``with renderer.full_pipeline() as pipeline:`` in a job: the full-size
+        pipeline and its cache (see ``RenderThread.borrow``)."""
+        return self.threads["full"].borrow()
 
 
 def _merge(pending, box):

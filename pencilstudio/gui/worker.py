@@ -11,17 +11,17 @@ previous request. The worker folds those boxes together from the last run it
 completed, and passes them to ``Pipeline.run(update_from=..., box=...)`` so
 the pointwise stages are recomputed only there.
 
-One-off jobs (export, invert) run on the same thread and pipeline with
-:meth:`RenderThread.call`; they are never cancelled.
+A one-off job that needs this pipeline (an export, the full-size rho)
+borrows it with :meth:`RenderThread.borrow` from its own thread: it waits for
+the running render and goes before any render not yet started.
 """
 
 from __future__ import annotations
 
 import threading
 import time
-import traceback
-from collections import deque
-from collections.abc import Callable
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import cv2
@@ -31,7 +31,7 @@ from PySide6.QtCore import QThread, Signal
 from pencilstudio.core.brush import Box, union
 from pencilstudio.core.params import Params
 from pencilstudio.core.pipeline import LAYERS, Cancelled, Pipeline, Sources
-from pencilstudio.errors import PencilError
+from pencilstudio.gui.jobs import describe
 
 #: Overlay colour of the rho mask (where rho is 0: the minimal operator).
 OVERLAY_RGB = (255, 96, 32)
@@ -135,14 +135,12 @@ class RenderThread(QThread):
     progressed(tuple)   (channel, generation, stage, done, total)
     failed(tuple)       (channel, generation, message)
     settled(int)        a render request ended (finished, cancelled or failed)
-    jobDone(tuple)      (token, result, error message or None)
     """
 
     frameReady = Signal(object)
     progressed = Signal(object)
     failed = Signal(object)
     settled = Signal(int)
-    jobDone = Signal(object)
 
     def __init__(self, channel: str, *, cache_bytes: int, parent=None) -> None:
         super().__init__(parent)
@@ -151,7 +149,9 @@ class RenderThread(QThread):
         self.pipeline = Pipeline(cache_bytes=cache_bytes)
         self._cond = threading.Condition()
         self._pending: RenderRequest | None = None
-        self._jobs: deque[tuple[object, Callable]] = deque()
+        self._borrowers = 0  # jobs waiting for the pipeline
+        self._lent = False  # a job has it
+        self._rendering = False
         self._stopping = False
         self._cancel = False
         # the last completed run and what changed since (guarded by _cond)
@@ -169,21 +169,31 @@ class RenderThread(QThread):
             else:
                 self._dirty = union(self._dirty, request.box)
             self._pending = request
-            self._cond.notify()
+            self._cond.notify_all()
 
-    def call(self, token, job: Callable[[Pipeline], object]) -> None:
-        """Run ``job(pipeline)`` on this thread; ``jobDone`` reports it."""
+    @contextmanager
+    def borrow(self) -> Iterator[Pipeline]:
+        """The pipeline, for a one-off job on another thread (its cache is this
+        worker's): waits for the running render; no render starts until it is back."""
         with self._cond:
-            self._jobs.append((token, job))
-            self._cond.notify()
+            self._borrowers += 1
+            while self._rendering or self._lent:
+                self._cond.wait()
+            self._borrowers -= 1
+            self._lent = True
+        try:
+            yield self.pipeline
+        finally:
+            with self._cond:
+                self._lent = False
+                self._cond.notify_all()
 
     def stop(self) -> None:
         """Cancel what runs at its next stage boundary and end the thread."""
         with self._cond:
             self._stopping = True
             self._pending = None
-            self._jobs.clear()
-            self._cond.notify()
+            self._cond.notify_all()
         self.wait()
 
     def cancel(self) -> None:
@@ -211,35 +221,23 @@ class RenderThread(QThread):
         """Wait for work and do one item (tests call it without starting the
         thread); False once the thread is stopping."""
         with self._cond:
-            while not self._stopping and self._pending is None and not self._jobs:
+            while not self._stopping and (self._pending is None or self._borrowers or self._lent):
                 self._cond.wait()
             if self._stopping:
                 return False
-            if self._jobs:
-                token, job = self._jobs.popleft()
-                request = None
-            else:
-                request, self._pending = self._pending, None
-                dirty, self._dirty = self._dirty, None
-                base = self._base
-                self._cancel = False
-        if request is None:
-            self._run_job(token, job)
-        else:
-            self._render(request, base, dirty)
-            self.settled.emit(request.generation)
-        return True
-
-    def _run_job(self, token, job) -> None:
+            request, self._pending = self._pending, None
+            dirty, self._dirty = self._dirty, None
+            base = self._base
+            self._cancel = False
+            self._rendering = True
         try:
-            result = job(self.pipeline)
-        except PencilError as error:
-            self.jobDone.emit((token, None, str(error)))
-        except Exception as error:  # a bug: report it, keep the thread alive
-            traceback.print_exc()
-            self.jobDone.emit((token, None, f"{type(error).__name__}: {error}"))
-        else:
-            self.jobDone.emit((token, result, None))
+            self._render(request, base, dirty)
+        finally:
+            with self._cond:
+                self._rendering = False
+                self._cond.notify_all()
+        self.settled.emit(request.generation)
+        return True
 
     def _display(self, request: RenderRequest, layers: dict, box: Box | None):
         """The frame's BGRX view and overlay: after a box update only the box is
@@ -299,10 +297,9 @@ class RenderThread(QThread):
                     self._dirty = union(self._dirty, dirty)
             return
         except Exception as error:
-            traceback.print_exc()
             with self._cond:
                 self._dirty = _ALL
-            self.failed.emit((self.channel, request.generation, f"{type(error).__name__}: {error}"))
+            self.failed.emit((self.channel, request.generation, describe(error)))
             return
         finally:
             self.running_generation = None
@@ -321,48 +318,3 @@ class RenderThread(QThread):
             halves=halves,
         )
         self.frameReady.emit(frame)
-
-
-class LatestCall(QThread):
-    """Calls ``func(arg)`` on its own thread for the newest ``arg`` only.
-
-    For small computations that must not hold up the GUI thread (the tone
-    curve's coefficients, Eq. 3) while an argument changes continuously.
-    Signals: done(arg, result).
-    """
-
-    done = Signal(object, object)
-
-    def __init__(self, func: Callable, parent=None) -> None:
-        super().__init__(parent)
-        self.func = func
-        self._cond = threading.Condition()
-        self._arg = None
-        self._has_arg = False
-        self._stopping = False
-
-    def submit(self, arg) -> None:
-        with self._cond:
-            self._arg, self._has_arg = arg, True
-            self._cond.notify()
-
-    def stop(self) -> None:
-        with self._cond:
-            self._stopping = True
-            self._cond.notify()
-        self.wait()
-
-    def run(self) -> None:
-        while True:
-            with self._cond:
-                while not self._stopping and not self._has_arg:
-                    self._cond.wait()
-                if self._stopping:
-                    return
-                arg, self._has_arg = self._arg, False
-            try:
-                result = self.func(arg)
-            except Exception:  # a bad argument: nothing to show for it
-                traceback.print_exc()
-                continue
-            self.done.emit(arg, result)

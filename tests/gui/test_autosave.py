@@ -75,11 +75,11 @@ def test_an_autosave_waits_for_the_running_one(edited, qtbot):
     written = []
     autosave.saved.connect(written.append)
     autosave.tick()
-    writer = autosave._writer
-    assert writer is not None
+    writer = autosave._job
+    assert writer is not None and autosave.busy
     window.tone.kappa.setValue(0.35)
     autosave.tick()  # the first is still running (its end is queued to this thread)
-    assert autosave._writer is writer
+    assert autosave._job is writer
     qtbot.waitUntil(lambda: len(written) == 1 and not autosave.busy, timeout=10000)
     assert load_project(written[0]).params.kappa == 0.3
     autosave.tick()

@@ -69,33 +69,83 @@ def test_a_cancelled_run_leaves_its_region_to_the_next(worker):
 
 
 def test_changed_params_render_everything(worker):
+    from pencilstudio.core.pipeline import Pipeline
+
     paint = np.zeros((64, 80, 2), np.float32)
     worker.submit(request(1, paint, 1, None))
     worker.step()
-    r = request(2, paint, 2, (0, 4, 0, 4))
-    worker.submit(RenderRequest(2, r.sources, Params(texture="none", gamma=3.0), "drawing", r.box))
+    paint[30:40, 30:40] = (0.0, 1.0)
+    r = request(2, paint, 2, (30, 40, 30, 40))
+    params = Params(texture="none", gamma=3.0)
+    worker.submit(RenderRequest(2, r.sources, params, "drawing", r.box))
     worker.step()
-    assert worker.frames[-1].box is None
+    frame = worker.frames[-1]
+    assert frame.box is None  # not a box update: the whole image was converted
+    assert "drawing" in frame.computed
+    fresh = Pipeline(cache_bytes=0).run(r.sources, params)
+    for name in ("drawing", "rho"):
+        np.testing.assert_array_equal(frame.layers[name], fresh[name])
+    np.testing.assert_array_equal(frame.image, to_bgrx(fresh["drawing"]))
 
 
-def test_jobs_run_first_and_report_errors(worker):
-    from pencilstudio.errors import PencilError
+def test_a_borrowed_pipeline_waits_for_the_running_render_and_goes_first(worker, qtbot):
+    import threading
 
-    done = []
-    worker.jobDone.connect(done.append)
+    rendering, release_render = threading.Event(), threading.Event()
+    borrowed, release_job = threading.Event(), threading.Event()
+    order = []
+    real_run = worker.pipeline.run
+
+    def held_run(*args, **kwargs):
+        order.append("render")
+        if not rendering.is_set():
+            rendering.set()
+            release_render.wait(10)
+        return real_run(*args, **kwargs)
+
+    def job():
+        with worker.borrow() as pipeline:
+            assert pipeline is worker.pipeline
+            order.append("job")
+            borrowed.set()
+            release_job.wait(10)
+
+    worker.pipeline.run = held_run
+    settled = []
+    worker.settled.connect(settled.append)
+    worker.start()
+    other = threading.Thread(target=job)
+    try:
+        worker.submit(request(1, None, None, None))
+        assert rendering.wait(10)
+        other.start()
+        qtbot.waitUntil(lambda: worker._borrowers == 1)  # it waits for the render
+        worker.submit(request(2, None, None, None))  # and this one waits for it
+        release_render.set()
+        assert borrowed.wait(10)
+        qtbot.waitUntil(lambda: settled == [1])  # (cancelled by the newer request)
+        assert worker.running_generation is None and order == ["render", "job"]
+        release_job.set()
+        other.join(10)
+        qtbot.waitUntil(lambda: len(worker.frames) == 1)
+        assert [f.generation for f in worker.frames] == [2]
+        assert order == ["render", "job", "render"]
+    finally:
+        release_render.set()
+        release_job.set()
+        worker.stop()
+
+
+def test_a_failed_render_is_one_line(worker, caplog):
+    def broken(*args, **kwargs):
+        raise RuntimeError("boom")
+
+    worker.pipeline.run = broken
     worker.submit(request(1, None, None, None))
-
-    def bad(pipeline):
-        raise PencilError("cannot write /nowhere/x.png: no such folder")
-
-    worker.call("ok", lambda pipeline: 42)
-    worker.call("bad", bad)
     worker.step()
-    worker.step()
-    assert done == [("ok", 42, None), ("bad", None, "cannot write /nowhere/x.png: no such folder")]
+    assert worker.failures == [("test", 1, "RuntimeError: boom")]
     assert worker.frames == []
-    worker.step()
-    assert len(worker.frames) == 1
+    assert "boom" in caplog.text  # the traceback went to the log
 
 
 def test_stop_ends_a_running_thread(worker, qtbot):

@@ -8,7 +8,7 @@ from PySide6.QtGui import QColor, QPainter, QPainterPath, QPen, QPolygonF
 from PySide6.QtWidgets import QSizePolicy, QWidget
 
 from pencilstudio.core.tone import curve_coefficients, lightness_curve
-from pencilstudio.gui.worker import LatestCall
+from pencilstudio.gui.jobs import Jobs, Latest
 
 SAMPLES = 129
 _INPUT = QColor(150, 150, 160, 110)
@@ -33,9 +33,8 @@ class CurvePlot(QWidget):
         super().__init__(parent)
         self.setObjectName("curvePlot")
         # Eq. 3 takes tens of ms to solve: never on the GUI thread
-        self._solver = LatestCall(curve_coefficients, self)
-        self._solver.done.connect(self._on_coefficients)
-        self._solver.start()
+        self._jobs = Jobs(self, threads=1)
+        self._solver = Latest(self._jobs, curve_coefficients, self._on_coefficients)
         self.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Fixed)
         self.setMinimumSize(160, 160)
         self.kappa: float | None = None
@@ -61,11 +60,11 @@ class CurvePlot(QWidget):
         self.update()
 
     def shutdown(self) -> None:
-        self._solver.stop()
+        self._jobs.shutdown()
 
     def _on_coefficients(self, kappa: float, coefficients: tuple[float, float]) -> None:
         if kappa != self.kappa:
-            return  # a newer kappa is being solved
+            return  # (the newest: an older kappa's curve would only flicker)
         self._coefficients = coefficients
         self.curve = lightness_curve(np.linspace(0.0, 1.0, SAMPLES), *coefficients)
         self.curve_kappa = kappa

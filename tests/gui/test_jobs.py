@@ -1,0 +1,114 @@
+"""The one job mechanism: work on a pool thread, its outcome on the GUI thread, once."""
+
+import threading
+
+import pytest
+from PySide6.QtCore import QTimer
+from PySide6.QtWidgets import QApplication
+
+from pencilstudio.errors import PencilError
+from pencilstudio.gui.jobs import Jobs
+
+
+@pytest.fixture
+def jobs(qapp):
+    made = Jobs()
+    yield made
+    made.shutdown()
+
+
+def test_work_runs_on_a_job_thread_and_its_result_comes_back_on_the_gui_thread(jobs, qtbot):
+    seen = []
+    jobs.run(
+        lambda: threading.current_thread().name,
+        lambda name: seen.append((name, threading.current_thread() is threading.main_thread())),
+    )
+    assert jobs.busy
+    qtbot.waitUntil(lambda: bool(seen))
+    name, on_gui_thread = seen[0]
+    assert name.startswith("pencilstudio-job") and on_gui_thread
+    assert not jobs.busy
+
+
+def test_a_failure_is_one_line_and_a_bug_goes_to_the_log(jobs, qtbot, caplog):
+    mine, unhandled = [], []
+    jobs.failed.connect(unhandled.append)
+
+    def refused():
+        raise PencilError("cannot write x.png: permission denied")
+
+    jobs.run(refused, failed=mine.append)
+    jobs.run(lambda: 1 / 0)
+    qtbot.waitUntil(lambda: bool(mine and unhandled))
+    assert mine == ["cannot write x.png: permission denied"]
+    assert unhandled == ["ZeroDivisionError: division by zero"]
+    logged = [r for r in caplog.records if r.exc_info]
+    assert len(logged) == 1 and logged[0].exc_info[0] is ZeroDivisionError  # the bug only
+
+
+def test_the_outcome_of_a_job_for_another_photo_is_dropped(qapp, qtbot):
+    epoch = [1]
+    jobs = Jobs(epoch=lambda: epoch[0])
+    release = threading.Event()
+    seen = []
+    try:
+        jobs.run(lambda: release.wait(10) and "for the old photo", seen.append)
+        jobs.run(lambda: release.wait(10) and "unbound", seen.append, bound=False)
+        epoch[0] = 2  # another photo is opened meanwhile
+        release.set()
+        qtbot.waitUntil(lambda: not jobs.busy)
+        assert seen == ["unbound"]
+    finally:
+        jobs.shutdown()
+
+
+def test_wait_hands_the_outcome_over_now_and_only_once(jobs):
+    seen = []
+    job = jobs.run(lambda: 42, seen.append)
+    jobs.wait(job)
+    assert seen == [42]
+    QApplication.processEvents()  # the queued delivery comes too late
+    assert seen == [42]
+
+
+def test_result_keeps_the_event_loop_running_and_raises_what_the_work_raised(jobs):
+    release = threading.Event()
+    ticks = []
+
+    def tick():
+        ticks.append(1)
+        if len(ticks) == 3:
+            release.set()
+
+    timer = QTimer(interval=5)
+    timer.timeout.connect(tick)
+    timer.start()
+    try:
+        assert jobs.result(lambda: release.wait(10) and "decoded") == "decoded"
+    finally:
+        timer.stop()
+    assert len(ticks) >= 3
+
+    def damaged():
+        raise PencilError("cannot open a.png: it is damaged")
+
+    with pytest.raises(PencilError, match="damaged"):
+        jobs.result(damaged)
+
+
+def test_shutdown_waits_for_running_work_and_delivers_nothing(jobs):
+    started, release = threading.Event(), threading.Event()
+    finished, seen = [], []
+
+    def work():
+        started.set()
+        release.wait(10)
+        finished.append(1)
+
+    jobs.run(work, seen.append)
+    assert started.wait(10)
+    threading.Timer(0.05, release.set).start()
+    jobs.shutdown()
+    assert finished == [1]  # it ran to its end
+    QApplication.processEvents()
+    assert seen == [] and not jobs.busy
