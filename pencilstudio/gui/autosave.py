@@ -1,17 +1,17 @@
-"""Not losing work: the unsaved-changes question, autosave, and restoring after a crash.
+"""Not losing work: autosave, and restoring after a crash.
 
-* Closing the window, or opening another file, over unsaved changes asks
-  Save / Discard / Cancel first (:meth:`Autosave.ask`). The question does not
-  block the event loop; the answer carries the action out.
 * Every ``interval_ms`` while there are unsaved changes, the document is
-  written as a project to ``FOLDER/SESSION.pencil`` on a thread of its own,
-  atomically (:func:`pencilstudio.io.project.save_project`), one write at a
-  time. An autosave is not a save: the undo stack stays unclean.
+  written as a project to ``FOLDER/SESSION.pencil`` in a job, atomically
+  (:func:`pencilstudio.io.project.save_project`), one write at a time. An
+  autosave is not a save: the undo stack stays unclean.
 * A session holds ``SESSION.lock`` (a QLockFile) while its autosave exists. A
   clean close, a save, or discarding the changes deletes both. At start, an
   autosave whose lock is free or stale (its process died) is offered for
   restoring; Restore opens it as an unsaved document and takes its session
   over, so its file goes on being the autosave until the work is saved.
+
+The unsaved-changes question before closing or opening is :meth:`Files.ask
+<pencilstudio.gui.files.Files.ask>`.
 """
 
 from __future__ import annotations
@@ -20,15 +20,18 @@ import json
 import time
 import uuid
 import zipfile
-from collections.abc import Callable
 from pathlib import Path
 
 from PySide6.QtCore import QLockFile, QObject, QStandardPaths, Qt, QTimer, Signal
-from PySide6.QtGui import QPixmap
-from PySide6.QtWidgets import QMessageBox
+from PySide6.QtGui import QPixmap, QUndoStack
+from PySide6.QtWidgets import QMessageBox, QWidget
 
 from pencilstudio.errors import PencilError
-from pencilstudio.gui.jobs import Job
+from pencilstudio.gui.document import Document
+from pencilstudio.gui.files import Files
+from pencilstudio.gui.jobs import Job, Jobs
+from pencilstudio.io.atomic import temporaries
+from pencilstudio.io.project import MANIFEST, PROJECT_SUFFIX, THUMBNAIL_ENTRY
 
 #: How often unsaved changes are autosaved (milliseconds).
 AUTOSAVE_MS = 60_000
@@ -42,12 +45,17 @@ def default_folder() -> Path:
 
 
 class Autosave(QObject):
-    """Autosave and the unsaved-changes question for one window.
+    """Autosave and the restore offer for one window.
 
     Parameters
     ----------
-    window : MainWindow
-        Its ``document``, ``undo``, ``files`` and ``status`` are used.
+    document, undo, jobs
+        What it saves, what tells it of changes, what writes in the background.
+    files : Files
+        Whether there are unsaved changes, the question before restoring over
+        them, and the opening of an autosave.
+    window : QWidget
+        The parent of its offer.
     folder : path-like, optional
         Where autosaves go (tests pass a temporary folder); :func:`default_folder`
         otherwise, which is only looked at when needed.
@@ -58,18 +66,30 @@ class Autosave(QObject):
     -------
     ticked()        the timer fired (whether or not it saved)
     saved(str)      an autosave was written to this path
-    failed(str)     an autosave failed, for this reason (also shown in the status bar)
+    failed(str)     an autosave failed, for this reason
     """
 
     ticked = Signal()
     saved = Signal(str)
     failed = Signal(str)
 
-    def __init__(self, window, folder=None, *, interval_ms: int = AUTOSAVE_MS) -> None:
+    def __init__(
+        self,
+        document: Document,
+        undo: QUndoStack,
+        jobs: Jobs,
+        files: Files,
+        window: QWidget,
+        *,
+        folder=None,
+        interval_ms: int = AUTOSAVE_MS,
+    ) -> None:
         super().__init__(window)
+        self.document = document
+        self.undo = undo
+        self.jobs = jobs
+        self.files = files
         self.window = window
-        self.document = window.document
-        self.undo = window.undo
         self._folder = Path(folder) if folder is not None else None
         self.session = uuid.uuid4().hex[:12]
         self._lock: QLockFile | None = None  # held while our autosave file exists
@@ -78,8 +98,6 @@ class Autosave(QObject):
         self._written = 0  # ... when the last autosave was taken
         self._taking = 0
         self._finished = False
-        self._discarding = False
-        self.prompt: QMessageBox | None = None  # the Save / Discard / Cancel question
         self.offer: QMessageBox | None = None  # the Restore / Discard offer
         self._offered: tuple[Path, QLockFile] | None = None
         self.undo.indexChanged.connect(self._on_change)
@@ -100,12 +118,7 @@ class Autosave(QObject):
     @property
     def path(self) -> Path:
         """This session's autosave file."""
-        return self.folder / f"{self.session}.pencil"
-
-    @property
-    def unsaved(self) -> bool:
-        """Whether the document has changes not in a saved file."""
-        return self.document.image is not None and not self.undo.isClean()
+        return self.folder / f"{self.session}{PROJECT_SUFFIX}"
 
     @property
     def busy(self) -> bool:
@@ -128,7 +141,7 @@ class Autosave(QObject):
     def tick(self) -> None:
         """Autosave now if there are changes since the last autosave and none is running."""
         self.ticked.emit()
-        if self._finished or self.busy or not self.unsaved or self.up_to_date:
+        if self._finished or self.busy or not self.files.unsaved or self.up_to_date:
             return
         try:
             self._hold_lock()
@@ -139,7 +152,7 @@ class Autosave(QObject):
 
         state, path = self.document.snapshot(), self.path
         self._taking = self._changes
-        self._job = self.window.jobs.run(
+        self._job = self.jobs.run(
             lambda: save_project(path, state.project()),  # the photo's thumbnail: no render
             self._on_written,
             self._on_failed,
@@ -165,7 +178,7 @@ class Autosave(QObject):
     def _settle(self) -> None:
         """Wait for a running autosave and take its result now."""
         if self._job is not None:
-            self.window.jobs.wait(self._job)
+            self.jobs.wait(self._job)
 
     def _on_failed(self, message: str) -> None:
         self._job = None
@@ -174,13 +187,12 @@ class Autosave(QObject):
     def _on_written(self, _) -> None:
         self._job = None
         self._written = self._taking
-        if self._finished or not self.unsaved:  # closed, saved or undone meanwhile
+        if self._finished or not self.files.unsaved:  # closed, saved or undone meanwhile
             self._remove()
             return
         self.saved.emit(str(self.path))
 
     def _report(self, message: str) -> None:
-        self.window.status.showMessage(f"Autosave failed: {message}", 15000)
         self.failed.emit(message)
 
     def _remove(self) -> None:
@@ -199,60 +211,6 @@ class Autosave(QObject):
         self._settle()
         self._remove()
         self._forget_offer()
-
-    # -- the unsaved-changes question ----------------------------------------------------
-    def ask(self, before: str, proceed: Callable[[], None], discard=None) -> None:
-        """Ask whether to save the changes ``before`` doing something (non-blocking).
-
-        Save: save as the Save action does (asking for a path when the document
-        has none) and call ``proceed()`` once the file is written. Discard: call
-        ``discard()`` (``proceed`` when not given). Cancel: nothing.
-        """
-        if self.prompt is not None:  # already asking
-            self.prompt.raise_()
-            return
-        doc = self.document
-        name = (doc.project_path or doc.path).name if doc.path or doc.project_path else "it"
-        buttons = QMessageBox.StandardButton
-        box = QMessageBox(
-            QMessageBox.Icon.Warning,
-            "Unsaved changes",
-            f"Save the changes to {name} before {before}?",
-            buttons.Save | buttons.Discard | buttons.Cancel,
-            self.window,
-        )
-        box.setObjectName("unsavedBox")
-        box.setInformativeText("If you don't save, the changes since the last save are lost.")
-        box.setDefaultButton(buttons.Save)
-        box.setEscapeButton(buttons.Cancel)
-        box.setAttribute(Qt.WidgetAttribute.WA_DeleteOnClose)
-
-        def answered(button) -> None:
-            self.prompt = None
-            choice = box.standardButton(button)
-            if choice == buttons.Save:
-                self.window.files.save_project(then=proceed)
-            elif choice == buttons.Discard:
-                (discard or proceed)()
-
-        box.buttonClicked.connect(answered)
-        self.prompt = box
-        box.open()
-
-    def may_close(self) -> bool:
-        """For the window's closeEvent: True when it may close now (and the
-        autosave is deleted); otherwise the question is asked and the window
-        closes itself after Save or Discard."""
-        if self.unsaved and not self._discarding:
-            self.ask("closing", self.window.close, self._close_discarding)
-            return False
-        self.finish()
-        return True
-
-    def _close_discarding(self) -> None:
-        self._discarding = True
-        if not self.window.close():
-            self._discarding = False
 
     # -- restoring after a crash --------------------------------------------------------
     def offer_restore(self) -> None:
@@ -283,8 +241,8 @@ class Autosave(QObject):
         def answered(button) -> None:
             self.offer = None
             if button is restore:
-                if self.unsaved:
-                    self.ask("restoring", lambda: self._restore(path, lock))
+                if self.files.unsaved:
+                    self.files.ask("restoring", lambda: self._restore(path, lock))
                 else:
                     self._restore(path, lock)
             else:
@@ -302,7 +260,7 @@ class Autosave(QObject):
         folder = self.folder
         if not folder.is_dir():
             return None
-        sessions = {p.stem for p in folder.glob("*.pencil")} | {
+        sessions = {p.stem for p in folder.glob(f"*{PROJECT_SUFFIX}")} | {
             p.stem for p in folder.glob("*.lock")
         }
         sessions.discard(self.session)
@@ -312,7 +270,7 @@ class Autosave(QObject):
             lock.setStaleLockTime(0)
             if not lock.tryLock(0):  # a running editor's, or unreadable
                 continue
-            path = folder / f"{session}.pencil"
+            path = folder / f"{session}{PROJECT_SUFFIX}"
             if path.is_file():
                 found.append((path.stat().st_mtime, path, lock))
             else:  # killed before its first autosave was complete
@@ -325,7 +283,7 @@ class Autosave(QObject):
 
     def _restore(self, path: Path, lock: QLockFile) -> None:
         self._settle()  # a running autosave of the document replaced now
-        if not self.window.files.restore(path):
+        if not self.files.restore(path):
             self._forget_offer()  # said why; it is offered again next time
             return
         self._offered = None
@@ -352,8 +310,8 @@ def _delete(path: Path) -> None:
 
 
 def _delete_temporaries(path: Path) -> None:
-    """Half-written files a killed save left (io.layers.atomic_file's names)."""
-    for tmp in path.parent.glob(f".{path.name}.*.tmp"):
+    """Half-written files a killed save left."""
+    for tmp in temporaries(path):
         try:
             tmp.unlink()
         except OSError:
@@ -363,8 +321,6 @@ def _delete_temporaries(path: Path) -> None:
 def _peek(path: Path) -> tuple[str, QPixmap | None]:
     """The photo's name and the thumbnail of an autosave, for the restore offer;
     a file that cannot be read shows as "a photo" (restoring it will say why)."""
-    from pencilstudio.io.project import MANIFEST, THUMBNAIL_ENTRY
-
     try:
         with zipfile.ZipFile(path) as z:
             info = z.getinfo(MANIFEST)

@@ -1,20 +1,25 @@
-"""Undo commands. Each stores what it changed, never a whole document.
+"""Undo commands, and the order edits apply in. Each command stores what it
+changed, never a whole document.
 
 * :class:`SetParams`: a parameter edit. Edits of the same control merge into
   one step while they come in quick succession (a slider drag, arrow keys)
   until :func:`seal` closes the step (the slider is released).
-* :class:`PaintPatch`: an edit of the rho paint layer that has already been
-  applied (a brush stroke, clear, invert); it holds a
+* :class:`PatchEdit`: an edit of layers already made in place (a rho stroke,
+  clear, invert; an object stroke or cut-out); it holds a
   :class:`~pencilstudio.core.brush.Patch` of the touched tiles only.
+* :class:`ObjectsEdit`: the object list went from one tuple of records to
+  another (the masks are shared, never copied), perhaps with a patch.
+* :class:`EditQueue`: edits that write layers in place wait for an open stroke.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
 from PySide6.QtGui import QUndoCommand, QUndoStack
 
-from pencilstudio.core.brush import Patch
+from pencilstudio.core.brush import Box, Patch
 from pencilstudio.core.params import Params
 from pencilstudio.gui.document import Document
 
@@ -67,24 +72,86 @@ def seal(stack: QUndoStack) -> None:
             command.sealed = True
 
 
-class PaintPatch(QUndoCommand):
-    """A paint layer edit already made; undo and redo swap the patch back in."""
+class PatchEdit(QUndoCommand):
+    """An edit of layers already made; undo and redo swap the patch back in and
+    announce its box (``Document.paint_edited`` or ``Document.masks_edited``)."""
 
-    def __init__(self, document: Document, patch: Patch, text: str) -> None:
+    def __init__(self, text: str, patch: Patch, edited: Callable[[Box], None]) -> None:
         super().__init__(text)
-        self.document = document
         self.patch = patch
+        self.edited = edited
         self._applied = True
 
     def redo(self) -> None:
         if self._applied:  # the first redo: the edit is already on the layer
             self._applied = False
             return
-        self._swap()
+        self.edited(self.patch.swap())
 
     def undo(self) -> None:
-        self._swap()
+        self.edited(self.patch.swap())
 
-    def _swap(self) -> None:
-        box = self.patch.swap()
-        self.document.paint_edited(box)
+
+class ObjectsEdit(QUndoCommand):
+    """An object list edit already made: the list went from ``old`` to ``new``
+    (records sharing their masks), and ``patch`` (if any) changed mask pixels."""
+
+    def __init__(self, document: Document, text: str, old, new, patch: Patch | None = None):
+        super().__init__(text)
+        self.document = document
+        self.old, self.new = tuple(old), tuple(new)
+        self.patch = patch
+        self._applied = True
+
+    def redo(self) -> None:
+        if self._applied:  # the first redo: already done
+            self._applied = False
+            return
+        self._apply(self.new)
+
+    def undo(self) -> None:
+        self._apply(self.old)
+
+    def _apply(self, objects) -> None:
+        if self.patch is not None:
+            self.patch.swap()
+        self.document.set_objects(objects)
+
+
+class EditQueue:
+    """Edits that write a layer in place wait while a brush stroke is open.
+
+    A stroke keeps copies of the tiles it touched and paints from them; an edit
+    landing meanwhile (a job's result, an undo) would be painted over, and the
+    stroke's undo would bring back tiles from before it. Such edits go through
+    :meth:`apply`: at once when no stroke is open, else in order when it ends.
+    """
+
+    def __init__(self) -> None:
+        self.stroke_open = False
+        self._waiting: list[Callable[[], None]] = []
+
+    @property
+    def waiting(self) -> int:
+        """How many edits wait for the stroke to end."""
+        return len(self._waiting)
+
+    def apply(self, edit: Callable[[], None]) -> None:
+        if self.stroke_open:
+            self._waiting.append(edit)
+        else:
+            edit()
+
+    def begin_stroke(self) -> None:
+        self.stroke_open = True
+
+    def end_stroke(self) -> None:
+        """The stroke's own command is on the stack: now the edits that waited."""
+        self.stroke_open = False
+        while self._waiting and not self.stroke_open:
+            self._waiting.pop(0)()
+
+    def clear(self) -> None:
+        """Forget the open stroke and what waits for it (another photo was opened)."""
+        self.stroke_open = False
+        self._waiting.clear()

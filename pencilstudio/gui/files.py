@@ -1,26 +1,34 @@
-"""Opening, saving and exporting: the file dialogs, recent files, and the jobs
-that write files on the full-resolution worker (never on the GUI thread).
+"""Opening, saving and exporting: the file dialogs, recent files, the
+unsaved-changes question, and the jobs that read and write files (never on the
+GUI thread).
 
-Every failure is a PencilError with a reason, shown by the window; the open
-document stays as it was.
+Every failure is a PencilError with a reason, reported through ``failed``; the
+open document stays as it was.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
-from PySide6.QtCore import QObject, Signal
-from PySide6.QtWidgets import QFileDialog
+from PySide6.QtCore import QObject, Qt, Signal
+from PySide6.QtGui import QUndoStack
+from PySide6.QtWidgets import QFileDialog, QMessageBox, QWidget
 
 from pencilstudio import engine
+from pencilstudio.core.params import Params
 from pencilstudio.errors import PencilError
+from pencilstudio.gui.document import Document
+from pencilstudio.gui.jobs import Jobs
+from pencilstudio.gui.renderer import Renderer
+from pencilstudio.gui.settings import Store
+from pencilstudio.io.project import PROJECT_SUFFIX
 
-PROJECT_SUFFIX = ".pencil"
 PHOTO_FILTER = (
-    "Photos and projects (*.jpg *.jpeg *.png *.tif *.tiff *.bmp *.webp *.pencil);;"
-    "PencilStudio projects (*.pencil);;All files (*)"
+    f"Photos and projects (*.jpg *.jpeg *.png *.tif *.tiff *.bmp *.webp *{PROJECT_SUFFIX});;"
+    f"PencilStudio projects (*{PROJECT_SUFFIX});;All files (*)"
 )
-PROJECT_FILTER = "PencilStudio projects (*.pencil)"
+PROJECT_FILTER = f"PencilStudio projects (*{PROJECT_SUFFIX})"
 DRAWING_FILTER = "PNG (*.png);;JPEG (*.jpg *.jpeg);;TIFF (*.tif *.tiff)"
 LAYERS_FILTER = "OpenRaster (*.ora);;Photoshop (*.psd);;Layered TIFF (*.tif *.tiff)"
 
@@ -28,17 +36,60 @@ LAYERS_FILTER = "OpenRaster (*.ora);;Photoshop (*.psd);;Layered TIFF (*.tif *.ti
 class Files(QObject):
     """File operations of one window.
 
-    Signals: exported(str) and saved(str) once a file has been written.
+    Parameters
+    ----------
+    document, undo, store, jobs, renderer
+        What it reads and changes: the document and its undo stack, the settings
+        (recent files, last folder), the job runner, the renderer (whose
+        full-size pipeline exports borrow).
+    window : QWidget
+        The parent of its dialogs.
+    max_pixels : int
+        The largest photo it opens.
+    start_params : callable, optional
+        The parameters a newly opened photo starts from (None: keep the current ones).
+
+    Signals
+    -------
+    opening(int, int)   a photo of this width and height replaces the document now
+    opened(str)         ... it has (path of the photo or project)
+    saved(str)          a project was written to this path
+    exported(str)       a drawing or layers were written to this path
+    recentChanged()     the recent files changed
+    message(str, int)   a status line and how long to show it (ms; 0: until replaced)
+    failed(str, str)    what failed and why
     """
 
-    exported = Signal(str)
+    opening = Signal(int, int)
+    opened = Signal(str)
     saved = Signal(str)
+    exported = Signal(str)
+    recentChanged = Signal()
+    message = Signal(str, int)
+    failed = Signal(str, str)
 
-    def __init__(self, window) -> None:
+    def __init__(
+        self,
+        document: Document,
+        undo: QUndoStack,
+        store: Store,
+        jobs: Jobs,
+        renderer: Renderer,
+        window: QWidget,
+        *,
+        max_pixels: int,
+        start_params: Callable[[], Params | None] = lambda: None,
+    ) -> None:
         super().__init__(window)
+        self.document = document
+        self.undo = undo
+        self.store = store
+        self.jobs = jobs
+        self.renderer = renderer
         self.window = window
-        self.document = window.document
-        self.store = window.store
+        self.max_pixels = max_pixels
+        self.start_params = start_params
+        self.prompt: QMessageBox | None = None  # the Save / Discard / Cancel question
 
     # -- opening -----------------------------------------------------------------------
     def choose_photo(self) -> None:
@@ -59,9 +110,8 @@ class Files(QObject):
         Over unsaved changes it asks first (Save / Discard / Cancel) and opens
         after the answer; it returns True only for a file opened now.
         """
-        autosave = self.window.autosave
-        if autosave.unsaved:
-            autosave.ask("opening another file", lambda: self._open(path, remember))
+        if self.unsaved:
+            self.ask("opening another file", lambda: self._open(path, remember))
             return False
         return self._open(path, remember)
 
@@ -73,70 +123,75 @@ class Files(QObject):
             else:
                 self._open_photo(path)
         except PencilError as error:
-            self.window.report_error("Cannot open the file", str(error))
+            self.failed.emit("Cannot open the file", str(error))
             return False
         if remember:
-            self.store.add_recent(path)
-            self.window.welcome.set_recent(self.store.recent())
+            self._remember(path)
         return True
+
+    def _remember(self, path: Path) -> None:
+        self.store.add_recent(path)
+        self.recentChanged.emit()
 
     def _open_photo(self, path: Path) -> None:
         from pencilstudio.io.images import load_image
 
         def read():
-            image = load_image(path, max_pixels=self.window.max_pixels)
+            image = load_image(path, max_pixels=self.max_pixels)
             try:
                 photo_bytes = path.read_bytes()  # kept for Save Project
             except OSError as error:
                 raise PencilError(f"cannot read {path}: {error.strerror or error}") from None
             return image, photo_bytes
 
-        image, photo_bytes = self.window.jobs.result(read)
-        params = self.window.presets.new_photo_params()  # a fresh start, or None: keep
-        self.window.show_document(
-            image.shape,
-            lambda: self.document.set_photo(image, path, photo_bytes=photo_bytes, params=params),
-        )
+        image, photo_bytes = self.jobs.result(read)
+        params = self.start_params()  # a fresh start, or None: keep the current ones
+        self._show(path, image, path=path, photo_bytes=photo_bytes, params=params)
 
     def restore(self, path) -> bool:
         """Open an autosaved project as an unsaved document: Save asks where."""
         try:
             self._open_project(Path(path), keep_path=False)
         except PencilError as error:
-            self.window.report_error("Cannot restore the autosave", str(error))
+            self.failed.emit("Cannot restore the autosave", str(error))
             return False
-        self.window.undo.resetClean()  # unsaved until saved (the title says so)
+        self.undo.resetClean()  # unsaved until saved (the title says so)
         return True
 
     def _open_project(self, path: Path, *, keep_path: bool = True) -> None:
         from pencilstudio.io.project import decode_photo, load_project
 
-        project = self.window.jobs.result(lambda: load_project(path))
+        project = self.jobs.result(lambda: load_project(path))
         h, w = project.shape or (0, 0)
-        if h * w > self.window.max_pixels:
+        if h * w > self.max_pixels:
             raise PencilError(
                 f"cannot open {path}: {w} x {h} pixels is more than the editor "
-                f"opens ({self.window.max_pixels:,})"
+                f"opens ({self.max_pixels:,})"
             )
-        image = self.window.jobs.result(lambda: decode_photo(project))
-        if image.shape[0] * image.shape[1] > self.window.max_pixels:
+        image = self.jobs.result(lambda: decode_photo(project))
+        if image.shape[0] * image.shape[1] > self.max_pixels:
             raise PencilError(
                 f"cannot open {path}: its photo has more pixels than the editor "
-                f"opens ({self.window.max_pixels:,})"
+                f"opens ({self.max_pixels:,})"
             )
-        paint = None if project.rho_paint is None else project.rho_paint.copy()
-        self.window.show_document(
-            image.shape,
-            lambda: self.document.set_photo(
-                image,
-                path.with_name(project.photo_name),
-                photo_bytes=project.photo,
-                params=project.params,
-                paint=paint,
-                objects=project.objects,
-                project_path=path if keep_path else None,
-            ),
+        self._show(
+            path,
+            image,
+            path=path.with_name(project.photo_name),
+            photo_bytes=project.photo,
+            params=project.params,
+            paint=None if project.rho_paint is None else project.rho_paint.copy(),
+            objects=project.objects,
+            project_path=path if keep_path else None,
         )
+
+    def _show(self, opened: Path, image, **photo) -> None:
+        """Make ``image`` the document (``photo``: the rest of ``Document.set_photo``)."""
+        h, w = image.shape[:2]
+        self.opening.emit(w, h)
+        self.document.set_photo(image, **photo)
+        self.undo.clear()
+        self.opened.emit(str(opened))
 
     def fill_recent(self, menu) -> None:
         menu.clear()
@@ -144,6 +199,50 @@ class Files(QObject):
             menu.addAction(Path(path).name, lambda p=path: self.open(p))
         if not menu.actions():
             menu.addAction("No recent files").setEnabled(False)
+
+    # -- the unsaved-changes question ------------------------------------------------------
+    @property
+    def unsaved(self) -> bool:
+        """Whether the document has changes not in a saved file."""
+        return self.document.image is not None and not self.undo.isClean()
+
+    def ask(self, before: str, proceed, discard=None) -> None:
+        """Ask whether to save the changes ``before`` doing something (non-blocking).
+
+        Save: save as the Save action does (asking for a path when the document
+        has none) and call ``proceed()`` once the file is written. Discard: call
+        ``discard()`` (``proceed`` when not given). Cancel: nothing.
+        """
+        if self.prompt is not None:  # already asking
+            self.prompt.raise_()
+            return
+        doc = self.document
+        name = (doc.project_path or doc.path).name if doc.path or doc.project_path else "it"
+        buttons = QMessageBox.StandardButton
+        box = QMessageBox(
+            QMessageBox.Icon.Warning,
+            "Unsaved changes",
+            f"Save the changes to {name} before {before}?",
+            buttons.Save | buttons.Discard | buttons.Cancel,
+            self.window,
+        )
+        box.setObjectName("unsavedBox")
+        box.setInformativeText("If you don't save, the changes since the last save are lost.")
+        box.setDefaultButton(buttons.Save)
+        box.setEscapeButton(buttons.Cancel)
+        box.setAttribute(Qt.WidgetAttribute.WA_DeleteOnClose)
+
+        def answered(button) -> None:
+            self.prompt = None
+            choice = box.standardButton(button)
+            if choice == buttons.Save:
+                self.save_project(then=proceed)
+            elif choice == buttons.Discard:
+                (discard or proceed)()
+
+        box.buttonClicked.connect(answered)
+        self.prompt = box
+        box.open()
 
     # -- saving --------------------------------------------------------------------------
     def _suggest(self, suffix: str) -> str:
@@ -176,27 +275,29 @@ class Files(QObject):
         from pencilstudio.io.project import save_project
 
         path = Path(path)
-        undo = self.window.undo
-        clean_at = undo.index()
+        clean_at = self.undo.index()
         state = self.document.snapshot()
 
         def write():
-            with self.window.renderer.full_pipeline() as pipeline:
-                layers = engine.render(state.sources, state.params, ("drawing",), pipeline=pipeline)
-            save_project(path, state.project(), drawing=layers["drawing"])
+            drawing = self._render(state, ("drawing",))["drawing"]
+            save_project(path, state.project(), drawing=drawing)
 
         def done(_):
             self.document.project_path = path
-            if undo.index() == clean_at:  # nothing was edited while it saved
-                undo.setClean()
-            self.window.status.showMessage(f"Saved {path}", 8000)
-            self.store.add_recent(path)
-            self.window._update_title()  # the name, also when it was clean
-            self.saved.emit(str(path))
+            if self.undo.index() == clean_at:  # nothing was edited while it saved
+                self.undo.setClean()
+            self.message.emit(f"Saved {path}", 8000)
+            self._remember(path)
+            self.saved.emit(str(path))  # (the title shows the name, also when it was clean)
             if then is not None:
                 then()
 
         self._run(write, f"Saving {path.name}…", done, "Saving failed")
+
+    def _render(self, state, outputs):
+        """The snapshot's layers at full size, in a job (the full-size cache helps)."""
+        with self.renderer.full_pipeline() as pipeline:
+            return engine.render(state.sources, state.params, outputs, pipeline=pipeline)
 
     # -- exporting ------------------------------------------------------------------------
     def choose_export(self) -> None:
@@ -222,13 +323,7 @@ class Files(QObject):
         from pencilstudio.io.images import save_image
 
         state = self.document.snapshot()
-
-        def export():
-            with self.window.renderer.full_pipeline() as pipeline:
-                layers = engine.render(state.sources, state.params, ("drawing",), pipeline=pipeline)
-            save_image(path, layers["drawing"])
-
-        self._export(path, export)
+        self._export(path, lambda: save_image(path, self._render(state, ("drawing",))["drawing"]))
 
     def export_layers(self, path) -> None:
         """Render at full resolution and write a layered file (ORA, PSD, TIFF), with
@@ -238,7 +333,7 @@ class Files(QObject):
         state = self.document.snapshot()
 
         def export():
-            with self.window.renderer.full_pipeline() as pipeline:
+            with self.renderer.full_pipeline() as pipeline:
                 stack = engine.layer_stack(
                     state.sources, state.params, objects=state.objects, pipeline=pipeline
                 )
@@ -246,13 +341,13 @@ class Files(QObject):
 
         self._export(path, export)
 
-    def _export(self, path, job) -> None:
+    def _export(self, path, work) -> None:
         def done(_):
-            self.window.status.showMessage(f"Exported {path}", 8000)
+            self.message.emit(f"Exported {path}", 8000)
             self.exported.emit(str(path))
 
-        self._run(job, f"Exporting {Path(path).name}…", done, "Export failed")
+        self._run(work, f"Exporting {Path(path).name}…", done, "Export failed")
 
     def _run(self, work, message: str, done, failure: str) -> None:
-        self.window.status.showMessage(message)
-        self.window.jobs.run(work, done, lambda error: self.window.report_error(failure, error))
+        self.message.emit(message, 0)
+        self.jobs.run(work, done, lambda reason: self.failed.emit(failure, reason))

@@ -23,13 +23,14 @@ from pencilstudio.errors import PencilError
 from pencilstudio.gui.about_dialog import AboutDialog
 from pencilstudio.gui.autosave import AUTOSAVE_MS, Autosave
 from pencilstudio.gui.canvas import Canvas
-from pencilstudio.gui.commands import SetParams, seal
+from pencilstudio.gui.commands import EditQueue, SetParams, seal
 from pencilstudio.gui.document import Document
 from pencilstudio.gui.files import Files
 from pencilstudio.gui.jobs import Jobs
 from pencilstudio.gui.objects import Objects
 from pencilstudio.gui.painting import TARGETS, BrushSettings, Painter
 from pencilstudio.gui.panels.mask import MaskPanel
+from pencilstudio.gui.panels.objects import ObjectsPanel
 from pencilstudio.gui.panels.outline import VIEWS, OutlinePanel
 from pencilstudio.gui.panels.tone import TonePanel
 from pencilstudio.gui.preferences import PreferencesDialog
@@ -45,7 +46,8 @@ PANEL_WIDTH = 330
 
 
 class MainWindow(QMainWindow):
-    """The editor window.
+    """The editor window: it makes the parts and wires them, and nothing else
+    knows the window.
 
     Parameters
     ----------
@@ -60,7 +62,10 @@ class MainWindow(QMainWindow):
     presets_dir : path-like, optional
         The user's presets (tests pass a temporary folder); the data folder's otherwise.
 
-    File operations live in :attr:`files` (:class:`~pencilstudio.gui.files.Files`).
+    The parts: :attr:`document` and :attr:`undo` (the model), :attr:`jobs`
+    (background work), :attr:`renderer`, :attr:`files`
+    (:class:`~pencilstudio.gui.files.Files`), :attr:`autosave`, :attr:`objects`,
+    :attr:`painter`, :attr:`presets`, and the widgets.
     """
 
     def __init__(
@@ -75,17 +80,31 @@ class MainWindow(QMainWindow):
         super().__init__(parent)
         self.setObjectName("mainWindow")
         self.setWindowTitle("PencilStudio")
-        self.max_pixels = EDITOR_MAX_PIXELS
         self.last_error: QMessageBox | None = None
+        self._discarding = False  # closing without saving, as answered
         self.store = Store(settings if settings is not None else QSettings())
-        self.document = Document(self._saved_params(), self)
-        self.undo = QUndoStack(self)
-        self.jobs = Jobs(self, epoch=lambda: self.document.revision["image"])
-        self.renderer = Renderer(self.document, self.jobs, self)
+        self.document = doc = Document(self._saved_params(), self)
+        self.undo = undo = QUndoStack(self)
+        self.jobs = Jobs(self, epoch=lambda: doc.revision["image"])
+        self.renderer = Renderer(doc, self.jobs, self)
         self.brush = BrushSettings(self)
-        self.painter = Painter(self.document, self.undo, self.brush, self)
-        self.files = Files(self)
-        self.autosave = Autosave(self, autosave_dir, interval_ms=autosave_ms)
+        self.edits = EditQueue()
+        self.objects = Objects(doc, undo, self.brush, self.jobs, self.edits, self)
+        self.painter = Painter(doc, undo, self.brush, self.objects, self.edits, self)
+        self.presets = Presets(doc, undo, self.store, self, folder=presets_dir)
+        self.files = Files(
+            doc,
+            undo,
+            self.store,
+            self.jobs,
+            self.renderer,
+            self,
+            max_pixels=EDITOR_MAX_PIXELS,
+            start_params=self.presets.new_photo_params,
+        )
+        self.autosave = Autosave(
+            doc, undo, self.jobs, self.files, self, folder=autosave_dir, interval_ms=autosave_ms
+        )
 
         self.canvas = Canvas()
         self.welcome = WelcomePage()
@@ -99,8 +118,8 @@ class MainWindow(QMainWindow):
         self.tone = TonePanel(_bundled_textures())
         self.outline = OutlinePanel()
         self.mask = MaskPanel(self.brush)
-        self.objects = Objects(self)  # the Objects section, object brush, GrabCut
-        self.presets = Presets(self, presets_dir)
+        self.objects_panel = ObjectsPanel(self.objects, self.mask.tool_actions)
+        self.mask.add_section(self.objects_panel)
         self.docks = {
             "tone": self._dock("Tone", self.tone),
             "presets": self._dock("Presets", self.presets.panel),
@@ -160,6 +179,15 @@ class MainWindow(QMainWindow):
         self.addAction(action)
         return action
 
+    def _undo_action(self, prefix: str, step, enabled, text) -> QAction:
+        """Undo or redo, applied once no stroke is open (an undo's patch swap must
+        not land on tiles a stroke is painting from)."""
+        action = self._action(prefix, lambda: self.edits.apply(step))
+        enabled.connect(action.setEnabled)
+        text.connect(lambda what: action.setText(f"{prefix} {what}" if what else prefix))
+        action.setEnabled(False)
+        return action
+
     def _build_actions(self) -> None:
         a = self._action
         f = self.files
@@ -171,11 +199,14 @@ class MainWindow(QMainWindow):
         self.save_as_action = a("Save Project &As…", f.choose_save_project, "Ctrl+Shift+S")
         self.quit_action = a("&Quit", self.close, QKeySequence.StandardKey.Quit)
 
-        self.undo_action = self.undo.createUndoAction(self, "&Undo")
+        self.undo_action = self._undo_action(
+            "&Undo", self.undo.undo, self.undo.canUndoChanged, self.undo.undoTextChanged
+        )
         self.undo_action.setShortcut(QKeySequence.StandardKey.Undo)
-        self.redo_action = self.undo.createRedoAction(self, "&Redo")
+        self.redo_action = self._undo_action(
+            "&Redo", self.undo.redo, self.undo.canRedoChanged, self.undo.redoTextChanged
+        )
         self.redo_action.setShortcuts([QKeySequence("Ctrl+Shift+Z"), QKeySequence("Ctrl+Y")])
-        self.addActions([self.undo_action, self.redo_action])
 
         self.fit_action = a("&Fit to Window", self.canvas.fit, "Ctrl+0")
         self.actual_action = a("&Actual Size (100%)", self.canvas.actual_size, "Ctrl+1")
@@ -327,6 +358,32 @@ class MainWindow(QMainWindow):
         self.welcome.recentChosen.connect(self.open_photo)
         self.undo.cleanChanged.connect(self._update_title)
 
+        files, status = self.files, self.status
+        files.opening.connect(canvas.set_image_size)  # before the renderer sends images
+        files.opened.connect(self._on_opened)
+        files.saved.connect(self._update_title)  # the name, also when it was clean
+        files.recentChanged.connect(lambda: self.welcome.set_recent(self.store.recent()))
+        files.message.connect(status.showMessage)
+        files.failed.connect(self.report_error)
+        self.autosave.failed.connect(
+            lambda reason: status.showMessage(f"Autosave failed: {reason}", 15000)
+        )
+
+        self.presets.message.connect(status.showMessage)
+        self.presets.failed.connect(self.report_error)
+        self.presets.reload()
+
+        objects = self.objects
+        canvas.selectionMade.connect(objects.select_from_canvas)
+        objects.marksChanged.connect(canvas.set_marks)
+        r.tintReady.connect(canvas.set_tint)
+        self.mask.toolChosen.connect(lambda tool: objects.clear_marks())
+        objects.busy.connect(lambda m: status.showMessage(m) if m else status.clearMessage())
+        objects.message.connect(status.showMessage)
+        objects.failed.connect(self.report_error)
+        doc.objectsChanged.connect(self._sync_auto_mask)
+        doc.photoChanged.connect(self._sync_auto_mask)
+
     def _restore(self) -> None:
         s = self.store
         self.resize(1280, 820)
@@ -364,12 +421,8 @@ class MainWindow(QMainWindow):
         """Open a photograph or project; on failure say why and keep the document."""
         return self.files.open(path, remember=remember)
 
-    def show_document(self, shape: tuple[int, ...], apply) -> None:
-        """Show a new document of ``shape``: ``apply()`` puts it in the model."""
-        h, w = shape[:2]
-        self.canvas.set_image_size(w, h)  # before the renderer sends the first images
-        apply()
-        self.undo.clear()
+    def _on_opened(self, _path: str = "") -> None:
+        h, w = self.document.shape
         self.status.set_image_size(w, h)
         self.status.set_zoom(self.canvas.zoom)
         self.pages.setCurrentWidget(self.canvas)
@@ -425,6 +478,10 @@ class MainWindow(QMainWindow):
     def _on_params(self, old: Params, new: Params) -> None:
         self._sync_panels(new)  # (settings take them at close: a write may fsync)
 
+    def _sync_auto_mask(self) -> None:
+        """Visible objects decide rho; the saliency parameter waits meanwhile."""
+        self.mask.auto_action.setEnabled(self.document.labels is None)
+
     def _sync_panels(self, params: Params) -> None:
         self.tone.set_params(params)
         self.outline.set_params(params)
@@ -440,7 +497,7 @@ class MainWindow(QMainWindow):
             with self.renderer.full_pipeline() as pipeline:
                 return engine.render(sources, params, ("rho",), pipeline=pipeline)["rho"]
 
-        self.jobs.run(full_rho, self.painter.invert)
+        self.jobs.run(full_rho, self.painter.invert)  # (applied once no stroke is open)
 
     # -- view ------------------------------------------------------------------------------
     def set_view(self, view: str) -> None:
@@ -502,15 +559,23 @@ class MainWindow(QMainWindow):
             self.open_photo(path)
 
     def closeEvent(self, event) -> None:
-        if not self.autosave.may_close():  # unsaved: asks, and closes after the answer
+        if self.files.unsaved and not self._discarding:
+            # asks, and closes after Save or Discard
+            self.files.ask("closing", self.close, self._close_discarding)
             event.ignore()
             return
+        self.autosave.finish()
         self._save()
         self.renderer.shutdown()
         self.jobs.shutdown()
         self.tone.plot.shutdown()
         self.presets.shutdown()
         super().closeEvent(event)
+
+    def _close_discarding(self) -> None:
+        self._discarding = True
+        if not self.close():
+            self._discarding = False
 
 
 def _dropped_file(event) -> str | None:

@@ -1,5 +1,5 @@
-"""Depth-ordered objects in the editor: the edits, their undo commands, and the
-controller that wires the Objects panel, the canvas and the workers together.
+"""Depth-ordered objects in the editor: list edits, the object brush and quick
+selection, each one undo step.
 
 The objects are the fix for the paper's Fig. 20 limitation: each is a mask, the
 list order is depth (the last nearest the viewer), and the Sources' labels come
@@ -8,9 +8,9 @@ puts each contour on the nearer object's side.
 
 Edits of the list (add, remove, rename, reorder, visibility, colour) swap one
 tuple of records for another: the masks are shared, never copied. Edits of the
-pixels (the object brush, GrabCut, saliency) change masks in place and keep
-only the touched tiles' old values, naming the masks by identity, so undo
-still finds them after a reorder.
+pixels (the object brush, GrabCut, saliency) change masks in place
+(``core.objects``) and keep only the touched tiles' old values, naming the
+masks by identity, so undo still finds them after a reorder.
 """
 
 from __future__ import annotations
@@ -21,11 +21,14 @@ import math
 import cv2
 import numpy as np
 from PySide6.QtCore import QObject, QPointF, Signal
-from PySide6.QtGui import QUndoCommand
+from PySide6.QtGui import QUndoStack
 
 from pencilstudio.core.brush import Patch
 from pencilstudio.core.objects import ObjectStroke, SceneObject, set_mask
+from pencilstudio.gui.commands import EditQueue, ObjectsEdit, PatchEdit
 from pencilstudio.gui.document import Document
+from pencilstudio.gui.jobs import Jobs
+from pencilstudio.gui.painting import BrushSettings
 
 #: Swatch colours given to new objects, in turn (no orange: the rho overlay's).
 PALETTE = (
@@ -41,88 +44,74 @@ PALETTE = (
 SALIENT_NAME = "Salient object"
 
 
-# -- undo -------------------------------------------------------------------------------
-class ObjectsEdit(QUndoCommand):
-    """An object edit already made: the list went from ``old`` to ``new``
-    (records sharing their masks) and/or ``patch`` changed mask pixels."""
-
-    def __init__(self, document: Document, text: str, old, new, patch: Patch | None = None):
-        super().__init__(text)
-        self.document = document
-        self.old, self.new = tuple(old), tuple(new)
-        self.patch = patch
-        self._applied = True
-
-    def redo(self) -> None:
-        if self._applied:  # the first redo: already done
-            self._applied = False
-            return
-        self._apply(self.new)
-
-    def undo(self) -> None:
-        self._apply(self.old)
-
-    def _apply(self, objects) -> None:
-        if self.patch is not None:
-            self.patch.swap()
-        if self.old is self.new:  # pixels only
-            self.document.masks_edited(self.patch.box)
-        else:
-            self.document.set_objects(objects)
-
-
-# -- the controller ----------------------------------------------------------------------
 class Objects(QObject):
-    """The window's objects: list edits, the object brush, quick selection.
+    """The document's objects: list edits, the object brush, quick selection.
+
+    Parameters
+    ----------
+    document, undo
+        The objects it edits and where each edit goes.
+    brush : BrushSettings
+        The object brush's size and hardness.
+    jobs : Jobs
+        Where GrabCut and saliency run.
+    edits : EditQueue
+        A cut-out's result waits there for an open stroke to end.
 
     Signals
     -------
     currentChanged(int)   the object the brush paints (-1: none)
-    busy(str)             a cut-out started ("" when it ended)
+    busy(str)             a cut-out started ("" once none is under way)
     cutDone()             a GrabCut or saliency result was applied (one undo step)
+    marksChanged(list)    the scribbles of the selection under way, to show
+    message(str, int)     a status line and how long to show it (ms)
+    failed(str, str)      what failed and why
     """
 
     currentChanged = Signal(int)
     busy = Signal(str)
     cutDone = Signal()
+    marksChanged = Signal(object)
+    message = Signal(str, int)
+    failed = Signal(str, str)
 
-    def __init__(self, window) -> None:
-        super().__init__(window)
-        from pencilstudio.gui.panels.objects import ObjectsPanel
-
-        self.window = window
-        self.document: Document = window.document
-        self.undo = window.undo
+    def __init__(
+        self,
+        document: Document,
+        undo: QUndoStack,
+        brush: BrushSettings,
+        jobs: Jobs,
+        edits: EditQueue,
+        parent=None,
+    ) -> None:
+        super().__init__(parent)
+        self.document = document
+        self.undo = undo
+        self.brush = brush
+        self.jobs = jobs
+        self.edits = edits
         self.current = -1
         self._stroke: ObjectStroke | None = None
         self.marks: list[tuple[str, list[QPointF]]] = []  # this selection's scribbles
         self.rect: tuple[int, int, int, int] | None = None  # and its rectangle
         self._pending = 0  # cut-outs under way
-        self.panel = ObjectsPanel(self, window.mask.tool_actions)
-        window.mask.add_section(self.panel)
-        window.painter.objects = self
-        canvas = window.canvas
-        canvas.selectionMade.connect(self.select_from_canvas)
-        window.renderer.tintReady.connect(canvas.set_tint)
-        self.busy.connect(self._show_busy)
-        self.document.objectsChanged.connect(self._on_objects)
-        self.document.photoChanged.connect(self._on_photo)
-        window.mask.toolChosen.connect(lambda tool: self.clear_marks())
+        document.objectsChanged.connect(self._on_objects)
+        document.photoChanged.connect(self._on_photo)
 
     # -- queries ----------------------------------------------------------------------
     @property
     def masks(self) -> list[np.ndarray]:
         return [o.mask for o in self.document.objects]
 
-    def _push(self, text: str, new, patch: Patch | None = None, old=None) -> None:
-        old = self.document.objects if old is None else old
-        if new is not None:
-            self.document.set_objects(new)
-        elif patch is not None:
-            self.document.masks_edited(patch.box)
-        self.undo.push(
-            ObjectsEdit(self.document, text, old, new if new is not None else old, patch)
-        )
+    def _push(self, text: str, new, patch: Patch | None = None) -> None:
+        """A list edit (``new`` objects), perhaps with a patch of their pixels."""
+        old = self.document.objects
+        self.document.set_objects(new)
+        self.undo.push(ObjectsEdit(self.document, text, old, new, patch))
+
+    def _push_pixels(self, text: str, patch: Patch) -> None:
+        self.document.masks_edited(patch.box)
+        self.undo.push(PatchEdit(text, patch, self.document.masks_edited))
 
     def set_current(self, index: int) -> None:
         index = index if 0 <= index < len(self.document.objects) else -1
@@ -134,18 +123,12 @@ class Objects(QObject):
         if box is None:  # keep a selection while there are objects
             n = len(self.document.objects)
             self.set_current(n - 1 if self.current < 0 or self.current >= n else self.current)
-            self._sync_auto()
-
-    def _sync_auto(self) -> None:
-        """Visible objects decide rho; the saliency parameter waits meanwhile."""
-        auto = self.window.mask.auto_action
-        auto.setEnabled(self.document.labels is None)
 
     def _on_photo(self) -> None:
+        self._stroke = None  # (one still open belongs to the old photo)
         self.clear_marks()
         self.current = len(self.document.objects) - 1
         self.currentChanged.emit(self.current)
-        self._sync_auto()
 
     # -- list edits ----------------------------------------------------------------------
     def _new_object(self, name: str | None = None, mask: np.ndarray | None = None):
@@ -226,7 +209,7 @@ class Objects(QObject):
             if erase:
                 return
             self.add()
-        brush = self.window.brush
+        brush = self.brush
         self._stroke = ObjectStroke(
             self.masks, self.current, max(brush.size / 2, 0.5), brush.hardness, erase
         )
@@ -247,14 +230,13 @@ class Objects(QObject):
             return False
         name = self.document.objects[stroke.index].name
         text = f"Erase from “{name}”" if stroke.erase else f"Paint “{name}”"
-        objects = self.document.objects
-        self.undo.push(ObjectsEdit(self.document, text, objects, objects, patch))
+        self.undo.push(PatchEdit(text, patch, self.document.masks_edited))
         return True
 
     # -- quick selection ---------------------------------------------------------------------
     def clear_marks(self) -> None:
         self.marks, self.rect = [], None
-        self.window.canvas.set_marks([])
+        self.marksChanged.emit([])
 
     def select_from_canvas(self, kind: str, points: list) -> None:
         """A rectangle ("rect", two corners) or a scribble ("fg" / "bg") was drawn."""
@@ -272,19 +254,19 @@ class Objects(QObject):
             self.marks, self.rect = [], (x0, y0, x1 - x0, y1 - y0)
         else:
             self.marks.append((kind, list(points)))
-        self.window.canvas.set_marks(self.marks)
+        self.marksChanged.emit(self.marks)
         self.cut_out()
 
     def cut_out(self) -> None:
-        """GrabCut (``core.selection.grabcut_select``) on the full worker, into
-        the selected object or a new one."""
+        """GrabCut (``core.selection.grabcut_select``) in a job, into the
+        selected object or a new one."""
         if self.document.image is None or (self.rect is None and not self.marks):
             return
         from pencilstudio.core.selection import grabcut_select
 
         image, rect = self.document.image, self.rect
         marks = [(kind, [(p.x(), p.y()) for p in pts]) for kind, pts in self.marks]
-        width = max(2, round(self.window.brush.size / 4))
+        width = max(2, round(self.brush.size / 4))
         target = self.document.objects[self.current].mask if self.current >= 0 else None
 
         def cut():
@@ -310,17 +292,20 @@ class Objects(QObject):
         self._pending += 1
         self.busy.emit(message)
 
+        def ended() -> None:
+            self._pending -= 1
+            if self._pending == 0:
+                self.busy.emit("")
+
         def finished(result):
-            self._pending -= 1
-            self.busy.emit("")
-            done(result)
+            ended()
+            self.edits.apply(lambda: done(result))  # after a stroke still open
 
-        def failed(error):
-            self._pending -= 1
-            self.busy.emit("")
-            self.window.report_error("Selection failed", error)
+        def failed(reason):
+            ended()
+            self.failed.emit("Selection failed", reason)
 
-        self.window.jobs.run(work, finished, failed)
+        self.jobs.run(work, finished, failed)
 
     def _apply(self, mask: np.ndarray, target: np.ndarray | None, name: str | None = None):
         """Put a cut-out into the object holding ``target`` (if it still exists),
@@ -329,26 +314,18 @@ class Objects(QObject):
         index = next((i for i, o in enumerate(objects) if o.mask is target), -1)
         if index < 0:
             if not mask.any():
-                self.window.status.showMessage("Nothing was found to cut out", 5000)
+                self.message.emit("Nothing was found to cut out", 5000)
                 return
             obj = self._new_object(name)
             new = (*objects, obj)
-            masks = [o.mask for o in new]
-            patch = set_mask(masks, len(new) - 1, mask)
+            patch = set_mask([o.mask for o in new], len(new) - 1, mask)
             self._push(f"Cut out “{obj.name}”", new, patch)
             self.set_current(len(new) - 1)
         else:
             patch = set_mask(self.masks, index, mask)
             if patch is not None:
-                self._push(f"Cut out “{objects[index].name}”", None, patch)
+                self._push_pixels(f"Cut out “{objects[index].name}”", patch)
         self.cutDone.emit()
-
-    def _show_busy(self, message: str) -> None:
-        status = self.window.status
-        if message:
-            status.showMessage(message)
-        elif self._pending == 0:
-            status.clearMessage()
 
 
 def scribble_map(shape: tuple[int, int], marks, width: int) -> np.ndarray:

@@ -12,7 +12,7 @@ from PySide6.QtCore import QObject, QPointF, Signal
 from PySide6.QtGui import QUndoStack
 
 from pencilstudio.core.brush import Brush, Patch, Stroke, bounding_box
-from pencilstudio.gui.commands import PaintPatch
+from pencilstudio.gui.commands import EditQueue, PatchEdit
 from pencilstudio.gui.document import Document
 
 #: brush mode -> painted rho value (None erases back to the automatic rho)
@@ -71,27 +71,42 @@ class BrushSettings(QObject):
 class Painter(QObject):
     """Applies strokes, clear and invert to the document's paint layer.
 
-    In an object mode (:data:`OBJECT_MODES`) strokes go to :attr:`objects`
+    In an object mode (:data:`OBJECT_MODES`) strokes go to ``objects``
     (:class:`pencilstudio.gui.objects.Objects`), which paints object masks.
+    While a stroke is open, ``edits`` holds back what would write a layer in
+    place (:class:`~pencilstudio.gui.commands.EditQueue`).
     Signals: strokeFinished() once a stroke has been pushed on the undo stack.
     """
 
     strokeFinished = Signal()
 
-    def __init__(self, document: Document, stack: QUndoStack, settings: BrushSettings, parent=None):
+    def __init__(
+        self,
+        document: Document,
+        undo: QUndoStack,
+        settings: BrushSettings,
+        objects,
+        edits: EditQueue,
+        parent=None,
+    ):
         super().__init__(parent)
         self.document = document
-        self.stack = stack
+        self.undo = undo
         self.settings = settings
+        self.objects = objects
+        self.edits = edits
         self._stroke: Stroke | None = None
-        self.objects = None  # the object brush's delegate
         self._object_stroke = False
+        document.photoChanged.connect(self._abandon)
 
     def begin(self, pos: QPointF) -> None:
         if self.document.image is None:
             return
+        if self.edits.stroke_open:  # its end never came (a dialog took the mouse)
+            self.finish()
         mode = self.settings.mode
-        self._object_stroke = mode in OBJECT_MODES and self.objects is not None
+        self.edits.begin_stroke()
+        self._object_stroke = mode in OBJECT_MODES
         if self._object_stroke:
             self.objects.begin(pos, OBJECT_MODES[mode])
             return
@@ -109,24 +124,34 @@ class Painter(QObject):
             self.document.paint_edited(box)
 
     def finish(self) -> None:
+        if not self.edits.stroke_open:
+            return
         if self._object_stroke:
             self._object_stroke = False
-            if self.objects.finish():
-                self.strokeFinished.emit()
-            return
-        stroke, self._stroke = self._stroke, None
-        if stroke is None:
-            return
-        patch = stroke.finish()
-        if patch is not None:
-            text = (
-                "Erase ρ" if stroke.brush.target is None else f"Paint ρ → {stroke.brush.target:g}"
-            )
-            self.stack.push(PaintPatch(self.document, patch, text))
+            pushed = self.objects.finish()
+        else:
+            stroke, self._stroke = self._stroke, None
+            patch = None if stroke is None else stroke.finish()
+            pushed = patch is not None
+            if pushed:
+                target = stroke.brush.target
+                text = "Erase ρ" if target is None else f"Paint ρ → {target:g}"
+                self.undo.push(PatchEdit(text, patch, self.document.paint_edited))
+        self.edits.end_stroke()
+        if pushed:
             self.strokeFinished.emit()
+
+    def _abandon(self) -> None:
+        """Another photo: a stroke still open belongs to the old one."""
+        self._stroke = None
+        self._object_stroke = False
+        self.edits.clear()
 
     def clear(self) -> None:
         """Remove all hand paint: rho goes back to the automatic value."""
+        self.edits.apply(self._clear)
+
+    def _clear(self) -> None:
         layer = self.document.paint
         box = None if layer is None else bounding_box(layer[..., 1] != 0)
         if box is None:
@@ -134,10 +159,14 @@ class Painter(QObject):
         patch = Patch.of_box([layer], box)
         layer[box[0] : box[1], box[2] : box[3]] = 0.0
         self.document.paint_edited(box)
-        self.stack.push(PaintPatch(self.document, patch, "Clear ρ paint"))
+        self.undo.push(PatchEdit("Clear ρ paint", patch, self.document.paint_edited))
 
     def invert(self, rho: np.ndarray | None) -> None:
-        """Paint ``1 - rho`` everywhere, given the current composed rho (None: all 1)."""
+        """Paint ``1 - rho`` everywhere, given the composed rho (None: all 1) of the
+        state it was asked in; once no stroke is open."""
+        self.edits.apply(lambda: self._invert(rho))
+
+    def _invert(self, rho: np.ndarray | None) -> None:
         if self.document.image is None:
             return
         layer = self.document.ensure_paint()
@@ -147,4 +176,4 @@ class Painter(QObject):
         layer[..., 0] = 0.0 if rho is None else 1.0 - rho
         layer[..., 1] = 1.0
         self.document.paint_edited(box)
-        self.stack.push(PaintPatch(self.document, patch, "Invert ρ"))
+        self.undo.push(PatchEdit("Invert ρ", patch, self.document.paint_edited))

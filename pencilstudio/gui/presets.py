@@ -12,13 +12,16 @@ from pathlib import Path
 
 import numpy as np
 from PySide6.QtCore import QObject, Signal
-from PySide6.QtWidgets import QFileDialog, QInputDialog, QMessageBox
+from PySide6.QtGui import QUndoStack
+from PySide6.QtWidgets import QFileDialog, QInputDialog, QMessageBox, QWidget
 
 from pencilstudio.core.params import Params
 from pencilstudio.errors import PencilError
 from pencilstudio.gui.commands import SetParams, seal
+from pencilstudio.gui.document import Document
 from pencilstudio.gui.jobs import Jobs, Latest
 from pencilstudio.gui.panels.presets import THUMB, PresetsPanel
+from pencilstudio.gui.settings import Store
 from pencilstudio.io import presets as files
 from pencilstudio.io.presets import Preset
 
@@ -69,22 +72,32 @@ class Presets(QObject):
 
     Parameters
     ----------
-    window : MainWindow
+    document, undo, store
+        Whose parameters a preset sets (one undo step), and where the choice for new
+        photos is kept.
+    window : QWidget
+        The parent of its dialogs.
     folder : path-like, optional
         The user's presets (tests pass a temporary folder); the data folder's otherwise.
 
     Signals: changed() when the list of presets changed, thumbnailsShown() when
-    their thumbnails are drawn.
+    their thumbnails are drawn, message(str, int) a status line and how long to
+    show it (ms), failed(str, str) what failed and why.
     """
 
     changed = Signal()
     thumbnailsShown = Signal()
+    message = Signal(str, int)
+    failed = Signal(str, str)
 
-    def __init__(self, window, folder=None) -> None:
+    def __init__(
+        self, document: Document, undo: QUndoStack, store: Store, window: QWidget, *, folder=None
+    ) -> None:
         super().__init__(window)
         self.window = window
-        self.document = window.document
-        self.store = window.store
+        self.document = document
+        self.undo = undo
+        self.store = store
         self.folder = Path(folder) if folder is not None else files.presets_dir()
         self.panel = PresetsPanel()
         self.panel.chosen.connect(self.apply)
@@ -97,19 +110,20 @@ class Presets(QObject):
         self._request = None
         self.document.photoChanged.connect(self._draw_thumbnails)
         self.document.paramsChanged.connect(lambda old, new: self._show_current())
-        self.reload()
+        self.presets: list[Preset] = list(files.BUNDLED)  # until reload() reads the user's
 
     def shutdown(self) -> None:
         self._jobs.shutdown()
 
     # -- the list ---------------------------------------------------------------------
     def reload(self) -> None:
-        """Read the user's presets again (a file refused is said in the status bar)."""
+        """Read the user's presets (again; a file refused is said in ``message``). The
+        window calls it first once it has wired the signals."""
         own, refused = files.user_presets(self.folder)
         self.presets = [*files.BUNDLED, *own]
         self.panel.set_presets(self.presets)
         if refused:
-            self.window.status.showMessage(refused[0], 10000)
+            self.message.emit(refused[0], 10000)
         self._show_current()
         self._draw_thumbnails()
         self.changed.emit()
@@ -138,13 +152,12 @@ class Presets(QObject):
             if new.texture != self.document.params.texture:
                 self.document.load_texture(new.texture)  # a missing file fails here
         except PencilError as error:
-            self.window.report_error("Cannot apply the preset", str(error))
+            self.failed.emit("Cannot apply the preset", str(error))
             self._show_current()
             return False
         if new != self.document.params:
-            undo = self.window.undo
-            undo.push(SetParams(self.document, new, f"Apply Preset “{preset.name}”", "preset"))
-            seal(undo)  # the next preset is a step of its own
+            self.undo.push(SetParams(self.document, new, f"Apply Preset “{preset.name}”", "preset"))
+            seal(self.undo)  # the next preset is a step of its own
         return True
 
     # -- the user's presets -----------------------------------------------------------
@@ -169,7 +182,7 @@ class Presets(QObject):
         if self._ask_to_overwrite(
             lambda overwrite: self.save_current(name, overwrite=overwrite), "save"
         ):
-            self.window.status.showMessage(f"Saved the preset “{' '.join(name.split())}”", 8000)
+            self.message.emit(f"Saved the preset “{' '.join(name.split())}”", 8000)
 
     def _ask_to_overwrite(self, action, verb: str) -> bool:
         """``action(overwrite=False)``; if the name is taken, ask, then ``action(True)``.
@@ -185,7 +198,7 @@ class Presets(QObject):
                 return False
             return self._report(lambda: action(True), verb)
         except PencilError as error:
-            self.window.report_error(f"Cannot {verb} the preset", str(error))
+            self.failed.emit(f"Cannot {verb} the preset", str(error))
             return False
 
     def delete(self, preset: Preset) -> None:
@@ -233,7 +246,7 @@ class Presets(QObject):
             action()
             return True
         except PencilError as error:
-            self.window.report_error(f"Cannot {verb} the preset", str(error))
+            self.failed.emit(f"Cannot {verb} the preset", str(error))
             return False
 
     # -- new photos -------------------------------------------------------------------
@@ -261,6 +274,6 @@ class Presets(QObject):
         try:
             self.document.load_texture(params.texture)
         except PencilError as error:  # the preset's texture file is gone
-            self.window.status.showMessage(f"{preset.name}: {error}", 10000)
+            self.message.emit(f"{preset.name}: {error}", 10000)
             return Params()
         return params

@@ -11,6 +11,14 @@ from typing import IO
 
 from pencilstudio.errors import PencilError
 
+_TEMPORARY = ".{name}.{token}.tmp"
+
+
+def temporaries(path: str | os.PathLike) -> list[Path]:
+    """The temporary files that killed writes of ``path`` left behind."""
+    path = Path(path)
+    return sorted(path.parent.glob(_TEMPORARY.format(name=path.name, token="*")))
+
 
 @contextmanager
 def atomic_file(path: str | os.PathLike) -> Iterator[IO[bytes]]:
@@ -28,7 +36,7 @@ def atomic_file(path: str | os.PathLike) -> Iterator[IO[bytes]]:
         the way, a full disk), naming the file and the reason.
     """
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.{secrets.token_hex(4)}.tmp")
+    tmp = path.with_name(_TEMPORARY.format(name=path.name, token=secrets.token_hex(4)))
     try:
         f = open(tmp, "xb")  # closed by the with below, after the fsync
     except OSError as e:

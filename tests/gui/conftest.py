@@ -50,6 +50,32 @@ def small_photo(photo_dir) -> Path:
     return _write_photo(photo_dir / "astronaut.png", data.astronaut(), (240, 240))
 
 
+#: The ellipse photo's size, and its ellipse (centre x, y and semi-axes).
+ELLIPSE_SIZE, ELLIPSE = (320, 240), (170, 115, 80, 60)
+
+
+@pytest.fixture(scope="session")
+def ellipse_photo(photo_dir) -> Path:
+    """A red ellipse (:data:`ELLIPSE`) on noisy green: something for GrabCut to cut out,
+    small enough that the preview is the full-size render."""
+    truth = ellipse_truth()
+    rng = np.random.default_rng(3)
+    image = np.empty((*truth.shape, 3), np.float32)
+    image[:] = (0.35, 0.55, 0.3)
+    image[truth] = (0.85, 0.3, 0.25)
+    image += rng.normal(0, 0.05, image.shape).astype(np.float32)
+    path = photo_dir / "ellipse.png"
+    u8 = (np.clip(image, 0, 1) * 255 + 0.5).astype(np.uint8)
+    cv2.imwrite(str(path), cv2.cvtColor(u8, cv2.COLOR_RGB2BGR))
+    return path
+
+
+def ellipse_truth() -> np.ndarray:
+    (w, h), (cx, cy, ax, ay) = ELLIPSE_SIZE, ELLIPSE
+    yy, xx = np.mgrid[:h, :w]
+    return ((xx - cx) / ax) ** 2 + ((yy - cy) / ay) ** 2 <= 1
+
+
 @pytest.fixture
 def settings(tmp_path) -> QSettings:
     """Settings in a temporary file: tests never touch the user's."""
@@ -173,6 +199,7 @@ def ui():
     import types
 
     return types.SimpleNamespace(
+        ellipse_truth=ellipse_truth,
         wait_frames=wait_frames,
         screenshot=screenshot,
         drag=drag,

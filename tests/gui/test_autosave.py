@@ -168,12 +168,12 @@ def test_close_with_unsaved_changes_and_cancel_keeps_everything(edited, qtbot, u
     doc = window.document
     image, params, paint = doc.image, doc.params, doc.paint.copy()
     assert not window.close()
-    box = window.autosave.prompt
+    box = window.files.prompt
     qtbot.waitUntil(box.isVisible)
     assert "astronaut.png" in box.text() and "closing" in box.text()
     ui.screenshot(box, "autosave_close_prompt")
     answer(qtbot, box, Button.Cancel)
-    assert window.isVisible() and window.autosave.prompt is None
+    assert window.isVisible() and window.files.prompt is None
     assert doc.image is image and doc.params == params
     np.testing.assert_array_equal(doc.paint, paint)
     assert window.undo.count() == 2 and window.windowTitle().startswith("astronaut.png •")
@@ -185,7 +185,7 @@ def test_close_with_unsaved_changes_and_discard_closes(edited, qtbot, tmp_path):
     window = edited(autosave_ms=FAST)
     wait_autosaved(qtbot, window)
     assert not window.close()
-    answer(qtbot, window.autosave.prompt, Button.Discard)
+    answer(qtbot, window.files.prompt, Button.Discard)
     assert not window.isVisible()
     assert not any(t.isRunning() for t in window.renderer.threads.values())
     assert autosaves(tmp_path / "autosave") == []
@@ -200,12 +200,12 @@ def test_close_with_unsaved_changes_and_save_writes_the_project(
         "pencilstudio.gui.files.QFileDialog.getSaveFileName", lambda *args: (chosen[0], "")
     )
     assert not window.close()
-    answer(qtbot, window.autosave.prompt, Button.Save)
+    answer(qtbot, window.files.prompt, Button.Save)
     assert window.isVisible() and not window.undo.isClean()  # nothing saved, still open
 
     chosen[0] = str(tmp_path / "closing")  # the suffix is added
     assert not window.close()
-    answer(qtbot, window.autosave.prompt, Button.Save)
+    answer(qtbot, window.files.prompt, Button.Save)
     qtbot.waitUntil(lambda: not window.isVisible(), timeout=10000)
     project = load_project(tmp_path / "closing.pencil")
     assert project.params.kappa == 0.3
@@ -217,13 +217,13 @@ def test_opening_another_file_over_unsaved_changes_asks(edited, qtbot, ui, photo
     window = edited()
     image = window.document.image
     assert not window.open_photo(photo)
-    box = window.autosave.prompt
+    box = window.files.prompt
     assert "opening another file" in box.text()
     answer(qtbot, box, Button.Cancel)
     assert window.document.image is image and window.document.params.kappa == 0.3
 
     assert not window.open_photo(photo)
-    ui.wait_frames(qtbot, window, lambda: answer(qtbot, window.autosave.prompt, Button.Discard))
+    ui.wait_frames(qtbot, window, lambda: answer(qtbot, window.files.prompt, Button.Discard))
     assert window.document.path == photo and window.undo.isClean()
     assert window.windowTitle().startswith("coffee.png —")
 
@@ -244,7 +244,7 @@ def test_a_failing_autosave_says_so_in_the_status_bar_and_loses_nothing(edited, 
     assert window.windowTitle().startswith("astronaut.png •")
     assert blocked.read_text() == "a file where the folder should be"
     assert not window.close()  # the changes are still asked about
-    answer(qtbot, window.autosave.prompt, Button.Cancel)
+    answer(qtbot, window.files.prompt, Button.Cancel)
     assert window.isVisible()
 
 

@@ -47,7 +47,7 @@ def names(window):
 
 
 def rows(window):
-    lst = window.objects.panel.list
+    lst = window.objects_panel.list
     return [lst.item(r).text() for r in range(lst.count())]
 
 
@@ -60,7 +60,7 @@ def dab(window, qtbot, ui, centre, radius, tool="object"):
 
 
 def test_add_rename_reorder_hide_remove_each_undo(doc_window, qtbot):
-    w, objects, panel = doc_window, doc_window.objects, doc_window.objects.panel
+    w, objects, panel = doc_window, doc_window.objects, doc_window.objects_panel
     objects.add()
     objects.add()
     assert names(w) == ["Object 1", "Object 2"]
@@ -168,18 +168,9 @@ def test_reordering_flips_the_side_of_the_shared_boundary(doc_window, qtbot, ui)
     assert (sides(shown["preview"])[0] == 1.0).all()
 
 
-def test_grabcut_from_a_rectangle_is_one_undo_step(window, qtbot, ui, tmp_path):
-    rng = np.random.default_rng(3)
-    yy, xx = np.mgrid[:H, :W]
-    truth = ((xx - 170) / 80.0) ** 2 + ((yy - 115) / 60.0) ** 2 <= 1
-    image = np.empty((H, W, 3), np.float32)
-    image[:] = (0.35, 0.55, 0.3)
-    image[truth] = (0.85, 0.3, 0.25)
-    image += rng.normal(0, 0.05, image.shape).astype(np.float32)
-    path = tmp_path / "ellipse.png"
-    u8 = (np.clip(image, 0, 1) * 255 + 0.5).astype(np.uint8)
-    cv2.imwrite(str(path), cv2.cvtColor(u8, cv2.COLOR_RGB2BGR))
-    ui.wait_frames(qtbot, window, lambda: window.open_photo(path))
+def test_grabcut_from_a_rectangle_is_one_undo_step(window, qtbot, ui, ellipse_photo):
+    truth = ui.ellipse_truth()
+    ui.wait_frames(qtbot, window, lambda: window.open_photo(ellipse_photo))
 
     window.set_tool("select")
     assert window.canvas.tool == "select" and window.canvas.overlay_visible
@@ -216,7 +207,7 @@ def test_from_saliency_starts_an_object_as_one_step(doc_window, qtbot):
     w = doc_window
     assert w.mask.auto_action.isEnabled()
     with qtbot.waitSignal(w.objects.cutDone, timeout=30000):
-        w.objects.panel.salient_button.click()
+        w.objects_panel.salient_button.click()
     assert names(w) == ["Salient object"] and w.objects.current == 0
     assert w.document.objects[0].mask.any()
     assert not w.mask.auto_action.isEnabled()  # the objects decide rho now

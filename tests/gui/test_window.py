@@ -61,7 +61,7 @@ def test_broken_file_says_why_and_keeps_the_document(opened, tmp_path):
 
 
 def test_oversized_photo_says_why_and_keeps_the_document(opened, small_photo):
-    opened.max_pixels = 1000
+    opened.files.max_pixels = 1000
     before = opened.document.image
     assert not opened.open_photo(small_photo)
     text = opened.last_error.text()
