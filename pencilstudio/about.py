@@ -65,11 +65,6 @@ COMPONENTS = (
 )
 
 
-def version_string() -> str:
-    """What ``pencilstudio --version`` prints, e.g. ``"pencilstudio 0.1.0"``."""
-    return f"pencilstudio {pencilstudio.__version__}"
-
-
 def icon_paths() -> dict[int, Path]:
     """The application icon's PNGs by size in pixels (for ``QIcon.addFile``)."""
     icons = resources_dir() / "icons"

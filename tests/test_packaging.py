@@ -236,8 +236,16 @@ def test_about_html_escapes_and_links_the_doi():
     assert page.count("<tr>") == len(about.COMPONENTS)
 
 
-def test_version_string_is_what_dash_dash_version_prints():
-    assert about.version_string() == f"pencilstudio {PYPROJECT['project']['version']}"
+def test_dash_dash_version_prints_the_projects_version():
+    done = subprocess.run(
+        [sys.executable, "-m", "pencilstudio", "--version"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout == f"pencilstudio {PYPROJECT['project']['version']}\n"
 
 
 def test_about_does_not_import_qt():

@@ -195,7 +195,9 @@ def save_project(
     """
     path = Path(path)
     if path.suffix.lower() != PROJECT_SUFFIX:
-        raise PencilError(f"cannot save the project as {path}: the name must end in .pencil")
+        raise PencilError(
+            f"cannot save the project as {path}: the name must end in {PROJECT_SUFFIX}"
+        )
     if not path.parent.is_dir():
         raise PencilError(f"cannot save {path}: the folder {path.parent} does not exist")
     width, height = _photo_size(project.photo, project.photo_name)

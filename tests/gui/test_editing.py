@@ -261,21 +261,40 @@ def test_texture_choice(opened, qtbot, ui):
 
 
 def test_during_a_drag_previews_are_paced_to_the_renders(opened, qtbot):
+    import threading
+
     r = opened.renderer
     thread = r.threads["preview"]
     sent, rendered = [], []
     submit = thread.submit
     thread.submit = lambda request: (sent.append(request.generation), submit(request))
     thread.frameReady.connect(lambda frame: rendered.append(frame.generation))
+    # the drag's first preview renders slower than the hand moves: it is held
+    running, gate = threading.Event(), threading.Event()
+    real_run = thread.pipeline.run
+
+    def held_run(*args, **kwargs):
+        if not running.is_set():
+            running.set()
+            gate.wait(10)
+        return real_run(*args, **kwargs)
+
+    thread.pipeline.run = held_run
     slider = opened.tone.kappa
     slider.sliderPressed.emit()
-    for value in (0.2, 0.21, 0.22, 0.23, 0.24, 0.25):
-        slider.setValue(value)
-        qtbot.wait(40)  # about as fast as a hand, faster than some renders
+    try:
+        slider.setValue(0.2)
+        assert running.wait(10)
+        for value in (0.21, 0.22, 0.23, 0.24, 0.25):  # while it renders
+            slider.setValue(value)
+        assert len(sent) == 1  # held back, not sent to cancel the running render
+    finally:
+        gate.set()
     slider.sliderReleased.emit()
-    qtbot.waitUntil(lambda: rendered and rendered[-1] == r.generation, timeout=10000)
+    qtbot.waitUntil(lambda: bool(rendered) and rendered[-1] == r.generation, timeout=10000)
     # a request was sent only once the previous one had finished: none was cancelled
-    assert sent == rendered
+    assert sent == rendered and len(sent) == 2
+    assert opened.document.params.kappa == pytest.approx(0.25)
     assert opened.undo.count() == 1
 
 
