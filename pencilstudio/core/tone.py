@@ -158,33 +158,6 @@ def map_lightness(l: np.ndarray, kappa: float) -> np.ndarray:
     return np.clip(out, 0.0, 1.0, out=out)
 
 
-def map_saturation(s: np.ndarray, l: np.ndarray, l_mapped: np.ndarray) -> np.ndarray:
-    """The lightness-dependent saturation mapping of Eq. 6.
-
-    ``s' = (1 - l') / (1 - l) * s`` with 0/0 taken as 1. The paper's Eq. 7 writes
-    ``g(I_S, I_H, T_L)``; the mapping means ``g(I_S, I_L, T_L*)``.
-
-    Parameters
-    ----------
-    s, l : (H, W) float32 ndarrays
-        Saturation I_S and lightness I_L of the photograph.
-    l_mapped : (H, W) float32 ndarray
-        T_L* = f(I_L).
-
-    Returns
-    -------
-    (H, W) float32 ndarray
-        T_S, with ``0 <= T_S <= I_S``.
-    """
-    dark = 1.0 - l
-    ratio = np.subtract(1.0, l_mapped, dtype=np.float32)
-    np.divide(ratio, dark, out=ratio, where=dark > 1e-6)
-    ratio[dark <= 1e-6] = 1.0
-    np.clip(ratio, 0.0, 1.0, out=ratio)
-    ratio *= s
-    return ratio
-
-
 def _channel_max(x: np.ndarray) -> np.ndarray:
     """max over the three channels (np.max(axis=2) is 30x slower)."""
     out = np.maximum(x[..., 0], x[..., 1])
