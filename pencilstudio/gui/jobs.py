@@ -17,7 +17,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor, wait
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from PySide6.QtCore import QEventLoop, QObject, Qt, QTimer, Signal
 from PySide6.QtWidgets import QApplication
@@ -50,7 +50,7 @@ class Job:
     epoch: object
     future: Future | None = None
     result: object = None
-    error: str | None = field(default=None)
+    error: str | None = None
 
 
 class Jobs(QObject):
@@ -74,7 +74,7 @@ class Jobs(QObject):
     failed = Signal(str)
     _finished = Signal(object)
 
-    def __init__(self, parent=None, *, threads: int = 2, epoch=None) -> None:
+    def __init__(self, parent=None, *, threads: int = 4, epoch=None) -> None:
         super().__init__(parent)
         self._threads = threads
         self._epoch = epoch or (lambda: None)

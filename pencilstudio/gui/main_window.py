@@ -307,7 +307,9 @@ class MainWindow(QMainWindow):
         r.histogramReady.connect(self.tone.set_histogram)
         r.progressed.connect(lambda info: self.status.show_progress(info[0], *info[2:]))
         r.failed.connect(lambda message: self.report_error("Rendering failed", message))
-        self.jobs.failed.connect(lambda message: self.report_error("Something failed", message))
+        self.jobs.failed.connect(
+            lambda message: self.report_error("Background work failed", message)
+        )
         canvas.viewResized.connect(r.set_view_size)
         canvas.zoomChanged.connect(self.status.set_zoom)
         canvas.strokeStarted.connect(r.begin_gesture)
