@@ -483,8 +483,8 @@ def _render(job: Job, progress) -> None:
 
 
 def _inputs(job: Job):
-    """The Sources, Params and objects (None for a photo) of a job: the seam between
-    files and the engine. A project brings its own; the flags given go on top."""
+    """The Sources, Params and objects of a job (None: the label image's), the seam
+    between files and the engine. A project brings its own; the flags given go on top."""
     from dataclasses import replace
 
     from pencilstudio import engine
@@ -512,7 +512,8 @@ def _inputs(job: Job):
     sources = engine.sources_from(
         image, params.texture, rho=rho, foreground=foreground, labels=labels
     )
-    return sources, params, None
+    # the layers show the objects of a label image (by label); a foreground is none
+    return sources, params, None if labels is not None else ()
 
 
 # ---------------------------------------------------------------------------

@@ -296,6 +296,7 @@ def test_foreground_and_objects(photos, tmp_path):
     Image.fromarray((fg > 0).astype(np.uint8)).save(tmp_path / "labels.png")
     args = ["render", photo, "-o", tmp_path / "d.png", "--layers", tmp_path / "layers", "-q"]
     assert run(*args, "--foreground", tmp_path / "fg.png") == 0
+    assert not list((tmp_path / "layers").glob("mask-*.png"))  # a foreground is no object
     from_mask = _layer(tmp_path)
     assert from_mask.min() < 1.0  # rho now varies with the foreground (Sec. 3.3)
     assert run(*args, "--objects", tmp_path / "labels.png") == 0
