@@ -114,3 +114,32 @@ def grabcut_select(
     if rsize != (w, h):
         soft = cv2.resize(soft, (w, h), interpolation=cv2.INTER_LINEAR)
     return soft > 0.5
+
+
+def scribble_map(shape: tuple[int, int], marks, width: int) -> np.ndarray:
+    """Foreground and background strokes as :func:`grabcut_select` scribbles.
+
+    Parameters
+    ----------
+    shape : (H, W)
+    marks : sequence of (kind, points)
+        ``kind`` is "fg" or "bg"; ``points`` are (x, y) in image pixels, joined
+        into a polyline (a single point is a dot).
+    width : int
+        Line width in pixels.
+
+    Returns
+    -------
+    (H, W) int8 ndarray
+        FOREGROUND, BACKGROUND, or UNKNOWN where nothing was drawn.
+    """
+    canvas = np.full(shape, 255, np.uint8)
+    for kind, points in marks:
+        value = FOREGROUND if kind == "fg" else BACKGROUND
+        pts = np.round(np.asarray(points, np.float64)).astype(np.int32).reshape(-1, 1, 2)
+        cv2.polylines(canvas, [pts], False, value, width)
+        if len(points) == 1:
+            cv2.circle(canvas, tuple(int(v) for v in pts[0, 0]), width, value, -1)
+    out = np.full(shape, UNKNOWN, np.int8)
+    out[canvas != 255] = canvas[canvas != 255].astype(np.int8)
+    return out

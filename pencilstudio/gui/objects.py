@@ -18,13 +18,13 @@ from __future__ import annotations
 import dataclasses
 import math
 
-import cv2
 import numpy as np
 from PySide6.QtCore import QObject, QPointF, Signal
 from PySide6.QtGui import QUndoStack
 
 from pencilstudio.core.brush import Patch
 from pencilstudio.core.objects import ObjectStroke, SceneObject, set_mask
+from pencilstudio.core.selection import scribble_map
 from pencilstudio.gui.commands import EditQueue, ObjectsEdit, PatchEdit
 from pencilstudio.gui.document import Document
 from pencilstudio.gui.jobs import Jobs
@@ -326,19 +326,3 @@ class Objects(QObject):
             if patch is not None:
                 self._push_pixels(f"Cut out “{objects[index].name}”", patch)
         self.cutDone.emit()
-
-
-def scribble_map(shape: tuple[int, int], marks, width: int) -> np.ndarray:
-    """Foreground / background strokes as ``grabcut_select`` scribbles (int8)."""
-    from pencilstudio.core.selection import BACKGROUND, FOREGROUND, UNKNOWN
-
-    canvas = np.full(shape, 255, np.uint8)
-    for kind, points in marks:
-        value = FOREGROUND if kind == "fg" else BACKGROUND
-        pts = np.round(np.asarray(points, np.float64)).astype(np.int32).reshape(-1, 1, 2)
-        cv2.polylines(canvas, [pts], False, value, width)
-        if len(points) == 1:
-            cv2.circle(canvas, tuple(int(v) for v in pts[0, 0]), width, value, -1)
-    out = np.full(shape, UNKNOWN, np.int8)
-    out[canvas != 255] = canvas[canvas != 255].astype(np.int8)
-    return out

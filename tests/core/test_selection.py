@@ -1,6 +1,12 @@
 import numpy as np
 
-from pencilstudio.core.selection import BACKGROUND, FOREGROUND, UNKNOWN, grabcut_select
+from pencilstudio.core.selection import (
+    BACKGROUND,
+    FOREGROUND,
+    UNKNOWN,
+    grabcut_select,
+    scribble_map,
+)
 
 
 def photo(h=240, w=320):
@@ -51,3 +57,13 @@ def test_the_same_selection_gives_the_same_mask_every_time():
     with ThreadPoolExecutor(1) as pool:
         elsewhere = pool.submit(grabcut_select, img, rect=(120, 20, 300, 480)).result()
     assert np.array_equal(first, again) and np.array_equal(first, elsewhere)
+
+
+def test_scribble_map_draws_strokes_and_dots():
+    marks = [("fg", [(2.0, 5.0), (12.0, 5.0)]), ("bg", [(16.0, 2.0)])]
+    out = scribble_map((10, 20), marks, 1)
+    assert out.dtype == np.int8
+    assert (out[5, 2:13] == FOREGROUND).all()
+    assert out[2, 16] == BACKGROUND
+    assert out[8, 8] == UNKNOWN
+    assert set(np.unique(out)) == {UNKNOWN, BACKGROUND, FOREGROUND}
