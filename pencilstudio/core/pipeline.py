@@ -4,7 +4,8 @@ Each stage's cache key folds the keys of its inputs with the values of the
 parameters it reads (as darktable's pixel pipe does): a change to one parameter
 changes the keys of that stage and everything downstream, and nothing upstream.
 
-    image -> photo_lightness -> lightness -> texture -> tone -------------------------.
+    image -> photo_lightness -> lightness ---------> texture -> tone -----------------.
+             photo_lightness -> strokes -> canvas -'                                   |
     image -> gray -> noise -> noise_level                                              |
              gray + noise_level -> denoised -> dmax, dmin -> strength -> outline -> drawing
              gray + noise_level -> gate ------------------'  |
@@ -27,7 +28,7 @@ from types import MappingProxyType
 import cv2
 import numpy as np
 
-from pencilstudio.core import color, fusion, mask, noise, outline, texture, tone
+from pencilstudio.core import color, fusion, mask, noise, orientation, outline, texture, tone
 from pencilstudio.core.params import Params
 
 LAYERS = ("drawing", "tone", "outline", "outline_strength", "rho")
@@ -82,10 +83,17 @@ STAGES: tuple[Stage, ...] = (
     Stage("photo_lightness", color.lightness, ("image",), pointwise=True),
     Stage("lightness", tone.map_lightness, ("photo_lightness",), ("kappa",), pointwise=True),
     Stage(
+        "strokes",
+        orientation.stroke_field,
+        ("photo_lightness",),
+        ("texture_direction", "texture_angle"),
+    ),
+    Stage("canvas", texture.pencil_canvas, ("strokes", "source:texture"), ("smoothness",)),
+    Stage(
         "texture",
         texture.textured_lightness,
-        ("lightness", "source:texture"),
-        ("smoothness",),
+        ("lightness", "canvas", "strokes"),
+        ("texture_strength",),
     ),
     Stage(
         "tone",

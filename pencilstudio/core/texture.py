@@ -2,7 +2,7 @@
 
 Wang et al. texture the mapped lightness ``T_L*`` "using the method by Lu et al."
 (Lu, Xu and Jia, "Combining sketch and tone for pencil drawing production",
-NPAR 2012, pencil texture rendering): for a pencil texture ``H`` tiled over the
+NPAR 2012, pencil texture rendering): for a pencil texture ``H`` laid over the
 image and the target tone ``J = T_L*``, find the exponent map
 
     beta* = argmin_beta ||beta ln H - ln J||^2 + lambda ||grad beta||^2
@@ -11,7 +11,17 @@ and render ``T_L = H ^ beta*``. A pixel of H drawn ``beta`` times over darkens a
 ``H^beta``; the smoothness term keeps beta from simply undoing the texture, so the
 strokes of H show through at the tone of J.
 
-The textures are generated here on a torus, so they tile without seams.
+What this module adds to the method is how H is made and laid over the picture:
+
+- the textures are generated here on a torus (seamless), in four characters, each
+  calibrated to the local contrast of scanned graphite (:func:`generate_texture`);
+- they are laid over a *texture grid* whose long side is REFERENCE px whatever the
+  picture's size (:func:`texture_grid`), so strokes are a fixed fraction of the
+  picture, in a preview as in a 12 MP render; lambda is defined at that scale;
+- the tile is turned along the photo's stroke field, in eight directions blended
+  without losing contrast (:func:`pencil_canvas`);
+- the solve runs on the grid, and its exponent is carried to the picture's own
+  resolution and scaled by the texture strength (:func:`textured_lightness`).
 """
 
 from __future__ import annotations
@@ -23,12 +33,15 @@ import os
 import threading
 from collections import OrderedDict
 from concurrent.futures import ThreadPoolExecutor
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import cv2
 import numpy as np
 
-TEXTURE_KINDS = ("hatching", "crosshatch", "grain")
+if TYPE_CHECKING:
+    from pencilstudio.core.orientation import StrokeField
+
+TEXTURE_KINDS = ("hatching", "crosshatch", "grain", "tooth")
 
 #: Tone of the bare paper in the generated textures. Below white on purpose: a
 #: texture value of 1 has ln H = 0, which no exponent can darken, so white paper
@@ -42,6 +55,11 @@ TEXTURE_FLOOR = 1.0 / 255.0
 #: Default relative residual of the conjugate gradients (see textured_lightness).
 RTOL = 1e-3
 MAX_ITER = 200
+#: How much of the texture contrast large smooth mid and dark areas lose (see
+#: textured_lightness).
+CALM_CUT = 0.6
+#: Weight that keeps the exponent steady where ln J -> 0 (see textured_lightness).
+STEADY = 0.01
 
 
 # --------------------------------------------------------------------------- textures
@@ -75,57 +93,8 @@ def _periodic_blur(image: np.ndarray, sigma: float) -> np.ndarray:
     return np.fft.ifft2(np.fft.fft2(image) * transfer).real
 
 
-def _strokes(
-    rng: np.random.Generator,
-    size: int,
-    count: int,
-    angle: float,
-    *,
-    jitter: float = 0.03,
-    length: tuple[float, float] = (25.0, 140.0),
-    bundle: int = 1,
-    spacing: float = 3.0,
-) -> np.ndarray:
-    """Graphite density of about ``count`` straight-ish strokes, splatted on the torus.
-
-    Strokes come in bundles of ``bundle`` near-parallel neighbours ``spacing`` px
-    apart, as a hand hatches. Each stroke has its own pressure, length, a slight
-    bow and a pressure profile that presses in quickly and lifts off slowly;
-    samples every 0.35 px are splatted bilinearly with indices taken modulo
-    ``size``, so strokes crossing an edge continue on the opposite side.
-    """
-    groups = max(1, count // bundle)
-    count = groups * bundle
-    group = np.repeat(np.arange(groups), bundle)
-    rank = np.tile(np.arange(bundle) - (bundle - 1) / 2.0, groups)
-    base_angle = angle + rng.normal(0.0, jitter, groups)
-    theta = base_angle[group] + rng.normal(0.0, jitter / 3.0, count)
-    lengths = rng.uniform(length[0], length[1], groups)[group] * rng.uniform(0.7, 1.15, count)
-    across = rank * spacing + rng.normal(0.0, 0.35 * spacing, count)
-    along = rng.normal(0.0, 0.12, count) * lengths
-    cx = rng.uniform(0.0, size, groups)[group]
-    cy = rng.uniform(0.0, size, groups)[group]
-    ux, uy = np.cos(base_angle[group]), np.sin(base_angle[group])
-    cx = cx + along * ux - across * uy
-    cy = cy + along * uy + across * ux
-    pressure = rng.uniform(0.45, 1.0, groups)[group] * rng.uniform(0.7, 1.0, count)
-    bow = rng.normal(0.0, 0.02, count)
-    phase = rng.uniform(0.0, 2.0 * np.pi, count)
-
-    step = 0.35
-    samples = np.ceil(lengths / step).astype(np.int64)
-    owner = np.repeat(np.arange(count), samples)
-    first = np.cumsum(samples) - samples
-    t = (np.arange(owner.size) - first[owner]) / samples[owner] - 0.5  # in [-0.5, 0.5)
-    span = lengths[owner]
-    dx, dy = np.cos(theta[owner]), np.sin(theta[owner])
-    sideways = bow[owner] * span * (4.0 * t**2 - 1.0)
-    x = cx[owner] + t * span * dx - sideways * dy
-    y = cy[owner] + t * span * dy + sideways * dx
-    profile = np.clip((t + 0.5) / 0.12, 0.0, 1.0) * np.clip((0.5 - t) / 0.3, 0.0, 1.0) ** 0.7
-    profile *= 1.0 + 0.25 * np.sin(6.0 * np.pi * t + phase[owner])
-    weight = pressure[owner] * profile * step
-
+def _splat(size: int, x: np.ndarray, y: np.ndarray, weight: np.ndarray) -> np.ndarray:
+    """Bilinear splat of weighted points on the torus (indices modulo ``size``)."""
     x0, y0 = np.floor(x), np.floor(y)
     fx, fy = x - x0, y - y0
     x0 = x0.astype(np.int64) % size
@@ -142,25 +111,108 @@ def _strokes(
     return density.reshape(size, size)
 
 
+def _hatch(
+    rng: np.random.Generator,
+    size: int,
+    *,
+    spacing: float,
+    band: float,
+    bundle: int,
+    width: float,
+    pressure: tuple[float, float] = (0.55, 1.0),
+    jitter: float = 0.02,
+    lateral: float = 0.25,
+    cloud: float = 0.15,
+) -> np.ndarray:
+    """Pencil density of parallel strokes rising to the right ("/"), on the torus.
+
+    The strokes lie on tracks ``spacing`` px apart (45-degree lines close on a
+    square torus, so the tracks tile exactly), drawn ``bundle`` tracks at a time
+    as a hand hatches: a bundle's strokes start and stop together, in bands of
+    about ``band`` px along the track, with one pressure and tilt per band. Each
+    stroke has its own length, pressure and sideways offset (``lateral`` of the
+    spacing), and a profile that presses in quickly and lifts off slowly. The
+    strokes are splatted every 0.35 px and blurred to lines of deviation
+    ``width``; a slow cloud (``cloud``) varies the pressure over the tile. The
+    density is about the pressure along a line's centre.
+    """
+    root2 = np.sqrt(2.0)
+    groups = max(1, round(size / (root2 * spacing) / bundle))
+    gap = size / root2 / (groups * bundle)  # exact: the tracks wrap onto themselves
+    period = size * root2  # length of a 45-degree line around the torus
+    n = max(1, round(period / band))  # bands per bundle
+    edges = np.sort(rng.uniform(0.0, period, (groups, n)), axis=1)
+    lengths = np.diff(np.concatenate([edges, edges[:, :1] + period], axis=1), axis=1)
+    shape = (groups, bundle, n)
+    press = rng.uniform(*pressure, (groups, 1, n)) * rng.uniform(0.8, 1.0, shape)
+    tilt = np.broadcast_to(rng.normal(0.0, jitter, (groups, 1, n)), shape)
+    start = edges[:, None, :] + rng.normal(0.0, 0.1 * band, shape)
+    length = lengths[:, None, :] * rng.uniform(0.95, 1.2, shape)
+    track = np.arange(groups)[:, None, None] * bundle + np.arange(bundle)[None, :, None] + 0.5
+    across = np.broadcast_to(track * gap, shape) + rng.normal(0.0, lateral * gap, shape)
+    start, length, press, tilt, across = (a.ravel() for a in (start, length, press, tilt, across))
+
+    step = 0.35
+    samples = np.maximum(2, (length / step).astype(np.int64))
+    owner = np.repeat(np.arange(length.size), samples)
+    first = np.cumsum(samples) - samples
+    t = (np.arange(owner.size) - first[owner]) / samples[owner]  # in [0, 1)
+    along = start[owner] + t * length[owner]
+    side = across[owner] + tilt[owner] * (t - 0.5) * length[owner]
+    profile = np.clip(t / 0.1, 0.0, 1.0) * np.clip((1.0 - t) / 0.25, 0.0, 1.0) ** 0.7
+    # along (1, -1) / sqrt 2 in image axes (y down) is "/"; across is (1, 1) / sqrt 2
+    x = (along + side) / root2
+    y = (side - along) / root2
+    density = _splat(size, x, y, press[owner] * profile * step)
+    density = _periodic_blur(density, width) * (np.sqrt(2.0 * np.pi) * width)
+    if cloud:
+        density *= 1.0 + cloud * _periodic_noise(rng, size, size / 16.0)
+    return density
+
+
+def _paper(
+    rng: np.random.Generator, size: int, fine: float, coarse: float, mix: float, contrast: float
+) -> np.ndarray:
+    """The relief of the paper's tooth in (0, 1): fine grains over a coarser cloud."""
+    z = _periodic_noise(rng, size, fine) + mix * _periodic_noise(rng, size, coarse)
+    return 1.0 / (1.0 + np.exp(-contrast * z / np.sqrt(1.0 + mix * mix)))
+
+
+def _caught(pressure: np.ndarray, height: np.ndarray, hardness: float) -> np.ndarray:
+    """Coverage of a waxy or soft lead: it catches where its pressure exceeds the
+    depth of the paper (1 - height), the peaks first."""
+    return 1.0 / (1.0 + np.exp(-hardness * (pressure - (1.0 - height))))
+
+
+#: Darkness of each bundled texture's graphite or wax, calibrated so that a flat
+#: tone gets the local contrast of scanned graphite (bench/texture_look.py).
+AMOUNT = {"hatching": 0.2068, "crosshatch": 0.2344, "grain": 0.2527, "tooth": 0.1632}
+
+
 def generate_texture(kind: str, size: int = 512, seed: int = 0) -> np.ndarray:
-    """A seamless pencil texture: graphite on paper, generated on a torus.
+    """A seamless pencil texture: graphite or coloured pencil on paper, on a torus.
 
     Parameters
     ----------
-    kind : {"hatching", "crosshatch", "grain"}
-        ``"hatching"``: fine parallel diagonal strokes of varying pressure and
-        length; ``"crosshatch"``: two stroke directions; ``"grain"``: the soft tooth
-        of paper rubbed with the side of a lead.
+    kind : {"hatching", "crosshatch", "grain", "tooth"}
+        ``"hatching"``: fine parallel strokes drawn in bundles, rising to the right;
+        ``"crosshatch"``: a second, lighter layer across the first; ``"grain"``:
+        soft shading with the side of the lead, where the paper's tooth shows;
+        ``"tooth"``: broader coloured-pencil strokes on rough paper, the wax
+        catching on the peaks of the tooth.
     size : int
-        Side of the square texture in pixels (at least 16).
+        Side of the square texture in pixels (at least 16). The textures are drawn
+        for a grid of REFERENCE px: their strokes are fractions of that.
     seed : int
         Seed of the random strokes; the same arguments give the same texture.
 
     Returns
     -------
     (size, size) ndarray of float32
-        Values in [TEXTURE_FLOOR, PAPER], mean about 0.75-0.8; periodic in both
-        directions, so ``np.tile`` shows no seam.
+        Values in [TEXTURE_FLOOR, PAPER]; periodic in both directions, so tiling
+        shows no seam. Each kind's darkness (:data:`AMOUNT`) is calibrated so that
+        a flat tone T_L* of 0.45 / 0.60 / 0.75 has the local deviation of scanned
+        graphite, 0.046 / 0.038 / 0.026 (9 x 9 px windows, at 0.25 MP).
 
     Examples
     --------
@@ -174,70 +226,248 @@ def generate_texture(kind: str, size: int = 512, seed: int = 0) -> np.ndarray:
         raise ValueError(f"texture size must be a whole number >= 16, not {size!r}")
     size = int(size)
     rng = np.random.default_rng([int(seed), TEXTURE_KINDS.index(kind)])
-    # Paper: a fine tooth over a slow cloud; graphite catches on the high points.
-    tooth = 1.4 * _periodic_noise(rng, size, 0.9) + 0.5 * _periodic_noise(rng, size, 6.0)
-    height = 1.0 / (1.0 + np.exp(-tooth))  # relief in (0, 1)
-    if kind == "grain":
-        # The side of the lead: broad soft strokes whose graphite sits on the tooth.
-        rub = _strokes(rng, size, size * size // 700, -np.pi / 4 + 0.2, jitter=0.1)
-        rub = 1.0 - np.exp(-1.0 * _periodic_blur(rub, 2.5))
-        peaks = 1.4 * _periodic_noise(rng, size, 1.6, stretch=1.25) + 0.6 * _periodic_noise(
-            rng, size, 0.7
+    if kind == "hatching":
+        height = _paper(rng, size, 0.8, 4.0, 0.45, 1.6)
+        density = _hatch(rng, size, spacing=5.0, band=70.0, bundle=5, width=0.95)
+        dark = 1.0 - np.exp(-1.2 * density * (0.3 + 0.7 * height))  # graphite
+    elif kind == "crosshatch":
+        height = _paper(rng, size, 0.8, 4.0, 0.45, 1.6)
+        density = _hatch(rng, size, spacing=5.6, band=60.0, bundle=4, width=0.95)
+        across = _hatch(rng, size, spacing=6.2, band=55.0, bundle=4, width=0.9, pressure=(0.4, 0.8))
+        density += np.fliplr(across)  # a lighter layer across the first
+        dark = 1.0 - np.exp(-density * (0.3 + 0.7 * height))
+    elif kind == "grain":
+        height = _paper(rng, size, 1.0, 3.0, 0.5, 2.4)
+        density = _hatch(
+            rng, size, spacing=7.0, band=110.0, bundle=3, width=3.0, lateral=0.4, cloud=0.25
         )
-        caught = 1.0 / (1.0 + np.exp(-1.8 * (peaks + 2.0 * rub - 1.2)))
-        dark = 0.55 * caught * (0.4 + 0.6 * rub)
-    else:
-        per_family = size * size // (200 if kind == "hatching" else 300)
-        lengths = (30.0, 140.0) if kind == "hatching" else (25.0, 90.0)
-        density = _strokes(rng, size, per_family, -np.pi / 4, length=lengths, bundle=3)
-        if kind == "crosshatch":
-            density += _strokes(
-                rng, size, per_family, np.pi / 4 + 0.12, jitter=0.05, length=lengths, bundle=3
-            )
-        density = 1.0 - np.exp(-1.6 * _periodic_blur(density, 0.6))  # graphite saturates
-        dark = 0.7 * density * (0.3 + 0.7 * height)
-    paper = PAPER - 0.04 * (1.0 - height)
-    return np.clip(paper * (1.0 - dark), TEXTURE_FLOOR, PAPER).astype(np.float32)
+        dark = _caught(0.55 + 0.5 * (density - density.mean()), height, 4.0)
+    else:  # tooth
+        height = _paper(rng, size, 1.1, 5.0, 0.5, 2.2)
+        density = _hatch(
+            rng, size, spacing=5.6, band=45.0, bundle=4, width=1.5, jitter=0.06, lateral=0.4
+        )
+        dark = _caught(0.9 * density, height, 5.0)
+    paper = PAPER * (1.0 - 0.04 * (1.0 - height))
+    texture = paper * (1.0 - AMOUNT[kind] * dark)
+    return np.clip(texture, TEXTURE_FLOOR, PAPER).astype(np.float32)
 
 
-def tile_texture(texture: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
-    """Repeat a texture over an (H, W) canvas from the top-left corner, never scaled.
+# --------------------------------------------------------------------------- the grid
+
+#: Long side of the texture grid, px. A texture tile is laid over the picture at
+#: its own scale on a grid this size, so its strokes are a fixed fraction of the
+#: picture: a 512 px tile spans half the long side, at 0.25 MP as at 12 MP.
+REFERENCE = 1024
+#: Pictures whose long side is under REFERENCE * MIN_SCALE see the texture at
+#: MIN_SCALE picture pixels per texel (their grid is larger than the picture):
+#: strokes keep at least this fraction of their drawn width in pixels.
+MIN_SCALE = 0.58
+
+
+def texture_grid(shape: tuple[int, ...]) -> tuple[int, int]:
+    """(gh, gw) of the texture grid of a picture of ``shape`` (h, w, ...).
+
+    The picture's long side becomes :data:`REFERENCE`; pictures smaller than
+    ``REFERENCE * MIN_SCALE`` get a grid ``1 / MIN_SCALE`` times their size.
+
+    Examples
+    --------
+    >>> texture_grid((2829, 4243)), texture_grid((400, 600)), texture_grid((100, 50))
+    ((683, 1024), (683, 1024), (200, 100))
+    """
+    h, w = int(shape[0]), int(shape[1])
+    scale = max(max(h, w) / REFERENCE, MIN_SCALE)  # picture pixels per grid pixel
+    return max(1, round(h / scale)), max(1, round(w / scale))
+
+
+def resample(image: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """``image`` at ``shape`` (h, w): area-averaged when shrinking, bilinear when growing."""
+    h, w = image.shape[:2]
+    if (h, w) == tuple(shape):
+        return image
+    shrink = shape[0] * shape[1] < h * w
+    interpolation = cv2.INTER_AREA if shrink else cv2.INTER_LINEAR
+    return cv2.resize(image, (shape[1], shape[0]), interpolation=interpolation)
+
+
+# --------------------------------------------------------------------------- the canvas
+
+
+class Canvas(NamedTuple):
+    """A texture laid over the texture grid, ready for the solve.
+
+    log_h : (gh, gw) float32
+        ln H, the tile rotated along the stroke field and blended.
+    gamma : (gh, gw) float32 or None
+        The tile's corrector laid over the grid the same way (see
+        :func:`solve_exponent`); None solves with the Jacobi preconditioner alone.
+    radius : float
+        Deviation of the Gaussian of the coarse preconditioner, px.
+    coupling : float
+        Mean of gamma ln H over the tile: the mean exponent a flat tone gets.
+    smoothness : float
+        lambda of the solve.
+    """
+
+    log_h: np.ndarray
+    gamma: np.ndarray | None
+    radius: float
+    coupling: float
+    smoothness: float
+
+
+class _Tile(NamedTuple):
+    log_tile: np.ndarray
+    corrector: _Corrector | None
+    angle: float  # the tile's own stroke direction, degrees (y up)
+
+
+#: Directions the texture is drawn in when strokes follow the photo (Lu et al.'s eight),
+#: and the fraction of the angle between two of them over which their copies blend.
+DIRECTIONS = 8
+BLEND = 0.35
+_TILES: OrderedDict[tuple, _Tile] = OrderedDict()
+
+
+def tile_angle(log_tile: np.ndarray) -> float:
+    """The dominant stroke direction of a periodic tile, degrees in [0, 180).
+
+    From the tile's mean structure tensor (wrapped differences); strokes run
+    across the dominant gradient. 45 is a "/" stroke.
+    """
+    t = log_tile.astype(np.float64)
+    gx = np.roll(t, -1, 1) - np.roll(t, 1, 1)
+    gy = np.roll(t, -1, 0) - np.roll(t, 1, 0)
+    jxx, jxy, jyy = np.mean(gx * gx), np.mean(gx * gy), np.mean(gy * gy)
+    gradient = 0.5 * np.degrees(np.arctan2(2.0 * jxy, jxx - jyy))  # image axes, y down
+    return float(np.mod(-gradient - 90.0, 180.0))
+
+
+def _tile(texture: np.ndarray, smoothness: float) -> _Tile:
+    """ln h, its corrector and its direction, cached per texture content and lambda."""
+    key = (hashlib.blake2b(texture.tobytes(), digest_size=16).digest(), texture.shape, smoothness)
+    with _LOCK:
+        if key in _TILES:
+            _TILES.move_to_end(key)
+            return _TILES[key]
+    log_tile = np.log(np.clip(texture, TEXTURE_FLOOR, 1.0, dtype=np.float32))
+    corrector = None
+    if log_tile.size <= _CORRECTOR_MAX_PIXELS:
+        corrector = _corrector(log_tile, smoothness)
+    tile = _Tile(log_tile, corrector, tile_angle(log_tile))
+    with _LOCK:
+        _TILES[key] = tile
+        while len(_TILES) > 8:
+            _TILES.popitem(last=False)
+    return tile
+
+
+def _rotations(base: float, own: float, shape: tuple[int, int], tile: tuple[int, int]):
+    """Per direction k (``base + k 180 / DIRECTIONS`` degrees), the map from grid
+    to texel coordinates as ``(a, b, ox, oy)``: ``tx = a x - b y + ox``,
+    ``ty = b x + a y + oy``. The tile (whose own strokes run at ``own``) turns
+    about the grid's centre and shifts by a fraction of its size per direction,
+    so that no two directions line up."""
+    h, w = shape
+    th, tw = tile
+    cx, cy = w / 2.0, h / 2.0
+    rows = []
+    for k in range(DIRECTIONS):
+        turn = np.radians(base + k * 180.0 / DIRECTIONS - own)
+        a, b = np.cos(turn), np.sin(turn)
+        sx, sy = (k * 0.382 * tw) % tw, (k * 0.618 * th) % th
+        rows.append((a, b, cx - a * (cx + sx) + b * (cy + sy), cy - b * (cx + sx) - a * (cy + sy)))
+    return np.array(rows, np.float32).T
+
+
+def pencil_canvas(
+    field: StrokeField, texture: np.ndarray | None, *, smoothness: float
+) -> Canvas | None:
+    r"""Lay a texture tile over the texture grid along the stroke field.
 
     Parameters
     ----------
-    texture : (h, w) ndarray
-    shape : (H, W)
+    field : StrokeField
+        From :func:`pencilstudio.core.orientation.stroke_field`; its grid is the
+        canvas' grid.
+    texture : (h, w) float32 ndarray or None
+        The tile H in (0, 1], periodic; None gives None (no texture).
+    smoothness : float
+        lambda of the solve (0.2 in Lu et al.), at the tile's own scale.
 
     Returns
     -------
-    (H, W) ndarray, C-contiguous, same dtype as ``texture``; ``out[y, x] =
-    texture[y % h, x % w]``.
+    Canvas or None
+
+    Notes
+    -----
+    The tile is drawn in the directions ``theta_k = base + k 180 / DIRECTIONS``,
+    rotated from its own direction (:func:`tile_angle`) about the grid's centre,
+    bicubic over the wrapped tile, and each direction shifted so that no two line
+    up. A pixel whose stroke angle lies between theta_k and theta_k+1 blends the
+    two copies with hat weights ``w_k + w_k+1 = 1``:
+
+    .. math:: \ln H = \mu + (w_k (\ln H_k - \mu) + w_{k+1} (\ln H_{k+1} - \mu))
+              / \sqrt{w_k^2 + w_{k+1}^2},
+
+    mu the mean of ln h: averaging two independent copies would lose contrast;
+    the normalisation keeps the tile's deviation where directions meet. The
+    tile's corrector is laid over the grid the same way.
     """
+    if texture is None:
+        return None
     if texture.ndim != 2:
         raise ValueError(f"a texture is a 2-D array, not shape {texture.shape}")
-    out = np.empty((int(shape[0]), int(shape[1])), texture.dtype)
-    _tile_into(texture, out)
-    return out
+    tile = _tile(texture, float(smoothness))
+    shape = field.angle.shape
+    lut = _rotations(field.base, tile.angle, shape, tile.log_tile.shape)
+    offset = np.mod(field.angle - np.float32(field.base), 180.0) * np.float32(DIRECTIONS / 180)
+    lower = np.minimum(offset.astype(np.int32), DIRECTIONS - 1)
+    # the two copies meet only around the midpoint: regular lines at two angles
+    # blended over the whole step would beat into moire
+    upper_weight = offset - lower.astype(np.float32)
+    upper_weight -= 0.5
+    upper_weight *= np.float32(1.0 / BLEND)
+    upper_weight += 0.5
+    np.clip(upper_weight, 0.0, 1.0, out=upper_weight)
+    x = np.arange(shape[1], dtype=np.float32)[None, :]
+    y = np.arange(shape[0], dtype=np.float32)[:, None]
 
+    def maps(k: np.ndarray):
+        a, b, ox, oy = (np.take(row, k) for row in lut)
+        return a * x - b * y + ox, b * x + a * y + oy
 
-def _tile_into(texture: np.ndarray, out: np.ndarray, offset: tuple[int, int] = (0, 0)) -> None:
-    """``out[y, x] = texture[(y + oy) % h, (x + ox) % w]``, one copy per pixel."""
-    h, w = texture.shape
-    rows, cols = out.shape
-    y, ty = 0, offset[0] % h
-    while y < rows:
-        n = min(h - ty, rows - y)
-        x, tx = 0, offset[1] % w
-        while x < cols:
-            m = min(w - tx, cols - x)
-            out[y : y + n, x : x + m] = texture[ty : ty + n, tx : tx + m]
-            x, tx = x + m, 0
-        y, ty = y + n, 0
+    mean = float(np.mean(tile.log_tile))
+    corrector = tile.corrector
+    layers = [(tile.log_tile, mean)]
+    if corrector is not None:
+        layers.append((corrector.gamma, float(np.mean(corrector.gamma))))
+    sides = [(lower, np.float32(1.0) - upper_weight)]
+    if upper_weight.any():
+        sides.append(((lower + 1) % DIRECTIONS, upper_weight))
+    out = [np.zeros(shape, np.float32) for _ in layers]
+    norm = np.zeros(shape, np.float32)
+    for k, weight in sides:
+        mx, my = maps(k)
+        for total, (layer, level) in zip(out, layers, strict=True):
+            laid = cv2.remap(layer, mx, my, cv2.INTER_CUBIC, borderMode=cv2.BORDER_WRAP)
+            laid -= np.float32(level)
+            cv2.accumulateProduct(laid, weight, total)
+        cv2.accumulateSquare(weight, norm)
+    np.sqrt(norm, out=norm)
+    for total, (_, level) in zip(out, layers, strict=True):
+        total /= norm
+        total += np.float32(level)
+    log_h = np.minimum(out[0], 0.0, out=out[0])
+    if corrector is None:
+        return Canvas(log_h, None, 0.0, 1.0, float(smoothness))
+    return Canvas(log_h, out[1], corrector.radius, corrector.coupling, float(smoothness))
 
 
 # --------------------------------------------------------------------------- the solve
 
-#: Side of the blocks solved independently (and in parallel); see textured_lightness.
+#: Side of the blocks solved independently (and in parallel); see solve_exponent.
 BLOCK = 1024
 _THREADS = max(1, min(8, os.cpu_count() or 1))
 _POOL: ThreadPoolExecutor | None = None
@@ -253,18 +483,7 @@ class _Corrector(NamedTuple):
     coupling: float  # mean of gamma ln h
 
 
-class _Prepared(NamedTuple):
-    """What the solve needs of a texture tile h, for one lambda."""
-
-    log_tile: np.ndarray  # ln h, float32
-    diagonal: np.ndarray  # (ln h)^2 + 4 lambda, the Jacobi preconditioner
-    inverse: np.ndarray  # 1 / diagonal
-    corrector: _Corrector | None
-    halo: int  # overlap of the blocks, px
-
-
-_CORRECTORS: OrderedDict[tuple, _Corrector | None] = OrderedDict()
-_LOCK = threading.Lock()  # guards _CORRECTORS and _POOL: renders may run on several threads
+_LOCK = threading.Lock()  # guards the caches and _POOL: renders may run on several threads
 #: Largest tile whose corrector is computed (and cached); larger ones go without.
 _CORRECTOR_MAX_PIXELS = 1 << 22
 
@@ -322,14 +541,8 @@ def _corrector(log_tile: np.ndarray, smoothness: float) -> _Corrector | None:
     pairs and pixels); ``radius`` is the deviation of the Gaussian that
     approximates that smoothing best (1.2 ell, measured). Solved to a relative
     residual of 1e-3 (it only steers the iterations, never the result: tighter
-    saves no iteration of the main solve), and cached per texture content and
-    lambda. None for a blank (white) tile.
+    saves no iteration of the main solve). None for a blank (white) tile.
     """
-    key = (hashlib.blake2b(log_tile.tobytes(), digest_size=16).digest(), log_tile.shape, smoothness)
-    with _LOCK:
-        if key in _CORRECTORS:
-            _CORRECTORS.move_to_end(key)
-            return _CORRECTORS[key]
     a = log_tile
     d = a * a + np.float32(4.0 * smoothness)
     gamma = a / d
@@ -344,71 +557,41 @@ def _corrector(log_tile: np.ndarray, smoothness: float) -> _Corrector | None:
     )
     gamma64, a = gamma.astype(np.float64), a.astype(np.float64)
     coupling = float(np.mean(gamma64 * a))
-    result = None
-    if coupling > 1e-6:
-        pairs = np.mean(gamma64 * (np.roll(gamma64, 1, 0) + np.roll(gamma64, 1, 1))) / 2.0
-        radius = 1.2 * float(np.sqrt(smoothness * pairs / coupling))
-        result = _Corrector(gamma, radius, coupling)
-    with _LOCK:
-        _CORRECTORS[key] = result
-        while len(_CORRECTORS) > 8:
-            _CORRECTORS.popitem(last=False)
-    return result
-
-
-def _prepare(texture: np.ndarray, smoothness: float) -> _Prepared:
-    log_tile = np.log(np.clip(texture, TEXTURE_FLOOR, 1.0, dtype=np.float32))
-    diagonal = log_tile * log_tile + np.float32(4.0 * smoothness)
-    corrector = None
-    if log_tile.size <= _CORRECTOR_MAX_PIXELS:
-        corrector = _corrector(log_tile, smoothness)
-    # Far data fades as exp(-distance / ell), ell about sqrt(lambda / a^2) at the
-    # bright (small ln h) pixels, which reach furthest: measured, a halo of
-    # 7 ell leaves < 0.01 of an 8-bit level at the seams. Beyond BLOCK / 4, one
-    # block (a global solve) is cheaper than the overlap.
-    step = max(1, int(np.sqrt(log_tile.size / 65536)))  # a sample is enough
-    low = float(np.quantile(np.square(log_tile[::step, ::step]), 0.2))
-    reach = np.sqrt(smoothness / low) if low > 0 else np.inf
-    halo = max(32, int(np.ceil(7.0 * reach))) if reach < BLOCK else BLOCK
-    return _Prepared(log_tile, diagonal, 1.0 / diagonal, corrector, halo)
+    if coupling <= 1e-6:
+        return None
+    pairs = np.mean(gamma64 * (np.roll(gamma64, 1, 0) + np.roll(gamma64, 1, 1))) / 2.0
+    radius = 1.2 * float(np.sqrt(smoothness * pairs / coupling))
+    return _Corrector(gamma, radius, coupling)
 
 
 def _solve(
     target: np.ndarray,
-    prepared: _Prepared,
-    smoothness: float,
+    log_h: np.ndarray,
+    gamma: np.ndarray | None,
+    canvas: Canvas,
     rtol: float,
     max_iter: int,
-    phase: tuple[int, int] = (0, 0),
-) -> tuple[np.ndarray, np.ndarray, int]:
-    """beta of Lu et al.'s system on one block whose top-left pixel sees texel
-    ``phase``; also returns a work array holding ln H and the iterations taken.
-
-    Eight float32 arrays of the block's size; every update is in place.
-    """
-    lam = float(smoothness)
-    rows, cols = shape = target.shape
-
-    def tiled(tile: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-        out = np.empty(shape, np.float32) if out is None else out
-        _tile_into(tile, out, phase)
-        return out
-
+) -> tuple[np.ndarray, int]:
+    """beta of Lu et al.'s system on one block (``log_h``, ``gamma``: the canvas
+    there), and the iterations taken. Seven float32 arrays of the block's size;
+    every update is in place."""
+    lam = canvas.smoothness
+    shape = target.shape
     b = np.clip(target, TARGET_FLOOR, 1.0, dtype=np.float32)
     cv2.log(b, dst=b)
-    d, inv_d = tiled(prepared.diagonal), tiled(prepared.inverse)
-    x, z, p = (np.empty(shape, np.float32) for _ in range(3))
-    q = tiled(prepared.log_tile)  # ln H for now, then the work array of the iterations
-    corrector = prepared.corrector
+    d = cv2.multiply(log_h, log_h)
+    d += np.float32(4.0 * lam)
+    inv_d = cv2.divide(1.0, d)
+    x, z, p, q = (np.empty(shape, np.float32) for _ in range(4))
     jacobi = functools.partial(cv2.multiply, src2=inv_d)
     passes = []
-    if corrector is not None:
+    if gamma is not None:
         # G = B B, B a Gaussian of deviation radius / sqrt 2, as one pass of the
         # self-convolved kernel where the block allows. With a mirrored border a
         # symmetric kernel shorter than the block is diagonalised by the cosine
         # transform, with eigenvalues its spectrum, here |B^|^2 >= 0: G is
         # positive semi-definite, as conjugate gradients need.
-        sigma = corrector.radius / np.sqrt(2.0)
+        sigma = canvas.radius / np.sqrt(2.0)
         half = cv2.getGaussianKernel(2 * int(np.ceil(2.0 * sigma)) + 1, sigma, cv2.CV_64F)
         whole = np.convolve(half[:, 0], half[:, 0])[:, None]
         if whole.size < min(shape):
@@ -416,7 +599,6 @@ def _solve(
         elif half.size < min(shape):
             passes = [half.astype(np.float32)] * 2
     if passes:
-        gamma = tiled(corrector.gamma)
 
         def smooth(v: np.ndarray, out: np.ndarray) -> None:
             for kernel in passes:
@@ -425,7 +607,7 @@ def _solve(
 
         def precondition(v: np.ndarray, out: np.ndarray) -> None:
             """out = D^-1 v + gamma G (gamma v) / <gamma ln h>; q is free here."""
-            cv2.multiply(v, gamma, dst=q, scale=1.0 / corrector.coupling)
+            cv2.multiply(v, gamma, dst=q, scale=1.0 / canvas.coupling)
             smooth(q, q)
             cv2.multiply(v, inv_d, dst=out)
             cv2.accumulateProduct(gamma, q, out)
@@ -434,8 +616,8 @@ def _solve(
         cv2.multiply(x, gamma, dst=x)
     else:
         precondition = None
-        cv2.multiply(b, 1.0 / min(float(np.mean(prepared.log_tile)), -1e-3), dst=x)
-    rhs = cv2.multiply(b, q, dst=b)
+        cv2.multiply(b, 1.0 / min(float(np.mean(log_h)), -1e-3), dst=x)
+    rhs = cv2.multiply(b, log_h, dst=b)
     apply = _operator(d, lam)
     apply(x, q)
     stop = rtol * rtol * cv2.norm(rhs, cv2.NORM_L2SQR)
@@ -449,13 +631,12 @@ def _solve(
         iterations += _conjugate_gradients(
             apply, lambda v, out: jacobi(v, dst=out), x, r, stop, max_iter - iterations, z, p, q
         )
-    tiled(prepared.log_tile, z)
-    return x, z, iterations
+    return x, iterations
 
 
 def _blocks(rows: int, cols: int) -> list[tuple[int, int, int, int]]:
     """Near-square blocks of at most BLOCK px a side, enough to keep every core
-    busy on images over a quarter megapixel."""
+    busy on grids over a quarter megapixel."""
     ny, nx = -(-rows // BLOCK), -(-cols // BLOCK)
     if ny * nx < _THREADS and rows * cols >= 1 << 18:
         if rows >= cols:
@@ -469,75 +650,38 @@ def _blocks(rows: int, cols: int) -> list[tuple[int, int, int, int]]:
     ]
 
 
-def _textured(
-    target: np.ndarray, texture: np.ndarray, smoothness: float, rtol: float, max_iter: int
+def _halo(log_h: np.ndarray, smoothness: float) -> int:
+    """Overlap of the blocks: far data fades as exp(-distance / ell), ell about
+    sqrt(lambda / a^2) at the bright (small ln h) pixels, which reach furthest:
+    measured, a halo of 7 ell leaves < 0.01 of an 8-bit level at the seams. Beyond
+    BLOCK / 4, one block (a global solve) is cheaper than the overlap."""
+    step = max(1, int(np.sqrt(log_h.size / 65536)))  # a sample is enough
+    low = float(np.quantile(np.square(log_h[::step, ::step]), 0.2))
+    reach = np.sqrt(smoothness / low) if low > 0 else np.inf
+    return max(32, int(np.ceil(7.0 * reach))) if reach < BLOCK else BLOCK
+
+
+def solve_exponent(
+    target: np.ndarray, canvas: Canvas, *, rtol: float = RTOL, max_iter: int = MAX_ITER
 ) -> tuple[np.ndarray, list[int]]:
-    """T_L over the whole image, and the iterations each block took."""
-    global _POOL
-    prepared = _prepare(texture, smoothness)
-    rows, cols = target.shape
-    h, w = texture.shape
-    out = np.empty((rows, cols), np.float32)
-    halo = prepared.halo
-
-    def render(block: tuple[int, int, int, int]) -> int:
-        y0, y1, x0, x1 = block
-        wy0, wy1 = max(y0 - halo, 0), min(y1 + halo, rows)
-        wx0, wx1 = max(x0 - halo, 0), min(x1 + halo, cols)
-        window = target[wy0:wy1, wx0:wx1]
-        beta, log_h, iterations = _solve(
-            window, prepared, smoothness, rtol, max_iter, (wy0 % h, wx0 % w)
-        )
-        cv2.multiply(beta, log_h, dst=beta)
-        cv2.exp(beta, dst=beta)
-        np.minimum(beta[y0 - wy0 : y1 - wy0, x0 - wx0 : x1 - wx0], 1.0, out=out[y0:y1, x0:x1])
-        return iterations
-
-    blocks = [(0, rows, 0, cols)] if halo > BLOCK // 4 else _blocks(rows, cols)
-    if len(blocks) == 1 or _THREADS == 1:
-        return out, [render(block) for block in blocks]
-    with _LOCK:
-        if _POOL is None:
-            _POOL = ThreadPoolExecutor(_THREADS, thread_name_prefix="pencilstudio-texture")
-    return out, list(_POOL.map(render, blocks))
-
-
-def textured_lightness(
-    target: np.ndarray,
-    texture: np.ndarray | None,
-    *,
-    smoothness: float = 0.2,
-    rtol: float = RTOL,
-    max_iter: int = MAX_ITER,
-) -> np.ndarray:
-    r"""Texture the lightness with a pencil texture, after Lu et al. (2012).
-
-    Solves Lu et al.'s pencil-texture problem for the exponent map beta and returns
-    ``T_L = H^beta`` (Wang et al., Section 3.2.4 and Eq. 7, where ``J = T_L*``).
+    r"""Lu et al.'s exponent map beta for a target on the canvas' grid.
 
     Parameters
     ----------
-    target : (H, W) ndarray of float32
-        The lightness J to reproduce, in [0, 1]. Values are clamped to
-        [TARGET_FLOOR, 1] so that ln J is finite.
-    texture : (h, w) ndarray of float32 or None
-        The pencil texture H in (0, 1] (clamped to at least TEXTURE_FLOOR),
-        tiled from the top-left corner, never scaled. Pass the tile, not a
-        pre-tiled canvas: the solve precomputes (and caches) the tile's periodic
-        corrector, which a tile over four megapixels goes without (slower).
-        ``None`` returns ``target`` itself.
-    smoothness : float
-        lambda, the weight of the smoothness term (0.2 in Lu et al.).
+    target : (gh, gw) float32 ndarray
+        The lightness J in [0, 1] on the canvas' grid (clamped to [TARGET_FLOOR, 1]).
+    canvas : Canvas
     rtol : float
         The conjugate gradients stop when ``||r||_2 <= rtol ||ln H ln J||_2``
-        (per block, see Notes).
+        (per block).
     max_iter : int
-        Cap on the conjugate-gradient iterations per block.
+        Cap on the iterations per block.
 
     Returns
     -------
-    (H, W) ndarray of float32
-        The textured lightness ``H^beta``, in [0, 1].
+    beta : (gh, gw) float32 ndarray
+    iterations : list of int
+        Per block.
 
     Notes
     -----
@@ -554,43 +698,140 @@ def textured_lightness(
     It is solved matrix-free in float32 by preconditioned conjugate gradients
     (OpenCV kernels, in-place updates):
 
-    - Corrector. gamma solves ``(diag((ln h)^2) + lambda L) gamma = ln h`` on the
-      periodic tile h, so ``beta = gamma ln J`` is exact wherever J is flat. On
+    - Corrector. On a periodic tile h, gamma solves ``(diag((ln h)^2) + lambda
+      L) gamma = ln h``, so ``beta = gamma ln J`` is exact wherever J is flat. On
       scales beyond the strokes, beta / gamma is ln J smoothed by the homogenised
       operator ``(I + ell^2 L)^-1``, which G = B B approximates, B a Gaussian
-      with a mirrored border (so G is symmetric positive semi-definite).
+      with a mirrored border (so G is symmetric positive semi-definite). The
+      canvas carries the tile's gamma laid over the grid as ln H is.
     - Initial guess ``gamma G(ln J)``; preconditioner
       ``D^-1 + gamma G gamma / <gamma ln h>`` (D the diagonal): Jacobi for the
-      stroke-scale detail plus the homogenised coarse correction. Five or six
+      stroke-scale detail plus the homogenised coarse correction. Five to ten
       iterations reach the default rtol on photographs at lambda = 0.2,
       against about thirty for Jacobi alone.
     - Blocks. The solution at a pixel depends on data d px away as
       ``exp(-d / ell)``, ell about ``sqrt(lambda / (ln h)^2)`` at the bright
-      texels (3-4 px for the bundled textures at lambda = 0.2), so the image is
+      texels (3-4 px for the bundled textures at lambda = 0.2), so the grid is
       solved in blocks of BLOCK px overlapping by 7 ell (at least 32 px), in
       parallel and cache-resident; the seams differ from one global solve by
       less than 0.01 of an 8-bit level. Where the overlap would pass BLOCK / 4
-      (large lambda, near-white textures) the image is one block.
+      (large lambda, near-white textures) the grid is one block.
+    """
+    global _POOL
+    rows, cols = target.shape
+    if canvas.log_h.shape != target.shape:
+        raise ValueError(f"the target {target.shape} is not on the canvas {canvas.log_h.shape}")
+    beta = np.empty((rows, cols), np.float32)
+    halo = _halo(canvas.log_h, canvas.smoothness)
 
-    At the default rtol the rendered ``T_L`` stays within about one 8-bit level
-    of a solve to rtol 1e-6 (mean under 0.01 levels). The iterations grow with
-    lambda: about 10 at lambda = 1, 23 at 5, 100 at 100.
+    def render(block: tuple[int, int, int, int]) -> int:
+        y0, y1, x0, x1 = block
+        wy0, wy1 = max(y0 - halo, 0), min(y1 + halo, rows)
+        wx0, wx1 = max(x0 - halo, 0), min(x1 + halo, cols)
+        window = np.s_[wy0:wy1, wx0:wx1]
+        gamma = None if canvas.gamma is None else canvas.gamma[window]
+        x, iterations = _solve(target[window], canvas.log_h[window], gamma, canvas, rtol, max_iter)
+        beta[y0:y1, x0:x1] = x[y0 - wy0 : y1 - wy0, x0 - wx0 : x1 - wx0]
+        return iterations
+
+    blocks = [(0, rows, 0, cols)] if halo > BLOCK // 4 else _blocks(rows, cols)
+    if len(blocks) == 1 or _THREADS == 1:
+        return beta, [render(block) for block in blocks]
+    with _LOCK:
+        if _POOL is None:
+            _POOL = ThreadPoolExecutor(_THREADS, thread_name_prefix="pencilstudio-texture")
+    return beta, list(_POOL.map(render, blocks))
+
+
+def textured_lightness(
+    target: np.ndarray,
+    canvas: Canvas | None,
+    field: StrokeField,
+    *,
+    texture_strength: float = 1.0,
+    rtol: float = RTOL,
+    max_iter: int = MAX_ITER,
+) -> np.ndarray:
+    r"""Texture the lightness with a pencil texture, after Lu et al. (2012).
+
+    Solves Lu et al.'s pencil-texture problem on the texture grid and returns the
+    textured lightness T_L (Wang et al., Section 3.2.4 and Eq. 7, ``J = T_L*``).
+
+    Parameters
+    ----------
+    target : (H, W) ndarray of float32
+        The lightness J to reproduce, in [0, 1].
+    canvas : Canvas or None
+        The texture laid over the picture's texture grid (:func:`pencil_canvas`);
+        None returns ``target`` itself.
+    field : StrokeField
+        The same grid's stroke field; its ``calm`` map softens the texture where
+        the photo is smooth and the tone mid or dark.
+    texture_strength : float
+        0 returns ``target``, 1 the texture as drawn (the bundled textures are
+        calibrated to scanned graphite), 2 twice its contrast.
+    rtol, max_iter
+        Of the solve (:func:`solve_exponent`).
+
+    Returns
+    -------
+    (H, W) ndarray of float32
+        The textured lightness, in [0, 1].
+
+    Notes
+    -----
+    On the grid, with ``J_g`` the target resampled to it and beta from
+    :func:`solve_exponent`, Lu et al.'s ``T_L = H^beta`` is ``J_g^m`` with the
+    exponent ``m = beta ln H / ln J_g`` (1 where the texture leaves the tone as
+    it is). That exponent is normalised by the canvas' coupling (the mean m of a
+    flat tone: so flat tones keep their level), its contrast scaled around 1,
+
+    .. math:: m' = 1 + s\,(1 - c\,q\,d(J_g))\,(m / \langle\gamma \ln h\rangle - 1),
+
+    s the strength, q the stroke field's calm map and ``d`` 1 for tones below 0.5,
+    0 above 0.85 (CALM_CUT = c): large smooth mid and dark areas of the photo get
+    less texture contrast than its calibrated look, light ones keep it), and
+    resampled to the picture: ``T_L = J^m'``. Where the picture is its own grid
+    and ``s = 1, q = 0`` this is Lu et al.'s ``H^beta`` up to the coupling.
 
     Examples
     --------
+    >>> from pencilstudio.core.orientation import stroke_field
     >>> J = np.full((64, 64), 0.5, np.float32)
-    >>> T = textured_lightness(J, generate_texture("grain", 32))
+    >>> field = stroke_field(J, texture_direction="fixed", texture_angle=45.0)
+    >>> canvas = pencil_canvas(field, generate_texture("grain", 32), smoothness=0.2)
+    >>> T = textured_lightness(J, canvas, field)
     >>> T.shape, T.dtype
     ((64, 64), dtype('float32'))
     """
-    if texture is None:
+    if canvas is None or texture_strength == 0:
         return target
-    if target.ndim != 2 or texture.ndim != 2:
-        raise ValueError(
-            f"target and texture must be 2-D, not shapes {target.shape} and {texture.shape}"
-        )
-    if not smoothness > 0:
-        raise ValueError(f"smoothness must be positive, not {smoothness!r}")
+    if target.ndim != 2:
+        raise ValueError(f"the target must be 2-D, not shape {target.shape}")
     if target.size == 0:
         return np.empty(target.shape, np.float32)
-    return _textured(target, texture, float(smoothness), rtol, max_iter)[0]
+    grid = canvas.log_h.shape
+    small = np.clip(resample(target, grid), TARGET_FLOOR, 1.0 - TARGET_FLOOR)
+    beta, _ = solve_exponent(small, canvas, rtol=rtol, max_iter=max_iter)
+    log_j = np.log(small)
+    # m, Lu et al.'s exponent of J (H^beta = J^m), as the least-squares m of
+    # m ln J = beta ln H that stays near a flat tone's exponent where ln J -> 0
+    flat = np.float32(1.0) if canvas.gamma is None else canvas.gamma * canvas.log_h
+    exponent = beta * canvas.log_h
+    exponent -= flat * log_j
+    exponent *= log_j
+    weight = log_j * log_j
+    weight += np.float32(STEADY)
+    exponent /= weight
+    exponent += flat
+    exponent *= np.float32(1.0 / canvas.coupling)
+    exponent -= 1.0
+    dark = np.clip((0.85 - small) / 0.35, 0.0, 1.0)
+    exponent *= np.float32(texture_strength) * (1.0 - CALM_CUT * field.calm * dark)
+    exponent += 1.0
+    np.clip(exponent, 0.0, 4.0, out=exponent)
+    exponent = resample(exponent, target.shape)
+    out = np.log(np.maximum(target, TARGET_FLOOR, dtype=np.float32))
+    out *= exponent
+    np.exp(out, out=out)
+    return np.minimum(out, 1.0, out=out)

@@ -5,7 +5,9 @@ from pencilstudio.core.params import Params
 from pencilstudio.core.pipeline import LAYERS, STAGES, Cancelled, Pipeline, Sources
 
 H, W = 48, 64
-TONE = ["lightness", "texture", "tone"]
+TONE = ["lightness", "texture", "tone"]  # what kappa changes
+STROKES = ["strokes", "canvas"]  # the texture laid over the photo
+STAGE_COUNT = 19
 OUTLINE = ["rho", "strength", "outline"]
 
 
@@ -31,7 +33,7 @@ def test_first_run_computes_every_stage(image, texture):
     pipe = Pipeline()
     out = pipe.run(Sources(image, texture), Params())
     assert set(out) == set(LAYERS)
-    assert len(pipe.last_computed) == len(STAGES) == 17
+    assert len(pipe.last_computed) == len(STAGES) == STAGE_COUNT
     assert out["rho"] is None  # rho = 1 everywhere by default
     assert out["drawing"].dtype == np.float32 and out["drawing"].shape == (H, W, 3)
     assert not out["drawing"].flags.writeable
@@ -79,7 +81,25 @@ def test_grey_saturation_draws_in_grey(image, texture):
 def test_texture_recomputes_texture_and_after(image, texture):
     pipe = Pipeline()
     run(pipe, Sources(image, texture))
-    assert run(pipe, Sources(image, None)) == ["texture", "tone", "drawing"]
+    assert run(pipe, Sources(image, None)) == ["canvas", "texture", "tone", "drawing"]
+
+
+def test_texture_strength_recomputes_texture_and_after(image, texture):
+    pipe = Pipeline()
+    run(pipe, Sources(image, texture))
+    done = run(pipe, Sources(image, texture), Params(texture_strength=0.5))
+    assert done == ["texture", "tone", "drawing"]
+
+
+@pytest.mark.parametrize(
+    "change", [{"texture_direction": "fixed"}, {"texture_angle": 30.0}, {"smoothness": 0.5}]
+)
+def test_stroke_settings_lay_the_texture_again(image, texture, change):
+    pipe = Pipeline()
+    run(pipe, Sources(image, texture))
+    done = run(pipe, Sources(image, texture), Params(**change))
+    laid = STROKES if "smoothness" not in change else ["canvas"]
+    assert done == [*laid, "texture", "tone", "drawing"]
 
 
 def test_rho_recomputes_only_d_c_p(image, texture):
@@ -110,7 +130,7 @@ def test_only_requested_outputs_are_computed(image, texture):
     pipe = Pipeline()
     out = pipe.run(Sources(image, texture), Params(), ("tone",))
     assert list(out) == ["tone"]
-    assert pipe.last_computed == ["photo_lightness", *TONE]
+    assert pipe.last_computed == ["photo_lightness", "lightness", *STROKES, "texture", "tone"]
 
 
 def test_region_update_equals_full_render(image, texture):
@@ -131,7 +151,8 @@ def test_region_update_equals_full_render(image, texture):
 def test_progress_and_cancel(image, texture):
     seen = []
     Pipeline().run(Sources(image, texture), Params(), progress=lambda *a: seen.append(a))
-    assert seen[0] == ("photo_lightness", 1, 17) and seen[-1] == ("drawing", 17, 17)
+    n = STAGE_COUNT
+    assert seen[0] == ("photo_lightness", 1, n) and seen[-1] == ("drawing", n, n)
 
     calls = []
 
@@ -145,13 +166,13 @@ def test_progress_and_cancel(image, texture):
     assert len(pipe.last_computed) == 3
     # the stages finished before the cancel are cached
     pipe.run(Sources(image, texture), Params())
-    assert len(pipe.last_computed) == 14
+    assert len(pipe.last_computed) == STAGE_COUNT - 3
 
 
 def test_cache_budget_evicts(image, texture):
     pipe = Pipeline(cache_bytes=0)
     run(pipe, Sources(image, texture))
-    assert len(run(pipe, Sources(image, texture))) == 17
+    assert len(run(pipe, Sources(image, texture))) == STAGE_COUNT
 
 
 def test_explicit_keys_skip_hashing(image, texture):

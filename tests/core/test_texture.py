@@ -1,5 +1,6 @@
 from concurrent.futures import ThreadPoolExecutor
 
+import cv2
 import numpy as np
 import pytest
 import scipy.sparse as sp
@@ -7,22 +8,36 @@ import scipy.sparse.linalg as spla
 from skimage import data
 
 from pencilstudio.core import texture
+from pencilstudio.core.orientation import StrokeField, stroke_field
 from pencilstudio.core.texture import (
     TEXTURE_KINDS,
+    Canvas,
     generate_texture,
+    pencil_canvas,
+    resample,
+    solve_exponent,
+    texture_grid,
     textured_lightness,
-    tile_texture,
+    tile_angle,
 )
+from pencilstudio.core.tone import map_lightness
 
 LAMBDA = 0.2
+#: local std of a flat tone T_L* = 0.45 / 0.60 / 0.75 under scanned graphite (9 x 9 px)
+GRAPHITE = {0.45: 0.046, 0.60: 0.038, 0.75: 0.026}
+SMALL = (408, 612)  # 0.25 MP
 
 
-def lu_system(shape, tile, smoothness=LAMBDA):
-    """Lu et al.'s normal equations for a tiled texture, assembled from diagonals:
+def tiled(tile, shape):
+    yy, xx = np.mgrid[: shape[0], : shape[1]]
+    return tile[yy % tile.shape[0], xx % tile.shape[1]]
+
+
+def lu_system(log_h, smoothness=LAMBDA):
+    """Lu et al.'s normal equations, assembled from diagonals:
     (diag((ln H)^2) + lambda L) beta = ln H ln J, L the Neumann 5-point Laplacian."""
-    rows, cols = shape
-    yy, xx = np.mgrid[:rows, :cols]
-    a = np.log(tile.astype(np.float64)[yy % tile.shape[0], xx % tile.shape[1]]).ravel()
+    rows, cols = log_h.shape
+    a = log_h.astype(np.float64).ravel()
     right = np.ones(rows * cols)
     right[cols - 1 :: cols] = 0.0  # no neighbour beyond the last column
     down = np.ones((rows - 1) * cols)
@@ -37,11 +52,20 @@ def lu_system(shape, tile, smoothness=LAMBDA):
     return (sp.diags(a * a) + smoothness * laplacian).tocsc(), a
 
 
-def exact(target, tile, smoothness=LAMBDA):
-    matrix, a = lu_system(target.shape, tile, smoothness)
+def exact_beta(target, log_h, smoothness=LAMBDA):
+    matrix, a = lu_system(log_h, smoothness)
     b = np.log(np.clip(target.astype(np.float64), texture.TARGET_FLOOR, 1.0)).ravel()
-    beta = spla.spsolve(matrix, a * b)
-    return np.exp(beta * a).reshape(target.shape)
+    return spla.spsolve(matrix, a * b).reshape(target.shape)
+
+
+def fixed_field(shape, angle):
+    return StrokeField(np.full(shape, angle, np.float32), np.zeros(shape, np.float32), angle)
+
+
+def tiled_canvas(tile, shape, smoothness=LAMBDA):
+    """The tile laid unrotated (a fixed field at the tile's own angle)."""
+    field = fixed_field(shape, tile_angle(np.log(tile)))
+    return pencil_canvas(field, tile, smoothness=smoothness)
 
 
 def smooth_target(shape, seed=0):
@@ -55,12 +79,63 @@ def smooth_target(shape, seed=0):
 
 def astronaut_lightness():
     rgb = data.astronaut().astype(np.float32) / 255
-    return ((rgb.max(axis=2) + rgb.min(axis=2)) / 2)[::2, ::2].copy()  # HSL L, 256 x 256
+    return (rgb.max(axis=2) + rgb.min(axis=2)) / 2  # HSL L, 512 x 512
 
 
-def block_means(image, n=32):
+def block_means(image, n=16):
     h, w = (image.shape[0] // n) * n, (image.shape[1] // n) * n
     return image[:h, :w].reshape(h // n, n, w // n, n).mean(axis=(1, 3), dtype=np.float64)
+
+
+def local_std(image, n=9):
+    x = image.astype(np.float64)
+    mean, square = cv2.blur(x, (n, n)), cv2.blur(x * x, (n, n))
+    return float(np.sqrt(np.maximum(square - mean * mean, 0.0)).mean())
+
+
+def drawn(lightness, tile, target=None, **settings):
+    """T_L of a photo lightness (and its mapped tone ``target``, default the same)."""
+    target = lightness if target is None else target
+    direction = settings.pop("texture_direction", "follow")
+    angle = settings.pop("texture_angle", 45.0)
+    field = stroke_field(lightness, texture_direction=direction, texture_angle=angle)
+    canvas = pencil_canvas(field, tile, smoothness=LAMBDA)
+    return textured_lightness(target, canvas, field, **settings)
+
+
+def flat(tone, shape=SMALL, tile=None, **settings):
+    tile = generate_texture("hatching") if tile is None else tile
+    return drawn(np.full(shape, tone, np.float32), tile, **settings)
+
+
+# ------------------------------------------------------------------ generate_texture
+
+
+@pytest.fixture(scope="module")
+def bundled():
+    return {kind: generate_texture(kind) for kind in TEXTURE_KINDS}
+
+
+@pytest.mark.parametrize("kind", TEXTURE_KINDS)
+def test_generated_texture_is_a_positive_light_float32_tile(bundled, kind):
+    tex = bundled[kind]
+    assert tex.shape == (512, 512) and tex.dtype == np.float32
+    assert tex.min() > 0 and tex.max() <= texture.PAPER + 1e-6  # ln H < 0 everywhere
+    assert 0.7 <= tex.mean() <= 0.88
+    assert tex.std() > 0.02  # strokes, not a flat grey
+
+
+@pytest.mark.parametrize("kind", TEXTURE_KINDS)
+def test_generated_texture_is_deterministic(kind):
+    assert np.array_equal(generate_texture(kind, 128), generate_texture(kind, 128))
+    assert not np.array_equal(generate_texture(kind, 128), generate_texture(kind, 128, seed=1))
+
+
+def test_kinds_differ(bundled):
+    tiles = list(bundled.values())
+    for i, a in enumerate(tiles):
+        for b in tiles[i + 1 :]:
+            assert np.abs(a - b).mean() > 0.02
 
 
 def seam_and_interior(tex, axis):
@@ -72,31 +147,6 @@ def seam_and_interior(tex, axis):
     return seam, steps.max()
 
 
-# ------------------------------------------------------------------ generate_texture
-
-
-@pytest.mark.parametrize("kind", TEXTURE_KINDS)
-def test_generated_texture_is_a_positive_mid_light_float32_tile(kind):
-    tex = generate_texture(kind)
-    assert tex.shape == (512, 512) and tex.dtype == np.float32
-    assert tex.min() > 0 and tex.max() <= 1
-    assert np.isfinite(np.log(tex)).all()
-    assert 0.7 <= tex.mean() <= 0.85
-    assert tex.max() <= texture.PAPER + 1e-6  # no pure white: ln H = 0 cannot darken
-    assert tex.std() > 0.03  # grain, not a flat grey
-
-
-@pytest.mark.parametrize("kind", TEXTURE_KINDS)
-def test_generated_texture_is_deterministic(kind):
-    assert np.array_equal(generate_texture(kind, 128), generate_texture(kind, 128))
-    assert not np.array_equal(generate_texture(kind, 128), generate_texture(kind, 128, seed=1))
-
-
-def test_kinds_differ():
-    a, b, c = (generate_texture(kind, 128) for kind in TEXTURE_KINDS)
-    assert not np.array_equal(a, b) and not np.array_equal(b, c)
-
-
 @pytest.mark.parametrize("kind", TEXTURE_KINDS)
 @pytest.mark.parametrize("axis", [0, 1])
 def test_generated_texture_is_seamless(kind, axis):
@@ -104,8 +154,7 @@ def test_generated_texture_is_seamless(kind, axis):
     seam, interior = seam_and_interior(tex, axis)
     assert seam <= interior
     # The check does see a seam: the same texture cut off-period has one.
-    cut = tex[:200, :200]
-    seam, interior = seam_and_interior(cut, axis)
+    seam, interior = seam_and_interior(tex[:200, :200], axis)
     assert seam > interior
 
 
@@ -117,14 +166,16 @@ def diagonal_steps(tex):
     return rising, falling
 
 
-def test_hatching_strokes_run_diagonally():
-    rising, falling = diagonal_steps(generate_texture("hatching", 256))
-    assert rising < 0.5 * falling  # strokes rise to the right, as a right hand hatches
+def test_hatching_strokes_rise_to_the_right(bundled):
+    rising, falling = diagonal_steps(bundled["hatching"])
+    assert rising < 0.4 * falling  # as a right hand hatches
+    assert tile_angle(np.log(bundled["hatching"])) == pytest.approx(45, abs=2)
 
 
-def test_crosshatch_has_two_directions():
-    rising, falling = diagonal_steps(generate_texture("crosshatch", 256))
-    assert 0.7 < rising / falling < 1.4
+def test_crosshatch_has_two_directions_the_first_stronger(bundled):
+    rising, falling = diagonal_steps(bundled["crosshatch"])
+    assert 0.6 < rising / falling < 1.0
+    assert tile_angle(np.log(bundled["crosshatch"])) == pytest.approx(45, abs=3)
 
 
 @pytest.mark.parametrize(
@@ -136,186 +187,292 @@ def test_generate_texture_rejects_bad_arguments(kind, size, message):
         generate_texture(kind, size)
 
 
-# ------------------------------------------------------------------ tile_texture
+# ------------------------------------------------------------------ the grid
 
 
-def test_tile_texture_repeats_without_scaling():
-    tile = np.arange(35, dtype=np.float32).reshape(5, 7)
-    out = tile_texture(tile, (13, 17))
-    yy, xx = np.mgrid[:13, :17]
-    assert out.dtype == np.float32 and out.flags.c_contiguous
-    assert np.array_equal(out, tile[yy % 5, xx % 7])
+@pytest.mark.parametrize(
+    ("shape", "grid"),
+    [
+        ((2829, 4243), (683, 1024)),  # 12 MP
+        ((408, 612), (683, 1024)),  # 0.25 MP: the same grid, so the same texture
+        ((4000, 3000), (1024, 768)),
+        ((300, 450), (517, 776)),  # under REFERENCE * MIN_SCALE: a larger grid
+        ((1, 30), (2, 52)),
+    ],
+)
+def test_the_texture_grid_is_a_fixed_size_above_the_minimum(shape, grid):
+    assert texture_grid(shape) == grid
 
 
-def test_tile_texture_crops_a_larger_texture():
-    tile = np.arange(100, dtype=np.float32).reshape(10, 10)
-    assert np.array_equal(tile_texture(tile, (4, 6)), tile[:4, :6])
+def test_resample_averages_when_shrinking_and_interpolates_when_growing():
+    image = np.arange(16, dtype=np.float32).reshape(4, 4)
+    assert resample(image, (4, 4)) is image
+    np.testing.assert_allclose(resample(image, (2, 2)), [[2.5, 4.5], [10.5, 12.5]])
+    grown = resample(image, (8, 8))
+    assert grown.shape == (8, 8) and grown.min() >= 0 and grown.max() <= 15
 
 
-def test_tile_with_offset_wraps():
-    tile = np.arange(35, dtype=np.float32).reshape(5, 7)
-    out = np.empty((9, 11), np.float32)
-    texture._tile_into(tile, out, (3, 9))
-    yy, xx = np.mgrid[:9, :11]
-    assert np.array_equal(out, tile[(yy + 3) % 5, (xx + 9) % 7])
+# ------------------------------------------------------------------ the canvas
 
 
-def test_tile_texture_rejects_colour():
-    with pytest.raises(ValueError, match="2-D"):
-        tile_texture(np.ones((4, 4, 3), np.float32), (8, 8))
+def test_tile_angle_reads_the_stroke_direction():
+    yy, xx = np.mgrid[:64, :64]
+    vertical = (0.8 + 0.1 * np.cos(2 * np.pi * xx / 8)).astype(np.float32)
+    horizontal = vertical.T.copy()
+    assert tile_angle(np.log(vertical)) == pytest.approx(90, abs=1e-6)
+    assert tile_angle(np.log(horizontal)) % 180 == pytest.approx(0, abs=1e-6)
 
 
-# ------------------------------------------------------------------ textured_lightness
+def test_a_field_at_the_tiles_own_angle_tiles_it_unrotated(bundled):
+    tile = bundled["hatching"]
+    canvas = tiled_canvas(tile, (600, 700))
+    np.testing.assert_allclose(canvas.log_h, np.log(tiled(tile, (600, 700))), atol=1e-5)
+    assert canvas.gamma.shape == (600, 700) and canvas.smoothness == LAMBDA
 
 
-def test_no_texture_is_identity():
-    target = smooth_target((40, 50))
-    assert textured_lightness(target, None) is target
+def test_no_texture_lays_nothing():
+    assert pencil_canvas(fixed_field((8, 8), 45.0), None, smoothness=LAMBDA) is None
+
+
+@pytest.mark.parametrize("angle", [90.0, 0.0, 135.0])
+def test_the_canvas_turns_the_strokes_to_the_field(bundled, angle):
+    canvas = pencil_canvas(fixed_field((512, 512), angle), bundled["hatching"], smoothness=LAMBDA)
+    assert tile_angle(canvas.log_h[:256, :256]) == pytest.approx(angle, abs=4)
+
+
+def test_directions_meet_without_losing_contrast(bundled):
+    tile = bundled["hatching"]
+    step = 180.0 / texture.DIRECTIONS
+    own = np.log(tile).std()
+    for angle in (45.0, 45.0 + step / 2, 45.0 + step):  # one copy, two blended, the next
+        field = fixed_field((683, 1024), angle)._replace(base=45.0)
+        log_h = pencil_canvas(field, tile, smoothness=LAMBDA).log_h
+        assert log_h.std() == pytest.approx(own, rel=0.1), angle
+        assert log_h.max() <= 0.0
+
+
+# ------------------------------------------------------------------ the solve
 
 
 @pytest.mark.parametrize("kind", TEXTURE_KINDS)
-def test_matches_a_direct_sparse_solve(kind):
+def test_the_solve_matches_a_direct_sparse_solve(kind):
     target = smooth_target((90, 140))
-    tile = generate_texture(kind, 64)
-    reference = exact(target, tile)
-    result = textured_lightness(target, tile)
-    assert result.dtype == np.float32 and result.shape == target.shape
-    assert np.abs(result - reference).max() < 1.0 / 255  # default rtol: within one level
-    tight = textured_lightness(target, tile, rtol=1e-5)
-    assert np.abs(tight - reference).max() < 0.02 / 255
+    canvas = tiled_canvas(generate_texture(kind, 64), target.shape)
+    reference = exact_beta(target, canvas.log_h)
+    beta, _ = solve_exponent(target, canvas)
+    scale = np.abs(reference).max()
+    assert np.abs(beta - reference).max() < 0.01 * scale
+    tight, _ = solve_exponent(target, canvas, rtol=1e-6, max_iter=1000)
+    assert np.abs(tight - reference).max() < 1e-4 * scale
 
 
-def test_beta_solves_the_system():
+def test_the_solve_solves_lu_et_al_system(bundled):
     target = smooth_target((80, 120), seed=3)
-    tile = generate_texture("hatching", 48)
-    result = textured_lightness(target, tile, rtol=1e-5).astype(np.float64)
-    matrix, a = lu_system(target.shape, tile)
-    beta = np.log(result.ravel()) / a
+    canvas = pencil_canvas(
+        stroke_field(target, texture_direction="follow", texture_angle=30.0)._replace(
+            angle=np.linspace(0, 180, 120, dtype=np.float32)[None, :].repeat(80, 0)
+        ),
+        bundled["tooth"],
+        smoothness=LAMBDA,
+    )  # a canvas of every direction, blended
+    matrix, a = lu_system(canvas.log_h)
     b = np.log(np.clip(target.astype(np.float64), texture.TARGET_FLOOR, 1.0)).ravel()
-    residual = np.linalg.norm(matrix @ beta - a * b) / np.linalg.norm(a * b)
-    assert residual < 1e-4
-    # The default tolerance leaves a residual of the order of rtol.
-    beta = np.log(textured_lightness(target, tile).astype(np.float64).ravel()) / a
-    residual = np.linalg.norm(matrix @ beta - a * b) / np.linalg.norm(a * b)
-    assert residual < 3 * texture.RTOL
+    for rtol in (1e-5, texture.RTOL):
+        beta, _ = solve_exponent(target, canvas, rtol=rtol, max_iter=1000)
+        residual = np.linalg.norm(matrix @ beta.ravel() - a * b) / np.linalg.norm(a * b)
+        assert residual < 3 * rtol
 
 
 def test_smoothness_enters_the_system():
     target = smooth_target((60, 70), seed=5)
     tile = generate_texture("grain", 32)
     for smoothness in (0.05, 1.0):
-        reference = exact(target, tile, smoothness)
-        result = textured_lightness(target, tile, smoothness=smoothness, rtol=1e-5)
-        assert np.abs(result - reference).max() < 0.05 / 255
-    soft, stiff = (textured_lightness(target, tile, smoothness=s) for s in (0.05, 1.0))
-    assert np.abs(soft - stiff).mean() > 0.01
+        canvas = tiled_canvas(tile, target.shape, smoothness)
+        beta, _ = solve_exponent(target, canvas, rtol=1e-6, max_iter=1000)
+        reference = exact_beta(target, canvas.log_h, smoothness)
+        assert np.abs(beta - reference).max() < 1e-4 * np.abs(reference).max()
 
 
 def test_blocks_agree_with_one_global_solve(monkeypatch):
     target = smooth_target((300, 420), seed=7)
-    tile = generate_texture("crosshatch", 96)
-    reference = exact(target, tile)
+    canvas = tiled_canvas(generate_texture("crosshatch", 96), target.shape)
+    reference = exact_beta(target, canvas.log_h)
     monkeypatch.setattr(texture, "BLOCK", 160)
-    result, iterations = texture._textured(target, tile, LAMBDA, 1e-5, 200)
+    beta, iterations = solve_exponent(target, canvas, rtol=1e-5)
     assert len(iterations) == 6
-    assert np.abs(result - reference).max() < 0.02 / 255
-    # Where the overlap would be large (a stiff lambda), the image is one block.
-    stiff, iterations = texture._textured(target, tile, 5.0, 1e-5, 500)
+    assert np.abs(beta - reference).max() < 1e-3 * np.abs(reference).max()
+    # Where the overlap would be large (a stiff lambda), the grid is one block.
+    stiff = tiled_canvas(generate_texture("crosshatch", 96), target.shape, 5.0)
+    _, iterations = solve_exponent(target, stiff, rtol=1e-5, max_iter=500)
     assert len(iterations) == 1
-    assert np.abs(stiff - exact(target, tile, 5.0)).max() < 0.02 / 255
+
+
+def test_the_coarse_preconditioner_saves_iterations(bundled):
+    target = astronaut_lightness()[::2, ::2].copy()
+    canvas = tiled_canvas(bundled["hatching"], target.shape)
+    _, steered = solve_exponent(target, canvas)
+    _, jacobi = solve_exponent(target, canvas._replace(gamma=None))
+    assert max(steered) * 2 < max(jacobi)
 
 
 @pytest.mark.parametrize("shape", [(1, 30), (5, 7), (12, 40)])
-def test_tiny_images_match_a_direct_solve(shape):
+def test_tiny_grids_match_a_direct_solve(shape):
     target = smooth_target(shape, seed=1)
-    tile = generate_texture("grain", 16)
-    result = textured_lightness(target, tile, rtol=1e-5)
-    assert np.abs(result - exact(target, tile)).max() < 0.02 / 255
+    canvas = tiled_canvas(generate_texture("grain", 16), shape)
+    beta, _ = solve_exponent(target, canvas, rtol=1e-6, max_iter=1000)
+    reference = exact_beta(target, canvas.log_h)
+    assert np.abs(beta - reference).max() < 1e-4 * max(np.abs(reference).max(), 1e-6)
 
 
-def test_a_texture_larger_than_the_image_is_cropped():
-    target = smooth_target((50, 60))
-    tile = generate_texture("hatching", 128)
-    result = textured_lightness(target, tile, rtol=1e-5)
-    assert np.abs(result - exact(target, tile[:50, :60])).max() < 0.02 / 255
+def test_the_target_must_be_on_the_canvas(bundled):
+    canvas = tiled_canvas(bundled["grain"], (20, 30))
+    with pytest.raises(ValueError, match="canvas"):
+        solve_exponent(np.zeros((30, 20), np.float32), canvas)
 
 
-def test_extreme_targets():
+# ------------------------------------------------------------------ textured_lightness
+
+
+def test_no_texture_or_no_strength_is_identity(bundled):
+    target = smooth_target((40, 50))
+    field = fixed_field(texture_grid(target.shape), 45.0)
+    assert textured_lightness(target, None, field) is target
+    canvas = pencil_canvas(field, bundled["grain"], smoothness=LAMBDA)
+    assert textured_lightness(target, canvas, field, texture_strength=0.0) is target
+
+
+def test_where_the_picture_is_its_grid_it_is_lu_et_al_h_to_the_beta(bundled):
+    target = smooth_target((683, 1024), seed=2)
+    field = stroke_field(target, texture_direction="follow", texture_angle=45.0)
+    field = field._replace(calm=np.zeros_like(field.calm))
+    canvas = pencil_canvas(field, bundled["hatching"], smoothness=LAMBDA)
+    result = textured_lightness(target, canvas, field)
+    beta, _ = solve_exponent(target, canvas)
+    # T_L = J^(m / c), m = beta ln H / ln J: H^beta with the exponent normalised
+    # by the coupling c so that flat tones keep their level (m is held near a flat
+    # tone's where ln J -> 0: compare where ln^2 J >> STEADY)
+    expected = np.exp(beta * canvas.log_h / canvas.coupling)
+    inside = (target > 0.05) & (target < 0.5)
+    np.testing.assert_allclose(result[inside], expected[inside], atol=3e-3)
+
+
+@pytest.mark.parametrize("kind", TEXTURE_KINDS)
+def test_every_bundled_texture_has_the_contrast_of_graphite(bundled, kind):
+    for tone, graphite in GRAPHITE.items():
+        std = local_std(flat(tone, tile=bundled[kind]))
+        assert std == pytest.approx(graphite, rel=0.2), tone
+
+
+def test_the_texture_is_a_fraction_of_the_picture_not_of_the_pixel(bundled):
+    tile = bundled["hatching"]
+    small = local_std(flat(0.6, SMALL, tile))
+    large = flat(0.6, (1633, 2449), tile)  # 4 MP
+    shrunk = cv2.resize(large, SMALL[::-1], interpolation=cv2.INTER_AREA)
+    assert local_std(shrunk) == pytest.approx(small, rel=0.15)
+
+
+@pytest.mark.parametrize("tone", [0.3, 0.6, 0.9])
+def test_flat_tones_keep_their_level(bundled, tone):
+    result = flat(tone)
+    assert np.abs(block_means(result) - tone).max() < 0.03
+    assert result.std() > 0.004  # and they do get grain
+
+
+@pytest.mark.parametrize("kind", TEXTURE_KINDS)
+def test_block_averages_keep_the_tone_of_a_photo(bundled, kind):
+    photo = astronaut_lightness()
+    target = map_lightness(photo, 0.15)
+    result = drawn(photo, bundled[kind], target)
+    error = np.abs(block_means(result) - block_means(target))
+    assert error.mean() < 0.01 and np.quantile(error, 0.95) < 0.045
+    assert np.abs(result - target).mean() > 0.01  # and it does add grain
+
+
+def test_strength_scales_the_contrast_and_keeps_the_tone():
+    weak, calibrated, strong = (flat(0.6, texture_strength=s) for s in (0.5, 1.0, 2.0))
+    assert local_std(weak) == pytest.approx(0.5 * local_std(calibrated), rel=0.15)
+    assert local_std(strong) == pytest.approx(2.0 * local_std(calibrated), rel=0.15)
+    for result in (weak, strong):
+        assert np.abs(block_means(result) - 0.6).max() < 0.03
+
+
+def test_smooth_mid_and_dark_areas_of_a_photo_get_less_texture(bundled):
+    """A blurred dark background behind a sharp subject: softer texture there."""
+    rng = np.random.default_rng(4)
+    photo = np.full((400, 600), 0.35, np.float32)
+    photo[:, :300] = np.clip(0.35 + 0.15 * rng.standard_normal((400, 300)), 0, 1)
+    photo[:, :300] = cv2.GaussianBlur(photo[:, :300], (0, 0), 1.5)
+    result = drawn(photo, bundled["hatching"])
+    alone = drawn(np.full((400, 600), 0.35, np.float32), bundled["hatching"])
+    background = np.s_[50:350, 400:550]
+    assert local_std(result[background]) < 0.7 * local_std(alone[background])
+    assert local_std(result[background]) > 0.2 * local_std(alone[background])  # not off
+
+
+def test_strokes_follow_the_photo():
+    """Vertical bars: with "follow" the strokes turn vertical, with "fixed" they stay."""
+    photo = np.zeros((683, 1024), np.float32)
+    photo[:, ::24] = 1.0
+    photo = cv2.GaussianBlur(photo, (0, 0), 3.0)
+    photo = 0.4 + 0.3 * photo / photo.max()
+    tile = generate_texture("hatching")
+    target = np.full_like(photo, 0.6)
+    follow = drawn(photo, tile, target)
+    fixed = drawn(photo, tile, target, texture_direction="fixed", texture_angle=45.0)
+    assert tile_angle(np.log(follow)) == pytest.approx(90, abs=10)
+    assert tile_angle(np.log(fixed)) == pytest.approx(45, abs=5)
+
+
+def test_extreme_targets(bundled):
     target = np.zeros((64, 160), np.float32)
     target[:, 80:] = 1.0
     target[:8] = 0.5
-    tile = generate_texture("hatching", 32)
-    result = textured_lightness(target, tile)
-    assert result.dtype == np.float32
-    assert np.isfinite(result).all() and result.min() >= 0 and result.max() <= 1
-    assert np.abs(result - exact(target, tile)).max() < 1.0 / 255
-    # Far from the edge white stays white (beta = 0) and black stays black; near
-    # it, the smoothness term lets the dark exponent bleed a few pixels over.
-    assert result[24:, 120:].min() > 0.999
-    assert result[24:, :40].mean() < 0.01 and result[24:, :40].max() < 0.1
-    assert result[24:, 82].mean() < 0.95
+    result = drawn(target, bundled["hatching"])
+    assert result.dtype == np.float32 and np.isfinite(result).all()
+    assert result.min() >= 0 and result.max() <= 1
+    assert result[12:, 100:].min() == 1.0  # white stays white
+    assert result[24:, :60].max() < 0.01  # and black black
 
 
-def test_white_pixels_in_a_user_texture_are_handled():
+def test_a_user_texture_with_white_pixels_and_no_corrector(monkeypatch):
     tile = generate_texture("grain", 32)
     tile[::4, ::4] = 1.0  # ln H = 0 there
-    target = smooth_target((70, 90), seed=2)
-    result = textured_lightness(target, tile, rtol=1e-5)
-    assert np.abs(result - exact(target, tile)).max() < 0.05 / 255
+    monkeypatch.setattr(texture, "_CORRECTOR_MAX_PIXELS", 16)  # as for a huge tile
+    texture._TILES.clear()
+    result = drawn(smooth_target((70, 90), seed=2), tile)
+    assert np.isfinite(result).all() and 0 <= result.min() and result.max() <= 1
 
 
-def test_deterministic(monkeypatch):
+def test_deterministic(monkeypatch, bundled):
     target = astronaut_lightness()
-    tile = generate_texture("hatching", 128)
-    once = textured_lightness(target, tile)
-    assert np.array_equal(once, textured_lightness(target, tile))
-    monkeypatch.setattr(texture, "BLOCK", 128)  # 4 blocks, solved on the thread pool
-    assert np.array_equal(textured_lightness(target, tile), textured_lightness(target, tile))
+    once = drawn(target, bundled["hatching"])
+    assert np.array_equal(once, drawn(target, bundled["hatching"]))
+    monkeypatch.setattr(texture, "BLOCK", 128)  # many blocks, on the thread pool
+    assert np.array_equal(drawn(target, bundled["hatching"]), drawn(target, bundled["hatching"]))
 
 
 def test_concurrent_calls_agree():
     target = smooth_target((120, 160), seed=9)
     tiles = [generate_texture(kind, 48) for kind in TEXTURE_KINDS]
-    alone = [textured_lightness(target, tile) for tile in tiles]
-    texture._CORRECTORS.clear()
+    alone = [drawn(target, tile) for tile in tiles]
+    texture._TILES.clear()
     with ThreadPoolExecutor(3) as pool:
-        together = list(pool.map(lambda tile: textured_lightness(target, tile), tiles * 2))
+        together = list(pool.map(lambda tile: drawn(target, tile), tiles * 2))
     for i, result in enumerate(together):
-        assert np.array_equal(result, alone[i % 3])
+        assert np.array_equal(result, alone[i % len(tiles)])
 
 
-def test_empty_target():
-    result = textured_lightness(np.zeros((0, 5), np.float32), generate_texture("grain", 16))
+def test_empty_target(bundled):
+    field = fixed_field((0, 5), 45.0)
+    canvas = Canvas(np.zeros((0, 5), np.float32), None, 0.0, 1.0, LAMBDA)
+    result = textured_lightness(np.zeros((0, 5), np.float32), canvas, field)
     assert result.shape == (0, 5) and result.dtype == np.float32
 
 
-@pytest.mark.parametrize("kind", TEXTURE_KINDS)
-def test_block_averages_keep_the_tone(kind):
-    target = astronaut_lightness()
-    result = textured_lightness(target, generate_texture(kind))
-    error = np.abs(block_means(result) - block_means(target))
-    assert error.mean() < 0.03
-    assert np.quantile(error, 0.95) < 0.07
-    assert np.abs(result - target).mean() > 0.02  # and it does add grain
-
-
-@pytest.mark.parametrize("level", [0.3, 0.6, 0.9])
-def test_flat_tone_gets_grain_not_a_shift(level):
-    target = np.full((128, 128), level, np.float32)
-    result = textured_lightness(target, generate_texture("hatching"))
-    assert abs(result.mean() - level) < 0.06
-    assert result.std() > 0.01 * (1 - level) / 0.1
-
-
-def test_output_has_no_seam_where_tiles_meet():
-    target = np.full((200, 300), 0.5, np.float32)
-    result = textured_lightness(target, generate_texture("hatching", 64)).astype(np.float64)
-    steps = np.abs(np.diff(result, axis=1)).mean(axis=0)
-    seams = steps[63::64]  # between column 64 k - 1 and 64 k
-    assert seams.max() <= steps.max()
-    assert seams.mean() <= 1.5 * np.median(steps)
-
-
-def test_rejects_colour_input():
+def test_rejects_colour_input(bundled):
+    field = fixed_field((8, 8), 45.0)
+    canvas = pencil_canvas(field, bundled["grain"], smoothness=LAMBDA)
     with pytest.raises(ValueError, match="2-D"):
-        textured_lightness(np.ones((8, 8, 3), np.float32), generate_texture("grain", 16))
+        textured_lightness(np.ones((8, 8, 3), np.float32), canvas, field)
+    with pytest.raises(ValueError, match="2-D"):
+        pencil_canvas(field, np.ones((8, 8, 3), np.float32), smoothness=LAMBDA)

@@ -1,0 +1,155 @@
+"""Which way the pencil strokes run, and where the photo is calm.
+
+Lu et al. (NPAR 2012) draw strokes in eight directions chosen from the photo's
+local gradients; here the direction comes from the orientation of a heavily
+smoothed structure tensor of the photo's lightness, so strokes run along forms
+(along the isophotes, across the gradient) and vary slowly. Where the photo has
+little structure the tensor is dominated by a prior for the calm direction
+``texture_angle``, so flat regions keep one consistent direction.
+
+Everything is computed on the texture grid (:func:`~pencilstudio.core.texture.texture_grid`),
+so the stroke field is the same fraction of the picture at any resolution, in a
+preview or a full-size render.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import cv2
+import numpy as np
+
+from pencilstudio.core.texture import resample, texture_grid
+
+#: Side of the grid the structure tensor is computed on (long side, px).
+COARSE = 256
+#: Deviation of the tensor smoothing, as a fraction of the long side.
+SIGMA = 0.04
+#: Weight of the calm direction's prior, relative to the mean gradient energy.
+PRIOR = 0.1
+#: Calm areas: lightness std (over 1.5 % of the long side) under CALM_RATIO of the
+#: picture's structured parts (its 90th percentile), in a picture whose structured
+#: parts reach CALM_STD.
+CALM_RATIO = 0.15
+CALM_STD = 0.02
+
+
+class StrokeField(NamedTuple):
+    """The stroke field on the texture grid.
+
+    angle : (gh, gw) float32
+        Stroke direction in degrees in [0, 180), counter-clockwise from the x axis
+        (a "/" stroke is 45).
+    calm : (gh, gw) float32
+        In [0, 1]: 1 where the photo is smooth over a large area, 0 where it has
+        structure.
+    base : float
+        The calm direction (``texture_angle``), the first of the directions the
+        texture is drawn in.
+    """
+
+    angle: np.ndarray
+    calm: np.ndarray
+    base: float
+
+
+def _stroke_angle(lightness: np.ndarray, base: float) -> np.ndarray:
+    """Stroke angles (degrees) at COARSE resolution from the smoothed structure tensor."""
+    h, w = lightness.shape
+    scale = min(1.0, COARSE / max(h, w))
+    small = resample(lightness, (max(1, round(h * scale)), max(1, round(w * scale))))
+    small = cv2.GaussianBlur(small, (0, 0), 1.0)
+    gx = cv2.Sobel(small, cv2.CV_32F, 1, 0, ksize=3, borderType=cv2.BORDER_REPLICATE)
+    gy = cv2.Sobel(small, cv2.CV_32F, 0, 1, ksize=3, borderType=cv2.BORDER_REPLICATE)
+    sigma = SIGMA * max(small.shape)
+    tensor = [cv2.GaussianBlur(p, (0, 0), sigma) for p in (gx * gx, gx * gy, gy * gy)]
+    # The calm direction's prior: a tensor whose gradient is across the base strokes.
+    # Strokes at angle t (y up) run along (cos t, -sin t) in image axes (y down);
+    # their normal is n = (sin t, cos t).
+    t = np.radians(base)
+    energy = PRIOR * max(float(np.mean(tensor[0] + tensor[2])), 1e-8)
+    nx, ny = np.sin(t), np.cos(t)
+    jxx = tensor[0] + energy * nx * nx
+    jxy = tensor[1] + energy * nx * ny
+    jyy = tensor[2] + energy * ny * ny
+    gradient = 0.5 * np.arctan2(2.0 * jxy, jxx - jyy)  # the dominant gradient, image axes
+    # strokes run across it: image angle gradient + 90 degrees, then y up
+    return np.mod(-np.degrees(gradient) - 90.0, 180.0).astype(np.float32)
+
+
+def _calm(lightness: np.ndarray) -> np.ndarray:
+    """1 where the lightness is smooth over a large area compared with the picture's
+    structured parts (a blurred background behind a sharp subject), 0 elsewhere and
+    everywhere on a picture that is flat all over."""
+    side = max(lightness.shape)
+    window = max(3, int(round(0.015 * side)) | 1)
+    mean = cv2.blur(lightness, (window, window), borderType=cv2.BORDER_REFLECT)
+    square = cv2.blur(lightness * lightness, (window, window), borderType=cv2.BORDER_REFLECT)
+    std = np.sqrt(np.maximum(square - mean * mean, 0.0))
+    step = max(1, window // 2)  # work at the window's scale from here on
+    std = std[::step, ::step]
+    structured = float(np.quantile(std, 0.9))  # the picture's structured parts
+    if structured < CALM_STD:  # flat all over: nothing stands out as calm
+        return np.zeros(lightness.shape, np.float32)
+    # "large": calm only where the whole neighbourhood is (the largest std nearby)
+    std = cv2.dilate(std, np.ones((5, 5), np.uint8), borderType=cv2.BORDER_REFLECT)
+    calm = np.exp(-np.square(std / (CALM_RATIO * structured))).astype(np.float32)
+    calm = cv2.GaussianBlur(calm, (0, 0), 1.5)
+    return resample(calm, lightness.shape)
+
+
+def stroke_field(
+    lightness: np.ndarray, *, texture_direction: str, texture_angle: float
+) -> StrokeField:
+    """The direction of the pencil strokes and the photo's calm areas, on the texture grid.
+
+    Parameters
+    ----------
+    lightness : (H, W) float32 ndarray
+        The photograph's lightness I_L in [0, 1].
+    texture_direction : {"follow", "fixed"}
+        "follow": strokes run along the photo's local structure, and at
+        ``texture_angle`` where it has none; "fixed": all at ``texture_angle``.
+    texture_angle : float
+        Degrees, counter-clockwise from the x axis.
+
+    Returns
+    -------
+    StrokeField
+        On the grid of :func:`texture_grid` ``(lightness.shape)``.
+
+    Notes
+    -----
+    The structure tensor ``J = G_sigma * (grad I grad I^T)`` (Sobel gradients of
+    the lightness on a grid of COARSE px, sigma = SIGMA of its long side) plus the
+    prior ``PRIOR <tr J> n n^T``, n the normal of the calm direction; the strokes
+    run along the eigenvector of its smaller eigenvalue,
+    ``theta = atan2(2 J_xy, J_xx - J_yy) / 2 + 90 degrees`` in image axes.
+
+    Examples
+    --------
+    >>> field = stroke_field(np.full((40, 60), 0.5, np.float32),
+    ...                      texture_direction="follow", texture_angle=30.0)
+    >>> field.angle.shape, float(field.angle.mean()), float(field.calm.min())
+    ((342, 512), 30.0, 1.0)
+    """
+    if lightness.ndim != 2:
+        raise ValueError(f"lightness must be 2-D, not shape {lightness.shape}")
+    grid = texture_grid(lightness.shape)
+    small = resample(lightness.astype(np.float32, copy=False), grid)
+    base = float(texture_angle) % 180.0
+    calm = _calm(small)
+    if texture_direction == "fixed":
+        angle = np.full(grid, base, np.float32)
+    else:
+        coarse = _stroke_angle(small, base)
+        # interpolate the doubled angle (0 and 180 degrees are the same direction),
+        # pulled to the calm direction where the photo is calm
+        doubled = np.radians(2.0 * coarse)
+        pull = 1.0 - calm
+        c = resample(np.cos(doubled).astype(np.float32), grid) * pull
+        s = resample(np.sin(doubled).astype(np.float32), grid) * pull
+        c += calm * np.float32(np.cos(np.radians(2.0 * base)))
+        s += calm * np.float32(np.sin(np.radians(2.0 * base)))
+        angle = np.mod(np.degrees(np.arctan2(s, c)) / 2.0, 180.0).astype(np.float32)
+    return StrokeField(angle, calm, base)
