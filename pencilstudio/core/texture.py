@@ -281,13 +281,16 @@ def texture_grid(shape: tuple[int, ...]) -> tuple[int, int]:
     return max(1, round(h / scale)), max(1, round(w / scale))
 
 
-def resample(image: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
-    """``image`` at ``shape`` (h, w): area-averaged when shrinking, bilinear when growing."""
+def resample(image: np.ndarray, shape: tuple[int, int], *, sharp: bool = False) -> np.ndarray:
+    """``image`` at ``shape`` (h, w): area-averaged when shrinking; when growing,
+    bilinear, or bicubic if ``sharp`` (grown and shrunk back, it blurs less)."""
     h, w = image.shape[:2]
     if (h, w) == tuple(shape):
         return image
-    shrink = shape[0] * shape[1] < h * w
-    interpolation = cv2.INTER_AREA if shrink else cv2.INTER_LINEAR
+    if shape[0] * shape[1] < h * w:
+        interpolation = cv2.INTER_AREA
+    else:
+        interpolation = cv2.INTER_CUBIC if sharp else cv2.INTER_LINEAR
     return cv2.resize(image, (shape[1], shape[0]), interpolation=interpolation)
 
 
@@ -433,16 +436,19 @@ def pencil_canvas(
     np.clip(upper_weight, 0.0, 1.0, out=upper_weight)
     x = np.arange(shape[1], dtype=np.float32)[None, :]
     y = np.arange(shape[0], dtype=np.float32)[:, None]
+    tables = [np.resize(row, 256).astype(np.float32) for row in lut]  # for cv2.LUT
 
     def maps(k: np.ndarray):
-        a, b, ox, oy = (np.take(row, k) for row in lut)
+        a, b, ox, oy = (cv2.LUT(k, table) for table in tables)
         return a * x - b * y + ox, b * x + a * y + oy
 
     mean = float(np.mean(tile.log_tile))
     corrector = tile.corrector
-    layers = [(tile.log_tile, mean)]
+    # ln H bicubic (its strokes stay sharp); gamma, a preconditioner, bilinear
+    layers = [(tile.log_tile, mean, cv2.INTER_CUBIC)]
     if corrector is not None:
-        layers.append((corrector.gamma, float(np.mean(corrector.gamma))))
+        layers.append((corrector.gamma, float(np.mean(corrector.gamma)), cv2.INTER_LINEAR))
+    lower = lower.astype(np.uint8)
     sides = [(lower, np.float32(1.0) - upper_weight)]
     if upper_weight.any():
         sides.append(((lower + 1) % DIRECTIONS, upper_weight))
@@ -450,13 +456,13 @@ def pencil_canvas(
     norm = np.zeros(shape, np.float32)
     for k, weight in sides:
         mx, my = maps(k)
-        for total, (layer, level) in zip(out, layers, strict=True):
-            laid = cv2.remap(layer, mx, my, cv2.INTER_CUBIC, borderMode=cv2.BORDER_WRAP)
+        for total, (layer, level, interpolation) in zip(out, layers, strict=True):
+            laid = cv2.remap(layer, mx, my, interpolation, borderMode=cv2.BORDER_WRAP)
             laid -= np.float32(level)
             cv2.accumulateProduct(laid, weight, total)
         cv2.accumulateSquare(weight, norm)
     np.sqrt(norm, out=norm)
-    for total, (_, level) in zip(out, layers, strict=True):
+    for total, (_, level, _) in zip(out, layers, strict=True):
         total /= norm
         total += np.float32(level)
     log_h = np.minimum(out[0], 0.0, out=out[0])
@@ -471,6 +477,14 @@ def pencil_canvas(
 BLOCK = 1024
 _THREADS = max(1, min(8, os.cpu_count() or 1))
 _POOL: ThreadPoolExecutor | None = None
+
+
+def _pool() -> ThreadPoolExecutor:
+    global _POOL
+    with _LOCK:
+        if _POOL is None:
+            _POOL = ThreadPoolExecutor(_THREADS, thread_name_prefix="pencilstudio-texture")
+    return _POOL
 
 
 def _dot(x: np.ndarray, y: np.ndarray) -> float:
@@ -717,7 +731,6 @@ def solve_exponent(
       less than 0.01 of an 8-bit level. Where the overlap would pass BLOCK / 4
       (large lambda, near-white textures) the grid is one block.
     """
-    global _POOL
     rows, cols = target.shape
     if canvas.log_h.shape != target.shape:
         raise ValueError(f"the target {target.shape} is not on the canvas {canvas.log_h.shape}")
@@ -737,10 +750,7 @@ def solve_exponent(
     blocks = [(0, rows, 0, cols)] if halo > BLOCK // 4 else _blocks(rows, cols)
     if len(blocks) == 1 or _THREADS == 1:
         return beta, [render(block) for block in blocks]
-    with _LOCK:
-        if _POOL is None:
-            _POOL = ThreadPoolExecutor(_THREADS, thread_name_prefix="pencilstudio-texture")
-    return beta, list(_POOL.map(render, blocks))
+    return beta, list(_pool().map(render, blocks))
 
 
 def textured_lightness(
@@ -830,8 +840,19 @@ def textured_lightness(
     exponent *= np.float32(texture_strength) * (1.0 - CALM_CUT * field.calm * dark)
     exponent += 1.0
     np.clip(exponent, 0.0, 4.0, out=exponent)
-    exponent = resample(exponent, target.shape)
-    out = np.log(np.maximum(target, TARGET_FLOOR, dtype=np.float32))
-    out *= exponent
-    np.exp(out, out=out)
-    return np.minimum(out, 1.0, out=out)
+    exponent = resample(exponent, target.shape, sharp=True)  # the strokes' exponent
+    out = np.empty(target.shape, np.float32)
+
+    def apply(rows: slice) -> None:
+        """T_L = J^m, in place over a strip of rows (OpenCV releases the GIL)."""
+        part = out[rows]
+        cv2.max(target[rows], TARGET_FLOOR, dst=part)
+        cv2.log(part, dst=part)
+        cv2.multiply(part, exponent[rows], dst=part)
+        cv2.exp(part, dst=part)
+        cv2.min(part, 1.0, dst=part)
+
+    strips = [slice(y, y + 256) for y in range(0, target.shape[0], 256)]
+    for _ in _pool().map(apply, strips):
+        pass
+    return out

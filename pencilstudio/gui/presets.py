@@ -35,10 +35,11 @@ def thumbnails(request) -> list[np.ndarray | None]:
     """Draw ``photo`` (full size, or None for the sample) in each preset, THUMB-sized.
 
     Runs on a worker thread; each drawing is a preview of the whole photo (the
-    window and texture scaled as the canvas' preview scales them).
+    window scaled as the canvas' preview scales it; the texture is a fraction of
+    the picture at any size).
     """
     from pencilstudio import engine
-    from pencilstudio.gui.preview import downscale, preview_params, scale_texture
+    from pencilstudio.gui.preview import downscale, preview_params
     from pencilstudio.io.textures import load_texture
 
     photo, styles = request
@@ -53,7 +54,7 @@ def thumbnails(request) -> list[np.ndarray | None]:
     out = []
     for params in styles:
         try:
-            texture = scale_texture(load_texture(params.texture), scale)
+            texture = load_texture(params.texture)
         except PencilError:  # a preset's texture file is gone: nothing to show
             out.append(None)
             continue

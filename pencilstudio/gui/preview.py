@@ -2,7 +2,10 @@
 
 The preview runs the same pipeline on smaller arrays. So that it looks like a
 downscaled full-resolution render, whatever is measured in pixels is scaled
-too: the outline window (neighborhood) and the texture tile.
+too: the outline window (neighborhood). The texture needs nothing: the engine
+lays it over a grid of a fixed size for any picture
+(:func:`pencilstudio.core.texture.texture_grid`), so the preview shows the
+texture the full-size drawing has, seen at the preview's size.
 """
 
 from __future__ import annotations
@@ -50,18 +53,15 @@ def scaled_neighborhood(n: int, scale: float) -> int:
 def preview_params(params: Params, scale: float) -> Params:
     """The parameters for a preview rendered at ``scale`` of the full size.
 
-    The neighborhood reaches as far in the photo; the texture's smoothness
-    weight lambda is a per-pixel gradient weight, so it scales with ``scale**2``
-    to keep the same continuous energy. A given denoising level scales with
-    ``scale``, as downscaling averages white noise down ("auto" measures the
-    preview itself).
+    The neighborhood reaches as far in the photo. A given denoising level scales
+    with ``scale``, as downscaling averages white noise down ("auto" measures the
+    preview itself). The texture needs nothing (see the module's docstring).
     """
     if scale >= 1.0:
         return params
     denoise = params.denoise
     return params.replace(
         neighborhood=scaled_neighborhood(params.neighborhood, scale),
-        smoothness=params.smoothness * scale * scale,
         denoise=denoise if isinstance(denoise, str) else denoise * scale,
     )
 
@@ -71,14 +71,6 @@ def downscale(array: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     if array.shape[:2] == tuple(shape):
         return array
     return cv2.resize(array, (shape[1], shape[0]), interpolation=cv2.INTER_AREA)
-
-
-def scale_texture(tile: np.ndarray | None, scale: float) -> np.ndarray | None:
-    """The texture tile as it appears at ``scale`` (at least 8 pixels wide)."""
-    if tile is None or scale >= 1.0:
-        return tile
-    h, w = tile.shape
-    return downscale(tile, (max(8, round(h * scale)), max(8, round(w * scale))))
 
 
 def scale_box(box: Box, sy: float, sx: float, shape: tuple[int, int]) -> Box:

@@ -223,20 +223,15 @@ class Renderer(QObject):
     # -- requests -------------------------------------------------------------------
     def _small_sources(self) -> Sources:
         doc, small = self.document, self._small
-        scale = self.preview_scale
         shape = small["shape"]
-        spec = doc.params.texture
-        if small.get("texture_spec") != spec:  # scale each tile once
-            small["texture"] = preview.scale_texture(doc.texture, scale)
-            small["texture_spec"] = spec
         return sources_from(
             small["image"],
-            small["texture"],
+            doc.texture,  # the same tile: the texture grid does not depend on the size
             labels=small["labels"],
             paint=small["paint"],
             keys={
                 "image": ("image", doc.revision["image"], shape),
-                "texture": ("texture", doc.params.texture, shape),
+                "texture": ("texture", doc.params.texture),
                 "labels": None
                 if small["labels"] is None
                 else ("labels", doc.revision["labels"], shape),

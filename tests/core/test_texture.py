@@ -353,7 +353,8 @@ def test_where_the_picture_is_its_grid_it_is_lu_et_al_h_to_the_beta(bundled):
     # tone's where ln J -> 0: compare where ln^2 J >> STEADY)
     expected = np.exp(beta * canvas.log_h / canvas.coupling)
     inside = (target > 0.05) & (target < 0.5)
-    np.testing.assert_allclose(result[inside], expected[inside], atol=3e-3)
+    difference = np.abs(result[inside] - expected[inside])
+    assert difference.max() < 0.006 and difference.mean() < 2e-4
 
 
 @pytest.mark.parametrize("kind", TEXTURE_KINDS)

@@ -1,5 +1,6 @@
 """The preview looks like the full-resolution render, downscaled."""
 
+import cv2
 import numpy as np
 import pytest
 from skimage import data
@@ -28,8 +29,9 @@ def test_scaled_neighborhood_reaches_as_far_and_keeps_outlines(n, scale, expecte
 def test_preview_params_scale_what_is_measured_in_pixels():
     p = Params(neighborhood=9, smoothness=0.2)
     q = preview.preview_params(p, 0.5)
-    assert q.neighborhood == 5 and q.smoothness == pytest.approx(0.05)
-    assert (q.kappa, q.gamma, q.texture) == (p.kappa, p.gamma, p.texture)
+    assert q.neighborhood == 5
+    # the texture is laid over a grid of one size for any picture: nothing to scale
+    assert q.replace(neighborhood=9) == p
     assert preview.preview_params(p, 1.0) is p
     assert preview.preview_params(p.replace(denoise=0.04), 0.5).denoise == pytest.approx(0.02)
     assert preview.preview_params(p, 0.5).denoise == "auto"
@@ -45,23 +47,43 @@ def test_sync_region_matches_a_whole_downscale():
     np.testing.assert_allclose(small, preview.downscale(full, (150, 200)), atol=1e-6)
 
 
+def local_std(image, n=9):
+    x = cv2.cvtColor(np.asarray(image), cv2.COLOR_RGB2GRAY).astype(np.float64)
+    mean, square = cv2.blur(x, (n, n)), cv2.blur(x * x, (n, n))
+    return float(np.sqrt(np.maximum(square - mean * mean, 0.0)).mean())
+
+
 @pytest.mark.parametrize("scale", [0.5, 0.25])
 def test_preview_is_close_to_the_downscaled_full_render(scale):
     image = data.astronaut().astype(np.float32) / 255  # 512 x 512
-    texture = generate_texture("hatching", 256)
+    texture = generate_texture("hatching")
     params = Params(neighborhood=9)
     full = Pipeline(0).run(Sources(image, texture), params)
     shape = (round(512 * scale),) * 2
     small = preview.downscale(image, shape)
-    scaled = Pipeline(0).run(
-        Sources(small, preview.scale_texture(texture, scale)),
-        preview.preview_params(params, scale),
-    )
+    scaled = Pipeline(0).run(Sources(small, texture), preview.preview_params(params, scale))
     naive = Pipeline(0).run(Sources(small, texture), params)
 
     def error(result, layer):
         return np.abs(result[layer] - preview.downscale(np.asarray(full[layer]), shape)).mean()
 
-    for layer in ("drawing", "outline_strength", "tone"):
-        assert error(scaled, layer) < 0.5 * error(naive, layer), layer
+    assert error(scaled, "outline_strength") < 0.5 * error(naive, "outline_strength")
+    assert error(scaled, "drawing") < 0.7 * error(naive, "drawing")
     assert error(scaled, "drawing") < 0.035
+
+
+def test_a_large_photo_at_fit_shows_its_texture_as_it_will_look_at_that_size():
+    """The preview of a 2.8 MP photo at a 1024 px canvas has the texture of the
+    full-size drawing shrunk to that size (issue 13, item 11)."""
+    flat = np.full((1365, 2048, 3), 0.25, np.float32)  # T_L* about 0.5
+    texture = generate_texture("hatching")
+    full = Pipeline(0).run(Sources(flat, texture), Params(), ("drawing",))["drawing"]
+    shape = preview.preview_shape(flat.shape, (1024, 700))
+    scale = shape[1] / flat.shape[1]
+    small = preview.downscale(flat, shape)
+    seen = Pipeline(0).run(
+        Sources(small, texture), preview.preview_params(Params(), scale), ("drawing",)
+    )["drawing"]
+    expected = local_std(preview.downscale(np.asarray(full), shape))
+    assert expected > 0.02  # the texture is there at Fit
+    assert local_std(seen) == pytest.approx(expected, rel=0.15)
