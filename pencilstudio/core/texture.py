@@ -438,9 +438,13 @@ def pencil_canvas(
     y = np.arange(shape[0], dtype=np.float32)[:, None]
     tables = [np.resize(row, 256).astype(np.float32) for row in lut]  # for cv2.LUT
 
+    th, tw = tile.log_tile.shape
+
     def maps(k: np.ndarray):
+        """Texel coordinates of each grid pixel, within one period of the tile
+        (OpenCV's bicubic remap wraps only nearby coordinates correctly)."""
         a, b, ox, oy = (cv2.LUT(k, table) for table in tables)
-        return a * x - b * y + ox, b * x + a * y + oy
+        return np.mod(a * x - b * y + ox, tw), np.mod(b * x + a * y + oy, th)
 
     mean = float(np.mean(tile.log_tile))
     corrector = tile.corrector

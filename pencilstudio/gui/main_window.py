@@ -326,6 +326,12 @@ class MainWindow(QMainWindow):
         self.tone.saturationChosen.connect(
             lambda v: self._edit("saturation", "Change colour", saturation=v)
         )
+        for signal, name, text in (
+            (self.tone.strengthChanged, "texture_strength", "Change texture strength"),
+            (self.tone.directionChanged, "texture_direction", "Change stroke direction"),
+            (self.tone.angleChanged, "texture_angle", "Change stroke angle"),
+        ):
+            signal.connect(lambda v, name=name, text=text: self._edit(name, text, **{name: v}))
         self.outline.neighborhoodChanged.connect(
             lambda v: self._edit("neighborhood", "Change neighborhood", neighborhood=v)
         )

@@ -477,3 +477,14 @@ def test_rejects_colour_input(bundled):
         textured_lightness(np.ones((8, 8, 3), np.float32), canvas, field)
     with pytest.raises(ValueError, match="2-D"):
         pencil_canvas(field, np.ones((8, 8, 3), np.float32), smoothness=LAMBDA)
+
+
+@pytest.mark.parametrize("angle", [45.0, 67.5, 150.0])
+def test_a_small_tile_is_laid_over_a_large_grid_everywhere(angle):
+    """Each texel coordinate is reduced to the tile before the bicubic lookup:
+    OpenCV wraps only nearby ones correctly, and far ones came out constant."""
+    tile = generate_texture("tooth", 64)
+    field = fixed_field((683, 1024), angle)._replace(base=45.0)
+    log_h = pencil_canvas(field, tile, smoothness=LAMBDA).log_h
+    for block in (log_h[:64, :64], log_h[-64:, -64:], log_h[300:364, 900:964]):
+        assert block.std() == pytest.approx(np.log(tile).std(), rel=0.3)

@@ -260,6 +260,70 @@ def test_texture_choice(opened, qtbot, ui):
     assert "texture" in shown["preview"].computed
 
 
+def test_texture_strength_drag_is_one_undo_step_and_keeps_the_strokes(opened, qtbot, ui):
+    drawing = opened.canvas._after["preview"].array.copy()
+    shown = ui.wait_frames(
+        qtbot, opened, lambda: drag_slider(opened.tone.strength, [0.8, 0.5, 0.2]), ("preview",)
+    )
+    assert opened.document.params.texture_strength == pytest.approx(0.2)
+    computed = shown["preview"].computed
+    assert "texture" in computed and "strokes" not in computed and "canvas" not in computed
+    assert not np.array_equal(opened.canvas._after["preview"].array, drawing)
+    assert opened.undo.count() == 1
+    opened.undo.undo()
+    assert opened.document.params.texture_strength == 1.0
+    assert opened.tone.strength.value() == pytest.approx(1.0)
+
+
+def test_stroke_direction_and_angle_are_edits(opened, qtbot, ui):
+    tone = opened.tone
+    fixed = tone.direction.findData("fixed")
+    shown = ui.wait_frames(qtbot, opened, lambda: tone.direction.setCurrentIndex(fixed))
+    assert opened.document.params.texture_direction == "fixed"
+    assert "strokes" in shown["preview"].computed
+    tone.angle.setValue(30)
+    assert opened.document.params.texture_angle == 30.0
+    assert opened.undo.count() == 2
+    opened.undo.undo()
+    opened.undo.undo()
+    assert opened.document.params.texture_direction == "follow"
+    assert tone.direction.currentData() == "follow" and tone.angle.value() == 45
+
+
+def test_without_a_texture_its_controls_are_off(opened, qtbot, ui):
+    tone = opened.tone
+    controls = (tone.strength, tone.direction, tone.angle)
+    assert all(c.isEnabled() for c in controls)
+    tone.textureChosen.emit("none")
+    assert not any(c.isEnabled() for c in controls)
+    opened.undo.undo()
+    assert all(c.isEnabled() for c in controls)
+
+
+def test_the_tone_panel_fits_the_default_window_with_an_own_texture(
+    make_window, qtbot, ui, small_photo, tmp_path
+):
+    from PIL import Image
+
+    own = tmp_path / "my own paper texture.png"
+    Image.fromarray(np.full((64, 64), 200, np.uint8)).save(own)
+    window = make_window((1280, 820))
+    ui.wait_frames(qtbot, window, lambda: window.open_photo(small_photo))
+    window.tone.textureChosen.emit(str(own))
+    qtbot.waitUntil(lambda: window.tone.textures.count() == 6, timeout=5000)
+    strip = window.tone.textures
+    assert strip.horizontalScrollBar().maximum() == 0
+    cell = strip.gridSize().width()
+    metrics = strip.fontMetrics()
+    for i in range(strip.count() - 1):  # the bundled names are shown whole
+        item = strip.item(i)
+        assert metrics.horizontalAdvance(item.text()) < cell, item.text()
+        assert strip.visualItemRect(item).bottom() < strip.viewport().height()
+    scroll = window.docks["tone"].widget()
+    assert scroll.verticalScrollBar().maximum() == 0  # the whole panel shows
+    ui.screenshot(window, "tone_own_texture")
+
+
 def test_during_a_drag_previews_are_paced_to_the_renders(opened, qtbot):
     import threading
 

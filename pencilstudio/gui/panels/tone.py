@@ -1,31 +1,36 @@
 """Tone panel: kappa (Eq. 3), the lightness curve, the colour (Eq. 6) and the
-pencil texture."""
+pencil texture: which one, how strongly it shows and which way its strokes run."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 from PySide6.QtCore import QSize, Qt, Signal
 from PySide6.QtGui import QIcon, QImage, QPixmap
 from PySide6.QtWidgets import (
     QComboBox,
     QFileDialog,
+    QFormLayout,
     QHBoxLayout,
     QLabel,
+    QListView,
     QListWidget,
     QListWidgetItem,
     QPushButton,
+    QSpinBox,
     QVBoxLayout,
     QWidget,
 )
 from superqt import QLabeledDoubleSlider
 from superqt.utils import qthrottled, signals_blocked
 
-from pencilstudio.core.params import KAPPA_MAX, Params
+from pencilstudio.core.params import KAPPA_MAX, TEXTURE_STRENGTH_MAX, Params
+from pencilstudio.errors import PencilError
 from pencilstudio.gui.panels.curve_plot import CurvePlot
 
 KAPPA_RANGE = (0.005, round(KAPPA_MAX - 0.005, 3))
-THUMB = 44
+THUMB = 42
 #: at most one kappa edit per this many ms while the slider moves
 THROTTLE_MS = 30
 #: (Params.saturation, menu text, tip)
@@ -43,26 +48,91 @@ SATURATIONS = (
     ),
     ("grey", "Grey pencil", "No colour: the lightness alone."),
 )
+#: (Params.texture_direction, menu text)
+DIRECTIONS = (("follow", "Follow the photo"), ("fixed", "One direction"))
 
 
 def _thumbnail(path: Path | None) -> QIcon:
+    """A piece of the texture at its own scale, its levels stretched: the textures
+    are calibrated to faint graphite, and a thumbnail shows their character."""
+    image = QImage(THUMB, THUMB, QImage.Format.Format_RGB32)
+    image.fill(0xFFFFFFFF)
     if path is None:  # "none": plain paper
-        image = QImage(THUMB, THUMB, QImage.Format.Format_RGB32)
-        image.fill(0xFFFFFFFF)
         return QIcon(QPixmap.fromImage(image))
-    pixmap = QPixmap(str(path))
-    if pixmap.isNull():
+    from pencilstudio.io.textures import load_texture
+
+    try:
+        tile = load_texture(str(path))
+    except PencilError:
         return QIcon()
-    side = min(pixmap.width(), pixmap.height(), 160)
-    crop = pixmap.copy(0, 0, side, side)  # a piece at its own scale reads better
+    side = min(*tile.shape, 160)
+    piece = tile[:side, :side]
+    low, high = np.percentile(piece, (1, 99))
+    grey = np.clip((piece - low) / max(high - low, 1e-6), 0.0, 1.0) * 0.75 + 0.25
+    grey = np.ascontiguousarray((grey * 255).astype(np.uint8))
+    image = QImage(grey.data, side, side, side, QImage.Format.Format_Grayscale8).copy()
     return QIcon(
-        crop.scaled(
+        QPixmap.fromImage(image).scaled(
             THUMB,
             THUMB,
             Qt.AspectRatioMode.IgnoreAspectRatio,
             Qt.TransformationMode.SmoothTransformation,
         )
     )
+
+
+class TextureStrip(QListWidget):
+    """The textures as thumbnails in rows that wrap to the panel's width, the
+    cells sharing it evenly: a file of one's own adds a row, never a horizontal
+    scrollbar, and the names keep their letters."""
+
+    #: narrowest cell, px
+    CELL = THUMB + 28
+
+    def __init__(self, parent=None) -> None:
+        super().__init__(parent)
+        self.setViewMode(QListWidget.ViewMode.IconMode)
+        self.setIconSize(QSize(THUMB, THUMB))
+        self.setMovement(QListWidget.Movement.Static)
+        self.setFlow(QListWidget.Flow.LeftToRight)
+        self.setWrapping(True)
+        self.setResizeMode(QListView.ResizeMode.Adjust)
+        self.setTextElideMode(Qt.TextElideMode.ElideMiddle)
+        self.setWordWrap(False)
+        self.setHorizontalScrollBarPolicy(Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
+        self.setVerticalScrollBarPolicy(Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
+        font = self.font()
+        font.setPointSizeF(font.pointSizeF() * 0.9)
+        self.setFont(font)
+        self._fit()
+
+    def rows(self) -> int:
+        return max(1, -(-self.count() // self._per_row()))
+
+    def _per_row(self) -> int:
+        return max(1, self.viewport().width() // self.CELL)
+
+    def _fit(self) -> None:
+        cell = QSize(self.viewport().width() // self._per_row() - 1, THUMB + 22)
+        if cell.width() >= self.CELL - 1 and cell != self.gridSize():
+            self.setGridSize(cell)
+        elif self.gridSize().width() < self.CELL - 1:
+            self.setGridSize(QSize(self.CELL, THUMB + 22))
+        frame = 2 * self.frameWidth()
+        self.setFixedHeight(self.rows() * self.gridSize().height() + frame + 4)
+
+    def resizeEvent(self, event) -> None:
+        super().resizeEvent(event)
+        self._fit()
+
+    def add(self, text: str, value: str, icon: QIcon) -> QListWidgetItem:
+        item = QListWidgetItem(icon, text)
+        item.setData(Qt.ItemDataRole.UserRole, value)
+        item.setToolTip(value)
+        item.setTextAlignment(Qt.AlignmentFlag.AlignHCenter)
+        self.addItem(item)
+        self._fit()
+        return item
 
 
 def _label(text: str) -> QLabel:
@@ -72,11 +142,16 @@ def _label(text: str) -> QLabel:
 
 
 class TonePanel(QWidget):
-    """Signals: kappaChanged(float) while it moves (throttled), editStarted() and
-    editFinished() around a drag, saturationChosen(str) and textureChosen(str) with
-    a ``Params.saturation`` / ``Params.texture`` value."""
+    """Signals: kappaChanged(float) and strengthChanged(float) while their sliders
+    move (throttled), editStarted() and editFinished() around a drag,
+    saturationChosen(str) and textureChosen(str) with a ``Params.saturation`` /
+    ``Params.texture`` value, directionChanged(str) with a
+    ``Params.texture_direction`` and angleChanged(float) in degrees."""
 
     kappaChanged = Signal(float)
+    strengthChanged = Signal(float)
+    angleChanged = Signal(float)
+    directionChanged = Signal(str)
     editStarted = Signal()
     editFinished = Signal()
     saturationChosen = Signal(str)
@@ -97,9 +172,7 @@ class TonePanel(QWidget):
         )
         self._emit_kappa = qthrottled(self.kappaChanged.emit, timeout=THROTTLE_MS, parent=self)
         self.kappa.valueChanged.connect(self._on_kappa)
-        self.kappa.sliderPressed.connect(self.editStarted)
-        self.kappa.sliderReleased.connect(self._finish)
-        self.kappa.editingFinished.connect(self._finish)
+        self._drag(self.kappa, self._emit_kappa)
 
         self.saturation = QComboBox()
         self.saturation.setObjectName("saturation")
@@ -111,23 +184,64 @@ class TonePanel(QWidget):
             lambda i: self.saturationChosen.emit(self.saturation.itemData(i))
         )
 
-        self.textures = QListWidget()
+        self.textures = TextureStrip()
         self.textures.setObjectName("textures")
-        self.textures.setViewMode(QListWidget.ViewMode.IconMode)
-        self.textures.setIconSize(QSize(THUMB, THUMB))
-        self.textures.setGridSize(QSize(THUMB + 32, THUMB + 24))
-        self.textures.setMovement(QListWidget.Movement.Static)
-        self.textures.setFlow(QListWidget.Flow.LeftToRight)
-        self.textures.setWrapping(False)  # one row; a file of one's own scrolls it
-        self.textures.setFixedHeight(THUMB + 34)
-        self.textures.setVerticalScrollBarPolicy(Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
         for name, path in textures.items():
-            self._add_texture(name.title(), name, _thumbnail(path))
-        self._add_texture("None", "none", _thumbnail(None))
+            self.textures.add(name.title(), name, _thumbnail(path))
+        self.textures.add("None", "none", _thumbnail(None))
         self.textures.itemClicked.connect(self._on_texture_item)
         self.texture_file = QPushButton("Use an image of my own…")
         self.texture_file.setObjectName("textureFile")
         self.texture_file.clicked.connect(self._choose_texture_file)
+
+        self.strength = QLabeledDoubleSlider(Qt.Orientation.Horizontal)
+        self.strength.setObjectName("textureStrength")
+        self.strength.setRange(0.0, TEXTURE_STRENGTH_MAX)
+        self.strength.setDecimals(2)
+        self.strength.setSingleStep(0.05)
+        self.strength.setToolTip(
+            "How strongly the texture shows: 0 none, 1 the contrast of real graphite\n"
+            "(the bundled textures are calibrated to it), 2 twice as strong.\n"
+            "The tone of each area stays the same."
+        )
+        self._emit_strength = qthrottled(
+            self.strengthChanged.emit, timeout=THROTTLE_MS, parent=self
+        )
+        self.strength.valueChanged.connect(self._emit_strength)
+        self._drag(self.strength, self._emit_strength)
+
+        self.direction = QComboBox()
+        self.direction.setObjectName("textureDirection")
+        for value, text in DIRECTIONS:
+            self.direction.addItem(text, value)
+        self.direction.setToolTip(
+            "Follow the photo: strokes run along its forms (and at the angle below\n"
+            "where it is smooth). One direction: every stroke at the angle below."
+        )
+        self.direction.currentIndexChanged.connect(
+            lambda i: self.directionChanged.emit(self.direction.itemData(i))
+        )
+
+        self.angle = QSpinBox()
+        self.angle.setObjectName("textureAngle")
+        self.angle.setRange(0, 179)
+        self.angle.setWrapping(True)  # 179 -> 0 is one degree on
+        self.angle.setSuffix("°")
+        self.angle.setToolTip(
+            "Direction of the strokes in degrees, counter-clockwise from horizontal\n"
+            "(45 rises to the right). When following the photo: in its smooth areas."
+        )
+        self.angle.valueChanged.connect(lambda v: self.angleChanged.emit(float(v)))
+        self.angle.editingFinished.connect(self.editFinished)
+        strokes = QHBoxLayout()
+        strokes.addWidget(self.direction, 1)
+        strokes.addWidget(self.angle)
+
+        form = QFormLayout()
+        form.setFieldGrowthPolicy(QFormLayout.FieldGrowthPolicy.AllNonFixedFieldsGrow)
+        form.setContentsMargins(0, 0, 0, 0)
+        form.addRow("Strength", self.strength)
+        form.addRow("Strokes", strokes)
 
         layout = QVBoxLayout(self)
         layout.setContentsMargins(8, 6, 8, 8)
@@ -142,14 +256,20 @@ class TonePanel(QWidget):
         layout.addWidget(_label("Pencil texture"))
         layout.addWidget(self.textures)
         layout.addWidget(self.texture_file)
+        layout.addLayout(form)
+        layout.addStretch(1)
 
-    def _add_texture(self, text: str, value: str, icon: QIcon) -> QListWidgetItem:
-        item = QListWidgetItem(icon, text)
-        item.setData(Qt.ItemDataRole.UserRole, value)
-        item.setToolTip(value)
-        item.setTextAlignment(Qt.AlignmentFlag.AlignHCenter)
-        self.textures.addItem(item)
-        return item
+    def _drag(self, slider: QLabeledDoubleSlider, emit) -> None:
+        """A slider's drag is one edit: editStarted at the press, editFinished (the
+        throttled value sent) at the release or after typing a value."""
+
+        def finish() -> None:
+            emit.flush()
+            self.editFinished.emit()
+
+        slider.sliderPressed.connect(self.editStarted)
+        slider.sliderReleased.connect(finish)
+        slider.editingFinished.connect(finish)
 
     def _item_for(self, value: str) -> QListWidgetItem | None:
         for i in range(self.textures.count()):
@@ -167,11 +287,20 @@ class TonePanel(QWidget):
             self.saturation.setCurrentIndex(self.saturation.findData(params.saturation))
         item = self._item_for(params.texture)
         if item is None:  # a file of one's own
-            item = self._add_texture(
+            item = self.textures.add(
                 Path(params.texture).name, params.texture, _thumbnail(Path(params.texture))
             )
         with signals_blocked(self.textures):
             self.textures.setCurrentItem(item)
+        with signals_blocked(self.strength):
+            self.strength.setValue(params.texture_strength)
+        with signals_blocked(self.direction):
+            self.direction.setCurrentIndex(self.direction.findData(params.texture_direction))
+        with signals_blocked(self.angle):
+            self.angle.setValue(round(params.texture_angle) % 180)
+        textured = params.texture.strip().lower() != "none"
+        for widget in (self.strength, self.direction, self.angle):
+            widget.setEnabled(textured)
 
     def set_histogram(self, hist) -> None:
         self.plot.set_histogram(hist)
@@ -180,10 +309,6 @@ class TonePanel(QWidget):
     def _on_kappa(self, value: float) -> None:
         self.plot.set_kappa(value)
         self._emit_kappa(value)
-
-    def _finish(self) -> None:
-        self._emit_kappa.flush()
-        self.editFinished.emit()
 
     def _on_texture_item(self, item: QListWidgetItem) -> None:
         self.textureChosen.emit(item.data(Qt.ItemDataRole.UserRole))
