@@ -33,6 +33,9 @@ PARAM_FLAGS = (
     "neighborhood_shape",
     "denoise",
     "texture",
+    "texture_strength",
+    "texture_direction",
+    "texture_angle",
     "smoothness",
     "saturation",
 )
@@ -170,7 +173,29 @@ def _render_parser() -> argparse.ArgumentParser:
         help="denoise what the outline sees: as the photo's measured noise needs, not at "
         "all, or for noise of LEVEL, e.g. 0.03 or 3%% (auto)",
     )
-    method.add_argument("--texture", metavar="NAME|PATH|none", help="pencil texture (hatching)")
+    method.add_argument(
+        "--texture",
+        metavar="NAME|PATH|none",
+        help="pencil texture: hatching, crosshatch, grain, tooth, an image, or none (hatching)",
+    )
+    method.add_argument(
+        "--texture-strength",
+        type=float,
+        metavar="S",
+        help="how strongly it shows: 0 none, 1 the contrast of real graphite, 2 strong (1)",
+    )
+    method.add_argument(
+        "--texture-direction",
+        choices=("follow", "fixed"),
+        help="strokes follow the photo's forms, or all run at --texture-angle (follow)",
+    )
+    method.add_argument(
+        "--texture-angle",
+        type=float,
+        metavar="DEG",
+        help="stroke angle, degrees counter-clockwise from horizontal; when following, "
+        "that of the photo's smooth areas (45)",
+    )
     method.add_argument("--smoothness", type=float, help="texture solve lambda (0.2)")
     method.add_argument(
         "--saturation",

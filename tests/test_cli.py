@@ -111,6 +111,24 @@ def test_outline_window_and_denoising(photos, tmp_path):
     assert not np.array_equal(level, auto) and not np.array_equal(round_, off)
 
 
+def test_texture_flags_change_the_drawing(photos, tmp_path):
+    (photo,) = photos("in.png")
+    drawn = {}
+    for name, flags in {
+        "default": [],
+        "bare": ["--texture-strength", "0"],
+        "none": ["--texture", "none"],
+        "strong": ["--texture-strength", "2"],
+        "fixed": ["--texture-direction", "fixed", "--texture-angle", "135"],
+    }.items():
+        assert run("render", photo, "-o", tmp_path / f"{name}.png", *flags, "-q") == 0
+        drawn[name] = load_image(tmp_path / f"{name}.png")
+    np.testing.assert_array_equal(drawn["bare"], drawn["none"])  # strength 0: no texture
+    grain = {k: np.abs(v - drawn["none"]).mean() for k, v in drawn.items()}
+    assert grain["strong"] > 1.5 * grain["default"] > 0
+    assert not np.array_equal(drawn["fixed"], drawn["default"])
+
+
 def test_sixteen_bits(photos, tmp_path):
     (photo,) = photos("in.png")
     assert run("render", photo, "-o", tmp_path / "d.tif", "--bit-depth", "16", "-q") == 0
@@ -136,6 +154,8 @@ def test_jpeg_quality(photos, tmp_path):
         (["--neighborhood", "4"], "neighborhood must be an odd whole number from 1 to 99, not 4"),
         (["--gamma", "-1"], "gamma must lie between 0 and 10"),
         (["--texture", "velvet"], "texture 'velvet' is neither a bundled texture"),
+        (["--texture-strength", "3"], "texture_strength must lie between 0 and 2, not 3"),
+        (["--texture-angle", "180"], "texture_angle must lie in [0, 180) degrees, not 180"),
         (["--quality", "0"], "--quality must be from 1 to 100, not 0"),
         (["--jobs", "0"], "--jobs must be from 1 to 256, not 0"),
         (["--max-pixels", "0"], "--max-pixels must be at least 1, not 0"),
@@ -651,7 +671,10 @@ def test_help_and_version(capsys):
     assert main(["--help"]) == 0
     assert "render --help" in capsys.readouterr().out
     assert main(["render", "--help"]) == 0
-    assert "--foreground" in capsys.readouterr().out
+    text = capsys.readouterr().out
+    assert "--foreground" in text
+    for flag in ("--texture-strength", "--texture-direction {follow,fixed}", "--texture-angle"):
+        assert flag in text
     assert main(["--version"]) == 0
     assert capsys.readouterr().out.startswith("pencilstudio ")
 

@@ -42,6 +42,10 @@ if TYPE_CHECKING:
     from pencilstudio.core.orientation import StrokeField
 
 TEXTURE_KINDS = ("hatching", "crosshatch", "grain", "tooth")
+#: Generation of the bundled textures and of how they are laid over a picture;
+#: projects record it, so one made with older textures can say it looks new.
+#: 1: fixed-pixel tiles at one angle; 2: calibrated, picture-relative, following.
+TEXTURES = 2
 
 #: Tone of the bare paper in the generated textures. Below white on purpose: a
 #: texture value of 1 has ln H = 0, which no exponent can darken, so white paper

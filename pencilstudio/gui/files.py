@@ -17,6 +17,7 @@ from PySide6.QtWidgets import QFileDialog, QMessageBox, QWidget
 
 from pencilstudio import engine
 from pencilstudio.core.params import Params
+from pencilstudio.core.texture import TEXTURES
 from pencilstudio.errors import PencilError
 from pencilstudio.gui.document import Document
 from pencilstudio.gui.jobs import Jobs
@@ -184,6 +185,12 @@ class Files(QObject):
             objects=project.objects,
             project_path=path if keep_path else None,
         )
+        if project.textures < TEXTURES and project.params.texture.strip().lower() != "none":
+            self.message.emit(
+                f"{path.name} was made with the earlier pencil textures: it is drawn with "
+                "the new ones (calibrated, scaled to the picture, following it)",
+                20000,
+            )
 
     def _show(self, opened: Path, image, **photo) -> None:
         """Make ``image`` the document (``photo``: the rest of ``Document.set_photo``)."""

@@ -32,6 +32,7 @@ from PIL import Image, ImageOps
 
 from pencilstudio.core.objects import SceneObject
 from pencilstudio.core.params import Params
+from pencilstudio.core.texture import TEXTURES
 from pencilstudio.errors import PencilError
 from pencilstudio.io.images import MAX_PIXELS
 from pencilstudio.io.layers import atomic_file, encode_png, thumbnail, zip_entry
@@ -88,6 +89,10 @@ class Project:
         Depth order: the last is nearest the viewer.
     version : int
         The format version it was read from (files are written at FORMAT_VERSION).
+    textures : int
+        The generation of the pencil textures it was made with
+        (:data:`pencilstudio.core.texture.TEXTURES`; 1 before the manifest recorded
+        it). A project of an older generation opens drawn with today's.
     """
 
     photo: bytes
@@ -96,6 +101,7 @@ class Project:
     rho_paint: np.ndarray | None = None
     objects: tuple[SceneObject, ...] = ()
     version: int = FORMAT_VERSION
+    textures: int = TEXTURES
 
     def __post_init__(self) -> None:
         if not isinstance(self.photo, bytes) or not self.photo:
@@ -126,6 +132,8 @@ class Project:
             raise PencilError(f"the masks and the rho paint differ in size: {sorted(shapes)}")
         if not (isinstance(self.version, int) and 1 <= self.version <= FORMAT_VERSION):
             raise PencilError(f"unknown project format version {self.version!r}")
+        if isinstance(self.textures, bool) or not isinstance(self.textures, int):
+            raise PencilError(f"the texture generation {self.textures!r} is not a whole number")
 
     @property
     def shape(self) -> tuple[int, int] | None:
@@ -216,6 +224,7 @@ def save_project(
     manifest = {
         "format": FORMAT,
         "version": FORMAT_VERSION,
+        "textures": TEXTURES,
         "photo": {
             "entry": project.photo_entry,
             "name": project.photo_name,
@@ -440,7 +449,9 @@ def _load(z: zipfile.ZipFile) -> Project:
     paint = None
     if paint_info is not None:
         paint = _paint_from_npy(_read(z, paint_info, _rho_budget(pixels)), shape)
-    return Project(photo, name, params, paint, tuple(objects), version=manifest["version"])
+    textures = _positive_int(manifest.get("textures", 1), "the texture generation")
+    version = manifest["version"]
+    return Project(photo, name, params, paint, tuple(objects), version, textures)
 
 
 def load_project(path: str | os.PathLike) -> Project:

@@ -165,6 +165,37 @@ def test_a_saved_project_reopens_as_it_was(opened, make_window, qtbot, ui, tmp_p
     assert again.store.recent()[0] == str(target.resolve())
 
 
+def test_a_project_made_with_the_old_textures_says_so_once(window, qtbot, ui, tmp_path):
+    import json
+    import zipfile
+
+    import cv2
+    from skimage import data
+
+    from pencilstudio.io.project import Project, load_project, save_project
+
+    ok, jpeg = cv2.imencode(".jpg", cv2.resize(data.coffee(), (300, 200)))
+    new, old = tmp_path / "new.pencil", tmp_path / "old.pencil"
+    save_project(new, Project(jpeg.tobytes(), "cup.jpg"))
+    with zipfile.ZipFile(new) as source, zipfile.ZipFile(old, "w") as target:
+        for info in source.infolist():  # as saved before the manifest named the textures
+            data_ = source.read(info)
+            if info.filename == "manifest.json":
+                manifest = json.loads(data_)
+                del manifest["textures"]
+                data_ = json.dumps(manifest).encode()
+            target.writestr(info, data_)
+    ui.wait_frames(qtbot, window, lambda: window.open_photo(old))
+    assert "old.pencil was made with the earlier pencil textures" in window.status.currentMessage()
+    window.status.clearMessage()
+    ui.wait_frames(qtbot, window, lambda: window.open_photo(new))
+    assert window.status.currentMessage() == ""
+    # saved again, it is a project of today's textures
+    with qtbot.waitSignal(window.files.saved, timeout=20000):
+        window.files.write_project(old)
+    assert load_project(old).textures > 1
+
+
 def test_a_damaged_project_says_why_and_keeps_the_document(opened, tmp_path):
     damaged = tmp_path / "damaged.pencil"
     damaged.write_bytes(b"PK\x03\x04 not really a zip")

@@ -19,6 +19,7 @@ from pencilstudio import engine
 from pencilstudio.core.objects import SceneObject, labels_from_masks
 from pencilstudio.core.params import Params
 from pencilstudio.core.pipeline import LAYERS, Pipeline, Sources
+from pencilstudio.core.texture import TEXTURES
 from pencilstudio.errors import PencilError
 from pencilstudio.io import project as project_module
 from pencilstudio.io.images import load_image
@@ -357,6 +358,34 @@ def test_missing_photo_entry(tmp_path, saved):
 def test_newer_format_version(tmp_path, saved):
     path = rebuild(saved, tmp_path / "x.pencil", edit=lambda m: m.update(version=2))
     refused(path, r"newer PencilStudio \(format version 2; this one reads up to 1\)")
+
+
+def test_the_texture_generation_is_recorded(saved):
+    with zipfile.ZipFile(saved) as z:
+        assert json.loads(z.read("manifest.json"))["textures"] == TEXTURES
+    assert load_project(saved).textures == TEXTURES
+
+
+def test_a_project_from_before_the_new_textures_opens_with_them(tmp_path, saved):
+    """No texture generation and none of the texture settings: the old textures'
+    project, which opens with the defaults of the new ones."""
+
+    def old(manifest):
+        del manifest["textures"]
+        for name in ("texture_strength", "texture_direction", "texture_angle"):
+            del manifest["params"][name]
+
+    project = load_project(rebuild(saved, tmp_path / "old.pencil", edit=old))
+    assert project.textures == 1 < TEXTURES
+    assert project.params.texture == "grain"
+    defaults = Params()
+    assert project.params.texture_strength == defaults.texture_strength
+    assert project.params.texture_direction == defaults.texture_direction
+
+
+def test_a_bad_texture_generation_is_refused(tmp_path, saved):
+    path = rebuild(saved, tmp_path / "x.pencil", edit=lambda m: m.update(textures="two"))
+    refused(path, "texture generation must be a positive whole number")
 
 
 def test_foreign_manifest(tmp_path, saved):
