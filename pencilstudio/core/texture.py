@@ -63,7 +63,7 @@ MAX_ITER = 200
 #: textured_lightness).
 CALM_CUT = 0.6
 #: Weight that keeps the exponent steady where ln J -> 0 (see textured_lightness).
-STEADY = 0.01
+STEADY = 0.001
 
 
 # --------------------------------------------------------------------------- textures
@@ -683,6 +683,15 @@ def _halo(log_h: np.ndarray, smoothness: float) -> int:
     return max(32, int(np.ceil(7.0 * reach))) if reach < BLOCK else BLOCK
 
 
+def _blank(canvas: Canvas) -> Canvas:
+    """Blank paper of the canvas' mean ln H: its exact corrector is 1 / ln H."""
+    mean = min(float(np.mean(canvas.log_h)), -1e-3)
+    shape = canvas.log_h.shape
+    radius = 1.2 * np.sqrt(canvas.smoothness) / abs(mean)  # see _corrector
+    flat = np.full(shape, mean, np.float32)
+    return Canvas(flat, np.full(shape, 1.0 / mean, np.float32), radius, 1.0, canvas.smoothness)
+
+
 def solve_exponent(
     target: np.ndarray, canvas: Canvas, *, rtol: float = RTOL, max_iter: int = MAX_ITER
 ) -> tuple[np.ndarray, list[int]]:
@@ -831,19 +840,20 @@ def textured_lightness(
     grid = canvas.log_h.shape
     small = np.clip(resample(target, grid), TARGET_FLOOR, 1.0 - TARGET_FLOOR)
     beta, _ = solve_exponent(small, canvas, rtol=rtol, max_iter=max_iter)
+    blank = _blank(canvas)
+    plain, _ = solve_exponent(small, blank, rtol=rtol, max_iter=max_iter)
     log_j = np.log(small)
-    # m, Lu et al.'s exponent of J (H^beta = J^m), as the least-squares m of
-    # m ln J = beta ln H that stays near a flat tone's exponent where ln J -> 0
-    flat = np.float32(1.0) if canvas.gamma is None else canvas.gamma * canvas.log_h
+    # The texture's part of Lu et al.'s rendering: ln H^beta (normalised by the
+    # coupling, so that a flat tone keeps its level) less ln of the same solve
+    # on blank paper, whose smoothing of the tone across edges it shares. As an
+    # exponent of J, m = 1 + that / ln J, held at 1 where ln J -> 0.
     exponent = beta * canvas.log_h
-    exponent -= flat * log_j
-    exponent *= log_j
-    weight = log_j * log_j
-    weight += np.float32(STEADY)
-    exponent /= weight
-    exponent += flat
     exponent *= np.float32(1.0 / canvas.coupling)
-    exponent -= 1.0
+    exponent -= plain * blank.log_h
+    exponent *= log_j
+    log_j *= log_j
+    log_j += np.float32(STEADY)
+    exponent /= log_j
     dark = np.clip((0.85 - small) / 0.35, 0.0, 1.0)
     exponent *= np.float32(texture_strength) * (1.0 - CALM_CUT * field.calm * dark)
     exponent += 1.0

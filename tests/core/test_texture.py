@@ -341,20 +341,24 @@ def test_no_texture_or_no_strength_is_identity(bundled):
     assert textured_lightness(target, canvas, field, texture_strength=0.0) is target
 
 
-def test_where_the_picture_is_its_grid_it_is_lu_et_al_h_to_the_beta(bundled):
+def test_where_the_picture_is_its_grid_it_is_lu_et_al_h_to_the_beta_on_the_tone(bundled):
     target = smooth_target((683, 1024), seed=2)
     field = stroke_field(target, texture_direction="follow", texture_angle=45.0)
     field = field._replace(calm=np.zeros_like(field.calm))
     canvas = pencil_canvas(field, bundled["hatching"], smoothness=LAMBDA)
     result = textured_lightness(target, canvas, field)
     beta, _ = solve_exponent(target, canvas)
-    # T_L = J^(m / c), m = beta ln H / ln J: H^beta with the exponent normalised
-    # by the coupling c so that flat tones keep their level (m is held near a flat
-    # tone's where ln J -> 0: compare where ln^2 J >> STEADY)
-    expected = np.exp(beta * canvas.log_h / canvas.coupling)
-    inside = (target > 0.05) & (target < 0.5)
+    blank = texture._blank(canvas)
+    plain, _ = solve_exponent(target, blank)
+    # T_L = J H^(beta / c) / Hbar^beta0: Lu et al.'s rendering (the exponent over
+    # the coupling c, so that flat tones keep their level) over the same solve on
+    # blank paper of the mean ln H, which smooths the tone across edges alike
+    np.testing.assert_allclose(blank.log_h, np.log(bundled["hatching"]).mean(), rtol=0.05)
+    expected = target * np.exp(beta * canvas.log_h / canvas.coupling - plain * blank.log_h)
+    inside = (target > 0.05) & (target < 0.5)  # where ln^2 J >> STEADY
     difference = np.abs(result[inside] - expected[inside])
-    assert difference.max() < 0.006 and difference.mean() < 2e-4
+    assert difference.max() < 0.006 and difference.mean() < 6e-4
+    assert np.abs(result - target).mean() > 0.005  # the texture is there
 
 
 @pytest.mark.parametrize("kind", TEXTURE_KINDS)
@@ -385,8 +389,8 @@ def test_block_averages_keep_the_tone_of_a_photo(bundled, kind):
     target = map_lightness(photo, 0.15)
     result = drawn(photo, bundled[kind], target)
     error = np.abs(block_means(result) - block_means(target))
-    assert error.mean() < 0.01 and np.quantile(error, 0.95) < 0.045
-    assert np.abs(result - target).mean() > 0.01  # and it does add grain
+    assert error.mean() < 0.005 and np.quantile(error, 0.95) < 0.015
+    assert np.abs(result - target).mean() > 0.006  # and it does add grain
 
 
 def test_strength_scales_the_contrast_and_keeps_the_tone():
