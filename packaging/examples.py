@@ -1,6 +1,12 @@
 """Draw the README's example pictures: each photograph beside its colour pencil drawing.
 
     python packaging/examples.py [--out docs/examples] [--texture hatching] [--auto-mask]
+    python packaging/examples.py --compare OLD_CHECKOUT   # and the textures' before/after
+
+With ``--compare``, also ``docs/examples/texture_before_after.png``: the default drawing
+made by another checkout of PencilStudio (left, e.g. ``git worktree add /tmp/old 9e10f2d``,
+the last commit before issue 9's textures) beside this one's (right), on a sky, a night sky
+(100 % crop) and a dark smooth background (100 % crop).
 
 The photographs are scikit-image's sample pictures (``pip install -e ".[test]"``); each
 ``docs/examples/NAME.png`` is the photo on the left and ``pencilstudio.render`` of it with
@@ -27,6 +33,12 @@ from pencilstudio.api import as_image  # noqa: E402
 
 PHOTOS = ("astronaut", "coffee", "chelsea", "rocket")
 GAP = 8  # white pixels between the photo and the drawing
+#: the texture before/after picture: photo, and the (rows, columns) of the drawing shown
+COMPARE = (
+    ("rocket", np.s_[:, :]),
+    ("hubble_deep_field", np.s_[300:727, 180:820]),
+    ("retina", np.s_[984:1411, 0:640]),
+)
 
 
 def photograph(name: str) -> np.ndarray:
@@ -86,11 +98,44 @@ def presets_sheet(names=("coffee", "chelsea"), width: int = 300) -> np.ndarray:
     return np.concatenate([part for row in rows for part in (row, gap)][:-1])
 
 
+def drawn_by(checkout: Path, photo: np.ndarray) -> np.ndarray:
+    """The default drawing of ``photo`` by the PencilStudio in ``checkout`` (its CLI)."""
+    import os
+    import subprocess
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as folder:
+        src, dst = Path(folder) / "photo.png", Path(folder) / "drawing.png"
+        pencilstudio.save_image(src, photo)
+        env = {**os.environ, "PYTHONPATH": str(checkout)}
+        command = [sys.executable, "-m", "pencilstudio", "render", str(src), "-o", str(dst), "-q"]
+        subprocess.run(command, env=env, cwd=folder, check=True)  # -m puts the cwd first
+        return pencilstudio.load_image(dst)
+
+
+def before_after(checkout: Path, path: Path) -> None:
+    """Rows of [the other checkout's drawing | this one's], white between."""
+    rows = []
+    for name, crop in COMPARE:
+        photo = photograph(name)
+        before = drawn_by(checkout, photo)[crop]
+        after = pencilstudio.render(photo).drawing[crop]
+        rows.append(side_by_side(before, after))
+    width = max(r.shape[1] for r in rows)
+    sheet = np.ones((sum(r.shape[0] + GAP for r in rows) - GAP, width, 3), np.float32)
+    y = 0
+    for row in rows:
+        sheet[y : y + row.shape[0], : row.shape[1]] = row
+        y += row.shape[0] + GAP
+    print(f"before {checkout} / after this checkout: {path}{write(path, sheet)}")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "examples")
     parser.add_argument("--texture", default=pencilstudio.Params().texture)
     parser.add_argument("--auto-mask", action="store_true", help="rho from saliency")
+    parser.add_argument("--compare", type=Path, metavar="CHECKOUT", help="the before/after too")
     args = parser.parse_args(argv)
     params = pencilstudio.Params(texture=args.texture, auto_mask=args.auto_mask)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -107,6 +152,8 @@ def main(argv: list[str] | None = None) -> int:
     path = args.out / "presets.png"
     note = write(path, presets_sheet())
     print(f"{'presets':<10} {'':>9} {'':>9}  {path}{note}")
+    if args.compare is not None:
+        before_after(args.compare, args.out / "texture_before_after.png")
     return 0
 
 

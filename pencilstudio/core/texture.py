@@ -61,7 +61,7 @@ RTOL = 1e-3
 MAX_ITER = 200
 #: How much of the texture contrast large smooth mid and dark areas lose (see
 #: textured_lightness).
-CALM_CUT = 0.6
+CALM_CUT = 0.75
 #: Weight that keeps the exponent steady where ln J -> 0 (see textured_lightness).
 STEADY = 0.001
 
