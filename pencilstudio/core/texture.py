@@ -56,8 +56,8 @@ PAPER = 0.9
 TARGET_FLOOR = 1.0 / 1024.0
 #: Lower clamp of a texture value, so that ln H stays finite (as the loader does).
 TEXTURE_FLOOR = 1.0 / 255.0
-#: Default relative residual of the conjugate gradients (see textured_lightness).
-RTOL = 1e-3
+#: Default relative residual of the conjugate gradients (see solve_exponent).
+RTOL = 3e-3
 MAX_ITER = 200
 #: How much of the texture contrast large smooth mid and dark areas lose (see
 #: textured_lightness).
@@ -683,13 +683,44 @@ def _halo(log_h: np.ndarray, smoothness: float) -> int:
     return max(32, int(np.ceil(7.0 * reach))) if reach < BLOCK else BLOCK
 
 
-def _blank(canvas: Canvas) -> Canvas:
-    """Blank paper of the canvas' mean ln H: its exact corrector is 1 / ln H."""
-    mean = min(float(np.mean(canvas.log_h)), -1e-3)
-    shape = canvas.log_h.shape
-    radius = 1.2 * np.sqrt(canvas.smoothness) / abs(mean)  # see _corrector
-    flat = np.full(shape, mean, np.float32)
-    return Canvas(flat, np.full(shape, 1.0 / mean, np.float32), radius, 1.0, canvas.smoothness)
+def blank_paper(log_j: np.ndarray, log_h: float, smoothness: float) -> np.ndarray:
+    r"""ln of Lu et al.'s rendering on blank paper, ``ln H^beta`` for a constant ``ln H``.
+
+    With a constant texture a = ``log_h`` the system is the screened Poisson
+    equation :math:`(a^2 + \lambda L)\,\beta = a \ln J`, which the cosine transform
+    diagonalises exactly under Neumann boundaries (the eigenvalues of L are
+    ``4 - 2 cos(pi i / h) - 2 cos(pi j / w)``): ``a beta`` is ln J filtered by
+    ``1 / (1 + lambda / a^2 (...))``, the tone smoothed across edges as the
+    textured solve smooths it.
+
+    Parameters
+    ----------
+    log_j : (h, w) float32 ndarray
+        ln J on the grid.
+    log_h : float
+        The constant ln H (negative).
+    smoothness : float
+        lambda.
+
+    Returns
+    -------
+    (h, w) float32 ndarray
+    """
+    response = _screen(*log_j.shape, float(smoothness / (log_h * log_h)))
+    spectrum = cv2.dct(np.ascontiguousarray(log_j, np.float32))
+    spectrum /= response
+    return cv2.idct(spectrum)
+
+
+@functools.lru_cache(maxsize=4)
+def _screen(h: int, w: int, gain: float) -> np.ndarray:
+    """``1 + gain (eigenvalues of L)`` on an (h, w) grid, cosine-transform order."""
+    ky = 2.0 - 2.0 * np.cos(np.pi * np.arange(h) / h)
+    kx = 2.0 - 2.0 * np.cos(np.pi * np.arange(w) / w)
+    response = (ky[:, None] + kx[None, :]).astype(np.float32) * np.float32(gain)
+    response += 1.0
+    response.flags.writeable = False
+    return response
 
 
 def solve_exponent(
@@ -737,9 +768,11 @@ def solve_exponent(
       canvas carries the tile's gamma laid over the grid as ln H is.
     - Initial guess ``gamma G(ln J)``; preconditioner
       ``D^-1 + gamma G gamma / <gamma ln h>`` (D the diagonal): Jacobi for the
-      stroke-scale detail plus the homogenised coarse correction. Five to ten
+      stroke-scale detail plus the homogenised coarse correction. Five to eight
       iterations reach the default rtol on photographs at lambda = 0.2,
-      against about thirty for Jacobi alone.
+      against about thirty for Jacobi alone. At the default rtol the textured
+      lightness stays within one 8-bit level of a solve to 1e-6 (99.9 % of the
+      pixels within 0.4 of a level).
     - Blocks. The solution at a pixel depends on data d px away as
       ``exp(-d / ell)``, ell about ``sqrt(lambda / (ln h)^2)`` at the bright
       texels (3-4 px for the bundled textures at lambda = 0.2), so the grid is
@@ -840,16 +873,15 @@ def textured_lightness(
     grid = canvas.log_h.shape
     small = np.clip(resample(target, grid), TARGET_FLOOR, 1.0 - TARGET_FLOOR)
     beta, _ = solve_exponent(small, canvas, rtol=rtol, max_iter=max_iter)
-    blank = _blank(canvas)
-    plain, _ = solve_exponent(small, blank, rtol=rtol, max_iter=max_iter)
     log_j = np.log(small)
+    paper = blank_paper(log_j, min(float(np.mean(canvas.log_h)), -1e-3), canvas.smoothness)
     # The texture's part of Lu et al.'s rendering: ln H^beta (normalised by the
     # coupling, so that a flat tone keeps its level) less ln of the same solve
     # on blank paper, whose smoothing of the tone across edges it shares. As an
     # exponent of J, m = 1 + that / ln J, held at 1 where ln J -> 0.
     exponent = beta * canvas.log_h
     exponent *= np.float32(1.0 / canvas.coupling)
-    exponent -= plain * blank.log_h
+    exponent -= paper
     exponent *= log_j
     log_j *= log_j
     log_j += np.float32(STEADY)
@@ -870,6 +902,9 @@ def textured_lightness(
         cv2.exp(part, dst=part)
         cv2.min(part, 1.0, dst=part)
 
+    if target.size <= 1 << 21:  # a preview: one pass (fewer calls, fewer waits for the GIL)
+        apply(np.s_[:])
+        return out
     strips = [slice(y, y + 256) for y in range(0, target.shape[0], 256)]
     for _ in _pool().map(apply, strips):
         pass

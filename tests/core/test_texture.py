@@ -324,6 +324,15 @@ def test_tiny_grids_match_a_direct_solve(shape):
     assert np.abs(beta - reference).max() < 1e-4 * max(np.abs(reference).max(), 1e-6)
 
 
+@pytest.mark.parametrize("shape", [(90, 140), (1, 30), (7, 5)])
+def test_blank_paper_is_lu_et_al_solve_with_a_constant_texture(shape):
+    target = smooth_target(shape, seed=4)
+    log_h = np.full(shape, -0.17, np.float32)
+    log_j = np.log(np.clip(target, texture.TARGET_FLOOR, 1.0)).astype(np.float32)
+    expected = -0.17 * exact_beta(target, log_h)
+    np.testing.assert_allclose(texture.blank_paper(log_j, -0.17, LAMBDA), expected, atol=1e-4)
+
+
 def test_the_target_must_be_on_the_canvas(bundled):
     canvas = tiled_canvas(bundled["grain"], (20, 30))
     with pytest.raises(ValueError, match="canvas"):
@@ -348,13 +357,12 @@ def test_where_the_picture_is_its_grid_it_is_lu_et_al_h_to_the_beta_on_the_tone(
     canvas = pencil_canvas(field, bundled["hatching"], smoothness=LAMBDA)
     result = textured_lightness(target, canvas, field)
     beta, _ = solve_exponent(target, canvas)
-    blank = texture._blank(canvas)
-    plain, _ = solve_exponent(target, blank)
+    mean = float(canvas.log_h.mean())
+    paper = texture.blank_paper(np.log(np.clip(target, texture.TARGET_FLOOR, 1)), mean, LAMBDA)
     # T_L = J H^(beta / c) / Hbar^beta0: Lu et al.'s rendering (the exponent over
     # the coupling c, so that flat tones keep their level) over the same solve on
     # blank paper of the mean ln H, which smooths the tone across edges alike
-    np.testing.assert_allclose(blank.log_h, np.log(bundled["hatching"]).mean(), rtol=0.05)
-    expected = target * np.exp(beta * canvas.log_h / canvas.coupling - plain * blank.log_h)
+    expected = target * np.exp(beta * canvas.log_h / canvas.coupling - paper)
     inside = (target > 0.05) & (target < 0.5)  # where ln^2 J >> STEADY
     difference = np.abs(result[inside] - expected[inside])
     assert difference.max() < 0.006 and difference.mean() < 6e-4
