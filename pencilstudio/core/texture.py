@@ -18,7 +18,7 @@ What this module adds to the method is how H is made and laid over the picture:
 - they are laid over a *texture grid* whose long side is REFERENCE px whatever the
   picture's size (:func:`texture_grid`), so strokes are a fixed fraction of the
   picture, in a preview as in a 12 MP render; lambda is defined at that scale;
-- the tile is turned along the photo's stroke field, in eight directions blended
+- the tile is turned along the photo's stroke field, in sixteen directions blended
   without losing contrast (:func:`pencil_canvas`);
 - the solve runs on the grid, and its exponent is carried to the picture's own
   resolution and scaled by the texture strength (:func:`textured_lightness`).
@@ -330,10 +330,12 @@ class _Tile(NamedTuple):
     angle: float  # the tile's own stroke direction, degrees (y up)
 
 
-#: Directions the texture is drawn in when strokes follow the photo (Lu et al.'s eight),
-#: and the fraction of the angle between two of them over which their copies blend.
-DIRECTIONS = 8
-BLEND = 0.35
+#: Directions the texture is drawn in when strokes follow the photo (Lu et al. use
+#: eight; at sixteen, 11.25 degrees apart, strokes that curve along a form show no
+#: kinks at 100 %), and the fraction of the angle between two of them over which
+#: their copies blend (regular lines blended over the whole step beat into moire).
+DIRECTIONS = 16
+BLEND = 0.5
 _TILES: OrderedDict[tuple, _Tile] = OrderedDict()
 
 
