@@ -20,7 +20,8 @@ structure correlation (Sobel-magnitude correlation of photo and drawing luma,
 1 = every edge kept in proportion); the grain, the std of HSL lightness around
 its 16 px block means, of what the texture adds (textured minus untextured
 drawing: the texture seen at 100 %), of the drawing and of the untextured one
-(the last two are mostly the photo's own detail); and the smooth-area ratio.
+(the last two are mostly the photo's own detail); the 16 px block error of T_L against
+T_L*; and the smooth-area ratio.
 """
 
 from __future__ import annotations
@@ -215,14 +216,14 @@ def photo_rows(photos, params: Params) -> None:
     print(f"\n## The photographs, texture {params.texture!r} (and 'none')\n")
     print(
         "| photo | size | structure corr | (none) | texture grain | drawing grain | (none) "
-        "| smooth std ratio | (none) | s |"
+        "| block err mean / max | smooth std ratio | (none) | s |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     correlations = []
     for name in photos:
         image = photograph(name)
         start = time.perf_counter()
-        out = stages(image, params, ("lightness",))
+        out = stages(image, params, ("lightness", "texture"))
         seconds = time.perf_counter() - start
         bare = stages(image, params.replace(texture="none"))["drawing"]
         corr = structure_correlation(image, out["drawing"])
@@ -231,10 +232,12 @@ def photo_rows(photos, params: Params) -> None:
         plain = lightness(np.ascontiguousarray(bare))
         smooth = smooth_contrast(image, out["drawing"], out["lightness"])
         smooth0 = smooth_contrast(image, bare, out["lightness"])
+        blocks = np.abs(block_means(np.asarray(out["texture"])) - block_means(out["lightness"]))
         h, w = image.shape[:2]
         print(
             f"| {name} | {w}x{h} | {corr:.3f} | {structure_correlation(image, bare):.3f} "
             f"| {grain(drawn - plain):.4f} | {grain(drawn):.4f} | {grain(plain):.4f} "
+            f"| {blocks.mean():.4f} / {blocks.max():.3f} "
             f"| {_ratio(smooth)} | {_ratio(smooth0)} | {seconds:.2f} |"
         )
     print(
