@@ -452,6 +452,7 @@ def test_preset_then_flags(photos, tmp_path):
     (photo,) = photos("in.png")
     graphite = find_preset("Graphite").params
     flags = ["--kappa", graphite.kappa, "--gamma", graphite.gamma, "--texture", graphite.texture]
+    flags += ["--texture-strength", graphite.texture_strength]
     by_hand = rendered(photo, tmp_path / "a.png", *flags, "--saturation", "grey")
     by_preset = rendered(photo, tmp_path / "b.png", "--preset", "graphite")
     assert np.array_equal(by_hand, by_preset)

@@ -133,7 +133,12 @@ class MainWindow(QMainWindow):
         self.tabifyDockWidget(self.docks["mask"], self.docks["presets"])
         self.docks["outline"].raise_()
         tone_height = self.tone.sizeHint().height() + 24  # its title bar
-        self.resizeDocks([self.docks["tone"]], [tone_height], Qt.Orientation.Vertical)
+        outline_height = self.outline.sizeHint().height() + 48  # its title bar and tabs
+        self.resizeDocks(
+            [self.docks["tone"], self.docks["outline"]],
+            [tone_height, outline_height],
+            Qt.Orientation.Vertical,
+        )
         self._build_actions()
         self._connect()
         self._restore()

@@ -110,10 +110,13 @@ class TextureStrip(QListWidget):
         return max(1, -(-self.count() // self._per_row()))
 
     def _per_row(self) -> int:
-        return max(1, self.viewport().width() // self.CELL)
+        # until it is shown, the width of the Tone dock it will have: four cells
+        width = self.viewport().width() if self.isVisible() else 4 * self.CELL
+        return max(1, width // self.CELL)
 
     def _fit(self) -> None:
-        cell = QSize(self.viewport().width() // self._per_row() - 1, THUMB + 22)
+        width = self.viewport().width() if self.isVisible() else 4 * self.CELL
+        cell = QSize(width // self._per_row() - 1, THUMB + 22)
         if cell.width() >= self.CELL - 1 and cell != self.gridSize():
             self.setGridSize(cell)
         elif self.gridSize().width() < self.CELL - 1:
