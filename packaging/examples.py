@@ -4,7 +4,7 @@
     python packaging/examples.py --compare OLD_CHECKOUT   # and the textures' before/after
 
 With ``--compare``, also ``docs/examples/texture_before_after.png``: the default drawing
-made by another checkout of PencilStudio (left, e.g. ``git worktree add /tmp/old 9e10f2d``,
+made by another checkout of PencilStudio (left, e.g. ``git worktree add /tmp/old 03a21c9``,
 the last commit before issue 9's textures) beside this one's (right), on a sky, a night sky
 (100 % crop) and a dark smooth background (100 % crop).
 
