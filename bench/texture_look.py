@@ -38,11 +38,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from pencilstudio.api import sources_for  # noqa: E402
+from pencilstudio import engine  # noqa: E402
 from pencilstudio.core import tone  # noqa: E402
 from pencilstudio.core.color import lightness  # noqa: E402
 from pencilstudio.core.params import Params  # noqa: E402
-from pencilstudio.core.pipeline import Pipeline, Sources  # noqa: E402
+from pencilstudio.core.pipeline import Pipeline  # noqa: E402
 from pencilstudio.io.textures import bundled_textures  # noqa: E402
 
 TONES = (0.45, 0.60, 0.75)
@@ -134,9 +134,7 @@ def stages(image: np.ndarray, params: Params, names=("drawing",), tile=None) -> 
     """The drawing and any stage's output, from one cached pipeline run (``tile``:
     a texture array instead of ``params.texture``)."""
     pipe = Pipeline(cache_bytes=4 << 30)
-    sources = sources_for(image, params)
-    if tile is not None:
-        sources = Sources(sources.image, tile)
+    sources = engine.sources_from(image, params.texture if tile is None else tile)
     out = dict(pipe.run(sources, params, ("drawing",)))
     keys = pipe.stage_keys(sources, params)
     for name in names:
