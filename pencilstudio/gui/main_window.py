@@ -186,10 +186,19 @@ class MainWindow(QMainWindow):
 
     def _undo_action(self, prefix: str, step, enabled, text) -> QAction:
         """Undo or redo, applied once no stroke is open (an undo's patch swap must
-        not land on tiles a stroke is painting from)."""
+        not land on tiles a stroke is painting from). The Edit menu and the tooltip
+        name the step; the toolbar button keeps its one word, so nothing moves."""
         action = self._action(prefix, lambda: self.edits.apply(step))
+        word = prefix.replace("&", "")
+        action.setIconText(word)
+
+        def name(what: str) -> None:
+            action.setText(f"{prefix} {what}" if what else prefix)
+            action.setToolTip(f"{word} {what}" if what else f"Nothing to {word.lower()}")
+
         enabled.connect(action.setEnabled)
-        text.connect(lambda what: action.setText(f"{prefix} {what}" if what else prefix))
+        text.connect(name)
+        name("")
         action.setEnabled(False)
         return action
 

@@ -211,3 +211,25 @@ def test_about_names_the_paper_and_the_licences(window):
     text = window.about_box.text.text()
     assert "Feature-preserving color pencil drawings" in text and "MIT" in text
     window.about_box.close()
+
+
+def test_the_toolbar_stays_put_as_the_undo_text_changes(opened, qtbot):
+    from PySide6.QtWidgets import QToolBar
+
+    bar = opened.findChild(QToolBar, "toolsBar")
+
+    def places():
+        return [(a.text(), bar.widgetForAction(a).geometry()) for a in bar.actions()]
+
+    before = places()
+    opened.objects.add("A long name for the object in front")
+    opened.objects.rename(0, "An even longer name for the object in front of the rest")
+    undo = bar.widgetForAction(opened.undo_action)
+    assert undo.text() == "Undo" and opened.undo_action.isEnabled()
+    assert [g for _, g in places()] == [g for _, g in before]
+    # the step is named where there is room for it: the Edit menu and the tooltip
+    assert "An even longer name" in opened.undo_action.text()
+    assert "An even longer name" in undo.toolTip()
+    opened.undo.undo()
+    assert "An even longer name" in opened.redo_action.toolTip()
+    assert bar.widgetForAction(opened.redo_action).text() == "Redo"
