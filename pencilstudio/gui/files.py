@@ -19,6 +19,7 @@ from pencilstudio import engine
 from pencilstudio.core.params import Params
 from pencilstudio.core.texture import TEXTURES
 from pencilstudio.errors import PencilError
+from pencilstudio.gui.dialogs import choose_file
 from pencilstudio.gui.document import Document
 from pencilstudio.gui.jobs import Jobs
 from pencilstudio.gui.renderer import Renderer
@@ -41,8 +42,8 @@ class Files(QObject):
     ----------
     document, undo, store, jobs, renderer
         What it reads and changes: the document and its undo stack, the settings
-        (recent files, last folder), the job runner, the renderer (whose
-        full-size pipeline exports borrow).
+        (recent files, the folder of each kind of file), the job runner, the
+        renderer (whose full-size pipeline exports borrow).
     window : QWidget
         The parent of its dialogs.
     max_pixels : int
@@ -91,14 +92,20 @@ class Files(QObject):
         self.max_pixels = max_pixels
         self.start_params = start_params
         self.prompt: QMessageBox | None = None  # the Save / Discard / Cancel question
+        self.dialog: QFileDialog | None = None  # the file dialog last shown
+
+    def _choose(self, kind: str, title: str, filters: str, done, **options) -> None:
+        """A file dialog (``gui.dialogs.choose_file``); a photo's own folder comes
+        next after the kind's."""
+        path = self.document.path
+        fallback = path.parent if path is not None else None
+        self.dialog = choose_file(
+            self.window, self.store, kind, title, filters, done, fallback=fallback, **options
+        )
 
     # -- opening -----------------------------------------------------------------------
     def choose_photo(self) -> None:
-        path, _ = QFileDialog.getOpenFileName(
-            self.window, "Open a photo or project", self.store.last_folder(), PHOTO_FILTER
-        )
-        if path:
-            self.open(path)
+        self._choose("photos", "Open a photo or project", PHOTO_FILTER, self.open)
 
     def open_sample(self) -> None:
         from pencilstudio.paths import resources_dir
@@ -128,6 +135,8 @@ class Files(QObject):
             return False
         if remember:
             self._remember(path)
+            is_project = path.suffix.lower() == PROJECT_SUFFIX
+            self.store.set_folder("projects" if is_project else "photos", path.parent)
         return True
 
     def _remember(self, path: Path) -> None:
@@ -224,17 +233,22 @@ class Files(QObject):
             self.prompt.raise_()
             return
         doc = self.document
-        name = (doc.project_path or doc.path).name if doc.path or doc.project_path else "it"
+        # Save writes a project, never the photo: the question names what it writes
+        project = doc.project_path
+        target = f"the project {project.name}" if project is not None else "a new project"
         buttons = QMessageBox.StandardButton
         box = QMessageBox(
             QMessageBox.Icon.Warning,
             "Unsaved changes",
-            f"Save the changes to {name} before {before}?",
+            f"Save the changes to {target} before {before}?",
             buttons.Save | buttons.Discard | buttons.Cancel,
             self.window,
         )
         box.setObjectName("unsavedBox")
-        box.setInformativeText("If you don't save, the changes since the last save are lost.")
+        photo = f"The photo {doc.photo_name} is not changed either way. " if doc.photo_name else ""
+        box.setInformativeText(
+            f"{photo}If you don't save, the changes since the last save are lost."
+        )
         box.setDefaultButton(buttons.Save)
         box.setEscapeButton(buttons.Cancel)
         box.setAttribute(Qt.WidgetAttribute.WA_DeleteOnClose)
@@ -253,8 +267,8 @@ class Files(QObject):
 
     # -- saving --------------------------------------------------------------------------
     def _suggest(self, suffix: str) -> str:
-        stem = Path(self.document.photo_name).stem or "drawing"
-        return str(Path(self.store.last_folder()) / f"{stem}{suffix}")
+        """A file name: the photo's stem and ``suffix``."""
+        return f"{Path(self.document.photo_name).stem or 'drawing'}{suffix}"
 
     def save_project(self, *, then=None) -> None:
         """Save to the project it came from, or ask where; ``then()`` once written."""
@@ -268,13 +282,15 @@ class Files(QObject):
     def choose_save_project(self, *, then=None) -> None:
         if self.document.image is None:
             return
-        path, _ = QFileDialog.getSaveFileName(
-            self.window, "Save the project", self._suggest(PROJECT_SUFFIX), PROJECT_FILTER
-        )
-        if path:
-            if not path.lower().endswith(PROJECT_SUFFIX):
+        project = self.document.project_path
+        name = project.name if project is not None else self._suggest(PROJECT_SUFFIX)
+
+        def chosen(path: str) -> None:
+            if not path.lower().endswith(PROJECT_SUFFIX):  # "holiday.v2" too
                 path += PROJECT_SUFFIX
             self.write_project(path, then=then)
+
+        self._choose("projects", "Save the project", PROJECT_FILTER, chosen, save=True, name=name)
 
     def write_project(self, path, *, then=None) -> None:
         """Save photo, parameters, paint and objects as a ``.pencil`` file;
@@ -310,20 +326,14 @@ class Files(QObject):
     def choose_export(self) -> None:
         if self.document.image is None:
             return
-        path, _ = QFileDialog.getSaveFileName(
-            self.window, "Export the drawing", self._suggest("-pencil.png"), DRAWING_FILTER
-        )
-        if path:
-            self.export_drawing(path)
+        title, name = "Export the drawing", self._suggest("-pencil.png")
+        self._choose("exports", title, DRAWING_FILTER, self.export_drawing, save=True, name=name)
 
     def choose_export_layers(self) -> None:
         if self.document.image is None:
             return
-        path, _ = QFileDialog.getSaveFileName(
-            self.window, "Export the layers", self._suggest("-layers.ora"), LAYERS_FILTER
-        )
-        if path:
-            self.export_layers(path)
+        title, name = "Export the layers", self._suggest("-layers.ora")
+        self._choose("exports", title, LAYERS_FILTER, self.export_layers, save=True, name=name)
 
     def export_drawing(self, path) -> None:
         """Render at full resolution and save (PNG, JPEG or TIFF by extension)."""

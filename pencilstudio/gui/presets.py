@@ -18,6 +18,7 @@ from PySide6.QtWidgets import QFileDialog, QInputDialog, QMessageBox, QWidget
 from pencilstudio.core.params import Params
 from pencilstudio.errors import PencilError
 from pencilstudio.gui.commands import SetParams, seal
+from pencilstudio.gui.dialogs import choose_file
 from pencilstudio.gui.document import Document
 from pencilstudio.gui.jobs import Jobs, Latest
 from pencilstudio.gui.panels.presets import THUMB, PresetsPanel
@@ -112,6 +113,7 @@ class Presets(QObject):
         self.document.photoChanged.connect(self._draw_thumbnails)
         self.document.paramsChanged.connect(lambda old, new: self._show_current())
         self.presets: list[Preset] = list(files.BUNDLED)  # until reload() reads the user's
+        self.dialog: QFileDialog | None = None  # the file dialog last shown
 
     def shutdown(self) -> None:
         self._jobs.shutdown()
@@ -221,26 +223,34 @@ class Presets(QObject):
         return preset
 
     def choose_import(self) -> None:
-        path, _ = QFileDialog.getOpenFileName(
-            self.window, "Import a preset", self.store.last_folder(), PRESET_FILTER
-        )
-        if not path:
-            return
-        self._ask_to_overwrite(
-            lambda overwrite: self.import_file(path, overwrite=overwrite), "import"
+        def chosen(path: str) -> None:
+            self._ask_to_overwrite(
+                lambda overwrite: self.import_file(path, overwrite=overwrite), "import"
+            )
+
+        self.dialog = choose_file(
+            self.window, self.store, "presets", "Import a preset", PRESET_FILTER, chosen
         )
 
     def choose_export(self, preset: Preset | None) -> None:
         if preset is None:
             return
-        suggestion = Path(self.store.last_folder()) / files.file_name(preset.name)
-        path, _ = QFileDialog.getSaveFileName(
-            self.window, "Export the preset", str(suggestion), PRESET_FILTER
-        )
-        if path:
+
+        def chosen(path: str) -> None:
             if not path.lower().endswith(files.SUFFIX):
                 path += files.SUFFIX
             self._report(lambda: files.save_preset(path, preset), "export")
+
+        self.dialog = choose_file(
+            self.window,
+            self.store,
+            "presets",
+            "Export the preset",
+            PRESET_FILTER,
+            chosen,
+            save=True,
+            name=files.file_name(preset.name),
+        )
 
     def _report(self, action, verb: str) -> bool:
         try:

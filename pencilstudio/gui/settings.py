@@ -78,10 +78,17 @@ class Store:
         path = str(Path(path).resolve())
         recent = [p for p in self.recent() if p != path]
         self.q.setValue("files/recent", [path, *recent][:MAX_RECENT])
-        self.q.setValue("files/last_folder", str(Path(path).parent))
 
-    def last_folder(self) -> str:
-        return str(self.q.value("files/last_folder", str(Path.home())))
+    def folder(self, kind: str, fallback: Path | None = None) -> str:
+        """The folder last used for a kind of file ("photos", "projects", ...), while
+        it exists; else ``fallback``, else the home folder."""
+        for candidate in (self.q.value(f"files/folder/{kind}"), fallback):
+            if candidate and Path(candidate).is_dir():
+                return str(candidate)
+        return str(Path.home())
+
+    def set_folder(self, kind: str, folder: Path) -> None:
+        self.q.setValue(f"files/folder/{kind}", str(folder))
 
     # anything else: plain typed values
     def get(self, key: str, default, kind=None):

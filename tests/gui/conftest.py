@@ -193,6 +193,28 @@ def wheel(widget, pos, steps, modifiers=Qt.KeyboardModifier.ControlModifier):
     QApplication.sendEvent(widget, event)
 
 
+def file_dialog(qtbot):
+    """The file dialog on screen (window-modal, not blocking the test)."""
+    from PySide6.QtWidgets import QFileDialog
+
+    def shown():
+        found = [w for w in QApplication.topLevelWidgets() if isinstance(w, QFileDialog)]
+        return next((w for w in found if w.isVisible()), None)
+
+    qtbot.waitUntil(lambda: shown() is not None)
+    return shown()
+
+
+def answer_file(qtbot, path) -> None:
+    """Choose ``path`` in the file dialog on screen, as typed; None cancels it."""
+    dialog = file_dialog(qtbot)
+    if path is None:
+        dialog.reject()
+        return
+    dialog.selectFile(str(path))
+    dialog.accept()
+
+
 @pytest.fixture
 def ui():
     """The helpers above, for the test modules."""
@@ -205,4 +227,6 @@ def ui():
         drag=drag,
         wheel=wheel,
         send_mouse=send_mouse,
+        file_dialog=file_dialog,
+        answer_file=answer_file,
     )

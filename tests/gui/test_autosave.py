@@ -88,7 +88,7 @@ def test_an_autosave_waits_for_the_running_one(edited, qtbot):
 
 
 def test_after_a_crash_the_autosave_is_offered_and_restored(
-    edited, make_window, qtbot, ui, tmp_path, monkeypatch
+    edited, make_window, qtbot, ui, tmp_path
 ):
     folder = tmp_path / "autosave"
     first = edited(autosave_ms=FAST)
@@ -114,15 +114,10 @@ def test_after_a_crash_the_autosave_is_offered_and_restored(
     assert first.autosave.path.exists()
 
     # Save asks for a path and does not overwrite the autosave; the autosave goes
-    asked = []
     target = tmp_path / "restored.pencil"
-    monkeypatch.setattr(
-        "pencilstudio.gui.files.QFileDialog.getSaveFileName",
-        lambda *args: (asked.append(args) or str(target), ""),
-    )
     with qtbot.waitSignal(second.files.saved, timeout=10000):
         second.save_project_action.trigger()
-    assert len(asked) == 1
+        ui.answer_file(qtbot, target)
     assert load_project(target).params == first.document.params
     assert second.undo.isClean() and second.windowTitle().startswith("restored.pencil —")
     assert not crashed.exists() and not crashed.with_suffix(".lock").exists()
@@ -170,7 +165,9 @@ def test_close_with_unsaved_changes_and_cancel_keeps_everything(edited, qtbot, u
     assert not window.close()
     box = window.files.prompt
     qtbot.waitUntil(box.isVisible)
-    assert "astronaut.png" in box.text() and "closing" in box.text()
+    # Save writes a project, not the photo: the question says so
+    assert box.text() == "Save the changes to a new project before closing?"
+    assert "The photo astronaut.png is not changed" in box.informativeText()
     ui.screenshot(box, "autosave_close_prompt")
     answer(qtbot, box, Button.Cancel)
     assert window.isVisible() and window.files.prompt is None
@@ -191,26 +188,34 @@ def test_close_with_unsaved_changes_and_discard_closes(edited, qtbot, tmp_path):
     assert autosaves(tmp_path / "autosave") == []
 
 
-def test_close_with_unsaved_changes_and_save_writes_the_project(
-    edited, qtbot, tmp_path, monkeypatch
-):
+def test_close_with_unsaved_changes_and_save_writes_the_project(edited, qtbot, ui, tmp_path):
     window = edited(autosave_ms=FAST)
-    chosen = [""]  # first the user cancels the file dialog
-    monkeypatch.setattr(
-        "pencilstudio.gui.files.QFileDialog.getSaveFileName", lambda *args: (chosen[0], "")
-    )
     assert not window.close()
     answer(qtbot, window.files.prompt, Button.Save)
+    ui.answer_file(qtbot, None)  # first the user cancels the file dialog
     assert window.isVisible() and not window.undo.isClean()  # nothing saved, still open
 
-    chosen[0] = str(tmp_path / "closing")  # the suffix is added
     assert not window.close()
     answer(qtbot, window.files.prompt, Button.Save)
+    ui.answer_file(qtbot, tmp_path / "closing")  # the suffix is added
     qtbot.waitUntil(lambda: not window.isVisible(), timeout=10000)
     project = load_project(tmp_path / "closing.pencil")
     assert project.params.kappa == 0.3
     np.testing.assert_array_equal(project.rho_paint, window.document.paint)
     assert autosaves(tmp_path / "autosave") == []
+
+
+def test_the_close_prompt_names_the_project_it_saves(edited, qtbot, tmp_path):
+    window = edited(autosave_ms=FAST)
+    with qtbot.waitSignal(window.files.saved, timeout=10000):
+        window.files.write_project(tmp_path / "holiday.pencil")
+    window.tone.kappa.setValue(0.2)
+    assert not window.close()
+    box = window.files.prompt
+    assert box.text() == "Save the changes to the project holiday.pencil before closing?"
+    answer(qtbot, box, Button.Save)  # saved where it came from, without a dialog
+    qtbot.waitUntil(lambda: not window.isVisible(), timeout=10000)
+    assert load_project(tmp_path / "holiday.pencil").params.kappa == 0.2
 
 
 def test_opening_another_file_over_unsaved_changes_asks(edited, qtbot, ui, photo):

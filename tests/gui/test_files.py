@@ -1,9 +1,12 @@
-"""Opening a photo decodes it off the GUI thread: the window keeps painting."""
+"""Files: opening a photo decodes it off the GUI thread (the window keeps painting);
+the file dialogs leave the window working and remember a folder per kind of file."""
 
 import threading
+from pathlib import Path
 
 import numpy as np
-from PySide6.QtCore import QTimer
+from PySide6.QtCore import Qt, QTimer
+from PySide6.QtWidgets import QApplication
 
 import pencilstudio.io.images as images
 from pencilstudio.errors import PencilError
@@ -57,3 +60,90 @@ def test_a_failure_on_the_loading_thread_is_reported(opened, small_photo, monkey
     assert "damaged" in opened.last_error.text()
     assert opened.document.image is before
     opened.last_error.close()
+
+
+def test_each_kind_of_file_starts_in_the_folder_last_used_for_it(
+    opened, make_window, settings, qtbot, ui, photo, tmp_path
+):
+    exports, projects = tmp_path / "drawings", tmp_path / "projects"
+    exports.mkdir()
+    projects.mkdir()
+
+    def start_of(choose):
+        choose()
+        return Path(ui.file_dialog(qtbot).directory().absolutePath())
+
+    # nothing used yet: the photo's own folder, with a name from the photo
+    assert start_of(opened.files.choose_export) == photo.parent
+    assert ui.file_dialog(qtbot).selectedFiles()[0].endswith("coffee-pencil.png")
+    with qtbot.waitSignal(opened.files.exported, timeout=20000):
+        ui.answer_file(qtbot, exports / "first.png")
+    assert start_of(opened.files.choose_save_project) == photo.parent
+    with qtbot.waitSignal(opened.files.saved, timeout=20000):
+        ui.answer_file(qtbot, projects / "coffee")
+    assert (projects / "coffee.pencil").is_file()
+
+    # each kind its own folder from now on, also in the next session
+    assert start_of(opened.files.choose_photo) == photo.parent
+    ui.answer_file(qtbot, None)
+    assert start_of(opened.files.choose_export_layers) == exports
+    ui.answer_file(qtbot, None)
+    assert start_of(opened.files.choose_save_project) == projects
+    assert ui.file_dialog(qtbot).selectedFiles()[0].endswith("coffee.pencil")  # its own name
+    ui.answer_file(qtbot, None)
+    second = make_window(settings=settings)
+    assert start_of(second.files.choose_photo) == photo.parent
+    ui.answer_file(qtbot, None)
+    second.open_photo(projects / "coffee.pencil")
+    assert start_of(second.files.choose_export) == exports
+    ui.answer_file(qtbot, None)
+
+
+def test_a_typed_folder_keeps_the_file_types_in_view(opened, qtbot, ui, tmp_path):
+    from PySide6.QtWidgets import QComboBox, QLineEdit
+
+    opened.files.choose_export()
+    dialog = ui.file_dialog(qtbot)
+    name = dialog.findChild(QLineEdit, "fileNameEdit")
+    types = dialog.findChild(QComboBox, "fileTypeCombo")
+    dialog.activateWindow()
+    qtbot.waitUntil(lambda: QApplication.focusWidget() is name)
+    name.clear()
+    qtbot.keyClicks(name, str(tmp_path))
+    qtbot.keyClick(name, Qt.Key.Key_Return)
+    qtbot.waitUntil(lambda: dialog.directory().absolutePath() == str(tmp_path))
+    covering = [
+        w
+        for w in QApplication.topLevelWidgets()
+        if w.isVisible() and w is not dialog and w is not opened
+    ]
+    assert covering == []  # no list of completions left over "Files of type"
+    assert types.isVisible() and types.currentText() == "PNG (*.png)"
+    dialog.reject()
+
+
+def test_the_window_goes_on_rendering_behind_a_file_dialog(window, qtbot, ui, photo):
+    shown = []
+    window.renderer.frameReady.connect(lambda frame: shown.append(frame.channel))
+    window.open_photo(photo)
+    qtbot.waitUntil(lambda: "preview" in shown, timeout=20000)
+    fitted = window.canvas.grab().toImage()
+    window.files.choose_export()  # returns at once: the dialog is window-modal
+    dialog = ui.file_dialog(qtbot)
+    assert dialog.windowModality() == Qt.WindowModality.WindowModal
+    qtbot.waitUntil(lambda: "full" in shown, timeout=20000)  # rendered meanwhile
+    assert window.canvas.grab().toImage() == fitted  # drawn as it was, at its zoom
+    assert window.status.zoom.text() == f"{window.canvas.zoom * 100:.0f}%"
+    dialog.reject()
+
+
+def test_a_name_typed_without_extension_gets_the_chosen_type(opened, qtbot, ui, tmp_path):
+    from PySide6.QtWidgets import QComboBox
+
+    opened.files.choose_export()
+    types = ui.file_dialog(qtbot).findChild(QComboBox, "fileTypeCombo")
+    qtbot.keyClick(types, Qt.Key.Key_Down)  # PNG -> JPEG, as the user picks it
+    assert types.currentText() == "JPEG (*.jpg *.jpeg)"
+    with qtbot.waitSignal(opened.files.exported, timeout=20000):
+        ui.answer_file(qtbot, tmp_path / "plain")
+    assert (tmp_path / "plain.jpg").is_file()

@@ -110,32 +110,25 @@ def test_bundled_name_is_refused(opened, monkeypatch):
     assert [p.name for p in opened.presets.presets] == [p.name for p in BUNDLED]
 
 
-def test_import_export(opened, monkeypatch, tmp_path):
+def test_import_export(opened, qtbot, ui, tmp_path):
     presets = opened.presets
     save_preset(tmp_path / "friend.json", Preset("From a friend", Params(kappa=0.05)))
-    monkeypatch.setattr(
-        "pencilstudio.gui.presets.QFileDialog.getOpenFileName",
-        lambda *a, **k: (str(tmp_path / "friend.json"), ""),
-    )
     presets.choose_import()
+    ui.answer_file(qtbot, tmp_path / "friend.json")
     assert named(opened, "From a friend").params.kappa == 0.05
-    monkeypatch.setattr(
-        "pencilstudio.gui.presets.QFileDialog.getSaveFileName",
-        lambda *a, **k: (str(tmp_path / "out"), ""),
-    )
     presets.choose_export(named(opened, "Graphite"))
+    dialog = ui.file_dialog(qtbot)
+    assert dialog.directory().absolutePath() == str(tmp_path)  # where the last preset came from
+    ui.answer_file(qtbot, tmp_path / "out")
     back = load_preset(tmp_path / "out.json")
     assert back.name == "Graphite" and back.params == named(opened, "Graphite").params
 
 
-def test_broken_import_changes_nothing(opened, monkeypatch, tmp_path):
+def test_broken_import_changes_nothing(opened, qtbot, ui, tmp_path):
     (tmp_path / "foreign.json").write_text(json.dumps({"layers": [1, 2]}))
-    monkeypatch.setattr(
-        "pencilstudio.gui.presets.QFileDialog.getOpenFileName",
-        lambda *a, **k: (str(tmp_path / "foreign.json"), ""),
-    )
     before = list(opened.presets.presets)
     opened.presets.choose_import()
+    ui.answer_file(qtbot, tmp_path / "foreign.json")
     assert opened.last_error.text() == (
         f"cannot read preset {tmp_path / 'foreign.json'}: it is not a PencilStudio preset"
     )
