@@ -18,7 +18,7 @@ from PySide6.QtWidgets import QFileDialog, QFileSystemModel, QLineEdit, QWidget
 from pencilstudio.gui.settings import Store
 
 #: the kinds of file whose folders are remembered apart
-KINDS = ("photos", "projects", "exports", "presets")
+KINDS = ("photos", "projects", "exports", "presets", "textures")
 
 
 def first_suffix(name_filter: str) -> str:

@@ -24,6 +24,7 @@ from pencilstudio.gui.about_dialog import AboutDialog
 from pencilstudio.gui.autosave import AUTOSAVE_MS, Autosave
 from pencilstudio.gui.canvas import Canvas
 from pencilstudio.gui.commands import EditQueue, SetParams, seal
+from pencilstudio.gui.dialogs import choose_file
 from pencilstudio.gui.document import Document
 from pencilstudio.gui.files import Files
 from pencilstudio.gui.jobs import Jobs
@@ -40,6 +41,7 @@ from pencilstudio.gui.settings import Store
 from pencilstudio.gui.status import StatusBar
 from pencilstudio.gui.welcome import WelcomePage
 
+TEXTURE_FILTER = "Images (*.png *.jpg *.jpeg *.tif *.tiff *.bmp)"
 #: Largest photo the editor opens (its caches hold several copies of it).
 EDITOR_MAX_PIXELS = 40_000_000
 PANEL_WIDTH = 330
@@ -334,8 +336,11 @@ class MainWindow(QMainWindow):
         self.painter.strokeFinished.connect(r.render_full_now)
 
         self.tone.kappaChanged.connect(lambda v: self._edit("kappa", "Change κ", kappa=v))
-        self.tone.textureChosen.connect(
-            lambda v: self._edit("texture", "Change texture", texture=v)
+        self.tone.textureChosen.connect(self._set_texture)
+        self.tone.textureFileRequested.connect(
+            lambda: choose_file(
+                self, self.store, "textures", "Choose a texture", TEXTURE_FILTER, self._set_texture
+            )
         )
         self.tone.saturationChosen.connect(
             lambda v: self._edit("saturation", "Change colour", saturation=v)
@@ -492,6 +497,9 @@ class MainWindow(QMainWindow):
             return
         if new != self.document.params:
             self.undo.push(SetParams(self.document, new, text, control))
+
+    def _set_texture(self, spec: str) -> None:
+        self._edit("texture", "Change texture", texture=spec)
 
     def _end_drag(self) -> None:
         seal(self.undo)

@@ -399,3 +399,20 @@ def test_a_bad_texture_file_says_why_and_changes_nothing(opened, tmp_path):
     current = opened.tone.textures.currentItem()
     assert current.data(Qt.ItemDataRole.UserRole) == before.texture
     opened.last_error.close()
+
+
+def test_an_own_texture_is_chosen_in_a_dialog_that_remembers_its_folder(
+    opened, qtbot, ui, tmp_path
+):
+    from PIL import Image
+
+    own = tmp_path / "paper.png"
+    Image.fromarray(np.full((64, 64), 200, np.uint8)).save(own)
+    button = opened.tone.texture_file
+    qtbot.mouseClick(button, Qt.MouseButton.LeftButton)  # returns: the dialog does not block
+    ui.answer_file(qtbot, own)
+    assert opened.document.params.texture == str(own)
+    qtbot.mouseClick(button, Qt.MouseButton.LeftButton)
+    assert ui.file_dialog(qtbot).directory().absolutePath() == str(tmp_path)
+    ui.answer_file(qtbot, None)
+    assert opened.document.params.texture == str(own) and opened.undo.count() == 1

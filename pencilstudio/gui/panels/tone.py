@@ -10,7 +10,6 @@ from PySide6.QtCore import QSize, Qt, Signal
 from PySide6.QtGui import QIcon, QImage, QPixmap
 from PySide6.QtWidgets import (
     QComboBox,
-    QFileDialog,
     QFormLayout,
     QHBoxLayout,
     QLabel,
@@ -149,7 +148,8 @@ class TonePanel(QWidget):
     move (throttled), editStarted() and editFinished() around a drag,
     saturationChosen(str) and textureChosen(str) with a ``Params.saturation`` /
     ``Params.texture`` value, directionChanged(str) with a
-    ``Params.texture_direction`` and angleChanged(float) in degrees."""
+    ``Params.texture_direction`` and angleChanged(float) in degrees;
+    textureFileRequested() asks for an image of one's own."""
 
     kappaChanged = Signal(float)
     strengthChanged = Signal(float)
@@ -159,6 +159,7 @@ class TonePanel(QWidget):
     editFinished = Signal()
     saturationChosen = Signal(str)
     textureChosen = Signal(str)
+    textureFileRequested = Signal()
 
     def __init__(self, textures: dict[str, Path], parent=None) -> None:
         super().__init__(parent)
@@ -195,7 +196,7 @@ class TonePanel(QWidget):
         self.textures.itemClicked.connect(self._on_texture_item)
         self.texture_file = QPushButton("Use an image of my own…")
         self.texture_file.setObjectName("textureFile")
-        self.texture_file.clicked.connect(self._choose_texture_file)
+        self.texture_file.clicked.connect(self.textureFileRequested)
 
         self.strength = QLabeledDoubleSlider(Qt.Orientation.Horizontal)
         self.strength.setObjectName("textureStrength")
@@ -315,10 +316,3 @@ class TonePanel(QWidget):
 
     def _on_texture_item(self, item: QListWidgetItem) -> None:
         self.textureChosen.emit(item.data(Qt.ItemDataRole.UserRole))
-
-    def _choose_texture_file(self) -> None:
-        path, _ = QFileDialog.getOpenFileName(
-            self, "Choose a texture", "", "Images (*.png *.jpg *.jpeg *.tif *.tiff *.bmp)"
-        )
-        if path:
-            self.textureChosen.emit(path)
