@@ -16,7 +16,7 @@ from PySide6.QtGui import QUndoStack
 from PySide6.QtWidgets import QFileDialog, QMessageBox, QWidget
 
 from pencilstudio import engine
-from pencilstudio.core.params import Params
+from pencilstudio.core.params import PER_PHOTO, Params
 from pencilstudio.core.texture import TEXTURES
 from pencilstudio.errors import PencilError
 from pencilstudio.gui.dialogs import choose_file
@@ -156,6 +156,11 @@ class Files(QObject):
 
         image, photo_bytes = self.jobs.result(read)
         params = self.start_params()  # a fresh start, or None: keep the current ones
+        if params is None:  # ... but for what belonged to the photo before (saliency rho)
+            defaults = Params()
+            params = self.document.params.replace(
+                **{name: getattr(defaults, name) for name in PER_PHOTO}
+            )
         self._show(path, image, path=path, photo_bytes=photo_bytes, params=params)
 
     def restore(self, path) -> bool:

@@ -312,6 +312,11 @@ class MainWindow(QMainWindow):
             self.zoom_in_action,
             self.zoom_out_action,
             self.compare_action,
+            self.mask.overlay_action,
+            self.mask.clear_action,
+            self.mask.invert_action,
+            *self.view_actions.values(),
+            *self.mask.tool_actions.values(),
         ]
         self._set_document_actions(False)
 
@@ -408,8 +413,8 @@ class MainWindow(QMainWindow):
         objects.busy.connect(lambda m: status.showMessage(m) if m else status.clearMessage())
         objects.message.connect(status.showMessage)
         objects.failed.connect(self.report_error)
-        doc.objectsChanged.connect(self._sync_auto_mask)
-        doc.photoChanged.connect(self._sync_auto_mask)
+        doc.objectsChanged.connect(self._sync_rho_source)
+        doc.photoChanged.connect(self._sync_rho_source)
 
     def _restore(self) -> None:
         s = self.store
@@ -507,10 +512,15 @@ class MainWindow(QMainWindow):
 
     def _on_params(self, old: Params, new: Params) -> None:
         self._sync_panels(new)  # (settings take them at close: a write may fsync)
+        self._sync_rho_source()
 
-    def _sync_auto_mask(self) -> None:
-        """Visible objects decide rho; the saliency parameter waits meanwhile."""
-        self.mask.auto_action.setEnabled(self.document.labels is None)
+    def _sync_rho_source(self) -> None:
+        """Visible objects decide rho; the saliency parameter waits meanwhile. The
+        status bar says when saliency decides it (nothing else on screen does)."""
+        doc = self.document
+        free = doc.image is not None and doc.labels is None
+        self.mask.auto_action.setEnabled(free)
+        self.status.set_rho_source("saliency" if free and doc.params.auto_mask else None)
 
     def _sync_panels(self, params: Params) -> None:
         self.tone.set_params(params)
@@ -572,10 +582,13 @@ class MainWindow(QMainWindow):
         self.status.show_frame(frame)
 
     def _set_document_actions(self, on: bool) -> None:
+        """What needs a photo works only with one (no edit, no undo step before)."""
         for action in self._document_actions:
             action.setEnabled(on)
-        for action in self.mask.tool_actions.values():
-            action.setEnabled(on)
+        for panel in (self.tone, self.outline, self.mask):
+            panel.setEnabled(on)
+        self.presets.panel.set_applicable(on)
+        self._sync_rho_source()
 
     # -- window events -------------------------------------------------------------------
     def dragEnterEvent(self, event) -> None:

@@ -32,8 +32,7 @@ _TYPES = {
     "smoothness": float,
     "saturation": str,
     "denoise": _denoise,
-    "auto_mask": bool,
-}
+}  # never a per-photo field (core.params.PER_PHOTO): a project keeps those
 
 
 class Store:

@@ -25,9 +25,12 @@ class StatusBar(QStatusBar):
         self.zoom = QLabel()
         self.timing = QLabel()
         self.timing.setObjectName("timing")
+        self.rho = QLabel()
+        self.rho.setObjectName("rhoSource")
+        self.rho.hide()
         self.addWidget(self.stage)
         self.addWidget(self.progress)
-        for label in (self.timing, self.size, self.zoom):
+        for label in (self.rho, self.timing, self.size, self.zoom):
             label.setContentsMargins(10, 0, 6, 0)
             self.addPermanentWidget(label)
         self.zoom.setMinimumWidth(50)
@@ -50,6 +53,16 @@ class StatusBar(QStatusBar):
         self.size.setText(f"{width} × {height} px ({width * height / 1e6:.1f} MP)")
         self._times.clear()
         self.timing.clear()
+
+    def set_rho_source(self, source: str | None) -> None:
+        """Say where rho comes from when it is not the default: "saliency" or None."""
+        if source == "saliency":
+            self.rho.setText("ρ from saliency")
+            self.rho.setToolTip(
+                "The operator mask ρ is estimated from the photo's salient region\n"
+                "(Mask ▸ Estimate from saliency turns it off)"
+            )
+        self.rho.setVisible(source is not None)
 
     def set_zoom(self, zoom: float) -> None:
         self.zoom.setText(f"{zoom * 100:.0f}%")

@@ -233,3 +233,50 @@ def test_the_toolbar_stays_put_as_the_undo_text_changes(opened, qtbot):
     opened.undo.undo()
     assert "An even longer name" in opened.redo_action.toolTip()
     assert bar.widgetForAction(opened.redo_action).text() == "Redo"
+
+
+def test_without_a_photo_nothing_that_needs_one_can_be_used(window, qtbot, ui, small_photo):
+    needs_photo = [
+        window.mask.auto_action,
+        window.mask.clear_action,
+        window.mask.invert_action,
+        window.mask.overlay_action,
+        *window.view_actions.values(),
+        *window.mask.tool_actions.values(),
+    ]
+    assert not any(action.isEnabled() for action in needs_photo)
+    for control in (window.tone.kappa, window.tone.textures, window.outline.gamma):
+        assert not control.isEnabled()
+    assert not window.presets.panel.list.isEnabled()  # a click would change the settings
+    assert window.presets.panel.save.isEnabled()  # managing presets needs no photo
+    window.mask.auto_action.trigger()
+    window.view_actions["rho"].trigger()
+    assert window.undo.count() == 0 and not window.document.params.auto_mask
+    ui.screenshot(window, "welcome_disabled")
+    ui.wait_frames(qtbot, window, lambda: window.open_photo(small_photo))
+    assert all(action.isEnabled() for action in needs_photo)
+    assert window.tone.kappa.isEnabled() and window.presets.panel.list.isEnabled()
+
+
+def test_saliency_rho_belongs_to_the_photo_not_to_the_settings(
+    make_window, settings, qtbot, ui, photo, small_photo
+):
+    window = make_window()
+    ui.wait_frames(qtbot, window, lambda: window.open_photo(photo))
+    rho = window.status.rho
+    assert rho.isHidden()
+    window.presets.set_new_photo(window.presets.default_name, keep=True)
+    window.tone.kappa.setValue(0.3)
+    ui.wait_frames(qtbot, window, window.mask.auto_action.trigger)
+    assert window.document.params.auto_mask
+    assert rho.isVisibleTo(window) and rho.text() == "ρ from saliency"
+    # the next photo keeps the settings, not the mask of the photo before
+    window.undo.setClean()  # (no question about saving)
+    ui.wait_frames(qtbot, window, lambda: window.open_photo(small_photo))
+    assert window.document.params.kappa == 0.3 and not window.document.params.auto_mask
+    assert rho.isHidden() and not window.mask.auto_action.isChecked()
+    ui.wait_frames(qtbot, window, window.mask.auto_action.trigger)
+    window.close()
+    assert "auto_mask" not in settings.allKeys() and "params/auto_mask" not in settings.allKeys()
+    again = make_window()
+    assert not again.document.params.auto_mask and not again.mask.auto_action.isChecked()

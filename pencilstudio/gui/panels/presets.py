@@ -125,6 +125,11 @@ class PresetsPanel(QWidget):
             self.list.setCurrentRow(row)
         self._update_buttons()
 
+    def set_applicable(self, on: bool) -> None:
+        """Whether a click applies a preset (not without a photo); the user's presets
+        can be saved, imported, exported and deleted either way."""
+        self.list.setEnabled(on)
+
     def _update_buttons(self, *_) -> None:
         preset = self.selected()
         self.export.setEnabled(preset is not None)
