@@ -27,6 +27,7 @@ from pencilstudio.gui.commands import EditQueue, SetParams, seal
 from pencilstudio.gui.dialogs import choose_file
 from pencilstudio.gui.document import Document
 from pencilstudio.gui.files import Files
+from pencilstudio.gui.focus import KeyGuard
 from pencilstudio.gui.jobs import Jobs
 from pencilstudio.gui.objects import Objects
 from pencilstudio.gui.painting import TARGETS, BrushSettings, Painter
@@ -144,6 +145,7 @@ class MainWindow(QMainWindow):
         self._build_actions()
         self._connect()
         self._restore()
+        self.keys = KeyGuard(self, self.canvas)
         self.setAcceptDrops(True)
 
     # -- construction -----------------------------------------------------------------
