@@ -103,6 +103,50 @@ def test_add_rename_reorder_hide_remove_each_undo(doc_window, qtbot):
     assert w.undo.count() == 5  # add, add, rename, reorder, remove (the undone hide is gone)
 
 
+def test_the_arrows_and_the_context_menu_edit_the_selected_object(doc_window, qtbot):
+    from PySide6.QtWidgets import QApplication, QLineEdit, QMenu, QToolButton
+
+    w, objects, panel = doc_window, doc_window.objects, doc_window.objects_panel
+    for name in ("Sky", "Tree", "Cat"):
+        objects.add(name)
+    up = panel.findChild(QToolButton, "raiseObject")
+    down = panel.findChild(QToolButton, "lowerObject")
+    assert rows(w) == ["Cat", "Tree", "Sky"] and rows(w)[panel.list.currentRow()] == "Cat"
+    assert not up.isEnabled() and down.isEnabled()  # the nearest goes no nearer
+    qtbot.mouseClick(down, Qt.MouseButton.LeftButton)
+    assert rows(w) == ["Tree", "Cat", "Sky"] and rows(w)[panel.list.currentRow()] == "Cat"
+    qtbot.mouseClick(down, Qt.MouseButton.LeftButton)
+    assert rows(w) == ["Tree", "Sky", "Cat"] and not down.isEnabled()
+    qtbot.mouseClick(up, Qt.MouseButton.LeftButton)
+    assert rows(w) == ["Tree", "Cat", "Sky"]
+    assert w.undo.text(w.undo.index() - 1) == "Reorder objects"
+
+    # the context menu of a row: its object is selected, the menu offers the rest
+    lst = panel.list
+    lst.customContextMenuRequested.emit(lst.visualItemRect(lst.item(2)).center())  # "Sky"
+    menu = panel.findChild(QMenu)
+    qtbot.waitUntil(menu.isVisible)
+    assert objects.current == 0 and w.document.objects[0].name == "Sky"
+    texts = [a.text() for a in menu.actions() if not a.isSeparator()]
+    assert texts == ["Rename…", "Colour…", "Hide", "Bring Nearer", "Send Farther", "Delete"]
+    assert not panel.lower_action.isEnabled()  # "Sky" is the farthest
+    menu.close()
+    panel.hide_action.trigger()
+    assert not w.document.objects[0].visible and panel.hide_action.text() == "Show"
+    panel.raise_action.trigger()
+    assert rows(w) == ["Tree", "Sky", "Cat"]
+    panel.rename_action.trigger()
+    editor = QApplication.focusWidget()
+    assert isinstance(editor, QLineEdit) and editor.text() == "Sky"
+    editor.setText("Clouds")
+    qtbot.keyClick(editor, Qt.Key.Key_Return)
+    qtbot.waitUntil(lambda: rows(w) == ["Tree", "Clouds", "Cat"])
+    panel.delete_action.trigger()
+    assert rows(w) == ["Tree", "Cat"]
+    w.undo.undo()
+    assert rows(w) == ["Tree", "Clouds", "Cat"]
+
+
 def test_painting_an_object_changes_rho_and_the_drawing_along_its_boundary(doc_window, qtbot, ui):
     w = doc_window
     before = w.canvas._after["preview"].array.copy()

@@ -1,14 +1,15 @@
 """The Objects section of the Mask panel: the depth-ordered object list.
 
-The top row is the object nearest the viewer (as in a layer stack); drag a row
-to change the depth order, tick it to show or hide the object, double-click to
-rename it. The selected row is the object the object brush and GrabCut edit.
+The top row is the object nearest the viewer (as in a layer stack); drag a row,
+or use the arrows, to change the depth order; tick it to show or hide the object,
+double-click to rename it; its context menu does all of these. The selected row
+is the object the object brush and GrabCut edit.
 """
 
 from __future__ import annotations
 
 from PySide6.QtCore import QSize, Qt, QTimer
-from PySide6.QtGui import QColor, QIcon, QPainter, QPixmap
+from PySide6.QtGui import QAction, QColor, QIcon, QPainter, QPixmap
 from PySide6.QtWidgets import (
     QAbstractItemView,
     QColorDialog,
@@ -16,6 +17,7 @@ from PySide6.QtWidgets import (
     QLabel,
     QListWidget,
     QListWidgetItem,
+    QMenu,
     QPushButton,
     QSizePolicy,
     QToolButton,
@@ -70,15 +72,42 @@ class ObjectsPanel(QWidget):
         self.list.currentRowChanged.connect(self._on_row)
         self.list.itemChanged.connect(self._on_item)
         self.list.model().rowsMoved.connect(self._on_moved)
+        self.list.setContextMenuPolicy(Qt.ContextMenuPolicy.CustomContextMenu)
+        self.list.customContextMenuRequested.connect(self._show_menu)
+
+        # what can be done to the selected object (buttons and its context menu)
+        self.raise_action = self._action(
+            "Bring Nearer", "Move the selected object one place nearer the viewer", 1
+        )
+        self.lower_action = self._action(
+            "Send Farther", "Move the selected object one place farther away", -1
+        )
+        self.raise_action.setIconText("▲")
+        self.lower_action.setIconText("▼")
+        self.rename_action = self._action("Rename…", "Rename the selected object")
+        self.rename_action.triggered.connect(self._rename)
+        self.hide_action = self._action("Hide", "Hide or show the selected object")
+        self.hide_action.triggered.connect(self._toggle_visible)
+        self.delete_action = self._action("Delete", "Delete the selected object")
+        self.delete_action.triggered.connect(lambda: objects.remove())
+        self.colour_action = self._action("Colour…", "The selected object's overlay colour")
+        self.colour_action.triggered.connect(self._choose_colour)
+        self.menu = QMenu(self)
+        self.menu.addActions([self.rename_action, self.colour_action, self.hide_action])
+        self.menu.addSeparator()
+        self.menu.addActions([self.raise_action, self.lower_action])
+        self.menu.addSeparator()
+        self.menu.addAction(self.delete_action)
 
         self.add_button = QPushButton("Add")
         self.add_button.setToolTip("A new empty object, nearest the viewer")
         self.add_button.clicked.connect(lambda: objects.add())
-        self.remove_button = QPushButton("Remove")
-        self.remove_button.clicked.connect(lambda: objects.remove())
+        self.remove_button = QPushButton("Delete")
+        self.remove_button.setToolTip(self.delete_action.toolTip())
+        self.remove_button.clicked.connect(self.delete_action.trigger)
         self.colour_button = QPushButton("Colour…")
-        self.colour_button.setToolTip("The selected object's overlay colour")
-        self.colour_button.clicked.connect(self._choose_colour)
+        self.colour_button.setToolTip(self.colour_action.toolTip())
+        self.colour_button.clicked.connect(self.colour_action.trigger)
         self.salient_button = QPushButton("From saliency")
         self.salient_button.setObjectName("salientObject")
         self.salient_button.setToolTip(
@@ -90,6 +119,12 @@ class ObjectsPanel(QWidget):
         edit.setSpacing(4)
         for button in (self.add_button, self.remove_button, self.colour_button):
             edit.addWidget(button)
+        arrows = ((self.raise_action, "raiseObject"), (self.lower_action, "lowerObject"))
+        for action, name in arrows:
+            arrow = QToolButton()
+            arrow.setObjectName(name)
+            arrow.setDefaultAction(action)
+            edit.addWidget(arrow)
 
         tools = QHBoxLayout()
         tools.setSpacing(2)
@@ -165,9 +200,7 @@ class ObjectsPanel(QWidget):
             current = self.objects.current
             self.list.setCurrentRow(self.row_of(current) if current >= 0 else -1)
         self._fit_rows()
-        has = self.objects.current >= 0
-        self.remove_button.setEnabled(has)
-        self.colour_button.setEnabled(has)
+        self._update_actions()
         enabled = self.document.image is not None
         self.add_button.setEnabled(enabled)
         self.salient_button.setEnabled(enabled)
@@ -181,10 +214,55 @@ class ObjectsPanel(QWidget):
     def _show_current(self, index: int) -> None:
         with signals_blocked(self.list):
             self.list.setCurrentRow(self.row_of(index) if index >= 0 else -1)
-        self.remove_button.setEnabled(index >= 0)
-        self.colour_button.setEnabled(index >= 0)
+        self._update_actions()
+
+    def _update_actions(self) -> None:
+        """What applies to the selected object: all but the moves it cannot make."""
+        index, count = self.objects.current, len(self.document.objects)
+        has = 0 <= index < count
+        for action in (self.rename_action, self.hide_action, self.delete_action):
+            action.setEnabled(has)
+        self.colour_action.setEnabled(has)
+        self.raise_action.setEnabled(has and index < count - 1)
+        self.lower_action.setEnabled(has and index > 0)
+        visible = has and self.document.objects[index].visible
+        self.hide_action.setText("Hide" if visible or not has else "Show")
+        self.remove_button.setEnabled(has)
+        self.colour_button.setEnabled(has)
 
     # -- widget -> model ---------------------------------------------------------------------
+    def _action(self, text: str, tip: str, step: int = 0) -> QAction:
+        """An action on the selected object; ``step`` != 0 moves it that many places
+        nearer."""
+        action = QAction(text, self)
+        action.setToolTip(tip)
+        if step:
+            action.triggered.connect(lambda: self._move(step))
+        return action
+
+    def _move(self, step: int) -> None:
+        index = self.objects.current
+        if 0 <= index + step < len(self.document.objects) and index >= 0:
+            self.objects.move(index, index + step)
+
+    def _rename(self) -> None:
+        item = self.list.currentItem()
+        if item is not None:
+            self.list.editItem(item)
+
+    def _toggle_visible(self) -> None:
+        index = self.objects.current
+        if index >= 0:
+            self.objects.set_visible(index, not self.document.objects[index].visible)
+
+    def _show_menu(self, pos) -> None:
+        """The context menu of the row under the pointer (which it selects)."""
+        item = self.list.itemAt(pos)
+        if item is None:
+            return
+        self.list.setCurrentItem(item)
+        self.menu.popup(self.list.viewport().mapToGlobal(pos))
+
     def _on_row(self, row: int) -> None:
         self.objects.set_current(self._index(row) if row >= 0 else -1)
 
