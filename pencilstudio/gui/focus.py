@@ -4,10 +4,10 @@ keyboard when the pointer comes over it.
 
 A spin box that has the focus takes a digit or a letter as text, so a click on its
 arrows left "3" (view C) going into the neighbourhood. Here a spin box counts as
-being typed in only once the user clicked in its text, reached it with Tab or
-typed into it; until then the window's shortcuts go first, and a key no shortcut
-takes still goes to the field (arrows, other digits). Any other line edit (the
-name of an object being renamed) keeps every key.
+being typed in only once the user clicked in its text, reached it with Tab (or the
+program put the focus there) or typed into it; until then the window's shortcuts
+go first, and a key no shortcut takes still goes to the field (arrows, other
+digits). Any other line edit (the name of an object being renamed) keeps every key.
 """
 
 from __future__ import annotations
@@ -15,7 +15,15 @@ from __future__ import annotations
 from PySide6.QtCore import QEvent, QObject, Qt
 from PySide6.QtWidgets import QAbstractSpinBox, QApplication, QLineEdit, QWidget
 
-_TEXT_FOCUS = (Qt.FocusReason.TabFocusReason, Qt.FocusReason.BacktabFocusReason)
+#: focus given to type: by the keyboard, or by the program (not a click on the arrows)
+_TEXT_FOCUS = (
+    Qt.FocusReason.TabFocusReason,
+    Qt.FocusReason.BacktabFocusReason,
+    Qt.FocusReason.ShortcutFocusReason,
+    Qt.FocusReason.OtherFocusReason,
+)
+#: focus lost for a moment (another window, a menu): the typing goes on after it
+_AWAY = (Qt.FocusReason.ActiveWindowFocusReason, Qt.FocusReason.PopupFocusReason)
 _DONE_KEYS = (Qt.Key.Key_Return, Qt.Key.Key_Enter, Qt.Key.Key_Escape)
 
 
@@ -47,7 +55,7 @@ class KeyGuard(QObject):
                 self._typing.add(obj.parent())
         elif kind == QEvent.Type.FocusIn and event.reason() in _TEXT_FOCUS:
             self._typing.add(obj)
-        elif kind == QEvent.Type.FocusOut:
+        elif kind == QEvent.Type.FocusOut and event.reason() not in _AWAY:
             self._typing.discard(obj)
         elif kind == QEvent.Type.KeyPress:
             if event.key() in _DONE_KEYS:
