@@ -129,14 +129,15 @@ class MainWindow(QMainWindow):
             "outline": self._dock("Outline", self.outline),
             "mask": self._dock("Mask ρ", self.mask),
         }
-        # the Mask panel is tall: it shares a tab group with the short Outline panel, so
-        # every panel fits the default window without scrolling
+        # the tall panels share the upper tab group (Tone, Mask, Presets) and the short
+        # Outline panel stays in view below, so that every panel fits the default
+        # window without scrolling
         self.setTabPosition(Qt.DockWidgetArea.RightDockWidgetArea, QTabWidget.TabPosition.North)
-        self.tabifyDockWidget(self.docks["outline"], self.docks["mask"])
+        self.tabifyDockWidget(self.docks["tone"], self.docks["mask"])
         self.tabifyDockWidget(self.docks["mask"], self.docks["presets"])
-        self.docks["outline"].raise_()
-        tone_height = self.tone.sizeHint().height() + 24  # its title bar
-        outline_height = self.outline.sizeHint().height() + 48  # its title bar and tabs
+        self.docks["tone"].raise_()
+        tone_height = self.tone.sizeHint().height() + 48  # its title bar and tabs
+        outline_height = self.outline.sizeHint().height() + 24  # its title bar
         self.resizeDocks(
             [self.docks["tone"], self.docks["outline"]],
             [tone_height, outline_height],
@@ -554,6 +555,7 @@ class MainWindow(QMainWindow):
         if tool == "navigate":
             self.canvas.set_tool("navigate")
             return
+        self.docks["mask"].raise_()  # the brush's size and the objects in view
         if tool == "select":
             self.canvas.set_tool("select")
         else:

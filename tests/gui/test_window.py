@@ -280,3 +280,40 @@ def test_saliency_rho_belongs_to_the_photo_not_to_the_settings(
     assert "auto_mask" not in settings.allKeys() and "params/auto_mask" not in settings.allKeys()
     again = make_window()
     assert not again.document.params.auto_mask and not again.mask.auto_action.isChecked()
+
+
+def test_at_1280_x_820_the_mask_and_outline_panels_fit_without_scrolling(
+    make_window, qtbot, ui, small_photo
+):
+    from PySide6.QtWidgets import QScrollArea, QTabBar, QToolButton
+
+    window = make_window((1280, 820))
+    ui.wait_frames(qtbot, window, lambda: window.open_photo(small_photo))
+    for name in ("Sky", "Cat", "Cushion", "Table"):
+        window.objects.add(name)
+    tabs = next(t for t in window.findChildren(QTabBar) if t.count() == 3)
+    assert [tabs.tabText(i) for i in range(3)] == ["Tone", "Mask ρ", "Presets"]
+    assert tabs.tabText(tabs.currentIndex()) == "Tone"  # in front at first
+    window.mask.tool_actions["max"].trigger()  # a mask tool brings its panel forward
+    qtbot.waitUntil(lambda: tabs.tabText(tabs.currentIndex()) == "Mask ρ")
+    scroll = window.docks["mask"].findChild(QScrollArea)
+    qtbot.waitUntil(lambda: scroll.viewport().width() == window.mask.width())  # laid out
+    ui.screenshot(window, "mask_1280")
+    for name in ("mask", "outline"):
+        scroll = window.docks[name].findChild(QScrollArea)
+        assert scroll.verticalScrollBar().maximum() == 0, name
+    assert window.outline.isVisible()  # the Outline panel stays in view below
+    panel = window.objects_panel
+    view = window.docks["mask"].findChild(QScrollArea).viewport()
+    for widget in (
+        window.mask.size,
+        window.mask.opacity,
+        panel.list,
+        panel.add_button,
+        panel.remove_button,
+        panel.findChild(QToolButton, "lowerObject"),
+        panel.salient_button,
+        panel.findChild(QToolButton, "tool_select"),
+    ):
+        corner = widget.mapTo(view, widget.rect().bottomRight())
+        assert widget.isVisible() and view.rect().contains(corner), widget.objectName()

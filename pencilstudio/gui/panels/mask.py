@@ -179,6 +179,7 @@ class MaskPanel(QWidget):
         hint.setObjectName("hint")
         hint.setWordWrap(True)
         layout.addWidget(hint)
+        layout.addStretch(1)  # a tall dock leaves the room below, the buttons keep their size
         self._from_brush()
 
     def add_section(self, widget: QWidget) -> None:
