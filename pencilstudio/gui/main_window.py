@@ -436,6 +436,7 @@ class MainWindow(QMainWindow):
         mode = s.get("brush/mode", self.brush.mode)
         self.brush.update(mode=mode if mode in TARGETS else self.brush.mode)
         self._set_overlay_opacity(s.get("view/overlay_opacity", 0.5))
+        self.mask.overlay_action.setChecked(s.get("view/overlay", True))
         self.mask.set_overlay_opacity(self.canvas.overlay_opacity)
         self._sync_panels(self.document.params)
         self._on_brush()
@@ -449,6 +450,7 @@ class MainWindow(QMainWindow):
         for name in ("size", "hardness", "opacity", "mode"):
             s.set(f"brush/{name}", getattr(self.brush, name))
         s.set("view/overlay_opacity", self.canvas.overlay_opacity)
+        s.set("view/overlay", self.mask.overlay_action.isChecked())
         s.sync()
 
     # -- files ---------------------------------------------------------------------
@@ -550,7 +552,7 @@ class MainWindow(QMainWindow):
 
     def set_tool(self, tool: str) -> None:
         """ "navigate", "select", or a brush mode of :data:`TARGETS` or
-        :data:`OBJECT_MODES` (shows the overlay)."""
+        :data:`OBJECT_MODES`. The overlay stays as M (Show overlay) left it."""
         self.mask.set_tool(tool)
         if tool == "navigate":
             self.canvas.set_tool("navigate")
@@ -561,7 +563,8 @@ class MainWindow(QMainWindow):
         else:
             self.brush.update(mode=tool)
             self.canvas.set_tool("brush")
-        self.mask.overlay_action.setChecked(True)
+        if not self.mask.overlay_action.isChecked():
+            self.status.showMessage("The overlay is hidden: M shows ρ and the objects", 8000)
 
     def _set_compare(self, on: bool) -> None:
         self.canvas.compare = on

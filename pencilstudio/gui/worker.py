@@ -33,8 +33,11 @@ from pencilstudio.core.params import Params
 from pencilstudio.core.pipeline import LAYERS, Cancelled, Pipeline, Sources
 from pencilstudio.gui.jobs import describe
 
-#: Overlay colour of the rho mask (where rho is 0: the minimal operator).
+#: Overlay colours of the rho mask: toward 0 (the minimal operator) and toward 1.
 OVERLAY_RGB = (255, 96, 32)
+OVERLAY_ONE_RGB = (40, 70, 255)
+#: how strongly rho = 0 shows where it is automatic (hand paint shows at 1)
+OVERLAY_AUTO = 0.5
 _ALL = "all"  # a dirty region covering everything
 
 
@@ -116,14 +119,36 @@ def view_image(view: str, layers: dict, shape: tuple[int, int]) -> np.ndarray:
     return to_bgrx(layers[view])
 
 
-def rho_overlay(rho: np.ndarray | None, shape: tuple[int, int]) -> np.ndarray:
-    """Premultiplied BGRA: the overlay colour where rho is 0, clear where it is 1."""
-    if rho is None:
+def rho_overlay(
+    rho: np.ndarray | None, paint: np.ndarray | None, shape: tuple[int, int]
+) -> np.ndarray:
+    """Premultiplied BGRA of the operator mask: where the automatic rho (from saliency
+    or objects) is 0, orange at :data:`OVERLAY_AUTO`; hand paint at full strength,
+    orange toward 0 and blue toward 1, so that a stroke shows whatever it paints over;
+    clear elsewhere.
+
+    ``rho`` is the composed mask (None: 1 everywhere), ``paint`` the hand layer
+    (value, coverage), as ``core.mask.compose_rho`` takes them.
+    """
+    if rho is None:  # (then nothing is painted either)
         return np.zeros((*shape, 4), np.uint8)
-    alpha = cv2.convertScaleAbs(1.0 - rho, alpha=255.0)
-    r, g, b = OVERLAY_RGB
-    planes = [cv2.convertScaleAbs(alpha, alpha=level / 255.0) for level in (b, g, r)]
-    return cv2.merge([*planes, alpha])
+    free = cv2.convertScaleAbs(rho, alpha=-255.0, beta=255.0)  # 1 - rho, in 8 bits
+    if paint is None:
+        zero, one = cv2.convertScaleAbs(free, alpha=OVERLAY_AUTO), None
+    else:
+        value, cover = cv2.split(cv2.convertScaleAbs(paint, alpha=255.0))
+        one = cv2.multiply(cover, value, scale=1 / 255)  # painted toward 1
+        painted_zero = cv2.subtract(cover, one)
+        # rho = auto (1 - cover) + value cover: the automatic zeros where nothing is
+        # painted are (1 - rho) - (painted toward 0), saturated at 0
+        zero = cv2.addWeighted(cv2.subtract(free, painted_zero), OVERLAY_AUTO, painted_zero, 1, 0)
+    planes = []
+    for toward_zero, toward_one in zip(OVERLAY_RGB[::-1], OVERLAY_ONE_RGB[::-1], strict=True):
+        plane = cv2.convertScaleAbs(zero, alpha=toward_zero / 255)
+        if one is not None:
+            plane = cv2.addWeighted(zero, toward_zero / 255, one, toward_one / 255, 0)
+        planes.append(plane)
+    return cv2.merge([*planes, zero if one is None else cv2.add(zero, one)])
 
 
 class RenderThread(QThread):
@@ -243,14 +268,20 @@ class RenderThread(QThread):
         """The frame's BGRX view and overlay: after a box update only the box is
         converted, into a copy of the previous frame."""
         shape = request.sources.image.shape[:2]
+        paint = request.sources.rho_paint
         last = self._last_frame
         if box is None or last is None or last.view != request.view:
-            return view_image(request.view, layers, shape), rho_overlay(layers["rho"], shape)
+            if last is not None and last.layers["rho"] is layers["rho"]:
+                overlay = last.overlay  # rho came from the cache: so did the paint's part
+            else:
+                overlay = rho_overlay(layers["rho"], paint, shape)
+            return view_image(request.view, layers, shape), overlay
         y0, y1, x0, x1 = box
         crop = {k: None if v is None else v[y0:y1, x0:x1] for k, v in layers.items()}
         image, overlay = last.image.copy(), last.overlay.copy()
         image[y0:y1, x0:x1] = view_image(request.view, crop, (y1 - y0, x1 - x0))
-        overlay[y0:y1, x0:x1] = rho_overlay(crop["rho"], (y1 - y0, x1 - x0))
+        painted = None if paint is None else paint[y0:y1, x0:x1]
+        overlay[y0:y1, x0:x1] = rho_overlay(crop["rho"], painted, (y1 - y0, x1 - x0))
         return image, overlay
 
     def _halves(self, request: RenderRequest, image, overlay, box):

@@ -121,7 +121,7 @@ def test_overlay_tints_where_rho_is_zero(opened, qtbot, ui):
     opened.set_tool("min")
     points = [canvas.to_widget(QPointF(600, 450))]
     ui.wait_frames(qtbot, opened, lambda: ui.drag(canvas, points))
-    assert canvas.overlay_visible  # choosing a brush shows the overlay
+    assert canvas.overlay_visible  # shown until M hides it
     centre = canvas.to_widget(QPointF(600, 450)).toPoint()
     far = canvas.to_widget(QPointF(100, 100)).toPoint()
     with_overlay = canvas.grab().toImage()
@@ -171,3 +171,28 @@ def test_mid_zooms_paint_from_a_half_size_copy(make_window, qtbot, ui, photo):
     patched = shown["full"].halves[1]
     assert patched[225, 300, 3] == 255  # overlay alpha: rho is 0 there
     assert patched[20, 20, 3] == 0
+
+
+def test_painted_rho_shows_distinctly_from_the_automatic_value(opened, qtbot, ui):
+    """Every stroke shows in the overlay, even rho -> 1 over the default rho = 1:
+    blue toward 1, orange toward 0; the automatic zeros (saliency) lighter."""
+    canvas = opened.canvas
+    opened.brush.update(size=100, hardness=1.0, opacity=1.0)
+    shown = ui.wait_frames(qtbot, opened, opened.mask.auto_action.trigger)
+    auto = shown["full"].overlay[..., 3]
+    assert 0 < auto.max() <= 130  # the salient contour band, at half strength
+    for tool, (x, y) in (("max", (250, 250)), ("min", (950, 650))):
+        opened.set_tool(tool)
+        shown = ui.wait_frames(
+            qtbot, opened, lambda p=(x, y): ui.drag(canvas, [canvas.to_widget(QPointF(*p))])
+        )
+    ui.screenshot(opened, "rho_paint_overlay")
+    overlay = shown["full"].overlay.astype(int)  # premultiplied BGRA, full size
+    b, g, r, a = overlay[250, 250]
+    assert a == 255 and b > 200 and r < 60  # painted toward 1: blue, in full
+    b, g, r, a = overlay[650, 950]
+    assert a == 255 and r == 255 and b < 60  # painted toward 0: orange, in full
+    untouched = np.ones(overlay.shape[:2], bool)
+    untouched[150:350, 150:350] = untouched[550:750, 850:1050] = False
+    assert overlay[..., 3][untouched].max() <= 130  # nothing else at full strength
+    assert np.array_equal(overlay[..., 3][untouched], auto[untouched])

@@ -188,11 +188,44 @@ def test_brush_size_keys_and_overlay_key(opened, qtbot):
     assert opened.brush.size == 40
     assert opened.mask.overlay_action.shortcut() == QKeySequence("M")
     assert opened.mask.grow_action.shortcut() == QKeySequence("]")
+    assert opened.canvas.overlay_visible and opened.mask.overlay.isChecked()  # at first
     opened.mask.overlay_action.trigger()
-    assert opened.canvas.overlay_visible and opened.mask.overlay.isChecked()
+    assert not opened.canvas.overlay_visible and not opened.mask.overlay.isChecked()
     assert opened.canvas.overlay_opacity == pytest.approx(0.5)
     opened.mask.overlay_opacity.setValue(80)
     assert opened.canvas.overlay_opacity == pytest.approx(0.8)
+
+
+def test_m_and_the_toolbar_toggle_agree_whatever_tool_is_chosen(
+    opened, make_window, settings, qtbot
+):
+    from PySide6.QtWidgets import QToolBar
+
+    w = opened
+    button = w.findChild(QToolBar, "toolsBar").widgetForAction(w.mask.overlay_action)
+    w.activateWindow()
+    qtbot.waitUntil(w.isActiveWindow)
+    w.canvas.setFocus()
+
+    def shown():
+        states = {w.canvas.overlay_visible, button.isChecked(), w.mask.overlay.isChecked()}
+        assert len(states) == 1  # the canvas, the toolbar and the panel say the same
+        return states.pop()
+
+    assert shown()
+    qtbot.keyClick(w.canvas, "m")
+    assert not shown()
+    qtbot.keyClick(w.canvas, "b")  # a rho brush leaves the overlay as M left it
+    assert w.canvas.tool == "brush" and not shown()
+    assert "M shows" in w.status.currentMessage()
+    qtbot.keyClick(w.canvas, "m")  # M shows it, as the README says
+    assert shown()
+    qtbot.keyClick(w.canvas, "n")
+    qtbot.keyClick(w.canvas, "s")
+    assert shown()
+    qtbot.keyClick(w.canvas, "m")
+    w.close()
+    assert not make_window(settings=settings).mask.overlay_action.isChecked()  # remembered
 
 
 def test_estimate_from_saliency_is_an_undoable_parameter(opened, qtbot, ui):

@@ -159,9 +159,16 @@ def test_stop_ends_a_running_thread(worker, qtbot):
 def test_display_conversions():
     rgb = np.array([[[1.0, 0.5, 0.0]]], np.float32)
     assert to_bgrx(rgb)[0, 0, :3].tolist() == [0, 128, 255]
-    overlay = rho_overlay(np.array([[0.0, 1.0]], np.float32), (1, 2))
-    assert overlay[0, 0, 3] == 255 and overlay[0, 1].tolist() == [0, 0, 0, 0]
-    assert rho_overlay(None, (2, 2)).sum() == 0
+    rho = np.array([[0.0, 1.0, 1.0, 0.0]], np.float32)
+    assert rho_overlay(None, None, (2, 2)).sum() == 0
+    automatic = rho_overlay(rho, None, (1, 4))
+    assert automatic[0, 0, 3] == 128 and automatic[0, 1].tolist() == [0, 0, 0, 0]
+    # painted: toward 1 over 1, toward 0 over 1, toward 0 over the automatic 0; and not
+    paint = np.array([[[1.0, 1.0], [0.0, 1.0], [0.0, 1.0], [0.0, 0.0]]], np.float32)
+    painted = rho_overlay(np.array([[1.0, 0.0, 0.0, 0.0]], np.float32), paint, (1, 4))
+    assert painted[..., 3].tolist() == [[255, 255, 255, 128]]
+    assert painted[0, 0, :3].tolist() == [255, 70, 40]  # BGR: blue
+    assert painted[0, 1, :3].tolist() == [32, 96, 255] == painted[0, 2, :3].tolist()  # orange
 
 
 def test_cancel_stops_the_running_render_and_keeps_its_region(worker):
