@@ -343,29 +343,28 @@ class Pipeline:
         todo: set[str] = set()
         need_old: set[str] = set()  # pointwise stages patched in the box only
 
-        def need(name: str) -> None:
+        # (a loop, not a recursive closure: that would be a reference cycle holding
+        # this run's arrays until the garbage collector's next full pass)
+        stack = list(wanted)
+        while stack:
+            name = stack.pop()
             if name in values or name in todo:
-                return
+                continue
             key = keys[name]
             if key in self._cache:
                 self._cache.move_to_end(key)
                 values[name] = self._cache[key]
-                return
+                continue
             todo.add(name)
             stage = _BY_NAME[name]
-            patchable = (
+            if (
                 stage.pointwise
                 and old_keys is not None
                 and box is not None
                 and old_keys[name] in self._cache
-            )
-            for inp in stage.inputs:
-                need(inp)
-            if patchable:
+            ):
                 need_old.add(name)
-
-        for name in wanted:
-            need(name)
+            stack.extend(stage.inputs)
         order = [s for s in STAGES if s.name in todo]
         last_use = {}
         for i, stage in enumerate(order):

@@ -1,3 +1,5 @@
+import gc
+
 import numpy as np
 import pytest
 
@@ -173,6 +175,22 @@ def test_cache_budget_evicts(image, texture):
     pipe = Pipeline(cache_bytes=0)
     run(pipe, Sources(image, texture))
     assert len(run(pipe, Sources(image, texture))) == STAGE_COUNT
+
+
+def test_a_run_leaves_nothing_for_the_garbage_collector(image, texture):
+    """Its arrays go when it returns, finished or cancelled (a reference cycle would
+    keep a whole render's arrays until the collector's next full pass)."""
+    pipe = Pipeline(cache_bytes=1)  # nothing fits: every intermediate is the run's own
+    gc.collect()
+    gc.disable()
+    try:
+        pipe.run(Sources(image, texture), Params())
+        with pytest.raises(Cancelled):
+            pipe.run(Sources(image, texture), Params(kappa=0.3), cancelled=lambda: True)
+        found = gc.collect()
+    finally:
+        gc.enable()
+    assert found == 0
 
 
 def test_explicit_keys_skip_hashing(image, texture):
