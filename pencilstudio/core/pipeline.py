@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import sys
 import threading
 from collections import OrderedDict
 from collections.abc import Callable, Hashable, Mapping
@@ -293,6 +294,20 @@ class Pipeline:
             _, old = self._cache.popitem(last=False)
             self._cached_bytes -= _nbytes(old)
 
+    def _base_for_patch(self, key: str, old: np.ndarray) -> np.ndarray:
+        """What a box update of a pointwise stage writes its box into: the stage's
+        previous result itself when only this cache holds it (its key names a state
+        of the sources that is gone, and leaves the cache), else a copy. Patching in
+        place spares a full-size array (a 12 MP colour layer is 144 MB, whose fresh
+        pages cost more than computing a stroke's box)."""
+        # the references: the cache's, the caller's, this frame's and getrefcount's
+        if sys.getrefcount(old) <= 4 and old.base is None:
+            self._cache.pop(key)
+            self._cached_bytes -= _nbytes(old)
+            old.flags.writeable = True
+            return old
+        return old.copy()
+
     # running ----------------------------------------------------------------
     def run(
         self,
@@ -385,7 +400,8 @@ class Pipeline:
                     result = stage.func(*args, **kwargs)
                 else:
                     y0, y1, x0, x1 = box
-                    result = old.copy()
+                    result = self._base_for_patch(old_keys[stage.name], old)
+                    del old
                     result[y0:y1, x0:x1] = stage.func(*[_crop(a, box) for a in args], **kwargs)
             elif stage.pointwise:
                 result = _in_strips(stage.func, args, kwargs)

@@ -150,6 +150,35 @@ def test_region_update_equals_full_render(image, texture):
         np.testing.assert_array_equal(out[name], full[name])
 
 
+def test_a_region_update_patches_in_place_what_nothing_else_holds(image, texture):
+    """A stroke's update writes its box into the previous layers (no full-size copy)
+    unless someone still holds them: what was handed out never changes."""
+    pipe = Pipeline()
+    paint = np.zeros((H, W, 2), np.float32)
+    sources = [Sources(image, texture, rho_paint=paint.copy())]
+    ids = {name: id(layer) for name, layer in pipe.run(sources[0], Params()).items()}
+    held = pipe.run(sources[0], Params())["drawing"]  # someone keeps the drawing
+    kept = held.copy()
+    for k, box in enumerate([(12, 20, 22, 30), (0, 8, 0, 8)], start=1):
+        paint[box[0] : box[1], box[2] : box[3]] = (k % 2, 1.0)
+        sources.append(Sources(image, texture, rho_paint=paint.copy()))
+        out = pipe.run(sources[-1], Params(), update_from=sources[-2], box=box)
+        full = Pipeline().run(sources[-1], Params())
+        for name in LAYERS:
+            np.testing.assert_array_equal(out[name], full[name])
+            assert not out[name].flags.writeable
+        redone = ("rho", "outline_strength", "outline", "drawing")
+        patched = {name for name in redone if id(out[name]) == ids[name]}
+        ids = {name: id(layer) for name, layer in out.items()}
+        del out, full  # (held, they would be copied next time)
+        assert patched == set(redone) - ({"drawing"} if k == 1 else set())  # held at first
+    np.testing.assert_array_equal(held, kept)  # copied once: the held drawing is as it was
+    # the previous state is not kept under its name: asked again, it is computed again
+    again = pipe.run(sources[0], Params())
+    assert "outline" in pipe.last_computed
+    np.testing.assert_array_equal(again["drawing"], kept)
+
+
 def test_progress_and_cancel(image, texture):
     seen = []
     Pipeline().run(Sources(image, texture), Params(), progress=lambda *a: seen.append(a))
