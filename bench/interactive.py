@@ -8,7 +8,9 @@ Times, from the input event to the canvas having painted the new frame:
 * a gamma change (the drawing stage only) and a neighborhood change;
 * a kappa change (tone stages, at preview resolution);
 * the longest stall of the event loop during a 5 s kappa slider drag, and how
-  many previews reached the screen meanwhile.
+  many previews reached the screen meanwhile;
+* at 100 %, the full-size drawing on screen once a kappa drag, a brush stroke or a
+  gamma drag ends (from the release).
 
 For scale, the same process times cv2.pencilSketch and one full-resolution
 render of the method on the same photo. Prints a table of medians.
@@ -17,6 +19,7 @@ render of the method on the same photo. Prints a table of medians.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import os
 import statistics
@@ -39,7 +42,16 @@ from pencilstudio import engine  # noqa: E402
 from pencilstudio.core.params import Params  # noqa: E402
 from pencilstudio.gui.main_window import MainWindow  # noqa: E402
 
-BUDGET_MS = {"dab": 30, "stroke move": 30, "gamma": 100, "neighborhood": 100, "kappa": 400}
+BUDGET_MS = {
+    "dab": 30,
+    "stroke move": 30,
+    "gamma": 100,
+    "neighborhood": 100,
+    "kappa": 400,
+    "full kappa": 1500,
+    "full stroke": 500,
+    "full gamma": 300,
+}
 
 
 def test_photo(path: Path, megapixels: float, noise: float = 0.0) -> Path:
@@ -78,6 +90,7 @@ class Bench:
         self.w = window
         self.shown: dict[str, object] = {}
         self.arrived = self.painted = 0.0
+        self.arrived_at: dict[str, float] = {}
         window.renderer.frameReady.connect(self._on_frame, Qt.ConnectionType.DirectConnection)
         canvas = window.canvas
         paint = canvas.paintEvent
@@ -89,16 +102,24 @@ class Bench:
         canvas.paintEvent = timed_paint
 
     def _on_frame(self, frame) -> None:
-        self.shown[frame.channel] = frame
-        self.arrived = time.perf_counter()
+        # (not its layers: held, they would cost a stroke's box update a full copy)
+        self.shown[frame.channel] = dataclasses.replace(frame, layers={})
+        self.arrived = self.arrived_at[frame.channel] = time.perf_counter()
 
     def spin(self, until, timeout=120.0) -> float:
+        """Serve events until ``until()``; between turns the core is left to the
+        renders (a busy loop would take one of the two)."""
         start = time.perf_counter()
         while not until():
             if time.perf_counter() - start > timeout:
                 raise TimeoutError("the editor did not answer in time")
             self.app.processEvents()
+            time.sleep(0.0005)
         return time.perf_counter() - start
+
+    def pause(self, seconds: float) -> None:
+        end = time.perf_counter() + seconds
+        self.spin(lambda: time.perf_counter() >= end)
 
     def preview_at(self, generation: int) -> bool:
         frame = self.shown.get("preview")
@@ -129,6 +150,34 @@ class Bench:
         generation = self.w.renderer.generation
         self.spin(lambda: self.preview_at(generation) and self.painted > self.arrived)
         return (self.painted - start) * 1000
+
+    def full_after(self, end) -> float:
+        """Milliseconds from ``end()`` (the input that ends an edit) to the canvas having
+        painted the full-size frame of the edit's generation."""
+        start = time.perf_counter()
+        end()
+        generation = self.w.renderer.generation
+
+        def shown() -> bool:
+            frame = self.shown.get("full")
+            return (
+                frame is not None
+                and frame.generation >= generation
+                and self.painted > self.arrived_at["full"]
+            )
+
+        self.spin(shown)
+        return (self.painted - start) * 1000
+
+    def slider_drag(self, slider, target: float) -> float:
+        """Drag ``slider`` to ``target`` over a quarter of a second; the full-size
+        drawing's time after the release."""
+        slider.sliderPressed.emit()
+        start = slider.value()
+        for k in range(1, 9):
+            slider.setValue(start + (target - start) * k / 8)
+            self.pause(0.03)
+        return self.full_after(slider.sliderReleased.emit)
 
     def mouse(self, kind, pos, buttons) -> None:
         canvas = self.w.canvas
@@ -246,6 +295,39 @@ def main() -> int:
     previews = shown_during.count("preview")
     bench.idle()
 
+    # the full-size drawing once an edit ends, at 100 % (where the canvas shows it)
+    canvas.actual_size()
+    bench.idle()
+    full_kappa, full_stroke, full_gamma = [], [], []
+    middle = QPointF(canvas.width() / 2, canvas.height() / 2)
+    for i in range(n):
+        # (values not seen before: a value met again comes from the cache at once)
+        full_kappa.append(bench.slider_drag(window.tone.kappa, 0.11 + 0.013 * i))
+        bench.idle()
+        window.set_tool("max" if i % 2 else "min")
+        start = middle + QPointF(-150 + 20 * i, -60)
+        bench.mouse(QEvent.Type.MouseButtonPress, start, Qt.MouseButton.LeftButton)
+        for k in range(1, 9):
+            bench.mouse(
+                QEvent.Type.MouseMove, start + QPointF(30 * k, 8 * k), Qt.MouseButton.LeftButton
+            )
+            bench.pause(0.016)
+        end = start + QPointF(240, 64)
+        full_stroke.append(
+            bench.full_after(
+                lambda p=end: bench.mouse(
+                    QEvent.Type.MouseButtonRelease, p, Qt.MouseButton.NoButton
+                )
+            )
+        )
+        bench.idle()
+        window.set_tool("navigate")
+        full_gamma.append(bench.slider_drag(window.outline.gamma, 1.4 + 0.15 * i))
+        bench.idle()
+    rows.append(("full size on screen after a kappa drag", full_kappa, "full kappa"))
+    rows.append(("full size on screen after a brush stroke", full_stroke, "full stroke"))
+    rows.append(("full size on screen after a gamma drag", full_gamma, "full gamma"))
+
     # peers in the same process
     sources = window.document.snapshot().sources
     t = time.perf_counter()
@@ -273,7 +355,7 @@ def main() -> int:
     table_row("open: full-size render on screen", f"{full_first:.2f} s")
     table_row("full-size render, cold (the method)", f"{full_render:.2f} s")
     table_row("cv2.pencilSketch, same photo (peer)", f"{sketch:.2f} s")
-    kappa = statistics.median(rows[4][1]) / 1000
+    kappa = statistics.median(next(t for label, t, _ in rows if label.startswith("kappa"))) / 1000
     print(
         f"\nkappa preview / pencilSketch: {kappa / sketch:.3f}; "
         f"full-size render / pencilSketch: {full_render / sketch:.2f}"

@@ -247,10 +247,12 @@ class Renderer(QObject):
 
     def end_gesture(self) -> None:
         """It ended: edits cancel running renders again; what is held back goes
-        when the running render settles (or now, if none runs)."""
+        when the running render settles (or now, if none runs), and the full-size
+        render starts without the pause (no edit is coming)."""
         self._gesture = False
         if self._preview_held and not self._preview_busy:
             self._send_preview()
+        self.render_full_now()
 
     def _on_preview_settled(self, generation: int) -> None:
         if generation == self.latest["preview"]:
@@ -290,7 +292,7 @@ class Renderer(QObject):
         self.threads["full"].submit(request)
 
     def render_full_now(self) -> None:
-        """Skip the pause before the full render (a stroke ended)."""
+        """Skip the pause before the full render (an edit ended)."""
         if self._full_timer.isActive():
             self._full_timer.stop()
             self._send_full()

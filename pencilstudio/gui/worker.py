@@ -18,6 +18,7 @@ the running render and goes before any render not yet started.
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 import time
 from collections.abc import Iterator
@@ -183,6 +184,7 @@ class RenderThread(QThread):
         self._base: RenderRequest | None = None
         self._dirty: Box | str | None = None
         self._last_frame: Frame | None = None  # the base's, to patch box updates into
+        self._rho_key: str | None = None  # the cache key of its rho
         self.running_generation: int | None = None
 
     # -- GUI thread -----------------------------------------------------------
@@ -270,11 +272,11 @@ class RenderThread(QThread):
         shape = request.sources.image.shape[:2]
         paint = request.sources.rho_paint
         last = self._last_frame
+        rho_key = Pipeline.stage_keys(request.sources, request.params)["rho"]
+        same_rho, self._rho_key = rho_key == self._rho_key and last is not None, rho_key
         if box is None or last is None or last.view != request.view:
-            if last is not None and last.layers["rho"] is layers["rho"]:
-                overlay = last.overlay  # rho came from the cache: so did the paint's part
-            else:
-                overlay = rho_overlay(layers["rho"], paint, shape)
+            # the same rho (and so the same paint) as the last frame's: its overlay
+            overlay = last.overlay if same_rho else rho_overlay(layers["rho"], paint, shape)
             return view_image(request.view, layers, shape), overlay
         y0, y1, x0, x1 = box
         crop = {k: None if v is None else v[y0:y1, x0:x1] for k, v in layers.items()}
@@ -336,7 +338,7 @@ class RenderThread(QThread):
             self.running_generation = None
         with self._cond:
             self._base = request
-        frame = self._last_frame = Frame(
+        frame = Frame(
             channel=self.channel,
             generation=request.generation,
             view=request.view,
@@ -348,4 +350,6 @@ class RenderThread(QThread):
             box=box,
             halves=halves,
         )
+        # what the next box update patches; not the layers, which the cache may drop
+        self._last_frame = dataclasses.replace(frame, layers={})
         self.frameReady.emit(frame)

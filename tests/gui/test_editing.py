@@ -449,3 +449,21 @@ def test_an_own_texture_is_chosen_in_a_dialog_that_remembers_its_folder(
     assert ui.file_dialog(qtbot).directory().absolutePath() == str(tmp_path)
     ui.answer_file(qtbot, None)
     assert opened.document.params.texture == str(own) and opened.undo.count() == 1
+
+
+def test_the_full_size_drawing_starts_as_an_edit_ends(opened, qtbot):
+    r = opened.renderer
+    old_overlay = opened.canvas._overlay["full"].array
+    shown = {}
+    r.frameReady.connect(lambda frame: shown.setdefault(frame.channel, frame))
+    gamma = opened.outline.gamma
+    gamma.sliderPressed.emit()
+    for value in (2.2, 2.4, 2.6):
+        gamma.setValue(value)
+    assert r._full_timer.isActive()  # while the hand moves, the full size waits
+    gamma.sliderReleased.emit()
+    assert not r._full_timer.isActive() and r.latest["full"] == r.generation  # no pause
+    qtbot.waitUntil(lambda: "full" in shown, timeout=20000)
+    frame = shown["full"]
+    assert frame.computed == ("drawing",) and frame.generation == r.generation
+    assert frame.overlay is old_overlay  # the same rho: its overlay is not made again
