@@ -59,6 +59,7 @@ class Files(QObject):
     exported(str)       a drawing or layers were written to this path
     recentChanged()     the recent files changed
     message(str, int)   a status line and how long to show it (ms; 0: until replaced)
+    progressed(str, int, int)  how far a save or an export is: what, done, total steps
     failed(str, str)    what failed and why
     """
 
@@ -68,6 +69,7 @@ class Files(QObject):
     exported = Signal(str)
     recentChanged = Signal()
     message = Signal(str, int)
+    progressed = Signal(str, int, int)
     failed = Signal(str, str)
 
     def __init__(
@@ -306,8 +308,9 @@ class Files(QObject):
         clean_at = self.undo.index()
         state = self.document.snapshot()
 
-        def write():
-            drawing = self._render(state, ("drawing",))["drawing"]
+        def write(report):
+            drawing = self._render(state, ("drawing",), report)["drawing"]
+            report("writing", 0, 0)
             save_project(path, state.project(), drawing=drawing)
 
         def done(_):
@@ -322,10 +325,12 @@ class Files(QObject):
 
         self._run(write, f"Saving {path.name}…", done, "Saving failed")
 
-    def _render(self, state, outputs):
+    def _render(self, state, outputs, report):
         """The snapshot's layers at full size, in a job (the full-size cache helps)."""
         with self.renderer.full_pipeline() as pipeline:
-            return engine.render(state.sources, state.params, outputs, pipeline=pipeline)
+            return engine.render(
+                state.sources, state.params, outputs, pipeline=pipeline, progress=report
+            )
 
     # -- exporting ------------------------------------------------------------------------
     def choose_export(self) -> None:
@@ -345,7 +350,13 @@ class Files(QObject):
         from pencilstudio.io.images import save_image
 
         state = self.document.snapshot()
-        self._export(path, lambda: save_image(path, self._render(state, ("drawing",))["drawing"]))
+
+        def export(report):
+            drawing = self._render(state, ("drawing",), report)["drawing"]
+            report("writing", 0, 0)
+            save_image(path, drawing)
+
+        self._export(path, export)
 
     def export_layers(self, path) -> None:
         """Render at full resolution and write a layered file (ORA, PSD, TIFF), with
@@ -354,12 +365,16 @@ class Files(QObject):
 
         state = self.document.snapshot()
 
-        def export():
+        def export(report):
             with self.renderer.full_pipeline() as pipeline:
                 stack = engine.layer_stack(
-                    state.sources, state.params, objects=state.objects, pipeline=pipeline
+                    state.sources,
+                    state.params,
+                    objects=state.objects,
+                    pipeline=pipeline,
+                    progress=report,
                 )
-            write_layers(path, stack)
+            write_layers(path, stack, progress=lambda done, total: report("layers", done, total))
 
         self._export(path, export)
 
@@ -371,5 +386,21 @@ class Files(QObject):
         self._run(work, f"Exporting {Path(path).name}…", done, "Export failed")
 
     def _run(self, work, message: str, done, failure: str) -> None:
-        self.message.emit(message, 0)
-        self.jobs.run(work, done, lambda reason: self.failed.emit(failure, reason))
+        """``work(report)`` in a job, ``message`` and a progress bar in the status bar
+        meanwhile: ``report(step, done, total)`` from the job's thread (a render
+        stage, "layers"; a total of 0 for a step of unknown length)."""
+        what = message.rstrip("…")
+
+        def report(step: str, k: int, total: int) -> None:
+            self.progressed.emit(f"{what}: {step}", k, total)
+
+        def ended(then, *args) -> None:
+            self.progressed.emit(what, 1, 1)  # the bar goes
+            then(*args)
+
+        self.progressed.emit(message, 0, 0)
+        self.jobs.run(
+            lambda: work(report),
+            lambda result: ended(done, result),
+            lambda reason: ended(self.failed.emit, failure, reason),
+        )

@@ -399,6 +399,7 @@ class MainWindow(QMainWindow):
         files.saved.connect(self._update_title)  # the name, also when it was clean
         files.recentChanged.connect(lambda: self.welcome.set_recent(self.store.recent()))
         files.message.connect(status.showMessage)
+        files.progressed.connect(status.show_work)
         files.failed.connect(self.report_error)
         self.autosave.failed.connect(
             lambda reason: status.showMessage(f"Autosave failed: {reason}", 15000)

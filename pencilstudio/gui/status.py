@@ -37,10 +37,20 @@ class StatusBar(QStatusBar):
         self._times: dict[str, float] = {}
 
     def show_progress(self, channel: str, stage: str, done: int, total: int) -> None:
-        self.stage.setText(f"{_CHANNEL[channel]}: {stage} ({done}/{total})")
+        """A render's progress: which one, its stage."""
+        self.show_work(f"{_CHANNEL[channel]}: {stage}", done, total)
+
+    def show_work(self, what: str, done: int, total: int) -> None:
+        """How far some work is, a bar while it runs (a render, a save, an export);
+        a total of 0: running, length unknown; ``done == total``: it ended."""
+        if total and done >= total:
+            self.stage.clear()
+            self.progress.hide()
+            return
+        self.stage.setText(f"{what} ({done}/{total})" if total else what)
         self.progress.setRange(0, total)
         self.progress.setValue(done)
-        self.progress.setVisible(done < total)
+        self.progress.show()
 
     def show_frame(self, frame: Frame) -> None:
         self._times[frame.channel] = frame.seconds

@@ -297,7 +297,13 @@ def _target(path: str | os.PathLike) -> tuple[Path, str]:
     return p, {".ora": "ora", ".psd": "psd"}.get(ext, "tiff")
 
 
-def write_layers(path: str | os.PathLike, layers: LayerStack, *, bit_depth: int = 8) -> None:
+def write_layers(
+    path: str | os.PathLike,
+    layers: LayerStack,
+    *,
+    bit_depth: int = 8,
+    progress: Callable[[int, int], None] | None = None,
+) -> None:
     """Write a drawing's layers to a layered file or a folder of PNGs.
 
     Parameters
@@ -309,6 +315,8 @@ def write_layers(path: str | os.PathLike, layers: LayerStack, *, bit_depth: int 
     layers : LayerStack
     bit_depth : {8, 16}
         Bits per channel of the layers (thumbnails are 8-bit).
+    progress : callable, optional
+        ``progress(done, total)`` after each layer written (and the merged image).
 
     Raises
     ------
@@ -327,15 +335,28 @@ def write_layers(path: str | os.PathLike, layers: LayerStack, *, bit_depth: int 
         raise PencilError(f"bit depth must be 8 or 16, not {bit_depth!r}")
     target, kind = _target(path)
     if kind == "folder":
-        write_png_folder(target, layers, bit_depth=bit_depth)
+        write_png_folder(target, layers, bit_depth=bit_depth, progress=progress)
         return
-    writer: Callable[[IO[bytes], LayerStack, int], None] = {
+    writer: Callable[[IO[bytes], LayerStack, int, Callable[[], None]], None] = {
         "ora": _write_ora,
         "psd": _write_psd,
         "tiff": _write_tiff,
     }[kind]
     with atomic_file(target) as f:
-        writer(f, layers, bit_depth)
+        writer(f, layers, bit_depth, _counter(progress, len(layers.layers()) + 1))
+
+
+def _counter(progress: Callable[[int, int], None] | None, total: int) -> Callable[[], None]:
+    """``step()``: one more of ``total`` steps done, said to ``progress``."""
+    done = 0
+
+    def step() -> None:
+        nonlocal done
+        done += 1
+        if progress is not None:
+            progress(done, total)
+
+    return step
 
 
 # --- OpenRaster ------------------------------------------------------------------------
@@ -367,7 +388,7 @@ def _ora_stack_xml(stack: LayerStack, entries: Sequence[tuple[Layer, str]]) -> b
     return ET.tostring(image, encoding="UTF-8", xml_declaration=True)
 
 
-def _write_ora(f: IO[bytes], stack: LayerStack, bit_depth: int) -> None:
+def _write_ora(f: IO[bytes], stack: LayerStack, bit_depth: int, step) -> None:
     """OpenRaster 0.0.5: ``mimetype`` first and stored, ``stack.xml``, layer PNGs under
     ``data/``, ``mergedimage.png`` and ``Thumbnails/thumbnail.png`` (at most 256 px).
     Krita, GIMP and MyPaint open it with the layers, blend modes and visibility."""
@@ -380,6 +401,7 @@ def _write_ora(f: IO[bytes], stack: LayerStack, bit_depth: int) -> None:
         names = [src for _, src in entries] + ["mergedimage.png"]
         for name, png in zip(names, _encoded(images, bit_depth), strict=True):
             z.writestr(zip_entry(name), png)
+            step()
         z.writestr(zip_entry("Thumbnails/thumbnail.png"), encode_png(thumbnail(stack.drawing)))
 
 
@@ -393,7 +415,7 @@ def _channels(pixels: np.ndarray) -> list[np.ndarray]:
     return [pixels[..., c] for c in range(3)]
 
 
-def _write_psd(f: IO[bytes], stack: LayerStack, bit_depth: int) -> None:
+def _write_psd(f: IO[bytes], stack: LayerStack, bit_depth: int, step) -> None:
     """Photoshop RGB document at 8 or 16 bits per channel, layers bottom first, tagged
     sRGB (image resource 1039). The merged image is the drawing's own numbers, as the
     drawing PNG holds them, not a composite recomputed from the rounded layers."""
@@ -414,6 +436,7 @@ def _write_psd(f: IO[bytes], stack: LayerStack, bit_depth: int) -> None:
         if layer.blend == "multiply":
             made.blend_mode = BlendMode.MULTIPLY
         made.visible = layer.visible
+        step()
     # PSDImage.save would composite the layers again; write the record (psd-tools'
     # documented low-level structure) with the drawing as its merged image instead
     record = psd._record
@@ -421,6 +444,7 @@ def _write_psd(f: IO[bytes], stack: LayerStack, bit_depth: int) -> None:
     merged = _channels(quantize(stack.drawing, bit_depth))
     record.image_data.set_data([c.astype(big_endian).tobytes() for c in merged], record.header)
     record.write(f)
+    step()
 
 
 # --- TIFF -------------------------------------------------------------------------------
@@ -432,7 +456,7 @@ def _deflate(plane: np.ndarray) -> bytes:
     return zlib.compress(plane.astype(plane.dtype.newbyteorder(">")), 1)
 
 
-def _write_tiff(f: IO[bytes], stack: LayerStack, bit_depth: int) -> None:
+def _write_tiff(f: IO[bytes], stack: LayerStack, bit_depth: int, step) -> None:
     """Layered TIFF as Photoshop writes it: one page, the drawing, tagged sRGB (tag
     34675), and the layers in the Photoshop ImageSourceData tag (37724).
 
@@ -501,6 +525,7 @@ def _write_tiff(f: IO[bytes], stack: LayerStack, bit_depth: int) -> None:
                     info=[PsdString(PsdKey.UNICODE_LAYER_NAME, layer.name)],
                 )
             )
+            step()
     source = TiffImageSourceData(
         name="PencilStudio drawing",
         psdformat=PsdFormat.LE32BIT,
@@ -528,13 +553,21 @@ def _write_tiff(f: IO[bytes], stack: LayerStack, bit_depth: int) -> None:
             software="PencilStudio",
             extratags=[source.tifftag()],
         )
+    step()
 
 
 # --- folder of PNGs -----------------------------------------------------------------------
 
 
-def write_png_folder(folder: Path, stack: LayerStack, *, bit_depth: int = 8) -> list[Path]:
-    """One PNG per layer in ``folder``, each written atomically.
+def write_png_folder(
+    folder: Path,
+    stack: LayerStack,
+    *,
+    bit_depth: int = 8,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[Path]:
+    """One PNG per layer in ``folder``, each written atomically (``progress(done,
+    total)`` after each).
 
     tone.png (T), outline_multiply.png (C^gamma: multiplied over tone.png it gives
     drawing.png), outline.png (the colour outline C of Eq. 11), outline_strength.png,
@@ -559,9 +592,11 @@ def write_png_folder(folder: Path, stack: LayerStack, *, bit_depth: int = 8) -> 
             layers.append(layer)
     layers.append(Layer("drawing", "Drawing", stack.drawing))
     written = []
+    step = _counter(progress, len(layers))
     for layer, png in zip(layers, _encoded([la.pixels for la in layers], bit_depth), strict=True):
         path = folder / f"{layer.key}.png"
         with atomic_file(path) as f:
             f.write(png)
         written.append(path)
+        step()
     return written

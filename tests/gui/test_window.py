@@ -1,6 +1,7 @@
 """The window: opening photos, errors, settings, export, closing."""
 
 import numpy as np
+import pytest
 from PySide6.QtCore import QMimeData, QPointF, Qt, QUrl
 from PySide6.QtGui import QDropEvent
 from PySide6.QtWidgets import QApplication, QPushButton
@@ -317,3 +318,23 @@ def test_at_1280_x_820_the_mask_and_outline_panels_fit_without_scrolling(
     ):
         corner = widget.mapTo(view, widget.rect().bottomRight())
         assert widget.isVisible() and view.rect().contains(corner), widget.objectName()
+
+
+@pytest.mark.parametrize("name", ["drawing.psd", "drawing.ora", "drawing.png"])
+def test_exports_show_their_progress(opened, qtbot, tmp_path, name):
+    bar, seen = opened.status.progress, []
+    opened.files.progressed.connect(lambda *step: seen.append((*step, bar.isVisible())))
+    opened.tone.kappa.setValue(0.3)  # something to render at full size first
+    with qtbot.waitSignal(opened.files.exported, timeout=30000):
+        if name.endswith(".png"):
+            opened.files.export_drawing(tmp_path / name)
+        else:
+            opened.files.export_layers(tmp_path / name)
+    assert seen[0][:3] == (f"Exporting {name}…", 0, 0)  # a busy bar at once
+    running = [s for s in seen[:-1] if s[1] < s[2] or s[2] == 0]
+    assert running and all(visible for *_, visible in running[1:])
+    if name != "drawing.png":  # each layer written is a step
+        layers = [s for s in seen if s[0].endswith(": layers")]
+        assert [s[1] for s in layers] == list(range(1, layers[0][2] + 1))
+    assert any(": tone" in s[0] or ": drawing" in s[0] for s in seen)  # the render's stages
+    assert seen[-1][1:3] == (1, 1) and not bar.isVisible()  # gone at the end

@@ -352,6 +352,18 @@ def test_png_folder_holds_every_layer(tmp_path, spelling):
 # --- errors and atomicity ---------------------------------------------------------------------
 
 
+@pytest.mark.parametrize("name", ["d.ora", "d.psd", "d.tif", "pngs/"])
+def test_writing_reports_each_layer(tmp_path, name):
+    stack = synthetic()
+    steps = []
+    write_layers(
+        f"{tmp_path}/{name}", stack, progress=lambda done, total: steps.append((done, total))
+    )
+    total = steps[-1][1]
+    assert total >= len(stack.layers()) + 1  # the layers and the merged drawing
+    assert steps == [(k, total) for k in range(1, total + 1)]
+
+
 def test_unknown_extension_is_refused(tmp_path):
     with pytest.raises(PencilError, match=r"drawing\.xcf: unknown extension '\.xcf'"):
         write_layers(tmp_path / "drawing.xcf", synthetic())
