@@ -87,3 +87,33 @@ def test_a_large_photo_at_fit_shows_its_texture_as_it_will_look_at_that_size():
     expected = local_std(preview.downscale(np.asarray(full), shape))
     assert expected > 0.02  # the texture is there at Fit
     assert local_std(seen) == pytest.approx(expected, rel=0.15)
+
+
+def test_the_editor_at_fit_shows_the_texture_of_the_full_size_drawing(
+    make_window, qtbot, ui, tmp_path
+):
+    """In the window, on a 4.3 MP photo at Fit: the canvas draws the preview, whose
+    texture is the full-size drawing's shrunk to its size (issue 13, item 11)."""
+    yy, xx = np.mgrid[:1800, :2400].astype(np.float32)
+    grey = 0.2 + 0.15 * (xx / 2400) + 0.1 * (yy / 1800)  # smooth: what shows is texture
+    path = tmp_path / "wall.png"
+    cv2.imwrite(str(path), (np.dstack([grey] * 3) * 255 + 0.5).astype(np.uint8))
+    window = make_window((1000, 700))
+    shown = ui.wait_frames(qtbot, window, lambda: window.open_photo(path), timeout=60000)
+    assert window.canvas.shown_level() == "preview" and window.renderer.preview_scale < 0.4
+    seen = shown["preview"].image[..., 2::-1]
+    h, w = seen.shape[:2]
+    full = cv2.resize(shown["full"].image[..., 2::-1], (w, h), interpolation=cv2.INTER_AREA)
+    expected = local_std(full)
+    assert expected > 3  # levels: the texture shows at this size
+    assert local_std(seen) == pytest.approx(expected, rel=0.2)
+    # the same strokes in the same places, not a texture of its own
+    assert texture_correlation(seen, full) > 0.8
+    ui.screenshot(window, "fit_texture")
+
+
+def texture_correlation(a, b):
+    """Correlation of two pictures' fine detail (what a 2-pixel blur takes away)."""
+    a, b = (cv2.cvtColor(np.asarray(x), cv2.COLOR_RGB2GRAY).astype(np.float32) for x in (a, b))
+    a, b = (x - cv2.GaussianBlur(x, (0, 0), 2) for x in (a, b))
+    return float(np.corrcoef(a.ravel(), b.ravel())[0, 1])
