@@ -323,13 +323,16 @@ def test_at_1280_x_820_the_mask_and_outline_panels_fit_without_scrolling(
 @pytest.mark.parametrize("name", ["drawing.psd", "drawing.ora", "drawing.png"])
 def test_exports_show_their_progress(opened, qtbot, tmp_path, name):
     bar, seen = opened.status.progress, []
-    opened.files.progressed.connect(lambda *step: seen.append((*step, bar.isVisible())))
+    opened.files.progressed.connect(  # (on the GUI thread, after the status bar took it)
+        lambda *step: seen.append((*step, bar.isVisible())), Qt.ConnectionType.QueuedConnection
+    )
     opened.tone.kappa.setValue(0.3)  # something to render at full size first
     with qtbot.waitSignal(opened.files.exported, timeout=30000):
         if name.endswith(".png"):
             opened.files.export_drawing(tmp_path / name)
         else:
             opened.files.export_layers(tmp_path / name)
+    qtbot.waitUntil(lambda: seen[-1][1:3] == (1, 1))  # the last one delivered
     assert seen[0][:3] == (f"Exporting {name}…", 0, 0)  # a busy bar at once
     running = [s for s in seen[:-1] if s[1] < s[2] or s[2] == 0]
     assert running and all(visible for *_, visible in running[1:])
