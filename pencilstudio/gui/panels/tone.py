@@ -86,7 +86,7 @@ class TextureStrip(QListWidget):
     scrollbar, and the names keep their letters."""
 
     #: narrowest cell, px
-    CELL = THUMB + 28
+    CELL = THUMB + 20
 
     def __init__(self, parent=None) -> None:
         super().__init__(parent)
@@ -101,7 +101,7 @@ class TextureStrip(QListWidget):
         self.setHorizontalScrollBarPolicy(Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
         self.setVerticalScrollBarPolicy(Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
         font = self.font()
-        font.setPointSizeF(font.pointSizeF() * 0.9)
+        font.setPointSizeF(font.pointSizeF() * 0.85)
         self.setFont(font)
         self._fit()
 
@@ -109,12 +109,12 @@ class TextureStrip(QListWidget):
         return max(1, -(-self.count() // self._per_row()))
 
     def _per_row(self) -> int:
-        # until it is shown, the width of the Tone dock it will have: four cells
-        width = self.viewport().width() if self.isVisible() else 4 * self.CELL
+        # until it is shown, the width of the Tone dock it will have: five cells
+        width = self.viewport().width() if self.isVisible() else 5 * self.CELL
         return max(1, width // self.CELL)
 
     def _fit(self) -> None:
-        width = self.viewport().width() if self.isVisible() else 4 * self.CELL
+        width = self.viewport().width() if self.isVisible() else 5 * self.CELL
         cell = QSize(width // self._per_row() - 1, THUMB + 22)
         if cell.width() >= self.CELL - 1 and cell != self.gridSize():
             self.setGridSize(cell)
