@@ -25,6 +25,9 @@ from pencilstudio.core.texture import resample, texture_grid
 COARSE = 256
 #: Deviation of the tensor smoothing, as a fraction of the long side.
 SIGMA = 0.04
+#: Deviation of the smoothing of the gradient energy that weighs the tensor's
+#: direction against the prior, as a fraction of the long side.
+LOCAL = 0.012
 #: Weight of the calm direction's prior, relative to the mean gradient energy.
 PRIOR = 0.1
 #: Calm areas: lightness std (over 1.5 % of the long side) under CALM_RATIO of the
@@ -61,17 +64,21 @@ def _stroke_angle(lightness: np.ndarray, base: float) -> np.ndarray:
     small = cv2.GaussianBlur(small, (0, 0), 1.0)
     gx = cv2.Sobel(small, cv2.CV_32F, 1, 0, ksize=3, borderType=cv2.BORDER_REPLICATE)
     gy = cv2.Sobel(small, cv2.CV_32F, 0, 1, ksize=3, borderType=cv2.BORDER_REPLICATE)
-    sigma = SIGMA * max(small.shape)
-    tensor = [cv2.GaussianBlur(p, (0, 0), sigma) for p in (gx * gx, gx * gy, gy * gy)]
+    side = max(small.shape)
+    tensor = [cv2.GaussianBlur(p, (0, 0), SIGMA * side) for p in (gx * gx, gx * gy, gy * gy)]
+    # The direction comes from the wide tensor, its weight from the energy nearby:
+    # a tower's direction does not spread into the calm sky around it.
+    local = cv2.GaussianBlur(gx * gx + gy * gy, (0, 0), LOCAL * side)
+    weight = local / np.maximum(tensor[0] + tensor[2], np.float32(1e-12))
     # The calm direction's prior: a tensor whose gradient is across the base strokes.
     # Strokes at angle t (y up) run along (cos t, -sin t) in image axes (y down);
     # their normal is n = (sin t, cos t).
     t = np.radians(base)
-    energy = PRIOR * max(float(np.mean(tensor[0] + tensor[2])), 1e-8)
+    energy = PRIOR * max(float(np.mean(local)), 1e-8)
     nx, ny = np.sin(t), np.cos(t)
-    jxx = tensor[0] + energy * nx * nx
-    jxy = tensor[1] + energy * nx * ny
-    jyy = tensor[2] + energy * ny * ny
+    jxx = tensor[0] * weight + energy * nx * nx
+    jxy = tensor[1] * weight + energy * nx * ny
+    jyy = tensor[2] * weight + energy * ny * ny
     gradient = 0.5 * np.arctan2(2.0 * jxy, jxx - jyy)  # the dominant gradient, image axes
     # strokes run across it: image angle gradient + 90 degrees, then y up
     return np.mod(-np.degrees(gradient) - 90.0, 180.0).astype(np.float32)
@@ -121,10 +128,12 @@ def stroke_field(
     Notes
     -----
     The structure tensor ``J = G_sigma * (grad I grad I^T)`` (Sobel gradients of
-    the lightness on a grid of COARSE px, sigma = SIGMA of its long side) plus the
-    prior ``PRIOR <tr J> n n^T``, n the normal of the calm direction; the strokes
+    the lightness on a grid of COARSE px, sigma = SIGMA of its long side), scaled
+    to the gradient energy nearby, ``E = G_s * |grad I|^2`` (s = LOCAL of the long
+    side), plus the prior ``PRIOR <E> n n^T``, n the normal of the calm direction:
+    ``J' = E J / tr J + PRIOR <E> n n^T``; the strokes
     run along the eigenvector of its smaller eigenvalue,
-    ``theta = atan2(2 J_xy, J_xx - J_yy) / 2 + 90 degrees`` in image axes.
+    ``theta = atan2(2 J'_xy, J'_xx - J'_yy) / 2 + 90 degrees`` in image axes.
 
     Examples
     --------

@@ -81,3 +81,25 @@ def test_noise_all_over_is_not_calm():
 def test_rejects_colour():
     with pytest.raises(ValueError, match="2-D"):
         stroke_field(np.zeros((8, 8, 3), np.float32), texture_direction="follow", texture_angle=0)
+
+
+def test_a_lattice_tower_does_not_turn_the_sky_around_it():
+    """A grainy dusk sky (too grainy to count as calm) between two lattice towers:
+    strokes run up the towers, but the sky a few tower widths away keeps the calm
+    direction (the towers' direction spread 40 degrees into it before)."""
+    h, w = 600, 900
+    sky = np.linspace(0.2, 0.5, h, dtype=np.float32)[:, None].repeat(w, axis=1)
+    yy, xx = np.mgrid[:h, :w]
+    for x in (250, 650):
+        band = (np.abs(xx - x) < 30) & (yy > 80)
+        bars = (
+            ((xx - x + yy) % 40 < 4) | ((x - xx + yy) % 40 < 4) | (np.abs(np.abs(xx - x) - 28) < 3)
+        )
+        sky[band & bars] = 0.05
+    sky += 0.03 * np.random.default_rng(0).standard_normal((h, w)).astype(np.float32)
+    field = stroke_field(sky, texture_direction="follow", texture_angle=45.0)
+    gh, gw = field.angle.shape
+    assert angular_distance(field.angle[gh // 2, round(250 * gw / w)], 90.0) < 10
+    between = field.angle[gh // 3 :, round(330 * gw / w) : round(570 * gw / w)]
+    assert np.median(field.calm[gh // 3 :, round(330 * gw / w) : round(570 * gw / w)]) < 0.2
+    assert angular_distance(between, 45.0).max() < 10
