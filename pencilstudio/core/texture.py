@@ -44,8 +44,9 @@ if TYPE_CHECKING:
 TEXTURE_KINDS = ("hatching", "crosshatch", "grain", "tooth")
 #: Generation of the bundled textures and of how they are laid over a picture;
 #: projects record it, so one made with older textures can say it looks new.
-#: 1: fixed-pixel tiles at one angle; 2: calibrated, picture-relative, following.
-TEXTURES = 2
+#: 1: fixed-pixel tiles at one angle; 2: calibrated, picture-relative, following;
+#: 3: strokes laid in patches, and the strokes follow only nearby structure.
+TEXTURES = 3
 
 #: Tone of the bare paper in the generated textures. Below white on purpose: a
 #: texture value of 1 has ln H = 0, which no exponent can darken, so white paper
@@ -151,9 +152,12 @@ def _hatch(
     press = rng.uniform(*pressure, (groups, 1, n)) * rng.uniform(0.8, 1.0, shape)
     tilt = np.broadcast_to(rng.normal(0.0, jitter, (groups, 1, n)), shape)
     start = edges[:, None, :] + rng.normal(0.0, 0.1 * band, shape)
-    length = lengths[:, None, :] * rng.uniform(0.95, 1.2, shape)
+    length = lengths[:, None, :] * rng.uniform(0.85, 1.1, shape)
     track = np.arange(groups)[:, None, None] * bundle + np.arange(bundle)[None, :, None] + 0.5
-    across = np.broadcast_to(track * gap, shape) + rng.normal(0.0, lateral * gap, shape)
+    # each band of a bundle is laid down afresh: its strokes do not continue the
+    # previous band's lines, as the hand lands a little to the side each time
+    shift = rng.uniform(-0.5, 0.5, (groups, 1, n)) * gap
+    across = track * gap + shift + rng.normal(0.0, lateral * gap, shape)
     start, length, press, tilt, across = (a.ravel() for a in (start, length, press, tilt, across))
 
     step = 0.35
@@ -190,7 +194,7 @@ def _caught(pressure: np.ndarray, height: np.ndarray, hardness: float) -> np.nda
 
 #: Darkness of each bundled texture's graphite or wax, calibrated so that a flat
 #: tone gets the local contrast of scanned graphite (bench/texture_look.py).
-AMOUNT = {"hatching": 0.2068, "crosshatch": 0.2344, "grain": 0.2527, "tooth": 0.1632}
+AMOUNT = {"hatching": 0.2146, "crosshatch": 0.236, "grain": 0.2669, "tooth": 0.169}
 
 
 def generate_texture(kind: str, size: int = 512, seed: int = 0) -> np.ndarray:
@@ -232,18 +236,28 @@ def generate_texture(kind: str, size: int = 512, seed: int = 0) -> np.ndarray:
     rng = np.random.default_rng([int(seed), TEXTURE_KINDS.index(kind)])
     if kind == "hatching":
         height = _paper(rng, size, 0.8, 4.0, 0.45, 1.6)
-        density = _hatch(rng, size, spacing=5.0, band=70.0, bundle=5, width=0.95)
+        density = _hatch(rng, size, spacing=5.0, band=70.0, bundle=5, width=0.95, jitter=0.06)
         dark = 1.0 - np.exp(-1.2 * density * (0.3 + 0.7 * height))  # graphite
     elif kind == "crosshatch":
         height = _paper(rng, size, 0.8, 4.0, 0.45, 1.6)
-        density = _hatch(rng, size, spacing=5.6, band=60.0, bundle=4, width=0.95)
-        across = _hatch(rng, size, spacing=6.2, band=55.0, bundle=4, width=0.9, pressure=(0.4, 0.8))
+        density = _hatch(rng, size, spacing=5.6, band=60.0, bundle=4, width=0.95, jitter=0.05)
+        across = _hatch(
+            rng, size, spacing=6.2, band=55.0, bundle=4, width=0.9, pressure=(0.4, 0.8), jitter=0.05
+        )
         density += np.fliplr(across)  # a lighter layer across the first
         dark = 1.0 - np.exp(-density * (0.3 + 0.7 * height))
     elif kind == "grain":
         height = _paper(rng, size, 1.0, 3.0, 0.5, 2.4)
         density = _hatch(
-            rng, size, spacing=7.0, band=110.0, bundle=3, width=3.0, lateral=0.4, cloud=0.25
+            rng,
+            size,
+            spacing=7.0,
+            band=110.0,
+            bundle=3,
+            width=3.0,
+            jitter=0.04,
+            lateral=0.4,
+            cloud=0.25,
         )
         dark = _caught(0.55 + 0.5 * (density - density.mean()), height, 4.0)
     else:  # tooth
