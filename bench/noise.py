@@ -163,12 +163,23 @@ def laplacian_mad(g: np.ndarray) -> float:
     return float(np.median(np.abs(r))) / (6 * 0.6745)
 
 
+def skimage_sigma():
+    """scikit-image's estimate_sigma, or None without PyWavelets (which it imports
+    only when called)."""
+    try:
+        from skimage.restoration import estimate_sigma
+
+        estimate_sigma(np.zeros((8, 8), np.float32))
+    except ImportError:
+        return None
+    return estimate_sigma
+
+
 def print_estimators() -> None:
     print("\n## Noise estimates of the gray map, % (grey sigma of RGB noise s: 0.668 s)\n")
-    try:
-        from skimage.restoration import estimate_sigma  # needs PyWavelets
-    except ImportError:
-        estimate_sigma = None
+    estimate_sigma = skimage_sigma()
+    if estimate_sigma is None:
+        print("(scikit-image's estimate_sigma needs PyWavelets: `pip install PyWavelets`)\n")
     names = ["ours (flattest blocks)", "Laplacian MAD"]
     if estimate_sigma is not None:
         names.append("skimage estimate_sigma")
@@ -315,12 +326,11 @@ def print_costs(repeat: int) -> np.ndarray:
     print(f"(sigma {sigma:.4f} noisy, {noise.estimate_noise(gray(clean)):.4f} clean)", end="")
     t = timed(lambda: laplacian_mad(g), repeat)
     print(f"; Laplacian MAD of every pixel {t * 1000:.0f} ms", end="")
-    try:
-        from skimage.restoration import estimate_sigma  # needs PyWavelets
-
+    estimate_sigma = skimage_sigma()
+    if estimate_sigma is not None:
         t = timed(lambda: estimate_sigma(g), 1)
         print(f"; skimage estimate_sigma {t * 1000:.0f} ms ({estimate_sigma(g):.4f})")
-    except ImportError:
+    else:
         print("; skimage estimate_sigma needs PyWavelets (not installed)")
     print("\nMedians; the noise stages in ms (estimate, level, denoised gray map, gate, and")
     print("strength, which the gate and strength ramp join).\n")
