@@ -34,7 +34,7 @@ sys.path.insert(0, str(ROOT / "bench"))
 from engine import photo  # noqa: E402
 
 from pencilstudio.core import texture  # noqa: E402
-from pencilstudio.core.color import rgb_to_hsl  # noqa: E402
+from pencilstudio.core.color import lightness as hsl_lightness  # noqa: E402
 from pencilstudio.core.orientation import stroke_field  # noqa: E402
 from pencilstudio.core.tone import map_lightness  # noqa: E402
 from pencilstudio.io.textures import load_texture  # noqa: E402
@@ -60,7 +60,7 @@ def measure(mp: float, tile: np.ndarray, repeat: int):
     """The photo at ``mp`` megapixels, its lightness, T_L*, and its table row."""
     bgr = photo(mp)
     rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB).astype(np.float32) / 255
-    lightness = rgb_to_hsl(rgb)[2]
+    lightness = hsl_lightness(rgb)
     target = map_lightness(lightness, 0.15)
     texture._TILES.clear()
     start = time.perf_counter()

@@ -2,8 +2,22 @@
 
 from types import SimpleNamespace
 
+import cv2
 import numpy as np
 import pytest
+
+
+def rgb_to_hsl(rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Hue (degrees), saturation and lightness of an RGB image, the (I_H, I_S, I_L) of
+    Section 3.1, by OpenCV's HLS."""
+    h, l, s = cv2.split(cv2.cvtColor(rgb, cv2.COLOR_RGB2HLS))
+    return h, s, l
+
+
+def hsl_to_rgb(h: np.ndarray, s: np.ndarray, l: np.ndarray) -> np.ndarray:
+    """RGB in [0, 1] from hue (degrees), saturation and lightness."""
+    rgb = cv2.cvtColor(cv2.merge([h, l, s]), cv2.COLOR_HLS2RGB)
+    return np.clip(rgb, 0.0, 1.0)
 
 
 def map_saturation(s: np.ndarray, l: np.ndarray, l_mapped: np.ndarray) -> np.ndarray:
@@ -20,6 +34,8 @@ def map_saturation(s: np.ndarray, l: np.ndarray, l_mapped: np.ndarray) -> np.nda
 
 @pytest.fixture
 def reference():
-    """Eq. 6 written out step by step, as the paper has it: the closed-form tone map
-    must equal the HSL round trip with it."""
-    return SimpleNamespace(map_saturation=map_saturation)
+    """HSL and Eq. 6 written out step by step, as the paper has them: the closed-form
+    tone map must equal the HSL round trip with them."""
+    return SimpleNamespace(
+        map_saturation=map_saturation, rgb_to_hsl=rgb_to_hsl, hsl_to_rgb=hsl_to_rgb
+    )

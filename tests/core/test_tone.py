@@ -1,5 +1,6 @@
 import math
 
+import cv2
 import numpy as np
 import pytest
 
@@ -91,8 +92,10 @@ def test_saturation_zero_over_zero_is_one(reference):
 
 
 def test_tone_map_equals_the_hsl_round_trip(reference):
-    from pencilstudio.core.color import hsl_to_rgb, lightness, rgb_to_hsl
+    from pencilstudio.core.color import lightness
     from pencilstudio.core.tone import tone_map
+
+    rgb_to_hsl, hsl_to_rgb = reference.rgb_to_hsl, reference.hsl_to_rgb
 
     rng = np.random.default_rng(2)
     img = rng.random((60, 80, 3), dtype=np.float32)
@@ -119,11 +122,10 @@ def test_tone_map_equals_the_hsl_round_trip(reference):
 
 def _hsl_ramp(lo, hi, saturation):
     """Every hue (columns, 3 degrees apart) at 20 HSL lightnesses from lo to hi (rows)."""
-    from pencilstudio.core.color import hsl_to_rgb
-
     h = np.tile(np.arange(0, 360, 3, dtype=np.float32), (20, 1))
     l = np.repeat(np.linspace(lo, hi, 20, dtype=np.float32)[:, None], h.shape[1], axis=1)
-    return hsl_to_rgb(h, np.full_like(h, saturation), l)
+    hls = cv2.merge([h, l, np.full_like(h, saturation)])
+    return np.clip(cv2.cvtColor(hls, cv2.COLOR_HLS2RGB), 0.0, 1.0)
 
 
 RAMPS = {
