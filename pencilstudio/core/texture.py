@@ -65,6 +65,14 @@ MAX_ITER = 200
 CALM_CUT = 0.75
 #: Weight that keeps the exponent steady where ln J -> 0 (see textured_lightness).
 STEADY = 0.001
+#: The paper's tooth at the picture's own pixels, where a texel spans several of them
+#: (see textured_lightness): its strength, the deviation of its grains in px, and the
+#: picture pixels per texel from which it starts and at which it is full.
+TOOTH = 0.8
+TOOTH_GRAIN = 0.8
+TOOTH_FROM, TOOTH_FULL = 1.5, 3.0
+#: Rows of the strips T_L = J^m is computed in at full size (the tooth tile's side).
+STRIP = 256
 
 
 # --------------------------------------------------------------------------- textures
@@ -269,6 +277,24 @@ def generate_texture(kind: str, size: int = 512, seed: int = 0) -> np.ndarray:
     paper = PAPER * (1.0 - 0.04 * (1.0 - height))
     texture = paper * (1.0 - AMOUNT[kind] * dark)
     return np.clip(texture, TEXTURE_FLOOR, PAPER).astype(np.float32)
+
+
+@functools.lru_cache(maxsize=1)
+def _tooth_tile(size: int = STRIP) -> np.ndarray:
+    """Grains of paper of TOOTH_GRAIN px, periodic, seeded: unit deviation, with no
+    variation beyond a few px left (so they change no 16 px block's tone)."""
+    grains = _periodic_noise(np.random.default_rng(20230601), size, TOOTH_GRAIN)
+    grains -= _periodic_blur(grains, 4.0 * TOOTH_GRAIN)
+    tile = (grains / grains.std()).astype(np.float32)
+    tile.flags.writeable = False
+    return tile
+
+
+def _tooth(rows: range, width: int) -> np.ndarray:
+    """The tooth tile over picture rows ``rows`` and columns ``0 .. width - 1``."""
+    tile = _tooth_tile()
+    band = tile[np.arange(rows.start, rows.stop) % tile.shape[0]]
+    return np.tile(band, (1, -(-width // tile.shape[1])))[:, :width]
 
 
 # --------------------------------------------------------------------------- the grid
@@ -870,6 +896,15 @@ def textured_lightness(
     resampled to the picture: ``T_L = J^m'``. Where the picture is its own grid
     and ``s = 1, q = 0`` this is Lu et al.'s ``H^beta`` up to the coupling.
 
+    Where a texel spans several picture pixels (a large photo, seen at 100 %), the
+    graphite also catches on the paper's tooth at the picture's own scale: the
+    darkening part of the exponent is grained, ``m'' = m' + d n - d^2 ln J / 2``,
+    ``d = t max(m' - 1, 0)``, n seeded zero-mean unit grains of TOOTH_GRAIN px and
+    t rising from 0 at TOOTH_FROM picture pixels per texel to TOOTH at TOOTH_FULL
+    (the last term keeps the mean: E[J^m''] = J^m' for Gaussian n). The grains
+    average out at the texture's scale, so the drawing at Fit and the preview keep
+    their tone.
+
     Examples
     --------
     >>> from pencilstudio.core.orientation import stroke_field
@@ -908,20 +943,39 @@ def textured_lightness(
     np.clip(exponent, 0.0, 4.0, out=exponent)
     exponent = resample(exponent, target.shape, sharp=True)  # the strokes' exponent
     out = np.empty(target.shape, np.float32)
+    texel = target.shape[1] / grid[1]  # picture pixels per texel
+    tooth = TOOTH * float(np.clip((texel - TOOTH_FROM) / (TOOTH_FULL - TOOTH_FROM), 0.0, 1.0))
+
+    # the strips below start at multiples of the tile's side: they share one band
+    band = _tooth(range(STRIP), target.shape[1]) if tooth else None
 
     def apply(rows: slice) -> None:
         """T_L = J^m, in place over a strip of rows (OpenCV releases the GIL)."""
         part = out[rows]
         cv2.max(target[rows], TARGET_FLOOR, dst=part)
         cv2.log(part, dst=part)
-        cv2.multiply(part, exponent[rows], dst=part)
+        m = exponent[rows]
+        if tooth:  # m + d n - d^2 ln J / 2, d = t max(m - 1, 0): E[J^m''] = J^m
+            start, stop, _ = rows.indices(target.shape[0])
+            if start % STRIP == 0:
+                grains = band[: stop - start]
+            else:
+                grains = _tooth(range(start, stop), m.shape[1])
+            d = cv2.subtract(m, 1.0)
+            cv2.max(d, 0.0, dst=d)
+            d *= np.float32(tooth)
+            m += cv2.multiply(grains, d)
+            cv2.multiply(d, d, dst=d, scale=0.5)
+            cv2.multiply(d, part, dst=d)
+            m -= d
+        cv2.multiply(part, m, dst=part)
         cv2.exp(part, dst=part)
         cv2.min(part, 1.0, dst=part)
 
     if target.size <= 1 << 21:  # a preview: one pass (fewer calls, fewer waits for the GIL)
         apply(np.s_[:])
         return out
-    strips = [slice(y, y + 256) for y in range(0, target.shape[0], 256)]
+    strips = [slice(y, y + STRIP) for y in range(0, target.shape[0], STRIP)]
     for _ in _pool().map(apply, strips):
         pass
     return out

@@ -500,3 +500,27 @@ def test_a_small_tile_is_laid_over_a_large_grid_everywhere(angle):
     log_h = pencil_canvas(field, tile, smoothness=LAMBDA).log_h
     for block in (log_h[:64, :64], log_h[-64:, -64:], log_h[300:364, 900:964]):
         assert block.std() == pytest.approx(np.log(tile).std(), rel=0.3)
+
+
+def fine_detail(image):
+    """Deviation of what a 3 x 3 box blur removes: detail at the picture's own pixels."""
+    x = image.astype(np.float32)
+    return float((x - cv2.blur(x, (3, 3))).std())
+
+
+def test_a_large_picture_shows_the_paper_tooth_at_its_own_pixels(bundled, monkeypatch):
+    shape = (1000, 3300)  # about 3.2 picture px per texel: the tooth at full strength
+    grained = flat(0.6, shape, bundled["hatching"])
+    assert np.array_equal(grained, flat(0.6, shape, bundled["hatching"]))  # seeded
+    monkeypatch.setattr(texture, "TOOTH", 0.0)
+    smooth = flat(0.6, shape, bundled["hatching"])
+    assert fine_detail(grained) > 2 * fine_detail(smooth)
+    # grains of the paper, not of the tone: the 16 px blocks keep their level
+    shift = block_means(grained) - block_means(smooth)
+    assert abs(shift.mean()) < 0.001 and np.abs(shift).max() < 0.02
+
+
+def test_no_tooth_where_a_texel_is_about_a_pixel(bundled, monkeypatch):
+    kept = flat(0.6, (700, 1400), bundled["hatching"])  # 1.37 px per texel
+    monkeypatch.setattr(texture, "TOOTH", 0.0)
+    assert np.array_equal(kept, flat(0.6, (700, 1400), bundled["hatching"]))
