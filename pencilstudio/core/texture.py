@@ -45,7 +45,7 @@ TEXTURE_KINDS = ("hatching", "crosshatch", "grain", "tooth")
 #: Generation of the bundled textures and of how they are laid over a picture;
 #: projects record it, so one made with older textures can say it looks new.
 #: 1: fixed-pixel tiles at one angle; 2: calibrated, picture-relative, following;
-#: 3: strokes laid in patches, and the strokes follow only nearby structure.
+#: 3: strokes in patches, following only nearby structure; the tooth at 100 %.
 TEXTURES = 3
 
 #: Tone of the bare paper in the generated textures. Below white on purpose: a
