@@ -11,6 +11,9 @@ Pipeline and cache (darktable's preview and export pipes):
 * ``full``: full resolution; it starts once edits pause and replaces the
   preview when ready. A stroke's full update recomputes its box only.
 
+Their caches are budgeted for the photo open (:mod:`pencilstudio.gui.memory`),
+and emptied when another opens.
+
 Each edit bumps one generation number; a frame is passed on only if it is the
 latest of its channel, so a stale render never reaches the screen.
 """
@@ -30,11 +33,10 @@ from pencilstudio.engine import render, sources_from
 from pencilstudio.gui import preview
 from pencilstudio.gui.document import Document
 from pencilstudio.gui.jobs import Jobs
+from pencilstudio.gui.memory import full_budget, preview_budget
 from pencilstudio.gui.worker import Frame, RenderRequest, RenderThread, half_size, to_bgrx
 
 FULL_DELAY_MS = 300
-PREVIEW_CACHE = 512 << 20
-FULL_CACHE = 3 << 30
 
 
 class Renderer(QObject):
@@ -69,8 +71,9 @@ class Renderer(QObject):
         self._preview_busy = False
         self._preview_held = False
         self.threads = {
-            "preview": RenderThread("preview", cache_bytes=PREVIEW_CACHE),
-            "full": RenderThread("full", cache_bytes=FULL_CACHE),
+            # (budgeted when a photo opens)
+            "preview": RenderThread("preview", cache_bytes=0),
+            "full": RenderThread("full", cache_bytes=0),
         }
         for thread in self.threads.values():
             thread.frameReady.connect(self._on_frame)
@@ -96,6 +99,7 @@ class Renderer(QObject):
                 # full-size frame stays current
                 self._rebuild_small()
                 self.threads["preview"].forget()
+                self.threads["preview"].rebudget(preview_budget(shape))
                 self._preview_box = "all"
                 self._send_preview()
 
@@ -120,6 +124,7 @@ class Renderer(QObject):
         self._full_timer.stop()
         for thread in self.threads.values():
             thread.stop()
+            thread.rebudget(0)  # (its caches go now, not when the window is collected)
 
     # -- document changes -------------------------------------------------------------
     def _on_photo(self) -> None:
@@ -127,6 +132,9 @@ class Renderer(QObject):
             thread.forget()
         self._rebuild_small()
         image = self.document.image
+        # the old photo's stages go, and the caches fit this one
+        self.threads["preview"].rebudget(preview_budget(self._small["shape"]))
+        self.threads["full"].rebudget(full_budget(image.shape))
         half = self._wants_half()
 
         def before():
@@ -166,22 +174,36 @@ class Renderer(QObject):
         self.beforeReady.emit("preview", to_bgrx(small))
         self.jobs.run(lambda: lightness_histogram(small), self.histogramReady.emit)
 
-    def _small_labels(self) -> None:
-        """The labels at preview size (never averaged), and their tint."""
-        doc, shape = self.document, self._small["shape"]
-        labels = doc.labels
-        if labels is not None and labels.shape != shape:
-            labels = cv2.resize(labels, (shape[1], shape[0]), interpolation=cv2.INTER_NEAREST)
-        self._small["labels"] = labels
-        colours = [o.colour for o in doc.objects if o.visible]
-        self.tintReady.emit(None if labels is None else object_tint(labels, colours))
+    def _small_labels(self, box: Box | None = None) -> None:
+        """The labels at preview size (never averaged), and their tint; with
+        ``box`` (full-size pixels where masks changed) both are redone there only,
+        into copies (a render may still read the labels, the canvas shows the tint)."""
+        doc, small = self.document, self._small
+        labels, shape = doc.labels, small["shape"]
+        old, tint = small.get("labels"), small.get("tint")
+        if labels is None:
+            small["labels"] = small["tint"] = None
+        elif box is None or old is None or tint is None:
+            small["labels"] = labels if labels.shape == shape else nearest(labels, shape)
+            colours = [o.colour for o in doc.objects if o.visible]
+            small["tint"] = object_tint(small["labels"], colours)
+        else:
+            if labels.shape != shape:
+                y0, y1, x0, x1 = region = preview_region(labels.shape, shape, box)
+                old = old.copy()
+                old[y0:y1, x0:x1] = nearest(labels, shape, region)
+            else:
+                region, old = box, labels
+            colours = [o.colour for o in doc.objects if o.visible]
+            small["labels"], small["tint"] = old, object_tint(old, colours, region, into=tint)
+        self.tintReady.emit(small["tint"])
 
     def _on_objects(self, box: Box | None) -> None:
         """Object masks or the list changed: labels are not pointwise (rho looks
         across each boundary), so everything from rho on is rendered again."""
         if self._small is None:
             return
-        self._small_labels()
+        self._small_labels(box)
         self.invalidate()
 
     def _on_paint(self, box: Box | None) -> None:
@@ -332,12 +354,54 @@ def lightness_histogram(image: np.ndarray, bins: int = 256) -> np.ndarray:
 TINT_FILL, TINT_EDGE = 0.45, 1.0
 
 
-def object_tint(labels: np.ndarray, colours) -> np.ndarray:
+def nearest(labels: np.ndarray, shape: tuple[int, int], box: Box | None = None) -> np.ndarray:
+    """``labels`` resized to ``shape`` by picking the nearest pixel (never averaged);
+    with ``box`` (in the resized pixels), only that part of the result.
+
+    Output pixel ``(i, j)`` is input pixel ``(floor(i H / h), floor(j W / w))``, so
+    a box of the result equals that box of the whole result.
+    """
+    y0, y1, x0, x1 = (0, shape[0], 0, shape[1]) if box is None else box
+    rows = (np.arange(y0, y1) * labels.shape[0]) // shape[0]
+    cols = (np.arange(x0, x1) * labels.shape[1]) // shape[1]
+    return labels[rows[:, None], cols[None, :]]
+
+
+def preview_region(full: tuple[int, ...], shape: tuple[int, int], box: Box) -> Box:
+    """The preview pixels (of a ``shape`` preview of a ``full`` photo) whose nearest
+    full-size pixel (:func:`nearest`) lies in ``box``."""
+    (h, w), (sh, sw) = full[:2], shape
+    y0, y1, x0, x1 = box
+    # the i with y0 <= floor(i h / sh) < y1 are ceil(y0 sh / h) <= i < ceil(y1 sh / h)
+    return -(-y0 * sh // h), -(-y1 * sh // h), -(-x0 * sw // w), -(-x1 * sw // w)
+
+
+def object_tint(
+    labels: np.ndarray, colours, box: Box | None = None, into: np.ndarray | None = None
+) -> np.ndarray:
     """Premultiplied BGRA: each depth label in its object's colour, stronger on
     the outlines so that touching objects stay apart; clear on the background.
 
-    ``colours[k - 1]`` is the (r, g, b) of label ``k``.
+    ``colours[k - 1]`` is the (r, g, b) of label ``k``. With ``box`` and ``into``
+    (the tint of the labels before they changed inside ``box`` only), a copy of
+    ``into`` redone around the box: the same as the whole tint.
     """
+    if box is None or into is None:
+        return _tint(labels, colours)
+    h, w = labels.shape
+
+    def grown(by):  # the outline test looks one pixel around
+        return max(box[0] - by, 0), min(box[1] + by, h), max(box[2] - by, 0), min(box[3] + by, w)
+
+    (y0, y1, x0, x1), (py0, py1, px0, px1) = grown(1), grown(2)
+    out = into.copy()
+    if y0 < y1 and x0 < x1:
+        part = _tint(labels[py0:py1, px0:px1], colours)
+        out[y0:y1, x0:x1] = part[y0 - py0 : y1 - py0, x0 - px0 : x1 - px0]
+    return out
+
+
+def _tint(labels: np.ndarray, colours) -> np.ndarray:
     lut = np.zeros((len(colours) + 1, 4), np.float32)
     for k, (r, g, b) in enumerate(colours, start=1):
         lut[k] = (b, g, r, 255)

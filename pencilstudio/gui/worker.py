@@ -33,6 +33,7 @@ from pencilstudio.core.brush import Box, union
 from pencilstudio.core.params import Params
 from pencilstudio.core.pipeline import LAYERS, Cancelled, Pipeline, Sources
 from pencilstudio.gui.jobs import describe
+from pencilstudio.gui.memory import release_freed
 
 #: Overlay colours of the rho mask: toward 0 (the minimal operator) and toward 1.
 OVERLAY_RGB = (255, 96, 32)
@@ -185,6 +186,7 @@ class RenderThread(QThread):
         self._dirty: Box | str | None = None
         self._last_frame: Frame | None = None  # the base's, to patch box updates into
         self._rho_key: str | None = None  # the cache key of its rho
+        self._budget: int | None = None  # a new cache budget, set when the pipeline is free
         self.running_generation: int | None = None
 
     # -- GUI thread -----------------------------------------------------------
@@ -208,11 +210,13 @@ class RenderThread(QThread):
                 self._cond.wait()
             self._borrowers -= 1
             self._lent = True
+            self._apply_budget()
         try:
             yield self.pipeline
         finally:
             with self._cond:
                 self._lent = False
+                self._apply_budget()
                 self._cond.notify_all()
 
     def stop(self) -> None:
@@ -236,6 +240,23 @@ class RenderThread(QThread):
             self._last_frame = None
             self._dirty = _ALL
 
+    def rebudget(self, cache_bytes: int) -> None:
+        """Empty the cache and give it a new budget (another photo, or none): at
+        once if the pipeline is idle, else as soon as its render or job ends."""
+        with self._cond:
+            self._budget = cache_bytes
+            if not self._rendering and not self._lent:
+                self._apply_budget()
+
+    def _apply_budget(self) -> None:
+        """(with ``_cond`` held, the pipeline unused)"""
+        if self._budget is None:
+            return
+        self.pipeline.cache_bytes, self._budget = self._budget, None
+        self.pipeline.clear()
+        self._rho_key = None
+        release_freed()
+
     # -- worker thread --------------------------------------------------------
     def _cancelled(self) -> bool:
         return self._stopping or self._cancel or self._pending is not None
@@ -256,13 +277,18 @@ class RenderThread(QThread):
             dirty, self._dirty = self._dirty, None
             base = self._base
             self._cancel = False
+            self._apply_budget()
             self._rendering = True
         try:
             self._render(request, base, dirty)
         finally:
             with self._cond:
                 self._rendering = False
+                self._apply_budget()
                 self._cond.notify_all()
+        # what the render freed (its temporaries, what its results pushed out of the
+        # cache) goes back to the system rather than staying with the allocator
+        release_freed()
         self.settled.emit(request.generation)
         return True
 

@@ -1,0 +1,118 @@
+"""How much memory the render caches may hold, and giving freed memory back.
+
+The caches are budgeted by the photo, not by a constant: a number of full-size
+colour layers (float32, three channels) of the photo being rendered, capped at
+a share of the machine's physical memory. A 4 MP photo gets a cache of a few
+hundred megabytes, a 12 MP one about a gigabyte, and a laptop with little
+memory never more than its share.
+
+glibc keeps the blocks of freed arrays for reuse (in several arenas, one per
+thread that allocated), so a process that allocates and frees many layers
+holds far more than it uses. :func:`release_freed` hands them back to the
+system (``malloc_trim``); it does nothing where glibc is not the allocator.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import os
+import sys
+
+#: bytes per pixel of one colour layer (float32 RGB)
+LAYER_BYTES = 3 * 4
+#: full-size colour layers the full-resolution cache holds: one render's stages
+#: (about seven layers' worth) and a little more, so that the stages upstream of
+#: an edit (the texture solve above all) stay while the edited ones are redone
+FULL_LAYERS = 8
+#: preview-size layers the preview cache holds (it is small: keep several states,
+#: so that a slider dragged back and forth hits the cache)
+PREVIEW_LAYERS = 24
+#: the largest share of physical memory each cache may take
+FULL_SHARE = 0.25
+PREVIEW_SHARE = 0.05
+#: assumed when the system does not say (an 8 GB laptop)
+DEFAULT_RAM = 8 << 30
+
+
+def physical_memory() -> int:
+    """The machine's physical memory in bytes (:data:`DEFAULT_RAM` if unknown)."""
+    try:
+        pages, page = os.sysconf("SC_PHYS_PAGES"), os.sysconf("SC_PAGE_SIZE")
+    except (AttributeError, OSError, ValueError):
+        return DEFAULT_RAM
+    return pages * page if pages > 0 and page > 0 else DEFAULT_RAM
+
+
+def cache_budget(
+    shape: tuple[int, ...], *, layers: float, share: float, ram: int | None = None
+) -> int:
+    """Bytes a render cache may hold for a photo of ``shape``.
+
+    Parameters
+    ----------
+    shape : tuple
+        (height, width, ...) of the images rendered.
+    layers : float
+        How many full colour layers (float32, three channels) of that size.
+    share : float
+        The most it may take of ``ram``, in (0, 1].
+    ram : int, optional
+        Physical memory in bytes; :func:`physical_memory` by default.
+
+    Returns
+    -------
+    int
+        ``min(layers * height * width * 12, share * ram)``.
+
+    Examples
+    --------
+    >>> cache_budget((1000, 1000), layers=10, share=0.25, ram=16 << 30)
+    120000000
+    >>> cache_budget((1000, 1000), layers=10, share=0.25, ram=256 << 20)
+    67108864
+    """
+    if not 0 < share <= 1:
+        raise ValueError(f"share must lie in (0, 1], not {share}")
+    if layers < 0:
+        raise ValueError(f"layers must not be negative, not {layers}")
+    h, w = shape[:2]
+    ram = physical_memory() if ram is None else ram
+    return int(min(layers * h * w * LAYER_BYTES, share * ram))
+
+
+def full_budget(shape: tuple[int, ...], ram: int | None = None) -> int:
+    """The full-resolution cache's budget for a photo of ``shape``."""
+    return cache_budget(shape, layers=FULL_LAYERS, share=FULL_SHARE, ram=ram)
+
+
+def preview_budget(shape: tuple[int, ...], ram: int | None = None) -> int:
+    """The preview cache's budget for a preview of ``shape``."""
+    return cache_budget(shape, layers=PREVIEW_LAYERS, share=PREVIEW_SHARE, ram=ram)
+
+
+def _malloc_trim():
+    """glibc's ``malloc_trim``, or None where there is none (macOS, Windows, musl)."""
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        trim = libc.malloc_trim
+    except (OSError, AttributeError):
+        return None
+    trim.argtypes = [ctypes.c_size_t]
+    trim.restype = ctypes.c_int
+    return trim
+
+
+_TRIM = _malloc_trim()
+
+
+def release_freed() -> bool:
+    """Give the memory of freed arrays back to the system (glibc ``malloc_trim(0)``,
+    which releases the free pages of every arena). Returns whether it could; it
+    costs a few milliseconds, so call it off the GUI thread after big frees."""
+    if _TRIM is None:
+        return False
+    _TRIM(0)  # (ctypes lets go of the GIL meanwhile)
+    return True
