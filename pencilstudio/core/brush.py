@@ -116,12 +116,38 @@ def segment_box(shape: tuple[int, ...], p0, p1, radius: float) -> Box | None:
     return (y0, y1, x0, x1)
 
 
-def capsule_weights(box: Box, p0, p1, radius: float, hardness: float) -> np.ndarray:
+def front_box(shape: tuple[int, ...], p0, p1, radius: float) -> Box | None:
+    """The pixels a capsule from ``p0`` to ``p1`` without its start cap may touch
+    (those projecting beyond ``p0``, see :func:`capsule_weights`), clipped to ``shape``."""
+    dx, dy = p1[0] - p0[0], p1[1] - p0[1]
+    length = math.hypot(dx, dy)
+    if length < 1e-6:
+        return None
+    nx, ny = -dy / length * radius, dx / length * radius  # the normal, radius long
+    xs = (p0[0] + nx, p0[0] - nx, p1[0] - radius, p1[0] + radius)
+    ys = (p0[1] + ny, p0[1] - ny, p1[1] - radius, p1[1] + radius)
+    h, w = shape[:2]
+    x0, x1 = max(math.floor(min(xs)), 0), min(math.ceil(max(xs)) + 1, w)
+    y0, y1 = max(math.floor(min(ys)), 0), min(math.ceil(max(ys)) + 1, h)
+    if x0 >= x1 or y0 >= y1:
+        return None
+    return (y0, y1, x0, x1)
+
+
+def capsule_weights(
+    box: Box, p0, p1, radius: float, hardness: float, *, start_cap: bool = True
+) -> np.ndarray:
     """Coverage in [0, 1] of a soft capsule over the pixels of ``box``.
 
     The distance ``d`` of each pixel centre to the segment ``p0 p1`` gives 1 for
     ``d <= hardness * radius``, 0 for ``d >= radius`` and a smoothstep between.
-    A dab is the capsule with ``p0 == p1``.
+    A dab is the capsule with ``p0 == p1``. Pixels beyond an end take their
+    distance to that end point itself, so the end cap of one segment of a stroke
+    and the start cap of the next are the same numbers.
+
+    Without ``start_cap``, the pixels that do not project beyond ``p0`` onto the
+    segment get 0: within a stroke the previous segment's end cap covered them
+    already, so a stroke's segments after the first need only their front.
     """
     y0, y1, x0, x1 = box
     ys = np.arange(y0, y1, dtype=np.float32)[:, None] + np.float32(0.5)
@@ -131,23 +157,37 @@ def capsule_weights(box: Box, p0, p1, radius: float, hardness: float) -> np.ndar
     length2 = float(dx * dx + dy * dy)
     px = xs - ax
     py = ys - ay
+    behind = None
     if length2 > 1e-12:
         t = (px * dx + py * dy) * np.float32(1.0 / length2)
+        behind = t <= 0.0
+        beyond = t >= 1.0
         np.clip(t, 0.0, 1.0, out=t)
         ex = px - t * dx
         ey = py - t * dy
         d2 = ex * ex + ey * ey
+        if beyond.any():
+            bx, by = xs - np.float32(p1[0]), ys - np.float32(p1[1])
+            np.copyto(d2, bx * bx + by * by, where=beyond)
+        if start_cap:
+            behind = None
+    elif not start_cap:
+        return np.zeros((y1 - y0, x1 - x0), np.float32)
     else:
         d2 = px * px + py * py
     inner = hardness * radius
     if radius - inner < 1e-6:  # hard edge
-        return (d2 <= np.float32(radius * radius)).astype(np.float32)
-    u = np.sqrt(d2, dtype=np.float32)
-    u -= np.float32(inner)
-    u *= np.float32(1.0 / (radius - inner))
-    np.clip(u, 0.0, 1.0, out=u)
-    # 1 - smoothstep(u)
-    return 1.0 - u * u * (3.0 - 2.0 * u)
+        out = (d2 <= np.float32(radius * radius)).astype(np.float32)
+    else:
+        u = np.sqrt(d2, dtype=np.float32)
+        u -= np.float32(inner)
+        u *= np.float32(1.0 / (radius - inner))
+        np.clip(u, 0.0, 1.0, out=u)
+        # 1 - smoothstep(u)
+        out = 1.0 - u * u * (3.0 - 2.0 * u)
+    if behind is not None:
+        out[behind] = 0.0
+    return out
 
 
 def composite(old: np.ndarray, coverage: np.ndarray, target: float | None) -> np.ndarray:
@@ -244,6 +284,7 @@ class Stroke:
         self._last = None
         self._old: dict[tuple[int, int], np.ndarray] = {}
         self._cover: dict[tuple[int, int], np.ndarray] = {}
+        self._full: set[tuple[int, int]] = set()  # tiles covered at 1 throughout
 
     def to(self, point) -> Box | None:
         """Extend the stroke to ``point`` (the first call paints one dab).
@@ -251,10 +292,11 @@ class Stroke:
         Returns
         -------
         box or None
-            The pixels changed by this segment, None if it missed the layer.
+            The pixels changed by this segment, None if it changed none.
         """
         p1 = (float(point[0]), float(point[1]))
-        p0 = self._last if self._last is not None else p1
+        first = self._last is None
+        p0 = p1 if first else self._last
         self._last = p1
         # long segments go in pieces, so each piece's box stays near the capsule
         step = max(self.tile, 2.0 * self.brush.radius)
@@ -266,22 +308,33 @@ class Stroke:
                 p0[0] + (p1[0] - p0[0]) * (k + 1) / pieces,
                 p0[1] + (p1[1] - p0[1]) * (k + 1) / pieces,
             )
-            changed = union(changed, self._paint_capsule(a, b))
+            changed = union(changed, self._paint_capsule(a, b, first))
         self.box = union(self.box, changed)
         return changed
 
-    def _paint_capsule(self, p0, p1) -> Box | None:
-        b = self.brush
-        box = segment_box(self.layer.shape, p0, p1, b.radius)
+    def _paint_capsule(self, p0, p1, first: bool) -> Box | None:
+        """Paint one segment: the whole dab first, then each segment's front only
+        (its start cap is the previous end cap), tile by tile, skipping the tiles
+        it cannot change (out of its reach, behind its start, or already covered
+        fully), so that a large brush's move costs what it changes."""
+        b, shape = self.brush, self.layer.shape
+        if first:
+            box = segment_box(shape, p0, p1, b.radius)
+        else:
+            box = front_box(shape, p0, p1, b.radius)
         if box is None:
             return None
-        weights = capsule_weights(box, p0, p1, b.radius, b.hardness)
         y0, y1, x0, x1 = box
+        changed = None
         for key in tiles_of(box, self.tile):
-            ty0, ty1, tx0, tx1 = tile_box(self.layer.shape, key, self.tile)
+            if key in self._full:
+                continue
+            ty0, ty1, tx0, tx1 = tile_box(shape, key, self.tile)
             # the part of this tile inside the segment box
-            sy0, sy1, sx0, sx1 = max(ty0, y0), min(ty1, y1), max(tx0, x0), min(tx1, x1)
-            w = weights[sy0 - y0 : sy1 - y0, sx0 - x0 : sx1 - x0]
+            sub = sy0, sy1, sx0, sx1 = max(ty0, y0), min(ty1, y1), max(tx0, x0), min(tx1, x1)
+            if _out_of_reach(sub, p0, p1, b.radius) or (not first and _behind(sub, p0, p1)):
+                continue
+            w = capsule_weights(sub, p0, p1, b.radius, b.hardness, start_cap=first)
             if key not in self._old:
                 if not w.any():
                     continue
@@ -289,11 +342,16 @@ class Stroke:
                 self._cover[key] = np.zeros((ty1 - ty0, tx1 - tx0), np.float32)
             local = (slice(sy0 - ty0, sy1 - ty0), slice(sx0 - tx0, sx1 - tx0))
             cover = self._cover[key][local]
+            if not (w > cover).any():
+                continue
             np.maximum(cover, w, out=cover)
             self.layer[sy0:sy1, sx0:sx1] = composite(
                 self._old[key][local], cover * np.float32(b.opacity), b.target
             )
-        return box
+            if self._cover[key].min() == 1.0:  # (no coverage exceeds 1)
+                self._full.add(key)
+            changed = union(changed, sub)
+        return changed
 
     def finish(self) -> Patch | None:
         """End the stroke: the patch that undoes it, None if it painted nothing."""
@@ -303,5 +361,38 @@ class Stroke:
         tiles = [
             (self.layer, tile_box(shape, key, self.tile), old) for key, old in self._old.items()
         ]
-        self._old, self._cover = {}, {}
+        self._old, self._cover, self._full = {}, {}, set()
         return Patch(self.box, tiles)
+
+
+def _centres(box: Box) -> tuple[float, float, float, float]:
+    """The extent (x0, x1, y0, y1) of the pixel centres of ``box``."""
+    y0, y1, x0, x1 = box
+    return x0 + 0.5, x1 - 0.5, y0 + 0.5, y1 - 0.5
+
+
+def _out_of_reach(box: Box, p0, p1, radius: float) -> bool:
+    """Whether every pixel centre of ``box`` lies a pixel or more beyond ``radius``
+    from the segment (each point of which is within half its length of an end)."""
+    cx0, cx1, cy0, cy1 = _centres(box)
+
+    def distance(p):
+        return math.hypot(max(cx0 - p[0], 0.0, p[0] - cx1), max(cy0 - p[1], 0.0, p[1] - cy1))
+
+    half = 0.5 * math.hypot(p1[0] - p0[0], p1[1] - p0[1])
+    return min(distance(p0), distance(p1)) - half >= radius + 1.0
+
+
+def _behind(box: Box, p0, p1) -> bool:
+    """Whether every pixel centre of ``box`` projects before ``p0`` onto the
+    segment, with a margin (the projection is linear: its corners tell)."""
+    cx0, cx1, cy0, cy1 = _centres(box)
+    dx, dy = p1[0] - p0[0], p1[1] - p0[1]
+    length2 = dx * dx + dy * dy
+    if length2 < 1e-12:
+        return False
+    return all(
+        ((x - p0[0]) * dx + (y - p0[1]) * dy) / length2 < -1e-3
+        for x in (cx0, cx1)
+        for y in (cy0, cy1)
+    )

@@ -155,3 +155,126 @@ def test_bad_brush_is_rejected(kwargs, match):
 def test_stroke_needs_a_float32_two_plane_layer():
     with pytest.raises(ValueError, match="paint layer"):
         Stroke(np.zeros((8, 8), np.float32), Brush(radius=2))
+
+
+# -- a large brush recomputes only what a move can change ------------------------------
+
+
+def full_recompute(layer, brush, points, tile):
+    """The stroke the slow way: each segment's capsule over its whole box (the
+    first one a whole dab, the others without their start cap, as
+    ``capsule_weights`` defines them), the coverage kept at its per-pixel maximum."""
+    from pencilstudio.core.brush import front_box
+
+    cover = np.zeros(layer.shape[:2], np.float32)
+    last = None
+    for point in points:
+        p1 = (float(point[0]), float(point[1]))
+        p0 = p1 if last is None else last
+        step = max(tile, 2.0 * brush.radius)
+        pieces = max(1, int(np.ceil(np.hypot(p1[0] - p0[0], p1[1] - p0[1]) / step)))
+        for k in range(pieces):
+            a = tuple(p0[i] + (p1[i] - p0[i]) * k / pieces for i in (0, 1))
+            b = tuple(p0[i] + (p1[i] - p0[i]) * (k + 1) / pieces for i in (0, 1))
+            box = segment_box(layer.shape, a, b, brush.radius)
+            if last is not None:
+                box = front_box(layer.shape, a, b, brush.radius)
+            if box is None:
+                continue
+            y0, y1, x0, x1 = box
+            w = capsule_weights(box, a, b, brush.radius, brush.hardness, start_cap=last is None)
+            np.maximum(cover[y0:y1, x0:x1], w, out=cover[y0:y1, x0:x1])
+        last = p1
+    return cover, composite(layer, cover * np.float32(brush.opacity), brush.target)
+
+
+def random_path(rng, shape, n, spread):
+    h, w = shape[:2]
+    start = rng.uniform((0.1 * w, 0.1 * h), (0.9 * w, 0.9 * h))
+    return start + np.cumsum(rng.normal(0, spread, (n, 2)), axis=0)
+
+
+@pytest.mark.parametrize(
+    "brush, spread",
+    [
+        (Brush(radius=90, hardness=0.5, opacity=1.0, target=0.0), 6),
+        (Brush(radius=90, hardness=0.0, opacity=0.6, target=1.0), 30),
+        (Brush(radius=60, hardness=1.0, opacity=0.8, target=0.3), 12),
+        (Brush(radius=70, hardness=0.4, opacity=0.9, target=None), 8),
+        (Brush(radius=5, hardness=0.5, opacity=1.0, target=1.0), 40),
+    ],
+)
+def test_a_large_brush_paints_what_the_full_recompute_paints(brush, spread):
+    rng = np.random.default_rng(int(brush.radius + 10 * spread))
+    layer = rng.random((180, 230, 2), dtype=np.float32)
+    layer[rng.random(layer.shape[:2]) < 0.3] = 0.0  # unpainted pixels too
+    before = layer.copy()
+    points = random_path(rng, layer.shape, 25, spread)
+    cover, expected = full_recompute(before, brush, points, tile=16)
+    stroke = Stroke(layer, brush, tile=16)
+    boxes = [stroke.to(p) for p in points]
+    touched = cover > 0
+    assert touched.sum() > 1000 and not touched.all()
+    np.testing.assert_array_equal(layer[touched], expected[touched])
+    # elsewhere unchanged (up to the rounding of compositing with zero coverage)
+    np.testing.assert_allclose(layer[~touched], before[~touched], atol=1e-6)
+    # every change lies in the box its move returned
+    stroke2 = Stroke(before.copy(), brush, tile=16)
+    for p, box in zip(points, boxes, strict=True):
+        was = stroke2.layer.copy()
+        assert stroke2.to(p) == box
+        moved = np.any(stroke2.layer != was, axis=2)
+        if box is None:
+            assert not moved.any()
+        else:
+            y0, y1, x0, x1 = box
+            moved[y0:y1, x0:x1] = False
+            assert not moved.any()
+    patch = stroke.finish()
+    patch.swap()
+    np.testing.assert_array_equal(layer, before)
+
+
+def test_leaving_out_the_start_caps_paints_what_whole_capsules_paint():
+    """The front-only segments cover what whole capsules cover (their start cap
+    lies in the previous end cap), to the rounding of the distances."""
+    brush = Brush(radius=40, hardness=0.3, opacity=1.0, target=0.0)
+    rng = np.random.default_rng(5)
+    layer = empty(150, 200)
+    points = random_path(rng, layer.shape, 30, 10)
+    stroke = Stroke(layer, brush, tile=32)
+    for p in points:
+        stroke.to(p)
+    whole = np.zeros(layer.shape[:2], np.float32)
+    last = None
+    for p in points:
+        p0 = p if last is None else last
+        box = segment_box(layer.shape, p0, p, brush.radius)
+        if box is not None:
+            y0, y1, x0, x1 = box
+            w = capsule_weights(box, p0, p, brush.radius, brush.hardness)
+            np.maximum(whole[y0:y1, x0:x1], w, out=whole[y0:y1, x0:x1])
+        last = p
+    assert (whole > 0).mean() > 0.2
+    np.testing.assert_allclose(layer[..., 1], whole, atol=1e-5)
+
+
+def test_a_short_move_of_a_large_brush_recomputes_a_fraction_of_its_box(monkeypatch):
+    from pencilstudio.core import brush as brush_module
+
+    computed = []
+    weights = brush_module.capsule_weights
+
+    def counting(box, *args, **kwargs):
+        computed.append((box[1] - box[0]) * (box[3] - box[2]))
+        return weights(box, *args, **kwargs)
+
+    monkeypatch.setattr(brush_module, "capsule_weights", counting)
+    layer = empty(1200, 1600)
+    stroke = Stroke(layer, Brush(radius=400, hardness=0.5, target=0.0))
+    stroke.to((800, 600))
+    assert sum(computed) > 0.9 * 801 * 801  # the first dab: all of it
+    computed.clear()
+    stroke.to((806, 603))
+    box = segment_box(layer.shape, (800, 600), (806, 603), 400)
+    assert 0 < sum(computed) < 0.6 * (box[1] - box[0]) * (box[3] - box[2])  # (was all)

@@ -1,0 +1,131 @@
+"""How long the GUI thread is held by the edits known to stall it, at a photo size.
+
+    python bench/stalls.py [--megapixels 4] [--repeats 5]
+
+Each handler is timed where it runs, on the GUI thread of the real window
+(offscreen): a mouse move of the object brush, a mouse move of a 2000 px rho
+brush, an autosave's tick, asking for the invert of rho and applying it, and
+undoing and redoing the invert and a large stroke. Prints the median and the
+largest of each, in milliseconds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+
+import numpy as np  # noqa: E402
+from PySide6.QtCore import QEvent, QPointF, QSettings, Qt  # noqa: E402
+from PySide6.QtWidgets import QApplication  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from interactive import Bench, test_photo  # noqa: E402
+
+from pencilstudio.gui.main_window import MainWindow  # noqa: E402
+
+
+def timed(action) -> float:
+    start = time.perf_counter()
+    action()
+    return (time.perf_counter() - start) * 1000
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--megapixels", type=float, default=4.0)
+    parser.add_argument("--repeats", type=int, default=5)
+    args = parser.parse_args()
+
+    app = QApplication.instance() or QApplication([])
+    folder = Path(tempfile.mkdtemp(prefix="pencilstudio-stalls-"))
+    photo = test_photo(folder / "photo.jpg", args.megapixels)
+    window = MainWindow(
+        QSettings(str(folder / "settings.ini"), QSettings.Format.IniFormat),
+        autosave_dir=folder / "autosave",
+        autosave_ms=10**8,
+    )
+    window.resize(1280, 820)
+    window.show()
+    bench = Bench(app, window)
+    window.open_photo(photo)
+    bench.idle()
+    canvas, rows = window.canvas, {}
+    h, w = window.document.image.shape[:2]
+    rng = np.random.default_rng(0)
+
+    def stroke(tool, size, name, hardness=0.5):
+        window.brush.update(size=size, hardness=hardness)
+        window.set_tool(tool)
+        times = []
+        for _ in range(args.repeats):
+            x, y = rng.uniform(0.3, 0.7) * w, rng.uniform(0.3, 0.7) * h
+            p = canvas.to_widget(QPointF(x, y))
+            bench.mouse(QEvent.Type.MouseButtonPress, p, Qt.MouseButton.LeftButton)
+            for _ in range(6):
+                p = p + QPointF(6, 3)
+                times.append(
+                    timed(
+                        lambda p=p: bench.mouse(QEvent.Type.MouseMove, p, Qt.MouseButton.LeftButton)
+                    )
+                )
+                bench.pause(0.02)
+            bench.mouse(QEvent.Type.MouseButtonRelease, p, Qt.MouseButton.NoButton)
+            bench.idle()
+        window.set_tool("navigate")
+        rows[name] = times
+
+    window.objects.add()
+    stroke("object", 120, "object brush move (120 px)")
+    stroke("min", 2000, "rho brush move (2000 px)")
+
+    ticks = []
+    for _ in range(args.repeats):
+        window._edit("gamma", "gamma", gamma=float(rng.uniform(1.5, 2.5)))
+        ticks.append(timed(window.autosave.tick))
+        bench.spin(lambda: not window.autosave.busy)
+        bench.idle()
+    rows["autosave tick"] = ticks
+
+    asks, applies, undos, redos = [], [], [], []
+    for _ in range(args.repeats):
+        count = window.undo.count()
+        asks.append(timed(window.invert_rho))
+        bench.spin(lambda c=count: window.undo.count() > c)  # the job's result applied
+        bench.idle()
+        rho = np.asarray(
+            window.renderer.threads["full"].pipeline.run(
+                window.document.sources(), window.document.params, ("rho",)
+            )["rho"]
+        )
+        applies.append(timed(lambda r=rho: window.painter._invert(r)))
+        bench.idle()
+        undos.append(timed(window.undo.undo))
+        bench.idle()
+        redos.append(timed(window.undo.redo))
+        bench.idle()
+    rows["invert: asked (snapshot)"] = asks
+    rows["invert: applied"] = applies
+    rows["undo invert"] = undos
+    rows["redo invert"] = redos
+
+    print(f"\n{args.megapixels:g} MP ({w} x {h}), milliseconds on the GUI thread")
+    print(f"| {'stall source':32} | median | max |")
+    print(f"|{'-' * 34}|--------|-----|")
+    for name, times in rows.items():
+        print(f"| {name:32} | {statistics.median(times):6.0f} | {max(times):3.0f} |")
+    window.undo.setClean()
+    window.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
