@@ -30,6 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from interactive import Bench, test_photo  # noqa: E402
 
+from pencilstudio.core.brush import inverted  # noqa: E402
 from pencilstudio.gui.main_window import MainWindow  # noqa: E402
 
 
@@ -101,10 +102,11 @@ def main() -> int:
         asks.append(timed(window.invert_rho))
         bench.spin(lambda c=count: window.undo.count() > c)  # the job's result applied
         bench.idle()
-        rho = np.asarray(
+        rho = inverted(
             window.renderer.threads["full"].pipeline.run(
                 window.document.sources(), window.document.params, ("rho",)
-            )["rho"]
+            )["rho"],
+            (h, w),
         )
         applies.append(timed(lambda r=rho: window.painter._invert(r)))
         bench.idle()

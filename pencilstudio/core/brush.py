@@ -35,6 +35,8 @@ import numpy as np
 Box = tuple[int, int, int, int]
 #: Side of the tiles whose old values an edit keeps for undo.
 TILE = 128
+#: a swap goes through a buffer of this size, which stays in the cores' caches
+SWAP_BYTES = 1 << 18
 
 
 @dataclass(frozen=True)
@@ -232,9 +234,7 @@ class Patch:
 
     def swap(self) -> Box:
         for layer, (y0, y1, x0, x1), stored in self.tiles:
-            current = layer[y0:y1, x0:x1].copy()
-            layer[y0:y1, x0:x1] = stored
-            stored[...] = current
+            _swap(layer[y0:y1, x0:x1], stored)
         return self.box
 
     @property
@@ -246,6 +246,20 @@ class Patch:
         """A patch holding the layers' current values inside ``box``."""
         y0, y1, x0, x1 = box
         return cls(box, [(layer, box, layer[y0:y1, x0:x1].copy()) for layer in layers])
+
+
+def inverted(rho: np.ndarray | None, shape: tuple[int, ...]) -> np.ndarray:
+    """The paint layer that makes the composed mask ``1 - rho`` everywhere: value
+    ``1 - rho`` (0 where ``rho`` is None, i.e. 1 everywhere) at full coverage.
+
+    Returns
+    -------
+    (H, W, 2) float32 ndarray
+    """
+    layer = np.empty((*shape[:2], 2), np.float32)
+    layer[..., 0] = 0.0 if rho is None else 1.0 - rho
+    layer[..., 1] = 1.0
+    return layer
 
 
 class Stroke:
@@ -363,6 +377,19 @@ class Stroke:
         ]
         self._old, self._cover, self._full = {}, {}, set()
         return Patch(self.box, tiles)
+
+
+def _swap(a: np.ndarray, b: np.ndarray) -> None:
+    """Exchange the values of two arrays of one shape, a few rows at a time through
+    a small buffer: no temporary the size of the arrays (whose fresh pages would
+    cost more than the copies), and each row read from memory once."""
+    step = max(1, SWAP_BYTES // max(a[0].nbytes, 1)) if len(a) else 1
+    buffer = np.empty((min(step, len(a)), *a.shape[1:]), a.dtype)
+    for r0 in range(0, len(a), step):
+        kept = buffer[: min(step, len(a) - r0)]
+        np.copyto(kept, a[r0 : r0 + step])
+        np.copyto(a[r0 : r0 + step], b[r0 : r0 + step])
+        np.copyto(b[r0 : r0 + step], kept)
 
 
 def _centres(box: Box) -> tuple[float, float, float, float]:

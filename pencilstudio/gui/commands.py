@@ -7,6 +7,8 @@ changed, never a whole document.
 * :class:`PatchEdit`: an edit of layers already made in place (a rho stroke,
   clear, invert; an object stroke or cut-out); it holds a
   :class:`~pencilstudio.core.brush.Patch` of the touched tiles only.
+* :class:`ReplacePaint`: the paint layer replaced whole (invert); undo and
+  redo exchange the layers themselves, no pixel copied.
 * :class:`ObjectsEdit`: the object list went from one tuple of records to
   another (the masks are shared, never copied), perhaps with a patch.
 * :class:`EditQueue`: edits that write layers in place wait for an open stroke.
@@ -90,6 +92,26 @@ class PatchEdit(QUndoCommand):
 
     def undo(self) -> None:
         self.edited(self.patch.swap())
+
+
+class ReplacePaint(QUndoCommand):
+    """The paint layer was replaced whole by ``Document.replace_paint``, which
+    returned ``other``; undo and redo put the other layer back the same way."""
+
+    def __init__(self, text: str, document: Document, other) -> None:
+        super().__init__(text)
+        self.document = document
+        self.other = other
+        self._applied = True
+
+    def redo(self) -> None:
+        if self._applied:  # the first redo: already done
+            self._applied = False
+            return
+        self.other = self.document.replace_paint(self.other)
+
+    def undo(self) -> None:
+        self.other = self.document.replace_paint(self.other)
 
 
 class ObjectsEdit(QUndoCommand):

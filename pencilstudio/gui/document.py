@@ -174,6 +174,19 @@ class Document(QObject):
             self.paint = np.zeros((*self.image.shape[:2], 2), np.float32)
         return self.paint
 
+    def replace_paint(self, layer: np.ndarray) -> np.ndarray | None:
+        """Make ``layer`` (float32 (H, W, 2)) the paint layer: an edit of all of it,
+        by reference (no pixel copied). Returns the layer it replaces.
+
+        Edits of the layer in place name it by identity (brush patches): they go
+        on meeting the layer they were made on as long as replacing layers is
+        undone in order (:class:`~pencilstudio.gui.commands.ReplacePaint`).
+        """
+        old, self.paint = self.paint, layer
+        h, w = layer.shape[:2]
+        self.paint_edited((0, h, 0, w))
+        return old
+
     def paint_edited(self, box: Box | None) -> None:
         """Call after changing :attr:`paint` in place inside ``box``."""
         self.revision["paint"] = next(_revisions)

@@ -18,6 +18,7 @@ from PySide6.QtWidgets import (
 )
 
 from pencilstudio import engine
+from pencilstudio.core.brush import inverted
 from pencilstudio.core.params import Params
 from pencilstudio.errors import PencilError
 from pencilstudio.gui.about_dialog import AboutDialog
@@ -539,11 +540,12 @@ class MainWindow(QMainWindow):
             return
         sources, params = self.document.snapshot().sources, self.document.params
 
-        def full_rho():
+        def full_rho():  # and the paint layer it inverts to, ready to swap in
             with self.renderer.full_pipeline() as pipeline:
-                return engine.render(sources, params, ("rho",), pipeline=pipeline)["rho"]
+                rho = engine.render(sources, params, ("rho",), pipeline=pipeline)["rho"]
+            return inverted(rho, sources.image.shape)
 
-        self.jobs.run(full_rho, self.painter.invert)  # (applied once no stroke is open)
+        self.jobs.run(full_rho, self.painter.apply_inverted)  # (once no stroke is open)
 
     # -- view ------------------------------------------------------------------------------
     def set_view(self, view: str) -> None:

@@ -11,8 +11,8 @@ import numpy as np
 from PySide6.QtCore import QObject, QPointF, Signal
 from PySide6.QtGui import QUndoStack
 
-from pencilstudio.core.brush import Brush, Patch, Stroke, bounding_box
-from pencilstudio.gui.commands import EditQueue, PatchEdit
+from pencilstudio.core.brush import Brush, Patch, Stroke, bounding_box, inverted
+from pencilstudio.gui.commands import EditQueue, PatchEdit, ReplacePaint
 from pencilstudio.gui.document import Document
 
 #: brush mode -> painted rho value (None erases back to the automatic rho)
@@ -164,16 +164,19 @@ class Painter(QObject):
     def invert(self, rho: np.ndarray | None) -> None:
         """Paint ``1 - rho`` everywhere, given the composed rho (None: all 1) of the
         state it was asked in; once no stroke is open."""
-        self.edits.apply(lambda: self._invert(rho))
+        if self.document.image is not None:
+            self.apply_inverted(inverted(rho, self.document.image.shape))
 
-    def _invert(self, rho: np.ndarray | None) -> None:
+    def apply_inverted(self, layer: np.ndarray) -> None:
+        """Make ``layer`` (from :func:`~pencilstudio.core.brush.inverted`, which a job
+        can run) the paint layer, as the undo step "Invert ρ"; once no stroke is
+        open. The layers themselves are exchanged: no copy on the GUI thread.
+        ``layer`` is taken over."""
+        self.edits.apply(lambda: self._invert(layer))
+
+    def _invert(self, layer: np.ndarray) -> None:
         if self.document.image is None:
             return
-        layer = self.document.ensure_paint()
-        h, w = layer.shape[:2]
-        box = (0, h, 0, w)
-        patch = Patch.of_box([layer], box)
-        layer[..., 0] = 0.0 if rho is None else 1.0 - rho
-        layer[..., 1] = 1.0
-        self.document.paint_edited(box)
-        self.undo.push(PatchEdit("Invert ρ", patch, self.document.paint_edited))
+        self.document.ensure_paint()  # (undone, the layer is an empty one, as before)
+        old = self.document.replace_paint(layer)
+        self.undo.push(ReplacePaint("Invert ρ", self.document, old))

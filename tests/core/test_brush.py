@@ -278,3 +278,24 @@ def test_a_short_move_of_a_large_brush_recomputes_a_fraction_of_its_box(monkeypa
     stroke.to((806, 603))
     box = segment_box(layer.shape, (800, 600), (806, 603), 400)
     assert 0 < sum(computed) < 0.6 * (box[1] - box[0]) * (box[3] - box[2])  # (was all)
+
+
+def test_a_swap_in_row_chunks_exchanges_exactly(monkeypatch):
+    from pencilstudio.core import brush as brush_module
+
+    monkeypatch.setattr(brush_module, "SWAP_BYTES", 3 * 37 * 2 * 4 + 5)  # three rows a chunk
+    rng = np.random.default_rng(7)
+    layer = rng.random((50, 80, 2), dtype=np.float32)
+    mask = rng.random((50, 80)) > 0.5
+    before, mask_before = layer.copy(), mask.copy()
+    box = (3, 53, 10, 47)  # (clipped to the layer at 50 rows)
+    patch = Patch.of_box([layer, mask], box)
+    layer[3:50, 10:47] = 0.25
+    mask[3:50, 10:47] = ~mask[3:50, 10:47]
+    after, mask_after = layer.copy(), mask.copy()
+    assert patch.swap() == box
+    np.testing.assert_array_equal(layer, before)
+    np.testing.assert_array_equal(mask, mask_before)
+    patch.swap()
+    np.testing.assert_array_equal(layer, after)
+    np.testing.assert_array_equal(mask, mask_after)

@@ -81,13 +81,13 @@ def test_invert_arriving_during_a_rho_stroke_waits_and_undo_never_lies(
     mouse(ui, w, Move, (400, 330))
     held.release()
     qtbot.waitUntil(lambda: w.edits.waiting == 1, timeout=20000)  # it arrived mid-stroke
-    paint = w.document.paint
+    paint = w.document.paint  # the layer the stroke paints
     assert not paint[0:200, 0:200, 1].any()  # not applied under the open stroke
     mouse(ui, w, Move, (600, 360))
     mouse(ui, w, Release, (600, 360))
     assert w.edits.waiting == 0
     assert [w.undo.text(i) for i in range(w.undo.count())] == ["Paint ρ → 0", "Invert ρ"]
-    final = paint.copy()
+    final = w.document.paint.copy()
     assert (final[..., 1] == 1).all()  # inverted everywhere, after the stroke
 
     # the stroke alone, painted on an empty layer, is what undoing the invert leaves
@@ -96,11 +96,12 @@ def test_invert_arriving_during_a_rho_stroke_waits_and_undo_never_lies(
     for p in points:
         stroke.to(p)
     w.undo.undo()
+    assert w.document.paint is paint
     np.testing.assert_array_equal(paint, alone)
     w.undo.undo()
     assert not paint.any()  # everything undone: nothing painted, at any opacity
     redo_all(w)
-    np.testing.assert_array_equal(paint, final)
+    np.testing.assert_array_equal(w.document.paint, final)
 
 
 def test_undo_pressed_during_a_stroke_waits_for_it(opened, ui):

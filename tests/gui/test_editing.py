@@ -180,6 +180,39 @@ def test_eraser_clear_and_invert(opened, qtbot, ui):
     assert (opened.document.paint[..., 1] == 0).all()
 
 
+def test_invert_exchanges_layers_and_undo_and_redo_stay_exact(opened, qtbot, ui):
+    """Invert replaces the paint layer whole, undo puts the old one back (the same
+    array, so the strokes before it still undo in it), and the drawings match."""
+    w = opened
+    w.brush.update(size=50, hardness=0.5, opacity=0.7)
+    drawing = paint_stroke(w, qtbot, ui, [(200, 200), (420, 260)])["full"].image.copy()
+    first = w.document.paint
+    painted = first.copy()
+    shown = ui.wait_frames(qtbot, w, w.mask.invert_action.trigger)
+    inverted = w.document.paint
+    assert inverted is not first and (inverted[..., 1] == 1).all()
+    assert w.undo.text(w.undo.index() - 1) == "Invert ρ"
+    # painted toward 0 at opacity 0.7 (rho 0.3): 0.7 now
+    assert inverted[230, 310, 0] == pytest.approx(0.7, abs=1e-5)
+    assert shown["full"].layers["rho"][230, 310] == pytest.approx(0.7, abs=1e-5)
+    last = paint_stroke(w, qtbot, ui, [(600, 400), (650, 420)], tool="max")["full"].image.copy()
+    after = inverted.copy()
+
+    ui.wait_frames(qtbot, w, w.undo.undo)  # the second stroke, in the inverted layer
+    shown = ui.wait_frames(qtbot, w, w.undo.undo)  # the invert
+    assert w.document.paint is first
+    np.testing.assert_array_equal(first, painted)
+    np.testing.assert_array_equal(shown["full"].image, drawing)
+    w.undo.undo()
+    assert not first.any()
+    w.undo.redo()
+    ui.wait_frames(qtbot, w, w.undo.redo)
+    shown = ui.wait_frames(qtbot, w, w.undo.redo)
+    assert w.document.paint is inverted
+    np.testing.assert_array_equal(inverted, after)
+    np.testing.assert_array_equal(shown["full"].image, last)
+
+
 def test_brush_size_keys_and_overlay_key(opened, qtbot):
     opened.brush.update(size=40)
     opened.mask.grow_action.trigger()
