@@ -11,12 +11,14 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import sys
+import weakref
 from pathlib import Path
 
 import numpy as np
 from PySide6.QtCore import QObject, Signal
 
-from pencilstudio.core.brush import Box
+from pencilstudio.core.brush import Box, tile_box, tiles_of
 from pencilstudio.core.objects import SceneObject
 from pencilstudio.core.params import Params
 from pencilstudio.core.pipeline import Sources
@@ -41,6 +43,45 @@ class Snapshot:
         """The project this state saves as."""
         paint = self.sources.rho_paint
         return project_from(self.photo, self.photo_name, self.params, paint, self.objects)
+
+
+class _Mirror:
+    """A read-only copy of one layer for snapshots, kept between them: the next
+    snapshot copies only the tiles edited since, unless a snapshot still holds the
+    copy (a job reading it), when a fresh copy is made instead."""
+
+    def __init__(self) -> None:
+        self._layer = None  # a weak reference to the layer copied
+        self.copy: np.ndarray | None = None
+        self._dirty: set | None = set()  # tiles edited since (None: all)
+
+    def edited(self, box: Box | None) -> None:
+        if self.copy is None or self._dirty is None:
+            return
+        if box is None:
+            self._dirty = None
+        elif box[0] < box[1] and box[2] < box[3]:
+            self._dirty.update(tiles_of(box))
+
+    def take(self, layer: np.ndarray) -> np.ndarray:
+        """The layer as it is now, as a read-only array nobody writes."""
+        copy = self.copy
+        # (held elsewhere when more than the attribute, ``copy`` and getrefcount's argument
+        # refer to it: a snapshot, or a view of it, is alive)
+        if copy is None or self._layer() is not layer or sys.getrefcount(copy) > 3:
+            self.copy = copy = layer.copy()
+            self._layer = weakref.ref(layer)
+        else:
+            copy.flags.writeable = True
+            if self._dirty is None:
+                np.copyto(copy, layer)
+            else:
+                for key in self._dirty:
+                    y0, y1, x0, x1 = tile_box(layer.shape, key)
+                    copy[y0:y1, x0:x1] = layer[y0:y1, x0:x1]
+        self._dirty = set()
+        copy.flags.writeable = False
+        return copy
 
 
 class Document(QObject):
@@ -72,6 +113,7 @@ class Document(QObject):
         self.objects: tuple[SceneObject, ...] = ()  # farthest first
         self.labels: np.ndarray | None = None  # depth labels of the visible objects
         self.revision = {"image": 0, "paint": 0, "labels": 0}
+        self._mirrors: dict[int, _Mirror] = {}  # the snapshots' copies, by id of the layer
 
     # -- queries ----------------------------------------------------------------
     @property
@@ -94,12 +136,32 @@ class Document(QObject):
         )
 
     def snapshot(self) -> Snapshot:
-        """The document as it is now (strokes keep changing the live layers in place)."""
+        """The document as it is now (strokes keep changing the live layers in place).
+
+        Its paint layer and masks are read-only copies that nothing writes. They are
+        kept for the next snapshot, which copies only the tiles edited since
+        (announced by :meth:`paint_edited` and :meth:`masks_edited`) if nothing
+        holds the last one any more: an autosave costs the GUI thread what changed.
+        """
+        layers = [o.mask for o in self.objects]
+        if self.paint is not None:
+            layers.append(self.paint)
+        mirrors = {id(a): self._mirrors.get(id(a)) or _Mirror() for a in layers}
+        self._mirrors = mirrors  # (those of layers gone go)
         sources = self.sources()
         if sources.rho_paint is not None:
-            sources = dataclasses.replace(sources, rho_paint=sources.rho_paint.copy())
-        objects = tuple(dataclasses.replace(o, mask=o.mask.copy()) for o in self.objects)
+            paint = mirrors[id(self.paint)].take(self.paint)
+            sources = dataclasses.replace(sources, rho_paint=paint)
+        objects = tuple(
+            dataclasses.replace(o, mask=mirrors[id(o.mask)].take(o.mask)) for o in self.objects
+        )
         return Snapshot(sources, self.params, objects, self.photo_bytes, self.photo_name)
+
+    def _edited(self, layers, box: Box | None) -> None:
+        for layer in layers:
+            mirror = self._mirrors.get(id(layer))
+            if mirror is not None:
+                mirror.edited(box)
 
     # -- edits --------------------------------------------------------------------
     def set_photo(
@@ -127,6 +189,7 @@ class Document(QObject):
         self.photo_name = self.path.name if self.path is not None else ""
         self.photo_bytes = photo_bytes
         self.paint = paint
+        self._mirrors = {}
         self.objects = tuple(_writable(o) for o in objects)
         self.labels = labels_from_masks(
             [o.mask for o in self.objects], [o.visible for o in self.objects]
@@ -189,6 +252,8 @@ class Document(QObject):
 
     def paint_edited(self, box: Box | None) -> None:
         """Call after changing :attr:`paint` in place inside ``box``."""
+        if self.paint is not None:
+            self._edited([self.paint], box)
         self.revision["paint"] = next(_revisions)
         self.paintChanged.emit(box)
 
@@ -198,6 +263,7 @@ class Document(QObject):
         from pencilstudio.core.objects import labels_from_masks
 
         self.objects = tuple(objects)
+        self._edited([o.mask for o in self.objects], None)  # (an undo may have swapped pixels)
         self.labels = labels_from_masks(
             [o.mask for o in self.objects], [o.visible for o in self.objects]
         )
@@ -215,6 +281,7 @@ class Document(QObject):
         if box is None or self.labels is None:
             self.set_objects(self.objects)
             return
+        self._edited([o.mask for o in self.objects], box)
         y0, y1, x0, x1 = box
         part = labels_from_masks(
             [o.mask[y0:y1, x0:x1] for o in self.objects], [o.visible for o in self.objects]

@@ -1,0 +1,94 @@
+"""Snapshots of the document (autosave, invert) copy only what changed since the
+last one, and never hand out an array that is still written."""
+
+import dataclasses
+import weakref
+
+import numpy as np
+import pytest
+
+from pencilstudio.core.brush import Brush, Stroke
+from pencilstudio.core.objects import SceneObject
+from pencilstudio.gui.document import Document
+
+
+@pytest.fixture
+def doc(qapp):
+    d = Document()
+    rng = np.random.default_rng(0)
+    d.set_photo(rng.random((300, 420, 3), dtype=np.float32))
+    d.ensure_paint()
+    mask = np.zeros((300, 420), bool)
+    d.set_objects([SceneObject(name="a", mask=mask, colour=(200, 30, 30), visible=True)])
+    return d
+
+
+def stroke(doc, points, radius=20):
+    s = Stroke(doc.paint, Brush(radius=radius, target=0.0))
+    for p in points:
+        doc.paint_edited(s.to(p))
+    s.finish()
+
+
+def check(doc, snap):
+    np.testing.assert_array_equal(snap.sources.rho_paint, doc.paint)
+    for o, kept in zip(doc.objects, snap.objects, strict=True):
+        np.testing.assert_array_equal(kept.mask, o.mask)
+        assert kept.mask is not o.mask and not kept.mask.flags.writeable
+    assert snap.sources.rho_paint is not doc.paint
+    assert not snap.sources.rho_paint.flags.writeable
+
+
+def test_a_snapshot_is_the_document_as_it_was(doc):
+    stroke(doc, [(50, 50), (200, 80)])
+    first = doc.snapshot()
+    check(doc, first)
+    kept = first.sources.rho_paint.copy()
+    stroke(doc, [(300, 200), (350, 250)])  # edits go on while a job holds it
+    np.testing.assert_array_equal(first.sources.rho_paint, kept)
+    second = doc.snapshot()  # the first is still held: a copy of its own
+    assert second.sources.rho_paint is not first.sources.rho_paint
+    check(doc, second)
+    np.testing.assert_array_equal(first.sources.rho_paint, kept)
+
+
+def test_the_next_snapshot_reuses_the_last_copy_and_copies_the_edited_tiles(doc):
+    stroke(doc, [(60, 60)])
+    snap = doc.snapshot()
+    array = snap.sources.rho_paint
+    # a mark in the copy where nothing will be edited: a whole copy would lose it
+    array.flags.writeable = True
+    array[290, 5] = 7.0
+    paint, mask = weakref.ref(array), weakref.ref(snap.objects[0].mask)
+    del snap, array  # the autosave is written
+    stroke(doc, [(300, 150), (380, 240)])
+    doc.objects[0].mask[10:40, 200:260] = True
+    doc.masks_edited((10, 40, 200, 260))
+    again = doc.snapshot()
+    assert again.sources.rho_paint is paint() and again.objects[0].mask is mask()  # reused
+    kept = again.sources.rho_paint
+    assert kept[290, 5, 0] == 7.0  # only the edited tiles were copied
+    kept.flags.writeable = True
+    kept[290, 5] = doc.paint[290, 5]
+    kept.flags.writeable = False
+    check(doc, again)
+
+
+def test_undoing_a_list_edit_or_replacing_a_layer_is_seen(doc):
+    snap = doc.snapshot()
+    del snap
+    # pixels swapped back by an undo of a list edit: announced by set_objects only
+    doc.objects[0].mask[100:150, 100:150] = True
+    doc.set_objects(doc.objects)
+    check(doc, doc.snapshot())
+    # the paint layer replaced whole (invert)
+    doc.replace_paint(np.full_like(doc.paint, 0.5))
+    check(doc, doc.snapshot())
+    # a new object, and another photo
+    obj = SceneObject(name="b", mask=np.ones((300, 420), bool), colour=(0, 0, 200), visible=True)
+    doc.set_objects([*doc.objects, obj])
+    check(doc, doc.snapshot())
+    doc.set_photo(np.zeros((300, 420, 3), np.float32), paint=np.ones((300, 420, 2), np.float32))
+    snap = doc.snapshot()
+    assert (snap.sources.rho_paint == 1).all() and snap.objects == ()
+    assert dataclasses.replace(snap).photo_name == ""
