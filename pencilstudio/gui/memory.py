@@ -9,7 +9,9 @@ memory never more than its share.
 glibc keeps the blocks of freed arrays for reuse (in several arenas, one per
 thread that allocated), so a process that allocates and frees many layers
 holds far more than it uses. :func:`release_freed` hands them back to the
-system (``malloc_trim``); it does nothing where glibc is not the allocator.
+system (``malloc_trim``) beyond what the next render will reuse; it does
+nothing where glibc is not the allocator. (``M_MMAP_THRESHOLD``, which maps
+every large array afresh, held about as little but made renders 25 % slower.)
 """
 
 from __future__ import annotations
@@ -33,6 +35,9 @@ FULL_SHARE = 0.25
 PREVIEW_SHARE = 0.05
 #: assumed when the system does not say (an 8 GB laptop)
 DEFAULT_RAM = 8 << 30
+#: free memory the allocator may keep after a render, for the next one to reuse
+#: (trimming all of it made 12 MP re-renders slower here, 0.56 -> 0.60-0.72 s: fresh pages)
+KEEP_FREED = 256 << 20
 
 
 def physical_memory() -> int:
@@ -91,28 +96,51 @@ def preview_budget(shape: tuple[int, ...], ram: int | None = None) -> int:
     return cache_budget(shape, layers=PREVIEW_LAYERS, share=PREVIEW_SHARE, ram=ram)
 
 
-def _malloc_trim():
-    """glibc's ``malloc_trim``, or None where there is none (macOS, Windows, musl)."""
+class _MallInfo2(ctypes.Structure):
+    _fields_ = [
+        (name, ctypes.c_size_t)
+        for name in (
+            "arena ordblks smblks hblks hblkhd usmblks fsmblks uordblks fordblks keepcost"
+        ).split()
+    ]
+
+
+def _glibc():
+    """glibc's ``malloc_trim`` and ``mallinfo2`` (None for one it lacks), or
+    (None, None) where glibc is not the C library (macOS, Windows, musl)."""
     if not sys.platform.startswith("linux"):
-        return None
+        return None, None
     try:
         libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
         trim = libc.malloc_trim
     except (OSError, AttributeError):
-        return None
+        return None, None
     trim.argtypes = [ctypes.c_size_t]
     trim.restype = ctypes.c_int
-    return trim
+    info = getattr(libc, "mallinfo2", None)  # (glibc 2.33 and later)
+    if info is not None:
+        info.restype = _MallInfo2
+    return trim, info
 
 
-_TRIM = _malloc_trim()
+_TRIM, _INFO = _glibc()
 
 
-def release_freed() -> bool:
+def freed_bytes() -> int | None:
+    """Bytes the allocator holds free in its arenas (None where it cannot say)."""
+    return None if _INFO is None else _INFO().fordblks
+
+
+def release_freed(keep: int = 0) -> bool:
     """Give the memory of freed arrays back to the system (glibc ``malloc_trim(0)``,
-    which releases the free pages of every arena). Returns whether it could; it
-    costs a few milliseconds, so call it off the GUI thread after big frees."""
+    which releases the free pages of every arena), unless the allocator holds no
+    more than ``keep`` bytes free: those it reuses without faulting pages in
+    again. Returns whether it trimmed; it costs a few milliseconds, so call it
+    off the GUI thread after big frees."""
     if _TRIM is None:
+        return False
+    free = freed_bytes()
+    if free is not None and free <= keep:
         return False
     _TRIM(0)  # (ctypes lets go of the GIL meanwhile)
     return True

@@ -33,7 +33,7 @@ from pencilstudio.core.brush import Box, union
 from pencilstudio.core.params import Params
 from pencilstudio.core.pipeline import LAYERS, Cancelled, Pipeline, Sources
 from pencilstudio.gui.jobs import describe
-from pencilstudio.gui.memory import release_freed
+from pencilstudio.gui.memory import KEEP_FREED, release_freed
 
 #: Overlay colours of the rho mask: toward 0 (the minimal operator) and toward 1.
 OVERLAY_RGB = (255, 96, 32)
@@ -288,7 +288,7 @@ class RenderThread(QThread):
                 self._cond.notify_all()
         # what the render freed (its temporaries, what its results pushed out of the
         # cache) goes back to the system rather than staying with the allocator
-        release_freed()
+        release_freed(KEEP_FREED)
         self.settled.emit(request.generation)
         return True
 

@@ -50,9 +50,17 @@ def test_physical_memory_is_the_machines(monkeypatch):
     assert memory.physical_memory() == memory.DEFAULT_RAM
 
 
-def test_release_freed_is_harmless():
-    # glibc here (Linux): it trims; elsewhere it says it could not
-    assert memory.release_freed() is (memory._TRIM is not None)
+def test_release_freed_trims_what_is_free_beyond_what_it_may_keep():
+    if memory._TRIM is None:  # not glibc: nothing to do, and it says so
+        assert memory.release_freed() is False
+        return
+    blocks = [np.ones(1 << 17) for _ in range(64)]  # 1 MiB each, on the heap
+    del blocks[::2]
+    free = memory.freed_bytes()
+    assert free is None or free > 0
+    if free is not None:
+        assert memory.release_freed(keep=free + (1 << 30)) is False
+    assert memory.release_freed() is True
 
 
 def test_the_caches_are_budgeted_for_the_photo_and_emptied_for_the_next(
