@@ -201,21 +201,32 @@ def _quiet(mode, context, message) -> None:
         print(message, file=sys.stderr)
 
 
-def main() -> int:
+def start_editor(megapixels: float, prefix: str, noise: float = 0.0, **options):
+    """The window (1280 x 820, offscreen, settings in a temporary folder; ``options``
+    go to MainWindow, an ``autosave_dir`` inside that folder), its Bench, and a test
+    photo of ``megapixels`` not yet opened."""
     qInstallMessageHandler(_quiet)
+    app = QApplication.instance() or QApplication([])
+    folder = Path(tempfile.mkdtemp(prefix=prefix))
+    photo = test_photo(folder / "photo.jpg", megapixels, noise)
+    if "autosave_dir" in options:
+        options["autosave_dir"] = folder / options["autosave_dir"]
+    window = MainWindow(
+        QSettings(str(folder / "settings.ini"), QSettings.Format.IniFormat), **options
+    )
+    window.resize(1280, 820)
+    window.show()
+    return window, Bench(app, window), photo
+
+
+def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--megapixels", type=float, default=12.0)
     parser.add_argument("--repeats", type=int, default=7)
     parser.add_argument("--noise", type=float, default=0.0, help="grain per channel (0.05)")
     args = parser.parse_args()
 
-    app = QApplication.instance() or QApplication([])
-    folder = Path(tempfile.mkdtemp(prefix="pencilstudio-bench-"))
-    photo = test_photo(folder / "photo.jpg", args.megapixels, args.noise)
-    window = MainWindow(QSettings(str(folder / "settings.ini"), QSettings.Format.IniFormat))
-    window.resize(1280, 820)
-    window.show()
-    bench = Bench(app, window)
+    window, bench, photo = start_editor(args.megapixels, "pencilstudio-bench-", args.noise)
     t0 = time.perf_counter()
     window.open_photo(photo)
     opened = time.perf_counter() - t0

@@ -13,22 +13,18 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
 
 import numpy as np  # noqa: E402
-from PySide6.QtCore import QEvent, QPointF, QSettings, Qt  # noqa: E402
-from PySide6.QtWidgets import QApplication  # noqa: E402
+from PySide6.QtCore import QEvent, QPointF, Qt  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from interactive import Bench, test_photo  # noqa: E402
-
-from pencilstudio.gui.main_window import MainWindow  # noqa: E402
+from interactive import start_editor  # noqa: E402
 
 TEXTURES = ("hatching", "crosshatch", "grain", "tooth", "none")
 
@@ -49,17 +45,9 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
 
-    app = QApplication.instance() or QApplication([])
-    folder = Path(tempfile.mkdtemp(prefix="pencilstudio-memory-"))
-    photo = test_photo(folder / "photo.jpg", args.megapixels)
-    window = MainWindow(
-        QSettings(str(folder / "settings.ini"), QSettings.Format.IniFormat),
-        autosave_dir=folder / "autosave",
-        autosave_ms=5000,
+    window, bench, photo = start_editor(
+        args.megapixels, "pencilstudio-memory-", autosave_dir="autosave", autosave_ms=5000
     )
-    window.resize(1280, 820)
-    window.show()
-    bench = Bench(app, window)
     window.open_photo(photo)
     bench.idle()
     print(f"opened {args.megapixels:g} MP: RSS {status_mb('VmRSS'):.0f} MB", flush=True)

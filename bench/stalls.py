@@ -15,23 +15,20 @@ import argparse
 import os
 import statistics
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
 
 import numpy as np  # noqa: E402
-from PySide6.QtCore import QEvent, QPointF, QSettings, Qt  # noqa: E402
-from PySide6.QtWidgets import QApplication  # noqa: E402
+from PySide6.QtCore import QEvent, QPointF, Qt  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from interactive import Bench, test_photo  # noqa: E402
+from interactive import start_editor  # noqa: E402
 
 from pencilstudio.core.brush import inverted  # noqa: E402
-from pencilstudio.gui.main_window import MainWindow  # noqa: E402
 
 
 def timed(action) -> float:
@@ -46,17 +43,9 @@ def main() -> int:
     parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args()
 
-    app = QApplication.instance() or QApplication([])
-    folder = Path(tempfile.mkdtemp(prefix="pencilstudio-stalls-"))
-    photo = test_photo(folder / "photo.jpg", args.megapixels)
-    window = MainWindow(
-        QSettings(str(folder / "settings.ini"), QSettings.Format.IniFormat),
-        autosave_dir=folder / "autosave",
-        autosave_ms=10**8,
+    window, bench, photo = start_editor(
+        args.megapixels, "pencilstudio-stalls-", autosave_dir="autosave", autosave_ms=10**8
     )
-    window.resize(1280, 820)
-    window.show()
-    bench = Bench(app, window)
     window.open_photo(photo)
     bench.idle()
     canvas, rows = window.canvas, {}
