@@ -255,7 +255,8 @@ def _in_strips(func, args, kwargs):
 
 
 class Pipeline:
-    """Runs the stage graph with an LRU cache bounded in bytes.
+    """Runs the stage graph with an LRU cache bounded in bytes: a run marks every
+    cached stage of its state used, so that other states' stages go first.
 
     Parameters
     ----------
@@ -350,6 +351,12 @@ class Pipeline:
         keys = self.stage_keys(sources, params)
         old_keys = self.stage_keys(update_from, params) if update_from is not None else None
         wanted = [_LAYER_STAGE[o] for o in outputs]
+        # every cached stage of this state is in use, whether this run reads it or not
+        # (a kappa edit stops at the cached outline, but the next stroke's update needs
+        # what the outline came from): the least recently used are other states'
+        for stage in STAGES:
+            if keys[stage.name] in self._cache:
+                self._cache.move_to_end(keys[stage.name])
 
         # which stages must be computed: walk back from the outputs, stop at cache hits
         values: dict[str, object] = {"image": sources.image}

@@ -8,10 +8,11 @@ memory never more than its share.
 
 glibc keeps the blocks of freed arrays for reuse (in several arenas, one per
 thread that allocated), so a process that allocates and frees many layers
-holds far more than it uses. :func:`release_freed` hands them back to the
-system (``malloc_trim``) beyond what the next render will reuse; it does
-nothing where glibc is not the allocator. (``M_MMAP_THRESHOLD``, which maps
-every large array afresh, held about as little but made renders 25 % slower.)
+holds far more than it uses. :func:`limit_arenas` keeps the arenas few, and
+:func:`release_freed` hands free blocks back to the system (``malloc_trim``)
+beyond what the next render will reuse, once renders pause; both do nothing
+where glibc is not the allocator. (``M_MMAP_THRESHOLD``, which maps every large
+array afresh, held about as little but made 12 MP renders 25 % slower.)
 """
 
 from __future__ import annotations
@@ -23,21 +24,28 @@ import sys
 
 #: bytes per pixel of one colour layer (float32 RGB)
 LAYER_BYTES = 3 * 4
-#: full-size colour layers the full-resolution cache holds: one render's stages
-#: (about seven layers' worth) and a little more, so that the stages upstream of
-#: an edit (the texture solve above all) stay while the edited ones are redone
-FULL_LAYERS = 8
-#: preview-size layers the preview cache holds (it is small: keep several states,
-#: so that a slider dragged back and forth hits the cache)
-PREVIEW_LAYERS = 24
+#: full-size colour layers the full-resolution cache holds: one state's stages
+#: (7.9 layers' worth, 8.5 with rho: the strokes and their canvas are 13 bytes a
+#: pixel each) and the largest stage an edit recomputes, while the previous state's
+#: are evicted (the pipeline evicts other states' stages first)
+FULL_LAYERS = 10
+#: preview-size layers the preview cache holds: two states, so that a slider
+#: dragged back and forth often hits the cache
+PREVIEW_LAYERS = 16
 #: the largest share of physical memory each cache may take
 FULL_SHARE = 0.25
 PREVIEW_SHARE = 0.05
 #: assumed when the system does not say (an 8 GB laptop)
 DEFAULT_RAM = 8 << 30
-#: free memory the allocator may keep after a render, for the next one to reuse
-#: (trimming all of it made 12 MP re-renders slower here, 0.56 -> 0.60-0.72 s: fresh pages)
+#: free memory the allocator may keep for the next render to reuse (returned, a
+#: render's arrays fault their pages in afresh: trimming after every render made
+#: the full-size drawing after a 12 MP gamma drag 150-220 -> 370 ms here)
 KEEP_FREED = 256 << 20
+#: seconds without a render after which the freed memory goes back to the system
+IDLE_TRIM_S = 1.0
+#: malloc arenas: glibc makes up to eight per core, one for each thread that
+#: allocates, and a block freed in one serves no other thread's next array
+ARENAS = 2
 
 
 def physical_memory() -> int:
@@ -106,24 +114,32 @@ class _MallInfo2(ctypes.Structure):
 
 
 def _glibc():
-    """glibc's ``malloc_trim`` and ``mallinfo2`` (None for one it lacks), or
-    (None, None) where glibc is not the C library (macOS, Windows, musl)."""
+    """glibc's ``malloc_trim``, ``mallinfo2`` (None if it lacks it) and ``mallopt``,
+    or Nones where glibc is not the C library (macOS, Windows, musl)."""
     if not sys.platform.startswith("linux"):
-        return None, None
+        return None, None, None
     try:
         libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
         trim = libc.malloc_trim
+        libc.mallopt.argtypes = [ctypes.c_int, ctypes.c_int]
     except (OSError, AttributeError):
-        return None, None
+        return None, None, None
     trim.argtypes = [ctypes.c_size_t]
     trim.restype = ctypes.c_int
     info = getattr(libc, "mallinfo2", None)  # (glibc 2.33 and later)
     if info is not None:
         info.restype = _MallInfo2
-    return trim, info
+    return trim, info, libc.mallopt
 
 
-_TRIM, _INFO = _glibc()
+_TRIM, _INFO, _MALLOPT = _glibc()
+_M_ARENA_MAX = -8  # (malloc.h)
+
+
+def limit_arenas(arenas: int = ARENAS) -> bool:
+    """At most ``arenas`` malloc arenas from now on (glibc ``mallopt``; call it
+    before the render threads start). Returns whether the allocator took it."""
+    return _MALLOPT is not None and _MALLOPT(_M_ARENA_MAX, arenas) == 1
 
 
 def freed_bytes() -> int | None:
@@ -136,7 +152,7 @@ def release_freed(keep: int = 0) -> bool:
     which releases the free pages of every arena), unless the allocator holds no
     more than ``keep`` bytes free: those it reuses without faulting pages in
     again. Returns whether it trimmed; it costs a few milliseconds, so call it
-    off the GUI thread after big frees."""
+    off the GUI thread, when renders pause."""
     if _TRIM is None:
         return False
     free = freed_bytes()

@@ -33,7 +33,7 @@ from pencilstudio.engine import render, sources_from
 from pencilstudio.gui import preview
 from pencilstudio.gui.document import Document
 from pencilstudio.gui.jobs import Jobs
-from pencilstudio.gui.memory import full_budget, preview_budget
+from pencilstudio.gui.memory import full_budget, limit_arenas, preview_budget
 from pencilstudio.gui.worker import Frame, RenderRequest, RenderThread, half_size, to_bgrx
 
 FULL_DELAY_MS = 300
@@ -70,6 +70,7 @@ class Renderer(QObject):
         self._gesture = False  # a drag or stroke under way
         self._preview_busy = False
         self._preview_held = False
+        limit_arenas()  # (before the render threads allocate)
         self.threads = {
             # (budgeted when a photo opens)
             "preview": RenderThread("preview", cache_bytes=0),

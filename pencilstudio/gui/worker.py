@@ -33,7 +33,7 @@ from pencilstudio.core.brush import Box, union
 from pencilstudio.core.params import Params
 from pencilstudio.core.pipeline import LAYERS, Cancelled, Pipeline, Sources
 from pencilstudio.gui.jobs import describe
-from pencilstudio.gui.memory import KEEP_FREED, release_freed
+from pencilstudio.gui.memory import IDLE_TRIM_S, KEEP_FREED, release_freed
 
 #: Overlay colours of the rho mask: toward 0 (the minimal operator) and toward 1.
 OVERLAY_RGB = (255, 96, 32)
@@ -187,6 +187,7 @@ class RenderThread(QThread):
         self._last_frame: Frame | None = None  # the base's, to patch box updates into
         self._rho_key: str | None = None  # the cache key of its rho
         self._budget: int | None = None  # a new cache budget, set when the pipeline is free
+        self._trimmed = True  # nothing rendered since the freed memory was returned
         self.running_generation: int | None = None
 
     # -- GUI thread -----------------------------------------------------------
@@ -270,7 +271,16 @@ class RenderThread(QThread):
         thread); False once the thread is stopping."""
         with self._cond:
             while not self._stopping and (self._pending is None or self._borrowers or self._lent):
-                self._cond.wait()
+                if not self._cond.wait(None if self._trimmed else IDLE_TRIM_S):
+                    # renders paused: what they freed goes back to the system (while
+                    # they go on, the next one reuses it without faulting pages in)
+                    self._trimmed = True
+                    self._cond.release()  # (submit must not wait for it)
+                    try:
+                        release_freed(KEEP_FREED)
+                    finally:
+                        self._cond.acquire()
+            self._trimmed = False
             if self._stopping:
                 return False
             request, self._pending = self._pending, None
@@ -286,9 +296,6 @@ class RenderThread(QThread):
                 self._rendering = False
                 self._apply_budget()
                 self._cond.notify_all()
-        # what the render freed (its temporaries, what its results pushed out of the
-        # cache) goes back to the system rather than staying with the allocator
-        release_freed(KEEP_FREED)
         self.settled.emit(request.generation)
         return True
 

@@ -268,3 +268,28 @@ def test_pointwise_stages_in_strips_equal_whole_images(monkeypatch, texture, sat
     whole = Pipeline(cache_bytes=0).run(sources, params)
     for name in LAYERS:
         np.testing.assert_allclose(strips[name], whole[name], atol=1e-6)
+
+
+def test_a_cache_that_fits_one_state_keeps_it_whole_through_edits(image, texture):
+    """The cache evicts other states' stages first: with room for one state and a
+    little more, a kappa edit then a stroke's region update recompute only their
+    own stages (not the outline operators a kappa run never reads)."""
+    paint = np.zeros((H, W, 2), np.float32)
+    sources = Sources(image, texture, rho_paint=paint.copy())
+    probe = Pipeline(cache_bytes=1 << 30)
+    probe.run(sources, Params())
+    pipe = Pipeline(cache_bytes=probe._cached_bytes + H * W * 12)  # a state + one layer
+    pipe.run(sources, Params())
+    for k, kappa in enumerate([0.2, 0.25, 0.3, 0.12]):
+        assert run(pipe, sources, Params(kappa=kappa)) == [*TONE, "drawing"]
+        box = (4 * k, 4 * k + 6, 10, 20)
+        paint[box[0] : box[1], box[2] : box[3]] = (k % 2, 0.9)
+        painted = Sources(image, texture, rho_paint=paint.copy())
+        pipe.run(painted, Params(kappa=kappa), update_from=sources, box=box)
+        assert pipe.last_computed == [*OUTLINE, "drawing"]
+        sources = painted
+    full = Pipeline(cache_bytes=0).run(sources, Params(kappa=0.12))
+    out = pipe.run(sources, Params(kappa=0.12))
+    assert pipe.last_computed == []
+    for name in LAYERS:
+        np.testing.assert_array_equal(out[name], full[name])

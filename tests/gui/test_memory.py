@@ -102,3 +102,28 @@ def test_a_rebudget_waits_for_the_running_render(qtbot):
         thread._rendering = False
         thread._apply_budget()
     assert thread.pipeline.cache_bytes == 123 and not thread.pipeline._cache
+
+
+def test_the_arenas_are_limited_where_glibc_allocates():
+    assert memory.limit_arenas() is (memory._MALLOPT is not None)
+
+
+def test_a_worker_returns_freed_memory_once_renders_pause(qtbot, monkeypatch):
+    from pencilstudio.gui import worker
+
+    trims = []
+    monkeypatch.setattr(worker, "IDLE_TRIM_S", 0.01)
+    monkeypatch.setattr(worker, "release_freed", lambda keep: trims.append(keep))
+    thread = worker.RenderThread("test", cache_bytes=0)
+    thread.start()
+    try:
+        qtbot.wait(100)
+        assert trims == []  # nothing was rendered: nothing to return
+        thread._trimmed = False  # (as after a render)
+        with thread._cond:
+            thread._cond.notify_all()
+        qtbot.waitUntil(lambda: trims == [memory.KEEP_FREED])
+        qtbot.wait(100)
+        assert trims == [memory.KEEP_FREED]  # once per pause
+    finally:
+        thread.stop()
