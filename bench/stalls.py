@@ -3,10 +3,10 @@
     python bench/stalls.py [--megapixels 4] [--repeats 5]
 
 Each handler is timed where it runs, on the GUI thread of the real window
-(offscreen): a mouse move of the object brush, a mouse move of a 2000 px rho
-brush, an autosave's tick, asking for the invert of rho and applying it, and
-undoing and redoing the invert and a large stroke. Prints the median and the
-largest of each, in milliseconds.
+(offscreen): the press and the mouse moves of the object brush and of a 2000 px
+rho brush, an autosave's tick, asking for the invert of rho and applying it, and
+undoing and redoing the invert. Prints the median and the largest of each, in
+milliseconds.
 """
 
 from __future__ import annotations
@@ -55,11 +55,17 @@ def main() -> int:
     def stroke(tool, size, name, hardness=0.5):
         window.brush.update(size=size, hardness=hardness)
         window.set_tool(tool)
-        times = []
+        times, presses = [], []
         for _ in range(args.repeats):
             x, y = rng.uniform(0.3, 0.7) * w, rng.uniform(0.3, 0.7) * h
             p = canvas.to_widget(QPointF(x, y))
-            bench.mouse(QEvent.Type.MouseButtonPress, p, Qt.MouseButton.LeftButton)
+            presses.append(
+                timed(
+                    lambda p=p: bench.mouse(
+                        QEvent.Type.MouseButtonPress, p, Qt.MouseButton.LeftButton
+                    )
+                )
+            )
             for _ in range(6):
                 p = p + QPointF(6, 3)
                 times.append(
@@ -71,11 +77,12 @@ def main() -> int:
             bench.mouse(QEvent.Type.MouseButtonRelease, p, Qt.MouseButton.NoButton)
             bench.idle()
         window.set_tool("navigate")
-        rows[name] = times
+        rows[f"{name}: press"] = presses
+        rows[f"{name}: move"] = times
 
     window.objects.add()
-    stroke("object", 120, "object brush move (120 px)")
-    stroke("min", 2000, "rho brush move (2000 px)")
+    stroke("object", 120, "object brush 120 px")
+    stroke("min", 2000, "rho brush 2000 px")
 
     ticks = []
     for _ in range(args.repeats):
