@@ -96,6 +96,7 @@ class Renderer(QObject):
         if self._small is not None and self.document.image is not None:
             shape = preview.preview_shape(self.document.image.shape, self._view_size)
             if shape != self._small["shape"]:
+                was_full = self.preview_is_full
                 # the same content at another size: same generation, so the
                 # full-size frame stays current
                 self._rebuild_small()
@@ -103,6 +104,10 @@ class Renderer(QObject):
                 self.threads["preview"].rebudget(preview_budget(shape))
                 self._preview_box = "all"
                 self._send_preview()
+                if was_full and not self.preview_is_full:
+                    # no full-size render ran while the preview was the full picture
+                    self._full_box = "all"
+                    self._send_full()
 
     def set_view(self, view: str) -> None:
         self.view = view

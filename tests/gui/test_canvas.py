@@ -1,10 +1,12 @@
 """The canvas: zoom, pan, before/after, which copy it paints from."""
 
+import cv2
 import numpy as np
 import pytest
 from PySide6.QtCore import QEvent, QPointF, Qt
 from PySide6.QtGui import QKeySequence
 from PySide6.QtTest import QTest
+from skimage import data
 
 
 def test_fit_and_actual_size(opened):
@@ -196,3 +198,27 @@ def test_painted_rho_shows_distinctly_from_the_automatic_value(opened, qtbot, ui
     untouched[150:350, 150:350] = untouched[550:750, 850:1050] = False
     assert overlay[..., 3][untouched].max() <= 130  # nothing else at full strength
     assert np.array_equal(overlay[..., 3][untouched], auto[untouched])
+
+
+def test_shrinking_a_window_that_showed_the_whole_photo_brings_the_full_size_drawing(
+    make_window, qtbot, ui, tmp_path
+):
+    """The preview was the whole photo, so no full-size render ran; once the window is
+    too small for it, the full-size drawing comes for 100 % (found by bench/soak.py)."""
+    path = tmp_path / "cat.png"
+    cv2.imwrite(str(path), cv2.resize(data.chelsea()[..., ::-1], (640, 430)))
+    window = make_window(size=(1700, 1100))
+    ui.wait_frames(qtbot, window, lambda: window.open_photo(path))
+    r = window.renderer
+    assert r.preview_is_full and "full" not in window.canvas._after
+    generation = r.generation
+    window.resize(800, 600)
+    qtbot.waitUntil(lambda: not r.preview_is_full, timeout=5000)
+    qtbot.waitUntil(
+        lambda: (
+            "full" in window.canvas._after and window.canvas._after["full"].generation == generation
+        ),
+        timeout=20000,
+    )
+    window.canvas.set_zoom(1.0)
+    assert window.canvas.shown_level() == "full"
