@@ -1,0 +1,962 @@
+"""Issue 14's soak: the real editor window, seeded random edits of every kind.
+
+    python bench/soak.py [--seed 1] [--edits 400] [--megapixels 4] [--quick]
+
+Drives :class:`pencilstudio.gui.main_window.MainWindow` offscreen with real
+mouse and keyboard events (sliders dragged by their handles, strokes pressed,
+moved and released on the canvas, shortcuts typed): kappa, gamma and texture
+strength drags, the neighbourhood, window shape, noise, texture, colour, stroke
+direction and angle, the views (keys 1-5), zoom and pan, rho strokes of random
+sizes partly off the photo, undo and redo bursts past both ends, GrabCut
+rectangles (the whole photo too) and scribbles, objects added, painted, erased,
+removed, reordered, hidden, shown and renamed, invert and clear rho, saliency
+(rho and an object), before/after, window resizes and autosaves, with 0-50 ms
+of event processing between edits so that edits land on running renders.
+
+At the end, once the renders have settled:
+
+(a) ``final``: the full-size drawing the canvas holds against a fresh
+    ``pencilstudio.engine.render`` of the document's state (params, rho paint,
+    objects) -- within 1/255;
+(b) ``undo``: everything undone -- the drawing against the first one (and the
+    document back to no paint, no objects, the first parameters);
+(c) ``redo``: everything redone -- the drawing against the final one.
+
+It records exceptions (``sys.excepthook``, logging, the window's error boxes),
+Qt warnings (``qInstallMessageHandler``), resident memory (VmRSS after 25, 50,
+75 and 100 % of the edits, VmHWM) and the longest stall of the GUI thread (a
+10 ms timer's lateness) with the edit kind that was running, and prints one
+summary line. The exit status is 1 when a check fails: a drawing off by more
+than one level, an exception, a warning, or the optional ``--max-rss-mb`` /
+``--max-stall-ms`` limits exceeded.
+
+Only ``random.Random(seed)`` and ``numpy.random.default_rng(seed)`` draw the
+edits and the photo's noise. The timing of renders is not seeded, so two runs
+of one seed make the same edits but may overlap them with renders differently.
+
+``tests/gui/test_soak.py`` runs :func:`run` briefly on a small photo.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import dataclasses
+import logging
+import math
+import os
+import random
+import sys
+import tempfile
+import time
+import traceback
+from pathlib import Path
+
+os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+
+import cv2  # noqa: E402
+import numpy as np  # noqa: E402
+from PySide6.QtCore import (  # noqa: E402
+    QEvent,
+    QObject,
+    QPoint,
+    QPointF,
+    QSettings,
+    QStandardPaths,
+    Qt,
+    QTimer,
+    QtMsgType,
+    qInstallMessageHandler,
+)
+from PySide6.QtGui import QMouseEvent, QWheelEvent  # noqa: E402
+from PySide6.QtTest import QTest  # noqa: E402
+from PySide6.QtWidgets import (  # noqa: E402
+    QApplication,
+    QPushButton,
+    QStyle,
+    QStyleOptionSlider,
+    QToolButton,
+)
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from pencilstudio import engine  # noqa: E402
+from pencilstudio.gui.worker import to_bgrx  # noqa: E402
+
+LEFT, MIDDLE, NONE = Qt.MouseButton.LeftButton, Qt.MouseButton.MiddleButton, Qt.MouseButton.NoButton
+Press, Move, Release = (
+    QEvent.Type.MouseButtonPress,
+    QEvent.Type.MouseMove,
+    QEvent.Type.MouseButtonRelease,
+)
+NO_MODS = Qt.KeyboardModifier.NoModifier
+SHIFT, CTRL = Qt.KeyboardModifier.ShiftModifier, Qt.KeyboardModifier.ControlModifier
+
+#: edit kind -> weight (how often it is drawn)
+KINDS = {
+    "kappa": 8,
+    "gamma": 6,
+    "neighbourhood": 4,
+    "window shape": 1,
+    "noise": 2,
+    "texture": 3,
+    "texture strength": 3,
+    "stroke direction": 2,
+    "stroke angle": 2,
+    "colour": 2,
+    "view": 4,
+    "zoom": 4,
+    "pan": 3,
+    "rho stroke": 14,
+    "brush keys": 1,
+    "undo burst": 7,
+    "redo burst": 5,
+    "grabcut rect": 3,
+    "grabcut scribble": 2,
+    "object add": 2,
+    "object paint": 5,
+    "object erase": 3,
+    "object remove": 1,
+    "object reorder": 2,
+    "object hide": 2,
+    "object rename": 1,
+    "object select": 1,
+    "invert rho": 2,
+    "clear rho": 1,
+    "saliency rho": 2,
+    "saliency object": 1,
+    "before/after": 2,
+    "resize": 2,
+    "autosave": 3,
+    "pause": 2,
+}
+#: Qt messages that say nothing about the editor: the offscreen platform's own
+IGNORED_QT = ("This plugin does not support",)
+TICK_MS = 10
+
+
+# -- measuring -------------------------------------------------------------------------------
+def status_mb(field: str) -> float:
+    """A memory figure of this process from /proc/self/status (VmRSS, VmHWM), MB."""
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith(field + ":"):
+                return int(line.split()[1]) / 1024
+    return float("nan")
+
+
+class StallMeter(QObject):
+    """A 10 ms timer on the GUI thread: its longest lateness, and the edit kind
+    that was running then (``kind``, set by the driver)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.kind = "start"
+        self.longest = 0.0
+        self.longest_kind = ""
+        self.stalls: list[tuple[float, str]] = []  # the five longest, longest first
+        self._last = 0.0
+        self._timer = QTimer(self, interval=TICK_MS)
+        self._timer.setTimerType(Qt.TimerType.PreciseTimer)
+        self._timer.timeout.connect(self._tick)
+
+    def start(self) -> None:
+        self._last = time.perf_counter()
+        self._timer.start()
+
+    def stop(self) -> None:
+        self._timer.stop()
+
+    def _tick(self) -> None:
+        now = time.perf_counter()
+        late = (now - self._last) * 1000 - TICK_MS
+        self._last = now
+        if late > self.longest:
+            self.longest, self.longest_kind = late, self.kind
+        if late > 50 and (len(self.stalls) < 5 or late > self.stalls[-1][0]):
+            self.stalls = sorted([*self.stalls, (late, self.kind)], reverse=True)[:5]
+
+
+class Recorder:
+    """Collects exceptions (excepthook, logging, error boxes) and Qt warnings."""
+
+    def __init__(self) -> None:
+        self.exceptions: list[str] = []
+        self.warnings: list[str] = []
+        self.ignored = 0
+
+    @contextlib.contextmanager
+    def installed(self, window_class):
+        recorder = self
+        old_hook = sys.excepthook
+        old_thread_hook = __import__("threading").excepthook
+
+        def hook(kind, value, tb):
+            recorder.exceptions.append("".join(traceback.format_exception(kind, value, tb)))
+
+        def thread_hook(args):
+            hook(args.exc_type, args.exc_value, args.exc_traceback)
+
+        class Handler(logging.Handler):
+            def emit(self, record):
+                recorder.exceptions.append(f"log {record.levelname}: {self.format(record)}")
+
+        def on_message(kind, context, message):
+            if kind in (QtMsgType.QtDebugMsg, QtMsgType.QtInfoMsg):
+                return
+            if any(message.startswith(text) for text in IGNORED_QT):
+                recorder.ignored += 1
+                return
+            recorder.warnings.append(f"{kind.name}: {message}")
+
+        report_error = window_class.report_error
+
+        def reported(window, title, message):
+            recorder.exceptions.append(f"error box: {title}: {message}")
+            report_error(window, title, message)
+
+        handler = Handler(logging.WARNING)
+        logging.getLogger().addHandler(handler)
+        sys.excepthook = hook
+        __import__("threading").excepthook = thread_hook
+        old_messages = qInstallMessageHandler(on_message)
+        window_class.report_error = reported
+        try:
+            yield self
+        finally:
+            window_class.report_error = report_error
+            qInstallMessageHandler(old_messages)
+            __import__("threading").excepthook = old_thread_hook
+            sys.excepthook = old_hook
+            logging.getLogger().removeHandler(handler)
+
+
+@dataclasses.dataclass
+class Summary:
+    """What one soak found."""
+
+    seed: int
+    megapixels: float
+    edits: int
+    diffs: dict  # check -> max difference in 8-bit levels
+    problems: list  # what failed besides the drawings (undo state, settling)
+    exceptions: list
+    warnings: list
+    peak_rss_mb: float
+    rss_mb: list  # VmRSS after 25, 50, 75, 100 % of the edits
+    stall_ms: float
+    stall_kind: str
+    stalls: list  # the five longest (ms, edit kind)
+    kinds: dict  # edit kind -> how many were made
+    seconds: float
+    limits_exceeded: list = dataclasses.field(default_factory=list)
+
+    @property
+    def exact(self) -> bool:
+        checks = {"open", "final", "undo", "redo"}
+        return checks <= set(self.diffs) and all(d <= 1 for d in self.diffs.values())
+
+    @property
+    def ok(self) -> bool:
+        return (
+            self.exact
+            and not self.problems
+            and not self.exceptions
+            and not self.warnings
+            and not self.limits_exceeded
+        )
+
+    def line(self) -> str:
+        diffs = ",".join(f"{k}:{v}" for k, v in self.diffs.items())
+        rss = "/".join(f"{v:.0f}" for v in self.rss_mb)
+        return (
+            f"soak seed={self.seed} mp={self.megapixels:g} edits={self.edits} "
+            f"exact={'yes' if self.exact else 'NO'} maxdiff={diffs} "
+            f"exceptions={len(self.exceptions)} warnings={len(self.warnings)} "
+            f"problems={len(self.problems)} peak_rss_mb={self.peak_rss_mb:.0f} "
+            f"rss_mb_25/50/75/100={rss} stall_ms={self.stall_ms:.0f} ({self.stall_kind}) "
+            f"time_s={self.seconds:.0f}"
+            + (f" LIMITS: {'; '.join(self.limits_exceeded)}" if self.limits_exceeded else "")
+        )
+
+
+# -- the photo --------------------------------------------------------------------------------
+def make_photo(path: Path, megapixels: float, seed: int) -> Path:
+    """scikit-image's coffee or astronaut (by the seed) upscaled to ``megapixels``
+    with cv2.resize, plus mild seeded noise (sigma 2 levels), as a PNG."""
+    from skimage import data
+
+    rng = np.random.default_rng(seed)
+    source = data.coffee() if seed % 2 else data.astronaut()
+    h0, w0 = source.shape[:2]
+    scale = math.sqrt(megapixels * 1e6 / (h0 * w0))
+    size = (max(16, round(w0 * scale)), max(16, round(h0 * scale)))
+    image = cv2.resize(source, size, interpolation=cv2.INTER_CUBIC).astype(np.float32)
+    image += rng.normal(0.0, 2.0, image.shape).astype(np.float32)
+    u8 = np.clip(image + 0.5, 0, 255).astype(np.uint8)
+    cv2.imwrite(str(path), cv2.cvtColor(u8, cv2.COLOR_RGB2BGR))
+    return path
+
+
+def fresh_drawing(document) -> np.ndarray:
+    """The document's drawing rendered from scratch by the engine, as BGRX."""
+    paint = None if document.paint is None else document.paint.copy()
+    objects = tuple(dataclasses.replace(o, mask=o.mask.copy()) for o in document.objects)
+    sources = engine.sources_from(
+        document.image, document.params.texture, paint=paint, objects=objects or None
+    )
+    return to_bgrx(engine.render(sources, document.params, ("drawing",))["drawing"])
+
+
+def state_of(document) -> dict:
+    """A copy of what a drawing depends on: params, paint, objects."""
+    paint = None if document.paint is None else document.paint.copy()
+    objects = [(o.name, o.visible, o.colour, o.mask.copy()) for o in document.objects]
+    return {"params": document.params, "paint": paint, "objects": objects}
+
+
+def state_diff(state: dict, document) -> list[str]:
+    """How ``document`` differs from ``state`` (empty: not at all)."""
+    now = state_of(document)
+    found = []
+    if now["params"] != state["params"]:
+        found.append(f"params {now['params']} instead of {state['params']}")
+    a, b = now["paint"], state["paint"]
+    if a is None or b is None:  # no layer is an empty one
+        a, b = (np.zeros_like(b) if a is None else a), (np.zeros_like(a) if b is None else b)
+    if a is not None and not np.array_equal(a, b):
+        found.append(f"paint differs ({int((a != b).any(-1).sum())} px)")
+    if len(now["objects"]) != len(state["objects"]):
+        found.append(f"{len(now['objects'])} objects instead of {len(state['objects'])}")
+    else:
+        pairs = zip(now["objects"], state["objects"], strict=True)
+        for (n0, v0, c0, m0), (n1, v1, c1, m1) in pairs:
+            if (n0, v0, c0) != (n1, v1, c1):
+                found.append(f"object {n0!r} {v0} {c0} instead of {n1!r} {v1} {c1}")
+            elif not np.array_equal(m0, m1):
+                found.append(f"object {n0!r}: mask differs ({int((m0 != m1).sum())} px)")
+    return found
+
+
+def max_diff(a: np.ndarray | None, b: np.ndarray) -> int:
+    if a is None or a.shape != b.shape:
+        return 255
+    return int(cv2.absdiff(a[..., :3], b[..., :3]).max())
+
+
+# -- the driver --------------------------------------------------------------------------------
+class Driver:
+    """Makes seeded random edits on ``window`` through real input events."""
+
+    def __init__(self, app, window, seed: int, meter: StallMeter, *, sizes) -> None:
+        self.app, self.w = app, window
+        self.rng = random.Random(seed)
+        self.meter = meter
+        self.sizes = sizes  # ((min w, max w), (min h, max h)) of the window
+        self.settle_s = 900.0
+        self.kinds: dict[str, int] = {}
+        self.problems: list[str] = []
+        self.renames = 0
+        self.diffs: dict[str, int] = {}  # the checks at pauses
+
+    # -- waiting ---------------------------------------------------------------------------
+    def wait(self, ms: float) -> None:
+        """Serve events for ``ms``; between turns the cores are left to the renders."""
+        end = time.perf_counter() + ms / 1000
+        while True:
+            self.app.processEvents()
+            if time.perf_counter() >= end:
+                return
+            time.sleep(0.001)
+
+    def gap(self, high: float = 50.0) -> None:
+        self.wait(self.rng.uniform(0.0, high))
+
+    def settled(self) -> bool:
+        w, r = self.w, self.w.renderer
+        if w.jobs.busy or w.edits.stroke_open or w.edits.waiting or w.objects._pending:
+            return False
+        if r._full_timer.isActive() or r._preview_held:
+            return False
+        channels = ("preview",) if r.preview_is_full else ("preview", "full")
+        shown = w.canvas._after
+        return all(c in shown and shown[c].generation == r.generation for c in channels)
+
+    def state(self) -> str:
+        """What the settling waits for (for the report when it never comes)."""
+        w, r = self.w, self.w.renderer
+        shown = {c: item.generation for c, item in w.canvas._after.items()}
+        return (
+            f"jobs busy {w.jobs.busy}, stroke open {w.edits.stroke_open}, "
+            f"edits waiting {w.edits.waiting}, cut-outs {w.objects._pending}, "
+            f"full timer {r._full_timer.isActive()}, preview held {r._preview_held}, "
+            f"generation {r.generation}, latest {r.latest}, shown {shown}, "
+            f"preview is full {r.preview_is_full}"
+        )
+
+    def settle(self) -> bool:
+        """Serve events until the renders and jobs are done (several checks in a row)."""
+        start, calm, timeout = time.perf_counter(), 0, self.settle_s
+        while calm < 5:
+            if time.perf_counter() - start > timeout:
+                self.problems.append(f"did not settle within {timeout:.0f} s: {self.state()}")
+                return False
+            self.wait(20)
+            calm = calm + 1 if self.settled() else 0
+        return True
+
+    def shown_drawing(self) -> np.ndarray | None:
+        """The full-size drawing on the canvas (BGRX)."""
+        level = "preview" if self.w.renderer.preview_is_full else "full"
+        item = self.w.canvas._after.get(level)
+        return None if item is None else item.array
+
+    # -- input ------------------------------------------------------------------------------
+    @staticmethod
+    def mouse(widget, kind, pos, button=LEFT, buttons=None, mods=NO_MODS) -> None:
+        pos = QPointF(pos)
+        if buttons is None:
+            buttons = NONE if kind == Release else button
+        if kind == Move:
+            button = NONE
+        event = QMouseEvent(
+            kind, pos, QPointF(widget.mapToGlobal(pos.toPoint())), button, buttons, mods
+        )
+        QApplication.sendEvent(widget, event)
+
+    def key(self, key, mods=NO_MODS, widget=None) -> None:
+        QTest.keyClick(widget or self.w.canvas, key, mods)
+
+    def click(self, widget) -> None:
+        if widget.isEnabled():
+            QTest.mouseClick(widget, LEFT, NO_MODS, widget.rect().center())
+
+    def canvas_point(self, image_point) -> QPointF:
+        return self.w.canvas.to_widget(QPointF(*image_point))
+
+    def image_point(self, margin: float = 0.15) -> tuple[float, float]:
+        """A random point on the photo, or up to ``margin`` of its size off it."""
+        w, h = self.w.canvas.image_size
+        r = self.rng
+        return (r.uniform(-margin, 1 + margin) * w, r.uniform(-margin, 1 + margin) * h)
+
+    def drag_canvas(
+        self, points, button=LEFT, mods=NO_MODS, high: float = 12.0, meanwhile=None
+    ) -> None:
+        """Press at the first image point, move through the rest, release at the last,
+        with short gaps of event processing between moves; ``meanwhile()`` is called
+        once halfway, the button still down."""
+        canvas = self.w.canvas
+        widget = [self.canvas_point(p) for p in points]
+        self.mouse(canvas, Press, widget[0], button, mods=mods)
+        for i, p in enumerate(widget[1:], start=1):
+            self.gap(high)
+            if meanwhile is not None and i == (len(widget) + 1) // 2:
+                meanwhile()
+            self.mouse(canvas, Move, p, button, button, mods)
+        self.gap(high)
+        self.mouse(canvas, Release, widget[-1], button, mods=mods)
+
+    def walk(self, moves: int, step: float) -> list[tuple[float, float]]:
+        """A random path on (and partly off) the photo."""
+        x, y = self.image_point()
+        points = [(x, y)]
+        heading = self.rng.uniform(0, 2 * math.pi)
+        for _ in range(moves):
+            heading += self.rng.uniform(-0.8, 0.8)
+            length = step * self.rng.uniform(0.2, 1.5)
+            x, y = x + length * math.cos(heading), y + length * math.sin(heading)
+            points.append((x, y))
+        return points
+
+    def drag_slider(self, labeled, values) -> None:
+        """Drag a slider by its handle through ``values`` (press, moves, release)."""
+        slider = labeled._slider
+        if not slider.isEnabled() or not slider.isVisible():
+            return
+        style = slider.style()
+
+        def handle():
+            opt = QStyleOptionSlider()
+            slider.initStyleOption(opt)
+            cc, sc = QStyle.ComplexControl.CC_Slider, QStyle.SubControl
+            return (
+                style.subControlRect(cc, opt, sc.SC_SliderHandle, slider),
+                style.subControlRect(cc, opt, sc.SC_SliderGroove, slider),
+            )
+
+        knob, groove = handle()
+        start = QPointF(knob.center())
+        self.mouse(slider, Press, start)
+        if not slider.isSliderDown():
+            self.problems.append(f"driver: the press missed the handle of {labeled.objectName()}")
+            self.mouse(slider, Release, start)
+            return
+        low, high = labeled.minimum(), labeled.maximum()
+        span = groove.width() - knob.width()
+        offset = start.x() - knob.center().x()
+        pos = start
+        for value in values:
+            fraction = (value - low) / (high - low)
+            x = groove.x() + knob.width() / 2 + fraction * span + offset
+            pos = QPointF(x, start.y())
+            self.mouse(slider, Move, pos, LEFT, LEFT)
+            self.gap(25)
+        self.mouse(slider, Release, pos)
+
+    def raise_dock(self, name: str) -> None:
+        self.w.docks[name].raise_()  # the user clicks its tab
+
+    def spin_steps(self, spin, steps: int, finish=True) -> None:
+        if not spin.isEnabled():
+            return
+        key = Qt.Key.Key_Up if steps > 0 else Qt.Key.Key_Down
+        for _ in range(abs(steps)):
+            self.key(key, widget=spin)
+            self.gap(15)
+        if finish:
+            self.key(Qt.Key.Key_Return, widget=spin)
+
+    def combo_step(self, combo) -> None:
+        if combo.isEnabled():
+            up = self.rng.random() < 0.5
+            self.key(Qt.Key.Key_Up if up else Qt.Key.Key_Down, widget=combo)
+
+    # -- the edits ------------------------------------------------------------------------------
+    def edit(self, kind: str) -> None:
+        self.kinds[kind] = self.kinds.get(kind, 0) + 1
+        getattr(self, "do_" + kind.replace(" ", "_").replace("/", "_"))()
+
+    def do_kappa(self) -> None:
+        from pencilstudio.gui.panels.tone import KAPPA_RANGE
+
+        self.raise_dock("tone")
+        values = [self.rng.uniform(*KAPPA_RANGE) for _ in range(self.rng.randint(1, 8))]
+        self.drag_slider(self.w.tone.kappa, values)
+
+    def do_gamma(self) -> None:
+        values = [self.rng.uniform(0.0, 6.0) for _ in range(self.rng.randint(1, 8))]
+        self.drag_slider(self.w.outline.gamma, values)
+
+    def do_texture_strength(self) -> None:
+        self.raise_dock("tone")
+        values = [self.rng.uniform(0.0, 2.0) for _ in range(self.rng.randint(1, 6))]
+        self.drag_slider(self.w.tone.strength, values)
+
+    def do_neighbourhood(self) -> None:
+        spin = self.w.outline.neighborhood
+        steps = self.rng.choice([-3, -2, -1, 1, 2, 3])
+        if spin.value() + 2 * steps > 31:
+            steps = -abs(steps)
+        self.spin_steps(spin, steps)
+
+    def do_window_shape(self) -> None:
+        self.combo_step(self.w.outline.shape)
+
+    def do_noise(self) -> None:
+        outline = self.w.outline
+        if outline.noise_strength.isVisible() and self.rng.random() < 0.5:
+            self.spin_steps(outline.noise_strength, self.rng.choice([-2, -1, 1, 2]))
+        else:
+            self.combo_step(outline.noise_mode)
+
+    def do_texture(self) -> None:
+        self.raise_dock("tone")
+        strip = self.w.tone.textures
+        item = strip.item(self.rng.randrange(strip.count()))
+        if item.data(Qt.ItemDataRole.UserRole) not in ("none", *self._bundled()):
+            return  # a file of one's own: not in the soak
+        strip.scrollToItem(item)
+        QTest.mouseClick(strip.viewport(), LEFT, NO_MODS, strip.visualItemRect(item).center())
+
+    @staticmethod
+    def _bundled():
+        from pencilstudio.io.textures import bundled_textures
+
+        return tuple(bundled_textures())
+
+    def do_stroke_direction(self) -> None:
+        self.raise_dock("tone")
+        self.combo_step(self.w.tone.direction)
+
+    def do_stroke_angle(self) -> None:
+        self.raise_dock("tone")
+        self.spin_steps(self.w.tone.angle, self.rng.choice([-15, -5, -1, 1, 5, 15]))
+
+    def do_colour(self) -> None:
+        self.raise_dock("tone")
+        self.combo_step(self.w.tone.saturation)
+
+    def do_view(self) -> None:
+        # mostly the drawing, which the other edits change
+        key = self.rng.choice([Qt.Key.Key_1] * 3 + [Qt.Key.Key_2, Qt.Key.Key_3, Qt.Key.Key_4])
+        self.key(key if self.rng.random() < 0.9 else Qt.Key.Key_5)
+
+    def do_zoom(self) -> None:
+        r = self.rng.random()
+        canvas = self.w.canvas
+        if r < 0.5:
+            steps = self.rng.choice([-2, -1, 1, 2])
+            pos = QPointF(self.rng.uniform(0, canvas.width()), self.rng.uniform(0, canvas.height()))
+            self._wheel(pos, steps, CTRL)
+        elif r < 0.7:
+            self.key(Qt.Key.Key_0, CTRL)  # fit
+        elif r < 0.85:
+            self.key(Qt.Key.Key_1, CTRL)  # 100 %
+        else:
+            self.key(self.rng.choice([Qt.Key.Key_Plus, Qt.Key.Key_Minus]), CTRL)
+
+    def _wheel(self, pos: QPointF, steps: int, mods) -> None:
+        canvas = self.w.canvas
+        event = QWheelEvent(
+            pos,
+            QPointF(canvas.mapToGlobal(pos.toPoint())),
+            QPoint(0, 0),
+            QPoint(0, 120 * steps),
+            NONE,
+            mods,
+            Qt.ScrollPhase.NoScrollPhase,
+            False,
+        )
+        QApplication.sendEvent(canvas, event)
+
+    def do_pan(self) -> None:
+        canvas = self.w.canvas
+        if self.rng.random() < 0.5:
+            pos = QPointF(canvas.width() / 2, canvas.height() / 2)
+            self._wheel(pos, self.rng.choice([-2, -1, 1, 2]), self.rng.choice([NO_MODS, SHIFT]))
+            return
+        x, y = self.rng.uniform(0, canvas.width()), self.rng.uniform(0, canvas.height())
+        points = [QPointF(x, y)]
+        for _ in range(self.rng.randint(2, 6)):
+            x += self.rng.uniform(-80, 80)
+            y += self.rng.uniform(-80, 80)
+            points.append(QPointF(x, y))
+        self.mouse(canvas, Press, points[0], MIDDLE)
+        for p in points[1:]:
+            self.gap(10)
+            self.mouse(canvas, Move, p, MIDDLE, MIDDLE)
+        self.mouse(canvas, Release, points[-1], MIDDLE)
+
+    def _brush(self) -> None:
+        """A random brush: size log-uniform 2-2000 px, hardness, opacity (the panel)."""
+        mask = self.w.mask
+        w, h = self.w.canvas.image_size
+        largest = min(2000, max(w, h))
+        size = round(math.exp(self.rng.uniform(math.log(2), math.log(largest))))
+        mask.size.setValue(size)
+        mask.hardness.setValue(self.rng.randint(0, 100))
+        mask.opacity.setValue(self.rng.choice([100, 100, self.rng.randint(1, 100)]))
+
+    def _stroke(self) -> None:
+        self._brush()
+        size = self.w.brush.size
+        points = self.walk(self.rng.randint(0, 14), max(size * 0.6, 4.0))
+        r = self.rng.random()
+        meanwhile = None
+        if r < 0.08:  # Ctrl+Z with the button still down
+            meanwhile = lambda: self.key(Qt.Key.Key_Z, CTRL)  # noqa: E731
+        elif r < 0.12:
+            meanwhile = lambda: self.key(Qt.Key.Key_Z, CTRL | SHIFT)  # noqa: E731
+        elif r < 0.16:  # Invert or Clear clicked mid-stroke (the other hand)
+            name = self.rng.choice(["Invert", "Clear"])
+            meanwhile = lambda: self.click(self._button(self.w.mask, name))  # noqa: E731
+        self.drag_canvas(points, meanwhile=meanwhile)
+
+    def do_rho_stroke(self) -> None:
+        self.key(self.rng.choice([Qt.Key.Key_B, Qt.Key.Key_N, Qt.Key.Key_E]))
+        self._stroke()
+
+    def do_brush_keys(self) -> None:
+        for _ in range(self.rng.randint(1, 4)):
+            self.key(self.rng.choice([Qt.Key.Key_BracketLeft, Qt.Key.Key_BracketRight]))
+
+    def _burst(self, keys_mods, action) -> None:
+        count = self.w.undo.count()
+        n = self.rng.choice([1, 1, 2, 3, 5, 8, count + 2])
+        for _ in range(n):
+            if self.rng.random() < 0.7:
+                self.key(Qt.Key.Key_Z, keys_mods)
+            else:
+                action.trigger()
+            self.gap(10)
+
+    def do_undo_burst(self) -> None:
+        self._burst(CTRL, self.w.undo_action)
+
+    def do_redo_burst(self) -> None:
+        self._burst(CTRL | SHIFT, self.w.redo_action)
+
+    def do_grabcut_rect(self) -> None:
+        self.key(Qt.Key.Key_S)
+        w, h = self.w.canvas.image_size
+        if self.rng.random() < 0.15:  # the whole photo, or more
+            m = self.rng.choice([0.0, 0.05])
+            corners = [(-m * w, -m * h), (w * (1 + m), h * (1 + m))]
+        else:
+            corners = [self.image_point(0.1), self.image_point(0.1)]
+        middle = ((corners[0][0] + corners[1][0]) / 2, (corners[0][1] + corners[1][1]) / 2)
+        self.drag_canvas([corners[0], middle, corners[1]])
+
+    def do_grabcut_scribble(self) -> None:
+        self.key(Qt.Key.Key_S)
+        w, h = self.w.canvas.image_size
+        points = self.walk(self.rng.randint(1, 8), 0.05 * max(w, h))
+        self.drag_canvas(points, mods=self.rng.choice([SHIFT, CTRL]))
+
+    def do_object_add(self) -> None:
+        self.raise_dock("mask")
+        self.click(self.w.objects_panel.add_button)
+
+    def do_object_paint(self) -> None:
+        self.key(Qt.Key.Key_O)
+        self._stroke()
+
+    def do_object_erase(self) -> None:
+        self.key(Qt.Key.Key_O, SHIFT)
+        self._stroke()
+
+    def do_object_remove(self) -> None:
+        self.raise_dock("mask")
+        self.click(self.w.objects_panel.remove_button)
+
+    def do_object_reorder(self) -> None:
+        self.raise_dock("mask")
+        name = self.rng.choice(["raiseObject", "lowerObject"])
+        self.click(self.w.objects_panel.findChild(QToolButton, name))
+
+    def _row(self):
+        """Click a random row of the object list (None when there is none)."""
+        lst = self.w.objects_panel.list
+        if lst.count() == 0:
+            return None
+        item = lst.item(self.rng.randrange(lst.count()))
+        lst.scrollToItem(item)
+        QTest.mouseClick(lst.viewport(), LEFT, NO_MODS, lst.visualItemRect(item).center())
+        return item
+
+    def do_object_select(self) -> None:
+        self.raise_dock("mask")
+        self._row()
+
+    def do_object_hide(self) -> None:
+        self.raise_dock("mask")
+        if self.rng.random() < 0.5:
+            item = self._row()
+            if item is not None:  # the row's check box, as a click on it sets it
+                on = item.checkState() == Qt.CheckState.Checked
+                item.setCheckState(Qt.CheckState.Unchecked if on else Qt.CheckState.Checked)
+        else:
+            action = self.w.objects_panel.hide_action
+            if action.isEnabled():
+                action.trigger()
+
+    def do_object_rename(self) -> None:
+        self.raise_dock("mask")
+        item = self._row()
+        if item is not None:  # what the row's editor commits
+            self.renames += 1
+            item.setText(self.rng.choice(["", "  ", f"Thing {self.renames}"]))
+
+    def do_invert_rho(self) -> None:
+        self.raise_dock("mask")
+        self.click(self._button(self.w.mask, "Invert"))
+
+    def do_clear_rho(self) -> None:
+        self.raise_dock("mask")
+        self.click(self._button(self.w.mask, "Clear"))
+
+    @staticmethod
+    def _button(panel, text: str) -> QPushButton:
+        return next(b for b in panel.findChildren(QPushButton) if b.text() == text)
+
+    def do_saliency_rho(self) -> None:
+        self.raise_dock("mask")
+        self.click(self.w.mask.findChild(QToolButton, "autoMask"))
+
+    def do_saliency_object(self) -> None:
+        self.raise_dock("mask")
+        self.click(self.w.objects_panel.salient_button)
+
+    def do_before_after(self) -> None:
+        canvas = self.w.canvas
+        if canvas.compare and self.rng.random() < 0.5:  # drag the split line
+            x = canvas.split * canvas.width()
+            y = canvas.height() / 2
+            to = self.rng.uniform(0, canvas.width())
+            self.mouse(canvas, Press, QPointF(x, y))
+            self.mouse(canvas, Move, QPointF((x + to) / 2, y), LEFT, LEFT)
+            self.mouse(canvas, Release, QPointF(to, y))
+        else:
+            self.key(Qt.Key.Key_Backslash)
+
+    def do_resize(self) -> None:
+        (w0, w1), (h0, h1) = self.sizes
+        self.w.resize(self.rng.randint(w0, w1), self.rng.randint(h0, h1))
+
+    def do_autosave(self) -> None:
+        self.w.autosave.tick()
+
+    def do_pause(self) -> None:
+        """The user stops to look: the renders finish, and the drawing on screen is
+        checked against a fresh render (box updates on a finished render, cache hits)."""
+        if not self.settle():
+            return
+        self.meter.stop()  # (the fresh render is the soak's work, not the editor's)
+        shown = self.shown_drawing()
+        if self.w.renderer.view == "drawing":
+            diff = max_diff(shown, fresh_drawing(self.w.document))
+            self.diffs["pauses"] = max(self.diffs.get("pauses", 0), diff)
+        self.meter.start()
+
+
+# -- one soak ------------------------------------------------------------------------------------
+def run(
+    seed: int = 1,
+    edits: int = 400,
+    megapixels: float = 4.0,
+    *,
+    folder: Path | None = None,
+    window_size: tuple[int, int] = (1280, 820),
+    sizes=((900, 1600), (600, 1000)),
+    settle_s: float = 900.0,
+    verbose: bool = False,
+) -> Summary:
+    """One soak of ``edits`` seeded random edits on a photo of ``megapixels``.
+
+    ``folder`` holds the photo, the settings and the autosaves (a temporary one
+    by default); ``window_size`` is the first size of the window, ``sizes`` the
+    ranges of its resizes ((w min, w max), (h min, h max)); ``settle_s`` how long
+    to wait for the renders to settle before the checks (a problem if they do not).
+    """
+    from pencilstudio.gui.main_window import MainWindow
+
+    app = QApplication.instance() or QApplication([])
+    QStandardPaths.setTestModeEnabled(True)  # never the user's folders
+    started = time.perf_counter()
+    with contextlib.ExitStack() as stack:
+        if folder is None:
+            folder = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="soak-")))
+        folder = Path(folder)
+        photo = make_photo(folder / f"soak-{seed}.png", megapixels, seed)
+        recorder = stack.enter_context(Recorder().installed(MainWindow))
+        settings = QSettings(str(folder / "settings.ini"), QSettings.Format.IniFormat)
+        window = MainWindow(
+            settings, autosave_dir=folder / "autosave", presets_dir=folder / "presets"
+        )
+        meter = StallMeter()
+        driver = Driver(app, window, seed, meter, sizes=sizes)
+        driver.settle_s = settle_s
+        try:
+            window.resize(*window_size)
+            window.show()
+            QTest.qWaitForWindowExposed(window)
+            window.activateWindow()
+            window.open_photo(photo)
+            driver.settle()
+            document = window.document
+            first_params = document.params
+            first = fresh_drawing(document)
+            diffs = driver.diffs
+            diffs["open"] = max_diff(driver.shown_drawing(), first)
+
+            names, weights = list(KINDS), list(KINDS.values())
+            marks = {math.ceil(edits * q / 4) for q in (1, 2, 3, 4)}
+            rss = []
+            meter.start()
+            for n in range(1, edits + 1):
+                kind = driver.rng.choices(names, weights)[0]
+                meter.kind = kind
+                driver.edit(kind)
+                driver.gap()
+                if window.last_error is not None:  # recorded; the user closes it
+                    window.last_error.close()
+                    window.last_error = None
+                if n in marks:
+                    rss.append(status_mb("VmRSS"))
+                if verbose and n % 25 == 0:
+                    print(f"  {n} edits, {status_mb('VmRSS'):.0f} MB", file=sys.stderr)
+            meter.kind = "settling after the edits"
+            window.set_view("drawing")  # what the checks compare
+            driver.settle()
+            meter.stop()
+            peak = status_mb("VmHWM")
+            final = fresh_drawing(document)
+            diffs["final"] = max_diff(driver.shown_drawing(), final)
+            final_state = state_of(document)
+            if verbose:
+                steps = [window.undo.text(i) for i in range(window.undo.count())]
+                print(f"  {len(steps)} undo steps, {window.undo.index()} done:", file=sys.stderr)
+                print("  " + " | ".join(steps), file=sys.stderr)
+                print(f"  edits made: {driver.kinds}", file=sys.stderr)
+
+            while window.undo.canUndo():
+                window.undo_action.trigger()
+            driver.settle()
+            diffs["undo"] = max_diff(driver.shown_drawing(), first)
+            if document.params != first_params:
+                driver.problems.append("undo all: the parameters are not the first ones")
+            if document.objects:
+                driver.problems.append(f"undo all: {len(document.objects)} objects left")
+            if document.paint is not None and document.paint[..., 1].any():
+                driver.problems.append(
+                    f"undo all: {int((document.paint[..., 1] != 0).sum())} px of paint left"
+                )
+            while window.undo.canRedo():
+                window.redo_action.trigger()
+            driver.settle()
+            diffs["redo"] = max_diff(driver.shown_drawing(), final)
+            driver.problems += [f"redo all: {d}" for d in state_diff(final_state, document)]
+            if diffs["redo"] > 1:  # the document's state, or what the canvas shows?
+                diffs["redo fresh"] = max_diff(driver.shown_drawing(), fresh_drawing(document))
+        finally:
+            meter.stop()
+            window.undo.setClean()  # close without asking
+            window.close()
+            app.processEvents()
+            window.deleteLater()
+            app.processEvents()
+    return Summary(
+        seed=seed,
+        megapixels=megapixels,
+        edits=edits,
+        diffs=diffs,
+        problems=driver.problems,
+        exceptions=recorder.exceptions,
+        warnings=recorder.warnings,
+        peak_rss_mb=peak,
+        rss_mb=rss,
+        stall_ms=meter.longest,
+        stall_kind=meter.longest_kind,
+        stalls=meter.stalls,
+        kinds=driver.kinds,
+        seconds=time.perf_counter() - started,
+    )
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--edits", type=int, default=400)
+    parser.add_argument("--megapixels", type=float, default=4.0)
+    parser.add_argument("--quick", action="store_true", help="40 edits on a 0.3 MP photo")
+    parser.add_argument("--max-rss-mb", type=float, help="fail above this peak resident memory")
+    parser.add_argument("--max-stall-ms", type=float, help="fail above this GUI-thread stall")
+    parser.add_argument("--verbose", action="store_true", help="progress on stderr")
+    args = parser.parse_args(argv)
+    edits, megapixels = (40, 0.3) if args.quick else (args.edits, args.megapixels)
+    summary = run(args.seed, edits, megapixels, verbose=args.verbose)
+    if args.max_rss_mb is not None and summary.peak_rss_mb > args.max_rss_mb:
+        summary.limits_exceeded.append(f"peak RSS {summary.peak_rss_mb:.0f} > {args.max_rss_mb:g}")
+    if args.max_stall_ms is not None and summary.stall_ms > args.max_stall_ms:
+        summary.limits_exceeded.append(f"stall {summary.stall_ms:.0f} > {args.max_stall_ms:g}")
+    for text in summary.problems + summary.exceptions + summary.warnings:
+        print(text.rstrip(), file=sys.stderr)
+    stalls = ", ".join(f"{ms:.0f} ms ({kind})" for ms, kind in summary.stalls)
+    print(f"longest stalls: {stalls or 'none over 50 ms'}", file=sys.stderr)
+    print(summary.line())
+    return 0 if summary.ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
