@@ -20,7 +20,8 @@ At the end, once the renders have settled:
     objects) -- within 1/255;
 (b) ``undo``: everything undone -- the drawing against the first one (and the
     document back to no paint, no objects, the first parameters);
-(c) ``redo``: everything redone -- the drawing against the final one.
+(c) ``redo``: everything redone (up to the step the edits ended on: an undo burst
+    may have left steps to redo) -- the drawing against the final one.
 
 It records exceptions (``sys.excepthook``, logging, the window's error boxes),
 Qt warnings (``qInstallMessageHandler``), resident memory (VmRSS after 25, 50,
@@ -884,6 +885,7 @@ def run(
             final = fresh_drawing(document)
             diffs["final"] = max_diff(driver.shown_drawing(), final)
             final_state = state_of(document)
+            final_index = window.undo.index()  # (steps after it, undone by the edits, stay so)
             if verbose:
                 steps = [window.undo.text(i) for i in range(window.undo.count())]
                 print(f"  {len(steps)} undo steps, {window.undo.index()} done:", file=sys.stderr)
@@ -902,7 +904,7 @@ def run(
                 driver.problems.append(
                     f"undo all: {int((document.paint[..., 1] != 0).sum())} px of paint left"
                 )
-            while window.undo.canRedo():
+            while window.undo.index() < final_index:
                 window.redo_action.trigger()
             driver.settle()
             diffs["redo"] = max_diff(driver.shown_drawing(), final)
