@@ -31,9 +31,12 @@ summary line. The exit status is 1 when a check fails: a drawing off by more
 than one level, an exception, a warning, or the optional ``--max-rss-mb`` /
 ``--max-stall-ms`` limits exceeded.
 
-Only ``random.Random(seed)`` and ``numpy.random.default_rng(seed)`` draw the
-edits and the photo's noise. The timing of renders is not seeded, so two runs
-of one seed make the same edits but may overlap them with renders differently.
+Only ``random.Random`` and ``numpy.random.default_rng`` seeded from ``seed`` draw
+the edits and the photo's noise: the kinds from one generator, each edit's
+details from its own. The timing of renders is not seeded: two runs of one seed
+make the same sequence of edit kinds, but they overlap renders differently, and
+an edit that depends on a job's result (the object list after a cut-out) may
+then differ.
 
 ``tests/gui/test_soak.py`` runs :func:`run` briefly on a small photo.
 """
@@ -862,11 +865,15 @@ def run(
             diffs["open"] = max_diff(driver.shown_drawing(), first)
 
             names, weights = list(KINDS), list(KINDS.values())
+            kinds = random.Random(seed)  # the sequence of edit kinds
             marks = {math.ceil(edits * q / 4) for q in (1, 2, 3, 4)}
             rss = []
             meter.start()
             for n in range(1, edits + 1):
-                kind = driver.rng.choices(names, weights)[0]
+                kind = kinds.choices(names, weights)[0]
+                # each edit draws from its own generator: what one edit draws may depend
+                # on the state (how many objects there are yet), the next edits do not
+                driver.rng = random.Random(f"{seed}-{n}")
                 meter.kind = kind
                 driver.edit(kind)
                 driver.gap()
