@@ -7,9 +7,7 @@ import importlib.util
 import sys
 from pathlib import Path
 
-import cv2
 import pytest
-from skimage import data
 
 BENCH = Path(__file__).resolve().parents[2] / "bench" / "soak.py"
 
@@ -24,18 +22,14 @@ def soak():
     sys.modules.pop(spec.name, None)
 
 
-# a small photo in a small window, the preview always smaller than the photo: the
-# full-size render has its own channel (see the xfail test below for why "always")
+# small windows; the resizes range over sizes where the preview of a 0.25 MP photo
+# is the full-size render and where it is smaller (the full render starts and stops)
 OPTIONS = dict(window_size=(760, 560), sizes=((700, 1100), (500, 760)), settle_s=60)
-@pytest.mark.parametrize("seed", [1, 2])
-def test_random_edits_end_exact_and_undo_never_lies(soak, qapp, tmp_path, seed):
-    summary = soak.run(
-        seed,
-        edits=30,
-        megapixels=0.8,
-        folder=tmp_path,
-        **OPTIONS,
-    )
+
+
+@pytest.mark.parametrize("seed, megapixels", [(1, 0.8), (2, 0.8), (3, 0.25)])
+def test_random_edits_end_exact_and_undo_never_lies(soak, qapp, tmp_path, seed, megapixels):
+    summary = soak.run(seed, edits=30, megapixels=megapixels, folder=tmp_path, **OPTIONS)
     assert summary.exceptions == []
     assert summary.warnings == []
     assert summary.problems == []
@@ -60,25 +54,3 @@ def test_the_checks_catch_an_undo_that_lies(soak, qapp, tmp_path, monkeypatch):
     assert summary.kinds.get("rho stroke", 0) + summary.kinds.get("object paint", 0) > 0
     assert not summary.ok
     assert summary.diffs["undo"] > 1 or summary.problems
-
-
-@pytest.mark.xfail(
-    strict=True,
-    reason="found by the soak; gui/renderer.py (budget's) set_view_size schedules no "
-    "full-size render when a resize makes the preview smaller than the photo",
-)
-def test_a_window_shrunk_below_the_photo_gets_its_full_size_drawing(
-    make_window, qtbot, ui, tmp_path
-):
-    photo = tmp_path / "coffee.png"
-    cv2.imwrite(str(photo), cv2.resize(data.coffee()[..., ::-1], (600, 450)))
-    w = make_window((1600, 1000))
-    ui.wait_frames(qtbot, w, lambda: w.open_photo(photo))
-    assert w.renderer.preview_is_full  # 600 x 450 in a large canvas
-    w.resize(800, 560)  # now the preview is smaller than the photo ...
-    qtbot.waitUntil(lambda: not w.renderer.preview_is_full, timeout=5000)
-    r, shown = w.renderer, w.canvas._after
-    # ... and the full-size drawing must come, for zooms past the preview's scale
-    qtbot.waitUntil(
-        lambda: "full" in shown and shown["full"].generation == r.generation, timeout=5000
-    )
