@@ -65,6 +65,8 @@ class Renderer(QObject):
         self.latest = {"preview": 0, "full": 0}
         self._view_size = (1024, 768)
         self._small: dict | None = None  # the downscaled sources
+        self._resizing: tuple[int, int] | None = None  # the preview shape being made
+        self._resize_edits: list | None = None  # paint boxes edited meanwhile
         self._preview_box: Box | None | str = "all"
         self._full_box: Box | None | str = "all"
         self._gesture = False  # a drag or stroke under way
@@ -91,23 +93,57 @@ class Renderer(QObject):
 
     # -- what the window tells us ---------------------------------------------------
     def set_view_size(self, width: int, height: int) -> None:
-        """The canvas size in device pixels: the preview resolution follows it."""
+        """The canvas size in device pixels: the preview resolution follows it.
+
+        The photo and the paint are shrunk to the new size in a job (35-80 ms at
+        12 MP); the old preview stays on screen until the new one is made, and paint
+        edited meanwhile is brought over once it lands."""
         self._view_size = (width, height)
-        if self._small is not None and self.document.image is not None:
-            shape = preview.preview_shape(self.document.image.shape, self._view_size)
-            if shape != self._small["shape"]:
-                was_full = self.preview_is_full
-                # the same content at another size: same generation, so the
-                # full-size frame stays current
-                self._rebuild_small()
-                self.threads["preview"].forget()
-                self.threads["preview"].rebudget(preview_budget(shape))
-                self._preview_box = "all"
-                self._send_preview()
-                if was_full and not self.preview_is_full:
-                    # no full-size render ran while the preview was the full picture
-                    self._full_box = "all"
-                    self._send_full()
+        doc = self.document
+        if self._small is None or doc.image is None:
+            return
+        shape = preview.preview_shape(doc.image.shape, self._view_size)
+        if shape == self._small["shape"]:
+            self._resizing = self._resize_edits = None  # (a size asked for before is dropped)
+            return
+        if shape == self._resizing:
+            return
+        self._resizing = shape
+        self._resize_edits = []
+        image, paint = doc.image, doc.paint
+
+        def shrink():
+            return preview.downscale(image, shape), (
+                None if paint is None else preview.downscale(paint, shape)
+            )
+
+        def shrunk(result) -> None:
+            if self._resizing != shape or doc.image is not image:
+                return  # another size was asked for since, or another photo opened
+            small_image, small_paint = result
+            edits, self._resizing, self._resize_edits = self._resize_edits, None, None
+            if doc.paint is not paint or None in edits:  # a new layer, or edited whole
+                small_paint = None if doc.paint is None else preview.downscale(doc.paint, shape)
+            else:
+                for box in edits:
+                    preview.sync_region(doc.paint, small_paint, box)
+            self._resized(shape, small_image, small_paint)
+
+        self.jobs.run(shrink, shrunk)
+
+    def _resized(self, shape, small_image, small_paint) -> None:
+        was_full = self.preview_is_full
+        # the same content at another size: same generation, so the full-size
+        # frame stays current
+        self._install_small(shape, small_image, small_paint)
+        self.threads["preview"].forget()
+        self.threads["preview"].rebudget(preview_budget(shape))
+        self._preview_box = "all"
+        self._send_preview()
+        if was_full and not self.preview_is_full:
+            # no full-size render ran while the preview was the full picture
+            self._full_box = "all"
+            self._send_full()
 
     def set_view(self, view: str) -> None:
         self.view = view
@@ -136,6 +172,7 @@ class Renderer(QObject):
     def _on_photo(self) -> None:
         for thread in self.threads.values():
             thread.forget()
+        self._resizing = self._resize_edits = None
         self._rebuild_small()
         image = self.document.image
         # the old photo's stages go, and the caches fit this one
@@ -167,18 +204,16 @@ class Renderer(QObject):
         return self.document.image.shape[1] // 2 > self._small["shape"][1]
 
     def _rebuild_small(self) -> None:
-        image = self.document.image
+        image, paint = self.document.image, self.document.paint
         shape = preview.preview_shape(image.shape, self._view_size)
-        paint = self.document.paint
-        small = preview.downscale(image, shape)
-        self._small = {
-            "shape": shape,
-            "image": small,
-            "paint": None if paint is None else preview.downscale(paint, shape),
-        }
+        small_paint = None if paint is None else preview.downscale(paint, shape)
+        self._install_small(shape, preview.downscale(image, shape), small_paint)
+
+    def _install_small(self, shape, small_image, small_paint) -> None:
+        self._small = {"shape": shape, "image": small_image, "paint": small_paint}
         self._small_labels()
-        self.beforeReady.emit("preview", to_bgrx(small))
-        self.jobs.run(lambda: lightness_histogram(small), self.histogramReady.emit)
+        self.beforeReady.emit("preview", to_bgrx(small_image))
+        self.jobs.run(lambda: lightness_histogram(small_image), self.histogramReady.emit)
 
     def _small_labels(self, box: Box | None = None) -> None:
         """The labels at preview size (never averaged), and their tint; with
@@ -217,6 +252,8 @@ class Renderer(QObject):
         paint = self.document.paint
         if small is None:
             return
+        if self._resize_edits is not None:  # for the preview being made at another size
+            self._resize_edits.append(box)
         if self.preview_is_full:  # the preview is the full-size render
             small["paint"] = paint
             self.invalidate(box=box, preview_box=box)

@@ -170,3 +170,40 @@ def test_a_cut_out_arriving_during_an_object_stroke_waits_and_undo_never_lies(
     assert w.document.objects[0].mask is mask
     np.testing.assert_array_equal(mask, final)
     np.testing.assert_array_equal(w.document.labels, final.astype(np.uint8))
+
+
+def test_paint_edited_while_the_preview_is_shrunk_for_a_resize_reaches_it(
+    opened, qtbot, ui, monkeypatch
+):
+    """A resize shrinks the photo and the paint in a job; a stroke painted after the
+    job read the paint is in the new preview's paint once it lands."""
+    import pencilstudio.gui.renderer as renderer_module
+    from pencilstudio.gui import preview
+
+    window, r = opened, opened.renderer
+    window.brush.update(size=80, hardness=1.0)
+    window.set_tool("min")
+    ui.drag(window.canvas, [window.canvas.to_widget(QPointF(300, 300))])  # a layer to shrink
+    old_shape, layer = r._small["shape"], window.document.paint
+    shrunk, gate = threading.Event(), threading.Event()
+    downscale = preview.downscale
+
+    def held_after(array, shape):
+        out = downscale(array, shape)
+        if threading.current_thread() is not threading.main_thread() and array is layer:
+            shrunk.set()  # the job has the paint of before the second stroke
+            assert gate.wait(20)
+        return out
+
+    monkeypatch.setattr(renderer_module.preview, "downscale", held_after)
+    window.resize(1300, 900)
+    assert shrunk.wait(20)
+    ui.drag(window.canvas, [window.canvas.to_widget(QPointF(800, 500))])
+    assert window.document.paint is layer and r._small["shape"] == old_shape
+    gate.set()
+    qtbot.waitUntil(lambda: r._small["shape"] != old_shape, timeout=10000)
+    small, scale = r._small["paint"], r._small["shape"][1] / layer.shape[1]
+    for x, y in ((300, 300), (800, 500)):  # both strokes, painted rho -> 0
+        value, painted = small[round(y * scale), round(x * scale)]
+        assert painted == pytest.approx(1.0) and value == pytest.approx(0.0)
+    assert small[round(100 * scale), round(1100 * scale), 1] == 0.0  # and nothing else
