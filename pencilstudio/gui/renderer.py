@@ -445,11 +445,14 @@ def object_tint(
 
 
 def _tint(labels: np.ndarray, colours) -> np.ndarray:
-    lut = np.zeros((len(colours) + 1, 4), np.float32)
+    colour = np.zeros((len(colours) + 1, 4), np.float32)
     for k, (r, g, b) in enumerate(colours, start=1):
-        lut[k] = (b, g, r, 255)
-    edge = cv2.dilate(labels, np.ones((3, 3), np.uint8)) != cv2.erode(
-        labels, np.ones((3, 3), np.uint8)
-    )
-    alpha = np.where(edge & (labels > 0), TINT_EDGE, TINT_FILL).astype(np.float32)
-    return (lut[labels] * alpha[..., None] + 0.5).astype(np.uint8)
+        colour[k] = (b, g, r, 255)
+    # one premultiplied uint8 table: labels 0..n filled, n+1..2n+1 on an outline
+    table = np.concatenate([colour * np.float32(TINT_FILL), colour * np.float32(TINT_EDGE)])
+    table = (table + np.float32(0.5)).astype(np.uint8).view(np.uint32)[:, 0]  # a pixel a row
+    kernel = np.ones((3, 3), np.uint8)
+    edge = cv2.dilate(labels, kernel) != cv2.erode(labels, kernel)
+    index = labels.astype(np.uint16)
+    index[edge] += len(colours) + 1  # (label 0 is clear either way)
+    return np.take(table, index).view(np.uint8).reshape(*labels.shape, 4)

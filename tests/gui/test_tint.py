@@ -17,6 +17,20 @@ def blobs(shape, seed):
     return np.kron(coarse, np.ones((7, 7), np.uint8))[: shape[0], : shape[1]].copy()
 
 
+def test_the_tint_is_each_objects_colour_premultiplied_stronger_on_its_outline():
+    labels = np.zeros((9, 12), np.uint8)
+    labels[2:7, 2:6], labels[2:7, 6:10] = 1, 3
+    tint = object_tint(labels, COLOURS)
+    assert tint.dtype == np.uint8 and tint.shape == (9, 12, 4)
+    r, g, b = COLOURS[0]
+    np.testing.assert_array_equal(tint[4, 3], np.round(np.multiply((b, g, r, 255), 0.45)))
+    np.testing.assert_array_equal(tint[2, 3], (b, g, r, 255))  # its outline
+    r, g, b = COLOURS[2]
+    np.testing.assert_array_equal(tint[4, 6], (b, g, r, 255))  # where it meets object 1
+    np.testing.assert_array_equal(tint[4, 8], np.round(np.multiply((b, g, r, 255), 0.45)))
+    assert not tint[0].any() and not tint[:, 11].any()  # the background stays clear
+
+
 @pytest.mark.parametrize(
     "box", [(10, 40, 20, 70), (0, 13, 0, 9), (50, 90, 100, 121), (0, 90, 0, 121)]
 )
