@@ -135,9 +135,10 @@ class Bench:
                 for t in r.threads.values()
             ):
                 return False
+            channels = ("preview",) if r.preview_is_full else ("preview", "full")
             return all(
                 self.shown.get(c) is not None and self.shown[c].generation == r.generation
-                for c in ("preview", "full")
+                for c in channels
             )
 
         self.spin(done, timeout=300)

@@ -25,17 +25,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from interactive import start_editor  # noqa: E402
+from soak import status_mb  # noqa: E402
 
 TEXTURES = ("hatching", "crosshatch", "grain", "tooth", "none")
-
-
-def status_mb(field: str) -> float:
-    """A VmRSS / VmHWM line of /proc/self/status, in MB."""
-    with open("/proc/self/status") as f:
-        for line in f:
-            if line.startswith(field + ":"):
-                return int(line.split()[1]) / 1024
-    return float("nan")
 
 
 def main() -> int:
