@@ -11,7 +11,7 @@ import numpy as np
 from PySide6.QtCore import QObject, QPointF, Signal
 from PySide6.QtGui import QUndoStack
 
-from pencilstudio.core.brush import Brush, Patch, Stroke, bounding_box, inverted
+from pencilstudio.core.brush import Brush, Patch, Stroke, bounding_box
 from pencilstudio.gui.commands import EditQueue, PatchEdit, ReplacePaint
 from pencilstudio.gui.document import Document
 
@@ -160,12 +160,6 @@ class Painter(QObject):
         layer[box[0] : box[1], box[2] : box[3]] = 0.0
         self.document.paint_edited(box)
         self.undo.push(PatchEdit("Clear ρ paint", patch, self.document.paint_edited))
-
-    def invert(self, rho: np.ndarray | None) -> None:
-        """Paint ``1 - rho`` everywhere, given the composed rho (None: all 1) of the
-        state it was asked in; once no stroke is open."""
-        if self.document.image is not None:
-            self.apply_inverted(inverted(rho, self.document.image.shape))
 
     def apply_inverted(self, layer: np.ndarray) -> None:
         """Make ``layer`` (from :func:`~pencilstudio.core.brush.inverted`, which a job
