@@ -25,7 +25,8 @@ At the end, once the renders have settled:
 
 It records exceptions (``sys.excepthook``, logging, the window's error boxes),
 Qt warnings (``qInstallMessageHandler``), resident memory (VmRSS after 25, 50,
-75 and 100 % of the edits, VmHWM) and the longest stall of the GUI thread (a
+75 and 100 % of the edits, and the peak: VmHWM without the soak's own fresh
+renders, see :class:`PeakMeter`) and the longest stall of the GUI thread (a
 10 ms timer's lateness) with the edit kind that was running, and prints one
 summary line. The exit status is 1 when a check fails: a drawing off by more
 than one level, an exception, a warning, or the optional ``--max-rss-mb`` /
@@ -85,6 +86,7 @@ from PySide6.QtWidgets import (  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from pencilstudio import engine  # noqa: E402
+from pencilstudio.gui.memory import release_freed  # noqa: E402
 from pencilstudio.gui.worker import to_bgrx  # noqa: E402
 
 LEFT, MIDDLE, NONE = Qt.MouseButton.LeftButton, Qt.MouseButton.MiddleButton, Qt.MouseButton.NoButton
@@ -147,6 +149,36 @@ def status_mb(field: str) -> float:
             if line.startswith(field + ":"):
                 return int(line.split()[1]) / 1024
     return float("nan")
+
+
+class PeakMeter:
+    """The editor's peak resident memory, without the soak's own checks.
+
+    A check renders the drawing afresh with the engine, in this process, on top
+    of the editor's caches: during :meth:`left_out` the peak so far is kept, and
+    after it the check's freed memory goes back to the system and the kernel's
+    peak (VmHWM) is reset (``/proc/self/clear_refs``). Where that reset is not
+    allowed, ``resets`` stays False and the peak includes the checks."""
+
+    def __init__(self) -> None:
+        self.kept = 0.0
+        self.resets = True
+
+    @contextlib.contextmanager
+    def left_out(self):
+        self.kept = max(self.kept, status_mb("VmHWM"))
+        try:
+            yield
+        finally:
+            release_freed()
+            try:
+                with open("/proc/self/clear_refs", "w") as f:
+                    f.write("5")  # reset VmHWM to the current VmRSS
+            except OSError:
+                self.resets = False
+
+    def mb(self) -> float:
+        return max(self.kept, status_mb("VmHWM"))
 
 
 class StallMeter(QObject):
@@ -247,6 +279,7 @@ class Summary:
     exceptions: list
     warnings: list
     peak_rss_mb: float
+    peak_has_checks: bool  # the kernel's peak could not be reset after the checks
     rss_mb: list  # VmRSS after 25, 50, 75, 100 % of the edits
     stall_ms: float
     stall_kind: str
@@ -277,7 +310,8 @@ class Summary:
             f"soak seed={self.seed} mp={self.megapixels:g} edits={self.edits} "
             f"exact={'yes' if self.exact else 'NO'} maxdiff={diffs} "
             f"exceptions={len(self.exceptions)} warnings={len(self.warnings)} "
-            f"problems={len(self.problems)} peak_rss_mb={self.peak_rss_mb:.0f} "
+            f"problems={len(self.problems)} peak_rss_mb={self.peak_rss_mb:.0f}"
+            f"{' (with the checks)' if self.peak_has_checks else ''} "
             f"rss_mb_25/50/75/100={rss} stall_ms={self.stall_ms:.0f} ({self.stall_kind}) "
             f"time_s={self.seconds:.0f}"
             + (f" LIMITS: {'; '.join(self.limits_exceeded)}" if self.limits_exceeded else "")
@@ -356,6 +390,7 @@ class Driver:
         self.app, self.w = app, window
         self.rng = random.Random(seed)
         self.meter = meter
+        self.peak = PeakMeter()
         self.sizes = sizes  # ((min w, max w), (min h, max h)) of the window
         self.settle_s = 900.0
         self.kinds: dict[str, int] = {}
@@ -809,7 +844,8 @@ class Driver:
         self.meter.stop()  # (the fresh render is the soak's work, not the editor's)
         shown = self.shown_drawing()
         if self.w.renderer.view == "drawing":
-            diff = max_diff(shown, fresh_drawing(self.w.document))
+            with self.peak.left_out():
+                diff = max_diff(shown, fresh_drawing(self.w.document))
             self.diffs["pauses"] = max(self.diffs.get("pauses", 0), diff)
         self.meter.start()
 
@@ -860,7 +896,8 @@ def run(
             driver.settle()
             document = window.document
             first_params = document.params
-            first = fresh_drawing(document)
+            with driver.peak.left_out():
+                first = fresh_drawing(document)
             diffs = driver.diffs
             diffs["open"] = max_diff(driver.shown_drawing(), first)
 
@@ -888,7 +925,7 @@ def run(
             window.set_view("drawing")  # what the checks compare
             driver.settle()
             meter.stop()
-            peak = status_mb("VmHWM")
+            peak = driver.peak.mb()
             final = fresh_drawing(document)
             diffs["final"] = max_diff(driver.shown_drawing(), final)
             final_state = state_of(document)
@@ -934,6 +971,7 @@ def run(
         exceptions=recorder.exceptions,
         warnings=recorder.warnings,
         peak_rss_mb=peak,
+        peak_has_checks=not driver.peak.resets,
         rss_mb=rss,
         stall_ms=meter.longest,
         stall_kind=meter.longest_kind,
