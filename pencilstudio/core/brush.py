@@ -27,7 +27,7 @@ Points are ``(x, y)`` in layer pixels, with pixel ``(i, j)`` covering
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -227,19 +227,69 @@ class Patch:
     :meth:`swap` exchanges the stored values with the layers', so the same patch
     undoes and then redoes the edit. Layers are named by identity (the rho paint
     layer, object masks), so a patch still finds its masks after a reorder.
+
+    A stored value may also be kept packed while the edit is far from the undo
+    index: any object with ``unpack()`` giving the array back and ``nbytes``
+    (:mod:`pencilstudio.gui.history` packs them). :meth:`converted` and
+    :meth:`keep` exchange the stored values for another form of them, from a
+    worker thread; ``swaps`` counts the swaps begun and ended, so a form made
+    while one ran is never kept.
     """
 
     box: Box
-    tiles: list[tuple[np.ndarray, Box, np.ndarray]]  # (layer, tile box, other values)
+    tiles: list[tuple[np.ndarray, Box, object]]  # (layer, tile box, other values)
+    swaps: int = 0  # odd while a swap runs
 
     def swap(self) -> Box:
-        for layer, (y0, y1, x0, x1), stored in self.tiles:
-            _swap(layer[y0:y1, x0:x1], stored)
+        self.swaps += 1
+        for i, (layer, box, stored) in enumerate(self.tiles):
+            y0, y1, x0, x1 = box
+            view = layer[y0:y1, x0:x1]
+            if isinstance(stored, np.ndarray):
+                _swap(view, stored)
+            else:  # packed: the layer takes it unpacked, the patch keeps what was there
+                self.tiles[i] = (layer, box, view.copy())
+                np.copyto(view, stored.unpack())
+        self.swaps += 1
         return self.box
 
     @property
     def nbytes(self) -> int:
         return sum(values.nbytes for _, _, values in self.tiles)
+
+    @property
+    def raw_bytes(self) -> int:
+        """Bytes of the stored values kept as arrays (not packed)."""
+        return sum(v.nbytes for _, _, v in self.tiles if isinstance(v, np.ndarray))
+
+    @property
+    def packed(self) -> bool:
+        """Whether some stored values are packed."""
+        return any(not isinstance(v, np.ndarray) for _, _, v in self.tiles)
+
+    def converted(self, convert: Callable[[object], object]) -> tuple[int, list] | None:
+        """The stored values through ``convert`` (packed, or unpacked), and the swap
+        count they belong to; None while a swap runs. It only reads, so a worker
+        thread may call it; :meth:`keep` then puts the values in."""
+        swaps = self.swaps
+        if swaps % 2:
+            return None
+        return swaps, [convert(values) for _, _, values in self.tiles]
+
+    def keep(self, converted: tuple[int, list] | None) -> bool:
+        """Store the values :meth:`converted` made, unless the patch swapped since
+        (call it where swaps run: the GUI thread). Returns whether it did."""
+        if converted is None or converted[0] != self.swaps:
+            return False
+        pairs = zip(self.tiles, converted[1], strict=True)
+        self.tiles = [(layer, box, values) for (layer, box, _), values in pairs]
+        return True
+
+    def rebind(self, old: object, new: object) -> None:
+        """Name ``new`` where the tiles named the layer ``old``: a whole layer that
+        an undo step packed away, and unpacked as another array."""
+        if any(layer is old for layer, _, _ in self.tiles):
+            self.tiles = [(new if layer is old else layer, b, v) for layer, b, v in self.tiles]
 
     @classmethod
     def of_box(cls, layers: Sequence[np.ndarray], box: Box) -> Patch:

@@ -19,6 +19,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
+import numpy as np
 from PySide6.QtGui import QUndoCommand, QUndoStack
 
 from pencilstudio.core.brush import Box, Patch
@@ -84,6 +85,10 @@ class PatchEdit(QUndoCommand):
         self.edited = edited
         self._applied = True
 
+    def held(self) -> list[Patch]:
+        """What it keeps (:mod:`pencilstudio.gui.history` packs it when far)."""
+        return [self.patch]
+
     def redo(self) -> None:
         if self._applied:  # the first redo: the edit is already on the layer
             self._applied = False
@@ -96,22 +101,33 @@ class PatchEdit(QUndoCommand):
 
 class ReplacePaint(QUndoCommand):
     """The paint layer was replaced whole by ``Document.replace_paint``, which
-    returned ``other``; undo and redo put the other layer back the same way."""
+    returned ``other``; undo and redo put the other layer back the same way.
+
+    Far from the undo index, :class:`~pencilstudio.gui.history.History` may keep
+    ``other`` packed; it then sets ``restore``, which unpacks it (and renames it
+    in the patches of the strokes made on it)."""
 
     def __init__(self, text: str, document: Document, other) -> None:
         super().__init__(text)
         self.document = document
         self.other = other
+        self.restore: Callable[[object], np.ndarray] | None = None
         self._applied = True
 
     def redo(self) -> None:
         if self._applied:  # the first redo: already done
             self._applied = False
             return
-        self.other = self.document.replace_paint(self.other)
+        self._exchange()
 
     def undo(self) -> None:
-        self.other = self.document.replace_paint(self.other)
+        self._exchange()
+
+    def _exchange(self) -> None:
+        other = self.other
+        if other is not None and not isinstance(other, np.ndarray):
+            other = self.restore(other)
+        self.other = self.document.replace_paint(other)
 
 
 class ObjectsEdit(QUndoCommand):
@@ -124,6 +140,9 @@ class ObjectsEdit(QUndoCommand):
         self.old, self.new = tuple(old), tuple(new)
         self.patch = patch
         self._applied = True
+
+    def held(self) -> list[Patch]:
+        return [] if self.patch is None else [self.patch]
 
     def redo(self) -> None:
         if self._applied:  # the first redo: already done

@@ -29,6 +29,7 @@ from pencilstudio.gui.dialogs import choose_file
 from pencilstudio.gui.document import Document
 from pencilstudio.gui.files import Files
 from pencilstudio.gui.focus import KeyGuard
+from pencilstudio.gui.history import History
 from pencilstudio.gui.jobs import Jobs
 from pencilstudio.gui.objects import Objects
 from pencilstudio.gui.painting import TARGETS, BrushSettings, Painter
@@ -67,7 +68,7 @@ class MainWindow(QMainWindow):
         The user's presets (tests pass a temporary folder); the data folder's otherwise.
 
     The parts: :attr:`document` and :attr:`undo` (the model), :attr:`jobs`
-    (background work), :attr:`renderer`, :attr:`files`
+    (background work), :attr:`history` (packs old undo steps), :attr:`renderer`, :attr:`files`
     (:class:`~pencilstudio.gui.files.Files`), :attr:`autosave`, :attr:`objects`,
     :attr:`painter`, :attr:`presets`, and the widgets.
     """
@@ -90,6 +91,7 @@ class MainWindow(QMainWindow):
         self.document = doc = Document(self._saved_params(), self)
         self.undo = undo = QUndoStack(self)
         self.jobs = Jobs(self, epoch=lambda: doc.revision["image"])
+        self.history = History(undo, self.jobs, self)
         self.renderer = Renderer(doc, self.jobs, self)
         self.brush = BrushSettings(self)
         self.edits = EditQueue()

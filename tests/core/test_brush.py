@@ -299,3 +299,68 @@ def test_a_swap_in_row_chunks_exchanges_exactly(monkeypatch):
     patch.swap()
     np.testing.assert_array_equal(layer, after)
     np.testing.assert_array_equal(mask, mask_after)
+
+
+class Kept:
+    """A stand-in for a packed value (gui.history packs them): an array's copy."""
+
+    def __init__(self, array):
+        self.array = array.copy()
+        self.nbytes = 1
+
+    def unpack(self):
+        return self.array.copy()
+
+
+def painted_patch():
+    rng = np.random.default_rng(5)
+    layer = rng.random((200, 260, 2), dtype=np.float32)
+    before = layer.copy()
+    stroke = Stroke(layer, Brush(radius=12, hardness=0.4, opacity=0.6, target=1.0), tile=64)
+    for x in range(10, 250, 30):
+        stroke.to((x, 0.6 * x + 20))
+    return layer, before, layer.copy(), stroke.finish()
+
+
+def test_a_patch_with_packed_values_still_undoes_and_redoes_exactly():
+    layer, before, after, patch = painted_patch()
+    assert not patch.packed and patch.raw_bytes == patch.nbytes > 0
+    assert patch.keep(patch.converted(Kept))
+    assert patch.packed and patch.raw_bytes == 0
+    patch.swap()  # undo: the layer takes the packed values, the patch keeps arrays again
+    np.testing.assert_array_equal(layer, before)
+    assert not patch.packed
+    assert patch.keep(patch.converted(Kept))
+    patch.swap()  # redo
+    np.testing.assert_array_equal(layer, after)
+    assert patch.keep(patch.converted(lambda v: v.unpack() if isinstance(v, Kept) else v))
+    assert not patch.packed
+    patch.swap()
+    np.testing.assert_array_equal(layer, before)
+
+
+def test_values_converted_before_a_swap_are_not_kept():
+    layer, before, after, patch = painted_patch()
+    converted = patch.converted(Kept)  # (a job packs what the patch held then)
+    patch.swap()  # undo meanwhile: the patch now holds the stroke's values
+    assert not patch.keep(converted)
+    assert not patch.packed
+    patch.swap()
+    np.testing.assert_array_equal(layer, after)
+
+
+def test_nothing_is_converted_while_a_swap_runs(monkeypatch):
+    from pencilstudio.core import brush as brush_module
+
+    layer, before, after, patch = painted_patch()
+    seen = []
+    swap = brush_module._swap
+
+    def swap_and_look(a, b):  # (a worker thread converting meanwhile)
+        seen.append(patch.converted(Kept))
+        swap(a, b)
+
+    monkeypatch.setattr(brush_module, "_swap", swap_and_look)
+    patch.swap()
+    assert seen and all(c is None for c in seen)
+    np.testing.assert_array_equal(layer, before)

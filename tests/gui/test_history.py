@@ -1,0 +1,135 @@
+"""The undo history packs the steps far from the undo index, and undo stays exact."""
+
+import numpy as np
+import pytest
+from PySide6.QtCore import QPointF
+
+from pencilstudio.gui import history
+from pencilstudio.gui.history import NEAR, Packed
+
+
+@pytest.mark.parametrize(
+    "array",
+    [
+        np.random.default_rng(1).random((70, 90, 2), dtype=np.float32),
+        (np.random.default_rng(2).random((64, 50)) > 0.7).astype(np.uint8),
+        np.zeros((300, 400, 2), np.float32),
+        np.arange(6000, dtype=np.float32).reshape(60, 100)[5:40:2, 3:77],  # a strided view
+    ],
+)
+def test_packed_arrays_come_back_bit_for_bit(array):
+    kept = Packed(array)
+    out = kept.unpack()
+    assert out.dtype == array.dtype and out.shape == array.shape
+    np.testing.assert_array_equal(out, array)
+
+
+def test_paint_packs_to_a_few_percent():
+    layer = np.zeros((600, 800, 2), np.float32)
+    layer[100:300, 200:500] = (0.7, 1.0)
+    assert Packed(layer).nbytes < layer.nbytes / 50
+
+
+def stroke(window, qtbot, ui, y):
+    window.set_tool("min")
+    canvas = window.canvas
+    points = [canvas.to_widget(QPointF(x, y)) for x in (150, 400, 650)]
+    ui.drag(canvas, points)
+
+
+def states(window):
+    """(step index, packed) of the steps that keep a patch."""
+    return [(i, holder.packed) for i, holder in window.history.steps()]
+
+
+def test_far_steps_are_packed_and_undo_and_redo_stay_exact(opened, qtbot, ui, monkeypatch):
+    monkeypatch.setattr(history, "PACK_ABOVE", 0)
+    w = opened
+    w.brush.update(size=60, hardness=0.5, opacity=0.8)
+    assert w.document.paint is None  # (made by the first stroke)
+    paints = []
+    for y in range(120, 620, 100):
+        stroke(w, qtbot, ui, y)
+        paints.append(w.document.paint.copy())
+    paints.insert(0, np.zeros_like(paints[0]))
+    steps = w.undo.count()
+    assert steps == 5 and w.undo.index() == 5
+    # the steps more than NEAR from the index get packed, the near ones stay arrays
+    qtbot.waitUntil(lambda: [p for _, p in states(w)] == [True] * (steps - NEAR) + [False] * NEAR)
+    raw, packed = w.history.held_bytes
+    assert 0 < packed < raw  # (the packed steps take less than the two near ones)
+
+    for i in range(steps, 0, -1):  # undo all, through packed steps
+        w.undo.undo()
+        np.testing.assert_array_equal(w.document.paint, paints[i - 1])
+    assert not w.document.paint[..., 1].any()
+    for i in range(1, steps + 1):
+        w.undo.redo()
+        np.testing.assert_array_equal(w.document.paint, paints[i])
+
+
+def test_steps_that_come_near_the_index_are_unpacked(opened, qtbot, ui, monkeypatch):
+    monkeypatch.setattr(history, "PACK_ABOVE", 0)
+    w = opened
+    w.brush.update(size=40, hardness=1.0, opacity=1.0)
+    for y in range(150, 650, 100):
+        stroke(w, qtbot, ui, y)
+    qtbot.waitUntil(lambda: sum(p for _, p in states(w)) == 5 - NEAR)
+    w.undo.undo()
+    w.undo.undo()  # index 3: steps 1-4 are near
+    qtbot.waitUntil(lambda: [p for _, p in states(w)] == [True] + [False] * 4)
+    w.undo.undo()
+    w.undo.undo()
+    w.undo.undo()  # index 0: steps 0 and 1 near, the others far again
+    qtbot.waitUntil(lambda: [p for _, p in states(w)] == [False, False, True, True, True])
+    assert not w.document.paint[..., 1].any()
+
+
+def test_small_histories_are_left_as_they_are(opened, qtbot, ui):
+    w = opened
+    w.brush.update(size=40)
+    for y in range(150, 650, 100):
+        stroke(w, qtbot, ui, y)
+    qtbot.wait(3 * history.SETTLE_MS)
+    assert not any(p for _, p in states(w))  # a few hundred kilobytes: not worth a job
+
+
+def invert(window, qtbot):
+    before = window.document.paint
+    window.mask.invert_action.trigger()
+    qtbot.waitUntil(lambda: window.document.paint is not before)
+
+
+@pytest.mark.parametrize("wait", [False, True], ids=["burst", "one by one"])
+def test_an_inverted_layer_far_away_is_packed_and_its_strokes_still_undo(
+    opened, qtbot, ui, monkeypatch, wait
+):
+    """Invert keeps the old paint layer whole; far from the index it is packed, and
+    the strokes made on it undo in the array it comes back as."""
+    monkeypatch.setattr(history, "PACK_ABOVE", 0)
+    w = opened
+    w.brush.update(size=50, hardness=0.6, opacity=0.7)
+    paints = []
+    for step in range(6):
+        if step == 2:
+            invert(w, qtbot)
+        else:
+            stroke(w, qtbot, ui, 150 + 80 * step)
+        paints.append(w.document.paint.copy())
+    paints.insert(0, np.zeros_like(paints[0]))
+    inverted = w.undo.command(2)
+    assert inverted.text() == "Invert ρ"
+    qtbot.waitUntil(lambda: not isinstance(inverted.other, np.ndarray))  # packed
+    assert w.history.held_bytes[1] < inverted.other.shape[0] * inverted.other.shape[1]
+
+    for i in range(6, 0, -1):
+        w.undo.undo()
+        if wait:  # the job unpacks what comes near
+            qtbot.wait(2 * history.SETTLE_MS)
+            qtbot.waitUntil(lambda: not w.history._busy)
+            # near the index (1-4) the layer is an array again, far (5, 0) packed
+            assert isinstance(inverted.other, np.ndarray) == (0 < w.undo.index() <= 4)
+        np.testing.assert_array_equal(w.document.paint, paints[i - 1])
+    for i in range(1, 7):
+        w.undo.redo()
+        np.testing.assert_array_equal(w.document.paint, paints[i])
