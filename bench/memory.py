@@ -81,16 +81,12 @@ def main() -> int:
             print(f"edit {i}: RSS {samples[-1]:.0f} MB (peak {status_mb('VmHWM'):.0f})", flush=True)
     bench.idle()
     half = samples[len(samples) // 2 :]
-    history = 0  # what the undo steps keep (a stroke's tiles grow it: it is no leak)
-    for k in range(window.undo.count()):
-        command = window.undo.command(k)
-        patch = getattr(command, "patch", None)
-        history += patch.nbytes if patch is not None else 0
+    raw, packed = window.history.held_bytes  # what the undo steps keep (no leak)
     print(
         f"{args.megapixels:g} MP, {args.edits} edits in {time.perf_counter() - start:.0f} s: "
         f"peak RSS {status_mb('VmHWM'):.0f} MB, final {status_mb('VmRSS'):.0f} MB, "
         f"second half {min(half):.0f}-{max(half):.0f} MB; the undo history holds "
-        f"{history / 2**20:.0f} MB",
+        f"{raw / 2**20:.0f} MB as arrays and {packed / 2**20:.0f} MB packed",
         flush=True,
     )
     window.files.undo.setClean() if hasattr(window.files, "undo") else None
