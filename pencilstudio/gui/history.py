@@ -74,8 +74,9 @@ class Packed:
 
 
 def packed(value):
-    """``value`` packed, or as it is when it is packed already or would not shrink."""
-    if not isinstance(value, np.ndarray):
+    """``value`` packed, or as it is when it is packed already, too large for one
+    Blosc buffer (2 GB), or would not shrink to half."""
+    if not isinstance(value, np.ndarray) or value.nbytes > blosc.MAX_BUFFERSIZE:
         return value
     kept = Packed(value)
     return kept if kept.nbytes < value.nbytes // 2 else value
@@ -109,9 +110,13 @@ class History(QObject):
         self.stack = stack
         self.jobs = jobs
         self._busy = False
+        self._unpackable = 0  # far bytes the last job left as arrays (they would not shrink)
         self._timer = QTimer(self, singleShot=True, interval=SETTLE_MS)
         self._timer.timeout.connect(self.update)
-        stack.indexChanged.connect(lambda _index: self._timer.start())
+        stack.indexChanged.connect(self._moved)
+
+    def _moved(self, _index: int) -> None:
+        self._timer.start()
 
     def _commands(self):
         return (self.stack.command(i) for i in range(self.stack.count()))
@@ -144,7 +149,7 @@ class History(QObject):
                 elif not is_near and isinstance(layer, np.ndarray):
                     far[1].append((command, layer, packed))
                     far_raw += layer.nbytes
-        if far_raw <= PACK_ABOVE:
+        if far_raw <= self._unpackable + PACK_ABOVE:
             return near
         return near[0] + far[0], near[1] + far[1]
 
@@ -160,19 +165,25 @@ class History(QObject):
 
         def work():  # (reads only: the GUI thread keeps what is still current)
             return (
-                [(patch, patch.converted(convert)) for patch, convert in patches],
-                [(command, layer, convert(layer)) for command, layer, convert in layers],
+                [(patch, convert, patch.converted(convert)) for patch, convert in patches],
+                [(command, layer, convert, convert(layer)) for command, layer, convert in layers],
             )
 
         def done(results):
             self._busy = False
-            for patch, converted in results[0]:
+            left = 0  # far bytes left as arrays: they would not pack
+            for patch, convert, converted in results[0]:
                 patch.keep(converted)
-            for command, layer, value in results[1]:
+                if convert is packed and converted is not None:
+                    left += sum(v.nbytes for v in converted[1] if isinstance(v, np.ndarray))
+            for command, layer, convert, value in results[1]:
                 if command.other is layer and value is not layer:  # (not exchanged meanwhile)
                     self._rebind(layer, value)
                     command.other = value
                     command.restore = self.restore
+                elif convert is packed and value is layer:
+                    left += layer.nbytes
+            self._unpackable = left
 
         def failed(_message):
             self._busy = False

@@ -91,7 +91,7 @@ class MainWindow(QMainWindow):
         self.document = doc = Document(self._saved_params(), self)
         self.undo = undo = QUndoStack(self)
         self.jobs = Jobs(self, epoch=lambda: doc.revision["image"])
-        self.history = History(undo, self.jobs, self)
+        self.history = History(undo, self.jobs, undo)  # (lives as long as its stack)
         self.renderer = Renderer(doc, self.jobs, self)
         self.brush = BrushSettings(self)
         self.edits = EditQueue()

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+import shiboken6
 from PySide6.QtCore import QPointF
 
 from pencilstudio.gui import history
@@ -133,3 +134,33 @@ def test_an_inverted_layer_far_away_is_packed_and_its_strokes_still_undo(
     for i in range(1, 7):
         w.undo.redo()
         np.testing.assert_array_equal(w.document.paint, paints[i])
+
+
+def test_values_that_do_not_pack_are_not_tried_again(qtbot, monkeypatch):
+    from PySide6.QtGui import QUndoStack
+
+    from pencilstudio.core.brush import Patch
+    from pencilstudio.gui.commands import PatchEdit
+    from pencilstudio.gui.jobs import Jobs
+
+    monkeypatch.setattr(history, "PACK_ABOVE", 0)
+    stack, jobs = QUndoStack(), Jobs()
+    kept = history.History(stack, jobs, stack)
+    runs = []
+    run = jobs.run
+    monkeypatch.setattr(jobs, "run", lambda *a, **k: runs.append(1) or run(*a, **k))
+    noise = np.random.default_rng(3).random((400, 400, 2), dtype=np.float32)  # packs to ~90 %
+    for i in range(5):
+        stack.push(PatchEdit(f"edit {i}", Patch.of_box([noise], (0, 400, 0, 400)), print))
+    qtbot.waitUntil(lambda: len(runs) == 1 and not kept._busy)
+    assert not any(p.packed for _, p in kept.steps())
+    stack.undo()  # the index moves: the far steps are still the ones that would not pack
+    qtbot.wait(3 * history.SETTLE_MS)
+    assert len(runs) == 1
+    zeros = np.zeros((400, 400, 2), np.float32)
+    for i in range(3):
+        stack.push(PatchEdit(f"zeros {i}", Patch.of_box([zeros], (0, 400, 0, 400)), print))
+    qtbot.waitUntil(lambda: len(runs) == 2 and not kept._busy)
+    assert [p.packed for _, p in kept.steps()] == [False] * 4 + [True, False, False]
+    jobs.shutdown()
+    shiboken6.delete(stack)  # (with its History, now rather than at exit)
