@@ -185,8 +185,9 @@ class StallMeter(QObject):
     """A 10 ms timer on the GUI thread: its longest lateness, and the edit kind
     that was running then (``kind``, set by the driver)."""
 
-    def __init__(self) -> None:
+    def __init__(self, sampler: StallSampler | None = None) -> None:
         super().__init__()
+        self.sampler = sampler
         self.kind = "start"
         self.longest = 0.0
         self.longest_kind = ""
@@ -206,11 +207,242 @@ class StallMeter(QObject):
     def _tick(self) -> None:
         now = time.perf_counter()
         late = (now - self._last) * 1000 - TICK_MS
+        if self.sampler is not None:
+            self.sampler.stall(self._last, now, late, self.kind)
         self._last = now
         if late > self.longest:
             self.longest, self.longest_kind = late, self.kind
         if late > 50 and (len(self.stalls) < 5 or late > self.stalls[-1][0]):
             self.stalls = sorted([*self.stalls, (late, self.kind)], reverse=True)[:5]
+
+
+class StallSampler:
+    """What the GUI thread was doing during each stall (``--sample-stalls``).
+
+    A daemon thread takes, every ``period_s``, the GUI thread's Python stack
+    (``sys._current_frames``), the other threads' innermost frames, and the CPU
+    and run-queue times of every thread of the process
+    (``/proc/self/task/*/schedstat``), into a ring of the last few seconds. When
+    the :class:`StallMeter` sees a stall longer than ``threshold_ms`` it keeps the
+    samples taken during it (:meth:`stall`). :meth:`report` prints, for each kept
+    stall: how the GUI thread spent it -- on a core, waiting for one (run queue),
+    or blocked (waiting for the GIL, a lock, or idle) --, which threads used the
+    cores meanwhile, the longest gap between samples (the sampler needs the GIL
+    too: a long gap is a C call that kept it), and the GUI thread's frames by
+    sample count. The sampler holds the GIL for a few microseconds a sample.
+    """
+
+    def __init__(self, period_s: float = 0.005, threshold_ms: float = 80.0, keep_s: float = 4.0):
+        import collections
+        import threading
+
+        self.period_s, self.threshold_ms = period_s, threshold_ms
+        self.gui_ident = threading.get_ident()
+        self.gui_tid = threading.get_native_id()
+        self._ring = collections.deque(maxlen=int(keep_s / period_s))
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._fds: dict[int, int] = {}  # tid -> open schedstat
+        self._names: dict[int, str] = {}
+        self.kept: list[dict] = []
+        self._thread = threading.Thread(target=self._loop, name="stall-sampler", daemon=True)
+        self.sampler_tid = None
+
+    def start(self) -> None:
+        import faulthandler
+
+        faulthandler.enable()  # (reading other threads' frames: say where, should it crash)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join()
+        for fd in self._fds.values():
+            os.close(fd)
+        self._fds.clear()
+
+    # -- the sampler thread ----------------------------------------------------------------
+    def _tasks(self) -> None:
+        """Open the schedstat of threads that appeared; close those that ended."""
+        tids = {int(t) for t in os.listdir("/proc/self/task")}
+        for tid in set(self._fds) - tids:
+            os.close(self._fds.pop(tid))
+        for tid in tids - set(self._fds):
+            try:
+                self._fds[tid] = os.open(f"/proc/self/task/{tid}/schedstat", os.O_RDONLY)
+                with open(f"/proc/self/task/{tid}/comm") as f:
+                    self._names[tid] = f.read().strip()
+            except OSError:
+                pass
+
+    def _sched(self) -> dict[int, tuple[int, int]]:
+        """tid -> (ns on a core, ns waiting for one)."""
+        out = {}
+        for tid, fd in self._fds.items():
+            try:
+                run, wait, _ = os.pread(fd, 64, 0).split()
+            except (OSError, ValueError):
+                continue
+            out[tid] = (int(run), int(wait))
+        return out
+
+    @staticmethod
+    def _stack(frame, depth: int = 40) -> tuple:
+        stack = []
+        while frame is not None and len(stack) < depth:
+            code = frame.f_code
+            stack.append((code.co_filename, frame.f_lineno, code.co_name))
+            frame = frame.f_back
+        return tuple(stack)  # innermost first
+
+    def _loop(self) -> None:
+        import threading
+
+        self.sampler_tid = threading.get_native_id()
+        last_tasks = 0.0
+        while not self._stop.wait(self.period_s):
+            now = time.perf_counter()
+            if now - last_tasks > 0.5:
+                self._tasks()
+                last_tasks = now
+            frames = sys._current_frames()
+            gui = self._stack(frames.get(self.gui_ident))
+            others = {
+                ident: self._stack(frame, 60)
+                for ident, frame in frames.items()
+                if ident not in (self.gui_ident, threading.get_ident())
+            }
+            sample = (time.perf_counter(), gui, others, self._sched())
+            with self._lock:
+                self._ring.append(sample)
+
+    # -- the GUI thread ------------------------------------------------------------------------
+    def stall(self, start: float, end: float, ms: float, kind: str) -> None:
+        """The meter saw the GUI thread held from ``start`` to ``end`` (perf_counter)."""
+        if ms <= self.threshold_ms:
+            return
+        with self._lock:
+            samples = [s for s in self._ring if start - self.period_s <= s[0] <= end]
+        self.kept.append({"ms": ms, "kind": kind, "start": start, "end": end, "samples": samples})
+
+    # -- the report ------------------------------------------------------------------------------
+    @staticmethod
+    def _where(entry) -> str:
+        path, line, name = entry
+        parts = Path(path).parts
+        short = "/".join(parts[-2:]) if "pencilstudio" in parts or "bench" in parts else parts[-1]
+        return f"{short}:{line} {name}"
+
+    @staticmethod
+    def _ours(stack) -> tuple | None:
+        """The innermost frame of the editor's own code (not the soak's)."""
+        for entry in stack:
+            if "/pencilstudio/" in entry[0]:
+                return entry
+        return None
+
+    def _thread_label(self, stack) -> str:
+        names = {e[2] for e in stack}
+        files = " ".join(e[0] for e in stack)
+        if "_render" in names and "worker.py" in files:
+            return "render"
+        if "_work" in names and "jobs.py" in files:
+            return "job"
+        return self._where(stack[-1]) if stack else "?"
+
+    def summary(self, stall: dict) -> dict:
+        """How one stall was spent (see the class docstring)."""
+        import collections
+
+        samples = stall["samples"]
+        out = {"ms": stall["ms"], "kind": stall["kind"], "n": len(samples)}
+        if len(samples) < 2:
+            return out
+        first, last = samples[0], samples[-1]
+        span = (last[0] - first[0]) * 1e9
+        cpu = {}
+        for tid, (run, wait) in last[3].items():
+            r0, w0 = first[3].get(tid, (run, wait))
+            cpu[tid] = (run - r0, wait - w0)
+        g_run, g_wait = cpu.get(self.gui_tid, (0, 0))
+        out["span_ms"] = span / 1e6
+        out["gui_cpu"] = g_run / max(span, 1)
+        out["gui_runq"] = g_wait / max(span, 1)
+        out["gui_blocked"] = max(0.0, 1 - out["gui_cpu"] - out["gui_runq"])
+        busy = sorted(
+            (
+                (run / 1e6, self._names.get(tid, str(tid)))
+                for tid, (run, _) in cpu.items()
+                if tid not in (self.gui_tid, self.sampler_tid) and run > 2e6
+            ),
+            reverse=True,
+        )
+        out["others_cpu_ms"] = busy[:4]
+        gaps = [b[0] - a[0] for a, b in zip(samples, samples[1:], strict=False)]
+        out["max_gap_ms"] = max(gaps) * 1000
+        leaf, ours = collections.Counter(), collections.Counter()
+        workers = collections.Counter()
+        for _, gui, others, _ in samples:
+            if gui:
+                leaf[self._where(gui[0])] += 1
+                mine = self._ours(gui)
+                ours[self._where(mine) if mine else "(soak driver / event loop)"] += 1
+            for stack in others.values():
+                label = self._thread_label(stack)
+                if label in ("render", "job") and stack:
+                    mine = self._ours(stack) or stack[0]
+                    workers[f"{label}: {self._where(stack[0])} <- {self._where(mine)}"] += 1
+        out["leaf"], out["ours"], out["workers"] = leaf, ours, workers
+        return out
+
+    def report(self, file=sys.stdout, top: int = 12, frames: int = 5) -> None:
+        import collections
+
+        stalls = sorted(self.kept, key=lambda s: -s["ms"])
+        print(f"\nstall sampler: {len(stalls)} stalls over {self.threshold_ms:g} ms", file=file)
+        totals, kinds = collections.Counter(), collections.Counter()
+        spent = collections.Counter()  # GUI-thread ms over all stalls: on a core, ...
+        for stall in stalls:
+            s = self.summary(stall)
+            for where, n in s.get("ours", {}).items():
+                totals[where] += n
+            kinds[s["kind"]] += 1
+            for key in ("gui_cpu", "gui_runq", "gui_blocked"):
+                spent[key] += s.get(key, 0.0) * s.get("span_ms", 0.0)
+        if spent:
+            print(
+                f"the GUI thread over all of them: on a core {spent['gui_cpu']:.0f} ms, "
+                f"waiting for a core {spent['gui_runq']:.0f} ms, "
+                f"blocked (GIL, locks, idle) {spent['gui_blocked']:.0f} ms",
+                file=file,
+            )
+        for stall in stalls[:top]:
+            s = self.summary(stall)
+            if "span_ms" not in s:
+                print(f"{s['ms']:6.0f} ms  {s['kind']}: {s['n']} samples", file=file)
+                continue
+            others = ", ".join(f"{name} {ms:.0f}" for ms, name in s["others_cpu_ms"])
+            print(
+                f"{s['ms']:6.0f} ms  {s['kind']}: {s['n']} samples, longest gap "
+                f"{s['max_gap_ms']:.0f} ms; GUI thread on a core {s['gui_cpu']:.0%}, "
+                f"waiting for one {s['gui_runq']:.0%}, blocked {s['gui_blocked']:.0%}; "
+                f"other threads' CPU ms: {others}",
+                file=file,
+            )
+            n = max(s["n"], 1)
+            for where, k in s["ours"].most_common(frames):
+                print(f"           {k / n:4.0%}  {where}", file=file)
+            for where, k in s["leaf"].most_common(3):
+                print(f"           {k / n:4.0%}  leaf {where}", file=file)
+            for where, k in s["workers"].most_common(3):
+                print(f"           {k / n:4.0%}  {where}", file=file)
+        print("all stalls: the editor's innermost GUI-thread frame, by samples", file=file)
+        for where, k in totals.most_common(15):
+            print(f"  {k:5d}  {where}", file=file)
+        print(
+            "stalls by edit kind: " + ", ".join(f"{k} {n}" for k, n in kinds.most_common()),
+            file=file,
+        )
 
 
 class Recorder:
@@ -287,6 +519,7 @@ class Summary:
     kinds: dict  # edit kind -> how many were made
     seconds: float
     limits_exceeded: list = dataclasses.field(default_factory=list)
+    sampler: StallSampler | None = None  # with ``sample_stalls``
 
     @property
     def exact(self) -> bool:
@@ -861,13 +1094,16 @@ def run(
     sizes=((900, 1600), (600, 1000)),
     settle_s: float = 900.0,
     verbose: bool = False,
+    sample_stalls: bool = False,
 ) -> Summary:
     """One soak of ``edits`` seeded random edits on a photo of ``megapixels``.
 
     ``folder`` holds the photo, the settings and the autosaves (a temporary one
     by default); ``window_size`` is the first size of the window, ``sizes`` the
     ranges of its resizes ((w min, w max), (h min, h max)); ``settle_s`` how long
-    to wait for the renders to settle before the checks (a problem if they do not).
+    to wait for the renders to settle before the checks (a problem if they do not);
+    ``sample_stalls`` keeps what the GUI thread did during stalls over 80 ms
+    (:class:`StallSampler`, in the summary's ``sampler``).
     """
     from pencilstudio.gui.main_window import MainWindow
 
@@ -884,7 +1120,8 @@ def run(
         window = MainWindow(
             settings, autosave_dir=folder / "autosave", presets_dir=folder / "presets"
         )
-        meter = StallMeter()
+        sampler = StallSampler() if sample_stalls else None
+        meter = StallMeter(sampler)
         driver = Driver(app, window, seed, meter, sizes=sizes)
         driver.settle_s = settle_s
         try:
@@ -905,6 +1142,8 @@ def run(
             kinds = random.Random(seed)  # the sequence of edit kinds
             marks = {math.ceil(edits * q / 4) for q in (1, 2, 3, 4)}
             rss = []
+            if sampler is not None:
+                sampler.start()
             meter.start()
             for n in range(1, edits + 1):
                 kind = kinds.choices(names, weights)[0]
@@ -957,6 +1196,8 @@ def run(
                 diffs["redo fresh"] = max_diff(driver.shown_drawing(), fresh_drawing(document))
         finally:
             meter.stop()
+            if sampler is not None and sampler._thread.is_alive():
+                sampler.stop()
             window.undo.setClean()  # close without asking
             window.close()
             app.processEvents()
@@ -978,6 +1219,7 @@ def run(
         stalls=meter.stalls,
         kinds=driver.kinds,
         seconds=time.perf_counter() - started,
+        sampler=sampler,
     )
 
 
@@ -990,9 +1232,16 @@ def main(argv=None) -> int:
     parser.add_argument("--max-rss-mb", type=float, help="fail above this peak resident memory")
     parser.add_argument("--max-stall-ms", type=float, help="fail above this GUI-thread stall")
     parser.add_argument("--verbose", action="store_true", help="progress on stderr")
+    parser.add_argument(
+        "--sample-stalls",
+        action="store_true",
+        help="sample the GUI thread's stack every 5 ms; print what it did in stalls over 80 ms",
+    )
     args = parser.parse_args(argv)
     edits, megapixels = (40, 0.3) if args.quick else (args.edits, args.megapixels)
-    summary = run(args.seed, edits, megapixels, verbose=args.verbose)
+    summary = run(
+        args.seed, edits, megapixels, verbose=args.verbose, sample_stalls=args.sample_stalls
+    )
     if args.max_rss_mb is not None and summary.peak_rss_mb > args.max_rss_mb:
         summary.limits_exceeded.append(f"peak RSS {summary.peak_rss_mb:.0f} > {args.max_rss_mb:g}")
     if args.max_stall_ms is not None and summary.stall_ms > args.max_stall_ms:
@@ -1001,6 +1250,8 @@ def main(argv=None) -> int:
         print(text.rstrip(), file=sys.stderr)
     stalls = ", ".join(f"{ms:.0f} ms ({kind})" for ms, kind in summary.stalls)
     print(f"longest stalls: {stalls or 'none over 50 ms'}", file=sys.stderr)
+    if summary.sampler is not None:
+        summary.sampler.report(sys.stderr)
     print(summary.line())
     return 0 if summary.ok else 1
 
