@@ -15,6 +15,9 @@ the user reads.
 from __future__ import annotations
 
 import logging
+import os
+import sys
+import threading
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass
@@ -27,6 +30,30 @@ from pencilstudio.errors import PencilError
 log = logging.getLogger("pencilstudio")
 
 _UNBOUND = object()
+
+#: how much less of a core than the GUI thread a background thread asks for (nice)
+BACKGROUND_NICE = 10
+
+
+def background_priority(nice: int = BACKGROUND_NICE) -> None:
+    """Lower the calling thread's scheduling priority ``nice`` steps below the main
+    (GUI) thread's, so that the GUI thread gets a core first when renders and jobs
+    keep every core busy (they still use all of them while it is idle). Threads it
+    starts inherit the priority: the core's strip and texture pools, started by the
+    first render that needs them.
+
+    Linux only, where a thread has its own nice value (``setpriority`` of its
+    thread id); raising it needs no privilege. Elsewhere nothing changes.
+    """
+    if not sys.platform.startswith("linux"):
+        return
+    tid, main = threading.get_native_id(), threading.main_thread().native_id
+    try:
+        target = min(19, os.getpriority(os.PRIO_PROCESS, main) + nice)
+        if target > os.getpriority(os.PRIO_PROCESS, tid):  # (once: started by a background one)
+            os.setpriority(os.PRIO_PROCESS, tid, target)
+    except OSError:  # (a sandbox that forbids it: the thread keeps its priority)
+        pass
 
 
 def describe(error: BaseException) -> str:
@@ -89,7 +116,9 @@ class Jobs(QObject):
 
     def _executor(self) -> ThreadPoolExecutor:
         if self._pool is None:
-            self._pool = ThreadPoolExecutor(self._threads, "pencilstudio-job")
+            self._pool = ThreadPoolExecutor(
+                self._threads, "pencilstudio-job", initializer=background_priority
+            )
         return self._pool
 
     def run(

@@ -32,7 +32,7 @@ from PySide6.QtCore import QThread, Signal
 from pencilstudio.core.brush import Box, union
 from pencilstudio.core.params import Params
 from pencilstudio.core.pipeline import LAYERS, Cancelled, Pipeline, Sources
-from pencilstudio.gui.jobs import describe
+from pencilstudio.gui.jobs import background_priority, describe
 from pencilstudio.gui.memory import IDLE_TRIM_S, KEEP_FREED, release_freed
 
 #: Overlay colours of the rho mask: toward 0 (the minimal operator) and toward 1.
@@ -263,6 +263,7 @@ class RenderThread(QThread):
         return self._stopping or self._cancel or self._pending is not None
 
     def run(self) -> None:
+        background_priority()  # the GUI thread first: renders keep every core busy
         while self.step():
             pass
 

@@ -1,5 +1,6 @@
 """The one job mechanism: work on a pool thread, its outcome on the GUI thread, once."""
 
+import sys
 import threading
 
 import pytest
@@ -112,3 +113,23 @@ def test_shutdown_waits_for_running_work_and_delivers_nothing(jobs):
     assert finished == [1]  # it ran to its end
     QApplication.processEvents()
     assert seen == [] and not jobs.busy
+
+
+def _nice() -> int:
+    import os
+
+    return os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="a nice value per thread")
+def test_jobs_run_below_the_gui_threads_priority(jobs, qtbot):
+    from pencilstudio.gui.jobs import BACKGROUND_NICE
+
+    gui = _nice()
+    if gui + BACKGROUND_NICE > 19:
+        pytest.skip("the test runs at the lowest priority already")
+    seen = []
+    jobs.run(_nice, seen.append)
+    qtbot.waitUntil(lambda: bool(seen))
+    assert seen == [gui + BACKGROUND_NICE]
+    assert _nice() == gui  # (the GUI thread's own is left alone)

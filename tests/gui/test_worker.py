@@ -1,5 +1,9 @@
 """The render worker, driven step by step on the test's thread."""
 
+import os
+import sys
+import threading
+
 import numpy as np
 import pytest
 
@@ -154,6 +158,32 @@ def test_stop_ends_a_running_thread(worker, qtbot):
     qtbot.waitUntil(lambda: len(worker.frames) == 1, timeout=5000)
     worker.stop()
     assert not worker.isRunning()
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="a nice value per thread")
+def test_renders_run_below_the_gui_threads_priority(worker, qtbot):
+    from pencilstudio.gui.jobs import BACKGROUND_NICE
+
+    def nice():
+        return os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
+
+    gui = nice()
+    if gui + BACKGROUND_NICE > 19:
+        pytest.skip("the test runs at the lowest priority already")
+    seen, real_run = [], worker.pipeline.run
+
+    def run(*args, **kwargs):
+        seen.append(nice())
+        return real_run(*args, **kwargs)
+
+    worker.pipeline.run = run
+    worker.start()
+    try:
+        worker.submit(request(1, None, None, None))
+        qtbot.waitUntil(lambda: len(worker.frames) == 1, timeout=5000)
+    finally:
+        worker.stop()
+    assert seen == [gui + BACKGROUND_NICE] and nice() == gui
 
 
 def test_display_conversions():
