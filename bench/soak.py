@@ -45,6 +45,7 @@ then differ.
 from __future__ import annotations
 
 import argparse
+import collections
 import contextlib
 import dataclasses
 import logging
@@ -233,7 +234,6 @@ class StallSampler:
     """
 
     def __init__(self, period_s: float = 0.005, threshold_ms: float = 80.0, keep_s: float = 4.0):
-        import collections
         import threading
 
         self.period_s, self.threshold_ms = period_s, threshold_ms
@@ -245,6 +245,8 @@ class StallSampler:
         self._fds: dict[int, int] = {}  # tid -> open schedstat
         self._names: dict[int, str] = {}
         self.kept: list[dict] = []
+        self.threads: collections.Counter = collections.Counter()
+        self.threads_cpu: collections.Counter = collections.Counter()
         self._thread = threading.Thread(target=self._loop, name="stall-sampler", daemon=True)
         self.sampler_tid = None
 
@@ -257,23 +259,38 @@ class StallSampler:
     def stop(self) -> None:
         self._stop.set()
         self._thread.join()
+        self._tasks()
+        self.threads = collections.Counter()  # "name/nice" -> how many threads
+        self.threads_cpu = collections.Counter()  # and their CPU seconds
+        for tid, key in self._names.items():
+            try:
+                with open(f"/proc/self/task/{tid}/stat") as f:
+                    fields = f.read().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            self.threads[key] += 1
+            self.threads_cpu[key] += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
         for fd in self._fds.values():
             os.close(fd)
         self._fds.clear()
 
     # -- the sampler thread ----------------------------------------------------------------
     def _tasks(self) -> None:
-        """Open the schedstat of threads that appeared; close those that ended."""
+        """Open the schedstat of threads that appeared, close those that ended; name
+        each thread by its name and nice value ("GUI" and "sampler" for those two)."""
         tids = {int(t) for t in os.listdir("/proc/self/task")}
         for tid in set(self._fds) - tids:
             os.close(self._fds.pop(tid))
-        for tid in tids - set(self._fds):
+        for tid in tids:
             try:
-                self._fds[tid] = os.open(f"/proc/self/task/{tid}/schedstat", os.O_RDONLY)
-                with open(f"/proc/self/task/{tid}/comm") as f:
-                    self._names[tid] = f.read().strip()
+                if tid not in self._fds:
+                    self._fds[tid] = os.open(f"/proc/self/task/{tid}/schedstat", os.O_RDONLY)
+                with open(f"/proc/self/task/{tid}/stat") as f:
+                    name, fields = f.read().split("(", 1)[1].rsplit(")", 1)
             except OSError:
-                pass
+                continue
+            own = {self.gui_tid: "GUI", self.sampler_tid: "sampler"}
+            self._names[tid] = f"{own.get(tid, name)}/{fields.split()[16]}"
 
     def _sched(self) -> dict[int, tuple[int, int]]:
         """tid -> (ns on a core, ns waiting for one)."""
@@ -299,6 +316,8 @@ class StallSampler:
         import threading
 
         self.sampler_tid = threading.get_native_id()
+        # where in the kernel the GUI thread sleeps ("0": on a core or waiting for one)
+        wchan = os.open(f"/proc/self/task/{self.gui_tid}/wchan", os.O_RDONLY)
         last_tasks = 0.0
         while not self._stop.wait(self.period_s):
             now = time.perf_counter()
@@ -312,9 +331,11 @@ class StallSampler:
                 for ident, frame in frames.items()
                 if ident not in (self.gui_ident, threading.get_ident())
             }
-            sample = (time.perf_counter(), gui, others, self._sched())
+            sleep = os.pread(wchan, 64, 0).decode() or "0"
+            sample = (time.perf_counter(), gui, others, self._sched(), sleep)
             with self._lock:
                 self._ring.append(sample)
+        os.close(wchan)
 
     # -- the GUI thread ------------------------------------------------------------------------
     def stall(self, start: float, end: float, ms: float, kind: str) -> None:
@@ -341,6 +362,11 @@ class StallSampler:
                 return entry
         return None
 
+    @staticmethod
+    def _idle(stack) -> bool:
+        """A thread waiting for work (or for a pool's results)."""
+        return stack[0][2] in ("wait", "_worker", "step", "get") and "threading.py" in stack[0][0]
+
     def _thread_label(self, stack) -> str:
         names = {e[2] for e in stack}
         files = " ".join(e[0] for e in stack)
@@ -352,8 +378,6 @@ class StallSampler:
 
     def summary(self, stall: dict) -> dict:
         """How one stall was spent (see the class docstring)."""
-        import collections
-
         samples = stall["samples"]
         out = {"ms": stall["ms"], "kind": stall["kind"], "n": len(samples)}
         if len(samples) < 2:
@@ -380,10 +404,24 @@ class StallSampler:
         out["others_cpu_ms"] = busy[:4]
         gaps = [b[0] - a[0] for a, b in zip(samples, samples[1:], strict=False)]
         out["max_gap_ms"] = max(gaps) * 1000
+        # the busy worker threads on each side of the longest gap (a C call that kept
+        # the GIL throughout shows on both sides, or just after it)
+        at = gaps.index(max(gaps))
+        out["gap_sides"] = [
+            sorted(
+                f"{self._thread_label(st)}: {self._where(st[0])}"
+                + (f" <- {self._where(self._ours(st))}" if self._ours(st) else "")
+                for st in samples[i][2].values()
+                if st and self._thread_label(st) in ("render", "job") and not self._idle(st)
+            )
+            for i in (at, at + 1)
+        ]
         leaf, ours = collections.Counter(), collections.Counter()
-        workers = collections.Counter()
-        for _, gui, others, _ in samples:
+        workers, sleeps = collections.Counter(), collections.Counter()
+        for _, gui, others, _, sleep in samples:
             if gui:
+                where = self._where(gui[0]) if sleep != "0" else ""
+                sleeps["running" if sleep == "0" else f"{sleep} in {where}"] += 1
                 leaf[self._where(gui[0])] += 1
                 mine = self._ours(gui)
                 ours[self._where(mine) if mine else "(soak driver / event loop)"] += 1
@@ -393,15 +431,15 @@ class StallSampler:
                     mine = self._ours(stack) or stack[0]
                     workers[f"{label}: {self._where(stack[0])} <- {self._where(mine)}"] += 1
         out["leaf"], out["ours"], out["workers"] = leaf, ours, workers
+        out["sleeps"] = sleeps
         return out
 
     def report(self, file=sys.stdout, top: int = 12, frames: int = 5) -> None:
-        import collections
-
         stalls = sorted(self.kept, key=lambda s: -s["ms"])
         print(f"\nstall sampler: {len(stalls)} stalls over {self.threshold_ms:g} ms", file=file)
         totals, kinds = collections.Counter(), collections.Counter()
         spent = collections.Counter()  # GUI-thread ms over all stalls: on a core, ...
+        sleeps = collections.Counter()
         for stall in stalls:
             s = self.summary(stall)
             for where, n in s.get("ours", {}).items():
@@ -409,6 +447,7 @@ class StallSampler:
             kinds[s["kind"]] += 1
             for key in ("gui_cpu", "gui_runq", "gui_blocked"):
                 spent[key] += s.get(key, 0.0) * s.get("span_ms", 0.0)
+            sleeps.update(s.get("sleeps", {}))
         if spent:
             print(
                 f"the GUI thread over all of them: on a core {spent['gui_cpu']:.0f} ms, "
@@ -436,9 +475,21 @@ class StallSampler:
                 print(f"           {k / n:4.0%}  leaf {where}", file=file)
             for where, k in s["workers"].most_common(3):
                 print(f"           {k / n:4.0%}  {where}", file=file)
+            for where, k in s["sleeps"].most_common(3):
+                print(f"           {k / n:4.0%}  GUI thread {where}", file=file)
+            if s["max_gap_ms"] > 40:
+                before, after = s["gap_sides"]
+                print(f"           before the gap: {'; '.join(before) or '-'}", file=file)
+                print(f"           after the gap:  {'; '.join(after) or '-'}", file=file)
+        print("all stalls: where the GUI thread was in the kernel, by samples", file=file)
+        for where, k in sleeps.most_common(10):
+            print(f"  {k:5d}  {where}", file=file)
         print("all stalls: the editor's innermost GUI-thread frame, by samples", file=file)
         for where, k in totals.most_common(15):
             print(f"  {k:5d}  {where}", file=file)
+        cpu = self.threads_cpu
+        threads = ", ".join(f"{k} (x{n}, {cpu[k]:.1f} s)" for k, n in sorted(self.threads.items()))
+        print(f"threads at the end, name/nice (how many, CPU): {threads}", file=file)
         print(
             "stalls by edit kind: " + ", ".join(f"{k} {n}" for k, n in kinds.most_common()),
             file=file,
