@@ -74,6 +74,16 @@ def test_labels_follow_depth_and_visibility():
     assert labels_from_masks([a], [False]) is None
 
 
+def test_labels_take_any_nonzero_uint8_mask_and_go_past_255_objects():
+    masks = [np.zeros((3, 400), np.uint8) for _ in range(300)]
+    for k, m in enumerate(masks):
+        m[:, k : k + 2] = 255 if k % 2 else 1  # each covers the next one's first column
+    labels = labels_from_masks(masks)
+    assert labels.dtype == np.uint16
+    np.testing.assert_array_equal(labels[0, :301], np.arange(1, 302).clip(max=300))
+    assert not labels[:, 301:].any()
+
+
 def test_painting_takes_pixels_from_objects_behind():
     masks = [np.zeros((4, 4), np.uint8) for _ in range(3)]
     masks[0][:] = 1
