@@ -4,7 +4,9 @@ undoing everything against the first drawing, after redoing everything against t
 final one. No exception, no Qt warning, every drawing within one 8-bit level."""
 
 import importlib.util
+import io
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -54,3 +56,31 @@ def test_the_checks_catch_an_undo_that_lies(soak, qapp, tmp_path, monkeypatch):
     assert summary.kinds.get("rho stroke", 0) + summary.kinds.get("object paint", 0) > 0
     assert not summary.ok
     assert summary.diffs["undo"] > 1 or summary.problems
+
+
+def _busy_on_the_gui_thread(seconds):
+    end = time.perf_counter() + seconds
+    while time.perf_counter() < end:
+        sum(range(1000))
+
+
+def test_the_stall_sampler_names_what_the_gui_thread_did(soak):
+    """--sample-stalls: the samples of a stall are kept, and its table names the
+    function the GUI thread was in."""
+    sampler = soak.StallSampler(threshold_ms=80)
+    sampler.start()
+    try:
+        start = time.perf_counter()
+        _busy_on_the_gui_thread(0.3)
+        end = time.perf_counter()
+        sampler.stall(start, end, (end - start) * 1000, "busy")
+        sampler.stall(end, end + 0.01, 10.0, "short")  # under the threshold: not kept
+    finally:
+        sampler.stop()
+    assert [s["kind"] for s in sampler.kept] == ["busy"]
+    summary = sampler.summary(sampler.kept[0])
+    assert summary["n"] >= 2
+    assert "_busy_on_the_gui_thread" in summary["leaf"].most_common(1)[0][0]
+    out = io.StringIO()
+    sampler.report(out)
+    assert "busy" in out.getvalue() and "GUI thread on a core" in out.getvalue()
