@@ -67,6 +67,7 @@ class Renderer(QObject):
         self._small: dict | None = None  # the downscaled sources
         self._resizing: tuple[int, int] | None = None  # the preview shape being made
         self._resize_edits: list | None = None  # paint boxes edited meanwhile
+        self._paint_due: list[Box] = []  # paint edited since the preview's copy was
         self._preview_box: Box | None | str = "all"
         self._full_box: Box | None | str = "all"
         self._gesture = False  # a drag or stroke under way
@@ -204,6 +205,7 @@ class Renderer(QObject):
         return self.document.image.shape[1] // 2 > self._small["shape"][1]
 
     def _rebuild_small(self) -> None:
+        self._paint_due = []
         image, paint = self.document.image, self.document.paint
         shape = preview.preview_shape(image.shape, self._view_size)
         small_paint = None if paint is None else preview.downscale(paint, shape)
@@ -260,12 +262,28 @@ class Renderer(QObject):
             return
         if box is None:
             small["paint"] = None if paint is None else preview.downscale(paint, small["shape"])
+            self._paint_due = []
             self.invalidate()
             return
         if small["paint"] is None:  # the layer was just created empty
             small["paint"] = np.zeros((*small["shape"], 2), np.float32)
-        small_box = preview.sync_region(paint, small["paint"], box)
-        self.invalidate(box=box, preview_box=small_box)
+        # brought to the preview's copy when the preview is sent (_sync_paint): the
+        # moves of a stroke between two preview renders (paced to them) are shrunk
+        # together where they overlap, not once each -- 13-30 % of the GUI thread's
+        # samples in a 4 MP soak's long stalls were this resize
+        self._paint_due = _fold(self._paint_due, box)
+        sy, sx = small["shape"][0] / paint.shape[0], small["shape"][1] / paint.shape[1]
+        self.invalidate(box=box, preview_box=preview.scale_box(box, sy, sx, small["shape"]))
+
+    def _sync_paint(self) -> None:
+        """Bring the preview's paint up to date where the paint was edited since."""
+        boxes, self._paint_due = self._paint_due, []
+        small, paint = self._small, self.document.paint
+        if small is None or paint is None or small["paint"] is None:
+            return
+        if small["paint"] is not paint:  # (not when the preview is the full size)
+            for box in boxes:
+                preview.sync_region(paint, small["paint"], box)
 
     def invalidate(self, box: Box | None = None, preview_box: Box | None = None):
         """A new generation: submit the preview, schedule the full render.
@@ -329,6 +347,7 @@ class Renderer(QObject):
         self._preview_held = False
         if self._small is None:
             return
+        self._sync_paint()
         box, self._preview_box = self._preview_box, None
         request = RenderRequest(
             generation=self.generation,
@@ -378,6 +397,22 @@ class Renderer(QObject):
         """``with renderer.full_pipeline() as pipeline:`` in a job: the full-size
         pipeline and its cache (see ``RenderThread.borrow``)."""
         return self.threads["full"].borrow()
+
+
+def _area(box: Box) -> int:
+    return max(box[1] - box[0], 0) * max(box[3] - box[2], 0)
+
+
+def _fold(boxes: list[Box], box: Box) -> list[Box]:
+    """``boxes`` with ``box`` added: into the last one when their union is no larger
+    than the two apart (the dabs of a large brush), else as one more (a long stroke's
+    boxes along its path, whose union would be mostly untouched)."""
+    if boxes:
+        last = boxes[-1]
+        merged = union(last, box)
+        if _area(merged) <= _area(last) + _area(box):
+            return [*boxes[:-1], merged]
+    return [*boxes, box]
 
 
 def _merge(pending, box):

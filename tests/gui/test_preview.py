@@ -117,3 +117,33 @@ def texture_correlation(a, b):
     a, b = (cv2.cvtColor(np.asarray(x), cv2.COLOR_RGB2GRAY).astype(np.float32) for x in (a, b))
     a, b = (x - cv2.GaussianBlur(x, (0, 0), 2) for x in (a, b))
     return float(np.corrcoef(a.ravel(), b.ravel())[0, 1])
+
+
+def test_paint_edits_reach_the_preview_once_when_it_is_sent(opened, monkeypatch):
+    """Moves of a stroke while a preview render runs are shrunk to the preview's
+    paint when the held request goes: overlapping boxes together, a distant one
+    apart (their union would be mostly untouched)."""
+    import pencilstudio.gui.renderer as renderer_module
+
+    window, r = opened, opened.renderer
+    assert not r.preview_is_full
+    synced, sync = [], preview.sync_region
+    monkeypatch.setattr(
+        renderer_module.preview, "sync_region", lambda *a: synced.append(a[2]) or sync(*a)
+    )
+    doc = window.document
+    layer = doc.ensure_paint()
+    r.begin_gesture()
+    r._preview_busy = True  # a preview render runs: the next request is held
+    for x in (100, 120, 140, 500):
+        layer[100:140, x : x + 40] = (0.0, 1.0)
+        doc.paint_edited((100, 140, x, x + 40))
+    assert synced == [] and r._preview_held
+    r._on_preview_settled(r.latest["preview"])  # it ended: the held request goes
+    assert synced == [(100, 140, 100, 180), (100, 140, 500, 540)]
+    small, (sh, sw) = r._small["paint"], r._small["shape"]
+    sy, sx = sh / layer.shape[0], sw / layer.shape[1]
+    for x in (120, 160, 520):  # the painted middles are painted on the preview too
+        assert small[round(120 * sy), round(x * sx), 1] == pytest.approx(1.0)
+    assert small[round(120 * sy), round(320 * sx), 1] == 0.0  # and between them not
+    r.end_gesture()
