@@ -242,6 +242,7 @@ class StallSampler:
         self._ring = collections.deque(maxlen=int(keep_s / period_s))
         self._lock = threading.Lock()
         self._stop = threading.Event()
+        self._started = threading.Event()
         self._fds: dict[int, int] = {}  # tid -> open schedstat
         self._names: dict[int, str] = {}
         self.kept: list[dict] = []
@@ -255,6 +256,7 @@ class StallSampler:
 
         faulthandler.enable()  # (reading other threads' frames: say where, should it crash)
         self._thread.start()
+        self._started.wait(5)  # (its first sample is taken)
 
     def stop(self) -> None:
         self._stop.set()
@@ -292,10 +294,11 @@ class StallSampler:
             own = {self.gui_tid: "GUI", self.sampler_tid: "sampler"}
             self._names[tid] = f"{own.get(tid, name)}/{fields.split()[16]}"
 
-    def _sched(self) -> dict[int, tuple[int, int]]:
-        """tid -> (ns on a core, ns waiting for one)."""
+    def _sched(self, every: bool) -> dict[int, tuple[int, int]]:
+        """tid -> (ns on a core, ns waiting for one), of every thread or the GUI's."""
         out = {}
-        for tid, fd in self._fds.items():
+        fds = self._fds.items() if every else [(self.gui_tid, self._fds.get(self.gui_tid))]
+        for tid, fd in fds:
             try:
                 run, wait, _ = os.pread(fd, 64, 0).split()
             except (OSError, ValueError):
@@ -318,8 +321,8 @@ class StallSampler:
         self.sampler_tid = threading.get_native_id()
         # where in the kernel the GUI thread sleeps ("0": on a core or waiting for one)
         wchan = os.open(f"/proc/self/task/{self.gui_tid}/wchan", os.O_RDONLY)
-        last_tasks = 0.0
-        while not self._stop.wait(self.period_s):
+        last_tasks, n = 0.0, 0
+        while n == 0 or not self._stop.wait(self.period_s):
             now = time.perf_counter()
             if now - last_tasks > 0.5:
                 self._tasks()
@@ -332,9 +335,14 @@ class StallSampler:
                 if ident not in (self.gui_ident, threading.get_ident())
             }
             sleep = os.pread(wchan, 64, 0).decode() or "0"
-            sample = (time.perf_counter(), gui, others, self._sched(), sleep)
+            # every thread's times every 4th sample only: each read lets go of the
+            # GIL, and getting it back can take a switch interval (5 ms) while the
+            # GUI thread runs Python
+            sample = (time.perf_counter(), gui, others, self._sched(n % 4 == 0), sleep)
             with self._lock:
                 self._ring.append(sample)
+            n += 1
+            self._started.set()
         os.close(wchan)
 
     # -- the GUI thread ------------------------------------------------------------------------
@@ -384,11 +392,16 @@ class StallSampler:
             return out
         first, last = samples[0], samples[-1]
         span = (last[0] - first[0]) * 1e9
-        cpu = {}
-        for tid, (run, wait) in last[3].items():
-            r0, w0 = first[3].get(tid, (run, wait))
-            cpu[tid] = (run - r0, wait - w0)
-        g_run, g_wait = cpu.get(self.gui_tid, (0, 0))
+        g_run, g_wait = (
+            last[3].get(self.gui_tid, (0, 0))[k] - first[3].get(self.gui_tid, (0, 0))[k]
+            for k in (0, 1)
+        )
+        cpu = {}  # other threads, between the first and last samples that read them all
+        every = [s for s in samples if len(s[3]) > 1]
+        if len(every) >= 2:
+            for tid, (run, wait) in every[-1][3].items():
+                r0, w0 = every[0][3].get(tid, (run, wait))
+                cpu[tid] = (run - r0, wait - w0)
         out["span_ms"] = span / 1e6
         out["gui_cpu"] = g_run / max(span, 1)
         out["gui_runq"] = g_wait / max(span, 1)
