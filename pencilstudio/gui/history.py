@@ -26,6 +26,7 @@ from pencilstudio.gui.commands import ReplacePaint
 from pencilstudio.gui.jobs import Jobs
 
 blosc.set_releasegil(True)  # the GUI thread runs while a job packs
+blosc.set_nthreads(1)  # (a job at background priority: no threads of its own at normal priority)
 
 #: steps either side of the undo index kept as arrays
 NEAR = 2
