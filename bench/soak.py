@@ -1,6 +1,6 @@
 """Issue 14's soak: the real editor window, seeded random edits of every kind.
 
-    python bench/soak.py [--seed 1] [--edits 400] [--megapixels 4] [--quick]
+    python bench/soak.py [--seed 1] [--edits 400] [--megapixels 4] [--quick] [--sample-stalls]
 
 Drives :class:`pencilstudio.gui.main_window.MainWindow` offscreen with real
 mouse and keyboard events (sliders dragged by their handles, strokes pressed,
