@@ -192,7 +192,9 @@ def capsule_weights(
     return out
 
 
-def composite(old: np.ndarray, coverage: np.ndarray, target: float | None) -> np.ndarray:
+def composite(
+    old: np.ndarray, coverage: np.ndarray, target: float | None, out: np.ndarray | None = None
+) -> np.ndarray:
     """Paint ``target`` with ``coverage`` over ``old`` [value, alpha] (or erase).
 
     Parameters
@@ -201,21 +203,31 @@ def composite(old: np.ndarray, coverage: np.ndarray, target: float | None) -> np
     coverage : (h, w) float32 ndarray in [0, 1]
     target : float or None
         None erases ("destination out").
+    out : (h, w, 2) float32 ndarray, optional
+        Where to write the result (not ``old``): a stroke writes its layer's
+        pixels directly, without a temporary of their size.
 
     Returns
     -------
     (h, w, 2) float32 ndarray
+        ``out``, or a new array.
     """
     value, alpha = old[..., 0], old[..., 1]
-    out = np.empty_like(old)
+    if out is None:
+        out = np.empty_like(old)
     keep = 1.0 - coverage
     if target is None:
         out[..., 0] = value
-        out[..., 1] = alpha * keep
+        np.multiply(alpha, keep, out=out[..., 1])
         return out
-    new_alpha = coverage + alpha * keep
-    num = coverage * np.float32(target) + value * alpha * keep
-    out[..., 0] = np.divide(num, new_alpha, out=value.copy(), where=new_alpha > 1e-7)
+    new_alpha = alpha * keep
+    new_alpha += coverage
+    num = value * alpha
+    num *= keep
+    np.multiply(coverage, np.float32(target), out=keep)  # (keep's memory, now coverage t)
+    num += keep
+    out[..., 0] = value
+    np.divide(num, new_alpha, out=out[..., 0], where=new_alpha > 1e-7)
     out[..., 1] = new_alpha
     return out
 
@@ -409,8 +421,11 @@ class Stroke:
             if not (w > cover).any():
                 continue
             np.maximum(cover, w, out=cover)
-            self.layer[sy0:sy1, sx0:sx1] = composite(
-                self._old[key][local], cover * np.float32(b.opacity), b.target
+            composite(
+                self._old[key][local],
+                cover * np.float32(b.opacity),
+                b.target,
+                out=self.layer[sy0:sy1, sx0:sx1],
             )
             if self._cover[key].min() == 1.0:  # (no coverage exceeds 1)
                 self._full.add(key)

@@ -364,3 +364,18 @@ def test_nothing_is_converted_while_a_swap_runs(monkeypatch):
     patch.swap()
     assert seen and all(c is None for c in seen)
     np.testing.assert_array_equal(layer, before)
+
+
+@pytest.mark.parametrize("target", [0.0, 1.0, 0.4, None])
+def test_composite_into_a_view_of_the_layer_writes_what_it_returns(target):
+    rng = np.random.default_rng(8)
+    old = rng.random((40, 50, 2), dtype=np.float32)
+    old[:5, :, 1] = 0.0  # (no alpha: the value stays)
+    coverage = rng.random((40, 50), dtype=np.float32)
+    coverage[:, :3] = 0.0
+    layer = np.full((60, 80, 2), 7.0, np.float32)
+    view = layer[10:50, 20:70]
+    result = composite(old, coverage, target, out=view)
+    assert result is view
+    np.testing.assert_array_equal(view, composite(old, coverage, target))
+    assert (layer[:10] == 7.0).all() and (layer[:, :20] == 7.0).all()  # nothing outside
