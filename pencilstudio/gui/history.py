@@ -17,7 +17,8 @@ undone or redone meanwhile (``Patch.converted`` / ``Patch.keep``).
 
 from __future__ import annotations
 
-import blosc
+import functools
+
 import numpy as np
 from PySide6.QtCore import QObject, QTimer
 from PySide6.QtGui import QUndoStack
@@ -25,15 +26,22 @@ from PySide6.QtGui import QUndoStack
 from pencilstudio.gui.commands import ReplacePaint
 from pencilstudio.gui.jobs import Jobs
 
-blosc.set_releasegil(True)  # the GUI thread runs while a job packs
-blosc.set_nthreads(1)  # (a job at background priority: no threads of its own at normal priority)
-
 #: steps either side of the undo index kept as arrays
 NEAR = 2
 #: unpacked bytes of the far steps that make packing worth a job
 PACK_ABOVE = 32 << 20
 #: the stack settles this long (ms) before a job looks at it
 SETTLE_MS = 250
+
+
+@functools.cache
+def _blosc():
+    """Blosc, imported when first needed, in a job (30 ms: unittest, subprocess)."""
+    import blosc
+
+    blosc.set_releasegil(True)  # the GUI thread runs while a job packs
+    blosc.set_nthreads(1)  # (a job at background priority: no threads at normal priority)
+    return blosc
 
 
 class Packed:
@@ -54,6 +62,7 @@ class Packed:
     __slots__ = ("shape", "dtype", "data")
 
     def __init__(self, array: np.ndarray) -> None:
+        blosc = _blosc()
         array = np.ascontiguousarray(array)
         self.shape, self.dtype = array.shape, array.dtype
         self.data = blosc.compress(
@@ -70,14 +79,14 @@ class Packed:
 
     def unpack(self) -> np.ndarray:
         out = np.empty(self.shape, self.dtype)
-        blosc.decompress_ptr(self.data, out.ctypes.data)
+        _blosc().decompress_ptr(self.data, out.ctypes.data)
         return out
 
 
 def packed(value):
     """``value`` packed, or as it is when it is packed already, too large for one
     Blosc buffer (2 GB), or would not shrink to half."""
-    if not isinstance(value, np.ndarray) or value.nbytes > blosc.MAX_BUFFERSIZE:
+    if not isinstance(value, np.ndarray) or value.nbytes > _blosc().MAX_BUFFERSIZE:
         return value
     kept = Packed(value)
     return kept if kept.nbytes < value.nbytes // 2 else value
