@@ -143,7 +143,9 @@ def limit_arenas(arenas: int = ARENAS) -> bool:
 
 
 def freed_bytes() -> int | None:
-    """Bytes the allocator holds free in its arenas (None where it cannot say)."""
+    """Bytes the allocator holds free in its arenas (None where it cannot say),
+    counting free blocks whose pages a trim has already returned: it does not
+    drop after :func:`release_freed`, so it bounds what a trim can give back."""
     return None if _INFO is None else _INFO().fordblks
 
 

@@ -224,11 +224,11 @@ class Renderer(QObject):
         doc, small = self.document, self._small
         labels, shape = doc.labels, small["shape"]
         old, tint = small.get("labels"), small.get("tint")
+        colours = [o.colour for o in doc.objects if o.visible]
         if labels is None:
             small["labels"] = small["tint"] = None
         elif box is None or old is None or tint is None:
             small["labels"] = labels if labels.shape == shape else nearest(labels, shape)
-            colours = [o.colour for o in doc.objects if o.visible]
             small["tint"] = object_tint(small["labels"], colours)
         else:
             if labels.shape != shape:
@@ -237,7 +237,6 @@ class Renderer(QObject):
                 old[y0:y1, x0:x1] = nearest(labels, shape, region)
             else:
                 region, old = box, labels
-            colours = [o.colour for o in doc.objects if o.visible]
             small["labels"], small["tint"] = old, object_tint(old, colours, region, into=tint)
         self.tintReady.emit(small["tint"])
 
