@@ -91,14 +91,7 @@ def test_changes_stay_inside_the_returned_box():
 
 
 def test_patch_undoes_and_redoes_exactly():
-    rng = np.random.default_rng(2)
-    layer = rng.random((300, 300, 2), dtype=np.float32)
-    before = layer.copy()
-    stroke = Stroke(layer, Brush(radius=10, hardness=0.3, opacity=0.7, target=0.0), tile=64)
-    for x in range(20, 280, 37):
-        stroke.to((x, 0.8 * x + 10))
-    after = layer.copy()
-    patch = stroke.finish()
+    layer, before, after, patch = painted_patch()
     assert not np.array_equal(after, before)
     patch.swap()
     np.testing.assert_array_equal(layer, before)
