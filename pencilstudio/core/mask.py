@@ -15,12 +15,6 @@ import numpy as np
 from pencilstudio.core.selection import grabcut
 
 
-def _box_mean(values: np.ndarray, weight: np.ndarray, size: int) -> np.ndarray:
-    num = cv2.boxFilter(values, -1, (size, size), normalize=False)
-    den = cv2.boxFilter(weight, -1, (size, size), normalize=False)
-    return num / np.maximum(den, 1e-6)
-
-
 def rho_from_labels(gray: np.ndarray, labels: np.ndarray, neighborhood: int) -> np.ndarray:
     """Operator mask rho from depth-ordered region labels (Section 3.3.4).
 
@@ -51,28 +45,39 @@ def rho_from_labels(gray: np.ndarray, labels: np.ndarray, neighborhood: int) -> 
     top = cv2.dilate(labels, kernel)
     bottom = cv2.erode(labels, kernel)
     band = top != bottom
-    if not band.any():
+    rows = np.flatnonzero(band.any(axis=1))
+    if not rows.size:
         return rho
+    cols = np.flatnonzero(band.any(axis=0))
+    size = 2 * neighborhood + 1  # window of the local mean brightness of each side
+    y0, y1 = max(rows[0] - size, 0), min(rows[-1] + size + 1, gray.shape[0])
+    x0, x1 = max(cols[0] - size, 0), min(cols[-1] + size + 1, gray.shape[1])
+    sub = (slice(y0, y1), slice(x0, x1))
+    g, lab, near, bd = gray[sub], labels[sub], top[sub], band[sub]
     # the boundary a pixel decides: with a nearer region in its window it lies on that
     # boundary's far side; otherwise it is the near side of its boundary with the farthest
-    near = top
-    far = np.where(labels != top, labels, bottom)
-    ys, xs = np.nonzero(band)
-    size = 2 * neighborhood + 1  # window of the local mean brightness of each side
-    y0, y1 = max(ys.min() - size, 0), min(ys.max() + size + 1, gray.shape[0])
-    x0, x1 = max(xs.min() - size, 0), min(xs.max() + size + 1, gray.shape[1])
-    sub = (slice(y0, y1), slice(x0, x1))
-    g, lab, nr, fr, bd = gray[sub], labels[sub], near[sub], far[sub], band[sub]
+    far = np.where(lab != near, lab, bottom[sub])
     mean_near = np.zeros(g.shape, np.float32)
     mean_far = np.zeros(g.shape, np.float32)
-    for value in np.union1d(nr[bd], fr[bd]):
-        region = (lab == value).astype(np.float32)
-        mean = _box_mean(g * region, region, size)
-        at_near = bd & (nr == value)
-        at_far = bd & (fr == value)
-        mean_near[at_near] = mean[at_near]
-        mean_far[at_far] = mean[at_far]
-    rho[sub][bd & (mean_near > mean_far)] = 0.0
+    # each side's mean gray: box sums of gray and of the region's pixels, in two
+    # buffers reused for every region (a 4 MP photo's band makes them 16 MB each)
+    inside, total = np.empty(g.shape, np.float32), np.empty(g.shape, np.float32)
+    at = np.empty(g.shape, bool)
+    for value in np.union1d(near[bd], far[bd]):
+        np.equal(lab, value, out=at)
+        np.copyto(inside, at)
+        np.multiply(g, inside, out=total)
+        cv2.boxFilter(total, -1, (size, size), dst=total, normalize=False)
+        cv2.boxFilter(inside, -1, (size, size), dst=inside, normalize=False)
+        np.maximum(inside, 1e-6, out=inside)
+        np.divide(total, inside, out=total)  # the region's mean gray in each window
+        for side, mean in ((near, mean_near), (far, mean_far)):
+            np.equal(side, value, out=at)
+            at &= bd
+            np.copyto(mean, total, where=at)
+    np.greater(mean_near, mean_far, out=at)
+    at &= bd
+    rho[sub][at] = 0.0
     return rho
 
 
