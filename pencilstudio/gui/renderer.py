@@ -33,7 +33,7 @@ from pencilstudio.engine import render, sources_from
 from pencilstudio.gui import preview
 from pencilstudio.gui.document import Document
 from pencilstudio.gui.jobs import Jobs
-from pencilstudio.gui.memory import full_budget, limit_arenas, preview_budget
+from pencilstudio.gui.memory import full_budget, limit_arenas, map_layers, preview_budget
 from pencilstudio.gui.worker import Frame, RenderRequest, RenderThread, half_size, to_bgrx
 
 FULL_DELAY_MS = 300
@@ -179,6 +179,7 @@ class Renderer(QObject):
         # the old photo's stages go, and the caches fit this one
         self.threads["preview"].rebudget(preview_budget(self._small["shape"]))
         self.threads["full"].rebudget(full_budget(image.shape))
+        map_layers(image.shape)
         half = self._wants_half()
 
         def before():

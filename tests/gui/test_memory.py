@@ -127,3 +127,46 @@ def test_a_worker_returns_freed_memory_once_renders_pause(qtbot, monkeypatch):
         assert trims == [memory.KEEP_FREED]  # once per pause
     finally:
         thread.stop()
+
+
+_FREED_LAYER = """
+import numpy as np
+from pencilstudio.gui import memory
+def rss():
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * memory.os.sysconf("SC_PAGE_SIZE")
+mapped = memory.map_layers((1000, 1000)) if {mapped} else False
+np.ones(12 << 20, np.uint8)  # (glibc's own threshold is 12 MB from now on)
+before = rss()
+layer = np.ones(8 << 20, np.uint8)
+during = rss() - before
+del layer
+print(mapped, during >> 20, (rss() - before) >> 20)
+"""
+
+
+def test_layers_of_the_open_photo_go_back_to_the_system_when_freed():
+    # in a fresh process: glibc serves a large array from free heap blocks (of
+    # earlier tests) before it maps one
+    import subprocess
+    import sys
+
+    def run(mapped):
+        code = _FREED_LAYER.format(mapped=mapped)
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+        assert out.returncode == 0, out.stderr
+        took, during, after = out.stdout.split()
+        return took == "True", int(during), int(after)
+
+    took, during, after = run(True)
+    if not took:  # not glibc: nothing to do, and it says so
+        assert memory._MALLOPT is None
+        return
+    assert memory.mmap_threshold((1000, 1000)) == 2_000_000
+    assert during >= 7 and after == 0  # mapped, and unmapped when freed
+    assert run(False)[2] >= 7  # glibc's own rule: in the heap, kept resident
+
+
+def test_the_threshold_keeps_small_work_in_the_heap_and_stays_within_glibcs():
+    assert memory.mmap_threshold((10, 10)) == memory.MMAP_MIN
+    assert memory.mmap_threshold((8000, 8000)) == memory.MMAP_MAX
