@@ -25,6 +25,7 @@ import re
 import warnings
 import zipfile
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -169,6 +170,7 @@ def _photo_size(photo: bytes, name: str) -> tuple[int, int]:
         raise PencilError(f"the photograph {name} is not an image file PencilStudio reads") from e
 
 
+@lru_cache(maxsize=1)  # (the open photo's: every autosave of it shows the same)
 def _photo_thumbnail(photo: bytes) -> np.ndarray | None:
     try:
         with warnings.catch_warnings():
@@ -177,7 +179,9 @@ def _photo_thumbnail(photo: bytes) -> np.ndarray | None:
                 im.draft("RGB", (512, 512))
                 small = ImageOps.exif_transpose(im).convert("RGB")
                 small.thumbnail((256, 256))
-                return np.asarray(small)
+                thumb = np.asarray(small)
+                thumb.flags.writeable = False
+                return thumb
     except (OSError, ValueError, Image.DecompressionBombError):
         return None
 

@@ -149,6 +149,24 @@ def test_thumbnail_comes_from_the_drawing_when_given(tmp_path, project):
     assert np.all(thumb[..., 0] == 255) and np.all(thumb[..., 1:] == 0)  # BGR
 
 
+def test_saving_one_photo_again_decodes_it_once(tmp_path, project, monkeypatch):
+    """An autosave every few seconds shows the same photo's thumbnail: it is decoded
+    at the first save only (a 4 MP PNG costs 24-36 MB and a tenth of a second)."""
+    opened = []
+    real_open = project_module.Image.open
+    monkeypatch.setattr(project_module.Image, "open", lambda f: opened.append(1) or real_open(f))
+    project_module._photo_thumbnail.cache_clear()
+    for i in range(3):
+        save_project(tmp_path / f"auto{i}.pencil", project)
+    thumbs = []
+    for i in range(3):
+        with zipfile.ZipFile(tmp_path / f"auto{i}.pencil") as z:
+            thumbs.append(z.read("thumbnail.png"))
+    # (the photo's header is read for its size at each save; its pixels once)
+    assert len(opened) == 3 + 1
+    assert thumbs[0] == thumbs[1] == thumbs[2]
+
+
 def document_render(photo_path, params, masks, visible, rho_paint):
     """What the editor renders for an open document: the photo as load_image reads it."""
     image = load_image(photo_path)
