@@ -26,13 +26,13 @@ import sys
 #: bytes per pixel of one colour layer (float32 RGB)
 LAYER_BYTES = 3 * 4
 #: full-size colour layers the full-resolution cache holds: one state's stages
-#: (7.9 layers' worth, 8.5 with rho: the strokes and their canvas are 13 bytes a
-#: pixel each) and the largest stage an edit recomputes, while the previous state's
-#: are evicted (the pipeline evicts other states' stages first)
-FULL_LAYERS = 10
-#: preview-size layers the preview cache holds: two states, so that a slider
-#: dragged back and forth often hits the cache
-PREVIEW_LAYERS = 16
+#: (6.2-6.9 layers' worth: 74-82 bytes a pixel with objects, paint, denoising and
+#: strokes that follow the photo) and a little of the previous state's, which go
+#: first (the pipeline evicts other states' stages first)
+FULL_LAYERS = 9
+#: preview-size layers the preview cache holds: one state and what a slider drag
+#: recomputes (kappa: 2.7 layers), so each new value reuses everything upstream
+PREVIEW_LAYERS = 10
 #: the largest share of physical memory each cache may take
 FULL_SHARE = 0.25
 PREVIEW_SHARE = 0.05

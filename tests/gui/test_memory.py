@@ -170,3 +170,32 @@ def test_layers_of_the_open_photo_go_back_to_the_system_when_freed():
 def test_the_threshold_keeps_small_work_in_the_heap_and_stays_within_glibcs():
     assert memory.mmap_threshold((10, 10)) == memory.MMAP_MIN
     assert memory.mmap_threshold((8000, 8000)) == memory.MMAP_MAX
+
+
+@pytest.mark.parametrize("budget", [full_budget, preview_budget])
+def test_a_cache_holds_the_whole_state_with_everything_on_through_edits(budget):
+    """Strokes update the pointwise stages in their box, and sliders recompute from
+    the stages upstream: both need the current state's stages still cached after
+    each edit, with objects, paint, denoising and strokes that follow the photo.
+    (At a megapixel or more: the texture's canvas has a part whose size does not
+    follow the photo's, which takes a larger share of a small photo's budget.)"""
+    import cv2
+
+    from pencilstudio import engine
+    from pencilstudio.core.pipeline import STAGES, Pipeline
+
+    rng = np.random.default_rng(3)
+    image = cv2.resize(rng.random((250, 333, 3), dtype=np.float32), (1333, 1000))
+    labels = np.zeros((1000, 1333), np.uint8)
+    labels[200:800, 300:1000] = 1
+    labels[300:600, 500:800] = 2
+    paint = np.zeros((1000, 1333, 2), np.float32)
+    paint[60:300, 60:600] = (0.0, 1.0)
+    sources = engine.sources_from(image, "hatching", labels=labels, paint=paint)
+    pipeline = Pipeline(budget(image.shape))
+    params = engine.Params(texture_direction="follow", denoise=0.05)
+    for edit in ({}, {"kappa": 0.2}, {"gamma": 1.4}, {"kappa": 0.05}, {"neighborhood": 9}):
+        params = engine.Params(**{**params.__dict__, **edit})
+        pipeline.run(sources, params)
+        keys = pipeline.stage_keys(sources, params)
+        assert all(keys[s.name] in pipeline._cache for s in STAGES), edit
