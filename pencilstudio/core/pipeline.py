@@ -401,13 +401,15 @@ class Pipeline:
                 raise Cancelled(stage.name)
             kwargs = dict(params.pick(stage.params))
             args = [values[inp] for inp in stage.inputs]
-            if stage.name in need_old:
-                old = self._cache[old_keys[stage.name]]
+            # (the previous result may have been evicted by the stages computed before)
+            old_key = old_keys[stage.name] if stage.name in need_old else None
+            if old_key is not None and old_key in self._cache:
+                old = self._cache[old_key]
                 if old is None:
                     result = stage.func(*args, **kwargs)
                 else:
                     y0, y1, x0, x1 = box
-                    result = self._base_for_patch(old_keys[stage.name], old)
+                    result = self._base_for_patch(old_key, old)
                     del old
                     result[y0:y1, x0:x1] = stage.func(*[_crop(a, box) for a in args], **kwargs)
             elif stage.pointwise:

@@ -150,6 +150,30 @@ def test_region_update_equals_full_render(image, texture):
         np.testing.assert_array_equal(out[name], full[name])
 
 
+def test_a_region_update_whose_previous_result_was_evicted_meanwhile_computes_it_whole(
+    image, texture
+):
+    """With the previous layers held elsewhere, a box update copies them, and a tight
+    cache evicts the previous state's stages to make room: one that a later stage of
+    the same run would patch is then computed whole (the drawing is the same)."""
+    pipe = Pipeline()
+    paint = np.zeros((H, W, 2), np.float32)
+    before = Sources(image, texture, rho_paint=paint)
+    held = pipe.run(before, Params())  # a frame still shows them
+    pipe.cache_bytes = pipe._cached_bytes + 1  # (full: each copy evicts)
+    # the previous drawing the least recently used (a render of another view came between)
+    pipe._cache.move_to_end(Pipeline.stage_keys(before, Params())["drawing"], last=False)
+    paint2 = paint.copy()
+    paint2[12:20, 22:30] = (0.0, 0.8)
+    after = Sources(image, texture, rho_paint=paint2)
+    out = pipe.run(after, Params(), update_from=before, box=(12, 20, 22, 30))
+    assert pipe.last_computed == [*OUTLINE, "drawing"]
+    full = Pipeline().run(after, Params())
+    for name in LAYERS:
+        np.testing.assert_array_equal(out[name], full[name])
+    assert held["drawing"] is not out["drawing"]
+
+
 def test_a_region_update_patches_in_place_what_nothing_else_holds(image, texture):
     """A stroke's update writes its box into the previous layers (no full-size copy)
     unless someone still holds them: what was handed out never changes."""
