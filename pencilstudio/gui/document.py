@@ -10,6 +10,7 @@ a big array per edit, and a new photo never collides with an old one.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import itertools
 import sys
 import weakref
@@ -31,13 +32,31 @@ _revisions = itertools.count(1)
 @dataclasses.dataclass(frozen=True)
 class Snapshot:
     """The document as it was at one moment, for work on another thread while
-    editing goes on: the paint layer and the masks are copies."""
+    editing goes on. Its paint layer and masks are read-only copies that nothing
+    writes. A layer whose last copy a job still holds comes as that copy and the
+    tiles edited since (:class:`_Patched`), put together where :attr:`sources` or
+    :attr:`objects` is first read: in the job, not on the GUI thread."""
 
-    sources: Sources
+    unpainted: Sources  # the sources without their paint layer
     params: Params
-    objects: tuple[SceneObject, ...]
+    paint: np.ndarray | _Patched | None
+    masks: tuple  # of each object: an array or a _Patched
+    scene: tuple[SceneObject, ...]  # the objects, their masks live
     photo: bytes | None
     photo_name: str
+
+    @functools.cached_property
+    def sources(self) -> Sources:
+        if self.paint is None:
+            return self.unpainted
+        return dataclasses.replace(self.unpainted, rho_paint=_array(self.paint))
+
+    @functools.cached_property
+    def objects(self) -> tuple[SceneObject, ...]:
+        return tuple(
+            dataclasses.replace(o, mask=_array(m))
+            for o, m in zip(self.scene, self.masks, strict=True)
+        )
 
     def project(self) -> Project:
         """The project this state saves as."""
@@ -45,10 +64,29 @@ class Snapshot:
         return project_from(self.photo, self.photo_name, self.params, paint, self.objects)
 
 
+@dataclasses.dataclass(frozen=True)
+class _Patched:
+    """A layer as an older read-only copy of it and the tiles edited since."""
+
+    base: np.ndarray
+    tiles: tuple[tuple[Box, np.ndarray], ...]
+
+    def array(self) -> np.ndarray:
+        out = self.base.copy()
+        for (y0, y1, x0, x1), tile in self.tiles:
+            out[y0:y1, x0:x1] = tile
+        out.flags.writeable = False
+        return out
+
+
+def _array(layer: np.ndarray | _Patched) -> np.ndarray:
+    return layer.array() if isinstance(layer, _Patched) else layer
+
+
 class _Mirror:
     """A read-only copy of one layer for snapshots, kept between them: the next
-    snapshot copies only the tiles edited since, unless a snapshot still holds the
-    copy (a job reading it), when a fresh copy is made instead."""
+    snapshot copies only the tiles edited since into it, or, while a snapshot still
+    holds it (a job reading it), hands it out with copies of those tiles."""
 
     def __init__(self) -> None:
         self._layer = None  # a weak reference to the layer copied
@@ -63,14 +101,21 @@ class _Mirror:
         elif box[0] < box[1] and box[2] < box[3]:
             self._dirty.update(tiles_of(box))
 
-    def take(self, layer: np.ndarray) -> np.ndarray:
-        """The layer as it is now, as a read-only array nobody writes."""
+    def take(self, layer: np.ndarray) -> np.ndarray | _Patched:
+        """The layer as it is now, read-only and never written."""
         copy = self.copy
         # (held elsewhere when more than the attribute, ``copy`` and getrefcount's argument
         # refer to it: a snapshot, or a view of it, is alive)
-        if copy is None or self._layer() is not layer or sys.getrefcount(copy) > 3:
+        held = copy is not None and sys.getrefcount(copy) > 3
+        if copy is None or self._layer() is not layer or (held and self._dirty is None):
             self.copy = copy = layer.copy()
             self._layer = weakref.ref(layer)
+        elif held:  # (its tiles edited since stay to copy into it once it is free)
+            tiles = []
+            for key in sorted(self._dirty):
+                box = tile_box(layer.shape, key)
+                tiles.append((box, layer[box[0] : box[1], box[2] : box[3]].copy()))
+            return _Patched(copy, tuple(tiles))
         else:
             copy.flags.writeable = True
             if self._dirty is None:
@@ -140,22 +185,22 @@ class Document(QObject):
 
         Its paint layer and masks are read-only copies that nothing writes. They are
         kept for the next snapshot, which copies only the tiles edited since
-        (announced by :meth:`paint_edited` and :meth:`masks_edited`) if nothing
-        holds the last one any more: an autosave costs the GUI thread what changed.
+        (announced by :meth:`paint_edited` and :meth:`masks_edited`): into the last
+        copy if nothing holds it any more, else beside it, put together by the job
+        that reads the snapshot. An autosave or an invert costs the GUI thread what
+        changed, not a copy of the layers.
         """
         layers = [o.mask for o in self.objects]
         if self.paint is not None:
             layers.append(self.paint)
         mirrors = {id(a): self._mirrors.get(id(a)) or _Mirror() for a in layers}
         self._mirrors = mirrors  # (those of layers gone go)
-        sources = self.sources()
-        if sources.rho_paint is not None:
-            paint = mirrors[id(self.paint)].take(self.paint)
-            sources = dataclasses.replace(sources, rho_paint=paint)
-        objects = tuple(
-            dataclasses.replace(o, mask=mirrors[id(o.mask)].take(o.mask)) for o in self.objects
+        sources = dataclasses.replace(self.sources(), rho_paint=None)
+        paint = None if self.paint is None else mirrors[id(self.paint)].take(self.paint)
+        masks = tuple(mirrors[id(o.mask)].take(o.mask) for o in self.objects)
+        return Snapshot(
+            sources, self.params, paint, masks, self.objects, self.photo_bytes, self.photo_name
         )
-        return Snapshot(sources, self.params, objects, self.photo_bytes, self.photo_name)
 
     def _edited(self, layers, box: Box | None) -> None:
         for layer in layers:

@@ -540,9 +540,10 @@ class MainWindow(QMainWindow):
         """Swap rho = 1 and 0 (needs the full-resolution rho first)."""
         if self.document.image is None:
             return
-        sources, params = self.document.snapshot().sources, self.document.params
+        state, params = self.document.snapshot(), self.document.params
 
         def full_rho():  # and the paint layer it inverts to, ready to swap in
+            sources = state.sources  # (its layers are put together here)
             with self.renderer.full_pipeline() as pipeline:
                 rho = engine.render(sources, params, ("rho",), pipeline=pipeline)["rho"]
             return inverted(rho, sources.image.shape)

@@ -92,3 +92,39 @@ def test_undoing_a_list_edit_or_replacing_a_layer_is_seen(doc):
     snap = doc.snapshot()
     assert (snap.sources.rho_paint == 1).all() and snap.objects == ()
     assert dataclasses.replace(snap).photo_name == ""
+
+
+def test_while_a_job_holds_the_last_copy_the_next_takes_only_the_edited_tiles(doc):
+    stroke(doc, [(60, 60)])
+    held = doc.snapshot()
+    held_paint, held_mask = held.sources.rho_paint, held.objects[0].mask
+    stroke(doc, [(300, 150), (380, 240)])
+    doc.objects[0].mask[10:40, 200:260] = True
+    doc.masks_edited((10, 40, 200, 260))
+    paint, mask = doc.paint.copy(), doc.objects[0].mask.copy()
+    second = doc.snapshot()  # (on the GUI thread: the edited tiles copied, no more)
+    assert second.paint.base is held_paint and second.masks[0].base is held_mask
+    tiles = sum(t.size for _, t in second.paint.tiles)
+    assert 0 < tiles < doc.paint.size // 2
+    # edits go on before a job reads it: it is still the document as it was
+    stroke(doc, [(100, 250), (20, 280)])
+    doc.objects[0].mask[:] = False
+    doc.masks_edited(None)
+    np.testing.assert_array_equal(second.sources.rho_paint, paint)
+    np.testing.assert_array_equal(second.objects[0].mask, mask)
+    assert not second.sources.rho_paint.flags.writeable
+    assert second.sources.rho_paint is not held_paint
+    np.testing.assert_array_equal(held.sources.rho_paint, held_paint)  # never written
+
+
+def test_tiles_edited_while_a_copy_was_held_are_copied_into_it_once_it_is_free(doc):
+    stroke(doc, [(60, 60)])
+    held = doc.snapshot()
+    kept = weakref.ref(held.sources.rho_paint)
+    stroke(doc, [(300, 150), (380, 240)])  # edited while held
+    doc.snapshot()  # (handed out beside it, and let go)
+    del held  # the job is done
+    stroke(doc, [(100, 250)])  # edited since
+    again = doc.snapshot()
+    assert again.sources.rho_paint is kept()  # the same copy, brought up to date
+    check(doc, again)
