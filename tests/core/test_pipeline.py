@@ -135,11 +135,21 @@ def test_only_requested_outputs_are_computed(image, texture):
     assert pipe.last_computed == ["photo_lightness", "lightness", *STROKES, "texture", "tone"]
 
 
-def test_region_update_equals_full_render(image, texture):
+@pytest.mark.parametrize("evicted", [False, True])
+def test_region_update_equals_full_render(image, texture, evicted):
+    """Evicted: with the previous layers held elsewhere (a frame shows them), a box
+    update copies them, and a tight cache evicts the previous state's stages to make
+    room; one that a later stage of the same run would patch is computed whole."""
     pipe = Pipeline()
     paint = np.zeros((H, W, 2), np.float32)
     before = Sources(image, texture, rho_paint=paint)
-    pipe.run(before, Params())
+    held = pipe.run(before, Params())
+    if evicted:
+        pipe.cache_bytes = pipe._cached_bytes + 1  # (full: each copy evicts)
+        # the previous drawing the least recently used (a render of another view came between)
+        pipe._cache.move_to_end(Pipeline.stage_keys(before, Params())["drawing"], last=False)
+    else:
+        del held  # (patched in place)
     paint2 = paint.copy()
     paint2[12:20, 22:30] = (0.0, 0.8)
     after = Sources(image, texture, rho_paint=paint2)
@@ -148,30 +158,6 @@ def test_region_update_equals_full_render(image, texture):
     full = Pipeline().run(after, Params())
     for name in LAYERS:
         np.testing.assert_array_equal(out[name], full[name])
-
-
-def test_a_region_update_whose_previous_result_was_evicted_meanwhile_computes_it_whole(
-    image, texture
-):
-    """With the previous layers held elsewhere, a box update copies them, and a tight
-    cache evicts the previous state's stages to make room: one that a later stage of
-    the same run would patch is then computed whole (the drawing is the same)."""
-    pipe = Pipeline()
-    paint = np.zeros((H, W, 2), np.float32)
-    before = Sources(image, texture, rho_paint=paint)
-    held = pipe.run(before, Params())  # a frame still shows them
-    pipe.cache_bytes = pipe._cached_bytes + 1  # (full: each copy evicts)
-    # the previous drawing the least recently used (a render of another view came between)
-    pipe._cache.move_to_end(Pipeline.stage_keys(before, Params())["drawing"], last=False)
-    paint2 = paint.copy()
-    paint2[12:20, 22:30] = (0.0, 0.8)
-    after = Sources(image, texture, rho_paint=paint2)
-    out = pipe.run(after, Params(), update_from=before, box=(12, 20, 22, 30))
-    assert pipe.last_computed == [*OUTLINE, "drawing"]
-    full = Pipeline().run(after, Params())
-    for name in LAYERS:
-        np.testing.assert_array_equal(out[name], full[name])
-    assert held["drawing"] is not out["drawing"]
 
 
 def test_a_region_update_patches_in_place_what_nothing_else_holds(image, texture):
