@@ -542,13 +542,17 @@ class MainWindow(QMainWindow):
             return
         state, params = self.document.snapshot(), self.document.params
 
-        def full_rho():  # and the paint layer it inverts to, ready to swap in
+        def full_rho():  # and the paint layer it inverts to, ready to swap in, and its copy
             sources = state.sources  # (its layers are put together here)
             with self.renderer.full_pipeline() as pipeline:
                 rho = engine.render(sources, params, ("rho",), pipeline=pipeline)["rho"]
-            return inverted(rho, sources.image.shape)
+            layer = inverted(rho, sources.image.shape)
+            copy = layer.copy()  # (for the next snapshot: here, not on the GUI thread)
+            copy.flags.writeable = False
+            return layer, copy
 
-        self.jobs.run(full_rho, self.painter.apply_inverted)  # (once no stroke is open)
+        # (once no stroke is open)
+        self.jobs.run(full_rho, lambda made: self.painter.apply_inverted(*made))
 
     # -- view ------------------------------------------------------------------------------
     def set_view(self, view: str) -> None:
