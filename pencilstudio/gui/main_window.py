@@ -542,17 +542,13 @@ class MainWindow(QMainWindow):
             return
         state, params = self.document.snapshot(), self.document.params
 
-        def full_rho():  # and the paint layer it inverts to, ready to swap in, and its copy
+        def full_rho():  # and the paint layer it inverts to, ready to swap in
             sources = state.sources  # (its layers are put together here)
             with self.renderer.full_pipeline() as pipeline:
                 rho = engine.render(sources, params, ("rho",), pipeline=pipeline)["rho"]
-            layer = inverted(rho, sources.image.shape)
-            copy = layer.copy()  # (for the next snapshot: here, not on the GUI thread)
-            copy.flags.writeable = False
-            return layer, copy
+            return inverted(rho, sources.image.shape)
 
-        # (once no stroke is open)
-        self.jobs.run(full_rho, lambda made: self.painter.apply_inverted(*made))
+        self.jobs.run(full_rho, self.painter.apply_inverted)  # (once no stroke is open)
 
     # -- view ------------------------------------------------------------------------------
     def set_view(self, view: str) -> None:

@@ -161,17 +161,16 @@ class Painter(QObject):
         self.document.paint_edited(box)
         self.undo.push(PatchEdit("Clear ρ paint", patch, self.document.paint_edited))
 
-    def apply_inverted(self, layer: np.ndarray, copy: np.ndarray | None = None) -> None:
+    def apply_inverted(self, layer: np.ndarray) -> None:
         """Make ``layer`` (from :func:`~pencilstudio.core.brush.inverted`, which a job
         can run) the paint layer, as the undo step "Invert ρ"; once no stroke is
         open. The layers themselves are exchanged: no copy on the GUI thread.
-        ``layer`` is taken over; ``copy`` is a read-only copy of it for snapshots
-        (``Document.replace_paint``)."""
-        self.edits.apply(lambda: self._invert(layer, copy))
+        ``layer`` is taken over."""
+        self.edits.apply(lambda: self._invert(layer))
 
-    def _invert(self, layer: np.ndarray, copy: np.ndarray | None) -> None:
+    def _invert(self, layer: np.ndarray) -> None:
         if self.document.image is None:
             return
         self.document.ensure_paint()  # (undone, the layer is an empty one, as before)
-        old = self.document.replace_paint(layer, copy)
+        old = self.document.replace_paint(layer)
         self.undo.push(ReplacePaint("Invert ρ", self.document, old))
