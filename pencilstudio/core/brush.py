@@ -157,20 +157,30 @@ def capsule_weights(
     ax, ay = np.float32(p0[0]), np.float32(p0[1])
     dx, dy = np.float32(p1[0] - p0[0]), np.float32(p1[1] - p0[1])
     length2 = float(dx * dx + dy * dy)
-    px = xs - ax
-    py = ys - ay
+    px = xs - ax  # (1, w)
+    py = ys - ay  # (h, 1)
     behind = None
     if length2 > 1e-12:
-        t = (px * dx + py * dy) * np.float32(1.0 / length2)
+        # (each full-size array below is written in place: the same operations, in
+        # the same order, as the plain expressions in the comments)
+        t = px * dx + py * dy
+        t *= np.float32(1.0 / length2)  # t = (px dx + py dy) / length2
         behind = t <= 0.0
         beyond = t >= 1.0
         np.clip(t, 0.0, 1.0, out=t)
-        ex = px - t * dx
-        ey = py - t * dy
-        d2 = ex * ex + ey * ey
+        ey = np.multiply(t, dy)
+        np.subtract(py, ey, out=ey)  # ey = py - t dy
+        t *= dx
+        np.subtract(px, t, out=t)  # ex = px - t dx
+        d2 = t
+        d2 *= d2
+        ey *= ey
+        d2 += ey  # d2 = ex ex + ey ey
         if beyond.any():
             bx, by = xs - np.float32(p1[0]), ys - np.float32(p1[1])
-            np.copyto(d2, bx * bx + by * by, where=beyond)
+            b2 = np.multiply(bx, bx, out=ey)
+            b2 += by * by
+            np.copyto(d2, b2, where=beyond)
         if start_cap:
             behind = None
     elif not start_cap:
@@ -181,14 +191,19 @@ def capsule_weights(
     if radius - inner < 1e-6:  # hard edge
         out = (d2 <= np.float32(radius * radius)).astype(np.float32)
     else:
-        u = np.sqrt(d2, dtype=np.float32)
+        u = np.sqrt(d2, out=d2)
         u -= np.float32(inner)
         u *= np.float32(1.0 / (radius - inner))
         np.clip(u, 0.0, 1.0, out=u)
-        # 1 - smoothstep(u)
-        out = 1.0 - u * u * (3.0 - 2.0 * u)
+        # 1 - smoothstep(u) = 1 - u u (3 - 2 u), with one temporary
+        out = u
+        s = np.multiply(u, np.float32(2.0))
+        np.subtract(np.float32(3.0), s, out=s)
+        out *= u
+        out *= s
+        np.subtract(np.float32(1.0), out, out=out)
     if behind is not None:
-        out[behind] = 0.0
+        np.copyto(out, np.float32(0.0), where=behind)
     return out
 
 

@@ -372,3 +372,62 @@ def test_composite_into_a_view_of_the_layer_writes_what_it_returns(target):
     assert result is view
     np.testing.assert_array_equal(view, composite(old, coverage, target))
     assert (layer[:10] == 7.0).all() and (layer[:, :20] == 7.0).all()  # nothing outside
+
+
+# -- capsule weights computed in place are the plain expressions' bits -----------------
+
+
+def plain_capsule_weights(box, p0, p1, radius, hardness, *, start_cap=True):
+    """capsule_weights as plain numpy expressions (its earlier code): the reference
+    for the in-place version, bit for bit."""
+    y0, y1, x0, x1 = box
+    ys = np.arange(y0, y1, dtype=np.float32)[:, None] + np.float32(0.5)
+    xs = np.arange(x0, x1, dtype=np.float32)[None, :] + np.float32(0.5)
+    ax, ay = np.float32(p0[0]), np.float32(p0[1])
+    dx, dy = np.float32(p1[0] - p0[0]), np.float32(p1[1] - p0[1])
+    length2 = float(dx * dx + dy * dy)
+    px, py = xs - ax, ys - ay
+    behind = None
+    if length2 > 1e-12:
+        t = (px * dx + py * dy) * np.float32(1.0 / length2)
+        behind, beyond = t <= 0.0, t >= 1.0
+        np.clip(t, 0.0, 1.0, out=t)
+        ex, ey = px - t * dx, py - t * dy
+        d2 = ex * ex + ey * ey
+        if beyond.any():
+            bx, by = xs - np.float32(p1[0]), ys - np.float32(p1[1])
+            np.copyto(d2, bx * bx + by * by, where=beyond)
+        if start_cap:
+            behind = None
+    elif not start_cap:
+        return np.zeros((y1 - y0, x1 - x0), np.float32)
+    else:
+        d2 = px * px + py * py
+    inner = hardness * radius
+    if radius - inner < 1e-6:
+        out = (d2 <= np.float32(radius * radius)).astype(np.float32)
+    else:
+        u = np.sqrt(d2, dtype=np.float32)
+        u -= np.float32(inner)
+        u *= np.float32(1.0 / (radius - inner))
+        np.clip(u, 0.0, 1.0, out=u)
+        out = 1.0 - u * u * (3.0 - 2.0 * u)
+    if behind is not None:
+        out[behind] = 0.0
+    return out
+
+
+def test_capsule_weights_in_place_are_the_plain_expressions_bit_for_bit():
+    rng = np.random.default_rng(11)
+    for _ in range(400):
+        radius = float(rng.uniform(0.5, 300))
+        hardness = float(rng.choice([0.0, 1.0, rng.uniform()]))
+        p0 = rng.uniform(-50, 350, 2)
+        p1 = p0 + rng.normal(0, rng.choice([0.0, 1.0, 30.0, 300.0]), 2)
+        y0, x0 = (int(v) for v in rng.integers(-10, 300, 2))
+        box = (y0, y0 + int(rng.integers(1, 140)), x0, x0 + int(rng.integers(1, 140)))
+        for cap in (True, False):
+            got = capsule_weights(box, p0, p1, radius, hardness, start_cap=cap)
+            want = plain_capsule_weights(box, p0, p1, radius, hardness, start_cap=cap)
+            assert got.dtype == np.float32 and got.shape == want.shape
+            np.testing.assert_array_equal(got.view(np.uint32), want.view(np.uint32))
