@@ -27,6 +27,7 @@ Points are ``(x, y)`` in layer pixels, with pixel ``(i, j)`` covering
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
@@ -339,8 +340,123 @@ def inverted(rho: np.ndarray | None, shape: tuple[int, ...]) -> np.ndarray:
     return layer
 
 
-class Stroke:
+#: Queued tile work of a stroke: the part of the tile a segment may touch, the
+#: segment's ends, and whether it is the stroke's first (a whole dab).
+Work = tuple[Box, tuple[float, float], tuple[float, float], bool]
+
+
+def pieces(p0, p1, step: float) -> list[tuple[tuple[float, float], tuple[float, float]]]:
+    """The segment ``p0 p1`` cut into equal pieces at most ``step`` long (one if it
+    is shorter), so that each piece's box stays near its capsule."""
+    n = max(1, math.ceil(math.hypot(p1[0] - p0[0], p1[1] - p0[1]) / step))
+    ends = [
+        (p0[0] + (p1[0] - p0[0]) * k / n, p0[1] + (p1[1] - p0[1]) * k / n) for k in range(n + 1)
+    ]
+    return list(zip(ends[:-1], ends[1:], strict=True))
+
+
+def reach(
+    shape: tuple[int, ...], p0, p1, radius: float, first: bool, tile: int = TILE
+) -> Iterator[tuple[tuple[int, int], Box]]:
+    """The tiles a stroke's segment ``p0 p1`` may change, each with the part of it
+    inside the segment's box: for the ``first`` segment the whole capsule (a dab),
+    for the others the front only (:func:`front_box`; their start cap is the end
+    cap before). Tiles out of the capsule's reach, or behind its start, are left out.
+    """
+    box = segment_box(shape, p0, p1, radius) if first else front_box(shape, p0, p1, radius)
+    if box is None:
+        return
+    y0, y1, x0, x1 = box
+    for key in tiles_of(box, tile):
+        ty0, ty1, tx0, tx1 = tile_box(shape, key, tile)
+        sub = (max(ty0, y0), min(ty1, y1), max(tx0, x0), min(tx1, x1))
+        if _out_of_reach(sub, p0, p1, radius) or (not first and _behind(sub, p0, p1)):
+            continue
+        yield key, sub
+
+
+class TiledStroke:
+    """What a brush stroke does with the mouse's points: each segment between
+    consecutive points becomes work on the tiles it may change (:func:`reach`),
+    queued by tile, and done tile by tile when asked, until a deadline if one is given.
+
+    Painting a tile is order-independent (a stroke keeps its coverage's per-pixel
+    maximum, and paints from the values from before it): the work on a tile may
+    wait, and the work of several segments on one tile is done together, with the
+    same result as segment by segment. Subclasses paint a tile (:meth:`_paint_tile`).
+
+    Parameters
+    ----------
+    shape : tuple
+        The layer's shape (H, W, ...).
+    radius : float
+        The brush's radius in pixels.
+    tile : int
+        Side of the tiles.
+    """
+
+    def __init__(self, shape: tuple[int, ...], radius: float, tile: int = TILE) -> None:
+        self.shape = shape
+        self.radius = radius
+        self.tile = tile
+        self.box: Box | None = None  # what the stroke changed so far
+        self._last = None
+        self._queue: dict[tuple[int, int], list[Work]] = {}
+
+    @property
+    def pending(self) -> int:
+        """How many tiles have work queued."""
+        return len(self._queue)
+
+    def queue(self, point) -> None:
+        """Extend the stroke to ``point`` = (x, y) without painting yet: its segment's
+        work is queued (the first point's is a whole dab). :meth:`run` paints it."""
+        p1 = (float(point[0]), float(point[1]))
+        first = self._last is None
+        p0 = p1 if first else self._last
+        self._last = p1
+        for a, b in pieces(p0, p1, max(self.tile, 2.0 * self.radius)):
+            for key, sub in reach(self.shape, a, b, self.radius, first, self.tile):
+                self._queue.setdefault(key, []).append((sub, a, b, first))
+
+    def run(self, deadline: float | None = None) -> Box | None:
+        """Do the queued work, tile by tile, until none is left or, with ``deadline``
+        (a :func:`time.perf_counter` time), until that time has passed (at least
+        one tile is done).
+
+        Returns
+        -------
+        box or None
+            The pixels changed, None if none changed.
+        """
+        changed = None
+        while self._queue:
+            key = next(iter(self._queue))
+            changed = union(changed, self._paint_tile(key, self._queue.pop(key)))
+            if deadline is not None and time.perf_counter() >= deadline:
+                break
+        self.box = union(self.box, changed)
+        return changed
+
+    def to(self, point) -> Box | None:
+        """Extend the stroke to ``point`` and paint it at once (:meth:`queue`, then
+        :meth:`run` without a deadline). Returns the box changed, or None."""
+        self.queue(point)
+        return self.run()
+
+    def drop(self) -> None:
+        """Forget the queued work (the layer is abandoned)."""
+        self._queue.clear()
+
+    def _paint_tile(self, key: tuple[int, int], work: list[Work]) -> Box | None:
+        raise NotImplementedError
+
+
+class Stroke(TiledStroke):
     """One brush stroke on a layer, painted as the mouse moves.
+
+    :meth:`~TiledStroke.to` paints at once; :meth:`~TiledStroke.queue` and
+    :meth:`~TiledStroke.run` (with a deadline) paint in slices, to the same bits.
 
     Parameters
     ----------
@@ -356,7 +472,10 @@ class Stroke:
     >>> stroke = Stroke(layer, Brush(radius=4, target=0.0))
     >>> stroke.to((10, 10))
     (6, 15, 6, 15)
-    >>> box = stroke.to((50, 10))
+    >>> stroke.queue((50, 10))  # painted later ...
+    >>> bool(layer[10, 30, 1] == 0.0)
+    True
+    >>> box = stroke.run()  # ... here
     >>> patch = stroke.finish()
     >>> bool(layer[10, 30, 1] == 1.0)
     True
@@ -368,92 +487,67 @@ class Stroke:
     def __init__(self, layer: np.ndarray, brush: Brush, *, tile: int = TILE) -> None:
         if layer.ndim != 3 or layer.shape[2] != 2 or layer.dtype != np.float32:
             raise ValueError(f"the paint layer must be float32 (H, W, 2), not {layer.shape}")
+        super().__init__(layer.shape, brush.radius, tile)
         self.layer = layer
         self.brush = brush
-        self.tile = tile
-        self.box: Box | None = None
-        self._last = None
         self._old: dict[tuple[int, int], np.ndarray] = {}
         self._cover: dict[tuple[int, int], np.ndarray] = {}
         self._full: set[tuple[int, int]] = set()  # tiles covered at 1 throughout
 
-    def to(self, point) -> Box | None:
-        """Extend the stroke to ``point`` (the first call paints one dab).
-
-        Returns
-        -------
-        box or None
-            The pixels changed by this segment, None if it changed none.
-        """
-        p1 = (float(point[0]), float(point[1]))
-        first = self._last is None
-        p0 = p1 if first else self._last
-        self._last = p1
-        # long segments go in pieces, so each piece's box stays near the capsule
-        step = max(self.tile, 2.0 * self.brush.radius)
-        pieces = max(1, math.ceil(math.hypot(p1[0] - p0[0], p1[1] - p0[1]) / step))
-        changed = None
-        for k in range(pieces):
-            a = (p0[0] + (p1[0] - p0[0]) * k / pieces, p0[1] + (p1[1] - p0[1]) * k / pieces)
-            b = (
-                p0[0] + (p1[0] - p0[0]) * (k + 1) / pieces,
-                p0[1] + (p1[1] - p0[1]) * (k + 1) / pieces,
-            )
-            changed = union(changed, self._paint_capsule(a, b, first))
-        self.box = union(self.box, changed)
-        return changed
-
-    def _paint_capsule(self, p0, p1, first: bool) -> Box | None:
-        """Paint one segment: the whole dab first, then each segment's front only
-        (its start cap is the previous end cap), tile by tile, skipping the tiles
-        it cannot change (out of its reach, behind its start, or already covered
-        fully), so that a large brush's move costs what it changes."""
-        b, shape = self.brush, self.layer.shape
-        if first:
-            box = segment_box(shape, p0, p1, b.radius)
-        else:
-            box = front_box(shape, p0, p1, b.radius)
-        if box is None:
+    def _paint_tile(self, key: tuple[int, int], work: list[Work]) -> Box | None:
+        """Paint the queued segments on one tile: their coverage raises the tile's,
+        then the parts it raised are composited from the old values. A tile covered
+        fully already, or parts no coverage raises, are skipped, so that a large
+        brush's move costs what it changes."""
+        if key in self._full:
             return None
-        y0, y1, x0, x1 = box
-        changed = None
-        for key in tiles_of(box, self.tile):
-            if key in self._full:
-                continue
-            ty0, ty1, tx0, tx1 = tile_box(shape, key, self.tile)
-            # the part of this tile inside the segment box
-            sub = sy0, sy1, sx0, sx1 = max(ty0, y0), min(ty1, y1), max(tx0, x0), min(tx1, x1)
-            if _out_of_reach(sub, p0, p1, b.radius) or (not first and _behind(sub, p0, p1)):
-                continue
+        b = self.brush
+        ty0, ty1, tx0, tx1 = tile_box(self.shape, key, self.tile)
+        tile_cover = self._cover.get(key)
+        raised: list[Box] = []
+        for sub, p0, p1, first in work:
             w = capsule_weights(sub, p0, p1, b.radius, b.hardness, start_cap=first)
-            if key not in self._old:
+            if tile_cover is None:
                 if not w.any():
                     continue
                 self._old[key] = self.layer[ty0:ty1, tx0:tx1].copy()
-                self._cover[key] = np.zeros((ty1 - ty0, tx1 - tx0), np.float32)
-            local = (slice(sy0 - ty0, sy1 - ty0), slice(sx0 - tx0, sx1 - tx0))
-            cover = self._cover[key][local]
+                tile_cover = self._cover[key] = np.zeros((ty1 - ty0, tx1 - tx0), np.float32)
+            sy0, sy1, sx0, sx1 = sub
+            cover = tile_cover[sy0 - ty0 : sy1 - ty0, sx0 - tx0 : sx1 - tx0]
             if not (w > cover).any():
                 continue
             np.maximum(cover, w, out=cover)
+            if sub not in raised:
+                raised.append(sub)
+        if not raised:
+            return None
+        if (ty0, ty1, tx0, tx1) in raised:  # (it holds every other part)
+            raised = [(ty0, ty1, tx0, tx1)]
+        old = self._old[key]
+        for sy0, sy1, sx0, sx1 in raised:
+            local = (slice(sy0 - ty0, sy1 - ty0), slice(sx0 - tx0, sx1 - tx0))
             composite(
-                self._old[key][local],
-                cover * np.float32(b.opacity),
+                old[local],
+                tile_cover[local] * np.float32(b.opacity),
                 b.target,
                 out=self.layer[sy0:sy1, sx0:sx1],
             )
-            if self._cover[key].min() == 1.0:  # (no coverage exceeds 1)
-                self._full.add(key)
+        if tile_cover.min() == 1.0:  # (no coverage exceeds 1)
+            self._full.add(key)
+        changed = None
+        for sub in raised:
             changed = union(changed, sub)
         return changed
 
     def finish(self) -> Patch | None:
-        """End the stroke: the patch that undoes it, None if it painted nothing."""
+        """End the stroke: the patch that undoes it, None if it painted nothing.
+        Work still queued is done first."""
+        self.run()
         if self.box is None:
             return None
-        shape = self.layer.shape
         tiles = [
-            (self.layer, tile_box(shape, key, self.tile), old) for key, old in self._old.items()
+            (self.layer, tile_box(self.shape, key, self.tile), old)
+            for key, old in self._old.items()
         ]
         self._old, self._cover, self._full = {}, {}, set()
         return Patch(self.box, tiles)

@@ -431,3 +431,91 @@ def test_capsule_weights_in_place_are_the_plain_expressions_bit_for_bit():
             want = plain_capsule_weights(box, p0, p1, radius, hardness, start_cap=cap)
             assert got.dtype == np.float32 and got.shape == want.shape
             np.testing.assert_array_equal(got.view(np.uint32), want.view(np.uint32))
+
+
+# -- a stroke painted in slices is the stroke painted at once --------------------------
+
+SLICED_BRUSHES = [
+    (Brush(radius=90, hardness=0.5, opacity=1.0, target=0.0), 6),  # big, soft
+    (Brush(radius=90, hardness=0.0, opacity=0.6, target=1.0), 30),
+    (Brush(radius=60, hardness=1.0, opacity=0.8, target=0.3), 12),  # hard
+    (Brush(radius=70, hardness=0.4, opacity=0.9, target=None), 8),  # erase
+    (Brush(radius=5, hardness=0.5, opacity=1.0, target=1.0), 40),  # small
+    (Brush(radius=3, hardness=1.0, opacity=0.5, target=None), 25),
+]
+
+
+def sliced(stroke, points, rng):
+    """Queue the points, doing one tile of work (``run(deadline=0)``) now and then,
+    and the rest at the end; the boxes the slices returned."""
+    boxes = []
+    for p in points:
+        stroke.queue(p)
+        for _ in range(int(rng.integers(0, 3))):
+            boxes.append(stroke.run(deadline=0.0))
+    while stroke.pending:
+        boxes.append(stroke.run(deadline=0.0))
+    return boxes
+
+
+@pytest.mark.parametrize("brush, spread", SLICED_BRUSHES)
+def test_a_stroke_painted_in_slices_is_bit_for_bit_the_stroke_painted_at_once(brush, spread):
+    rng = np.random.default_rng(int(brush.radius + 10 * spread))
+    layer = rng.random((180, 230, 2), dtype=np.float32)
+    layer[rng.random(layer.shape[:2]) < 0.3] = 0.0  # unpainted pixels too
+    before = layer.copy()
+    # partly off the layer: from inside, drifting out past the left edge
+    h, w = layer.shape[:2]
+    drift = np.linspace((0.0, 0.0), (-0.45 * w - brush.radius - 3 * spread, 0.2 * h), 30)
+    points = (0.45 * w, 0.4 * h) + np.cumsum(rng.normal(0, spread / 3, (30, 2)), axis=0) + drift
+    assert (points[:, 0] < -brush.radius).any() and (points[:, 0] > 0).any()
+    at_once = before.copy()
+    whole = Stroke(at_once, brush, tile=16)
+    for p in points:
+        whole.to(p)
+    stroke = Stroke(layer, brush, tile=16)
+    boxes = sliced(stroke, points, rng)
+    assert len(boxes) > len(points)  # it did go in slices
+    np.testing.assert_array_equal(layer.view(np.uint32), at_once.view(np.uint32))
+    # and both are the reference computed in one go, where the stroke painted
+    cover, expected = full_recompute(before, brush, points, tile=16)
+    touched = cover > 0
+    assert touched.sum() > 200 and not touched.all()
+    np.testing.assert_array_equal(layer[touched], expected[touched])
+    # each slice's changes lie in the box it returned; together they are the stroke's
+    assert stroke.box == whole.box
+    moved = np.any(layer != before, axis=2)
+    for box in boxes:
+        if box is not None:
+            moved[box[0] : box[1], box[2] : box[3]] = False
+    assert not moved.any()
+    patch = stroke.finish()
+    patch.swap()  # undo: exactly the layer before
+    np.testing.assert_array_equal(layer.view(np.uint32), before.view(np.uint32))
+    patch.swap()  # redo
+    np.testing.assert_array_equal(layer.view(np.uint32), at_once.view(np.uint32))
+
+
+def test_finishing_a_stroke_does_its_queued_work_first():
+    layer = empty(200, 300)
+    stroke = Stroke(layer, Brush(radius=40, hardness=0.5, target=0.0), tile=32)
+    stroke.queue((50, 100))
+    stroke.queue((250, 100))
+    assert stroke.pending > 3 and not layer.any()
+    patch = stroke.finish()
+    assert stroke.pending == 0 and layer[100, 150, 1] == 1.0
+    patch.swap()
+    assert not layer.any()
+
+
+def test_a_deadline_stops_a_slice_after_a_tile_and_dropping_forgets_the_rest():
+    layer = empty(200, 300)
+    stroke = Stroke(layer, Brush(radius=60, hardness=0.5, target=1.0), tile=32)
+    stroke.queue((150, 100))
+    queued = stroke.pending
+    box = stroke.run(deadline=0.0)  # (long past)
+    assert stroke.pending == queued - 1
+    assert box is not None and box[1] - box[0] <= 32 and box[3] - box[2] <= 32
+    stroke.drop()
+    assert stroke.pending == 0 and stroke.run() is None
+    assert stroke.finish().box == box  # what was painted before the drop, no more
