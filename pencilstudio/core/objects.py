@@ -20,13 +20,14 @@ import cv2
 import numpy as np
 
 from pencilstudio.core.brush import (
+    TILE,
     Box,
     Patch,
+    TiledStroke,
+    Work,
     bounding_box,
     capsule_weights,
-    segment_box,
     tile_box,
-    tiles_of,
     union,
 )
 from pencilstudio.errors import PencilError
@@ -139,10 +140,15 @@ def set_mask(masks: Sequence[np.ndarray], index: int, new: np.ndarray) -> Patch 
     return patch
 
 
-class ObjectStroke:
+class ObjectStroke(TiledStroke):
     """A brush stroke on object ``index`` (the object brush): dabs joined by
     capsules (:func:`pencilstudio.core.brush.capsule_weights`); a pixel is in where
-    the soft coverage exceeds one half. The masks are painted in place.
+    the soft coverage exceeds one half. The masks are painted in place, tile by
+    tile, from the same queue as a rho stroke's (:class:`~pencilstudio.core.brush.TiledStroke`):
+    the first dab whole, then each segment's front only (painting a mask is
+    idempotent, so the start caps, inside the end caps before, need no repainting);
+    :meth:`~pencilstudio.core.brush.TiledStroke.to` paints at once, ``queue`` and
+    ``run`` in slices.
 
     Examples
     --------
@@ -159,52 +165,57 @@ class ObjectStroke:
     """
 
     def __init__(
-        self, masks: Sequence[np.ndarray], index: int, radius: float, hardness: float, erase: bool
+        self,
+        masks: Sequence[np.ndarray],
+        index: int,
+        radius: float,
+        hardness: float,
+        erase: bool,
+        *,
+        tile: int = TILE,
     ) -> None:
         self.masks = list(masks)
+        super().__init__(self.masks[0].shape, radius, tile)
         self.index = index
-        self.radius = radius
         self.hardness = hardness
         self.erase = erase
-        self.box: Box | None = None
-        self._last = None
         self._old: dict[tuple[int, int], list[np.ndarray]] = {}
+        self._full: set[tuple[int, int]] = set()  # tiles painted (or erased) throughout
 
-    def to(self, point) -> Box | None:
-        """Extend the stroke to ``point`` = (x, y); the box it changed, or None."""
-        p1 = (float(point[0]), float(point[1]))
-        p0 = self._last if self._last is not None else p1
-        self._last = p1
-        box = segment_box(self.masks[0].shape, p0, p1, self.radius)
-        if box is None:
+    def _paint_tile(self, key: tuple[int, int], work: list[Work]) -> Box | None:
+        """Paint the queued segments' regions on one tile; a tile painted throughout
+        already is skipped (painting it again changes nothing)."""
+        if key in self._full:
             return None
-        region = capsule_weights(box, p0, p1, self.radius, self.hardness) > 0.5
-        if not region.any():
-            return None
-        self._remember(box)
-        y0, y1, x0, x1 = box
-        crops = [m[y0:y1, x0:x1] for m in self.masks]
-        paint_object(crops, self.index, region, erase=self.erase)
-        self.box = union(self.box, box)
-        return box
-
-    def _remember(self, box: Box) -> None:
-        shape = self.masks[0].shape
-        for key in tiles_of(box):
+        tb = ty0, ty1, tx0, tx1 = tile_box(self.shape, key, self.tile)
+        changed = None
+        for sub, p0, p1, first in work:
+            region = capsule_weights(sub, p0, p1, self.radius, self.hardness, start_cap=first)
+            region = region > 0.5
+            if not region.any():
+                continue
             if key not in self._old:
-                y0, y1, x0, x1 = tile_box(shape, key)
                 masks = affected(self.masks, self.index, self.erase)
-                self._old[key] = [m[y0:y1, x0:x1].copy() for m in masks]
+                self._old[key] = [m[ty0:ty1, tx0:tx1].copy() for m in masks]
+            y0, y1, x0, x1 = sub
+            crops = [m[y0:y1, x0:x1] for m in self.masks]
+            paint_object(crops, self.index, region, erase=self.erase)
+            changed = union(changed, sub)
+            if sub == tb and region.all():
+                self._full.add(key)
+                break
+        return changed
 
     def finish(self) -> Patch | None:
-        """The patch that undoes the stroke, None if it changed nothing."""
+        """The patch that undoes the stroke, None if it changed nothing. Work still
+        queued is done first."""
+        self.run()
         if self.box is None:
             return None
-        shape = self.masks[0].shape
         masks = affected(self.masks, self.index, self.erase)
         tiles = []
         for key, olds in self._old.items():
-            tb = tile_box(shape, key)
+            tb = tile_box(self.shape, key, self.tile)
             for mask, old in zip(masks, olds, strict=True):
                 if not np.array_equal(mask[tb[0] : tb[1], tb[2] : tb[3]], old):
                     tiles.append((mask, tb, old))

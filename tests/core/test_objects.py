@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 
+from pencilstudio.core.brush import capsule_weights, front_box, pieces, segment_box
 from pencilstudio.core.mask import rho_from_labels
 from pencilstudio.core.objects import (
     ObjectStroke,
@@ -163,3 +164,114 @@ def test_set_mask_makes_an_object_exactly_the_cut_out_and_undoes():
     patch.swap()
     np.testing.assert_array_equal(front, new)
     assert set_mask([back, front], 1, new.copy()) is None  # no change, no patch
+
+
+# -- an object stroke paints each segment's front, tile by tile, in slices -------------
+
+
+def one_go_region(shape, points, radius, hardness, tile):
+    """What an object stroke covers, computed in one go: each segment's capsule over
+    its whole box (the first a whole dab, the others their front only), > 1/2."""
+    region = np.zeros(shape, bool)
+    last = None
+    for point in points:
+        p1 = (float(point[0]), float(point[1]))
+        p0 = p1 if last is None else last
+        for a, b in pieces(p0, p1, max(tile, 2.0 * radius)):
+            first = last is None
+            box = (segment_box if first else front_box)(shape, a, b, radius)
+            if box is not None:
+                y0, y1, x0, x1 = box
+                w = capsule_weights(box, a, b, radius, hardness, start_cap=first)
+                region[y0:y1, x0:x1] |= w > 0.5
+        last = p1
+    return region
+
+
+def three_objects(rng, shape):
+    masks = [rng.random(shape) < p for p in (0.5, 0.3, 0.2)]
+    masks[0] &= ~masks[1]  # (overlaps too: the painted object takes them)
+    return masks
+
+
+@pytest.mark.parametrize(
+    "radius, hardness, erase, spread",
+    [
+        (60.0, 0.5, False, 8),  # big, soft
+        (45.0, 1.0, False, 25),  # hard
+        (50.0, 0.2, True, 10),  # erase
+        (4.0, 0.5, False, 30),  # small
+        (3.0, 1.0, True, 20),
+    ],
+)
+def test_an_object_stroke_in_slices_paints_exactly_the_one_go_region(
+    radius, hardness, erase, spread
+):
+    rng = np.random.default_rng(int(radius * 7 + spread))
+    shape = (170, 220)
+    masks = three_objects(rng, shape)
+    before = [m.copy() for m in masks]
+    # from inside, drifting out past the right edge
+    drift = np.linspace((0.0, 0.0), (0.5 * shape[1] + radius + 3 * spread, -0.1 * shape[0]), 25)
+    points = (0.5 * shape[1], 0.5 * shape[0]) + np.cumsum(rng.normal(0, spread / 3, (25, 2)), 0)
+    points = points + drift
+    assert (points[:, 0] > shape[1] + radius).any()
+    stroke = ObjectStroke(masks, 1, radius, hardness, erase, tile=16)
+    boxes, left = [], []
+    for p in points:
+        stroke.queue(p)
+        for _ in range(int(rng.integers(0, 3))):
+            boxes.append(stroke.run(deadline=0.0))  # one tile
+            left.append(stroke.pending)
+    while stroke.pending:
+        boxes.append(stroke.run(deadline=0.0))
+    assert sum(n > 0 for n in left) > 5  # slices left work queued
+
+    region = one_go_region(shape, points, radius, hardness, tile=16)
+    assert region.sum() > 50 and not region.all()
+    expected = [m.copy() for m in before]
+    paint_object(expected, 1, region, erase=erase)
+    for got, want in zip(masks, expected, strict=True):
+        np.testing.assert_array_equal(got, want)
+    # each change inside a box a slice returned
+    moved = np.logical_or.reduce([m != b for m, b in zip(masks, before, strict=True)])
+    for box in boxes:
+        if box is not None:
+            moved[box[0] : box[1], box[2] : box[3]] = False
+    assert not moved.any()
+    # and painted at once, the same
+    again = [m.copy() for m in before]
+    at_once = ObjectStroke(again, 1, radius, hardness, erase, tile=16)
+    for p in points:
+        at_once.to(p)
+    for got, want in zip(again, expected, strict=True):
+        np.testing.assert_array_equal(got, want)
+    patch = stroke.finish()
+    patch.swap()  # undo
+    for got, want in zip(masks, before, strict=True):
+        np.testing.assert_array_equal(got, want)
+    patch.swap()  # redo
+    for got, want in zip(masks, expected, strict=True):
+        np.testing.assert_array_equal(got, want)
+
+
+def test_a_move_of_a_big_object_brush_computes_its_front_only(monkeypatch):
+    from pencilstudio.core import objects as objects_module
+
+    computed = []
+    weights = objects_module.capsule_weights
+
+    def counting(box, *args, **kwargs):
+        computed.append((box[1] - box[0]) * (box[3] - box[2]))
+        return weights(box, *args, **kwargs)
+
+    monkeypatch.setattr(objects_module, "capsule_weights", counting)
+    masks = [np.zeros((1200, 1600), bool)]
+    stroke = ObjectStroke(masks, 0, radius=400, hardness=0.5, erase=False)
+    stroke.to((800, 600))
+    assert sum(computed) > 0.9 * 801 * 801  # the first dab: all of it
+    computed.clear()
+    stroke.to((806, 603))
+    box = segment_box(masks[0].shape, (800, 600), (806, 603), 400)
+    # (the whole segment box before; now the front, less the tiles painted throughout)
+    assert 0 < sum(computed) < 0.5 * (box[1] - box[0]) * (box[3] - box[2])
