@@ -126,11 +126,12 @@ class Bench:
         return frame is not None and frame.generation >= generation
 
     def idle(self) -> None:
-        """Wait until both renders are of the newest generation, and nothing runs."""
+        """Wait until no stroke is being painted, both renders are of the newest
+        generation, and nothing runs."""
         r = self.w.renderer
 
         def done():
-            if r._full_timer.isActive() or any(
+            if self.w.painter.busy or r._full_timer.isActive() or any(
                 t.running_generation is not None or t._pending is not None
                 for t in r.threads.values()
             ):

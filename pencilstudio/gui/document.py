@@ -139,12 +139,15 @@ class Document(QObject):
     paintChanged(box or None)   full-resolution box that changed; None: all of it
     objectsChanged(box or None) object masks changed inside box; None: the list
                                 itself (names, order, visibility, colours) or all
+    settleRequested()           strokes still painted in slices should finish now
+                                (:meth:`settle`)
     """
 
     photoChanged = Signal()
     paramsChanged = Signal(object, object)
     paintChanged = Signal(object)
     objectsChanged = Signal(object)
+    settleRequested = Signal()
 
     def __init__(self, params: Params | None = None, parent=None) -> None:
         super().__init__(parent)
@@ -201,6 +204,12 @@ class Document(QObject):
         return Snapshot(
             sources, self.params, paint, masks, self.objects, self.photo_bytes, self.photo_name
         )
+
+    def settle(self) -> None:
+        """Have the strokes still painted in slices (a released stroke's queue,
+        :class:`~pencilstudio.gui.painting.Painter`) painted and pushed now: before
+        the document is saved, exported, or left for another."""
+        self.settleRequested.emit()
 
     def _edited(self, layers, box: Box | None) -> None:
         for layer in layers:

@@ -120,6 +120,7 @@ class Files(QObject):
         Over unsaved changes it asks first (Save / Discard / Cancel) and opens
         after the answer; it returns True only for a file opened now.
         """
+        self.document.settle()  # (a stroke still painting counts as a change)
         if self.unsaved:
             self.ask("opening another file", lambda: self._open(path, remember))
             return False
@@ -305,6 +306,7 @@ class Files(QObject):
         from pencilstudio.io.project import save_project
 
         path = Path(path)
+        self.document.settle()  # (strokes whole)
         clean_at = self.undo.index()
         state = self.document.snapshot()
 
@@ -349,6 +351,7 @@ class Files(QObject):
         """Render at full resolution and save (PNG, JPEG or TIFF by extension)."""
         from pencilstudio.io.images import save_image
 
+        self.document.settle()
         state = self.document.snapshot()
 
         def export(report):
@@ -363,6 +366,7 @@ class Files(QObject):
         the visible objects' masks as hidden layers."""
         from pencilstudio.io.layers import write_layers
 
+        self.document.settle()
         state = self.document.snapshot()
 
         def export(report):

@@ -615,6 +615,7 @@ class MainWindow(QMainWindow):
             self.open_photo(path)
 
     def closeEvent(self, event) -> None:
+        self.document.settle()  # (a stroke still painting counts as a change)
         if self.files.unsaved and not self._discarding:
             # asks, and closes after Save or Discard
             self.files.ask("closing", self.close, self._close_discarding)

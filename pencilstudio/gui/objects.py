@@ -91,7 +91,6 @@ class Objects(QObject):
         self.jobs = jobs
         self.edits = edits
         self.current = -1
-        self._stroke: ObjectStroke | None = None
         self.marks: list[tuple[str, list[QPointF]]] = []  # this selection's scribbles
         self.rect: tuple[int, int, int, int] | None = None  # and its rectangle
         self._pending = 0  # cut-outs under way
@@ -125,7 +124,6 @@ class Objects(QObject):
             self.set_current(n - 1 if self.current < 0 or self.current >= n else self.current)
 
     def _on_photo(self) -> None:
-        self._stroke = None  # (one still open belongs to the old photo)
         self.clear_marks()
         self.current = len(self.document.objects) - 1
         self.currentChanged.emit(self.current)
@@ -201,34 +199,30 @@ class Objects(QObject):
         order.insert(to, order.pop(index))
         self.reorder(order)
 
-    # -- the object brush (Painter delegates here) ----------------------------------------
-    def begin(self, pos: QPointF, erase: bool) -> None:
+    # -- the object brush (the Painter drives its strokes) ----------------------------------
+    def start_stroke(self, erase: bool) -> ObjectStroke | None:
+        """A stroke of the object brush on the selected object (a new one if none is
+        selected and it paints); None when there is nothing to erase from. The
+        :class:`~pencilstudio.gui.painting.Painter` queues its points, paints it in
+        slices and hands it to :meth:`push_stroke` once drained."""
         if self.document.image is None:
-            return
+            return None
         if self.current < 0:
             if erase:
-                return
+                return None
             self.add()
         brush = self.brush
-        self._stroke = ObjectStroke(
+        return ObjectStroke(
             self.masks, self.current, max(brush.size / 2, 0.5), brush.hardness, erase
         )
-        self.extend(pos)
 
-    def extend(self, pos: QPointF) -> None:
-        if self._stroke is not None:
-            box = self._stroke.to((pos.x(), pos.y()))
-            if box is not None:
-                self.document.masks_edited(box)
-
-    def finish(self) -> bool:
-        stroke, self._stroke = self._stroke, None
-        if stroke is None:
-            return False
+    def push_stroke(self, stroke: ObjectStroke) -> bool:
+        """Push a finished object stroke as one undo step; whether it changed anything."""
         patch = stroke.finish()
         if patch is None:
             return False
-        name = self.document.objects[stroke.index].name
+        mask = stroke.masks[stroke.index]
+        name = next((o.name for o in self.document.objects if o.mask is mask), "object")
         text = f"Erase from “{name}”" if stroke.erase else f"Paint “{name}”"
         self.undo.push(PatchEdit(text, patch, self.document.masks_edited))
         return True

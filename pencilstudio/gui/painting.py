@@ -1,17 +1,22 @@
 """Brush settings and the painter that turns canvas strokes into rho edits.
 
 The stroke lives on the model (napari's pattern): it is begun, extended with
-interpolated points as the mouse moves (pencilstudio.core.brush), and pushed
-as ONE undo step holding only the touched tiles' old values.
+interpolated points as the mouse moves (pencilstudio.core.brush), painted
+tile by tile in time slices, and pushed as ONE undo step holding only the
+touched tiles' old values.
 """
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
 import numpy as np
-from PySide6.QtCore import QObject, QPointF, Signal
+from PySide6.QtCore import QObject, QPointF, QTimer, Signal
 from PySide6.QtGui import QUndoStack
 
-from pencilstudio.core.brush import Brush, Patch, Stroke, bounding_box
+from pencilstudio.core.brush import Box, Brush, Patch, Stroke, TiledStroke, bounding_box
 from pencilstudio.gui.commands import EditQueue, PatchEdit, ReplacePaint
 from pencilstudio.gui.document import Document
 
@@ -21,6 +26,9 @@ TARGETS = {"max": 1.0, "min": 0.0, "erase": None}
 OBJECT_MODES = {"object": False, "object_erase": True}
 SIZE_RANGE = (1, 2000)
 SIZE_STEP = 1.25
+#: A slice of stroke work holds the GUI thread about this long (seconds; at least
+#: one tile of work is done).
+SLICE_SECONDS = 0.025
 
 
 class BrushSettings(QObject):
@@ -68,14 +76,40 @@ class BrushSettings(QObject):
         )
 
 
+@dataclass(eq=False)
+class _Open:
+    """A stroke begun and not yet pushed: still drawn (not ``released``), or
+    released with work still queued. ``announce`` tells the document a box changed
+    (``paint_edited`` or ``masks_edited``), ``push`` puts its undo step on the
+    stack (and says whether there was one)."""
+
+    stroke: TiledStroke
+    announce: Callable[[Box], None]
+    push: Callable[[TiledStroke], bool]
+    released: bool = False
+
+
 class Painter(QObject):
     """Applies strokes, clear and invert to the document's paint layer.
 
     In an object mode (:data:`OBJECT_MODES`) strokes go to ``objects``
-    (:class:`pencilstudio.gui.objects.Objects`), which paints object masks.
-    While a stroke is open, ``edits`` holds back what would write a layer in
-    place (:class:`~pencilstudio.gui.commands.EditQueue`).
-    Signals: strokeFinished() once a stroke has been pushed on the undo stack.
+    (:class:`pencilstudio.gui.objects.Objects`), which makes object strokes and
+    pushes them.
+
+    A stroke's moves queue work by tile (:class:`~pencilstudio.core.brush.TiledStroke`);
+    the work is done in slices of about :data:`SLICE_SECONDS` on the GUI thread,
+    one at each move and more from a zero-interval timer while any is queued, each
+    slice announcing the box it changed: a large brush never holds the event loop
+    long. Released, a stroke is pushed as one undo step once its queue is drained.
+    A stroke pressed while the one before still drains queues behind it (its
+    tiles are painted, and their old values taken, only after the earlier
+    stroke's), so nothing waits on a press. While any stroke is open or drains,
+    ``edits`` holds back what would write a layer in place
+    (:class:`~pencilstudio.gui.commands.EditQueue`): such edits land after the
+    last stroke is pushed, each its own undo step.
+
+    Signals: strokeFinished() once strokes have been pushed on the undo stack and
+    none is open any more.
     """
 
     strokeFinished = Signal()
@@ -95,56 +129,117 @@ class Painter(QObject):
         self.settings = settings
         self.objects = objects
         self.edits = edits
-        self._stroke: Stroke | None = None
-        self._object_stroke = False
+        self._strokes: list[_Open] = []  # oldest first; only the last may be unreleased
+        self._pushed = False  # since the strokes last ended
+        self._timer = QTimer(self)
+        self._timer.setInterval(0)
+        self._timer.timeout.connect(self._slice)
         document.photoChanged.connect(self._abandon)
+        document.settleRequested.connect(self.settle)
+
+    @property
+    def busy(self) -> bool:
+        """Whether a stroke is open or still drains."""
+        return bool(self._strokes)
+
+    @property
+    def queued(self) -> int:
+        """How many tiles of work the strokes have queued."""
+        return sum(o.stroke.pending for o in self._strokes)
+
+    def _drawing(self) -> _Open | None:
+        last = self._strokes[-1] if self._strokes else None
+        return None if last is None or last.released else last
 
     def begin(self, pos: QPointF) -> None:
         if self.document.image is None:
             return
-        if self.edits.stroke_open:  # its end never came (a dialog took the mouse)
+        if self._drawing() is not None:  # its end never came (a dialog took the mouse)
             self.finish()
         mode = self.settings.mode
-        self.edits.begin_stroke()
-        self._object_stroke = mode in OBJECT_MODES
-        if self._object_stroke:
-            self.objects.begin(pos, OBJECT_MODES[mode])
-            return
-        self._stroke = Stroke(self.document.ensure_paint(), self.settings.brush())
+        if mode in OBJECT_MODES:
+            stroke = self.objects.start_stroke(OBJECT_MODES[mode])
+            if stroke is None:
+                return
+            announce, push = self.document.masks_edited, self.objects.push_stroke
+        else:
+            stroke = Stroke(self.document.ensure_paint(), self.settings.brush())
+            announce, push = self.document.paint_edited, self._push
+        if not self._strokes:
+            self.edits.begin_stroke()
+        self._strokes.append(_Open(stroke, announce, push))
         self.extend(pos)
 
     def extend(self, pos: QPointF) -> None:
-        if self._object_stroke:
-            self.objects.extend(pos)
+        drawing = self._drawing()
+        if drawing is None:
             return
-        if self._stroke is None:
-            return
-        box = self._stroke.to((pos.x(), pos.y()))
-        if box is not None:
-            self.document.paint_edited(box)
+        drawing.stroke.queue((pos.x(), pos.y()))
+        self._slice()
 
     def finish(self) -> None:
-        if not self.edits.stroke_open:
+        """The button is up: the stroke is pushed once its work is done."""
+        drawing = self._drawing()
+        if drawing is None:
             return
-        if self._object_stroke:
-            self._object_stroke = False
-            pushed = self.objects.finish()
+        drawing.released = True
+        self._settle()
+
+    def settle(self) -> None:
+        """Do all the queued work now (and push what is released): for what must
+        see the strokes whole."""
+        for o in list(self._strokes):
+            if o.stroke.pending:
+                box = o.stroke.run()
+                if box is not None:
+                    o.announce(box)
+        self._settle()
+
+    def _slice(self) -> None:
+        """Do queued work, oldest stroke first, for about :data:`SLICE_SECONDS`."""
+        deadline = time.perf_counter() + SLICE_SECONDS
+        for o in list(self._strokes):
+            if o.stroke.pending:
+                box = o.stroke.run(deadline)
+                if box is not None:
+                    o.announce(box)
+                if o.stroke.pending:
+                    break
+        self._settle()
+
+    def _settle(self) -> None:
+        """Push the released strokes that are drained, in order; once none is left
+        open, end the strokes (the edits that waited land). Keep the timer going
+        while work is queued."""
+        while self._strokes and self._strokes[0].released and not self._strokes[0].stroke.pending:
+            o = self._strokes.pop(0)
+            self._pushed |= o.push(o.stroke)
+        if any(o.stroke.pending for o in self._strokes):
+            self._timer.start()
         else:
-            stroke, self._stroke = self._stroke, None
-            patch = None if stroke is None else stroke.finish()
-            pushed = patch is not None
+            self._timer.stop()
+        if not self._strokes and self.edits.stroke_open:
+            pushed, self._pushed = self._pushed, False
+            self.edits.end_stroke()
             if pushed:
-                target = stroke.brush.target
-                text = "Erase ρ" if target is None else f"Paint ρ → {target:g}"
-                self.undo.push(PatchEdit(text, patch, self.document.paint_edited))
-        self.edits.end_stroke()
-        if pushed:
-            self.strokeFinished.emit()
+                self.strokeFinished.emit()
+
+    def _push(self, stroke: Stroke) -> bool:
+        patch = stroke.finish()
+        if patch is None:
+            return False
+        target = stroke.brush.target
+        text = "Erase ρ" if target is None else f"Paint ρ → {target:g}"
+        self.undo.push(PatchEdit(text, patch, self.document.paint_edited))
+        return True
 
     def _abandon(self) -> None:
-        """Another photo: a stroke still open belongs to the old one."""
-        self._stroke = None
-        self._object_stroke = False
+        """Another photo: the strokes open or draining belong to the old one."""
+        for o in self._strokes:
+            o.stroke.drop()
+        self._strokes.clear()
+        self._pushed = False
+        self._timer.stop()
         self.edits.clear()
 
     def clear(self) -> None:

@@ -207,3 +207,215 @@ def test_paint_edited_while_the_preview_is_shrunk_for_a_resize_reaches_it(
         value, painted = small[round(y * scale), round(x * scale)]
         assert painted == pytest.approx(1.0) and value == pytest.approx(0.0)
     assert small[round(100 * scale), round(1100 * scale), 1] == 0.0  # and nothing else
+
+
+# -- strokes painted in slices: the undo step waits for the queue to drain ----------------
+
+
+class HeldWork:
+    """Holds the strokes' queued work while held (their ``run`` does nothing), so
+    a test can act while a released stroke still drains."""
+
+    def __init__(self, monkeypatch):
+        from pencilstudio.core.brush import TiledStroke
+
+        self.held = True
+        run = TiledStroke.run
+
+        def held_run(stroke, deadline=None):
+            return None if self.held else run(stroke, deadline)
+
+        monkeypatch.setattr(TiledStroke, "run", held_run)
+
+    def release(self):
+        self.held = False
+
+
+@pytest.fixture
+def one_tile_slices(monkeypatch):
+    """Each slice of stroke work does one tile."""
+    from pencilstudio.gui import painting
+
+    monkeypatch.setattr(painting, "SLICE_SECONDS", 0.0)
+
+
+def test_a_big_stroke_is_painted_in_slices_bit_for_bit_and_pushed_once_drained(
+    opened, qtbot, ui, one_tile_slices
+):
+    w = opened
+    w.brush.update(size=600, hardness=0.4, opacity=0.7)
+    w.set_tool("min")
+    points = record_points(w)
+    announced = []
+    w.document.paintChanged.connect(announced.append)
+    mouse(ui, w, Press, (500, 400))
+    assert w.painter.queued > 10  # the press returned with most of its dab queued
+    mouse(ui, w, Move, (560, 430))
+    mouse(ui, w, Move, (700, 500))
+    mouse(ui, w, Release, (700, 500))
+    assert w.painter.busy and w.undo.count() == 0 and w.edits.stroke_open
+    with qtbot.waitSignal(w.painter.strokeFinished, timeout=20000):
+        pass
+    assert not w.painter.busy and not w.edits.stroke_open and w.painter.queued == 0
+    assert [w.undo.text(i) for i in range(w.undo.count())] == ["Paint ρ → 0"]
+    assert len(announced) > 20  # a box a slice
+    alone = np.zeros_like(w.document.paint)
+    stroke = Stroke(alone, Brush(radius=300, hardness=0.4, opacity=0.7, target=0.0))
+    for p in points:
+        stroke.to(p)
+    final = w.document.paint.copy()
+    np.testing.assert_array_equal(final.view(np.uint32), alone.view(np.uint32))
+    w.undo.undo()
+    assert not w.document.paint.any()
+    w.undo.redo()
+    np.testing.assert_array_equal(w.document.paint.view(np.uint32), final.view(np.uint32))
+
+
+def test_a_job_result_arriving_while_a_stroke_drains_waits_and_lands_after_it(
+    opened, qtbot, ui, monkeypatch, one_tile_slices
+):
+    held = Held(engine.render, when=lambda sources, params, outputs, **kw: outputs == ("rho",))
+    monkeypatch.setattr(engine, "render", held)
+    w = opened
+    w.brush.update(size=400, hardness=0.5, opacity=0.6)
+    w.set_tool("min")
+    points = record_points(w)
+    w.mask.invert_action.trigger()
+    assert held.entered.wait(20)  # the invert job holds the rho of the state before
+    work = HeldWork(monkeypatch)
+    mouse(ui, w, Press, (300, 300))
+    mouse(ui, w, Move, (500, 330))
+    mouse(ui, w, Release, (500, 330))  # released, nothing painted yet
+    held.release()
+    qtbot.waitUntil(lambda: w.edits.waiting == 1, timeout=20000)  # it arrived: it waits
+    paint = w.document.paint
+    assert w.painter.busy and w.undo.count() == 0
+    assert not paint[..., 1].any()  # neither the stroke nor the invert yet
+    work.release()
+    qtbot.waitUntil(lambda: w.edits.waiting == 0 and not w.painter.busy, timeout=20000)
+    assert [w.undo.text(i) for i in range(w.undo.count())] == ["Paint ρ → 0", "Invert ρ"]
+    final = w.document.paint.copy()
+    assert (final[..., 1] == 1).all()
+
+    alone = np.zeros_like(paint)
+    stroke = Stroke(alone, Brush(radius=200, hardness=0.5, opacity=0.6, target=0.0))
+    for p in points:
+        stroke.to(p)
+    w.undo.undo()  # the invert
+    assert w.document.paint is paint
+    np.testing.assert_array_equal(paint, alone)
+    w.undo.undo()  # the stroke
+    assert not paint.any()
+    redo_all(w)
+    np.testing.assert_array_equal(w.document.paint, final)
+
+
+def test_a_stroke_pressed_while_the_last_drains_queues_behind_it(
+    opened, qtbot, ui, monkeypatch, one_tile_slices
+):
+    w = opened
+    w.brush.update(size=300, hardness=0.3, opacity=0.8)
+    points = record_points(w)
+    work = HeldWork(monkeypatch)
+    w.set_tool("min")
+    mouse(ui, w, Press, (400, 400))
+    mouse(ui, w, Move, (600, 450))
+    mouse(ui, w, Release, (600, 450))
+    first = list(points)
+    points.clear()
+    w.set_tool("max")  # across the first, whose tiles are not painted yet
+    mouse(ui, w, Press, (500, 300))
+    mouse(ui, w, Move, (520, 600))
+    mouse(ui, w, Release, (520, 600))
+    assert w.painter.busy and w.undo.count() == 0
+    work.release()
+    qtbot.waitUntil(lambda: not w.painter.busy, timeout=20000)
+    texts = [w.undo.text(i) for i in range(w.undo.count())]
+    assert texts == ["Paint ρ → 0", "Paint ρ → 1"]
+
+    expected = np.zeros_like(w.document.paint)
+    for target, stroke_points in ((0.0, first), (1.0, points)):
+        stroke = Stroke(expected, Brush(radius=150, hardness=0.3, opacity=0.8, target=target))
+        for p in stroke_points:
+            stroke.to(p)
+        if target == 0.0:
+            only_first = expected.copy()
+    np.testing.assert_array_equal(w.document.paint.view(np.uint32), expected.view(np.uint32))
+    w.undo.undo()
+    np.testing.assert_array_equal(w.document.paint.view(np.uint32), only_first.view(np.uint32))
+    w.undo.undo()
+    assert not w.document.paint.any()
+
+
+def test_another_photo_drops_the_strokes_still_draining(
+    opened, qtbot, ui, monkeypatch, small_photo, one_tile_slices
+):
+    w = opened
+    w.brush.update(size=500, hardness=0.5)
+    w.set_tool("min")
+    work = HeldWork(monkeypatch)
+    mouse(ui, w, Press, (400, 400))
+    mouse(ui, w, Move, (600, 450))
+    mouse(ui, w, Release, (600, 450))
+    old_paint = w.document.paint
+    waited = []
+    w.edits.apply(lambda: waited.append(1))  # an edit that waits for the stroke
+    assert w.painter.busy and w.edits.waiting == 1
+    w.open_photo(small_photo)  # (nothing pushed yet: nothing unsaved to ask about)
+    assert w.document.shape == (240, 240)
+    assert not w.painter.busy and w.painter.queued == 0
+    assert not w.edits.stroke_open and w.edits.waiting == 0
+    work.release()
+    qtbot.wait(50)  # (events run: nothing is left to paint or push)
+    assert w.undo.count() == 0 and not old_paint.any() and not waited
+    assert w.document.paint is None
+    mouse(ui, w, Press, (100, 100))  # the next stroke paints the new photo
+    mouse(ui, w, Release, (100, 100))
+    qtbot.waitUntil(lambda: not w.painter.busy, timeout=20000)
+    assert w.undo.count() == 1 and w.document.paint[100, 100, 1] == 1.0
+
+
+def test_an_object_stroke_is_painted_in_slices_and_pushed_once_drained(
+    opened, qtbot, ui, one_tile_slices
+):
+    w = opened
+    w.objects.add()
+    mask = w.document.objects[0].mask
+    w.brush.update(size=400, hardness=0.5)
+    w.set_tool("object")
+    points = record_points(w)
+    mouse(ui, w, Press, (300, 300))
+    assert w.painter.queued > 3
+    mouse(ui, w, Move, (700, 500))
+    mouse(ui, w, Release, (700, 500))
+    assert w.painter.busy and w.undo.count() == 1  # ("Add object" only)
+    qtbot.waitUntil(lambda: not w.painter.busy, timeout=20000)
+    texts = [w.undo.text(i) for i in range(w.undo.count())]
+    assert texts == ["Add object “Object 1”", "Paint “Object 1”"]
+    alone = [np.zeros_like(mask)]
+    stroke = ObjectStroke(alone, 0, radius=200, hardness=0.5, erase=False)
+    for p in points:
+        stroke.to(p)
+    assert alone[0].sum() > 100000
+    np.testing.assert_array_equal(mask, alone[0])
+    np.testing.assert_array_equal(w.document.labels, mask.astype(np.uint8))
+    w.undo.undo()
+    assert not mask.any() and not w.document.labels.any()
+
+
+def test_saving_while_a_stroke_drains_saves_it_whole(opened, qtbot, ui, tmp_path, one_tile_slices):
+    from pencilstudio.io.project import load_project
+
+    w = opened
+    w.brush.update(size=500, hardness=0.5)
+    w.set_tool("min")
+    mouse(ui, w, Press, (400, 400))
+    mouse(ui, w, Move, (600, 450))
+    mouse(ui, w, Release, (600, 450))
+    assert w.painter.busy and w.undo.count() == 0
+    with qtbot.waitSignal(w.files.saved, timeout=20000):
+        w.files.write_project(tmp_path / "drained.pencil")
+    assert not w.painter.busy and w.undo.count() == 1 and w.undo.isClean()
+    project = load_project(tmp_path / "drained.pencil")
+    np.testing.assert_array_equal(project.rho_paint, w.document.paint)
+    assert w.document.paint[420, 500, 1] == 1.0
