@@ -131,9 +131,13 @@ class Bench:
         r = self.w.renderer
 
         def done():
-            if self.w.painter.busy or r._full_timer.isActive() or any(
-                t.running_generation is not None or t._pending is not None
-                for t in r.threads.values()
+            if (
+                self.w.painter.busy
+                or r._full_timer.isActive()
+                or any(
+                    t.running_generation is not None or t._pending is not None
+                    for t in r.threads.values()
+                )
             ):
                 return False
             channels = ("preview",) if r.preview_is_full else ("preview", "full")

@@ -343,7 +343,7 @@ class MainWindow(QMainWindow):
         canvas.strokeStarted.connect(self.painter.begin)
         canvas.strokeMoved.connect(self.painter.extend)
         canvas.strokeFinished.connect(self.painter.finish)
-        canvas.strokeFinished.connect(r.end_gesture)
+        self.painter.drained.connect(r.end_gesture)  # (a released stroke may still paint)
         self.painter.strokeFinished.connect(r.render_full_now)
 
         self.tone.kappaChanged.connect(lambda v: self._edit("kappa", "Change κ", kappa=v))

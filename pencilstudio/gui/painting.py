@@ -98,21 +98,24 @@ class Painter(QObject):
 
     A stroke's moves queue work by tile (:class:`~pencilstudio.core.brush.TiledStroke`);
     the work is done in slices of about :data:`SLICE_SECONDS` on the GUI thread,
-    one at each move and more from a zero-interval timer while any is queued, each
-    slice announcing the box it changed: a large brush never holds the event loop
-    long. Released, a stroke is pushed as one undo step once its queue is drained.
-    A stroke pressed while the one before still drains queues behind it (its
-    tiles are painted, and their old values taken, only after the earlier
-    stroke's), so nothing waits on a press. While any stroke is open or drains,
+    from a zero-interval timer while any is queued (so the event loop runs between
+    a move and a slice, and between slices), each slice announcing the box it
+    changed: a large brush never holds the event loop long. Released, a stroke
+    is pushed as one undo step once its queue is drained. A stroke pressed while
+    the one before still drains queues behind it (its tiles are painted, and their
+    old values taken, only after the earlier stroke's), so nothing waits on a
+    press. While any stroke is open or drains,
     ``edits`` holds back what would write a layer in place
     (:class:`~pencilstudio.gui.commands.EditQueue`): such edits land after the
     last stroke is pushed, each its own undo step.
 
     Signals: strokeFinished() once strokes have been pushed on the undo stack and
-    none is open any more.
+    none is open any more; drained() once no stroke is open or drains any more
+    (pushed or not: the gesture is over for the renderer).
     """
 
     strokeFinished = Signal()
+    drained = Signal()
 
     def __init__(
         self,
@@ -131,6 +134,7 @@ class Painter(QObject):
         self.edits = edits
         self._strokes: list[_Open] = []  # oldest first; only the last may be unreleased
         self._pushed = False  # since the strokes last ended
+        self._announcing = 0.0  # seconds the last slice's boxes took to announce
         self._timer = QTimer(self)
         self._timer.setInterval(0)
         self._timer.timeout.connect(self._slice)
@@ -175,7 +179,8 @@ class Painter(QObject):
         if drawing is None:
             return
         drawing.stroke.queue((pos.x(), pos.y()))
-        self._slice()
+        if drawing.stroke.pending and not self._timer.isActive():
+            self._timer.start()  # (the slices run between events, never in one)
 
     def finish(self) -> None:
         """The button is up: the stroke is pushed once its work is done."""
@@ -196,15 +201,22 @@ class Painter(QObject):
         self._settle()
 
     def _slice(self) -> None:
-        """Do queued work, oldest stroke first, for about :data:`SLICE_SECONDS`."""
-        deadline = time.perf_counter() + SLICE_SECONDS
+        """Do queued work, oldest stroke first, for about :data:`SLICE_SECONDS` with
+        the announcing of its boxes: the work gets what the last slice's announcing
+        left of it (the renderer's answer grows with the box), a fifth at least."""
+        start = time.perf_counter()
+        deadline = start + max(SLICE_SECONDS - self._announcing, SLICE_SECONDS / 5)
+        announcing = 0.0
         for o in list(self._strokes):
             if o.stroke.pending:
                 box = o.stroke.run(deadline)
                 if box is not None:
+                    t = time.perf_counter()
                     o.announce(box)
+                    announcing += time.perf_counter() - t
                 if o.stroke.pending:
                     break
+        self._announcing = announcing
         self._settle()
 
     def _settle(self) -> None:
@@ -223,6 +235,7 @@ class Painter(QObject):
             self.edits.end_stroke()
             if pushed:
                 self.strokeFinished.emit()
+            self.drained.emit()
 
     def _push(self, stroke: Stroke) -> bool:
         patch = stroke.finish()
@@ -235,12 +248,15 @@ class Painter(QObject):
 
     def _abandon(self) -> None:
         """Another photo: the strokes open or draining belong to the old one."""
+        open_ = bool(self._strokes)
         for o in self._strokes:
             o.stroke.drop()
         self._strokes.clear()
         self._pushed = False
         self._timer.stop()
         self.edits.clear()
+        if open_:
+            self.drained.emit()
 
     def clear(self) -> None:
         """Remove all hand paint: rho goes back to the automatic value."""

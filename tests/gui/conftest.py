@@ -2,6 +2,7 @@ import os
 
 os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
 
+import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import cv2  # noqa: E402
@@ -164,7 +165,8 @@ def send_mouse(widget, kind, pos, button=Qt.MouseButton.LeftButton, buttons=None
 
 
 def drag(widget, points, button=Qt.MouseButton.LeftButton, modifiers=None):
-    """Press at the first point, move through the rest, release at the last."""
+    """Press at the first point, move through the rest, release at the last; on
+    the canvas, wait until the stroke is painted (in slices) and pushed."""
     send_mouse(widget, QEvent.Type.MouseButtonPress, points[0], button, modifiers=modifiers)
     for p in points[1:]:
         send_mouse(widget, QEvent.Type.MouseMove, p, Qt.MouseButton.NoButton, button, modifiers)
@@ -176,6 +178,19 @@ def drag(widget, points, button=Qt.MouseButton.LeftButton, modifiers=None):
         Qt.MouseButton.NoButton,
         modifiers,
     )
+    painter = getattr(widget.window(), "painter", None)
+    if painter is not None:
+        wait_for(lambda: not painter.busy, "the stroke was not painted and pushed")
+
+
+def wait_for(condition, what: str, timeout: float = 20.0) -> None:
+    """Serve events until ``condition()``; fail after ``timeout`` seconds."""
+    end = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > end:
+            raise AssertionError(f"{what} within {timeout:g} s")
+        QApplication.processEvents()
+        time.sleep(0.0005)
 
 
 def wheel(widget, pos, steps, modifiers=Qt.KeyboardModifier.ControlModifier):

@@ -85,6 +85,7 @@ def test_invert_arriving_during_a_rho_stroke_waits_and_undo_never_lies(
     assert not paint[0:200, 0:200, 1].any()  # not applied under the open stroke
     mouse(ui, w, Move, (600, 360))
     mouse(ui, w, Release, (600, 360))
+    qtbot.waitUntil(lambda: not w.painter.busy, timeout=20000)  # painted and pushed
     assert w.edits.waiting == 0
     assert [w.undo.text(i) for i in range(w.undo.count())] == ["Paint ρ → 0", "Invert ρ"]
     final = w.document.paint.copy()
@@ -104,7 +105,7 @@ def test_invert_arriving_during_a_rho_stroke_waits_and_undo_never_lies(
     np.testing.assert_array_equal(w.document.paint, final)
 
 
-def test_undo_pressed_during_a_stroke_waits_for_it(opened, ui):
+def test_undo_pressed_during_a_stroke_waits_for_it(opened, qtbot, ui):
     w = opened
     w.tone.kappa.setValue(0.3)
     w.brush.update(size=40, hardness=1.0)
@@ -113,8 +114,11 @@ def test_undo_pressed_during_a_stroke_waits_for_it(opened, ui):
     mouse(ui, w, Move, (260, 200))
     w.undo_action.trigger()  # Ctrl+Z with the button still down
     assert w.edits.waiting == 1 and w.undo.index() == 1
+    qtbot.waitUntil(lambda: w.painter.queued == 0, timeout=20000)
     assert w.document.paint[200, 230, 1] == 1.0  # the stroke goes on meanwhile
+    assert w.edits.waiting == 1
     mouse(ui, w, Release, (260, 200))
+    qtbot.waitUntil(lambda: not w.painter.busy, timeout=20000)
     assert w.undo.count() == 2 and w.undo.index() == 1  # pushed, then undone
     assert not w.document.paint.any() and w.document.params.kappa == pytest.approx(0.3)
     w.undo.redo()
