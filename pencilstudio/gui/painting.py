@@ -81,12 +81,28 @@ class _Open:
     """A stroke begun and not yet pushed: still drawn (not ``released``), or
     released with work still queued. ``announce`` tells the document a box changed
     (``paint_edited`` or ``masks_edited``), ``push`` puts its undo step on the
-    stack (and says whether there was one)."""
+    stack (and says whether there was one). ``point`` is the newest point not
+    queued yet: the moves that come while the stroke's queued work is not done
+    fold into one segment, to the newest of them (what Qt does with the moves
+    that come while the event loop is held), so the work never runs far behind
+    the mouse."""
 
     stroke: TiledStroke
     announce: Callable[[Box], None]
     push: Callable[[TiledStroke], bool]
     released: bool = False
+    point: tuple[float, float] | None = None
+
+    @property
+    def busy(self) -> bool:
+        """Whether it has work queued, or a point to queue."""
+        return bool(self.stroke.pending) or self.point is not None
+
+    def catch_up(self) -> None:
+        """Queue the newest point once the work before it is done."""
+        if self.point is not None and not self.stroke.pending:
+            self.stroke.queue(self.point)
+            self.point = None
 
 
 class Painter(QObject):
@@ -100,7 +116,9 @@ class Painter(QObject):
     the work is done in slices of about :data:`SLICE_SECONDS` on the GUI thread,
     from a zero-interval timer while any is queued (so the event loop runs between
     a move and a slice, and between slices), each slice announcing the box it
-    changed: a large brush never holds the event loop long. Released, a stroke
+    changed: a large brush never holds the event loop long. Moves that come while
+    the work is behind fold into one segment to the newest, so it never runs far
+    behind the mouse (``_Open.point``). Released, a stroke
     is pushed as one undo step once its queue is drained. A stroke pressed while
     the one before still drains queues behind it (its tiles are painted, and their
     old values taken, only after the earlier stroke's), so nothing waits on a
@@ -178,8 +196,9 @@ class Painter(QObject):
         drawing = self._drawing()
         if drawing is None:
             return
-        drawing.stroke.queue((pos.x(), pos.y()))
-        if drawing.stroke.pending and not self._timer.isActive():
+        drawing.point = (pos.x(), pos.y())
+        drawing.catch_up()
+        if drawing.busy and not self._timer.isActive():
             self._timer.start()  # (the slices run between events, never in one)
 
     def finish(self) -> None:
@@ -194,7 +213,8 @@ class Painter(QObject):
         """Do all the queued work now (and push what is released): for what must
         see the strokes whole."""
         for o in list(self._strokes):
-            if o.stroke.pending:
+            while o.busy:
+                o.catch_up()
                 box = o.stroke.run()
                 if box is not None:
                     o.announce(box)
@@ -208,14 +228,16 @@ class Painter(QObject):
         deadline = start + max(SLICE_SECONDS - self._announcing, SLICE_SECONDS / 5)
         announcing = 0.0
         for o in list(self._strokes):
+            o.catch_up()
             if o.stroke.pending:
                 box = o.stroke.run(deadline)
                 if box is not None:
                     t = time.perf_counter()
                     o.announce(box)
                     announcing += time.perf_counter() - t
-                if o.stroke.pending:
-                    break
+            o.catch_up()  # (its work waits for the next slice)
+            if o.busy:
+                break
         self._announcing = announcing
         self._settle()
 
@@ -223,10 +245,10 @@ class Painter(QObject):
         """Push the released strokes that are drained, in order; once none is left
         open, end the strokes (the edits that waited land). Keep the timer going
         while work is queued."""
-        while self._strokes and self._strokes[0].released and not self._strokes[0].stroke.pending:
+        while self._strokes and self._strokes[0].released and not self._strokes[0].busy:
             o = self._strokes.pop(0)
             self._pushed |= o.push(o.stroke)
-        if any(o.stroke.pending for o in self._strokes):
+        if any(o.busy for o in self._strokes):
             self._timer.start()
         else:
             self._timer.stop()

@@ -13,7 +13,7 @@ from PySide6.QtCore import QEvent, QPointF, Qt
 
 import pencilstudio.core.selection as selection
 from pencilstudio import engine
-from pencilstudio.core.brush import Brush, Stroke
+from pencilstudio.core.brush import Brush, Stroke, TiledStroke
 from pencilstudio.core.objects import ObjectStroke
 
 Press, Move, Release = (
@@ -41,11 +41,28 @@ class Held:
         self.gate.set()
 
 
-def record_points(window):
-    """The stroke's points in image pixels, as the painter receives them."""
-    points = []
-    window.canvas.strokeStarted.connect(lambda p: points.append((p.x(), p.y())))
-    window.canvas.strokeMoved.connect(lambda p: points.append((p.x(), p.y())))
+class Points(list):
+    """Points queued, and ``by_stroke``: each stroke's, in the order they began."""
+
+    def __init__(self):
+        super().__init__()
+        self.by_stroke: dict[int, list] = {}
+
+
+def record_points(monkeypatch):
+    """The points the strokes queue, in image pixels: those the canvas sent, less
+    the moves that came while a stroke's work was behind (they fold into the
+    newest; ``test_moves_that_come_while_the_work_is_behind_fold_into_one_segment``)."""
+    points = Points()
+    queue = TiledStroke.queue
+
+    def recorded(stroke, point):
+        p = (float(point[0]), float(point[1]))
+        points.append(p)
+        points.by_stroke.setdefault(id(stroke), []).append(p)
+        return queue(stroke, point)
+
+    monkeypatch.setattr(TiledStroke, "queue", recorded)
     return points
 
 
@@ -73,7 +90,7 @@ def test_invert_arriving_during_a_rho_stroke_waits_and_undo_never_lies(
     w = opened
     w.brush.update(size=60, hardness=0.5, opacity=0.6)
     w.set_tool("min")
-    points = record_points(w)
+    points = record_points(monkeypatch)
 
     w.mask.invert_action.trigger()
     assert held.entered.wait(20)  # the invert job holds the rho of the state before
@@ -94,7 +111,7 @@ def test_invert_arriving_during_a_rho_stroke_waits_and_undo_never_lies(
     # the stroke alone, painted on an empty layer, is what undoing the invert leaves
     alone = np.zeros_like(paint)
     stroke = Stroke(alone, Brush(radius=30, hardness=0.5, opacity=0.6, target=0.0))
-    for p in points:
+    for p in list(points):  # (a copy: replaying queues points too)
         stroke.to(p)
     w.undo.undo()
     assert w.document.paint is paint
@@ -146,7 +163,7 @@ def test_a_cut_out_arriving_during_an_object_stroke_waits_and_undo_never_lies(
 
     w.brush.update(size=30, hardness=1.0)
     w.set_tool("object")
-    points = record_points(w)
+    points = record_points(monkeypatch)
     mouse(ui, w, Press, (40, 40))  # a stroke on the same object, across the ellipse
     mouse(ui, w, Move, (160, 120))
     with qtbot.waitSignal(w.objects.busy, timeout=30000):  # the cut-out ended ...
@@ -162,7 +179,7 @@ def test_a_cut_out_arriving_during_an_object_stroke_waits_and_undo_never_lies(
 
     alone = [np.zeros_like(mask)]
     stroke = ObjectStroke(alone, 0, radius=15, hardness=1.0, erase=False)
-    for p in points:
+    for p in list(points):  # (a copy: replaying queues points too)
         stroke.to(p)
     w.undo.undo()
     np.testing.assert_array_equal(mask, alone[0])  # the stroke alone
@@ -244,17 +261,19 @@ def one_tile_slices(monkeypatch):
 
 
 def test_a_big_stroke_is_painted_in_slices_bit_for_bit_and_pushed_once_drained(
-    opened, qtbot, ui, one_tile_slices
+    opened, qtbot, ui, monkeypatch, one_tile_slices
 ):
     w = opened
     w.brush.update(size=600, hardness=0.4, opacity=0.7)
     w.set_tool("min")
-    points = record_points(w)
+    points = record_points(monkeypatch)
     announced = []
     w.document.paintChanged.connect(announced.append)
     mouse(ui, w, Press, (500, 400))
-    assert w.painter.queued > 10  # the press returned with most of its dab queued
-    mouse(ui, w, Move, (560, 430))
+    assert w.painter.queued > 10  # the press returned with its dab queued
+    for p in ((560, 430), (640, 420)):
+        qtbot.waitUntil(lambda: w.painter.queued == 0, timeout=20000)
+        mouse(ui, w, Move, p)
     mouse(ui, w, Move, (700, 500))
     mouse(ui, w, Release, (700, 500))
     assert w.painter.busy and w.undo.count() == 0 and w.edits.stroke_open
@@ -263,9 +282,10 @@ def test_a_big_stroke_is_painted_in_slices_bit_for_bit_and_pushed_once_drained(
     assert not w.painter.busy and not w.edits.stroke_open and w.painter.queued == 0
     assert [w.undo.text(i) for i in range(w.undo.count())] == ["Paint ρ → 0"]
     assert len(announced) > 20  # a box a slice
+    assert len(points) == 4
     alone = np.zeros_like(w.document.paint)
     stroke = Stroke(alone, Brush(radius=300, hardness=0.4, opacity=0.7, target=0.0))
-    for p in points:
+    for p in list(points):  # (a copy: replaying queues points too)
         stroke.to(p)
     final = w.document.paint.copy()
     np.testing.assert_array_equal(final.view(np.uint32), alone.view(np.uint32))
@@ -283,7 +303,7 @@ def test_a_job_result_arriving_while_a_stroke_drains_waits_and_lands_after_it(
     w = opened
     w.brush.update(size=400, hardness=0.5, opacity=0.6)
     w.set_tool("min")
-    points = record_points(w)
+    points = record_points(monkeypatch)
     w.mask.invert_action.trigger()
     assert held.entered.wait(20)  # the invert job holds the rho of the state before
     work = HeldWork(monkeypatch)
@@ -303,7 +323,7 @@ def test_a_job_result_arriving_while_a_stroke_drains_waits_and_lands_after_it(
 
     alone = np.zeros_like(paint)
     stroke = Stroke(alone, Brush(radius=200, hardness=0.5, opacity=0.6, target=0.0))
-    for p in points:
+    for p in list(points):  # (a copy: replaying queues points too)
         stroke.to(p)
     w.undo.undo()  # the invert
     assert w.document.paint is paint
@@ -319,14 +339,12 @@ def test_a_stroke_pressed_while_the_last_drains_queues_behind_it(
 ):
     w = opened
     w.brush.update(size=300, hardness=0.3, opacity=0.8)
-    points = record_points(w)
+    points = record_points(monkeypatch)
     work = HeldWork(monkeypatch)
     w.set_tool("min")
     mouse(ui, w, Press, (400, 400))
     mouse(ui, w, Move, (600, 450))
     mouse(ui, w, Release, (600, 450))
-    first = list(points)
-    points.clear()
     w.set_tool("max")  # across the first, whose tiles are not painted yet
     mouse(ui, w, Press, (500, 300))
     mouse(ui, w, Move, (520, 600))
@@ -337,8 +355,10 @@ def test_a_stroke_pressed_while_the_last_drains_queues_behind_it(
     texts = [w.undo.text(i) for i in range(w.undo.count())]
     assert texts == ["Paint ρ → 0", "Paint ρ → 1"]
 
+    first, second = points.by_stroke.values()
+    assert first == [(400, 400), (600, 450)] and second == [(500, 300), (520, 600)]
     expected = np.zeros_like(w.document.paint)
-    for target, stroke_points in ((0.0, first), (1.0, points)):
+    for target, stroke_points in ((0.0, list(first)), (1.0, list(second))):
         stroke = Stroke(expected, Brush(radius=150, hardness=0.3, opacity=0.8, target=target))
         for p in stroke_points:
             stroke.to(p)
@@ -352,9 +372,14 @@ def test_a_stroke_pressed_while_the_last_drains_queues_behind_it(
 
 
 def test_another_photo_drops_the_strokes_still_draining(
-    opened, qtbot, ui, monkeypatch, small_photo, one_tile_slices
+    opened, qtbot, ui, monkeypatch, tmp_path, one_tile_slices
 ):
+    """Opening a file paints the queue whole first (Document.settle); a photo
+    change that does not, as an autosave's restore, drops what still drains."""
     w = opened
+    w.tone.kappa.setValue(0.3)
+    with qtbot.waitSignal(w.files.saved, timeout=20000):
+        w.files.write_project(tmp_path / "before.pencil")  # (no paint in it)
     w.brush.update(size=500, hardness=0.5)
     w.set_tool("min")
     work = HeldWork(monkeypatch)
@@ -365,8 +390,8 @@ def test_another_photo_drops_the_strokes_still_draining(
     waited = []
     w.edits.apply(lambda: waited.append(1))  # an edit that waits for the stroke
     assert w.painter.busy and w.edits.waiting == 1
-    w.open_photo(small_photo)  # (nothing pushed yet: nothing unsaved to ask about)
-    assert w.document.shape == (240, 240)
+    assert w.files.restore(tmp_path / "before.pencil")
+    assert w.document.params.kappa == pytest.approx(0.3)
     assert not w.painter.busy and w.painter.queued == 0
     assert not w.edits.stroke_open and w.edits.waiting == 0
     work.release()
@@ -380,14 +405,14 @@ def test_another_photo_drops_the_strokes_still_draining(
 
 
 def test_an_object_stroke_is_painted_in_slices_and_pushed_once_drained(
-    opened, qtbot, ui, one_tile_slices
+    opened, qtbot, ui, monkeypatch, one_tile_slices
 ):
     w = opened
     w.objects.add()
     mask = w.document.objects[0].mask
     w.brush.update(size=400, hardness=0.5)
     w.set_tool("object")
-    points = record_points(w)
+    points = record_points(monkeypatch)
     mouse(ui, w, Press, (300, 300))
     assert w.painter.queued > 3
     mouse(ui, w, Move, (700, 500))
@@ -398,7 +423,7 @@ def test_an_object_stroke_is_painted_in_slices_and_pushed_once_drained(
     assert texts == ["Add object “Object 1”", "Paint “Object 1”"]
     alone = [np.zeros_like(mask)]
     stroke = ObjectStroke(alone, 0, radius=200, hardness=0.5, erase=False)
-    for p in points:
+    for p in list(points):  # (a copy: replaying queues points too)
         stroke.to(p)
     assert alone[0].sum() > 100000
     np.testing.assert_array_equal(mask, alone[0])
@@ -423,3 +448,26 @@ def test_saving_while_a_stroke_drains_saves_it_whole(opened, qtbot, ui, tmp_path
     project = load_project(tmp_path / "drained.pencil")
     np.testing.assert_array_equal(project.rho_paint, w.document.paint)
     assert w.document.paint[420, 500, 1] == 1.0
+
+
+def test_moves_that_come_while_the_work_is_behind_fold_into_one_segment(
+    opened, qtbot, ui, monkeypatch, one_tile_slices
+):
+    w = opened
+    w.brush.update(size=400, hardness=0.5)
+    w.set_tool("max")
+    points = record_points(monkeypatch)
+    work = HeldWork(monkeypatch)
+    mouse(ui, w, Press, (300, 300))
+    for k in range(1, 11):
+        mouse(ui, w, Move, (300 + 20 * k, 300 + 5 * k))
+    mouse(ui, w, Release, (500, 350))
+    assert points == [(300, 300)]  # the dab; the moves wait for it, folded
+    work.release()
+    qtbot.waitUntil(lambda: not w.painter.busy, timeout=20000)
+    assert points == [(300, 300), (500, 350)]  # one segment to the newest
+    expected = np.zeros_like(w.document.paint)
+    stroke = Stroke(expected, Brush(radius=200, hardness=0.5, target=1.0))
+    for p in list(points):  # (a copy: replaying queues points too)
+        stroke.to(p)
+    np.testing.assert_array_equal(w.document.paint.view(np.uint32), expected.view(np.uint32))
