@@ -106,12 +106,13 @@ def paint_object(masks: list[np.ndarray], index: int, region: np.ndarray, *, era
     Painting takes the pixels away from the objects behind it (lower indices);
     erasing gives them back to the background.
     """
+    # (masked copies: no index of the pixels is made, as ``mask[region] = 1`` would)
     if erase:
-        masks[index][region] = 0
+        np.copyto(masks[index], False, where=region)
         return
-    masks[index][region] = 1
+    np.copyto(masks[index], True, where=region)
     for behind in masks[:index]:
-        behind[region] = 0
+        np.copyto(behind, False, where=region)
 
 
 def affected(masks: Sequence[np.ndarray], index: int, erase: bool) -> list[np.ndarray]:
@@ -125,12 +126,18 @@ def set_mask(masks: Sequence[np.ndarray], index: int, new: np.ndarray) -> Patch 
 
     Returns the patch that undoes it, None if nothing changed.
     """
-    old = masks[index]
-    changed = old != new
-    if not changed.any():
+    box = bounding_box(masks[index] != new)
+    if box is None:
         return None
-    behind = np.logical_or.reduce(masks[:index]) if index else None
-    box = bounding_box(changed if behind is None else changed | (new & behind))
+    # the pixels of ``new`` that objects behind hold (taken from them) lie in its box
+    inside = bounding_box(new) if index else None
+    if inside is not None:
+        y0, y1, x0, x1 = inside
+        part = new[y0:y1, x0:x1]
+        for behind in masks[:index]:
+            taken = bounding_box(behind[y0:y1, x0:x1] & part)
+            if taken is not None:
+                box = union(box, (y0 + taken[0], y0 + taken[1], x0 + taken[2], x0 + taken[3]))
     patch = Patch.of_box(masks[: index + 1], box)
     y0, y1, x0, x1 = box
     crops = [m[y0:y1, x0:x1] for m in masks]
