@@ -156,7 +156,7 @@ class ObjectsEdit(QUndoCommand):
     def _apply(self, objects) -> None:
         if self.patch is not None:
             self.patch.swap()
-        self.document.set_objects(objects)
+        self.document.set_objects(objects, None if self.patch is None else self.patch.box)
 
 
 class EditQueue:

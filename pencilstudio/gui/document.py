@@ -312,15 +312,30 @@ class Document(QObject):
         self.paintChanged.emit(box)
 
     # -- objects ----------------------------------------------------------------------
-    def set_objects(self, objects) -> None:
-        """Replace the object list (SceneObject records, farthest first)."""
+    def set_objects(self, objects, box: Box | None = None) -> None:
+        """Replace the object list (SceneObject records, farthest first).
+
+        ``box``: the lists differ in objects at the end whose pixels all lie inside
+        it, and masks changed inside it only (a cut-out into a new object, and its
+        undo): the labels are then rebuilt inside it only.
+        """
         from pencilstudio.core.objects import labels_from_masks
 
+        old = [o.mask for o in self.objects if o.visible]
         self.objects = tuple(objects)
-        self._edited([o.mask for o in self.objects], None)  # (an undo may have swapped pixels)
-        self.labels = labels_from_masks(
-            [o.mask for o in self.objects], [o.visible for o in self.objects]
-        )
+        masks = [o.mask for o in self.objects]
+        self._edited(masks, box)  # (an undo may have swapped pixels)
+        shown = [o.mask for o in self.objects if o.visible]
+        # (the first ones keep their ranks)
+        same_ranks = all(a is b for a, b in zip(old, shown, strict=False))
+        if box is None or self.labels is None or not shown or not same_ranks:
+            self.labels = labels_from_masks(masks, [o.visible for o in self.objects])
+        else:
+            y0, y1, x0, x1 = box
+            part = labels_from_masks([m[y0:y1, x0:x1] for m in shown])
+            labels = self.labels.astype(part.dtype)  # (a copy: a render may read the old)
+            labels[y0:y1, x0:x1] = part
+            self.labels = labels
         self.revision["labels"] = next(_revisions)
         self.objectsChanged.emit(None)
 

@@ -105,7 +105,7 @@ class Objects(QObject):
     def _push(self, text: str, new, patch: Patch | None = None) -> None:
         """A list edit (``new`` objects), perhaps with a patch of their pixels."""
         old = self.document.objects
-        self.document.set_objects(new)
+        self.document.set_objects(new, None if patch is None else patch.box)
         self.undo.push(ObjectsEdit(self.document, text, old, new, patch))
 
     def _push_pixels(self, text: str, patch: Patch) -> None:

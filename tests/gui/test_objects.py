@@ -315,3 +315,53 @@ def test_projects_and_layers_keep_the_objects(doc_window, make_window, qtbot, ui
     for png, obj in zip(masks, reversed(w.document.objects[:2]), strict=True):
         mask = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_UNCHANGED) > 0
         np.testing.assert_array_equal(mask, obj.mask)
+
+
+def test_a_cut_out_into_a_new_object_relabels_its_box_only_and_exactly(qapp, monkeypatch):
+    """The labels after a cut-out (and its undo and redo) are those of a whole
+    rebuild, with objects behind it that lose pixels and a hidden one; outside
+    the cut-out's box nothing is recomputed (the old labels there are kept)."""
+    from PySide6.QtGui import QUndoStack
+
+    from pencilstudio.core.objects import SceneObject, labels_from_masks, set_mask
+    from pencilstudio.gui.commands import ObjectsEdit
+    from pencilstudio.gui.document import Document
+
+    doc = Document()
+    doc.set_photo(np.zeros((H, W, 3), np.float32))
+    shapes = [disc(100, 100, 60), disc(200, 120, 50), disc(150, 60, 40)]
+    doc.set_objects(
+        SceneObject(f"o{i}", (40 * i, 80, 200), i != 1, m) for i, m in enumerate(shapes)
+    )
+
+    def whole():
+        objects = doc.objects
+        return labels_from_masks([o.mask for o in objects], [o.visible for o in objects])
+
+    before = doc.labels
+    new = (*doc.objects, SceneObject("cut", (9, 9, 9), True, np.zeros((H, W), bool)))
+    patch = set_mask([o.mask for o in new], 3, disc(150, 110, 45))
+    old = doc.objects
+    from pencilstudio.core import objects as core_objects
+
+    sizes = []
+    real = core_objects.labels_from_masks
+    monkeypatch.setattr(
+        core_objects, "labels_from_masks", lambda m, *a: sizes.append(m[0].shape) or real(m, *a)
+    )
+    doc.set_objects(new, patch.box)
+    monkeypatch.undo()
+    y0, y1, x0, x1 = patch.box
+    assert sizes == [(y1 - y0, x1 - x0)]  # the box's pixels only
+    np.testing.assert_array_equal(doc.labels, whole())
+    outside = np.ones((H, W), bool)
+    outside[y0:y1, x0:x1] = False
+    assert outside.any() and (doc.labels[outside] == before[outside]).all()
+    stack = QUndoStack()
+    stack.push(ObjectsEdit(doc, "Cut out", old, new, patch))
+    stack.undo()
+    np.testing.assert_array_equal(doc.labels, whole())
+    assert len(doc.objects) == 3 and doc.labels.max() == 2
+    stack.redo()
+    np.testing.assert_array_equal(doc.labels, whole())
+    assert doc.labels.max() == 3
