@@ -93,6 +93,15 @@ class _Mirror:
         self.copy: np.ndarray | None = None
         self._dirty: set | None = set()  # tiles edited since (None: all)
 
+    @classmethod
+    def of(cls, layer: np.ndarray, copy: np.ndarray) -> _Mirror:
+        """The mirror of ``layer`` whose copy (read-only, equal to it) is ``copy``."""
+        if copy.shape != layer.shape or copy.flags.writeable:
+            raise ValueError("the copy must be read-only and of the layer's shape")
+        mirror = cls()
+        mirror.copy, mirror._layer = copy, weakref.ref(layer)
+        return mirror
+
     def edited(self, box: Box | None) -> None:
         if self.copy is None or self._dirty is None:
             return
@@ -291,17 +300,23 @@ class Document(QObject):
             self.paint = np.zeros((*self.image.shape[:2], 2), np.float32)
         return self.paint
 
-    def replace_paint(self, layer: np.ndarray) -> np.ndarray | None:
+    def replace_paint(self, layer: np.ndarray, copy: np.ndarray | None = None) -> np.ndarray | None:
         """Make ``layer`` (float32 (H, W, 2)) the paint layer: an edit of all of it,
         by reference (no pixel copied). Returns the layer it replaces.
 
         Edits of the layer in place name it by identity (brush patches): they go
         on meeting the layer they were made on as long as replacing layers is
         undone in order (:class:`~pencilstudio.gui.commands.ReplacePaint`).
+        ``copy``, a read-only array equal to ``layer`` that nothing else holds, is
+        where the next snapshot starts from, instead of a copy made then.
         """
         old, self.paint = self.paint, layer
         h, w = layer.shape[:2]
         self.paint_edited((0, h, 0, w))
+        if old is not None:
+            self._mirrors.pop(id(old), None)  # (its copy is of no use now)
+        if copy is not None:
+            self._mirrors[id(layer)] = _Mirror.of(layer, copy)
         return old
 
     def paint_edited(self, box: Box | None) -> None:

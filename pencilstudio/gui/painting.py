@@ -289,10 +289,20 @@ class Painter(QObject):
         box = None if layer is None else bounding_box(layer[..., 1] != 0)
         if box is None:
             return
-        patch = Patch.of_box([layer], box)
-        layer[box[0] : box[1], box[2] : box[3]] = 0.0
-        self.document.paint_edited(box)
-        self.undo.push(PatchEdit("Clear ρ paint", patch, self.document.paint_edited))
+        text = "Clear ρ paint"
+        if 4 * (box[1] - box[0]) * (box[3] - box[2]) < layer.shape[0] * layer.shape[1]:
+            patch = Patch.of_box([layer], box)  # (a small part: its values kept for undo)
+            layer[box[0] : box[1], box[2] : box[3]] = 0.0
+            self.document.paint_edited(box)
+            self.undo.push(PatchEdit(text, patch, self.document.paint_edited))
+            return
+        # most of the layer: a new one, whose zero pages cost nothing until painted
+        # (copying 12 MP of paint for undo held the GUI thread 100-200 ms), and the
+        # old one kept whole, as invert does
+        empty, copy = np.zeros(layer.shape, layer.dtype), np.zeros(layer.shape, layer.dtype)
+        copy.flags.writeable = False  # (what snapshots start from)
+        old = self.document.replace_paint(empty, copy)
+        self.undo.push(ReplacePaint(text, self.document, old))
 
     def apply_inverted(self, layer: np.ndarray) -> None:
         """Make ``layer`` (from :func:`~pencilstudio.core.brush.inverted`, which a job

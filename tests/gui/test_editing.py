@@ -500,3 +500,33 @@ def test_the_full_size_drawing_starts_as_an_edit_ends(opened, qtbot):
     frame = shown["full"]
     assert frame.computed == ("drawing",) and frame.generation == r.generation
     assert frame.overlay is old_overlay  # the same rho: its overlay is not made again
+
+
+def test_clearing_most_of_the_layer_exchanges_it_and_undo_brings_it_back(opened, qtbot, ui):
+    """After an invert the paint covers everything: Clear puts in a new empty layer
+    (no copy of the old one for undo), undo puts the old one back, the same array,
+    and the strokes before it still undo in it."""
+    w = opened
+    w.brush.update(size=50, hardness=0.5, opacity=0.7)
+    paint_stroke(w, qtbot, ui, [(200, 200), (420, 260)])
+    first = w.document.paint
+    ui.wait_frames(qtbot, w, w.mask.invert_action.trigger)
+    inverted = w.document.paint
+    kept = inverted.copy()
+    shown = ui.wait_frames(qtbot, w, w.mask.clear_action.trigger)
+    cleared = w.document.paint
+    assert cleared is not inverted and not cleared.any()
+    assert w.undo.text(w.undo.index() - 1) == "Clear ρ paint"
+    assert shown["full"].layers["rho"] is None or (shown["full"].layers["rho"] == 1).all()
+    snap = w.document.snapshot()  # (it starts from the empty copy: nothing to copy)
+    assert not snap.sources.rho_paint.any() and snap.sources.rho_paint is not cleared
+    del snap
+    w.undo.undo()
+    assert w.document.paint is inverted
+    np.testing.assert_array_equal(inverted, kept)
+    w.undo.undo()
+    w.undo.undo()
+    assert w.document.paint is first and not first.any()
+    for _ in range(3):
+        w.undo.redo()
+    assert w.document.paint is cleared

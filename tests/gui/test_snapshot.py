@@ -128,3 +128,27 @@ def test_tiles_edited_while_a_copy_was_held_are_copied_into_it_once_it_is_free(d
     again = doc.snapshot()
     assert again.sources.rho_paint is kept()  # the same copy, brought up to date
     check(doc, again)
+
+
+def test_a_layer_replaced_with_its_copy_is_not_copied_again(doc):
+    """Clear puts in an empty layer and an empty copy of it: the next snapshot (an
+    autosave) starts from that copy, and copies only what was edited since."""
+    layer = np.zeros_like(doc.paint)
+    copy = np.zeros_like(doc.paint)
+    copy.flags.writeable = False
+    old = doc.paint
+    doc.snapshot()  # (a mirror of the old layer)
+    doc.replace_paint(layer, copy)
+    assert id(old) not in doc._mirrors  # (its copy goes now)
+    made = weakref.ref(copy)
+    del copy
+    snap = doc.snapshot()
+    assert snap.sources.rho_paint is made()
+    check(doc, snap)
+    del snap
+    stroke(doc, [(60, 60)])
+    again = doc.snapshot()
+    assert again.sources.rho_paint is made()  # brought up to date in place
+    check(doc, again)
+    with pytest.raises(ValueError, match="read-only"):
+        doc.replace_paint(layer.copy(), layer.copy())
