@@ -540,15 +540,22 @@ class MainWindow(QMainWindow):
         """Swap rho = 1 and 0 (needs the full-resolution rho first)."""
         if self.document.image is None:
             return
-        state, params = self.document.snapshot(), self.document.params
+        held, params = [self.document.snapshot()], self.document.params
 
-        def full_rho():  # and the paint layer it inverts to, ready to swap in
-            sources = state.sources  # (its layers are put together here)
+        def full_rho():  # and the paint layer it inverts to, ready to swap in, and its copy
+            sources = held.pop().sources  # (its layers are put together here)
             with self.renderer.full_pipeline() as pipeline:
                 rho = engine.render(sources, params, ("rho",), pipeline=pipeline)["rho"]
-            return inverted(rho, sources.image.shape)
+            layer = inverted(rho, sources.image.shape)
+            del sources, rho  # (let go before the copy is made)
+            copy = (
+                layer.copy()
+            )  # (where the next snapshot starts: made here, not on the GUI thread)
+            copy.flags.writeable = False
+            return layer, copy
 
-        self.jobs.run(full_rho, self.painter.apply_inverted)  # (once no stroke is open)
+        # (once no stroke is open)
+        self.jobs.run(full_rho, lambda made: self.painter.apply_inverted(*made))
 
     # -- view ------------------------------------------------------------------------------
     def set_view(self, view: str) -> None:

@@ -304,16 +304,17 @@ class Painter(QObject):
         old = self.document.replace_paint(empty, copy)
         self.undo.push(ReplacePaint(text, self.document, old))
 
-    def apply_inverted(self, layer: np.ndarray) -> None:
+    def apply_inverted(self, layer: np.ndarray, copy: np.ndarray | None = None) -> None:
         """Make ``layer`` (from :func:`~pencilstudio.core.brush.inverted`, which a job
         can run) the paint layer, as the undo step "Invert ρ"; once no stroke is
         open. The layers themselves are exchanged: no copy on the GUI thread.
-        ``layer`` is taken over."""
-        self.edits.apply(lambda: self._invert(layer))
+        ``layer`` is taken over, and ``copy`` (read-only, equal to it) is where
+        snapshots start from (``Document.replace_paint``)."""
+        self.edits.apply(lambda: self._invert(layer, copy))
 
-    def _invert(self, layer: np.ndarray) -> None:
+    def _invert(self, layer: np.ndarray, copy: np.ndarray | None) -> None:
         if self.document.image is None:
             return
         self.document.ensure_paint()  # (undone, the layer is an empty one, as before)
-        old = self.document.replace_paint(layer)
+        old = self.document.replace_paint(layer, copy)
         self.undo.push(ReplacePaint("Invert ρ", self.document, old))
