@@ -27,9 +27,9 @@ import sys
 LAYER_BYTES = 3 * 4
 #: full-size colour layers the full-resolution cache holds: one state's stages
 #: (6.2-6.9 layers' worth: 74-82 bytes a pixel with objects, paint, denoising and
-#: strokes that follow the photo) and a little of the previous state's, which go
-#: first (the pipeline evicts other states' stages first)
-FULL_LAYERS = 9
+#: strokes that follow the photo) and a layer or so of the previous state's, which
+#: go first (the pipeline evicts other states' stages first)
+FULL_LAYERS = 8
 #: preview-size layers the preview cache holds: one state and what a slider drag
 #: recomputes (kappa: 2.7 layers), so each new value reuses everything upstream
 PREVIEW_LAYERS = 10
