@@ -17,7 +17,7 @@ import weakref
 from pathlib import Path
 
 import numpy as np
-from PySide6.QtCore import QObject, Signal
+from PySide6.QtCore import QObject, QTimer, Signal
 
 from pencilstudio.core.brush import Box, tile_box, tiles_of
 from pencilstudio.core.objects import SceneObject
@@ -27,6 +27,9 @@ from pencilstudio.engine import project_from, sources_from
 from pencilstudio.io.project import Project
 
 _revisions = itertools.count(1)
+
+#: a layer put back whole is copied for snapshots once the layers stay put this long (ms)
+COPY_AFTER_MS = 300
 
 
 @dataclasses.dataclass(frozen=True)
@@ -92,6 +95,7 @@ class _Mirror:
         self._layer = None  # a weak reference to the layer copied
         self.copy: np.ndarray | None = None
         self._dirty: set | None = set()  # tiles edited since (None: all)
+        self.building = False  # a job is making the copy (:meth:`Document._copy_later`)
 
     @classmethod
     def of(cls, layer: np.ndarray, copy: np.ndarray) -> _Mirror:
@@ -103,7 +107,7 @@ class _Mirror:
         return mirror
 
     def edited(self, box: Box | None) -> None:
-        if self.copy is None or self._dirty is None:
+        if (self.copy is None and not self.building) or self._dirty is None:
             return
         if box is None:
             self._dirty = None
@@ -119,6 +123,7 @@ class _Mirror:
         if copy is None or self._layer() is not layer or (held and self._dirty is None):
             self.copy = copy = layer.copy()
             self._layer = weakref.ref(layer)
+            self.building = False  # (the job's copy comes too late)
         elif held:  # (its tiles edited since stay to copy into it once it is free)
             tiles = []
             for key in sorted(self._dirty):
@@ -158,8 +163,9 @@ class Document(QObject):
     objectsChanged = Signal(object)
     settleRequested = Signal()
 
-    def __init__(self, params: Params | None = None, parent=None) -> None:
+    def __init__(self, params: Params | None = None, parent=None, *, jobs=None) -> None:
         super().__init__(parent)
+        self.jobs = jobs  # (Jobs) makes the copies :meth:`snapshot` would otherwise make
         self.path: Path | None = None  # the photo or project it came from
         self.project_path: Path | None = None  # where Save Project writes
         self.photo_name = ""
@@ -171,6 +177,8 @@ class Document(QObject):
         self.labels: np.ndarray | None = None  # depth labels of the visible objects
         self.revision = {"image": 0, "paint": 0, "labels": 0}
         self._mirrors: dict[int, _Mirror] = {}  # the snapshots' copies, by id of the layer
+        self._copy_timer = QTimer(self, singleShot=True, interval=COPY_AFTER_MS)
+        self._copy_timer.timeout.connect(self._start_copy)
 
     # -- queries ----------------------------------------------------------------
     @property
@@ -259,6 +267,7 @@ class Document(QObject):
         )
         for name in self.revision:
             self.revision[name] = next(_revisions)
+        self._copy_later([o.mask for o in self.objects] + ([] if paint is None else [paint]))
         self.photoChanged.emit()
         if self.params != old:
             self.paramsChanged.emit(old, self.params)
@@ -298,6 +307,10 @@ class Document(QObject):
             if self.image is None:
                 raise RuntimeError("there is no photo to paint on")
             self.paint = np.zeros((*self.image.shape[:2], 2), np.float32)
+            # (and an empty copy for snapshots: zero pages, no cost until painted)
+            empty = np.zeros_like(self.paint)
+            empty.flags.writeable = False
+            self._mirrors[id(self.paint)] = _Mirror.of(self.paint, empty)
         return self.paint
 
     def replace_paint(self, layer: np.ndarray, copy: np.ndarray | None = None) -> np.ndarray | None:
@@ -317,7 +330,43 @@ class Document(QObject):
             self._mirrors.pop(id(old), None)  # (its copy is of no use now)
         if copy is not None:
             self._mirrors[id(layer)] = _Mirror.of(layer, copy)
+        else:
+            self._copy_later([layer])
         return old
+
+    def _copy_later(self, layers) -> None:
+        """Have a job copy the ``layers`` that have no snapshot copy (a layer put
+        back whole by an undo or redo of invert or Clear, an opened project's, new
+        object masks) for the next snapshot, which would otherwise copy them on the
+        GUI thread (100-150 ms for a paint layer at 12 MP), once the layers stop
+        changing (an undo burst copies the last ones only). Edits may write a layer
+        while the job reads it: the tiles they announce meanwhile are copied again
+        by that snapshot."""
+        if self.jobs is None:
+            return
+        for layer in layers:
+            mirror = self._mirrors.get(id(layer))
+            if mirror is None or mirror._layer is None or mirror._layer() is not layer:
+                mirror = self._mirrors[id(layer)] = _Mirror()
+                mirror._layer, mirror.building = weakref.ref(layer), True
+                self._copy_timer.start()
+
+    def _start_copy(self) -> None:
+        layers = [o.mask for o in self.objects]
+        if self.paint is not None:
+            layers.append(self.paint)
+        due = [(a, self._mirrors[id(a)]) for a in layers if id(a) in self._mirrors]
+        due = [(a, m) for a, m in due if m.building and m._layer() is a]
+        if not due:
+            return
+
+        def copied(copies) -> None:
+            for (layer, mirror), copy in zip(due, copies, strict=True):
+                if mirror.building and self._mirrors.get(id(layer)) is mirror:  # (not taken)
+                    copy.flags.writeable = False
+                    mirror.copy, mirror.building = copy, False
+
+        self.jobs.run(lambda: [a.copy() for a, _ in due], copied, lambda _message: None)
 
     def paint_edited(self, box: Box | None) -> None:
         """Call after changing :attr:`paint` in place inside ``box``."""
@@ -340,6 +389,7 @@ class Document(QObject):
         self.objects = tuple(objects)
         masks = [o.mask for o in self.objects]
         self._edited(masks, box)  # (an undo may have swapped pixels)
+        self._copy_later(masks)  # (new ones)
         shown = [o.mask for o in self.objects if o.visible]
         # (the first ones keep their ranks)
         same_ranks = all(a is b for a, b in zip(old, shown, strict=False))

@@ -88,9 +88,9 @@ class MainWindow(QMainWindow):
         self.last_error: QMessageBox | None = None
         self._discarding = False  # closing without saving, as answered
         self.store = Store(settings if settings is not None else QSettings())
-        self.document = doc = Document(self._saved_params(), self)
+        self.jobs = Jobs(self, epoch=lambda: self.document.revision["image"])
+        self.document = doc = Document(self._saved_params(), self, jobs=self.jobs)
         self.undo = undo = QUndoStack(self)
-        self.jobs = Jobs(self, epoch=lambda: doc.revision["image"])
         self.history = History(undo, self.jobs, undo)  # (lives as long as its stack)
         self.renderer = Renderer(doc, self.jobs, self)
         self.brush = BrushSettings(self)

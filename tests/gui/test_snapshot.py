@@ -152,3 +152,97 @@ def test_a_layer_replaced_with_its_copy_is_not_copied_again(doc):
     check(doc, again)
     with pytest.raises(ValueError, match="read-only"):
         doc.replace_paint(layer.copy(), layer.copy())
+
+
+class HeldJobs:
+    """Jobs whose work and landing the test runs, in the order it chooses."""
+
+    def __init__(self):
+        self.queued = []
+
+    def run(self, work, done, failed):
+        self.queued.append((work, done))
+
+
+def test_a_layer_put_back_by_undo_is_copied_by_a_job_edits_meanwhile_included(qtbot):
+    """Undo or redo of invert puts a whole layer back: a job copies it for the next
+    snapshot (an autosave), not the GUI thread then; edits made while the job
+    reads it are in that snapshot all the same."""
+    jobs = HeldJobs()
+    doc = Document(jobs=jobs)
+    doc.set_photo(np.zeros((300, 420, 3), np.float32))
+    doc.ensure_paint()
+    back = np.full_like(doc.paint, 0.25)
+    doc.replace_paint(back)  # (as ReplacePaint's undo does: no copy given)
+    assert doc.paint is back and not jobs.queued  # (not at once: an undo burst goes on)
+    qtbot.waitUntil(lambda: len(jobs.queued) == 1, timeout=2000)
+    work, done = jobs.queued.pop()
+    stroke(doc, [(60, 60)])  # painted before the job reads this tile...
+    (copy,) = work()
+    stroke(doc, [(300, 200), (380, 250)])  # ... and after
+    done([copy])
+    made = weakref.ref(copy)
+    del copy  # (the job is done with it)
+    snap = doc.snapshot()
+    assert snap.sources.rho_paint is made()  # the job's copy, brought up to date
+    check(doc, snap)
+
+
+def test_a_snapshot_before_the_job_has_copied_the_layer_copies_it_itself(qtbot):
+    jobs = HeldJobs()
+    doc = Document(jobs=jobs)
+    doc.set_photo(np.zeros((300, 420, 3), np.float32))
+    doc.ensure_paint()
+    doc.replace_paint(np.full_like(doc.paint, 0.25))
+    qtbot.waitUntil(lambda: len(jobs.queued) == 1, timeout=2000)
+    work, done = jobs.queued.pop()
+    snap = doc.snapshot()  # the autosave came first
+    check(doc, snap)
+    (late,) = work()
+    done([late])  # (too late: dropped)
+    late = weakref.ref(late)
+    del snap
+    stroke(doc, [(60, 60)])
+    again = doc.snapshot()
+    assert late() is None or again.sources.rho_paint is not late()
+    check(doc, again)
+    # an undo burst: only the layer that stays is copied
+    for value in (0.5, 0.75, 1.0):
+        doc.replace_paint(np.full_like(doc.paint, value))
+    qtbot.waitUntil(lambda: len(jobs.queued) == 1, timeout=2000)
+    qtbot.wait(400)
+    assert len(jobs.queued) == 1
+    work, done = jobs.queued.pop()
+    done(work())
+    check(doc, doc.snapshot())
+
+
+def test_an_opened_projects_layers_and_new_masks_are_copied_by_a_job(qtbot):
+    jobs = HeldJobs()
+    doc = Document(jobs=jobs)
+    paint = np.full((300, 420, 2), 0.5, np.float32)
+    mask = np.zeros((300, 420), bool)
+    mask[50:100, 60:200] = True
+    obj = SceneObject(name="a", mask=mask, colour=(200, 30, 30), visible=True)
+    doc.set_photo(np.zeros((300, 420, 3), np.float32), paint=paint, objects=(obj,))
+    qtbot.waitUntil(lambda: len(jobs.queued) == 1, timeout=2000)
+    work, done = jobs.queued.pop()
+    copies = work()
+    done(copies)
+    made = [weakref.ref(c) for c in copies]
+    del copies
+    snap = doc.snapshot()
+    assert {id(snap.sources.rho_paint), id(snap.objects[0].mask)} == {id(m()) for m in made}
+    check(doc, snap)
+    del snap
+    new = SceneObject(name="b", mask=~mask, colour=(0, 0, 200), visible=True)
+    doc.set_objects([*doc.objects, new])
+    qtbot.waitUntil(lambda: len(jobs.queued) == 1, timeout=2000)
+    work, done = jobs.queued.pop()
+    (copy,) = work()  # (the new mask only: the others have their copies)
+    done([copy])
+    made = weakref.ref(copy)
+    del copy
+    snap = doc.snapshot()
+    assert snap.objects[1].mask is made()
+    check(doc, snap)
