@@ -4,8 +4,9 @@
 
 Each handler is timed where it runs, on the GUI thread of the real window
 (offscreen): the press and the mouse moves of the object brush and of a 2000 px
-rho brush, an autosave's tick, asking for the invert of rho and applying it, and
-undoing and redoing the invert. Prints the median and the largest of each, in
+rho brush, an autosave's tick, asking for the invert of rho and applying it,
+undoing and redoing the invert, and undoing an invert three steps back (its
+layer packed by the history, unpacked by the undo). Prints the median and the largest of each, in
 milliseconds.
 """
 
@@ -104,16 +105,36 @@ def main() -> int:
             )["rho"],
             (h, w),
         )
-        applies.append(timed(lambda r=rho: window.painter._invert(r)))
+        applies.append(timed(lambda r=rho: window.painter._invert(r, None)))
         bench.idle()
         undos.append(timed(window.undo.undo))
         bench.idle()
         redos.append(timed(window.undo.redo))
         bench.idle()
+    far = []  # an invert three steps back: its layer packed (History), unpacked by the undo
+    for _ in range(args.repeats):
+        count = window.undo.count()
+        window.invert_rho()
+        bench.spin(lambda c=count: window.undo.count() > c)
+        step = window.undo.command(count)
+        for control in ("gamma", "kappa", "gamma"):  # (three steps: not merged)
+            value = float(rng.uniform(1.5, 2.5) if control == "gamma" else rng.uniform(0.05, 0.5))
+            window._edit(control, control, **{control: value})
+        window.history.update()
+        bench.spin(lambda s=step: not isinstance(s.other, np.ndarray))  # (packed)
+        bench.idle()
+        for _ in range(3):
+            window.undo.undo()
+        far.append(timed(window.undo.undo))
+        bench.idle()
+        while window.undo.canRedo():
+            window.undo.redo()
+        bench.idle()
     rows["invert: asked (snapshot)"] = asks
     rows["invert: applied"] = applies
     rows["undo invert"] = undos
     rows["redo invert"] = redos
+    rows["undo invert, 3 steps back"] = far
 
     print(f"\n{args.megapixels:g} MP ({w} x {h}), milliseconds on the GUI thread")
     print(f"| {'stall source':32} | median | max |")
