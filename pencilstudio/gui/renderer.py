@@ -20,6 +20,7 @@ latest of its channel, so a stale render never reaches the screen.
 
 from __future__ import annotations
 
+import weakref
 from contextlib import AbstractContextManager
 
 import cv2
@@ -68,6 +69,9 @@ class Renderer(QObject):
         self._resizing: tuple[int, int] | None = None  # the preview shape being made
         self._resize_edits: list | None = None  # paint boxes edited meanwhile
         self._paint_due: list[Box] = []  # paint edited since the preview's copy was
+        self._paint_of = None  # (weak reference) the paint layer the preview's copy is of
+        self._shrinking = None  # (layer, shape) a job shrinks for the preview: sends wait
+        self._shrink_running = False
         self._preview_box: Box | None | str = "all"
         self._full_box: Box | None | str = "all"
         self._gesture = False  # a drag or stroke under way
@@ -214,6 +218,8 @@ class Renderer(QObject):
 
     def _install_small(self, shape, small_image, small_paint) -> None:
         self._small = {"shape": shape, "image": small_image, "paint": small_paint}
+        self._follow(self.document.paint)
+        self._shrinking = None  # (its copy comes with the new preview sources)
         self._small_labels()
         self.beforeReady.emit("preview", to_bgrx(small_image))
         self.jobs.run(lambda: lightness_histogram(small_image), self.histogramReady.emit)
@@ -262,11 +268,21 @@ class Renderer(QObject):
             return
         if box is None:
             small["paint"] = None if paint is None else preview.downscale(paint, small["shape"])
+            self._follow(paint)
             self._paint_due = []
             self.invalidate()
             return
         if small["paint"] is None:  # the layer was just created empty
             small["paint"] = np.zeros((*small["shape"], 2), np.float32)
+            self._follow(paint)
+        elif box == (0, paint.shape[0], 0, paint.shape[1]) and not self._follows(paint):
+            # another layer put in whole (invert, Clear, their undo and redo): shrunk in
+            # a job (15-45 ms at 12 MP), the preview sent once it lands
+            self._paint_due = []
+            self._shrinking = (paint, small["shape"])
+            self._shrink()
+            self.invalidate()
+            return
         # brought to the preview's copy when the preview is sent (_sync_paint): the
         # moves of a stroke between two preview renders (paced to them) are shrunk
         # together where they overlap, not once each -- 13-30 % of the GUI thread's
@@ -274,6 +290,42 @@ class Renderer(QObject):
         self._paint_due = _fold(self._paint_due, box)
         sy, sx = small["shape"][0] / paint.shape[0], small["shape"][1] / paint.shape[1]
         self.invalidate(box=box, preview_box=preview.scale_box(box, sy, sx, small["shape"]))
+
+    def _follow(self, paint) -> None:
+        self._paint_of = None if paint is None else weakref.ref(paint)
+
+    def _follows(self, paint) -> bool:
+        return self._paint_of is not None and self._paint_of() is paint
+
+    def _shrink(self) -> None:
+        """Shrink the layer :attr:`_shrinking` names in a job, one at a time (an
+        undo burst shrinks the layer it ends on)."""
+        if self._shrink_running:
+            return
+        self._shrink_running = True
+        value = self._shrinking
+        self.jobs.run(
+            lambda: preview.downscale(*value),
+            lambda small: self._shrunk(value, small),
+            lambda _message: self._shrunk(value, None),
+            bound=False,  # (always lands: the next shrink waits for it)
+        )
+
+    def _shrunk(self, value, small_paint) -> None:
+        self._shrink_running = False
+        if self._shrinking is None:  # another photo or preview size since
+            return
+        if value is not self._shrinking:  # another layer came meanwhile
+            self._shrink()
+            return
+        self._shrinking = None
+        paint, shape = value
+        if small_paint is None:  # (the job failed: here, then)
+            small_paint = preview.downscale(paint, shape)
+        self._small["paint"] = small_paint  # (edits since are synced when it is sent)
+        self._follow(paint)
+        if self._preview_held and not self._preview_busy:
+            self._send_preview()
 
     def _sync_paint(self) -> None:
         """Bring the preview's paint up to date where the paint was edited since."""
@@ -344,6 +396,9 @@ class Renderer(QObject):
                 self._send_preview()
 
     def _send_preview(self) -> None:
+        if self._shrinking is not None:  # the preview's paint is being made
+            self._preview_held = True
+            return
         self._preview_held = False
         if self._small is None:
             return

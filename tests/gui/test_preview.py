@@ -147,3 +147,44 @@ def test_paint_edits_reach_the_preview_once_when_it_is_sent(opened, monkeypatch)
         assert small[round(120 * sy), round(x * sx), 1] == pytest.approx(1.0)
     assert small[round(120 * sy), round(320 * sx), 1] == 0.0  # and between them not
     r.end_gesture()
+
+
+def test_a_layer_put_in_whole_is_shrunk_for_the_preview_by_a_job(opened, qtbot, monkeypatch):
+    """Invert, Clear and their undo put in another paint layer: a job shrinks it for
+    the preview (not the GUI thread), the preview waits for it, and what is painted
+    on the layer meanwhile is in the preview all the same."""
+    import threading
+
+    import pencilstudio.gui.renderer as renderer_module
+
+    window, r = opened, opened.renderer
+    doc = window.document
+    doc.ensure_paint()
+    doc.paint_edited((0, 1, 0, 1))  # (the preview has its copy of the layer)
+    release, threads = threading.Event(), []
+    shrink = preview.downscale
+
+    def held(array, shape):
+        threads.append(threading.current_thread())
+        assert release.wait(10)
+        return shrink(array, shape)
+
+    monkeypatch.setattr(renderer_module.preview, "downscale", held)
+    sent = r.latest["preview"]
+    layer = np.zeros_like(doc.paint)
+    layer[..., 0], layer[..., 1] = 0.3, 1.0
+    doc.replace_paint(layer)
+    assert r.latest["preview"] == sent  # (held: its paint is being made)
+    layer[100:140, 200:260] = (0.9, 1.0)  # painted while the job reads the layer
+    doc.paint_edited((100, 140, 200, 260))
+    release.set()
+    qtbot.waitUntil(lambda: r.latest["preview"] > sent, timeout=5000)
+    assert threads and threading.main_thread() not in threads
+    small, (sh, sw) = r._small["paint"], r._small["shape"]
+    sy, sx = sh / layer.shape[0], sw / layer.shape[1]
+    assert small[round(120 * sy), round(230 * sx), 0] == pytest.approx(0.9)  # painted meanwhile
+    assert small[round(300 * sy), round(100 * sx), 0] == pytest.approx(0.3)  # the new layer
+    # as a whole shrink, but at the painted box's edges (a part's area weights)
+    near = np.zeros((sh, sw), bool)
+    near[int(100 * sy) - 2 : int(140 * sy) + 3, int(200 * sx) - 2 : int(260 * sx) + 3] = True
+    np.testing.assert_allclose(small[~near], shrink(layer, (sh, sw))[~near], atol=1e-6)
