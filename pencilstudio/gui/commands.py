@@ -16,6 +16,7 @@ changed, never a whole document.
 
 from __future__ import annotations
 
+import contextlib
 import time
 from collections.abc import Callable
 
@@ -191,6 +192,16 @@ class EditQueue:
         self.stroke_open = False
         while self._waiting and not self.stroke_open:
             self._waiting.pop(0)()
+
+    @contextlib.contextmanager
+    def holding(self):
+        """Edits wait while inside (job results landing while an event loop turns
+        there), then go in order."""
+        self.stroke_open = True
+        try:
+            yield
+        finally:
+            self.end_stroke()
 
     def clear(self) -> None:
         """Forget the open stroke and what waits for it (another photo was opened)."""

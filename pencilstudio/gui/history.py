@@ -201,6 +201,34 @@ class History(QObject):
         # (unbound: a job of a stack since cleared still ends, and keeps nothing that matters)
         self.jobs.run(work, done, failed, bound=False)
 
+    def prepare(self, command) -> None:
+        """Before ``command`` is undone or redone: what it keeps packed is unpacked
+        by a job while the window goes on painting (``Jobs.result``: input waits),
+        not by its swap on the GUI thread -- a whole layer takes 25 ms, and 50-130
+        ms while renders run, at 12 MP. Call it where nothing can land between it
+        and the undo (``EditQueue.holding``)."""
+        held = getattr(command, "held", None)
+        patches = [p for p in (held() if held is not None else ()) if p.packed]
+        layer = getattr(command, "other", None) if isinstance(command, ReplacePaint) else None
+        if layer is None or isinstance(layer, np.ndarray):
+            layer = None
+        if not patches and layer is None:
+            return
+
+        def work():
+            forms = [(patch, patch.converted(unpacked)) for patch in patches]
+            return forms, None if layer is None else layer.unpack()
+
+        try:
+            forms, value = self.jobs.result(work)
+        except Exception:  # (out of memory: the swap tries again, and says so)
+            return
+        for patch, form in forms:
+            patch.keep(form)
+        if value is not None and command.other is layer:
+            self._rebind(layer, value)
+            command.other = value
+
     def restore(self, value: Packed) -> np.ndarray:
         """A packed layer as an array, now (an undo burst reached it), renamed in
         the patches that name it."""

@@ -210,6 +210,17 @@ class MainWindow(QMainWindow):
         action.setEnabled(False)
         return action
 
+    def _undo_step(self) -> None:
+        """Undo, what the step keeps packed unpacked by a job first (``History.prepare``)."""
+        with self.edits.holding():
+            self.history.prepare(self.undo.command(self.undo.index() - 1))
+            self.undo.undo()
+
+    def _redo_step(self) -> None:
+        with self.edits.holding():
+            self.history.prepare(self.undo.command(self.undo.index()))
+            self.undo.redo()
+
     def _build_actions(self) -> None:
         a = self._action
         f = self.files
@@ -222,11 +233,11 @@ class MainWindow(QMainWindow):
         self.quit_action = a("&Quit", self.close, QKeySequence.StandardKey.Quit)
 
         self.undo_action = self._undo_action(
-            "&Undo", self.undo.undo, self.undo.canUndoChanged, self.undo.undoTextChanged
+            "&Undo", self._undo_step, self.undo.canUndoChanged, self.undo.undoTextChanged
         )
         self.undo_action.setShortcut(QKeySequence.StandardKey.Undo)
         self.redo_action = self._undo_action(
-            "&Redo", self.undo.redo, self.undo.canRedoChanged, self.undo.redoTextChanged
+            "&Redo", self._redo_step, self.undo.canRedoChanged, self.undo.redoTextChanged
         )
         self.redo_action.setShortcuts([QKeySequence("Ctrl+Shift+Z"), QKeySequence("Ctrl+Y")])
 

@@ -164,3 +164,53 @@ def test_values_that_do_not_pack_are_not_tried_again(qtbot, monkeypatch):
     assert [p.packed for _, p in kept.steps()] == [False] * 4 + [True, False, False]
     jobs.shutdown()
     shiboken6.delete(stack)  # (with its History, now rather than at exit)
+
+
+def test_undo_and_redo_unpack_what_the_step_keeps_in_a_job_and_in_order(
+    opened, qtbot, ui, monkeypatch
+):
+    """The Undo and Redo actions have a job unpack the step's packed layer and tiles
+    (the window goes on painting meanwhile) instead of the GUI thread; an edit
+    landing meanwhile goes after the undo, in order."""
+    import threading
+
+    monkeypatch.setattr(history, "PACK_ABOVE", 0)
+    w = opened
+    w.brush.update(size=50, hardness=0.6, opacity=0.7)
+    paints = [np.zeros((*w.document.image.shape[:2], 2), np.float32)]
+    stroke(w, qtbot, ui, 150)
+    paints.append(w.document.paint.copy())
+    invert(w, qtbot)
+    paints.append(w.document.paint.copy())
+    for y in (300, 420, 540):
+        stroke(w, qtbot, ui, y)
+        paints.append(w.document.paint.copy())
+    first, inverted = w.undo.command(0), w.undo.command(1)
+    qtbot.waitUntil(lambda: not isinstance(inverted.other, np.ndarray) and first.patch.packed)
+
+    unpacking, unpack = [], history.Packed.unpack
+    monkeypatch.setattr(
+        history.Packed,
+        "unpack",
+        lambda self: unpacking.append(threading.current_thread()) or unpack(self),
+    )
+    w.history._timer.timeout.disconnect()  # (the history's own job stays out)
+    for i in (4, 3, 2):
+        w.undo_action.trigger()
+        np.testing.assert_array_equal(w.document.paint, paints[i])
+    order, result = [], w.history.jobs.result
+
+    def landing(work):  # a job's result lands while the layer is unpacked
+        w.edits.apply(lambda: order.append(w.undo.index()))
+        return result(work)
+
+    monkeypatch.setattr(w.history.jobs, "result", landing)
+    w.undo_action.trigger()  # the invert: its old layer comes back from a job
+    assert order == [1]  # (after the undo, not before it)
+    np.testing.assert_array_equal(w.document.paint, paints[1])
+    w.undo_action.trigger()  # the first stroke: its packed tiles too
+    np.testing.assert_array_equal(w.document.paint, paints[0])
+    assert unpacking and threading.main_thread() not in unpacking
+    for i in range(1, 6):
+        w.redo_action.trigger()
+        np.testing.assert_array_equal(w.document.paint, paints[i])

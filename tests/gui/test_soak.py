@@ -44,30 +44,28 @@ def test_random_edits_stay_exact_with_every_far_step_packed(soak, qapp, tmp_path
     """The same soak with the undo history packing whatever is more than two steps
     from the index, at once: undo-all and redo-all go through packed patches and
     packed inverted layers."""
-    from pencilstudio.core.brush import Patch
     from pencilstudio.gui import history
 
-    packs, packed_swaps = [], []
-    pack, swap = history.Packed.__init__, Patch.swap
+    packs, unpacks = [], []
+    pack, unpack = history.Packed.__init__, history.Packed.unpack
 
     def counted(self, array):
         packs.append(array.nbytes)
         pack(self, array)
 
-    def counted_swap(self):
-        if self.packed:
-            packed_swaps.append(self.box)
-        return swap(self)
+    def counted_unpack(self):
+        unpacks.append(self.shape)
+        return unpack(self)
 
     monkeypatch.setattr(history, "PACK_ABOVE", 0)
     monkeypatch.setattr(history, "SETTLE_MS", 20)
     monkeypatch.setattr(history.Packed, "__init__", counted)
-    monkeypatch.setattr(Patch, "swap", counted_swap)
+    monkeypatch.setattr(history.Packed, "unpack", counted_unpack)
     summary = soak.run(5, edits=40, megapixels=0.8, folder=tmp_path, **OPTIONS)
     assert summary.exceptions == [] and summary.warnings == [] and summary.problems == []
     assert {"open", "final", "undo", "redo"} <= set(summary.diffs)
     assert all(d <= 1 for d in summary.diffs.values()), summary.diffs
-    assert packs and packed_swaps  # (the history packed, and undo went through packed steps)
+    assert packs and unpacks  # (the history packed, and undo went through packed steps)
 
 
 def test_the_checks_catch_an_undo_that_lies(soak, qapp, tmp_path, monkeypatch):
