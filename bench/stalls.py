@@ -5,8 +5,10 @@
 Each handler is timed where it runs, on the GUI thread of the real window
 (offscreen): the press and the mouse moves of the object brush and of a 2000 px
 rho brush, an autosave's tick, asking for the invert of rho and applying it,
-undoing and redoing the invert, and undoing an invert three steps back (its
-layer packed by the history, unpacked by the undo). Prints the median and the largest of each, in
+undoing and redoing the invert, and undoing an invert three steps back, its layer
+packed by the history: by the stack (the swap unpacks it) and by the Undo action
+(a job unpacks it while the event loop turns: the row is the longest the loop was
+held, see :func:`blocked`). Prints the median and the largest of each, in
 milliseconds.
 """
 
@@ -22,7 +24,7 @@ from pathlib import Path
 os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
 
 import numpy as np  # noqa: E402
-from PySide6.QtCore import QEvent, QPointF, Qt  # noqa: E402
+from PySide6.QtCore import QEvent, QPointF, Qt, QTimer  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -36,6 +38,19 @@ def timed(action) -> float:
     start = time.perf_counter()
     action()
     return (time.perf_counter() - start) * 1000
+
+
+def blocked(action) -> float:
+    """The longest the event loop was held during ``action`` (ms), by the ticks of a
+    1 ms timer: the whole of it, unless it turns the event loop (``Jobs.result``)."""
+    ticks = [time.perf_counter()]
+    timer = QTimer(interval=1)
+    timer.timeout.connect(lambda: ticks.append(time.perf_counter()))
+    timer.start()
+    action()
+    ticks.append(time.perf_counter())
+    timer.stop()
+    return max(b - a for a, b in zip(ticks, ticks[1:], strict=False)) * 1000
 
 
 def main() -> int:
@@ -111,8 +126,8 @@ def main() -> int:
         bench.idle()
         redos.append(timed(window.undo.redo))
         bench.idle()
-    far = []  # an invert three steps back: its layer packed (History), unpacked by the undo
-    for _ in range(args.repeats):
+    far = {"swap": [], "action": []}  # an invert three steps back: its layer packed (History)
+    for k in range(2 * args.repeats):
         count = window.undo.count()
         window.invert_rho()
         bench.spin(lambda c=count: window.undo.count() > c)
@@ -125,7 +140,10 @@ def main() -> int:
         bench.idle()
         for _ in range(3):
             window.undo.undo()
-        far.append(timed(window.undo.undo))
+        if k % 2:  # the Undo action: a job unpacks it (History.prepare)
+            far["action"].append(blocked(window.undo_action.trigger))
+        else:  # the stack's undo: the swap unpacks it on the GUI thread
+            far["swap"].append(timed(window.undo.undo))
         bench.idle()
         while window.undo.canRedo():
             window.undo.redo()
@@ -134,7 +152,8 @@ def main() -> int:
     rows["invert: applied"] = applies
     rows["undo invert"] = undos
     rows["redo invert"] = redos
-    rows["undo invert, 3 steps back"] = far
+    rows["undo invert 3 back: swap"] = far["swap"]
+    rows["undo invert 3 back: Undo"] = far["action"]
 
     print(f"\n{args.megapixels:g} MP ({w} x {h}), milliseconds on the GUI thread")
     print(f"| {'stall source':32} | median | max |")

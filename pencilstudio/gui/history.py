@@ -220,7 +220,7 @@ class History(QObject):
             return forms, None if layer is None else layer.unpack()
 
         try:
-            forms, value = self.jobs.result(work)
+            forms, value = self.jobs.result(work, quick=0.005)
         except Exception:  # (out of memory: the swap tries again, and says so)
             return
         for patch, form in forms:

@@ -162,12 +162,13 @@ class Jobs(QObject):
         wait([job.future])
         self._deliver(job)
 
-    def result(self, work: Callable[[], object]):
+    def result(self, work: Callable[[], object], *, quick: float = 0.03):
         """``work()`` on a pool thread while the window keeps painting (user input is
         held meanwhile, so nothing can start over what it prepares); returns what it
-        returns, or raises what it raised."""
+        returns, or raises what it raised. Work done within ``quick`` seconds never
+        spins an event loop."""
         future = self._executor().submit(work)
-        if not wait([future], timeout=0.03).done:  # quick work never spins a loop
+        if not wait([future], timeout=quick).done:
             loop = QEventLoop()
             poll = QTimer(interval=10)
             poll.timeout.connect(lambda: future.done() and loop.quit())

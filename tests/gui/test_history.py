@@ -200,9 +200,9 @@ def test_undo_and_redo_unpack_what_the_step_keeps_in_a_job_and_in_order(
         np.testing.assert_array_equal(w.document.paint, paints[i])
     order, result = [], w.history.jobs.result
 
-    def landing(work):  # a job's result lands while the layer is unpacked
+    def landing(work, **options):  # a job's result lands while the layer is unpacked
         w.edits.apply(lambda: order.append(w.undo.index()))
-        return result(work)
+        return result(work, **options)
 
     monkeypatch.setattr(w.history.jobs, "result", landing)
     w.undo_action.trigger()  # the invert: its old layer comes back from a job
