@@ -129,21 +129,24 @@ def set_mask(masks: Sequence[np.ndarray], index: int, new: np.ndarray) -> Patch 
     box = bounding_box(masks[index] != new)
     if box is None:
         return None
-    # the pixels of ``new`` that objects behind hold (taken from them) lie in its box
+    # the pixels of ``new`` that objects behind hold (taken from them) lie in its box;
+    # the objects behind that hold none are left alone (no copy, no pass)
     inside = bounding_box(new) if index else None
+    losing = []
     if inside is not None:
         y0, y1, x0, x1 = inside
         part = new[y0:y1, x0:x1]
         for behind in masks[:index]:
             taken = bounding_box(behind[y0:y1, x0:x1] & part)
             if taken is not None:
+                losing.append(behind)
                 box = union(box, (y0 + taken[0], y0 + taken[1], x0 + taken[2], x0 + taken[3]))
-    patch = Patch.of_box(masks[: index + 1], box)
+    patch = Patch.of_box([*losing, masks[index]], box)
     y0, y1, x0, x1 = box
-    crops = [m[y0:y1, x0:x1] for m in masks]
     part = new[y0:y1, x0:x1]
-    paint_object(crops, index, crops[index] & ~part, erase=True)
-    paint_object(crops, index, part)
+    masks[index][y0:y1, x0:x1] = part  # (outside the box it equals ``new`` already)
+    for behind in losing:
+        np.copyto(behind[y0:y1, x0:x1], False, where=part)
     return patch
 
 

@@ -166,6 +166,35 @@ def test_set_mask_makes_an_object_exactly_the_cut_out_and_undoes():
     assert set_mask([back, front], 1, new.copy()) is None  # no change, no patch
 
 
+@pytest.mark.parametrize("seed", range(5))
+def test_set_mask_takes_from_the_objects_behind_and_copies_only_those_it_changes(seed):
+    rng = np.random.default_rng(seed)
+    shape = (60, 80)
+    masks = []
+    for _ in range(4):
+        m = np.zeros(shape, bool)
+        y, x = rng.integers(0, 40), rng.integers(0, 60)
+        m[y : y + 20, x : x + 20] = True
+        masks.append(m)
+    masks.append(np.zeros(shape, bool))  # far from everything
+    masks[-1][:3, :3] = True
+    before = [m.copy() for m in masks]
+    index = int(rng.integers(1, 5))
+    new = np.zeros(shape, bool)
+    y, x = rng.integers(0, 30), rng.integers(0, 40)
+    new[y : y + 30, x : x + 35] = True
+    new[:3, :3] = False
+    patch = set_mask(masks, index, new)
+    for i, (m, b) in enumerate(zip(masks, before, strict=True)):
+        expected = new if i == index else b & ~new if i < index else b
+        np.testing.assert_array_equal(m, expected)
+    changed = {id(m) for m, b in zip(masks, before, strict=True) if not np.array_equal(m, b)}
+    assert {id(layer) for layer, _, _ in patch.tiles} == changed | {id(masks[index])}
+    patch.swap()
+    for m, b in zip(masks, before, strict=True):
+        np.testing.assert_array_equal(m, b)
+
+
 # -- an object stroke paints each segment's front, tile by tile, in slices -------------
 
 
