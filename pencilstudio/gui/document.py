@@ -308,7 +308,7 @@ class Document(QObject):
                 raise RuntimeError("there is no photo to paint on")
             self.paint = np.zeros((*self.image.shape[:2], 2), np.float32)
             # (and an empty copy for snapshots: zero pages, no cost until painted)
-            empty = np.zeros_like(self.paint)
+            empty = np.zeros(self.paint.shape, np.float32)  # (zeros_like writes every page)
             empty.flags.writeable = False
             self._mirrors[id(self.paint)] = _Mirror.of(self.paint, empty)
         return self.paint
