@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import statistics
 import sys
 import time
 from pathlib import Path
@@ -30,17 +29,16 @@ from pathlib import Path
 os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
 
 import numpy as np  # noqa: E402
-from PySide6.QtCore import QEvent, QPointF, Qt, QTimer  # noqa: E402
+from PySide6.QtCore import QEvent, QPointF, Qt  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from interactive import start_editor  # noqa: E402
+from interactive import Lateness, print_times, start_editor  # noqa: E402
 
 from pencilstudio.gui import painting  # noqa: E402
 
 HANDLERS = ("begin", "extend", "finish", "_slice")
-TICK_MS = 2
 
 
 class Longest:
@@ -67,30 +65,6 @@ class Longest:
 
     def reset(self) -> None:
         self.ms = 0.0
-
-
-class Lateness:
-    """The longest lateness of a short timer: how long the event loop was held."""
-
-    def __init__(self) -> None:
-        self.timer = QTimer()
-        self.timer.setInterval(TICK_MS)
-        self.timer.timeout.connect(self._tick)
-        self.longest, self._last = 0.0, None
-
-    def _tick(self) -> None:
-        now = time.perf_counter()
-        if self._last is not None:
-            self.longest = max(self.longest, (now - self._last) * 1000 - TICK_MS)
-        self._last = now
-
-    def start(self) -> None:
-        self.longest, self._last = 0.0, time.perf_counter()
-        self.timer.start()
-
-    def stop(self) -> float:
-        self.timer.stop()
-        return self.longest
 
 
 def main() -> int:
@@ -148,10 +122,7 @@ def main() -> int:
         f"\n{args.megapixels:g} MP ({w} x {h}), {args.moves} moves at 60 Hz, "
         f"{args.repeats} strokes; milliseconds"
     )
-    print(f"| {'':38} | median | max |")
-    print(f"|{'-' * 40}|--------|-----|")
-    for name, times in rows.items():
-        print(f"| {name:38} | {statistics.median(times):6.0f} | {max(times):3.0f} |")
+    print_times(rows)
     window.undo.setClean()
     window.close()
     return 0

@@ -387,6 +387,42 @@ def main() -> int:
     return 0
 
 
+class Lateness:
+    """How long the event loop was held, from :meth:`start` to :meth:`stop`: the
+    longest gap between the ticks of a short timer (and the gap up to stop, so an
+    action that never turns the loop counts whole), less the timer's interval."""
+
+    def __init__(self, tick_ms: int = 2) -> None:
+        self.tick_ms = tick_ms
+        self.timer = QTimer()
+        self.timer.setInterval(tick_ms)
+        self.timer.timeout.connect(self._tick)
+        self.longest, self._last = 0.0, None
+
+    def _tick(self) -> None:
+        now = time.perf_counter()
+        if self._last is not None:
+            self.longest = max(self.longest, (now - self._last) * 1000 - self.tick_ms)
+        self._last = now
+
+    def start(self) -> None:
+        self.longest, self._last = 0.0, time.perf_counter()
+        self.timer.start()
+
+    def stop(self) -> float:
+        self._tick()
+        self.timer.stop()
+        return max(self.longest, 0.0)
+
+
+def print_times(rows: dict, width: int = 38) -> None:
+    """``rows`` (name -> milliseconds) as a table of medians and maxima."""
+    print(f"| {'':{width}} | median | max |")
+    print(f"|{'-' * (width + 2)}|--------|-----|")
+    for name, times in rows.items():
+        print(f"| {name:{width}} | {statistics.median(times):6.0f} | {max(times):3.0f} |")
+
+
 def ms(value: float) -> str:
     return f"{value:.1f} ms"
 

@@ -8,7 +8,7 @@ rho brush, an autosave's tick, asking for the invert of rho and applying it,
 undoing and redoing the invert, and undoing an invert three steps back, its layer
 packed by the history: by the stack (the swap unpacks it) and by the Undo action
 (a job unpacks it while the event loop turns: the row is the longest the loop was
-held, see :func:`blocked`). Prints the median and the largest of each, in
+held, :class:`interactive.Lateness`). Prints the median and the largest of each, in
 milliseconds.
 """
 
@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import statistics
 import sys
 import time
 from pathlib import Path
@@ -24,33 +23,21 @@ from pathlib import Path
 os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
 
 import numpy as np  # noqa: E402
-from PySide6.QtCore import QEvent, QPointF, Qt, QTimer  # noqa: E402
+from PySide6.QtCore import QEvent, QPointF, Qt  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from interactive import start_editor  # noqa: E402
+from interactive import Lateness, print_times, start_editor  # noqa: E402
 
 from pencilstudio.core.brush import inverted  # noqa: E402
+from pencilstudio.gui import history  # noqa: E402
 
 
 def timed(action) -> float:
     start = time.perf_counter()
     action()
     return (time.perf_counter() - start) * 1000
-
-
-def blocked(action) -> float:
-    """The longest the event loop was held during ``action`` (ms), by the ticks of a
-    1 ms timer: the whole of it, unless it turns the event loop (``Jobs.result``)."""
-    ticks = [time.perf_counter()]
-    timer = QTimer(interval=1)
-    timer.timeout.connect(lambda: ticks.append(time.perf_counter()))
-    timer.start()
-    action()
-    ticks.append(time.perf_counter())
-    timer.stop()
-    return max(b - a for a, b in zip(ticks, ticks[1:], strict=False)) * 1000
 
 
 def main() -> int:
@@ -126,6 +113,8 @@ def main() -> int:
         bench.idle()
         redos.append(timed(window.undo.redo))
         bench.idle()
+    lateness = Lateness(tick_ms=1)
+    history.PACK_ABOVE = 0  # (packed however small the photo: what is timed is the unpacking)
     far = {"swap": [], "action": []}  # an invert three steps back: its layer packed (History)
     for k in range(2 * args.repeats):
         count = window.undo.count()
@@ -141,7 +130,9 @@ def main() -> int:
         for _ in range(3):
             window.undo.undo()
         if k % 2:  # the Undo action: a job unpacks it (History.prepare)
-            far["action"].append(blocked(window.undo_action.trigger))
+            lateness.start()
+            window.undo_action.trigger()
+            far["action"].append(lateness.stop())
         else:  # the stack's undo: the swap unpacks it on the GUI thread
             far["swap"].append(timed(window.undo.undo))
         bench.idle()
@@ -156,10 +147,7 @@ def main() -> int:
     rows["undo invert 3 back: Undo"] = far["action"]
 
     print(f"\n{args.megapixels:g} MP ({w} x {h}), milliseconds on the GUI thread")
-    print(f"| {'stall source':32} | median | max |")
-    print(f"|{'-' * 34}|--------|-----|")
-    for name, times in rows.items():
-        print(f"| {name:32} | {statistics.median(times):6.0f} | {max(times):3.0f} |")
+    print_times(rows, width=32)
     window.undo.setClean()
     window.close()
     return 0
