@@ -82,11 +82,17 @@ def redo_all(window):
         window.undo.redo()
 
 
+def hold_rho(monkeypatch) -> Held:
+    """The invert job's rho render, held until released."""
+    held = Held(engine.render, when=lambda sources, params, outputs, **kw: outputs == ("rho",))
+    monkeypatch.setattr(engine, "render", held)
+    return held
+
+
 def test_invert_arriving_during_a_rho_stroke_waits_and_undo_never_lies(
     opened, qtbot, ui, monkeypatch
 ):
-    held = Held(engine.render, when=lambda sources, params, outputs, **kw: outputs == ("rho",))
-    monkeypatch.setattr(engine, "render", held)
+    held = hold_rho(monkeypatch)
     w = opened
     w.brush.update(size=60, hardness=0.5, opacity=0.6)
     w.set_tool("min")
@@ -298,8 +304,7 @@ def test_a_big_stroke_is_painted_in_slices_bit_for_bit_and_pushed_once_drained(
 def test_a_job_result_arriving_while_a_stroke_drains_waits_and_lands_after_it(
     opened, qtbot, ui, monkeypatch, one_tile_slices
 ):
-    held = Held(engine.render, when=lambda sources, params, outputs, **kw: outputs == ("rho",))
-    monkeypatch.setattr(engine, "render", held)
+    held = hold_rho(monkeypatch)
     w = opened
     w.brush.update(size=400, hardness=0.5, opacity=0.6)
     w.set_tool("min")
