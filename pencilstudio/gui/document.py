@@ -200,6 +200,10 @@ class Document(QObject):
             },
         )
 
+    def _layers(self) -> list[np.ndarray]:
+        """The layers edited in place: the object masks and the paint layer."""
+        return [o.mask for o in self.objects] + ([] if self.paint is None else [self.paint])
+
     def snapshot(self) -> Snapshot:
         """The document as it is now (strokes keep changing the live layers in place).
 
@@ -210,9 +214,7 @@ class Document(QObject):
         that reads the snapshot. An autosave or an invert costs the GUI thread what
         changed, not a copy of the layers.
         """
-        layers = [o.mask for o in self.objects]
-        if self.paint is not None:
-            layers.append(self.paint)
+        layers = self._layers()
         mirrors = {id(a): self._mirrors.get(id(a)) or _Mirror() for a in layers}
         self._mirrors = mirrors  # (those of layers gone go)
         sources = dataclasses.replace(self.sources(), rho_paint=None)
@@ -352,9 +354,7 @@ class Document(QObject):
                 self._copy_timer.start()
 
     def _start_copy(self) -> None:
-        layers = [o.mask for o in self.objects]
-        if self.paint is not None:
-            layers.append(self.paint)
+        layers = self._layers()
         due = [(a, self._mirrors[id(a)]) for a in layers if id(a) in self._mirrors]
         due = [(a, m) for a, m in due if m.building and m._layer() is a]
         if not due:

@@ -97,6 +97,12 @@ def unpacked(value):
     return value if isinstance(value, np.ndarray) else value.unpack()
 
 
+def _held(command) -> list:
+    """The patches an undo step keeps (none for a step without ``held()``)."""
+    held = getattr(command, "held", None)
+    return held() if held is not None else []
+
+
 class History(QObject):
     """Keeps the undo steps far from the index packed, the near ones as arrays.
 
@@ -134,8 +140,7 @@ class History(QObject):
     def steps(self):
         """(index, patch) of each patch the steps keep."""
         for i, command in enumerate(self._commands()):
-            held = getattr(command, "held", None)
-            for patch in held() if held is not None else ():
+            for patch in _held(command):
                 yield i, patch
 
     def plan(self) -> tuple[list, list]:
@@ -145,8 +150,7 @@ class History(QObject):
         near, far, far_raw = ([], []), ([], []), 0
         for i, command in enumerate(self._commands()):
             is_near = index - NEAR <= i < index + NEAR
-            held = getattr(command, "held", None)
-            for patch in held() if held is not None else ():
+            for patch in _held(command):
                 if is_near and patch.packed:
                     near[0].append((patch, unpacked))
                 elif not is_near and patch.raw_bytes:
@@ -207,8 +211,7 @@ class History(QObject):
         not by its swap on the GUI thread -- a whole layer takes 25 ms, and 50-130
         ms while renders run, at 12 MP. Call it where nothing can land between it
         and the undo (``EditQueue.holding``)."""
-        held = getattr(command, "held", None)
-        patches = [p for p in (held() if held is not None else ()) if p.packed]
+        patches = [p for p in _held(command) if p.packed]
         layer = getattr(command, "other", None) if isinstance(command, ReplacePaint) else None
         if layer is None or isinstance(layer, np.ndarray):
             layer = None

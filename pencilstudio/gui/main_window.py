@@ -211,15 +211,17 @@ class MainWindow(QMainWindow):
         return action
 
     def _undo_step(self) -> None:
-        """Undo, what the step keeps packed unpacked by a job first (``History.prepare``)."""
-        with self.edits.holding():
-            self.history.prepare(self.undo.command(self.undo.index() - 1))
-            self.undo.undo()
+        self._step(self.undo.index() - 1, self.undo.undo)
 
     def _redo_step(self) -> None:
+        self._step(self.undo.index(), self.undo.redo)
+
+    def _step(self, index: int, step) -> None:
+        """Undo or redo the step at ``index``, what it keeps packed unpacked by a job
+        first (``History.prepare``)."""
         with self.edits.holding():
-            self.history.prepare(self.undo.command(self.undo.index()))
-            self.undo.redo()
+            self.history.prepare(self.undo.command(index))
+            step()
 
     def _build_actions(self) -> None:
         a = self._action
