@@ -38,6 +38,22 @@ AUTOSAVE_MS = 60_000
 _PEEK_BYTES = 4 << 20  # the most the restore offer reads of a manifest or thumbnail
 
 
+def _take_lock(folder: Path, session: str) -> QLockFile:
+    """Make ``folder`` and lock ``SESSION.lock`` in it, or say why not (PencilError)."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise PencilError(
+            f"cannot make the autosave folder {folder}: {error.strerror or error}"
+        ) from None
+    lock = QLockFile(str(folder / f"{session}.lock"))
+    lock.setStaleLockTime(0)  # stale only when its process is gone
+    if not lock.tryLock(0):
+        reason = "it is in use" if lock.error() == lock.LockError.LockFailedError else ""
+        raise PencilError(f"cannot write {lock.fileName()}: {reason or 'not writable'}")
+    return lock
+
+
 def default_folder() -> Path:
     """``autosave`` in the user's data folder (QStandardPaths.AppDataLocation)."""
     location = QStandardPaths.StandardLocation.AppDataLocation
@@ -143,37 +159,23 @@ class Autosave(QObject):
         self.ticked.emit()
         if self._finished or self.busy or not self.files.unsaved or self.up_to_date:
             return
-        try:
-            self._hold_lock()
-        except PencilError as error:
-            self._report(str(error))
-            return
         from pencilstudio.io.project import save_project
 
         state, path = self.document.snapshot(), self.path
-        self._taking = self._changes
-        self._job = self.jobs.run(
-            lambda: save_project(path, state.project()),  # the photo's thumbnail: no render
-            self._on_written,
-            self._on_failed,
-            bound=False,
-        )
+        held, folder, session = self._lock, self.folder, self.session
 
-    def _hold_lock(self) -> None:
-        if self._lock is not None:
-            return
-        try:
-            self.folder.mkdir(parents=True, exist_ok=True)
-        except OSError as error:
-            raise PencilError(
-                f"cannot make the autosave folder {self.folder}: {error.strerror or error}"
-            ) from None
-        lock = QLockFile(str(self.folder / f"{self.session}.lock"))
-        lock.setStaleLockTime(0)  # stale only when its process is gone
-        if not lock.tryLock(0):
-            reason = "it is in use" if lock.error() == lock.LockError.LockFailedError else ""
-            raise PencilError(f"cannot write {lock.fileName()}: {reason or 'not writable'}")
-        self._lock = lock
+        def write() -> QLockFile:  # (the lock is written and synced to disk: not here)
+            lock = held if held is not None else _take_lock(folder, session)
+            try:
+                save_project(path, state.project())  # the photo's thumbnail: no render
+            except BaseException:
+                if lock is not held:  # (no autosave of ours exists without it)
+                    lock.unlock()
+                raise
+            return lock
+
+        self._taking = self._changes
+        self._job = self.jobs.run(write, self._on_written, self._on_failed, bound=False)
 
     def _settle(self) -> None:
         """Wait for a running autosave and take its result now."""
@@ -184,8 +186,9 @@ class Autosave(QObject):
         self._job = None
         self._report(message)
 
-    def _on_written(self, _) -> None:
+    def _on_written(self, lock: QLockFile) -> None:
         self._job = None
+        self._lock = lock
         self._written = self._taking
         if self._finished or not self.files.unsaved:  # closed, saved or undone meanwhile
             self._remove()

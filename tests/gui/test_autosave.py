@@ -157,6 +157,25 @@ def test_a_clean_close_removes_the_autosave(edited, qtbot, tmp_path):
     assert autosaves(tmp_path / "autosave") == []
 
 
+def test_the_lock_is_taken_off_the_gui_thread(edited, qtbot, monkeypatch):
+    # (taking it writes the lock file and syncs it to disk: a stall on a slow disk)
+    import threading
+
+    from pencilstudio.gui import autosave
+
+    threads = []
+
+    def take(folder, session, take=autosave._take_lock):
+        threads.append(threading.current_thread())
+        return take(folder, session)
+
+    monkeypatch.setattr(autosave, "_take_lock", take)
+    window = edited(autosave_ms=FAST)
+    path = wait_autosaved(qtbot, window)
+    assert path.with_suffix(".lock").exists()
+    assert threads and threading.main_thread() not in threads
+
+
 def test_close_with_unsaved_changes_and_cancel_keeps_everything(edited, qtbot, ui):
     window = edited(autosave_ms=FAST)
     wait_autosaved(qtbot, window)
