@@ -8,8 +8,10 @@ rho brush, an autosave's tick, asking for the invert of rho and applying it,
 undoing and redoing the invert, and undoing an invert three steps back, its layer
 packed by the history: by the stack (the swap unpacks it) and by the Undo action
 (a job unpacks it while the event loop turns: the row is the longest the loop was
-held, :class:`interactive.Lateness`). Prints the median and the largest of each, in
-milliseconds.
+held, :class:`interactive.Lateness`), then rectangle cut-outs into a new object in
+front of the ones before (the longest the loop was held from the rectangle to the
+renders after it landed), their undo and redo, and hiding the new object. Prints
+the median and the largest of each, in milliseconds.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from interactive import Lateness, print_times, start_editor  # noqa: E402
 
+from pencilstudio.core import selection  # noqa: E402
 from pencilstudio.core.brush import inverted  # noqa: E402
 from pencilstudio.gui import history  # noqa: E402
 
@@ -139,6 +142,38 @@ def main() -> int:
         while window.undo.canRedo():
             window.undo.redo()
         bench.idle()
+    objects = window.objects  # cut-outs into new objects, over the ones before
+    yy, xx = np.ogrid[:h, :w]
+
+    def blob(image, rect=None, scribbles=None):  # GrabCut's result: an ellipse in the rectangle
+        x, y, rw, rh = rect
+        return ((xx - x - rw / 2) / (rw / 2)) ** 2 + ((yy - y - rh / 2) / (rh / 2)) ** 2 < 1
+
+    selection.grabcut_select = blob  # (what is timed is the landing, not GrabCut)
+    cuts, hides, cut_undos, cut_redos = [], [], [], []
+    ended = []  # (a cut-out landed, found nothing, or failed)
+    objects.cutDone.connect(lambda: ended.append("landed"))
+    objects.message.connect(lambda text, _ms: ended.append(text))
+    objects.failed.connect(lambda title, reason: ended.append(f"{title}: {reason}"))
+    for _ in range(args.repeats):
+        ended.clear()
+        objects.set_current(-1)
+        x, y = rng.uniform(0.05, 0.5) * w, rng.uniform(0.05, 0.5) * h
+        lateness.start()
+        objects.select_from_canvas("rect", [QPointF(x, y), QPointF(x + 0.45 * w, y + 0.45 * h)])
+        bench.spin(lambda: ended)
+        bench.idle()
+        cuts.append(lateness.stop())
+        if ended != ["landed"]:
+            raise RuntimeError(f"the cut-out did not land: {ended}")
+        cut_undos.append(timed(window.undo.undo))
+        bench.idle()
+        cut_redos.append(timed(window.undo.redo))
+        bench.idle()
+        hides.append(timed(lambda: objects.set_visible(len(window.document.objects) - 1, False)))
+        bench.idle()
+        objects.set_visible(len(window.document.objects) - 1, True)
+        bench.idle()
     rows["invert: asked (snapshot)"] = asks
     rows["invert: applied"] = applies
     rows["undo invert"] = undos
@@ -146,6 +181,10 @@ def main() -> int:
     rows["undo invert 3 back: swap"] = far["swap"]
     rows["undo invert 3 back: Undo"] = far["action"]
 
+    rows["cut-out, new object (loop held)"] = cuts
+    rows["undo cut-out"] = cut_undos
+    rows["redo cut-out"] = cut_redos
+    rows["hide object"] = hides
     print(f"\n{args.megapixels:g} MP ({w} x {h}), milliseconds on the GUI thread")
     print_times(rows, width=32)
     window.undo.setClean()

@@ -56,6 +56,7 @@ def test_the_preview_labels_of_a_box_equal_the_whole_resize(full, small):
     rows = np.arange(small[0]) * full[0] // small[0]
     cols = np.arange(small[1]) * full[1] // small[1]
     np.testing.assert_array_equal(whole, labels[np.ix_(rows, cols)])
+    assert whole.flags.c_contiguous  # (the tint and OpenCV walk it by rows)
     box = (full[0] // 3, full[0] // 2 + 1, full[1] // 5, full[1] - 3)
     region = preview_region(full, small, box)
     y0, y1, x0, x1 = region
