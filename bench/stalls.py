@@ -5,8 +5,10 @@
 Each handler is timed where it runs, on the GUI thread of the real window
 (offscreen): the press and the mouse moves of the object brush and of a 2000 px
 rho brush, an autosave's tick, asking for the invert of rho and applying it,
-undoing and redoing the invert, and undoing an invert three steps back, its layer
-packed by the history: by the stack (the swap unpacks it) and by the Undo action
+undoing and redoing the invert, asking for an invert right after undoing one (its
+layer put back whole, not yet copied for snapshots), and undoing an invert three
+steps back, its layer packed by the history: by the stack (the swap unpacks it)
+and by the Undo action
 (a job unpacks it while the event loop turns: the row is the longest the loop was
 held, :class:`interactive.Lateness`), then rectangle cut-outs into a new object in
 front of the ones before (the longest the loop was held from the rectangle to the
@@ -116,6 +118,16 @@ def main() -> int:
         bench.idle()
         redos.append(timed(window.undo.redo))
         bench.idle()
+    soon = []  # an invert asked right after undoing one: the layer before is back whole
+    for _ in range(args.repeats):
+        index = window.undo.index()
+        window.invert_rho()
+        bench.spin(lambda i=index: window.undo.index() > i)
+        bench.idle()
+        window.undo.undo()
+        soon.append(timed(window.invert_rho))
+        bench.spin(lambda i=index: window.undo.index() > i)
+        bench.idle()
     lateness = Lateness(tick_ms=1)
     history.PACK_ABOVE = 0  # (packed however small the photo: what is timed is the unpacking)
     far = {"swap": [], "action": []}  # an invert three steps back: its layer packed (History)
@@ -178,6 +190,7 @@ def main() -> int:
     rows["invert: applied"] = applies
     rows["undo invert"] = undos
     rows["redo invert"] = redos
+    rows["invert right after undoing one"] = soon
     rows["undo invert 3 back: swap"] = far["swap"]
     rows["undo invert 3 back: Undo"] = far["action"]
 

@@ -159,6 +159,9 @@ class Autosave(QObject):
         self.ticked.emit()
         if self._finished or self.busy or not self.files.unsaved or self.up_to_date:
             return
+        if not self.document.copies_ready():  # (a layer put in whole: copied in a job first)
+            self.document.copy_now(self.tick)
+            return
         from pencilstudio.io.project import save_project
 
         state, path = self.document.snapshot(), self.path

@@ -106,6 +106,10 @@ class _Mirror:
         mirror.copy, mirror._layer = copy, weakref.ref(layer)
         return mirror
 
+    def ready(self, layer: np.ndarray) -> bool:
+        """Whether :meth:`take` costs only the tiles edited since the last copy."""
+        return self.copy is not None and self._layer() is layer and self._dirty is not None
+
     def edited(self, box: Box | None) -> None:
         if (self.copy is None and not self.building) or self._dirty is None:
             return
@@ -179,6 +183,8 @@ class Document(QObject):
         self._mirrors: dict[int, _Mirror] = {}  # the snapshots' copies, by id of the layer
         self._copy_timer = QTimer(self, singleShot=True, interval=COPY_AFTER_MS)
         self._copy_timer.timeout.connect(self._start_copy)
+        self._copying = False  # a job is making copies
+        self._then: list = []  # called once they have landed (:meth:`copy_now`)
 
     # -- queries ----------------------------------------------------------------
     @property
@@ -262,7 +268,7 @@ class Document(QObject):
         self.photo_name = self.path.name if self.path is not None else ""
         self.photo_bytes = photo_bytes
         self.paint = paint
-        self._mirrors = {}
+        self._mirrors, self._then, self._copying = {}, [], False  # (a copy job's result is dropped)
         self.objects = tuple(_writable(o) for o in objects)
         self.labels = labels_from_masks(
             [o.mask for o in self.objects], [o.visible for o in self.objects]
@@ -349,24 +355,63 @@ class Document(QObject):
         for layer in layers:
             mirror = self._mirrors.get(id(layer))
             if mirror is None or mirror._layer is None or mirror._layer() is not layer:
-                mirror = self._mirrors[id(layer)] = _Mirror()
-                mirror._layer, mirror.building = weakref.ref(layer), True
+                self._to_copy(layer)
                 self._copy_timer.start()
 
+    def _to_copy(self, layer: np.ndarray) -> None:
+        """A new mirror of ``layer``, its copy left to a job (a snapshot may hold the old)."""
+        mirror = self._mirrors[id(layer)] = _Mirror()
+        mirror._layer, mirror.building = weakref.ref(layer), True
+
+    def copies_ready(self) -> bool:
+        """Whether a :meth:`snapshot` now copies no more than the tiles edited since
+        the last one (without jobs it copies on this thread, and is always ready)."""
+        if self.jobs is None:
+            return True
+        mirrors = self._mirrors
+        return all(id(a) in mirrors and mirrors[id(a)].ready(a) for a in self._layers())
+
+    def copy_now(self, then) -> None:
+        """Have a job make the snapshot copies :meth:`copies_ready` waits for, now,
+        and call ``then()`` once they have landed (not if another photo comes
+        first): an invert or autosave asked meanwhile takes its snapshot then,
+        instead of copying whole layers on the GUI thread (60-120 ms at 12 MP)."""
+        self._then.append(then)
+        for layer in self._layers():
+            mirror = self._mirrors.get(id(layer))
+            if mirror is None or not (mirror.building or mirror.ready(layer)):
+                self._to_copy(layer)
+        self._copy_timer.stop()
+        self._start_copy()
+
     def _start_copy(self) -> None:
+        if self._copying:  # (once it lands, what is due then)
+            return
         layers = self._layers()
         due = [(a, self._mirrors[id(a)]) for a in layers if id(a) in self._mirrors]
         due = [(a, m) for a, m in due if m.building and m._layer() is a]
         if not due:
+            then, self._then = self._then, []
+            for call in then:
+                call()
             return
 
         def copied(copies) -> None:
+            self._copying = False
             for (layer, mirror), copy in zip(due, copies, strict=True):
                 if mirror.building and self._mirrors.get(id(layer)) is mirror:  # (not taken)
                     copy.flags.writeable = False
                     mirror.copy, mirror.building = copy, False
+            self._start_copy()  # (those that came due meanwhile, or the calls waiting)
 
-        self.jobs.run(lambda: [a.copy() for a, _ in due], copied, lambda _message: None)
+        def failed(message: str) -> None:
+            self._copying = False
+            if self._then:  # (the snapshot copies what it must itself)
+                self._then = []
+                self.jobs.failed.emit(message)
+
+        self._copying = True
+        self.jobs.run(lambda: [a.copy() for a, _ in due], copied, failed)
 
     def paint_edited(self, box: Box | None) -> None:
         """Call after changing :attr:`paint` in place inside ``box``."""

@@ -553,6 +553,9 @@ class MainWindow(QMainWindow):
         """Swap rho = 1 and 0 (needs the full-resolution rho first)."""
         if self.document.image is None:
             return
+        if not self.document.copies_ready():  # (a layer put in whole: copied in a job first)
+            self.document.copy_now(self.invert_rho)
+            return
         held, params = [self.document.snapshot()], self.document.params
 
         def full_rho():  # and the paint layer it inverts to, ready to swap in, and its copy

@@ -176,6 +176,24 @@ def test_the_lock_is_taken_off_the_gui_thread(edited, qtbot, monkeypatch):
     assert threads and threading.main_thread() not in threads
 
 
+def test_an_autosave_right_after_a_layer_is_put_back_waits_for_the_jobs_copy(
+    edited, qtbot, monkeypatch
+):
+    window = edited(autosave_ms=10**8)  # (ticked by hand)
+    doc = window.document
+    window.invert_rho()
+    qtbot.waitUntil(lambda: window.undo.index() == 3, timeout=20000)
+    window.undo.undo()  # the stroke's layer, put back whole
+    ready = []
+    take = doc.snapshot
+    monkeypatch.setattr(doc, "snapshot", lambda: (ready.append(doc.copies_ready()), take())[1])
+    window.autosave.tick()
+    assert ready == []  # (the copy is being made)
+    path = wait_autosaved(qtbot, window)
+    assert ready == [True]
+    np.testing.assert_array_equal(load_project(path).rho_paint, doc.paint)
+
+
 def test_close_with_unsaved_changes_and_cancel_keeps_everything(edited, qtbot, ui):
     window = edited(autosave_ms=FAST)
     wait_autosaved(qtbot, window)

@@ -164,17 +164,30 @@ class HeldJobs:
         self.queued.append((work, done))
 
 
+def check_the_jobs_copy(doc, made):
+    """The next snapshot hands out the job's copy (``made``, a weak reference), up to date."""
+    snap = doc.snapshot()
+    assert snap.sources.rho_paint is made()
+    check(doc, snap)
+
+
+def put_back(jobs, value=0.25):
+    """A document on ``jobs`` whose paint layer was just put in whole (as an undo
+    of invert puts the layer before back, with no copy for snapshots)."""
+    doc = Document(jobs=jobs)
+    doc.set_photo(np.zeros((300, 420, 3), np.float32))
+    doc.ensure_paint()
+    doc.replace_paint(np.full_like(doc.paint, value))
+    return doc
+
+
 def test_a_layer_put_back_by_undo_is_copied_by_a_job_edits_meanwhile_included(qtbot):
     """Undo or redo of invert puts a whole layer back: a job copies it for the next
     snapshot (an autosave), not the GUI thread then; edits made while the job
     reads it are in that snapshot all the same."""
     jobs = HeldJobs()
-    doc = Document(jobs=jobs)
-    doc.set_photo(np.zeros((300, 420, 3), np.float32))
-    doc.ensure_paint()
-    back = np.full_like(doc.paint, 0.25)
-    doc.replace_paint(back)  # (as ReplacePaint's undo does: no copy given)
-    assert doc.paint is back and not jobs.queued  # (not at once: an undo burst goes on)
+    doc = put_back(jobs)
+    assert not jobs.queued  # (not at once: an undo burst goes on)
     qtbot.waitUntil(lambda: len(jobs.queued) == 1, timeout=2000)
     work, done = jobs.queued.pop()
     stroke(doc, [(60, 60)])  # painted before the job reads this tile...
@@ -183,17 +196,12 @@ def test_a_layer_put_back_by_undo_is_copied_by_a_job_edits_meanwhile_included(qt
     done([copy])
     made = weakref.ref(copy)
     del copy  # (the job is done with it)
-    snap = doc.snapshot()
-    assert snap.sources.rho_paint is made()  # the job's copy, brought up to date
-    check(doc, snap)
+    check_the_jobs_copy(doc, made)
 
 
 def test_a_snapshot_before_the_job_has_copied_the_layer_copies_it_itself(qtbot):
     jobs = HeldJobs()
-    doc = Document(jobs=jobs)
-    doc.set_photo(np.zeros((300, 420, 3), np.float32))
-    doc.ensure_paint()
-    doc.replace_paint(np.full_like(doc.paint, 0.25))
+    doc = put_back(jobs)
     qtbot.waitUntil(lambda: len(jobs.queued) == 1, timeout=2000)
     work, done = jobs.queued.pop()
     snap = doc.snapshot()  # the autosave came first
@@ -215,6 +223,45 @@ def test_a_snapshot_before_the_job_has_copied_the_layer_copies_it_itself(qtbot):
     work, done = jobs.queued.pop()
     done(work())
     check(doc, doc.snapshot())
+
+
+def test_copy_now_copies_in_a_job_at_once_then_calls_back_edits_meanwhile_included(qtbot):
+    """An invert or autosave asked right after a layer was put back whole waits for
+    a job's copy (copy_now) instead of copying the layer on the GUI thread."""
+    jobs = HeldJobs()
+    doc = Document(jobs=jobs)
+    doc.set_photo(np.zeros((300, 420, 3), np.float32))
+    doc.ensure_paint()
+    assert doc.copies_ready()  # (a new layer's copy is an empty one)
+    doc.replace_paint(np.full_like(doc.paint, 0.25))
+    assert not doc.copies_ready()  # (put back whole)
+    called = []
+    doc.copy_now(lambda: called.append(doc.copies_ready()))
+    doc.copy_now(lambda: called.append("second"))  # (asked again meanwhile: one job)
+    assert len(jobs.queued) == 1 and not called  # at once, not after the timer
+    work, done = jobs.queued.pop()
+    (copy,) = work()
+    stroke(doc, [(300, 200), (380, 250)])  # painted while the job read the layer
+    made = weakref.ref(copy)
+    done([copy])
+    del copy
+    assert called == [True, "second"] and not jobs.queued
+    check_the_jobs_copy(doc, made)
+
+
+def test_a_copy_now_of_the_last_photo_calls_nothing_back(qtbot):
+    jobs = HeldJobs()
+    doc = put_back(jobs)
+    called = []
+    doc.copy_now(lambda: called.append(1))
+    doc.set_photo(np.zeros((200, 100, 3), np.float32))  # another photo before it lands
+    work, done = jobs.queued.pop()
+    done(work())
+    assert not called
+    doc.ensure_paint()
+    doc.replace_paint(np.full_like(doc.paint, 0.5))
+    doc.copy_now(lambda: called.append(2))  # (the dropped job does not hold the next)
+    assert len(jobs.queued) == 1
 
 
 def test_an_opened_projects_layers_and_new_masks_are_copied_by_a_job(qtbot):
@@ -246,3 +293,24 @@ def test_an_opened_projects_layers_and_new_masks_are_copied_by_a_job(qtbot):
     snap = doc.snapshot()
     assert snap.objects[1].mask is made()
     check(doc, snap)
+
+
+def test_an_invert_right_after_undoing_one_waits_for_the_jobs_copy(opened, qtbot, monkeypatch):
+    """Undoing an invert puts the layer before back whole; an invert asked then
+    takes its snapshot once a job has copied that layer, not by copying it on the
+    GUI thread, and inverts the same state."""
+    w, doc = opened, opened.document
+    ready = []
+    take = doc.snapshot
+    monkeypatch.setattr(doc, "snapshot", lambda: (ready.append(doc.copies_ready()), take())[1])
+    w.invert_rho()
+    qtbot.waitUntil(lambda: w.undo.index() == 1, timeout=20000)
+    first = doc.paint.copy()
+    w.undo.undo()
+    assert not doc.copies_ready()
+    w.invert_rho()
+    assert ready == [True]  # (not yet: the copy is being made)
+    qtbot.waitUntil(lambda: w.undo.index() == 1 and w.undo.text(0) == "Invert ρ", timeout=20000)
+    qtbot.waitUntil(lambda: not w.edits.waiting and len(ready) == 2, timeout=20000)
+    assert ready == [True, True]
+    np.testing.assert_array_equal(doc.paint, first)
