@@ -126,6 +126,18 @@ def set_mask(masks: Sequence[np.ndarray], index: int, new: np.ndarray) -> Patch 
 
     Returns the patch that undoes it, None if nothing changed.
     """
+    patch = mask_change(masks, index, new)
+    if patch is not None:
+        patch.swap()
+    return patch
+
+
+def mask_change(masks: Sequence[np.ndarray], index: int, new: np.ndarray) -> Patch | None:
+    """What :func:`set_mask` changes, worked out without writing a mask (a job may
+    do it): a patch holding the new values of the masks it changes inside its box,
+    whose :meth:`~pencilstudio.core.brush.Patch.swap` makes the change and leaves
+    it holding the old values (the undo); None if nothing would change.
+    """
     box = bounding_box(masks[index] != new)
     if box is None:
         return None
@@ -141,13 +153,32 @@ def set_mask(masks: Sequence[np.ndarray], index: int, new: np.ndarray) -> Patch 
             if taken is not None:
                 losing.append(behind)
                 box = union(box, (y0 + taken[0], y0 + taken[1], x0 + taken[2], x0 + taken[3]))
-    patch = Patch.of_box([*losing, masks[index]], box)
     y0, y1, x0, x1 = box
     part = new[y0:y1, x0:x1]
-    masks[index][y0:y1, x0:x1] = part  # (outside the box it equals ``new`` already)
-    for behind in losing:
-        np.copyto(behind[y0:y1, x0:x1], False, where=part)
-    return patch
+    tiles = [(behind, box, behind[y0:y1, x0:x1] & ~part) for behind in losing]
+    return Patch(box, [*tiles, (masks[index], box, part.copy())])
+
+
+def labels_in_box(
+    masks: Sequence[np.ndarray],
+    visible: Sequence[bool],
+    labels: np.ndarray,
+    box: Box,
+    parts: dict[int, np.ndarray] | None = None,
+) -> np.ndarray:
+    """``labels`` (of these masks but inside ``box``) made again inside ``box``,
+    as a new array (a render may still read ``labels``).
+
+    ``parts`` (by ``id`` of a mask) stand for masks' values inside ``box``: the
+    labels of a change worked out ahead (:func:`mask_change`) before it is made.
+    """
+    y0, y1, x0, x1 = box
+    parts = parts or {}
+    boxed = [parts.get(id(m), m[y0:y1, x0:x1]) for m in masks]
+    part = labels_from_masks(boxed, visible)
+    out = labels.astype(part.dtype)  # (a copy)
+    out[y0:y1, x0:x1] = part
+    return out
 
 
 class ObjectStroke(TiledStroke):

@@ -421,52 +421,51 @@ class Document(QObject):
         self.paintChanged.emit(box)
 
     # -- objects ----------------------------------------------------------------------
-    def set_objects(self, objects, box: Box | None = None) -> None:
+    def set_objects(self, objects, box: Box | None = None, labels=None) -> None:
         """Replace the object list (SceneObject records, farthest first).
 
         ``box``: the lists differ in objects at the end whose pixels all lie inside
         it, and masks changed inside it only (a cut-out into a new object, and its
-        undo): the labels are then rebuilt inside it only.
+        undo): the labels are then rebuilt inside it only. ``labels``: those
+        already made for the new list (:func:`~pencilstudio.core.objects.labels_in_box`
+        in a job).
         """
-        from pencilstudio.core.objects import labels_from_masks
+        from pencilstudio.core.objects import labels_from_masks, labels_in_box
 
         old = [o.mask for o in self.objects if o.visible]
         self.objects = tuple(objects)
         masks = [o.mask for o in self.objects]
+        visible = [o.visible for o in self.objects]
         self._edited(masks, box)  # (an undo may have swapped pixels)
         self._copy_later(masks)  # (new ones)
         shown = [o.mask for o in self.objects if o.visible]
         # (the first ones keep their ranks)
         same_ranks = all(a is b for a, b in zip(old, shown, strict=False))
-        if box is None or self.labels is None or not shown or not same_ranks:
-            self.labels = labels_from_masks(masks, [o.visible for o in self.objects])
-        else:
-            y0, y1, x0, x1 = box
-            part = labels_from_masks([m[y0:y1, x0:x1] for m in shown])
-            labels = self.labels.astype(part.dtype)  # (a copy: a render may read the old)
-            labels[y0:y1, x0:x1] = part
+        if labels is not None:
             self.labels = labels
+        elif box is None or self.labels is None or not shown or not same_ranks:
+            self.labels = labels_from_masks(masks, visible)
+        else:
+            self.labels = labels_in_box(masks, visible, self.labels, box)
         self.revision["labels"] = next(_revisions)
         self.objectsChanged.emit(None)
 
-    def masks_edited(self, box: Box | None) -> None:
+    def masks_edited(self, box: Box | None, labels=None) -> None:
         """Call after changing object masks in place inside ``box``.
 
         The labels are rebuilt in the box only, into a new array: a render on a
-        worker may still be reading the old one.
+        worker may still be reading the old one. ``labels``: those already made
+        (:func:`~pencilstudio.core.objects.labels_in_box` in a job).
         """
-        from pencilstudio.core.objects import labels_from_masks
+        from pencilstudio.core.objects import labels_in_box
 
         if box is None or self.labels is None:
             self.set_objects(self.objects)
             return
-        self._edited([o.mask for o in self.objects], box)
-        y0, y1, x0, x1 = box
-        part = labels_from_masks(
-            [o.mask[y0:y1, x0:x1] for o in self.objects], [o.visible for o in self.objects]
-        )
-        labels = self.labels.copy()
-        labels[y0:y1, x0:x1] = part
+        masks = [o.mask for o in self.objects]
+        self._edited(masks, box)
+        if labels is None:
+            labels = labels_in_box(masks, [o.visible for o in self.objects], self.labels, box)
         self.labels = labels
         self.revision["labels"] = next(_revisions)
         self.objectsChanged.emit(box)

@@ -23,7 +23,7 @@ from PySide6.QtCore import QObject, QPointF, Signal
 from PySide6.QtGui import QUndoStack
 
 from pencilstudio.core.brush import Patch
-from pencilstudio.core.objects import ObjectStroke, SceneObject, set_mask
+from pencilstudio.core.objects import ObjectStroke, SceneObject, labels_in_box, mask_change
 from pencilstudio.core.selection import scribble_map
 from pencilstudio.gui.commands import EditQueue, ObjectsEdit, PatchEdit
 from pencilstudio.gui.document import Document
@@ -102,14 +102,15 @@ class Objects(QObject):
     def masks(self) -> list[np.ndarray]:
         return [o.mask for o in self.document.objects]
 
-    def _push(self, text: str, new, patch: Patch | None = None) -> None:
-        """A list edit (``new`` objects), perhaps with a patch of their pixels."""
+    def _push(self, text: str, new, patch: Patch | None = None, labels=None) -> None:
+        """A list edit (``new`` objects), perhaps with a patch of their pixels (and
+        the labels after it, made already)."""
         old = self.document.objects
-        self.document.set_objects(new, None if patch is None else patch.box)
+        self.document.set_objects(new, None if patch is None else patch.box, labels)
         self.undo.push(ObjectsEdit(self.document, text, old, new, patch))
 
-    def _push_pixels(self, text: str, patch: Patch) -> None:
-        self.document.masks_edited(patch.box)
+    def _push_pixels(self, text: str, patch: Patch, labels=None) -> None:
+        self.document.masks_edited(patch.box, labels)
         self.undo.push(PatchEdit(text, patch, self.document.masks_edited))
 
     def set_current(self, index: int) -> None:
@@ -267,7 +268,7 @@ class Objects(QObject):
             scribbles = scribble_map(image.shape[:2], marks, width) if marks else None
             return grabcut_select(image, rect=rect, scribbles=scribbles)
 
-        self._run(cut, "Cutting out the object…", lambda mask: self._apply(mask, target))
+        self._run(cut, "Cutting out the object…", lambda mask: self._land(mask, target))
 
     def from_saliency(self) -> None:
         """Start an object from the salient region (``core.mask.foreground_from_saliency``)."""
@@ -279,7 +280,7 @@ class Objects(QObject):
         self._run(
             lambda: foreground_from_saliency(image).astype(bool),
             "Finding the salient object…",
-            lambda mask: self._apply(mask, None, SALIENT_NAME),
+            lambda mask: self._land(mask, None, SALIENT_NAME),
         )
 
     def _run(self, work, message: str, done) -> None:
@@ -293,7 +294,7 @@ class Objects(QObject):
 
         def finished(result):
             ended()
-            self.edits.apply(lambda: done(result))  # after a stroke still open
+            done(result)
 
         def failed(reason):
             ended()
@@ -301,22 +302,68 @@ class Objects(QObject):
 
         self.jobs.run(work, finished, failed)
 
-    def _apply(self, mask: np.ndarray, target: np.ndarray | None, name: str | None = None):
+    def _land(self, mask: np.ndarray, target: np.ndarray | None, name: str | None = None):
         """Put a cut-out into the object holding ``target`` (if it still exists),
-        else into a new one; one undo step."""
-        objects = self.document.objects
-        index = next((i for i, o in enumerate(objects) if o.mask is target), -1)
-        if index < 0:
-            if not mask.any():
-                self.message.emit("Nothing was found to cut out", 5000)
-                return
-            obj = self._new_object(name)
-            new = (*objects, obj)
-            patch = set_mask([o.mask for o in new], len(new) - 1, mask)
-            self._push(f"Cut out “{obj.name}”", new, patch)
-            self.set_current(len(new) - 1)
-        else:
-            patch = set_mask(self.masks, index, mask)
-            if patch is not None:
-                self._push_pixels(f"Cut out “{objects[index].name}”", patch)
+        else into a new one; one undo step, once no stroke is open.
+
+        A job works the change out (:func:`_cut`: 25-45 ms at 12 MP) against the
+        objects as they are now; if they are edited before it lands, it is worked
+        out again then."""
+        doc = self.document
+        objects, labels, revision = doc.objects, doc.labels, doc.revision["labels"]
+
+        def land(cut: _Cut | None) -> None:
+            if doc.objects is not objects or doc.revision["labels"] != revision:
+                cut = _cut(doc.objects, doc.labels, mask, target)  # (edited meanwhile)
+            self._apply(cut, name)
+
+        self.jobs.run(
+            lambda: _cut(objects, labels, mask, target),
+            lambda cut: self.edits.apply(lambda: land(cut)),  # (after a stroke still open)
+            lambda reason: self.failed.emit("Selection failed", reason),
+        )
+
+    def _apply(self, cut: _Cut | None, name: str | None) -> None:
+        if cut is None:
+            self.message.emit("Nothing was found to cut out", 5000)
+            return
+        if cut.patch is not None:
+            cut.patch.swap()  # (the change made: the patch now undoes it)
+            if cut.index < 0:
+                obj = self._new_object(name, cut.mask)
+                new = (*self.document.objects, obj)
+                self._push(f"Cut out “{obj.name}”", new, cut.patch, cut.labels)
+                self.set_current(len(new) - 1)
+            else:
+                name = self.document.objects[cut.index].name
+                self._push_pixels(f"Cut out “{name}”", cut.patch, cut.labels)
         self.cutDone.emit()
+
+
+@dataclasses.dataclass
+class _Cut:
+    """A cut-out worked out against a list of objects, not yet made."""
+
+    index: int  # the object it goes into; -1: a new one, whose mask is ``mask``
+    patch: Patch | None  # the new values (Patch.swap makes the change); None: no change
+    labels: np.ndarray | None  # the labels after it (None: the document makes them)
+    mask: np.ndarray | None = None
+
+
+def _cut(objects, labels, mask: np.ndarray, target) -> _Cut | None:
+    """The cut-out of ``mask`` into the object holding ``target``, else a new one
+    (None if it would be empty): reads the masks, writes none."""
+    index = next((i for i, o in enumerate(objects) if o.mask is target), -1)
+    masks, visible, empty = [o.mask for o in objects], [o.visible for o in objects], None
+    if index < 0:
+        if not mask.any():
+            return None
+        empty = np.zeros(mask.shape, bool)
+        masks.append(empty)
+        visible.append(True)
+    patch = mask_change(masks, index if index >= 0 else len(masks) - 1, mask)
+    after = None
+    if patch is not None and labels is not None:
+        parts = {id(layer): values for layer, _, values in patch.tiles}
+        after = labels_in_box(masks, visible, labels, patch.box, parts)
+    return _Cut(index, patch, after, empty)

@@ -174,7 +174,7 @@ def test_a_cut_out_arriving_during_an_object_stroke_waits_and_undo_never_lies(
     mouse(ui, w, Move, (160, 120))
     with qtbot.waitSignal(w.objects.busy, timeout=30000):  # the cut-out ended ...
         held.release()
-    assert w.edits.waiting == 1  # ... mid-stroke: it waits
+    qtbot.waitUntil(lambda: w.edits.waiting == 1, timeout=20000)  # ... mid-stroke: it waits
     mouse(ui, w, Move, (300, 200))
     with qtbot.waitSignal(w.objects.cutDone, timeout=1000):
         mouse(ui, w, Release, (300, 200))

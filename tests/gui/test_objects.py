@@ -365,3 +365,65 @@ def test_a_cut_out_into_a_new_object_relabels_its_box_only_and_exactly(qapp, mon
     stack.redo()
     np.testing.assert_array_equal(doc.labels, whole())
     assert doc.labels.max() == 3
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_a_cut_out_worked_out_ahead_is_set_mask_and_its_labels(seed):
+    """What a job works out for a cut-out (gui.objects._cut), once made, is what
+    set_mask does on the GUI thread, its patch undoes it, and its labels are those
+    of a whole rebuild (objects behind losing pixels, a hidden one, a new object)."""
+    from pencilstudio.core.objects import SceneObject, labels_from_masks, set_mask
+    from pencilstudio.gui.objects import _cut
+
+    rng = np.random.default_rng(seed)
+
+    def blob():
+        return disc(rng.uniform(40, W - 40), rng.uniform(40, H - 40), rng.uniform(15, 80))
+
+    objects = tuple(
+        SceneObject(f"o{i}", (9, 9, 9), bool(rng.random() > 0.2), blob()) for i in range(4)
+    )
+    visible = [o.visible for o in objects]
+    labels = labels_from_masks([o.mask for o in objects], visible)
+    new = blob()
+    into = int(rng.integers(-1, len(objects)))  # (-1: a new object)
+    target = objects[into].mask if into >= 0 else None
+    masks = [o.mask.copy() for o in objects] + ([] if into >= 0 else [np.zeros((H, W), bool)])
+    expected = set_mask(masks, into if into >= 0 else len(masks) - 1, new)
+
+    before = [o.mask.copy() for o in objects]
+    cut = _cut(objects, labels, new, target)
+    for o, b in zip(objects, before, strict=True):
+        np.testing.assert_array_equal(o.mask, b)  # nothing written yet
+    assert cut.index == into and cut.patch.box == expected.box
+    cut.patch.swap()
+    after = [o.mask for o in objects] + ([] if into >= 0 else [cut.mask])
+    for got, want in zip(after, masks, strict=True):
+        np.testing.assert_array_equal(got, want)
+    whole = labels_from_masks(after, visible + ([] if into >= 0 else [True]))
+    if labels is not None:
+        np.testing.assert_array_equal(cut.labels, whole)
+    cut.patch.swap()  # undo
+    for got, b in zip(after, before + [np.zeros((H, W), bool)], strict=False):
+        np.testing.assert_array_equal(got, b)
+
+
+def test_a_cut_out_is_worked_out_in_a_job_unless_edited_meanwhile(
+    window, qtbot, ui, ellipse_photo, monkeypatch
+):
+    import threading
+
+    from pencilstudio.gui import objects as gui_objects
+
+    threads = []
+    real = gui_objects._cut
+    monkeypatch.setattr(
+        gui_objects, "_cut", lambda *a: threads.append(threading.current_thread()) or real(*a)
+    )
+    ui.wait_frames(qtbot, window, lambda: window.open_photo(ellipse_photo))
+    window.set_tool("select")
+    corners = [window.canvas.to_widget(QPointF(*p)) for p in ((80, 45), (170, 100), (262, 186))]
+    with qtbot.waitSignal(window.objects.cutDone, timeout=30000):
+        ui.drag(window.canvas, corners)
+    assert len(threads) == 1 and threads[0] is not threading.main_thread()
+    assert names(window) == ["Object 1"] and window.document.objects[0].mask.any()
