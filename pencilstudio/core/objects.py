@@ -236,8 +236,14 @@ class ObjectStroke(TiledStroke):
             if not region.any():
                 continue
             if key not in self._old:
-                masks = affected(self.masks, self.index, self.erase)
-                self._old[key] = [m[ty0:ty1, tx0:tx1].copy() for m in masks]
+                # (an object behind empty here stays empty: painting only takes pixels
+                # from them; no copy kept, nothing to compare when the stroke ends)
+                target = self.masks[self.index]
+                self._old[key] = [
+                    tile.copy() if m is target or tile.any() else None
+                    for m in affected(self.masks, self.index, self.erase)
+                    for tile in [m[ty0:ty1, tx0:tx1]]
+                ]
             y0, y1, x0, x1 = sub
             crops = [m[y0:y1, x0:x1] for m in self.masks]
             paint_object(crops, self.index, region, erase=self.erase)
@@ -258,7 +264,7 @@ class ObjectStroke(TiledStroke):
         for key, olds in self._old.items():
             tb = tile_box(self.shape, key, self.tile)
             for mask, old in zip(masks, olds, strict=True):
-                if not np.array_equal(mask[tb[0] : tb[1], tb[2] : tb[3]], old):
+                if old is not None and not np.array_equal(mask[tb[0] : tb[1], tb[2] : tb[3]], old):
                     tiles.append((mask, tb, old))
         self._old = {}
         return Patch(self.box, tiles) if tiles else None
