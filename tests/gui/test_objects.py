@@ -427,3 +427,25 @@ def test_a_cut_out_is_worked_out_in_a_job_unless_edited_meanwhile(
         ui.drag(window.canvas, corners)
     assert len(threads) == 1 and threads[0] is not threading.main_thread()
     assert names(window) == ["Object 1"] and window.document.objects[0].mask.any()
+
+
+def test_adding_an_empty_object_keeps_the_labels(doc_window, qtbot, ui):
+    from pencilstudio.core.objects import labels_from_masks
+
+    w = doc_window
+    w.objects.add()
+    dab(w, qtbot, ui, BRIGHT[:2], 30)
+    labels = w.document.labels
+    assert labels.max() == 1
+    w.objects.add()
+    objects = w.document.objects
+    assert len(objects) == 2 and w.document.labels is labels  # not made again
+    whole = labels_from_masks([o.mask for o in objects], [o.visible for o in objects])
+    np.testing.assert_array_equal(w.document.labels, whole)
+    assert w.document.labels.dtype == whole.dtype
+    dab(w, qtbot, ui, DARK[:2], 20)  # into the new one, in front
+    assert w.document.labels.max() == 2
+    w.undo.undo()
+    w.undo.undo()
+    assert len(w.document.objects) == 1
+    np.testing.assert_array_equal(w.document.labels, labels)
