@@ -10,7 +10,8 @@ Edits of the list (add, remove, rename, reorder, visibility, colour) swap one
 tuple of records for another: the masks are shared, never copied. Edits of the
 pixels (the object brush, GrabCut, saliency) change masks in place
 (``core.objects``) and keep only the touched tiles' old values, naming the
-masks by identity, so undo still finds them after a reorder.
+masks by identity, so undo still finds them after a reorder. A cut-out is worked
+out in a job (:func:`_cut`) and made on the GUI thread by one patch swap.
 """
 
 from __future__ import annotations
