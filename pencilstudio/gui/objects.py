@@ -95,6 +95,7 @@ class Objects(QObject):
         self.marks: list[tuple[str, list[QPointF]]] = []  # this selection's scribbles
         self.rect: tuple[int, int, int, int] | None = None  # and its rectangle
         self._pending = 0  # cut-outs under way
+        self._cuts: list = []  # GrabCut's masks come, in order: the first is being landed
         document.objectsChanged.connect(self._on_objects)
         document.photoChanged.connect(self._on_photo)
 
@@ -126,6 +127,7 @@ class Objects(QObject):
             self.set_current(n - 1 if self.current < 0 or self.current >= n else self.current)
 
     def _on_photo(self) -> None:
+        self._cuts.clear()  # (their jobs' results are dropped)
         self.clear_marks()
         self.current = len(self.document.objects) - 1
         self.currentChanged.emit(self.current)
@@ -310,23 +312,43 @@ class Objects(QObject):
 
     def _land(self, mask: np.ndarray, target: np.ndarray | None, name: str | None = None):
         """Put a cut-out into the object holding ``target`` (if it still exists),
-        else into a new one; one undo step, once no stroke is open.
+        else into a new one; one undo step, once no stroke is open, after the
+        cut-outs that came before it."""
+        self._cuts.append((mask, target, name))
+        if len(self._cuts) == 1:
+            self._work_out()
 
-        A job works the change out (:func:`_cut`: 25-45 ms at 12 MP) against the
-        objects as they are now; if they are edited before it lands, it is worked
-        out again then."""
-        doc = self.document
+    def _work_out(self, tries: int = 2) -> None:
+        """A job works the first cut-out out (:func:`_cut`: 25-45 ms at 12 MP) against
+        the objects as they are now; if they are edited before it lands, again (up
+        to ``tries`` times, then on landing)."""
+        doc, (mask, target, name) = self.document, self._cuts[0]
         objects, labels, revision = doc.objects, doc.labels, doc.revision["labels"]
 
         def land(cut: _Cut | None) -> None:
+            if not self._cuts or self._cuts[0][0] is not mask:  # (another photo came)
+                return
             if doc.objects is not objects or doc.revision["labels"] != revision:
-                cut = _cut(doc.objects, doc.labels, mask, target)  # (edited meanwhile)
+                if tries:
+                    self._work_out(tries - 1)
+                    return
+                cut = _cut(doc.objects, doc.labels, mask, target)
+            self._cuts.pop(0)
             self._apply(cut, name)
+            if self._cuts:
+                self._work_out()
+
+        def failed(reason: str) -> None:
+            if self._cuts and self._cuts[0][0] is mask:
+                self._cuts.pop(0)
+            self.failed.emit("Selection failed", reason)
+            if self._cuts:
+                self._work_out()
 
         self.jobs.run(
             lambda: _cut(objects, labels, mask, target),
             lambda cut: self.edits.apply(lambda: land(cut)),  # (after a stroke still open)
-            lambda reason: self.failed.emit("Selection failed", reason),
+            failed,
         )
 
     def _apply(self, cut: _Cut | None, name: str | None) -> None:

@@ -449,3 +449,34 @@ def test_adding_an_empty_object_keeps_the_labels(doc_window, qtbot, ui):
     w.undo.undo()
     assert len(w.document.objects) == 1
     np.testing.assert_array_equal(w.document.labels, labels)
+
+
+def test_cut_outs_worked_out_again_in_a_job_still_land_in_the_order_they_came(
+    doc_window, qtbot, ui, monkeypatch
+):
+    import threading
+
+    from pencilstudio.gui import objects as gui_objects
+
+    threads = []
+    real = gui_objects._cut
+    monkeypatch.setattr(
+        gui_objects, "_cut", lambda *a: threads.append(threading.current_thread()) or real(*a)
+    )
+    w = doc_window
+    w.objects.add()
+    target = w.document.objects[0].mask
+    first, second = disc(110, 120, 60), disc(190, 120, 50)
+    landed = []
+    w.objects.cutDone.connect(lambda: landed.append(target.copy()))
+    w.objects._land(first, target)  # (as GrabCut's masks come)
+    w.objects._land(second, target)
+    dab(w, qtbot, ui, (40, 40), 10)  # the object edited before the first lands
+    qtbot.waitUntil(lambda: len(landed) == 2, timeout=20000)
+    np.testing.assert_array_equal(landed[0], first)
+    np.testing.assert_array_equal(target, second)  # the last to come, the last to land
+    assert threading.main_thread() not in threads and len(threads) >= 3  # (one again)
+    texts = [w.undo.text(i) for i in range(w.undo.count())]
+    assert texts == ["Add object “Object 1”", "Paint “Object 1”", *["Cut out “Object 1”"] * 2]
+    w.undo.undo()
+    np.testing.assert_array_equal(target, first)
