@@ -159,6 +159,28 @@ def mask_change(masks: Sequence[np.ndarray], index: int, new: np.ndarray) -> Pat
     return Patch(box, [*tiles, (masks[index], box, part.copy())])
 
 
+def labels_without(
+    labels: np.ndarray, masks: Sequence[np.ndarray], rank: int, gone: np.ndarray
+) -> np.ndarray | None:
+    """The labels once the visible object of ``rank`` (1-based; its mask ``gone``)
+    is removed or hidden, as a new array: ``masks`` are the visible ones left, in
+    order. The ranks in front of it drop by one; where it was nearest, the
+    objects behind it decide. None for uint16 labels (made again whole).
+    """
+    if labels.dtype != np.uint8:
+        return None
+    lut = np.arange(256, dtype=np.uint8)
+    lut[rank + 1 :] -= 1
+    out = cv2.LUT(labels, lut)
+    box = bounding_box(gone)
+    if box is not None:
+        y0, y1, x0, x1 = box
+        was = labels[y0:y1, x0:x1] == rank
+        behind = labels_from_masks([m[y0:y1, x0:x1] for m in masks[: rank - 1]])
+        np.copyto(out[y0:y1, x0:x1], 0 if behind is None else behind, where=was)
+    return out
+
+
 def labels_in_box(
     masks: Sequence[np.ndarray],
     visible: Sequence[bool],

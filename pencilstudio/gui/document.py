@@ -441,6 +441,8 @@ class Document(QObject):
         shown = [o.mask for o in self.objects if o.visible]
         # (the first ones keep their ranks)
         same_ranks = all(a is b for a, b in zip(old, shown, strict=False))
+        if labels is None and box is None and self.labels is not None and shown:
+            labels = self._labels_without(old, shown)
         if labels is not None:
             self.labels = labels
         elif box is None or self.labels is None or not shown or not same_ranks:
@@ -449,6 +451,20 @@ class Document(QObject):
             self.labels = labels_in_box(masks, visible, self.labels, box)
         self.revision["labels"] = next(_revisions)
         self.objectsChanged.emit(None)
+
+    def _labels_without(self, old: list, shown: list) -> np.ndarray | None:
+        """The labels when ``shown`` is ``old`` (the visible masks) less one, the rest
+        in order (an object removed or hidden): ranks shifted and the pixels it held,
+        not every mask again (13 -> 9 ms at 12 MP with 8 objects); else None."""
+        from pencilstudio.core.objects import labels_without
+
+        if len(shown) != len(old) - 1:
+            return None
+        pairs = enumerate(zip(old, shown, strict=False))
+        k = next((i for i, (a, b) in pairs if a is not b), len(shown))
+        if not all(a is b for a, b in zip(old[k + 1 :], shown[k:], strict=True)):
+            return None
+        return labels_without(self.labels, shown, k + 1, old[k])
 
     def masks_edited(self, box: Box | None, labels=None) -> None:
         """Call after changing object masks in place inside ``box``.

@@ -304,3 +304,22 @@ def test_a_move_of_a_big_object_brush_computes_its_front_only(monkeypatch):
     box = segment_box(masks[0].shape, (800, 600), (806, 603), 400)
     # (the whole segment box before; now the front, less the tiles painted throughout)
     assert 0 < sum(computed) < 0.5 * (box[1] - box[0]) * (box[3] - box[2])
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_labels_without_an_object_are_those_made_again(seed):
+    from pencilstudio.core.objects import labels_without
+
+    rng = np.random.default_rng(seed)
+    shape = (90, 120)
+    yy, xx = np.mgrid[: shape[0], : shape[1]]
+    masks = [
+        (yy - rng.uniform(0, 90)) ** 2 + (xx - rng.uniform(0, 120)) ** 2 < rng.uniform(10, 50) ** 2
+        for _ in range(5)
+    ]
+    labels = labels_from_masks(masks)
+    k = int(rng.integers(0, 5))
+    left = masks[:k] + masks[k + 1 :]
+    np.testing.assert_array_equal(
+        labels_without(labels, left, k + 1, masks[k]), labels_from_masks(left)
+    )

@@ -480,3 +480,33 @@ def test_cut_outs_worked_out_again_in_a_job_still_land_in_the_order_they_came(
     assert texts == ["Add object “Object 1”", "Paint “Object 1”", *["Cut out “Object 1”"] * 2]
     w.undo.undo()
     np.testing.assert_array_equal(target, first)
+
+
+def test_removing_or_hiding_an_object_relabels_what_it_held_only(qapp, monkeypatch):
+    import dataclasses
+
+    from pencilstudio.core import objects as core_objects
+    from pencilstudio.core.objects import SceneObject
+    from pencilstudio.gui.document import Document
+
+    doc = Document()
+    doc.set_photo(np.zeros((H, W, 3), np.float32))
+    shapes = [disc(100, 100, 60), disc(200, 120, 50), disc(150, 60, 40), disc(160, 150, 45)]
+    doc.set_objects(SceneObject(f"o{i}", (9, 9, 9), i != 0, m) for i, m in enumerate(shapes))
+    sizes = []
+    real = core_objects.labels_from_masks
+    monkeypatch.setattr(
+        core_objects, "labels_from_masks", lambda m, *a: sizes.append(m[0].shape) or real(m, *a)
+    )
+
+    def whole():
+        objects = doc.objects
+        return real([o.mask for o in objects], [o.visible for o in objects])
+
+    objects = doc.objects
+    doc.set_objects(objects[:2] + objects[3:])  # remove the third (rank 2 of 3 shown)
+    np.testing.assert_array_equal(doc.labels, whole())
+    hidden = doc.objects[2]
+    doc.set_objects(doc.objects[:2] + (dataclasses.replace(hidden, visible=False),))
+    np.testing.assert_array_equal(doc.labels, whole())
+    assert (H, W) not in sizes  # never every mask again, at full size
