@@ -405,8 +405,8 @@ class Document(QObject):
             self._start_copy()  # (those that came due meanwhile, or the calls waiting)
 
         def failed(message: str) -> None:
-            self._copying = False
-            if self._then:  # (the snapshot copies what it must itself)
+            self._copying = False  # (a snapshot copies what it finds missing itself)
+            if self._then:  # (an invert or autosave waited for it: it does not happen)
                 self._then = []
                 self.jobs.failed.emit(message)
 
@@ -442,7 +442,7 @@ class Document(QObject):
         # (the first ones keep their ranks)
         same_ranks = all(a is b for a, b in zip(old, shown, strict=False))
         if labels is None and box is None and self.labels is not None and shown:
-            labels = self._labels_without(old, shown)
+            labels = self._labels_kept(old, shown)
         if labels is not None:
             self.labels = labels
         elif box is None or self.labels is None or not shown or not same_ranks:
@@ -452,13 +452,20 @@ class Document(QObject):
         self.revision["labels"] = next(_revisions)
         self.objectsChanged.emit(None)
 
-    def _labels_without(self, old: list, shown: list) -> np.ndarray | None:
-        """The labels when ``shown`` is ``old`` (the visible masks) less one, the rest
-        in order (an object removed or hidden): ranks shifted and the pixels it held,
-        not every mask again (13 -> 9 ms at 12 MP with 8 objects); else None."""
+    def _labels_kept(self, old: list, shown: list) -> np.ndarray | None:
+        """The labels after a list edit that keeps ``old`` (the visible masks before)
+        in order but for one object removed or hidden (ranks shifted, and the pixels
+        it held made again: 13 -> 9 ms at 12 MP with 8 objects) or for empty ones
+        added in front (the labels as they are); None after any other edit."""
         from pencilstudio.core.objects import labels_without
 
-        if len(shown) != len(old) - 1:
+        n = len(old)
+        if len(shown) > n and all(a is b for a, b in zip(old, shown, strict=False)):
+            kind = np.dtype(np.uint8 if len(shown) < 256 else np.uint16)  # (labels_from_masks)
+            if self.labels.dtype == kind and not any(m.any() for m in shown[n:]):
+                return self.labels
+            return None
+        if len(shown) != n - 1:
             return None
         pairs = enumerate(zip(old, shown, strict=False))
         k = next((i for i, (a, b) in pairs if a is not b), len(shown))

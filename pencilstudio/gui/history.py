@@ -212,8 +212,8 @@ class History(QObject):
         ms while renders run, at 12 MP. Call it where nothing can land between it
         and the undo (``EditQueue.holding``)."""
         patches = [p for p in _held(command) if p.packed]
-        layer = getattr(command, "other", None) if isinstance(command, ReplacePaint) else None
-        if layer is None or isinstance(layer, np.ndarray):
+        layer = command.other if isinstance(command, ReplacePaint) else None
+        if isinstance(layer, np.ndarray):  # (not packed)
             layer = None
         if not patches and layer is None:
             return

@@ -151,12 +151,7 @@ class Objects(QObject):
         if self.document.image is None:
             return
         obj = self._new_object(name)
-        # an empty object in front changes no label: the labels stay (12 MP, 8 objects:
-        # 13 ms to make them again), unless their type changes (labels_from_masks)
-        labels, shown = self.document.labels, sum(o.visible for o in self.document.objects)
-        if labels is not None and labels.dtype == np.uint8 and shown + 1 >= 256:
-            labels = None
-        self._push(f"Add object “{obj.name}”", (*self.document.objects, obj), labels=labels)
+        self._push(f"Add object “{obj.name}”", (*self.document.objects, obj))
         self.set_current(len(self.document.objects) - 1)
 
     def remove(self, index: int | None = None) -> None:
@@ -363,8 +358,8 @@ class Objects(QObject):
                 self._push(f"Cut out “{obj.name}”", new, cut.patch, cut.labels)
                 self.set_current(len(new) - 1)
             else:
-                name = self.document.objects[cut.index].name
-                self._push_pixels(f"Cut out “{name}”", cut.patch, cut.labels)
+                into = self.document.objects[cut.index].name
+                self._push_pixels(f"Cut out “{into}”", cut.patch, cut.labels)
         self.cutDone.emit()
 
 
