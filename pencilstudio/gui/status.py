@@ -1,4 +1,7 @@
-"""The status bar: render progress per stage, image size, zoom, last render time."""
+"""The status bar: render progress per stage, image size, zoom, last render time.
+
+A save or an export owns the progress bar while it runs: a preview render's
+stages and frames landing meanwhile do not take it over or hide it."""
 
 from __future__ import annotations
 
@@ -21,6 +24,7 @@ class StatusBar(QStatusBar):
         self.progress.setMaximumHeight(14)
         self.progress.setTextVisible(False)
         self.progress.hide()
+        self._work = False  # a save or an export is running
         self.size = QLabel()
         self.zoom = QLabel()
         self.timing = QLabel()
@@ -38,11 +42,16 @@ class StatusBar(QStatusBar):
 
     def show_progress(self, channel: str, stage: str, done: int, total: int) -> None:
         """A render's progress: which one, its stage."""
-        self.show_work(f"{_CHANNEL[channel]}: {stage}", done, total)
+        if not self._work:
+            self._show(f"{_CHANNEL[channel]}: {stage}", done, total)
 
     def show_work(self, what: str, done: int, total: int) -> None:
-        """How far some work is, a bar while it runs (a render, a save, an export);
-        a total of 0: running, length unknown; ``done == total``: it ended."""
+        """How far a save or an export is, a bar while it runs; a total of 0:
+        running, length unknown; ``done == total``: it ended."""
+        self._work = not (total and done >= total)
+        self._show(what, done, total)
+
+    def _show(self, what: str, done: int, total: int) -> None:
         if total and done >= total:
             self.stage.clear()
             self.progress.hide()
@@ -56,8 +65,9 @@ class StatusBar(QStatusBar):
         self._times[frame.channel] = frame.seconds
         parts = [f"{_CHANNEL[c].lower()} {_format(s)}" for c, s in self._times.items()]
         self.timing.setText("Render: " + " · ".join(parts))
-        self.stage.setText(f"{_CHANNEL[frame.channel]} ready")
-        self.progress.hide()
+        if not self._work:
+            self.stage.setText(f"{_CHANNEL[frame.channel]} ready")
+            self.progress.hide()
 
     def set_image_size(self, width: int, height: int) -> None:
         self.size.setText(f"{width} × {height} px ({width * height / 1e6:.1f} MP)")

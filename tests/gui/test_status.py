@@ -1,0 +1,30 @@
+import numpy as np
+
+from pencilstudio.gui.status import StatusBar
+from pencilstudio.gui.worker import Frame
+
+
+def _frame(channel="preview"):
+    image = np.zeros((2, 2, 4), np.uint8)
+    return Frame(channel, 1, "drawing", image, image, {}, seconds=0.25)
+
+
+def test_an_export_keeps_its_bar_while_a_preview_renders_and_lands(qtbot):
+    status = StatusBar()
+    qtbot.addWidget(status)
+    status.show()
+    status.show_work("Exporting drawing.psd: layers", 2, 6)
+    status.show_progress("preview", "tone", 3, 4)  # a preview render meanwhile
+    assert status.progress.isVisible()
+    assert (status.progress.value(), status.progress.maximum()) == (2, 6)
+    status.show_progress("preview", "drawing", 4, 4)
+    status.show_frame(_frame())
+    assert status.progress.isVisible()
+    assert status.stage.text() == "Exporting drawing.psd: layers (2/6)"
+    assert "preview 250 ms" in status.timing.text()  # its time is still shown
+    status.show_work("Exporting drawing.psd", 1, 1)
+    assert not status.progress.isVisible() and status.stage.text() == ""
+    status.show_progress("preview", "tone", 1, 4)  # a render after it has the bar again
+    assert status.progress.isVisible() and status.stage.text() == "Preview: tone (1/4)"
+    status.show_frame(_frame())
+    assert not status.progress.isVisible() and status.stage.text() == "Preview ready"
