@@ -415,8 +415,9 @@ class Lateness:
         return max(self.longest, 0.0)
 
 
-def print_times(rows: dict, width: int = 38) -> None:
+def print_times(rows: dict) -> None:
     """``rows`` (name -> milliseconds) as a table of medians and maxima."""
+    width = max(map(len, rows), default=0)
     print(f"| {'':{width}} | median | max |")
     print(f"|{'-' * (width + 2)}|--------|-----|")
     for name, times in rows.items():

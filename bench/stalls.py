@@ -6,9 +6,10 @@ Each handler is timed where it runs, on the GUI thread of the real window
 (offscreen): the press and the mouse moves of the object brush and of a 2000 px
 rho brush, an autosave's tick, asking for the invert of rho and applying it,
 undoing and redoing the invert, asking for an invert right after undoing one (its
-layer put back whole, not yet copied for snapshots), and undoing an invert three
-steps back, its layer packed by the history: by the stack (the swap unpacks it)
-and by the Undo action
+layer put back whole, not yet copied for snapshots), an invert or an autosave
+right after a 2000 px rho stroke across the photo (too many tiles edited to copy
+on the GUI thread), and undoing an invert three steps back, its layer packed by
+the history: by the stack (the swap unpacks it) and by the Undo action
 (a job unpacks it while the event loop turns: the row is the longest the loop was
 held, :class:`interactive.Lateness`), then rectangle cut-outs into a new object in
 front of the ones before (the longest the loop was held from the rectangle to the
@@ -128,6 +129,31 @@ def main() -> int:
         soon.append(timed(window.invert_rho))
         bench.spin(lambda i=index: window.undo.index() > i)
         bench.idle()
+
+    def sweep():  # a 2000 px rho stroke across the photo: half its tiles or more edited
+        window.brush.update(size=2000, hardness=0.5)
+        window.set_tool("min")
+        left = Qt.MouseButton.LeftButton
+        bench.mouse(QEvent.Type.MouseButtonPress, canvas.to_widget(QPointF(0.1 * w, h / 2)), left)
+        for k in range(1, 9):
+            p = canvas.to_widget(QPointF((0.1 + 0.1 * k) * w, h / 2))
+            bench.mouse(QEvent.Type.MouseMove, p, left)
+            bench.pause(0.02)
+        bench.mouse(QEvent.Type.MouseButtonRelease, p, Qt.MouseButton.NoButton)
+        bench.idle()
+        window.set_tool("navigate")
+
+    swept_inverts, swept_ticks = [], []
+    for _ in range(args.repeats):
+        sweep()
+        index = window.undo.index()
+        swept_inverts.append(timed(window.invert_rho))
+        bench.spin(lambda i=index: window.undo.index() > i)
+        bench.idle()
+        sweep()
+        swept_ticks.append(timed(window.autosave.tick))
+        bench.spin(lambda: window.autosave.up_to_date)
+        bench.idle()
     lateness = Lateness(tick_ms=1)
     history.PACK_ABOVE = 0  # (packed however small the photo: what is timed is the unpacking)
     far = {"swap": [], "action": []}  # an invert three steps back: its layer packed (History)
@@ -191,6 +217,8 @@ def main() -> int:
     rows["undo invert"] = undos
     rows["redo invert"] = redos
     rows["invert right after undoing one"] = soon
+    rows["invert right after a 2000 px stroke"] = swept_inverts
+    rows["autosave tick right after a 2000 px stroke"] = swept_ticks
     rows["undo invert 3 back: swap"] = far["swap"]
     rows["undo invert 3 back: Undo"] = far["action"]
 
@@ -199,7 +227,7 @@ def main() -> int:
     rows["redo cut-out"] = cut_redos
     rows["hide object"] = hides
     print(f"\n{args.megapixels:g} MP ({w} x {h}), milliseconds on the GUI thread")
-    print_times(rows, width=32)
+    print_times(rows)
     window.undo.setClean()
     window.close()
     return 0

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 from PySide6.QtCore import QObject, QTimer, Signal
 
-from pencilstudio.core.brush import Box, tile_box, tiles_of
+from pencilstudio.core.brush import TILE, Box, tile_box, tiles_of
 from pencilstudio.core.objects import SceneObject
 from pencilstudio.core.params import Params
 from pencilstudio.core.pipeline import Sources
@@ -30,6 +30,9 @@ _revisions = itertools.count(1)
 
 #: a layer put back whole is copied for snapshots once the layers stay put this long (ms)
 COPY_AFTER_MS = 300
+#: a snapshot copies the tiles edited since the last one on the GUI thread up to this
+#: many bytes (3-15 ms at 12 MP, idle to busy); more, and a job copies the layer first
+GUI_COPY_BYTES = 16 << 20
 
 
 @dataclasses.dataclass(frozen=True)
@@ -107,8 +110,12 @@ class _Mirror:
         return mirror
 
     def ready(self, layer: np.ndarray) -> bool:
-        """Whether :meth:`take` costs only the tiles edited since the last copy."""
-        return self.copy is not None and self._layer() is layer and self._dirty is not None
+        """Whether :meth:`take` costs only the tiles edited since the last copy, and
+        those are at most :data:`GUI_COPY_BYTES` (a big stroke's are not)."""
+        if self.copy is None or self._layer() is not layer or self._dirty is None:
+            return False
+        pixel = layer.nbytes // max(layer.shape[0] * layer.shape[1], 1)
+        return len(self._dirty) * TILE * TILE * pixel <= GUI_COPY_BYTES
 
     def edited(self, box: Box | None) -> None:
         if (self.copy is None and not self.building) or self._dirty is None:

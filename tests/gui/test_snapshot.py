@@ -314,3 +314,32 @@ def test_an_invert_right_after_undoing_one_waits_for_the_jobs_copy(opened, qtbot
     qtbot.waitUntil(lambda: not w.edits.waiting and len(ready) == 2, timeout=20000)
     assert ready == [True, True]
     np.testing.assert_array_equal(doc.paint, first)
+
+
+def test_a_big_stroke_since_the_last_snapshot_is_copied_by_a_job(qtbot, monkeypatch):
+    """The tiles a big brush stroke edited are too many to copy on the GUI thread
+    (60-120 ms for a whole paint layer at 12 MP): an invert or autosave then waits
+    for a job's copy of the layer, as after an undo put a layer back whole."""
+    import pencilstudio.gui.document as document
+
+    jobs = HeldJobs()
+    doc = Document(jobs=jobs)
+    doc.set_photo(np.zeros((300, 420, 3), np.float32))
+    doc.ensure_paint()
+    tile = 128 * 128 * doc.paint.nbytes // (300 * 420)  # (bytes of one tile of it)
+    monkeypatch.setattr(document, "GUI_COPY_BYTES", 4 * tile)
+    stroke(doc, [(60, 60)])  # 1 tile
+    assert doc.copies_ready()
+    check(doc, doc.snapshot())
+    stroke(doc, [(20, 150), (400, 150)], radius=40)  # across 8 tiles
+    assert not doc.copies_ready()
+    called = []
+    doc.copy_now(lambda: called.append(doc.copies_ready()))
+    work, done = jobs.queued.pop()
+    (copy,) = work()
+    stroke(doc, [(300, 260)])  # painted while the job read the layer: 1 tile
+    made = weakref.ref(copy)
+    done([copy])
+    del copy
+    assert called == [True] and not jobs.queued
+    check_the_jobs_copy(doc, made)
