@@ -30,7 +30,7 @@ from pencilstudio.gui.document import Document
 from pencilstudio.gui.files import Files
 from pencilstudio.gui.focus import KeyGuard
 from pencilstudio.gui.history import History
-from pencilstudio.gui.jobs import Jobs
+from pencilstudio.gui.jobs import Jobs, one_opencv_thread
 from pencilstudio.gui.objects import Objects
 from pencilstudio.gui.painting import TARGETS, BrushSettings, Painter
 from pencilstudio.gui.panels.mask import MaskPanel
@@ -88,6 +88,7 @@ class MainWindow(QMainWindow):
         self.last_error: QMessageBox | None = None
         self._discarding = False  # closing without saving, as answered
         self.store = Store(settings if settings is not None else QSettings())
+        one_opencv_thread()  # (before the first render)
         self.jobs = Jobs(self, epoch=lambda: self.document.revision["image"])
         self.document = doc = Document(self._saved_params(), self, jobs=self.jobs)
         self.undo = undo = QUndoStack(self)
