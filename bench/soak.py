@@ -26,7 +26,7 @@ At the end, once the renders have settled:
 It records exceptions (``sys.excepthook``, logging, the window's error boxes),
 Qt warnings (``qInstallMessageHandler``), resident memory (VmRSS after 25, 50,
 75 and 100 % of the edits, and the peak: VmHWM without the soak's own fresh
-renders, see :class:`PeakMeter`) and the longest stall of the GUI thread (a
+renders, see :class:`PeakMeter`, with the edit it was last raised in) and the longest stall of the GUI thread (a
 10 ms timer's lateness) with the edit kind that was running, and prints one
 summary line. The exit status is 1 when a check fails: a drawing off by more
 than one level, an exception, a warning, or the optional ``--max-rss-mb`` /
@@ -575,6 +575,7 @@ class Summary:
     exceptions: list
     warnings: list
     peak_rss_mb: float
+    peak_kind: str  # the edit during which the peak was last raised
     peak_has_checks: bool  # the kernel's peak could not be reset after the checks
     rss_mb: list  # VmRSS after 25, 50, 75, 100 % of the edits
     stall_ms: float
@@ -607,7 +608,7 @@ class Summary:
             f"soak seed={self.seed} mp={self.megapixels:g} edits={self.edits} "
             f"exact={'yes' if self.exact else 'NO'} maxdiff={diffs} "
             f"exceptions={len(self.exceptions)} warnings={len(self.warnings)} "
-            f"problems={len(self.problems)} peak_rss_mb={self.peak_rss_mb:.0f}"
+            f"problems={len(self.problems)} peak_rss_mb={self.peak_rss_mb:.0f} ({self.peak_kind})"
             f"{' (with the checks)' if self.peak_has_checks else ''} "
             f"rss_mb_25/50/75/100={rss} stall_ms={self.stall_ms:.0f} ({self.stall_kind}) "
             f"time_s={self.seconds:.0f}"
@@ -1174,6 +1175,7 @@ def run(
     app = QApplication.instance() or QApplication([])
     QStandardPaths.setTestModeEnabled(True)  # never the user's folders
     started = time.perf_counter()
+    peak_kind = "opening"
     with contextlib.ExitStack() as stack:
         if folder is None:
             folder = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="soak-")))
@@ -1209,6 +1211,7 @@ def run(
             if sampler is not None:
                 sampler.start()
             meter.start()
+            hwm = status_mb("VmHWM")
             for n in range(1, edits + 1):
                 kind = kinds.choices(names, weights)[0]
                 # each edit draws from its own generator: what one edit draws may depend
@@ -1217,6 +1220,8 @@ def run(
                 meter.kind = kind
                 driver.edit(kind)
                 driver.gap()
+                if status_mb("VmHWM") > hwm:  # (a job it started may raise it later)
+                    peak_kind, hwm = kind, status_mb("VmHWM")
                 if window.last_error is not None:  # recorded; the user closes it
                     window.last_error.close()
                     window.last_error = None
@@ -1228,6 +1233,8 @@ def run(
             window.set_view("drawing")  # what the checks compare
             driver.settle()
             meter.stop()
+            if status_mb("VmHWM") > hwm:
+                peak_kind = "settling after the edits"
             peak = driver.peak.mb()
             final = fresh_drawing(document)
             diffs["final"] = max_diff(driver.shown_drawing(), final)
@@ -1276,6 +1283,7 @@ def run(
         exceptions=recorder.exceptions,
         warnings=recorder.warnings,
         peak_rss_mb=peak,
+        peak_kind=peak_kind,
         peak_has_checks=not driver.peak.resets,
         rss_mb=rss,
         stall_ms=meter.longest,
