@@ -181,6 +181,28 @@ def labels_without(
     return out
 
 
+def labels_moved(
+    labels: np.ndarray, shown: Sequence[np.ndarray], ranks: Sequence[int], moved: np.ndarray
+) -> np.ndarray | None:
+    """The labels once one visible object (its mask ``moved``) is moved in depth,
+    as a new array: ``shown`` are the visible masks in their new order, and the
+    object of rank r before has rank ``ranks[r]`` now (``ranks[0]`` is 0). Only
+    where ``moved`` lies can the nearest object change: outside its bounding box
+    the ranks are mapped, inside it the labels are made again. None for uint16
+    labels (made again whole).
+    """
+    if labels.dtype != np.uint8:
+        return None
+    lut = np.arange(256, dtype=np.uint8)
+    lut[: len(ranks)] = ranks
+    out = cv2.LUT(labels, lut)
+    box = bounding_box(moved)
+    if box is not None:
+        y0, y1, x0, x1 = box
+        out[y0:y1, x0:x1] = labels_from_masks([m[y0:y1, x0:x1] for m in shown])
+    return out
+
+
 def labels_in_box(
     masks: Sequence[np.ndarray],
     visible: Sequence[bool],

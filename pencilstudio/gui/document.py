@@ -461,12 +461,23 @@ class Document(QObject):
 
     def _labels_kept(self, old: list, shown: list) -> np.ndarray | None:
         """The labels after a list edit that keeps ``old`` (the visible masks before)
-        in order but for one object removed or hidden (ranks shifted, and the pixels
-        it held made again: 13 -> 9 ms at 12 MP with 8 objects) or for empty ones
-        added in front (the labels as they are); None after any other edit."""
-        from pencilstudio.core.objects import labels_without
+        in order (a rename, a colour, a move past hidden ones: the labels as they
+        are) but for one object removed or hidden (ranks shifted, and the pixels it
+        held made again: 13 -> 9 ms at 12 MP with 8 objects), one moved in depth
+        (ranks mapped, and its box made again), or empty ones added in front (the
+        labels as they are); None after any other edit."""
+        from pencilstudio.core.objects import labels_moved, labels_without
 
         n = len(old)
+        if len(shown) == n:
+            ids = [id(m) for m in shown]
+            if ids == [id(m) for m in old]:
+                return self.labels
+            i = _moved([id(m) for m in old], ids)
+            if i is None:
+                return None
+            ranks = [0] + [ids.index(id(m)) + 1 for m in old]
+            return labels_moved(self.labels, shown, ranks, old[i])
         if len(shown) > n and all(a is b for a, b in zip(old, shown, strict=False)):
             kind = np.dtype(np.uint8 if len(shown) < 256 else np.uint16)  # (labels_from_masks)
             if self.labels.dtype == kind and not any(m.any() for m in shown[n:]):
@@ -487,18 +498,28 @@ class Document(QObject):
         worker may still be reading the old one. ``labels``: those already made
         (:func:`~pencilstudio.core.objects.labels_in_box` in a job).
         """
-        from pencilstudio.core.objects import labels_in_box
+        from pencilstudio.core.objects import labels_from_masks, labels_in_box
 
-        if box is None or self.labels is None:
-            self.set_objects(self.objects)
-            return
-        masks = [o.mask for o in self.objects]
+        masks, visible = [o.mask for o in self.objects], [o.visible for o in self.objects]
         self._edited(masks, box)
-        if labels is None:
-            labels = labels_in_box(masks, [o.visible for o in self.objects], self.labels, box)
+        if box is None or self.labels is None:  # (made again whole)
+            labels, box = labels_from_masks(masks, visible), None
+        elif labels is None:
+            labels = labels_in_box(masks, visible, self.labels, box)
         self.labels = labels
         self.revision["labels"] = next(_revisions)
         self.objectsChanged.emit(box)
+
+
+def _moved(old: list, new: list) -> int | None:
+    """i when ``new`` is ``old`` with its item at i moved elsewhere, else None."""
+    k = next((i for i, (a, b) in enumerate(zip(old, new, strict=True)) if a != b), None)
+    if k is None:
+        return None
+    for item in (old[k], new[k]):  # (moved nearer, or farther)
+        if [a for a in old if a != item] == [b for b in new if b != item]:
+            return old.index(item)
+    return None
 
 
 def _writable(obj):

@@ -323,3 +323,25 @@ def test_labels_without_an_object_are_those_made_again(seed):
     np.testing.assert_array_equal(
         labels_without(labels, left, k + 1, masks[k]), labels_from_masks(left)
     )
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_labels_with_an_object_moved_in_depth_are_those_made_again(seed):
+    from pencilstudio.core.objects import labels_moved
+
+    rng = np.random.default_rng(seed)
+    shape = (90, 120)
+    yy, xx = np.mgrid[: shape[0], : shape[1]]
+    masks = [
+        (yy - rng.uniform(0, 90)) ** 2 + (xx - rng.uniform(0, 120)) ** 2 < rng.uniform(10, 50) ** 2
+        for _ in range(5)
+    ]
+    labels = labels_from_masks(masks)
+    i, j = rng.choice(5, 2, replace=False)
+    order = [k for k in range(5) if k != i]
+    order.insert(j, i)
+    shown = [masks[k] for k in order]
+    ranks = [0] + [order.index(k) + 1 for k in range(5)]
+    np.testing.assert_array_equal(
+        labels_moved(labels, shown, ranks, masks[i]), labels_from_masks(shown)
+    )

@@ -510,3 +510,39 @@ def test_removing_or_hiding_an_object_relabels_what_it_held_only(qapp, monkeypat
     doc.set_objects(doc.objects[:2] + (dataclasses.replace(hidden, visible=False),))
     np.testing.assert_array_equal(doc.labels, whole())
     assert (H, W) not in sizes  # never every mask again, at full size
+
+
+def test_moving_an_object_in_depth_relabels_its_box_only(doc_window, qtbot, monkeypatch):
+    """A move (and its undo) maps the ranks and makes the labels again where the
+    moved object lies; a rename or a move past a hidden object keeps them."""
+    from pencilstudio.core import objects as core_objects
+
+    w = doc_window
+    shapes = [disc(100, 100, 60), disc(200, 120, 50), disc(150, 60, 40), disc(160, 150, 45)]
+    for shape in shapes:
+        w.objects.add()
+        w.document.objects[-1].mask[:] = shape
+    w.document.masks_edited(None)
+    w.objects.set_visible(1, False)
+    sizes = []
+    real = core_objects.labels_from_masks
+    monkeypatch.setattr(
+        core_objects, "labels_from_masks", lambda m, *a: sizes.append(m[0].shape) or real(m, *a)
+    )
+
+    def check():
+        objects = w.document.objects
+        whole = real([o.mask for o in objects], [o.visible for o in objects])
+        np.testing.assert_array_equal(w.document.labels, whole)
+
+    for index, to in ((3, 0), (0, 2), (2, 3)):
+        w.objects.move(index, to)
+        check()
+    for _ in range(3):
+        w.undo.undo()
+        check()
+    labels = w.document.labels
+    w.objects.move(0, 1)  # past the hidden one: shown in the same order
+    w.objects.rename(0, "renamed")
+    assert w.document.labels is labels
+    assert (H, W) not in sizes  # never every mask again, at full size
