@@ -26,11 +26,11 @@ At the end, once the renders have settled:
 It records exceptions (``sys.excepthook``, logging, the window's error boxes),
 Qt warnings (``qInstallMessageHandler``), resident memory (VmRSS after 25, 50,
 75 and 100 % of the edits, and the peak: VmHWM without the soak's own fresh
-renders, see :class:`PeakMeter`, with the edit it was last raised in) and the longest stall of the GUI thread (a
-10 ms timer's lateness) with the edit kind that was running, and prints one
-summary line. The exit status is 1 when a check fails: a drawing off by more
-than one level, an exception, a warning, or the optional ``--max-rss-mb`` /
-``--max-stall-ms`` limits exceeded.
+renders, see :class:`PeakMeter`, with the edit it was last raised in) and the
+longest stall of the GUI thread (a 10 ms timer's lateness) with the edit kind
+that was running, and prints one summary line. The exit status is 1 when a
+check fails: a drawing off by more than one level, an exception, a warning, or
+the optional ``--max-rss-mb`` / ``--max-stall-ms`` limits exceeded.
 
 Only ``random.Random`` and ``numpy.random.default_rng`` seeded from ``seed`` draw
 the edits and the photo's noise: the kinds from one generator, each edit's
