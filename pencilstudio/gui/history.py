@@ -20,6 +20,7 @@ from __future__ import annotations
 import functools
 
 import numpy as np
+import shiboken6
 from PySide6.QtCore import QObject, QTimer
 from PySide6.QtGui import QUndoStack
 
@@ -32,6 +33,10 @@ NEAR = 2
 PACK_ABOVE = 32 << 20
 #: the stack settles this long (ms) before a job looks at it
 SETTLE_MS = 250
+#: far steps kept as arrays up to this many bytes before a job packs them without
+#: waiting for the stack to settle: an undo burst unpacks step after step (it held
+#: 1 GB of arrays, two thirds of the way through 20 undos of 12 MP edits)
+BURST_BYTES = 256 << 20
 
 
 @functools.cache
@@ -132,7 +137,15 @@ class History(QObject):
         stack.indexChanged.connect(self._moved)
 
     def _moved(self, _index: int) -> None:
+        if not shiboken6.isValid(self.stack):  # (cleared as it goes)
+            return
         self._timer.start()
+        if self._bursting():
+            self.update()
+
+    def _bursting(self) -> bool:
+        """Whether the far steps keep over :data:`BURST_BYTES` as arrays (an undo burst)."""
+        return self._split()[2] > self._unpackable + BURST_BYTES
 
     def _commands(self):
         return (self.stack.command(i) for i in range(self.stack.count()))
@@ -146,6 +159,14 @@ class History(QObject):
     def plan(self) -> tuple[list, list]:
         """What to convert now: ([(patch, packed or unpacked)],
         [(ReplacePaint, its layer, packed or unpacked)])."""
+        near, far, far_raw = self._split()
+        if far_raw <= self._unpackable + PACK_ABOVE:
+            return near
+        return near[0] + far[0], near[1] + far[1]
+
+    def _split(self) -> tuple[tuple, tuple, int]:
+        """(near, far, far_raw): what to unpack near the undo index, what to pack
+        far from it (as :meth:`plan`), and the bytes far steps keep as arrays."""
         index = self.stack.index()
         near, far, far_raw = ([], []), ([], []), 0
         for i, command in enumerate(self._commands()):
@@ -163,9 +184,7 @@ class History(QObject):
                 elif not is_near and isinstance(layer, np.ndarray):
                     far[1].append((command, layer, packed))
                     far_raw += layer.nbytes
-        if far_raw <= self._unpackable + PACK_ABOVE:
-            return near
-        return near[0] + far[0], near[1] + far[1]
+        return near, far, far_raw
 
     def update(self) -> None:
         """Start a job for :meth:`plan`, or look again later while one runs."""
@@ -198,6 +217,8 @@ class History(QObject):
                 elif convert is packed and value is layer:
                     left += layer.nbytes
             self._unpackable = left
+            if self._bursting():  # (the steps it went past meanwhile)
+                self.update()
 
         def failed(_message):
             self._busy = False

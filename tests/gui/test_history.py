@@ -214,3 +214,26 @@ def test_undo_and_redo_unpack_what_the_step_keeps_in_a_job_and_in_order(
     for i in range(1, 6):
         w.redo_action.trigger()
         np.testing.assert_array_equal(w.document.paint, paints[i])
+
+
+def test_an_undo_burst_packs_the_steps_it_leaves_behind_as_it_goes(
+    make_window, photo, qtbot, ui, monkeypatch
+):
+    """Each undo unpacks the step it comes to; the steps a burst leaves far behind
+    are packed again while it goes on, not only once the stack settles (12 MP
+    edits held 1 GB of arrays in a burst)."""
+    monkeypatch.setattr(history, "PACK_ABOVE", 0)
+    monkeypatch.setattr(history, "SETTLE_MS", 600_000)  # (the stack never settles here)
+    w = make_window()
+    ui.wait_frames(qtbot, w, lambda: w.open_photo(photo))
+    w.brush.update(size=40, hardness=1.0, opacity=1.0)
+    for y in range(150, 750, 100):
+        stroke(w, qtbot, ui, y)
+    w.history.update()  # (as the stack settles)
+    qtbot.waitUntil(lambda: sum(p for _, p in states(w)) == 6 - NEAR)
+    monkeypatch.setattr(history, "BURST_BYTES", 0)  # (none may wait)
+    for _ in range(6):
+        w.undo_action.trigger()  # (each unpacks the step in a job first)
+    assert w.undo.index() == 0
+    near_then_far = [False] * NEAR + [True] * (6 - NEAR)
+    qtbot.waitUntil(lambda: [p for _, p in states(w)] == near_then_far, timeout=10000)
