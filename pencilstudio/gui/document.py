@@ -448,7 +448,7 @@ class Document(QObject):
         shown = [o.mask for o in self.objects if o.visible]
         # (the first ones keep their ranks)
         same_ranks = all(a is b for a, b in zip(old, shown, strict=False))
-        if labels is None and box is None and self.labels is not None and shown:
+        if labels is None and box is None and shown:
             labels = self._labels_kept(old, shown)
         if labels is not None:
             self.labels = labels
@@ -465,10 +465,14 @@ class Document(QObject):
         are) but for one object removed or hidden (ranks shifted, and the pixels it
         held made again: 13 -> 9 ms at 12 MP with 8 objects), one moved in depth
         (ranks mapped, and its box made again), or empty ones added in front (the
-        labels as they are); None after any other edit."""
+        labels as they are, or zeros for the first); None after any other edit."""
         from pencilstudio.core.objects import labels_moved, labels_without
 
         n = len(old)
+        if self.labels is None:  # (none shown before: empty ones added, all zeros)
+            if n or any(m.any() for m in shown):
+                return None
+            return np.zeros(shown[0].shape, np.uint8 if len(shown) < 256 else np.uint16)
         if len(shown) == n:
             ids = [id(m) for m in shown]
             if ids == [id(m) for m in old]:

@@ -546,3 +546,19 @@ def test_moving_an_object_in_depth_relabels_its_box_only(doc_window, qtbot, monk
     w.objects.rename(0, "renamed")
     assert w.document.labels is labels
     assert (H, W) not in sizes  # never every mask again, at full size
+
+
+def test_the_first_empty_object_gets_labels_of_zeros_without_a_rebuild(doc_window, monkeypatch):
+    from pencilstudio.core import objects as core_objects
+
+    w = doc_window
+    calls = []
+    real = core_objects.labels_from_masks
+    monkeypatch.setattr(
+        core_objects, "labels_from_masks", lambda m, *a: calls.append(m[0].shape) or real(m, *a)
+    )
+    assert w.document.labels is None
+    w.objects.add()
+    labels = w.document.labels
+    assert labels.dtype == np.uint8 and labels.shape == (H, W) and not labels.any()
+    assert (H, W) not in calls
