@@ -40,6 +40,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from pencilstudio import engine  # noqa: E402
 from pencilstudio.core.params import Params  # noqa: E402
+from pencilstudio.gui.app import freeze_startup_objects  # noqa: E402
 from pencilstudio.gui.main_window import MainWindow  # noqa: E402
 
 BUDGET_MS = {
@@ -220,6 +221,7 @@ def start_editor(megapixels: float, prefix: str, noise: float = 0.0, **options):
     window = MainWindow(
         QSettings(str(folder / "settings.ini"), QSettings.Format.IniFormat), **options
     )
+    freeze_startup_objects()  # (as the editor's start does)
     window.resize(1280, 820)
     window.show()
     return window, Bench(app, window), photo

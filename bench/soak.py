@@ -48,6 +48,7 @@ import argparse
 import collections
 import contextlib
 import dataclasses
+import gc
 import logging
 import math
 import os
@@ -1170,6 +1171,7 @@ def run(
     ``sample_stalls`` keeps what the GUI thread did during stalls over 80 ms
     (:class:`StallSampler`, in the summary's ``sampler``).
     """
+    from pencilstudio.gui.app import freeze_startup_objects
     from pencilstudio.gui.main_window import MainWindow
 
     app = QApplication.instance() or QApplication([])
@@ -1186,6 +1188,7 @@ def run(
         window = MainWindow(
             settings, autosave_dir=folder / "autosave", presets_dir=folder / "presets"
         )
+        freeze_startup_objects()  # (as the editor's start does)
         sampler = StallSampler() if sample_stalls else None
         meter = StallMeter(sampler)
         driver = Driver(app, window, seed, meter, sizes=sizes)
@@ -1274,6 +1277,7 @@ def run(
             app.processEvents()
             window.deleteLater()
             app.processEvents()
+            gc.unfreeze()  # (the process as it was: a test runs the soak)
     return Summary(
         seed=seed,
         megapixels=megapixels,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import os
 import sys
 
@@ -25,6 +26,16 @@ def _icon() -> QIcon:
     return icon
 
 
+def freeze_startup_objects() -> None:
+    """Leave the objects made at start-up (modules, classes, the window and its
+    widgets: 110,000 of the 125,000 an editing session keeps) out of the garbage
+    collector's passes. A full pass holds the GIL, and so stops every thread, the
+    GUI thread too: 40-54 ms each in a 12 MP soak, 11-29 ms with them left out.
+    Call once, with the window made."""
+    gc.collect()
+    gc.freeze()
+
+
 def run(path=None) -> int:
     """Open the editor, on ``path`` if given; returns the exit code.
 
@@ -42,6 +53,7 @@ def run(path=None) -> int:
 
     app.setDesktopFileName(APP_ID)  # Wayland matches the menu entry and icon by this
     window = MainWindow()
+    freeze_startup_objects()
     window.show()
     if os.environ.get("PENCILSTUDIO_QUIT_AFTER_LOAD") == "1":
         _quit_after_load(app, window, path)

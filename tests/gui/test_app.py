@@ -1,10 +1,19 @@
 """``pencilstudio.gui.app.run``: the editor's entry point."""
 
+import gc
+
+import pytest
 from PySide6.QtCore import QSettings, QTimer
 from PySide6.QtWidgets import QApplication
 
 from pencilstudio.gui import app as app_module
 from pencilstudio.gui.main_window import MainWindow
+
+
+@pytest.fixture(autouse=True)
+def _unfreeze():
+    yield
+    gc.unfreeze()  # (run() leaves the start-up objects out of the collector's passes)
 
 
 def _run_until(qapp, path, tmp_path, done):
@@ -47,6 +56,7 @@ def test_run_opens_the_photo_and_returns_zero_when_closed(qapp, tmp_path, small_
     assert window is not None and window.windowTitle().startswith("astronaut.png")
     assert not any(t.isRunning() for t in window.renderer.threads.values())
     assert (tmp_path / "PencilStudio").exists()  # settings went to the temporary folder
+    assert gc.get_freeze_count() > 10_000  # the start-up objects: no full collector passes
 
 
 def test_run_on_a_missing_photo_says_why(qapp, tmp_path):
