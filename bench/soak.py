@@ -335,6 +335,9 @@ class StallSampler:
                 for ident, frame in frames.items()
                 if ident not in (self.gui_ident, threading.get_ident())
             }
+            # (let go of the frames before a read lets go of the GIL: a frame kept alive
+            # keeps its locals, and a painter outliving its paint event is a Qt warning)
+            del frames
             sleep = os.pread(wchan, 64, 0).decode() or "0"
             # every thread's times every 4th sample only: each read lets go of the
             # GIL, and getting it back can take a switch interval (5 ms) while the
