@@ -6,8 +6,8 @@ Each handler is timed where it runs, on the GUI thread of the real window
 (offscreen): the press and the mouse moves of the object brush and of a 2000 px
 rho brush, an autosave's tick, asking for the invert of rho and applying it,
 undoing and redoing the invert, asking for an invert right after undoing one (its
-layer put back whole, not yet copied for snapshots), an invert or an autosave
-right after a 2000 px rho stroke across the photo (too many tiles edited to copy
+layer put back whole, not yet copied for snapshots), an invert, an autosave or
+a save right after a 2000 px rho stroke across the photo (too many tiles edited to copy
 on the GUI thread), and undoing an invert three steps back, its layer packed by
 the history: by the stack (the swap unpacks it) and by the Undo action
 (a job unpacks it while the event loop turns: the row is the longest the loop was
@@ -143,7 +143,7 @@ def main() -> int:
         bench.idle()
         window.set_tool("navigate")
 
-    swept_inverts, swept_ticks = [], []
+    swept_inverts, swept_ticks, swept_saves = [], [], []
     for _ in range(args.repeats):
         sweep()
         index = window.undo.index()
@@ -153,6 +153,13 @@ def main() -> int:
         sweep()
         swept_ticks.append(timed(window.autosave.tick))
         bench.spin(lambda: window.autosave.up_to_date)
+        bench.idle()
+        sweep()
+        saved = []
+        window.files.saved.connect(saved.append)
+        swept_saves.append(timed(lambda: window.files.write_project(photo.with_suffix(".pencil"))))
+        bench.spin(lambda saved=saved: saved)
+        window.files.saved.disconnect(saved.append)
         bench.idle()
     lateness = Lateness(tick_ms=1)
     history.PACK_ABOVE = 0  # (packed however small the photo: what is timed is the unpacking)
@@ -219,6 +226,7 @@ def main() -> int:
     rows["invert right after undoing one"] = soon
     rows["invert right after a 2000 px stroke"] = swept_inverts
     rows["autosave tick right after a 2000 px stroke"] = swept_ticks
+    rows["save right after a 2000 px stroke"] = swept_saves
     rows["undo invert 3 back: swap"] = far["swap"]
     rows["undo invert 3 back: Undo"] = far["action"]
 

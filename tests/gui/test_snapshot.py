@@ -343,3 +343,38 @@ def test_a_big_stroke_since_the_last_snapshot_is_copied_by_a_job(qtbot, monkeypa
     del copy
     assert called == [True] and not jobs.queued
     check_the_jobs_copy(doc, made)
+
+
+@pytest.mark.parametrize("kind", ["project", "drawing", "layers"])
+def test_a_save_or_export_right_after_undoing_an_invert_waits_for_the_jobs_copy(
+    opened, qtbot, monkeypatch, tmp_path, kind
+):
+    """A save or an export takes its snapshot once a job has copied a layer put
+    back whole, not by copying it on the GUI thread, and writes that state."""
+    from pencilstudio.io.project import load_project
+
+    w, doc = opened, opened.document
+    doc.ensure_paint()
+    stroke(doc, [(100, 100), (400, 300)], radius=40)
+    painted = doc.paint.copy()
+    w.invert_rho()
+    qtbot.waitUntil(lambda: w.undo.index() == 1, timeout=20000)
+    w.undo.undo()  # (the layer before is back whole)
+    np.testing.assert_array_equal(doc.paint, painted)
+    ready = []
+    take = doc.snapshot
+    monkeypatch.setattr(doc, "snapshot", lambda: (ready.append(doc.copies_ready()), take())[1])
+    assert not doc.copies_ready()
+    files = w.files
+    path = tmp_path / {"project": "a.pencil", "drawing": "a.png", "layers": "a.ora"}[kind]
+    signal = files.saved if kind == "project" else files.exported
+    with qtbot.waitSignal(signal, timeout=30000):
+        if kind == "project":
+            files.write_project(path)
+        elif kind == "drawing":
+            files.export_drawing(path)
+        else:
+            files.export_layers(path)
+    assert ready == [True] and path.exists()
+    if kind == "project":
+        np.testing.assert_array_equal(load_project(path).rho_paint, painted)
