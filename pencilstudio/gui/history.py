@@ -108,6 +108,15 @@ def _held(command) -> list:
     return held() if held is not None else []
 
 
+def _convert(patches, layers) -> tuple[list, list]:
+    """The patches' values and the layers through their conversions (packed or
+    unpacked), for :meth:`History._keep`; it only reads, so a job may run it."""
+    return (
+        [(patch, convert, patch.converted(convert)) for patch, convert in patches],
+        [(command, layer, convert, convert(layer)) for command, layer, convert in layers],
+    )
+
+
 class History(QObject):
     """Keeps the undo steps far from the index packed, the near ones as arrays.
 
@@ -196,27 +205,9 @@ class History(QObject):
             return
         self._busy = True
 
-        def work():  # (reads only: the GUI thread keeps what is still current)
-            return (
-                [(patch, convert, patch.converted(convert)) for patch, convert in patches],
-                [(command, layer, convert, convert(layer)) for command, layer, convert in layers],
-            )
-
         def done(results):
             self._busy = False
-            left = 0  # far bytes left as arrays: they would not pack
-            for patch, convert, converted in results[0]:
-                patch.keep(converted)
-                if convert is packed and converted is not None:
-                    left += sum(v.nbytes for v in converted[1] if isinstance(v, np.ndarray))
-            for command, layer, convert, value in results[1]:
-                if command.other is layer and value is not layer:  # (not exchanged meanwhile)
-                    self._rebind(layer, value)
-                    command.other = value
-                    command.restore = self.restore
-                elif convert is packed and value is layer:
-                    left += layer.nbytes
-            self._unpackable = left
+            self._unpackable = self._keep(results)
             if self._bursting():  # (the steps it went past meanwhile)
                 self.update()
 
@@ -224,29 +215,56 @@ class History(QObject):
             self._busy = False
 
         # (unbound: a job of a stack since cleared still ends, and keeps nothing that matters)
-        self.jobs.run(work, done, failed, bound=False)
+        self.jobs.run(lambda: _convert(patches, layers), done, failed, bound=False)
+
+    def _keep(self, results) -> int:
+        """Put in what :func:`_convert` made (where it is still current); the far
+        bytes left as arrays (they would not pack)."""
+        left = 0
+        for patch, convert, converted in results[0]:
+            patch.keep(converted)
+            if convert is packed and converted is not None:
+                left += sum(v.nbytes for v in converted[1] if isinstance(v, np.ndarray))
+        for command, layer, convert, value in results[1]:
+            if command.other is layer and value is not layer:  # (not exchanged meanwhile)
+                self._rebind(layer, value)
+                command.other = value
+                command.restore = self.restore
+            elif convert is packed and value is layer:
+                left += layer.nbytes
+        return left
 
     def prepare(self, command) -> None:
         """Before ``command`` is undone or redone: what it keeps packed is unpacked
         by a job while the window goes on painting (``Jobs.result``: input waits),
         not by its swap on the GUI thread -- a whole layer takes 25 ms, and 50-130
         ms while renders run, at 12 MP. Call it where nothing can land between it
-        and the undo (``EditQueue.holding``)."""
+        and the undo (``EditQueue.holding``).
+
+        When the far steps keep over twice :data:`BURST_BYTES` as arrays (the
+        packing jobs fell behind a burst: under a load from other programs, 3.3 GB
+        at 12 MP), the same job packs them first: the undo waits, memory stays put."""
         patches = [p for p in _held(command) if p.packed]
         layer = command.other if isinstance(command, ReplacePaint) else None
         if isinstance(layer, np.ndarray):  # (not packed)
             layer = None
-        if not patches and layer is None:
+        _, far, far_raw = self._split()
+        if far_raw <= self._unpackable + 2 * BURST_BYTES:
+            far = ([], [])
+        if not patches and layer is None and not any(far):
             return
 
         def work():
+            packs = _convert(*far)
             forms = [(patch, patch.converted(unpacked)) for patch in patches]
-            return forms, None if layer is None else layer.unpack()
+            return forms, None if layer is None else layer.unpack(), packs
 
         try:
-            forms, value = self.jobs.result(work, quick=0.005)
+            forms, value, packs = self.jobs.result(work, quick=0.005)
         except Exception:  # (out of memory: the swap tries again, and says so)
             return
+        if any(far):
+            self._unpackable = self._keep(packs)
         for patch, form in forms:
             patch.keep(form)
         if value is not None and command.other is layer:

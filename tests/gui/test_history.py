@@ -237,3 +237,30 @@ def test_an_undo_burst_packs_the_steps_it_leaves_behind_as_it_goes(
     assert w.undo.index() == 0
     near_then_far = [False] * NEAR + [True] * (6 - NEAR)
     qtbot.waitUntil(lambda: [p for _, p in states(w)] == near_then_far, timeout=10000)
+
+
+def test_an_undo_waits_for_the_packing_once_the_far_steps_hold_too_much(
+    opened, qtbot, ui, monkeypatch
+):
+    """When the packing jobs fall behind a burst (other programs keep the cores
+    busy), an undo packs the far steps in its own job first: memory stays put."""
+    monkeypatch.setattr(history, "PACK_ABOVE", 0)
+    w = opened
+    w.brush.update(size=40, hardness=1.0, opacity=1.0)
+    for y in range(150, 750, 100):
+        stroke(w, qtbot, ui, y)
+    w.history.update()
+    qtbot.waitUntil(lambda: sum(p for _, p in states(w)) == 6 - NEAR)
+    monkeypatch.setattr(history, "BURST_BYTES", 0)
+    monkeypatch.setattr(w.history, "update", lambda: None)  # (the packing jobs never run)
+    last = w.document.paint.copy()
+    for _ in range(6):
+        w.undo_action.trigger()
+    assert w.undo.index() == 0
+    # at once: behind the index packed (but the step the last undo left), near it arrays
+    packed = [p for _, p in states(w)]
+    assert packed[:NEAR] == [False] * NEAR and sum(packed[NEAR:]) >= 6 - NEAR - 1
+    assert not w.document.paint[..., 1].any()
+    for _ in range(6):
+        w.redo_action.trigger()
+    np.testing.assert_array_equal(w.document.paint, last)  # (through the packed steps)
