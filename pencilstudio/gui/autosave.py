@@ -159,8 +159,7 @@ class Autosave(QObject):
         self.ticked.emit()
         if self._finished or self.busy or not self.files.unsaved or self.up_to_date:
             return
-        if not self.document.copies_ready():  # (a layer put in whole: copied in a job first)
-            self.document.copy_now(self.tick)
+        if self.document.copy_first(self.tick):
             return
         from pencilstudio.io.project import save_project
 

@@ -391,6 +391,16 @@ class Document(QObject):
         self._copy_timer.stop()
         self._start_copy()
 
+    def copy_first(self, then) -> bool:
+        """Whether a :meth:`snapshot` waits for a job's copies (a layer put back
+        whole, or a big stroke since the last one): if so, :meth:`copy_now` makes
+        them and calls ``then()``, which asks again (an invert, an autosave, a save
+        or an export)."""
+        if self.copies_ready():
+            return False
+        self.copy_now(then)
+        return True
+
     def _start_copy(self) -> None:
         if self._copying:  # (once it lands, what is due then)
             return
@@ -469,10 +479,11 @@ class Document(QObject):
         from pencilstudio.core.objects import labels_moved, labels_without
 
         n = len(old)
+        kind = np.dtype(np.uint8 if len(shown) < 256 else np.uint16)  # (labels_from_masks)
         if self.labels is None:  # (none shown before: empty ones added, all zeros)
             if n or any(m.any() for m in shown):
                 return None
-            return np.zeros(shown[0].shape, np.uint8 if len(shown) < 256 else np.uint16)
+            return np.zeros(shown[0].shape, kind)
         if len(shown) == n:
             ids = [id(m) for m in shown]
             if ids == [id(m) for m in old]:
@@ -483,7 +494,6 @@ class Document(QObject):
             ranks = [0] + [ids.index(id(m)) + 1 for m in old]
             return labels_moved(self.labels, shown, ranks, old[i])
         if len(shown) > n and all(a is b for a, b in zip(old, shown, strict=False)):
-            kind = np.dtype(np.uint8 if len(shown) < 256 else np.uint16)  # (labels_from_masks)
             if self.labels.dtype == kind and not any(m.any() for m in shown[n:]):
                 return self.labels
             return None

@@ -307,7 +307,7 @@ class Files(QObject):
 
         path = Path(path)
         self.document.settle()  # (strokes whole)
-        if self._copy_first(lambda: self.write_project(path, then=then)):
+        if self.document.copy_first(lambda: self.write_project(path, then=then)):
             return
         clean_at = self.undo.index()
         state = self.document.snapshot()
@@ -328,15 +328,6 @@ class Files(QObject):
                 then()
 
         self._run(write, f"Saving {path.name}…", done, "Saving failed")
-
-    def _copy_first(self, again) -> bool:
-        """Whether the snapshot of the layers waits for a job's copy of them (a layer
-        put back whole, or a big stroke since the last one: 100 ms on the GUI thread
-        at 12 MP): ``again()`` is called once it has landed."""
-        if self.document.copies_ready():
-            return False
-        self.document.copy_now(again)
-        return True
 
     def _render(self, state, outputs, report):
         """The snapshot's layers at full size, in a job (the full-size cache helps)."""
@@ -363,7 +354,7 @@ class Files(QObject):
         from pencilstudio.io.images import save_image
 
         self.document.settle()
-        if self._copy_first(lambda: self.export_drawing(path)):
+        if self.document.copy_first(lambda: self.export_drawing(path)):
             return
         state = self.document.snapshot()
 
@@ -380,7 +371,7 @@ class Files(QObject):
         from pencilstudio.io.layers import write_layers
 
         self.document.settle()
-        if self._copy_first(lambda: self.export_layers(path)):
+        if self.document.copy_first(lambda: self.export_layers(path)):
             return
         state = self.document.snapshot()
 

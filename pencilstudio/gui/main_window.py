@@ -554,8 +554,7 @@ class MainWindow(QMainWindow):
         """Swap rho = 1 and 0 (needs the full-resolution rho first)."""
         if self.document.image is None:
             return
-        if not self.document.copies_ready():  # (a layer put in whole: copied in a job first)
-            self.document.copy_now(self.invert_rho)
+        if self.document.copy_first(self.invert_rho):
             return
         held, params = [self.document.snapshot()], self.document.params
 
