@@ -306,17 +306,22 @@ def test_a_move_of_a_big_object_brush_computes_its_front_only(monkeypatch):
     assert 0 < sum(computed) < 0.5 * (box[1] - box[0]) * (box[3] - box[2])
 
 
+def random_discs(rng, n=5, shape=(90, 120)):
+    """``n`` overlapping discs of random centres and radii: a scene of objects."""
+    yy, xx = np.mgrid[: shape[0], : shape[1]]
+    h, w = shape
+    return [
+        (yy - rng.uniform(0, h)) ** 2 + (xx - rng.uniform(0, w)) ** 2 < rng.uniform(10, 50) ** 2
+        for _ in range(n)
+    ]
+
+
 @pytest.mark.parametrize("seed", range(10))
 def test_labels_without_an_object_are_those_made_again(seed):
     from pencilstudio.core.objects import labels_without
 
     rng = np.random.default_rng(seed)
-    shape = (90, 120)
-    yy, xx = np.mgrid[: shape[0], : shape[1]]
-    masks = [
-        (yy - rng.uniform(0, 90)) ** 2 + (xx - rng.uniform(0, 120)) ** 2 < rng.uniform(10, 50) ** 2
-        for _ in range(5)
-    ]
+    masks = random_discs(rng)
     labels = labels_from_masks(masks)
     k = int(rng.integers(0, 5))
     left = masks[:k] + masks[k + 1 :]
@@ -330,12 +335,7 @@ def test_labels_with_an_object_moved_in_depth_are_those_made_again(seed):
     from pencilstudio.core.objects import labels_moved
 
     rng = np.random.default_rng(seed)
-    shape = (90, 120)
-    yy, xx = np.mgrid[: shape[0], : shape[1]]
-    masks = [
-        (yy - rng.uniform(0, 90)) ** 2 + (xx - rng.uniform(0, 120)) ** 2 < rng.uniform(10, 50) ** 2
-        for _ in range(5)
-    ]
+    masks = random_discs(rng)
     labels = labels_from_masks(masks)
     i, j = rng.choice(5, 2, replace=False)
     order = [k for k in range(5) if k != i]
