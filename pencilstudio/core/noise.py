@@ -48,7 +48,9 @@ def _block_deviations(g: np.ndarray, step: int) -> tuple[np.ndarray, np.ndarray]
     b = BLOCK
     h, w = g.shape[0] // b * b, g.shape[1] // b * b
     blocks = g[:h, :w].reshape(h // b, b, w // b, b)[::step]
-    blocks = blocks.transpose(0, 2, 1, 3).reshape(-1, b * b)  # a copy, one block a row
+    blocks = blocks.transpose(0, 2, 1, 3).reshape(-1, b * b)  # one block a row
+    if np.shares_memory(blocks, g):  # a view where the blocks were rows already (8 px wide)
+        blocks = blocks.copy()
     mean = blocks.mean(axis=1)
     blocks -= mean[:, None]
     # the plane's slopes: x and y are centred and orthogonal on the block's grid

@@ -36,8 +36,11 @@ def grabcut(u8: np.ndarray, seeds: np.ndarray, iterations: int) -> np.ndarray:
     unseeded GrabCut gives another cut the second time; it is seeded here before
     each call. When no pixel is left to the background (a selection covering the
     whole photo), the outermost border is taken as probable background, so the
-    background model has samples and the object can still be found inside.
+    background model has samples and the object can still be found inside. Without
+    a (probable) foreground pixel (a flat photo's saliency) nothing is foreground.
     """
+    if not ((seeds == cv2.GC_FGD) | (seeds == cv2.GC_PR_FGD)).any():
+        return np.zeros(seeds.shape, bool)
     if not ((seeds == cv2.GC_BGD) | (seeds == cv2.GC_PR_BGD)).any():
         b = max(1, min(seeds.shape) // 40)
         border = np.ones(seeds.shape, bool)
@@ -101,8 +104,6 @@ def grabcut_select(
             seeds[:] = cv2.GC_PR_BGD
         seeds[marks == FOREGROUND] = cv2.GC_FGD
         seeds[marks == BACKGROUND] = cv2.GC_BGD
-    if not ((seeds == cv2.GC_FGD) | (seeds == cv2.GC_PR_FGD)).any():
-        return np.zeros((h, w), bool)
     fg = grabcut(u8, seeds, iterations).astype(np.float32)
     # refine along the photograph's edges at up to 4x the working size
     rscale = min(1.0, 4 * work_size / max(h, w))

@@ -71,8 +71,11 @@ STEADY = 0.001
 TOOTH = 0.8
 TOOTH_GRAIN = 0.8
 TOOTH_FROM, TOOTH_FULL = 1.5, 3.0
-#: Rows of the strips T_L = J^m is computed in at full size (the tooth tile's side).
+#: Rows of the strips T_L = J^m is computed in at full size (the tooth tile's side),
+#: and the pictures computed in one pass instead (a preview: fewer calls, fewer
+#: waits for the GIL).
 STRIP = 256
+ONE_PASS = 1 << 21
 
 
 # --------------------------------------------------------------------------- textures
@@ -950,19 +953,22 @@ def textured_lightness(
     band = _tooth(range(STRIP), target.shape[1]) if tooth else None
 
     def apply(rows: slice) -> None:
-        """T_L = J^m, in place over a strip of rows (OpenCV releases the GIL)."""
+        """T_L = J^m, in place over a strip of rows (OpenCV releases the GIL).
+
+        Against a number, numpy: OpenCV takes an array of one to four pixels
+        in a column for a scalar itself (a 1 x 1 photo, the last rows of a strip)."""
         part = out[rows]
-        cv2.max(target[rows], TARGET_FLOOR, dst=part)
+        np.maximum(target[rows], np.float32(TARGET_FLOOR), out=part)
         cv2.log(part, dst=part)
         m = exponent[rows]
         if tooth:  # m + d n - d^2 ln J / 2, d = t max(m - 1, 0): E[J^m''] = J^m
             start, stop, _ = rows.indices(target.shape[0])
-            if start % STRIP == 0:
+            if start % STRIP == 0 and stop - start <= STRIP:
                 grains = band[: stop - start]
             else:
                 grains = _tooth(range(start, stop), m.shape[1])
-            d = cv2.subtract(m, 1.0)
-            cv2.max(d, 0.0, dst=d)
+            d = np.subtract(m, np.float32(1.0))
+            np.maximum(d, np.float32(0.0), out=d)
             d *= np.float32(tooth)
             m += cv2.multiply(grains, d)
             cv2.multiply(d, d, dst=d, scale=0.5)
@@ -970,9 +976,9 @@ def textured_lightness(
             m -= d
         cv2.multiply(part, m, dst=part)
         cv2.exp(part, dst=part)
-        cv2.min(part, 1.0, dst=part)
+        np.minimum(part, np.float32(1.0), out=part)
 
-    if target.size <= 1 << 21:  # a preview: one pass (fewer calls, fewer waits for the GIL)
+    if target.size <= ONE_PASS:
         apply(np.s_[:])
         return out
     strips = [slice(y, y + STRIP) for y in range(0, target.shape[0], STRIP)]

@@ -87,3 +87,10 @@ def test_saliency_foreground_is_the_same_every_time():
     img = astronaut().astype(np.float32) / 255
     first = foreground_from_saliency(img)
     assert np.array_equal(first, foreground_from_saliency(img))
+
+
+@pytest.mark.parametrize("shape", [(1, 1), (3, 1), (64, 64), (300, 400)])
+def test_saliency_of_a_flat_photo_finds_no_foreground(shape):
+    """Nothing stands out, so GrabCut has no foreground seed (it raised an assertion)."""
+    fg = foreground_from_saliency(np.full((*shape, 3), 0.5, np.float32))
+    assert fg.shape == shape and not fg.any()

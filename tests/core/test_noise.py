@@ -77,6 +77,19 @@ def test_estimate_of_a_large_photo_samples_rows_of_blocks(monkeypatch):
     assert noise.estimate_noise(g) == pytest.approx(0.04, rel=0.08)
 
 
+@pytest.mark.parametrize("width", [8, 9, 16])
+def test_estimate_of_a_photo_a_block_wide_leaves_the_gray_map_alone(width):
+    """8 px wide, a row of blocks is the gray map's own memory: it was changed in
+    place, or, read-only as the pipeline holds it, "output array is read-only"."""
+    g = np.random.default_rng(2).normal(0.5, 0.04, (400, width)).astype(np.float32)
+    kept = g.copy()
+    g.flags.writeable = False
+    assert noise.estimate_noise(g) == pytest.approx(0.04, rel=0.15)
+    g.flags.writeable = True
+    noise.estimate_noise(g)
+    assert np.array_equal(g, kept)
+
+
 def test_level_follows_the_setting():
     assert noise.noise_level(0.05, denoise="off") is None
     assert noise.noise_level(0.05, denoise="auto") == 0.05
