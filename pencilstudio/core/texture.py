@@ -404,10 +404,7 @@ def _tile(texture: np.ndarray, smoothness: float) -> _Tile:
             _TILES.move_to_end(key)
             return _TILES[key]
     log_tile = np.log(np.clip(texture, TEXTURE_FLOOR, 1.0, dtype=np.float32))
-    corrector = None
-    if log_tile.size <= _CORRECTOR_MAX_PIXELS:
-        corrector = _corrector(log_tile, smoothness)
-    tile = _Tile(log_tile, corrector, tile_angle(log_tile))
+    tile = _Tile(log_tile, _corrector(log_tile, smoothness), tile_angle(log_tile))
     with _LOCK:
         _TILES[key] = tile
         while len(_TILES) > 8:
@@ -444,7 +441,8 @@ def pencil_canvas(
         From :func:`pencilstudio.core.orientation.stroke_field`; its grid is the
         canvas' grid.
     texture : (h, w) float32 ndarray or None
-        The tile H in (0, 1], periodic; None gives None (no texture).
+        The tile H in (0, 1], periodic; None gives None (no texture), and so does
+        a white tile (ln H = 0: no exponent draws a tone with it).
     smoothness : float
         lambda of the solve (0.2 in Lu et al.), at the tile's own scale.
 
@@ -472,6 +470,8 @@ def pencil_canvas(
     if texture.ndim != 2:
         raise ValueError(f"a texture is a 2-D array, not shape {texture.shape}")
     tile = _tile(texture, float(smoothness))
+    if tile.corrector is None:  # blank paper
+        return None
     shape = field.angle.shape
     lut = _rotations(field.base, tile.angle, shape, tile.log_tile.shape)
     offset = np.mod(field.angle - np.float32(field.base), 180.0) * np.float32(DIRECTIONS / 180)
@@ -498,9 +498,10 @@ def pencil_canvas(
     mean = float(np.mean(tile.log_tile))
     corrector = tile.corrector
     # ln H bicubic (its strokes stay sharp); gamma, a preconditioner, bilinear
-    layers = [(tile.log_tile, mean, cv2.INTER_CUBIC)]
-    if corrector is not None:
-        layers.append((corrector.gamma, float(np.mean(corrector.gamma)), cv2.INTER_LINEAR))
+    layers = [
+        (tile.log_tile, mean, cv2.INTER_CUBIC),
+        (corrector.gamma, float(np.mean(corrector.gamma)), cv2.INTER_LINEAR),
+    ]
     lower = lower.astype(np.uint8)
     sides = [(lower, np.float32(1.0) - upper_weight)]
     if upper_weight.any():
@@ -519,8 +520,6 @@ def pencil_canvas(
         total /= norm
         total += np.float32(level)
     log_h = np.minimum(out[0], 0.0, out=out[0])
-    if corrector is None:
-        return Canvas(log_h, None, 0.0, 1.0, float(smoothness))
     return Canvas(log_h, out[1], corrector.radius, corrector.coupling, float(smoothness))
 
 
@@ -551,8 +550,6 @@ class _Corrector(NamedTuple):
 
 
 _LOCK = threading.Lock()  # guards the caches and _POOL: renders may run on several threads
-#: Largest tile whose corrector is computed (and cached); larger ones go without.
-_CORRECTOR_MAX_PIXELS = 1 << 22
 
 
 def _operator(d: np.ndarray, smoothness: float, *, periodic: bool = False):
@@ -622,6 +619,7 @@ def _corrector(log_tile: np.ndarray, smoothness: float) -> _Corrector | None:
     _conjugate_gradients(
         apply, lambda v, out: cv2.divide(v, d, dst=out), gamma, r, stop, 1000, *work
     )
+    del apply, r, work  # (a large tile's work arrays, before its float64 copies)
     gamma64, a = gamma.astype(np.float64), a.astype(np.float64)
     coupling = float(np.mean(gamma64 * a))
     if coupling <= 1e-6:

@@ -21,8 +21,9 @@ from pencilstudio.errors import PencilError
 from pencilstudio.io.images import load_image
 from pencilstudio.paths import resources_dir
 
-#: A texture is tiled, never scaled: anything this large is a mistake.
-MAX_TEXTURE_PIXELS = 50_000_000
+#: A texture is tiled, never scaled: anything larger is a mistake (its solve for
+#: the texture's coupling, once per texture, takes 4 s and 1 GB at this size).
+MAX_TEXTURE_PIXELS = 4096 * 4096
 
 
 def bundled_textures() -> dict[str, Path]:

@@ -447,13 +447,31 @@ def test_extreme_targets(bundled):
     assert result[24:, :60].max() < 0.01  # and black black
 
 
-def test_a_user_texture_with_white_pixels_and_no_corrector(monkeypatch):
+def test_a_user_texture_with_white_pixels():
     tile = generate_texture("grain", 32)
     tile[::4, ::4] = 1.0  # ln H = 0 there
-    monkeypatch.setattr(texture, "_CORRECTOR_MAX_PIXELS", 16)  # as for a huge tile
-    texture._TILES.clear()
     result = drawn(smooth_target((70, 90), seed=2), tile)
     assert np.isfinite(result).all() and 0 <= result.min() and result.max() <= 1
+
+
+@pytest.mark.parametrize("white", [1.0, 0.9999, 1.2])
+def test_a_white_texture_is_no_texture(white):
+    """ln H = 0 draws no tone: blank paper lightened the drawing (a mean of 230 for
+    198 without texture)."""
+    tile = np.full((64, 64), white, np.float32)
+    target = smooth_target((120, 160), seed=3)
+    result = drawn(target, tile)
+    assert np.abs(result - target).max() < 0.002
+
+
+def test_a_tile_over_2048_px_keeps_the_tone_as_a_smaller_one(bundled):
+    """Tiles over 2048 x 2048 px were laid without their corrector, whose coupling
+    keeps a flat tone's level: the drawing came out lighter."""
+    small = bundled["hatching"]
+    large = np.tile(small, (5, 5))[:2052, :2052]
+    for tone in (0.3, 0.6):  # (1 % lighter, 2.5 levels)
+        shift = flat(tone, (300, 400), large).mean() - flat(tone, (300, 400), small).mean()
+        assert abs(shift) < 0.001
 
 
 def test_deterministic(monkeypatch, bundled):
