@@ -204,6 +204,13 @@ def to_srgb(colour: np.ndarray, mode: str, icc: bytes) -> np.ndarray | None:
     (H, W, 3) float32 ndarray, or None
         None when the profile is sRGB (or grey with the sRGB curve), broken, or for
         another colour space: then the numbers are sRGB as they are, as viewers take them.
+
+    Notes
+    -----
+    A profile is taken for sRGB by what it does, never by its name (a linear
+    "sRGB_g100" is not sRGB): its conversion of the colours of :func:`_probe` (every
+    grey, and a 9-level cube) to sRGB must leave each within half an 8-bit level
+    (a level through LittleCMS, which rounds to 8 bits).
     """
     profile = _source_profile(icc, mode)
     if profile is None:
@@ -212,6 +219,16 @@ def to_srgb(colour: np.ndarray, mode: str, icc: bytes) -> np.ndarray | None:
     if shaper is not None:
         return shaper(colour)
     return np.divide(_cms_to_srgb(_to_uint8(colour), mode, profile), np.float32(255))
+
+
+def _probe(mode: str) -> np.ndarray:
+    """(1, N, C) uint8: every grey, and for RGB the colours of a 9-level cube."""
+    grey = np.arange(256, dtype=np.uint8)
+    if mode == "L":
+        return grey[None, :, None]
+    levels = np.minimum(np.arange(9) * 32, 255).astype(np.uint8)
+    cube = np.stack(np.meshgrid(levels, levels, levels, indexing="ij"), -1).reshape(-1, 3)
+    return np.concatenate([np.repeat(grey[:, None], 3, 1), cube])[None]
 
 
 @lru_cache(maxsize=8)
@@ -223,11 +240,19 @@ def _source_profile(icc: bytes, mode: str):
         return None
     try:
         profile = ImageCms.ImageCmsProfile(io.BytesIO(icc))
-        description = ImageCms.getProfileDescription(profile)
     except (ImageCms.PyCMSError, OSError, ValueError, TypeError):
         return None  # viewers ignore a broken profile too
-    if mode in ("RGB", "L") and "sRGB" in description:
-        return None
+    if mode == "CMYK":
+        return profile
+    probe = _probe(mode)
+    shaper = _matrix_shaper(icc)
+    if shaper is not None:
+        srgb, tolerance = shaper(probe), 0.5
+    else:
+        srgb, tolerance = _cms_to_srgb(probe, mode, profile).astype(np.float32) / 255, 1.0
+    grey = probe if mode == "RGB" else np.repeat(probe, 3, axis=2)
+    if np.abs(srgb - grey / np.float32(255)).max() <= tolerance / 255:
+        return None  # sRGB, whatever its name
     return profile
 
 

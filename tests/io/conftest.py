@@ -52,8 +52,10 @@ def description(text: str) -> bytes:
     return b"desc\0\0\0\0" + struct.pack(">I", len(ascii_)) + ascii_ + b"\0" * (4 + 4 + 2 + 1 + 67)
 
 
-def build_icc(space: bytes, tags: dict[bytes, bytes]) -> bytes:
-    """A display-class ICC v2.1 profile from tag signatures and their data."""
+def build_icc(
+    space: bytes, tags: dict[bytes, bytes], *, pcs: bytes = b"XYZ ", kind: bytes = b"mntr"
+) -> bytes:
+    """An ICC v2.1 profile (display class by default) from tag signatures and their data."""
     table, body = b"", b""
     offset = 128 + 4 + 12 * len(tags)
     for sig, data in tags.items():
@@ -62,7 +64,7 @@ def build_icc(space: bytes, tags: dict[bytes, bytes]) -> bytes:
         body += data
     size = offset + len(body)
     header = (
-        struct.pack(">I4sI4s4s4s", size, b"\0\0\0\0", 0x02100000, b"mntr", space, b"XYZ ")
+        struct.pack(">I4sI4s4s4s", size, b"\0\0\0\0", 0x02100000, kind, space, pcs)
         + b"\0" * 12
         + b"acsp"
         + b"\0" * 24
@@ -83,6 +85,103 @@ def rgb_profile(name: str, colorants, curve: bytes) -> bytes:
     for sig in (b"rTRC", b"gTRC", b"bTRC"):
         tags[sig] = curve
     return build_icc(b"RGB ", tags)
+
+
+#: D50-adapted colorants of sRGB (Bradford), of ProPhoto (ROMM RGB, D50 itself) and
+#: of Rec. 2020 (Bradford)
+SRGB = (
+    (0.436075, 0.222504, 0.013932),
+    (0.385065, 0.716879, 0.097105),
+    (0.143080, 0.060617, 0.714173),
+)
+PROPHOTO = ((0.797760, 0.288040, 0.0), (0.135190, 0.711874, 0.0), (0.031349, 0.000086, 0.825104))
+REC2020 = (
+    (0.673459, 0.279033, -0.001931),
+    (0.165661, 0.675338, 0.029979),
+    (0.125100, 0.045629, 0.797050),
+)
+#: the BT.709 / BT.2020 transfer (inverse OETF) as a parametric curve of type 3
+BT709_PARA = (1 / 0.45, 1 / 1.099, 0.099 / 1.099, 1 / 4.5, 0.081)
+
+
+def srgb_decode(x):
+    x = np.asarray(x, np.float64)
+    return np.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4)
+
+
+def lab_of_srgb(rgb: np.ndarray) -> np.ndarray:
+    """CIELAB (D50) of sRGB signal values, (N, 3) in [0, 1]."""
+    xyz = srgb_decode(rgb) @ np.array(SRGB)
+    t = xyz / np.array(D50)
+    f = np.where(t > (6 / 29) ** 3, np.cbrt(t), t / (3 * (6 / 29) ** 2) + 4 / 29)
+    return np.stack([116 * f[:, 1] - 16, 500 * (f[:, 0] - f[:, 1]), 200 * (f[:, 1] - f[:, 2])], 1)
+
+
+def lut_profile(name: str, space: bytes, channels: int, grid: int, to_srgb) -> bytes:
+    """A LUT-based profile: one A2B0 'mft2' (lut16) from the device's values to Lab,
+    sampled on a ``grid``-point lattice; ``to_srgb`` maps (N, channels) device values
+    in [0, 1] to the sRGB signal values they look like."""
+    axes = np.meshgrid(*[np.linspace(0, 1, grid)] * channels, indexing="ij")
+    lattice = np.stack([a.ravel() for a in axes], 1)  # first channel slowest, as ICC
+    lab = lab_of_srgb(np.clip(to_srgb(lattice), 0, 1))
+    # the lut16 (v2) Lab encoding: L 0..100 -> 0..0xFF00, a and b (value + 128) * 256
+    codes = np.stack([lab[:, 0] * 652.8, (lab[:, 1] + 128) * 256, (lab[:, 2] + 128) * 256], 1)
+    clut = np.clip(np.round(codes), 0, 65535).astype(">u2")
+    identity = np.array([0, 65535], ">u2")
+    matrix = b"".join(_s15(v) for v in (1, 0, 0, 0, 1, 0, 0, 0, 1))
+    lut = (
+        b"mft2\0\0\0\0"
+        + struct.pack(">BBBB", channels, 3, grid, 0)
+        + matrix
+        + struct.pack(">HH", 2, 2)
+        + identity.tobytes() * channels
+        + clut.tobytes()
+        + identity.tobytes() * 3
+    )
+    tags = {b"desc": description(name), b"wtpt": xyz_tag(*D50), b"A2B0": lut}
+    return build_icc(space, tags, pcs=b"Lab ", kind=b"mntr" if space != b"CMYK" else b"prtr")
+
+
+def esrgb_signal(x: np.ndarray) -> np.ndarray:
+    """e-sRGB-like 16-bit code values (an offset and a scale past sRGB's range, as
+    PIMA 7667 stores them) to the sRGB signal."""
+    return (65535 * x - 24576) / 32640
+
+
+def cmyk_signal(cmyk: np.ndarray) -> np.ndarray:
+    """A plain ink model: each ink takes away its complement, black all three."""
+    return (1 - cmyk[:, :3]) * (1 - cmyk[:, 3:])
+
+
+def grey_profile(name: str, curve: bytes) -> bytes:
+    return build_icc(b"GRAY", {b"desc": description(name), b"wtpt": xyz_tag(*D50), b"kTRC": curve})
+
+
+@pytest.fixture(scope="session")
+def profiles() -> dict[str, tuple[str, bytes]]:
+    """Every kind of embedded profile, by name: (mode, profile bytes)."""
+    from PIL import ImageCms
+
+    from pencilstudio.io import icc
+
+    lattice_srgb = lut_profile("sRGB (as a LUT)", b"RGB ", 3, 33, lambda x: x)
+    return {
+        "srgb": ("RGB", icc.SRGB_PROFILE),
+        "srgb_littlecms": (
+            "RGB",
+            ImageCms.ImageCmsProfile(ImageCms.createProfile("sRGB")).tobytes(),
+        ),
+        "srgb_lut": ("RGB", lattice_srgb),
+        "linear_srgb": ("RGB", rgb_profile("sRGB-elle-V2-g10 sRGB_g100", SRGB, gamma_curve(1.0))),
+        "esrgb": ("RGB", lut_profile("esRGB", b"RGB ", 3, 33, esrgb_signal)),
+        "adobe_rgb": ("RGB", rgb_profile("Adobe RGB (1998)", ADOBE_RGB, gamma_curve(563 / 256))),
+        "prophoto": ("RGB", rgb_profile("ProPhoto RGB", PROPHOTO, gamma_curve(1.8))),
+        "rec2020": ("RGB", rgb_profile("Rec. 2020", REC2020, para_curve(3, *BT709_PARA))),
+        "grey_srgb": ("L", icc.GREY_PROFILE),
+        "grey_gamma22": ("L", grey_profile("Dot Gain 20% sGray", gamma_curve(2.2))),
+        "grey_linear": ("L", grey_profile("sGrey linear", gamma_curve(1.0))),
+        "cmyk": ("CMYK", lut_profile("CMYK (plain inks)", b"CMYK", 4, 9, cmyk_signal)),
+    }
 
 
 @pytest.fixture

@@ -1,0 +1,189 @@
+"""The input-format matrix: every kind of colour profile in every container, every
+TIFF compression with every orientation, every sample type, alpha in every form;
+read by the API (:func:`pencilstudio.load_image`, :func:`pencilstudio.render`) and
+drawn by the command line, against what Pillow (LittleCMS) and tifffile make of
+the same file."""
+
+from __future__ import annotations
+
+import io
+import struct
+
+import cv2
+import numpy as np
+import pytest
+import tifffile
+from PIL import Image, ImageCms
+
+import pencilstudio
+from pencilstudio import cli
+from pencilstudio.io.images import load_image, quantize
+
+from .conftest import SRGB, rgb_profile
+
+#: the profile kinds of conftest.profile_kinds; "srgb*" are sRGB under other names
+PROFILES = (
+    "srgb",
+    "srgb_littlecms",
+    "srgb_lut",
+    "linear_srgb",
+    "esrgb",
+    "adobe_rgb",
+    "prophoto",
+    "rec2020",
+    "grey_srgb",
+    "grey_gamma22",
+    "grey_linear",
+    "cmyk",
+)
+#: the containers each mode is written in
+CONTAINERS = {
+    "RGB": ("png8", "png16", "jpeg", "tiff8", "tiff16"),
+    "L": ("png8", "png16", "jpeg", "tiff8", "tiff16"),
+    "CMYK": ("jpeg", "tiff8", "tiff16"),
+}
+#: the same settings for every drawing: the tone and outline, no texture to wait for
+DRAW = ["--texture", "none", "-q"]
+NO_TEXTURE = pencilstudio.Params(texture="none")
+
+
+def drawn(*paths) -> list[np.ndarray]:
+    """The command line's 8-bit drawings of the files."""
+    out = []
+    for path in paths:
+        target = path.with_name(path.name + ".png")
+        assert cli.main(["render", str(path), "-o", str(target), *DRAW]) == 0
+        out.append(np.asarray(Image.open(target)).astype(int))
+    return out
+
+
+def test_the_matrix_holds_every_profile_kind(profiles):
+    assert tuple(profiles) == PROFILES
+
+
+def pixels(mode: str, seed: int = 0) -> np.ndarray:
+    """(24, 32, C) uint8: a ramp of every level and random colours."""
+    channels = {"L": 1, "RGB": 3, "CMYK": 4}[mode]
+    rng = np.random.default_rng(seed)
+    a = rng.integers(0, 256, (24, 32, channels), dtype=np.uint8)
+    a[:8] = np.linspace(0, 255, 32).astype(np.uint8)[None, :, None]
+    return a
+
+
+def pil_image(a: np.ndarray, mode: str) -> Image.Image:
+    return Image.fromarray(a[..., 0] if mode == "L" else a, mode)
+
+
+def write(path, a8: np.ndarray, mode: str, container: str, profile: bytes, helpers) -> None:
+    """The 8-bit pixels (or them times 257) tagged with the profile."""
+    if container == "png8":
+        pil_image(a8, mode).save(path, icc_profile=profile)
+    elif container == "png16":
+        a16 = a8.astype(np.uint16) * 257
+        png = cv2.imencode(".png", a16[..., 0] if mode == "L" else a16[..., ::-1])[1]
+        chunk = b"profile\0\0" + __import__("zlib").compress(profile)
+        path.write_bytes(helpers.with_png_chunk(png.tobytes(), b"iCCP", chunk))
+    elif container == "jpeg":
+        pil_image(a8, mode).save(path, quality=100, subsampling=0, icc_profile=profile)
+    else:
+        a = a8 if container == "tiff8" else a8.astype(np.uint16) * 257
+        photometric = {"L": "minisblack", "RGB": "rgb", "CMYK": "separated"}[mode]
+        tifffile.imwrite(
+            path, a[..., 0] if mode == "L" else a, photometric=photometric, iccprofile=profile
+        )
+
+
+def stored(path, mode: str, container: str) -> np.ndarray:
+    """The file's 8-bit values as Pillow or tifffile decodes them, unconverted."""
+    if container == "png16":
+        return np.round(load_raw16(path) / 257).astype(np.uint8)
+    if container.startswith("tiff"):
+        a = tifffile.imread(path)
+        a = np.round(a / 257).astype(np.uint8) if a.dtype == np.uint16 else a
+    else:
+        a = np.asarray(Image.open(path))
+    return a.reshape(*a.shape[:2], -1)
+
+
+def load_raw16(path) -> np.ndarray:
+    a = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    return a[..., None] if a.ndim == 2 else a[..., ::-1]
+
+
+def grey_as_rgb(profile: bytes) -> bytes:
+    """The RGB profile whose greys are the grey profile's: sRGB's primaries, its
+    kTRC on each channel. (LittleCMS's 8-bit grey path takes the darkest levels
+    of a linear curve in steps: 1/255 gives 6/255, not 12.7.)"""
+    (count,) = struct.unpack_from(">I", profile, 128)
+    for i in range(count):
+        sig, offset, size = struct.unpack_from(">4sII", profile, 132 + 12 * i)
+        if sig == b"kTRC":
+            return rgb_profile("twin", SRGB, profile[offset : offset + size])
+    raise ValueError("no kTRC")
+
+
+def littlecms(a8: np.ndarray, mode: str, profile: bytes) -> np.ndarray:
+    """What LittleCMS makes of the values in the profile: sRGB floats."""
+    if mode == "L":
+        a8 = np.repeat(a8.reshape(*a8.shape[:2], 1), 3, 2)
+        mode, profile = "RGB", grey_as_rgb(profile)
+    srgb = ImageCms.createProfile("sRGB")
+    out = ImageCms.profileToProfile(
+        pil_image(a8, mode), io.BytesIO(profile), srgb, outputMode="RGB"
+    )
+    return np.asarray(out).astype(np.float32) / 255
+
+
+def srgb_kind(name: str) -> bool:
+    return name in ("srgb", "srgb_littlecms", "srgb_lut", "grey_srgb")
+
+
+def matrix_cases():
+    for name in PROFILES:
+        mode = "CMYK" if name == "cmyk" else "L" if name.startswith("grey") else "RGB"
+        for container in CONTAINERS[mode]:
+            yield name, mode, container
+
+
+@pytest.mark.parametrize(("name", "mode", "container"), list(matrix_cases()))
+def test_each_profile_in_each_container_reads_as_littlecms_converts_it(
+    tmp_path, profiles, helpers, name, mode, container
+):
+    profile = profiles[name][1]
+    a8 = pixels(mode)
+    path = tmp_path / f"p.{container.rstrip('816')}"
+    write(path, a8, mode, container, profile, helpers)
+    raw = stored(path, mode, container)
+    image = load_image(path)
+    expected = littlecms(raw, mode, profile)
+    assert image.shape == (24, 32, 3)
+    # within LittleCMS's 8-bit rounding (and a JPEG decoder's)
+    assert np.abs(image - expected).max() <= (3 if container == "jpeg" else 2) / 255
+    plain = np.repeat(raw, 3, 2) if mode == "L" else raw
+    if srgb_kind(name):  # the numbers as they are, to the bit
+        tolerance = 0 if container != "jpeg" else 1
+        if mode != "CMYK":
+            assert np.abs(image - plain / np.float32(255)).max() <= tolerance / 255
+    elif mode != "CMYK":  # a profile that is not sRGB changes the numbers
+        assert np.abs(image - plain / np.float32(255)).max() > 4 / 255
+
+
+@pytest.mark.parametrize("name", PROFILES)
+def test_the_command_line_draws_a_tagged_photo_as_its_srgb_conversion(tmp_path, profiles, name):
+    """The same drawing from the tagged TIFF as from an sRGB PNG of what LittleCMS
+    converts it to (a linear-sRGB photo drew dark and over-saturated)."""
+    mode, profile = profiles[name]
+    a8 = pixels(mode, seed=1)
+    tifffile.imwrite(
+        tmp_path / "tagged.tif",
+        a8[..., 0] if mode == "L" else a8,
+        photometric={"L": "minisblack", "RGB": "rgb", "CMYK": "separated"}[mode],
+        iccprofile=profile,
+    )
+    reference = np.round(littlecms(a8, mode, profile) * 255).astype(np.uint8)
+    Image.fromarray(reference).save(tmp_path / "srgb.png")
+    tagged, converted = drawn(tmp_path / "tagged.tif", tmp_path / "srgb.png")
+    assert np.abs(tagged - converted).max() <= 3
+    # and the API draws what the command line does
+    api = pencilstudio.render(load_image(tmp_path / "tagged.tif"), NO_TEXTURE)
+    assert np.array_equal(quantize(api.drawing, 8), tagged)
