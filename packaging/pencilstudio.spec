@@ -37,8 +37,9 @@ a = Analysis(
     [str(ROOT / "packaging" / "launcher.py")],
     pathex=[str(ROOT)],
     datas=datas,
-    # pencilstudio imports its parts lazily (by name), which static analysis cannot see
-    hiddenimports=collect_submodules("pencilstudio"),
+    # pencilstudio imports its parts lazily (by name), which static analysis cannot see;
+    # so does imagecodecs its codecs (for tifffile)
+    hiddenimports=collect_submodules("pencilstudio") + collect_submodules("imagecodecs"),
     excludes=EXCLUDES,
     noarchive=False,
 )

@@ -48,6 +48,7 @@ COMPONENTS = (
     Component("NumPy", "BSD-3-Clause", "arrays"),
     Component("Pillow", "MIT-CMU (HPND)", "image files"),
     Component("tifffile", "BSD-3-Clause", "TIFF files"),
+    Component("imagecodecs", "BSD-3-Clause", "TIFF compressions"),
     Component("psd-tools", "MIT", "layered PSD export"),
     Component("attrs", "MIT", "used by psd-tools"),
     Component("psdtags", "BSD-3-Clause", "Photoshop layers in TIFF export"),

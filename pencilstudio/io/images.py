@@ -6,9 +6,11 @@ colour-managed (an embedded ICC profile converted to sRGB by :mod:`~pencilstudio
 Masks and label images are read as data: oriented, but never colour-managed.
 
 Decoding picks the fastest faithful reader: OpenCV for JPEG and PNG (it keeps
-16 bits where Pillow drops them), tifffile for TIFF, Pillow for the rest and as
-the fallback. Pillow always reads the header first, so the declared size is
-checked before a single pixel is decoded.
+16 bits where Pillow drops them), tifffile for TIFF (with imagecodecs for every
+compression: the values as stored, of any type, their orientation and alpha left
+to us; OpenCV's libtiff turns and premultiplies 8-bit ones itself), Pillow for
+the rest and as the fallback. Pillow always reads the header first, so the
+declared size is checked before a single pixel is decoded.
 
 :func:`save_image` writes PNG, JPEG or TIFF atomically: the encoded bytes go to a
 temporary file in the destination folder, which then replaces the target.
@@ -48,8 +50,6 @@ SAVE_FORMATS: dict[str, tuple[int, ...]] = {
 _READABLE = "JPEG, PNG, TIFF, WebP or BMP"
 _TIFF_MAGIC = (b"II*\x00", b"MM\x00*")
 _PNG_END = b"IEND\xaeB`\x82"
-#: TIFF compressions tifffile decodes by itself: none, deflate (2), PackBits, LZMA
-_TIFFFILE_CODECS = (1, 8, 32946, 32773, 34925)
 _CV2_MAX_PIXELS = 1 << 30  # OpenCV's CV_IO_MAX_IMAGE_PIXELS default
 # Pillow fails in many ways on a damaged file
 _DECODE_ERRORS = (OSError, SyntaxError, ValueError, EOFError, IndexError, TypeError, struct.error)
@@ -119,7 +119,7 @@ def decode_image(data: bytes, name: str, *, max_pixels: int = MAX_PIXELS) -> np.
 def _photo(raw: _Raw) -> np.ndarray:
     rgb = _to_srgb(raw)
     if raw.alpha is not None:
-        rgb = _composite(rgb, _to_float(raw.alpha), raw.premultiplied, paper=1.0)
+        rgb = composite(rgb, _to_float(raw.alpha), raw.premultiplied, paper=1.0)
     return rgb
 
 
@@ -150,7 +150,7 @@ def load_mask(
         colour = _cmyk_to_rgb(colour)
     grey = colour[..., 0] if colour.shape[2] == 1 else cv2.cvtColor(colour, cv2.COLOR_RGB2GRAY)
     if raw.alpha is not None:
-        grey = _composite(grey, _to_float(raw.alpha), raw.premultiplied, paper=0.0)
+        grey = composite(grey, _to_float(raw.alpha), raw.premultiplied, paper=0.0)
     return np.ascontiguousarray(grey)
 
 
@@ -460,6 +460,16 @@ def _decode_pillow(im: Image.Image, path: Path, palette_indices: bool) -> _Raw:
     return _Raw(a, mode, fmt)
 
 
+def _fraction(a: np.ndarray) -> np.ndarray:
+    """Samples of any other integer or float type as float32 in [0, 1]: integers as
+    a fraction of their type's largest value (negative ones are black), floats as
+    they are (clipped later)."""
+    if a.dtype.kind == "f":
+        return a.astype(np.float32)
+    out = np.divide(a, np.iinfo(a.dtype).max, dtype=np.float64)
+    return np.clip(out, 0.0, 1.0, out=out).astype(np.float32)
+
+
 def _exif_orientation(im: Image.Image) -> int:
     try:
         if im.format == "PNG":  # Pillow's PNG getexif() would decode the whole image
@@ -478,7 +488,8 @@ def _exif_orientation(im: Image.Image) -> int:
 def _decode_tiff(
     f: BinaryIO, path: Path, max_pixels: int, palette_indices: bool
 ) -> tuple[_Raw | None, int]:
-    """A TIFF read by tifffile (16 bits, planar, float); (None, 1) leaves it to Pillow."""
+    """A TIFF read by tifffile (any compression, sample type, planar or tiled);
+    (None, 1) leaves it to Pillow."""
     import tifffile
 
     f.seek(0)
@@ -495,20 +506,18 @@ def _decode_tiff(
         tags = page.tags
         orientation = int(tags.valueof(274, 1) or 1)
         icc = tags.valueof(34675) or None
-        raw = _tiff_pixels(page, f, palette_indices)
+        raw = _tiff_pixels(page, palette_indices)
     if raw is None:
         return None, 1
     return replace(raw, icc=icc if isinstance(icc, bytes) else None), orientation
 
 
-def _tiff_pixels(page, f: BinaryIO, palette_indices: bool) -> _Raw | None:
+def _tiff_pixels(page, palette_indices: bool) -> _Raw | None:
     photometric, samples = int(page.photometric), page.samplesperpixel
     extras = tuple(int(e) for e in page.extrasamples)
     colour_samples = {0: 1, 1: 1, 2: 3, 3: 1, 5: 4}.get(photometric)  # MINISWHITE..SEPARATED
     if colour_samples is None or samples < colour_samples or page.axes not in ("YX", "YXS", "SYX"):
         return None
-    if int(page.compression) not in _TIFFFILE_CODECS:  # LZW, JPEG: need imagecodecs
-        return _tiff_by_cv2(page, f)
     try:
         a = page.asarray()
     except Exception:  # damaged, or a feature tifffile lacks: Pillow decides
@@ -519,9 +528,9 @@ def _tiff_pixels(page, f: BinaryIO, palette_indices: bool) -> _Raw | None:
         a = a[..., None]
     if a.dtype == bool:
         a = a.astype(np.uint8) * 255
-    elif a.dtype.kind == "f":
-        a = a.astype(np.float32)
-    elif a.dtype not in (np.uint8, np.uint16):
+    elif a.dtype.kind in "iuf" and a.dtype not in (np.uint8, np.uint16):
+        a = _fraction(a)
+    elif a.dtype not in (np.uint8, np.uint16):  # complex: Pillow decides
         return None
     colour, alpha = a[..., :colour_samples], None
     if samples > colour_samples and extras and extras[0] in (1, 2):
@@ -544,26 +553,6 @@ def _palette_colours(colormap: np.ndarray | None, indices: np.ndarray) -> _Raw |
     elif not (cmap % 256).any():
         cmap = (cmap >> 8).astype(np.uint8)
     return _Raw(np.moveaxis(cmap[:, indices], 0, -1), "RGB", "TIFF")
-
-
-def _tiff_by_cv2(page, f: BinaryIO) -> _Raw | None:
-    """OpenCV's libtiff decodes LZW and JPEG in plain grey or RGB TIFFs."""
-    plain = page.planarconfig == 1 and page.bitspersample in (8, 16)
-    photometric, samples = int(page.photometric), page.samplesperpixel
-    if not plain or (photometric, samples) not in ((1, 1), (2, 3), (2, 4)):
-        return None
-    f.seek(0)
-    try:
-        px = cv2.imdecode(np.frombuffer(f.read(), np.uint8), cv2.IMREAD_UNCHANGED)
-    except cv2.error:
-        return None
-    if px is None:
-        return None
-    raw = _from_cv2(px, "TIFF")
-    extra = int(page.extrasamples[0]) if page.extrasamples else 0
-    if raw.alpha is not None and extra not in (1, 2):  # not transparency
-        raw = replace(raw, alpha=None)
-    return replace(raw, premultiplied=raw.alpha is not None and extra == 1)
 
 
 # ---------------------------------------------------------------------------
@@ -604,8 +593,29 @@ def _to_float(a: np.ndarray) -> np.ndarray:
     return np.clip(out, 0.0, 1.0, out=out)
 
 
-def _composite(colour: np.ndarray, alpha: np.ndarray, premultiplied: bool, *, paper: float):
-    """Colour over a plain paper value (1 = white)."""
+def composite(
+    colour: np.ndarray, alpha: np.ndarray, premultiplied: bool = False, *, paper: float = 1.0
+) -> np.ndarray:
+    """Colour over a plain paper value (1 = white): the one rule for transparency.
+
+    A photo's transparent parts are drawn on white paper, whether it comes from a
+    file (:func:`load_image`, the command line) or as an array
+    (:func:`pencilstudio.render`); a mask's count as black (``paper=0``).
+
+    Parameters
+    ----------
+    colour : (H, W, C) or (H, W) float32 ndarray
+        In [0, 1], as stored (sRGB-encoded for a photo).
+    alpha : (H, W) float32 ndarray
+        Coverage in [0, 1].
+    premultiplied : bool
+        Whether ``colour`` is already multiplied by ``alpha``.
+    paper : float
+
+    Returns
+    -------
+    ndarray of ``colour``'s shape
+    """
     a = alpha[..., None] if colour.ndim == 3 else alpha
     out = colour if premultiplied else colour * a
     if paper:

@@ -13,7 +13,7 @@ import cv2
 import numpy as np
 import pytest
 import tifffile
-from PIL import Image, ImageCms
+from PIL import Image, ImageCms, ImageOps
 
 import pencilstudio
 from pencilstudio import cli
@@ -187,3 +187,156 @@ def test_the_command_line_draws_a_tagged_photo_as_its_srgb_conversion(tmp_path, 
     # and the API draws what the command line does
     api = pencilstudio.render(load_image(tmp_path / "tagged.tif"), NO_TEXTURE)
     assert np.array_equal(quantize(api.drawing, 8), tagged)
+
+
+# ---------------------------------------------------------------------------
+# TIFF: every compression, every orientation
+
+#: (writer, compression): Pillow's libtiff and tifffile
+COMPRESSIONS = [
+    ("pillow", None),
+    ("pillow", "tiff_lzw"),
+    ("pillow", "jpeg"),
+    ("pillow", "packbits"),
+    ("pillow", "tiff_adobe_deflate"),
+    ("tifffile", None),
+    ("tifffile", "zlib"),
+    ("tifffile", "lzma"),
+]
+
+
+def write_tiff(path, a: np.ndarray, writer: str, compression: str | None, orientation: int):
+    if writer == "pillow":
+        options = {"tiffinfo": {274: orientation}}
+        if compression:
+            options["compression"] = compression
+        Image.fromarray(a).save(path, **options)
+    else:
+        tifffile.imwrite(
+            path, a, compression=compression, extratags=[(274, 3, 1, orientation, True)]
+        )
+
+
+@pytest.mark.parametrize("orientation", range(1, 9))
+@pytest.mark.parametrize(("writer", "compression"), COMPRESSIONS, ids=str)
+def test_each_tiff_compression_is_turned_once_as_pillow_turns_it(
+    tmp_path, writer, compression, orientation
+):
+    """LZW and JPEG TIFFs were turned twice: OpenCV's decoder turns them itself."""
+    a = pixels("RGB", seed=2)
+    write_tiff(tmp_path / "o.tif", a, writer, compression, orientation)
+    expected = np.asarray(ImageOps.exif_transpose(Image.open(tmp_path / "o.tif")))
+    image = load_image(tmp_path / "o.tif")
+    assert image.shape[:2] == expected.shape[:2]
+    tolerance = 4 if compression == "jpeg" else 0  # (two JPEG decoders)
+    assert np.abs(image - expected / np.float32(255)).max() <= tolerance / 255
+
+
+@pytest.mark.parametrize("orientation", range(1, 9))
+@pytest.mark.parametrize("kind", ["lzw-grey16", "zlib-rgb16", "lzw-rgba8"])
+def test_16_bit_and_alpha_tiffs_are_turned_once(tmp_path, kind, orientation):
+    rng = np.random.default_rng(orientation)
+    path = tmp_path / "o.tif"
+    if kind == "lzw-grey16":
+        a = rng.integers(0, 65536, (24, 32), dtype=np.uint16)
+        Image.fromarray(a).save(path, compression="tiff_lzw", tiffinfo={274: orientation})
+        expected = np.asarray(ImageOps.exif_transpose(Image.open(path))) / 65535
+        expected = np.repeat(expected[..., None], 3, 2)
+    elif kind == "zlib-rgb16":
+        a = rng.integers(0, 65536, (24, 32, 3), dtype=np.uint16)
+        write_tiff(path, a, "tifffile", "zlib", orientation)
+        expected = orient(tifffile.imread(path), orientation) / 65535  # (Pillow: no 16-bit RGB)
+    else:
+        a = rng.integers(0, 256, (24, 32, 4), dtype=np.uint8)
+        Image.fromarray(a, "RGBA").save(path, compression="tiff_lzw", tiffinfo={274: orientation})
+        upright = np.asarray(ImageOps.exif_transpose(Image.open(path))) / 255
+        expected = upright[..., :3] * upright[..., 3:] + 1 - upright[..., 3:]
+    assert np.abs(load_image(path) - expected).max() <= 1e-4 + (kind == "lzw-rgba8") / 255
+
+
+def orient(a: np.ndarray, orientation: int) -> np.ndarray:
+    """EXIF orientations by numpy: how the stored rows are to be shown."""
+    return {
+        1: lambda x: x,
+        2: lambda x: x[:, ::-1],
+        3: lambda x: x[::-1, ::-1],
+        4: lambda x: x[::-1],
+        5: lambda x: x.swapaxes(0, 1),
+        6: lambda x: x.swapaxes(0, 1)[:, ::-1],
+        7: lambda x: x.swapaxes(0, 1)[::-1, ::-1],
+        8: lambda x: x.swapaxes(0, 1)[::-1],
+    }[orientation](a)
+
+
+@pytest.mark.parametrize(("writer", "compression"), COMPRESSIONS, ids=str)
+def test_the_command_line_draws_a_turned_tiff_upright(tmp_path, writer, compression):
+    a = pixels("RGB", seed=3)
+    write_tiff(tmp_path / "o.tif", a, writer, compression, 6)
+    upright = np.asarray(ImageOps.exif_transpose(Image.open(tmp_path / "o.tif")))
+    Image.fromarray(upright).save(tmp_path / "upright.png")
+    turned, reference = drawn(tmp_path / "o.tif", tmp_path / "upright.png")
+    assert turned.shape == (32, 24, 3)
+    assert np.abs(turned - reference).max() <= (6 if compression == "jpeg" else 0)
+
+
+# ---------------------------------------------------------------------------
+# sample types
+
+DTYPES = ["uint8", "uint16", "uint32", "int8", "int16", "int32", "float16", "float32", "float64"]
+
+
+def intensities(shape, seed=4) -> np.ndarray:
+    return np.random.default_rng(seed).random(shape)
+
+
+def as_type(x: np.ndarray, dtype: str) -> np.ndarray:
+    dtype = np.dtype(dtype)
+    if dtype.kind == "f":
+        return x.astype(dtype)
+    return np.round(x * np.iinfo(dtype).max).astype(dtype)
+
+
+def fraction(a: np.ndarray) -> np.ndarray:
+    """The documented reading: integers as a fraction of their type's largest value."""
+    if a.dtype.kind == "f":
+        return np.clip(a.astype(np.float64), 0, 1)
+    return np.clip(a / np.iinfo(a.dtype).max, 0, 1)
+
+
+@pytest.mark.parametrize("channels", [1, 3])
+@pytest.mark.parametrize("compression", [None, "zlib"])
+@pytest.mark.parametrize("dtype", DTYPES)
+def test_each_sample_type_reads_as_a_fraction_of_its_range(tmp_path, dtype, compression, channels):
+    """uint32 and int16 TIFFs were misread (136 and 41 levels off on average), float16
+    and float64 ones refused with a traceback."""
+    shape = (20, 30) if channels == 1 else (20, 30, 3)
+    photometric = "minisblack" if channels == 1 else "rgb"
+    tifffile.imwrite(
+        tmp_path / "s.tif",
+        as_type(intensities(shape), dtype),
+        compression=compression,
+        photometric=photometric,
+    )
+    expected = fraction(tifffile.imread(tmp_path / "s.tif"))
+    expected = np.repeat(expected[..., None], 3, 2) if channels == 1 else expected
+    assert np.abs(load_image(tmp_path / "s.tif") - expected).max() < 1e-3
+
+
+@pytest.mark.parametrize(("mode", "dtype"), [("I;16", "uint16"), ("I", "int32"), ("F", "float32")])
+def test_lzw_integer_and_float_tiffs(tmp_path, mode, dtype):
+    """LZW-compressed 16 and 32-bit samples (written by Pillow's libtiff)."""
+    a = as_type(intensities((20, 30)), dtype)
+    Image.fromarray(a).save(tmp_path / "s.tif", compression="tiff_lzw")
+    expected = np.repeat(fraction(a)[..., None], 3, 2)
+    assert np.abs(load_image(tmp_path / "s.tif") - expected).max() < 1e-3
+
+
+@pytest.mark.parametrize("dtype", ["int16", "uint32", "float64"])
+def test_the_command_line_draws_each_sample_type(tmp_path, dtype):
+    x = intensities((24, 32, 3), seed=5)
+    tifffile.imwrite(tmp_path / "s.tif", as_type(x, dtype), photometric="rgb")
+    Image.fromarray(np.round(fraction(as_type(x, dtype)) * 255).astype(np.uint8)).save(
+        tmp_path / "eight.png"
+    )
+    a, b = drawn(tmp_path / "s.tif", tmp_path / "eight.png")
+    assert np.abs(a - b).max() <= 3  # (the 8-bit copy rounds)
