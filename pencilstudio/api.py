@@ -10,6 +10,7 @@ import numpy as np
 from pencilstudio import engine
 from pencilstudio.core.params import Params
 from pencilstudio.errors import PencilError
+from pencilstudio.io.images import composite
 
 
 @dataclass(frozen=True)
@@ -28,22 +29,33 @@ class Result:
 
 
 def as_image(image: np.ndarray) -> np.ndarray:
-    """A photograph as float32 (H, W, 3) in [0, 1] (uint8/uint16/grey accepted)."""
+    """A photograph as float32 (H, W, 3) in [0, 1].
+
+    Accepted: grey (H, W) or (H, W, 1), grey and alpha (H, W, 2), RGB (H, W, 3)
+    or RGBA (H, W, 4); uint8, uint16 or floats in [0, 1]. Transparent pixels are
+    drawn on white paper (alpha composited over white, as :func:`load_image` and
+    the command line do).
+    """
     a = np.asarray(image)
     if a.ndim == 2:
-        a = np.repeat(a[..., None], 3, axis=2)
-    if a.ndim != 3 or a.shape[2] not in (3, 4):
-        raise PencilError(f"an image must be (H, W, 3), not {a.shape}")
-    a = a[..., :3]
+        a = a[..., None]
+    if a.ndim != 3 or a.shape[2] not in (1, 2, 3, 4):
+        raise PencilError(f"an image must be (H, W, 3), or grey, or with alpha, not {a.shape}")
     if a.dtype == np.uint8:
-        return a.astype(np.float32) / 255
-    if a.dtype == np.uint16:
-        return a.astype(np.float32) / 65535
-    a = np.ascontiguousarray(a, dtype=np.float32)
-    ok, _ = cv2.checkRange(a.reshape(a.shape[0], -1), True, 0.0, 1.0 + 1e-6)  # one fast pass
-    if not ok:
-        raise PencilError("a float image must hold finite values in [0, 1]")
-    return a
+        a = a.astype(np.float32) / 255
+    elif a.dtype == np.uint16:
+        a = a.astype(np.float32) / 65535
+    else:
+        a = np.ascontiguousarray(a, dtype=np.float32)
+        ok, _ = cv2.checkRange(a.reshape(a.shape[0], -1), True, 0.0, 1.0 + 1e-6)  # one pass
+        if not ok:
+            raise PencilError("a float image must hold finite values in [0, 1]")
+    colour, alpha = (a[..., :-1], a[..., -1]) if a.shape[2] in (2, 4) else (a, None)
+    if colour.shape[2] == 1:
+        colour = np.repeat(colour, 3, axis=2)
+    if alpha is not None:
+        colour = composite(colour, alpha)
+    return np.ascontiguousarray(colour)
 
 
 def render(
@@ -59,7 +71,9 @@ def render(
     Parameters
     ----------
     image : (H, W, 3) ndarray
-        float32 in [0, 1] (uint8 and uint16 are converted).
+        float32 in [0, 1] (uint8 and uint16 are converted); grey, or with an alpha
+        channel, as :func:`as_image` takes it: transparent parts are drawn on white
+        paper, as the command line draws a transparent PNG.
     params : Params, optional
     rho : (H, W) ndarray, optional
         Operator mask: 1 = maximal operator, 0 = minimal.

@@ -146,7 +146,12 @@ def _render_parser() -> argparse.ArgumentParser:
             "Exit status: 0 all rendered, 1 some failed, 2 usage error, 130 interrupted."
         ),
     )
-    p.add_argument("inputs", nargs="+", metavar="INPUT", help="photos or .pencil projects")
+    p.add_argument(
+        "inputs",
+        nargs="+",
+        metavar="INPUT",
+        help="photos (transparent parts drawn on white paper) or .pencil projects",
+    )
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("-o", "--output", metavar="OUTPUT", help="the drawing (one input only)")
     where.add_argument("--out-dir", metavar="DIR", help="write DIR/<input stem>.<format>")

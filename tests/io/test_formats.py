@@ -340,3 +340,100 @@ def test_the_command_line_draws_each_sample_type(tmp_path, dtype):
     )
     a, b = drawn(tmp_path / "s.tif", tmp_path / "eight.png")
     assert np.abs(a - b).max() <= 3  # (the 8-bit copy rounds)
+
+
+# ---------------------------------------------------------------------------
+# alpha
+
+
+def white_paper(rgba: np.ndarray) -> np.ndarray:
+    """Straight alpha over white, in floats: the reference of every alpha form."""
+    rgba = rgba.astype(np.float64) / np.iinfo(rgba.dtype).max
+    colour, alpha = rgba[..., :-1], rgba[..., -1:]
+    colour = colour * alpha + 1 - alpha
+    return np.repeat(colour, 3, 2) if colour.shape[2] == 1 else colour
+
+
+def alpha_file(tmp_path, form: str):
+    """A file with transparency in ``form``, and its pixels with alpha as Pillow
+    (or tifffile, for 16 bits) reads them."""
+    rng = np.random.default_rng(6)
+    rgba = rng.integers(0, 256, (24, 32, 4), dtype=np.uint8)
+    rgba[:6, :, 3] = 0
+    rgba[6:12, :, 3] = 255
+    path = tmp_path / {
+        "webp": "a.webp",
+        "tiff-rgba": "a.tif",
+        "tiff-premultiplied": "a.tif",
+        "tiff-la16": "a.tif",
+    }.get(form, "a.png")
+    if form == "rgba8":
+        Image.fromarray(rgba, "RGBA").save(path)
+    elif form == "la8":
+        Image.fromarray(rgba[..., [0, 3]], "LA").save(path)
+    elif form == "palette":
+        Image.fromarray(rgba, "RGBA").quantize(64, method=Image.Quantize.FASTOCTREE).save(path)
+    elif form == "grey-key":
+        Image.fromarray(rgba[..., 0]).save(path, transparency=int(rgba[0, 0, 0]))
+    elif form == "rgb-key":
+        key = tuple(int(v) for v in rgba[0, 0, :3])
+        Image.fromarray(rgba[..., :3]).save(path, transparency=key)
+    elif form == "webp":
+        Image.fromarray(rgba, "RGBA").save(path, lossless=True)
+    elif form == "rgba16":
+        rgba16 = rng.integers(0, 65536, (24, 32, 4), dtype=np.uint16)
+        cv2.imwrite(str(path), rgba16[..., [2, 1, 0, 3]])
+        return path, rgba16
+    elif form in ("tiff-rgba", "tiff-premultiplied", "tiff-la16"):
+        if form == "tiff-la16":
+            la = rng.integers(0, 65536, (24, 32, 2), dtype=np.uint16)
+            tifffile.imwrite(path, la, photometric="minisblack", extrasamples=["unassalpha"])
+            return path, la
+        extra = "unassalpha" if form == "tiff-rgba" else "assocalpha"
+        stored = rgba.copy()
+        if form == "tiff-premultiplied":  # colour times alpha, as a premultiplied file holds it
+            stored[..., :3] = np.round(rgba[..., :3] * (rgba[..., 3:] / 255)).astype(np.uint8)
+        tifffile.imwrite(path, stored, photometric="rgb", extrasamples=[extra])
+        if form == "tiff-premultiplied":
+            return path, None
+        return path, rgba
+    grey = form in ("la8", "grey-key")
+    return path, np.asarray(Image.open(path).convert("LA" if grey else "RGBA"))
+
+
+ALPHA_FORMS = [
+    "rgba8",
+    "rgba16",
+    "la8",
+    "palette",
+    "grey-key",
+    "rgb-key",
+    "webp",
+    "tiff-rgba",
+    "tiff-premultiplied",
+    "tiff-la16",
+]
+
+
+@pytest.mark.parametrize("form", ALPHA_FORMS)
+def test_every_form_of_alpha_is_drawn_on_white_paper_by_the_api_and_the_command_line(
+    tmp_path, form
+):
+    """pencilstudio.render(rgba) dropped alpha where the command line composited over
+    white (0.81 against 1.0 in transparent areas): one rule for both."""
+    path, with_alpha = alpha_file(tmp_path, form)
+    image = load_image(path)
+    if with_alpha is not None:
+        assert np.abs(image - white_paper(with_alpha)).max() <= 1e-5
+        # the API takes the array with its alpha, and draws it on the same paper
+        array = pencilstudio.render(with_alpha, NO_TEXTURE).drawing
+    else:  # premultiplied: the paper shows through what the colour leaves
+        stored = tifffile.imread(path).astype(np.float64) / 255
+        assert np.abs(image - (stored[..., :3] + 1 - stored[..., 3:])).max() <= 1e-5
+        array = pencilstudio.render(image, NO_TEXTURE).drawing
+    if with_alpha is not None:  # the transparent pixels are paper
+        assert (image[with_alpha[..., -1] == 0] == 1.0).all()
+    out = tmp_path / "drawn.png"
+    assert cli.main(["render", str(path), "-o", str(out), "--bit-depth", "16", *DRAW]) == 0
+    drawn = cv2.imread(str(out), cv2.IMREAD_UNCHANGED)[..., ::-1]
+    assert np.array_equal(drawn, quantize(array, 16))
