@@ -20,7 +20,7 @@ from pencilstudio.core.pipeline import Pipeline, Sources
 from pencilstudio.errors import PencilError
 from pencilstudio.io import layers as layers_module
 from pencilstudio.io.icc import GREY_PROFILE, SRGB_PROFILE
-from pencilstudio.io.images import save_image
+from pencilstudio.io.images import quantize, save_image
 from pencilstudio.io.layers import LayerStack, encode_png, object_masks, write_layers
 
 H, W = 90, 300  # wider than the 256 px thumbnail
@@ -92,8 +92,9 @@ def composite(stack_bottom_up):
 
     ``stack_bottom_up``: list of (RGBA float array, "normal" | "multiply", opacity).
     """
-    cb = np.zeros((H, W, 3))
-    ab = np.zeros((H, W, 1))
+    shape = stack_bottom_up[0][0].shape[:2]
+    cb = np.zeros((*shape, 3))
+    ab = np.zeros((*shape, 1))
     for rgba, blend, opacity in stack_bottom_up:
         cs, a_s = rgba[..., :3], rgba[..., 3:] * opacity
         mixed = cs * cb if blend == "multiply" else cs
@@ -490,3 +491,29 @@ def test_rendered_photo_exports_to_layers_that_composite_to_the_drawing(tmp_path
     write_layers(psd_path, stack)
     color, _ = psd_composite(PSDImage.open(psd_path))
     assert np.abs(color - result["drawing"]).max() <= 2 / 255
+
+
+@pytest.mark.parametrize("name", ["d.ora", "d.psd", "d.tif"])
+@pytest.mark.parametrize("shape", [(1, 1), (4, 1), (1, 4), (100, 8), (257, 1700)], ids=str)
+def test_layered_export_at_odd_sizes(tmp_path, shape, name):
+    """Each side of the sizes the engine switches on (see tests/core/test_sizes.py):
+    every layer of the size of the photo, and the visible ones composite to it."""
+    from pencilstudio import engine
+
+    h, w = shape
+    rng = np.random.default_rng(7)
+    photo = np.clip(rng.normal(0.5, 0.2, (h, w, 3)), 0, 1).astype(np.float32)
+    labels = np.zeros(shape, np.uint8)
+    labels[h // 2 :, w // 2 :] = 1
+    params = Params()
+    sources = engine.sources_from(photo, params.texture, labels=labels)
+    stack = engine.layer_stack(sources, params)
+    path = tmp_path / name
+    write_layers(path, stack)
+    drawing = stack.drawing
+    if name.endswith(".tif"):
+        assert np.array_equal(tifffile.imread(path), quantize(drawing, 8))
+        return
+    color, _ = ora_composite(path) if name.endswith(".ora") else psd_composite(PSDImage.open(path))
+    assert color.shape == (h, w, 3)
+    assert np.abs(color - drawing).max() <= 2 / 255
