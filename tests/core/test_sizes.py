@@ -210,3 +210,20 @@ def test_a_region_update_of_one_to_four_pixels(box):
     whole = Pipeline().run(after, Params())
     for name in patched:
         assert np.array_equal(patched[name], whole[name]), name
+
+
+@pytest.mark.parametrize("shape", [(65, 1), (66, 1), (68, 1), (21, 3), (80, 4)], ids=str)
+def test_strips_of_pointwise_stages_end_in_rows_of_any_size(shape, monkeypatch):
+    """The pointwise stages run in strips of STRIP_PIXELS: the last one may be a
+    1 x 1 to 4 x 1 array, which OpenCV could take for a number."""
+    from pencilstudio.core import pipeline
+
+    image = photo(shape, seed=3)
+    sources = Sources(image, load_texture("hatching"))
+    whole = Pipeline(cache_bytes=0).run(sources, Params(saturation="perceptual"))
+    monkeypatch.setattr(pipeline, "STRIP_PIXELS", 16)  # 16 rows of 1 px: the last 1 row
+    strips = Pipeline(cache_bytes=0).run(sources, Params(saturation="perceptual"))
+    assert whole["rho"] is None and strips["rho"] is None
+    for name in ("drawing", "tone", "outline", "outline_strength"):
+        # (OpenCV's vector loops round the OKLab tone a float's last bit apart)
+        np.testing.assert_allclose(strips[name], whole[name], atol=1e-6, err_msg=name)
