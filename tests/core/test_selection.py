@@ -67,3 +67,45 @@ def test_scribble_map_draws_strokes_and_dots():
     assert out[2, 16] == BACKGROUND
     assert out[8, 8] == UNKNOWN
     assert set(np.unique(out)) == {UNKNOWN, BACKGROUND, FOREGROUND}
+
+
+def sharp_blob(h=1800, w=2400):
+    """A red blob with a wavy, sharp border on noisy green, larger than the
+    refinement size (the long side over 4 x work_size): where a border scaled up
+    from the small copies misses the edge by several pixels."""
+    rng = np.random.default_rng(1)
+    yy, xx = np.mgrid[:h, :w].astype(np.float32)
+    cx, cy, ax, ay = w * 0.52, h * 0.48, w * 0.3, h * 0.27
+    angle = np.arctan2((yy - cy) / ay, (xx - cx) / ax)
+    radius = np.hypot((xx - cx) / ax, (yy - cy) / ay)
+    truth = radius < 1 + 0.06 * np.sin(5 * angle) + 0.03 * np.sin(11 * angle + 1)
+    img = np.empty((h, w, 3), np.float32)
+    img[:] = (0.35, 0.55, 0.3)
+    img[truth] = (0.85, 0.3, 0.25)
+    img += rng.normal(0, 0.04, img.shape).astype(np.float32)
+    return np.clip(img, 0, 1), truth
+
+
+def test_the_border_follows_the_photos_edge_at_full_size():
+    import cv2
+
+    img, truth = sharp_blob()
+    h, w = truth.shape
+    mask = grabcut_select(img, rect=(w // 8, h // 8, 3 * w // 4, 3 * h // 4))
+    # how far each wrongly cut pixel lies from the true border
+    inside = cv2.distanceTransform(truth.astype(np.uint8), cv2.DIST_L2, 5)
+    outside = cv2.distanceTransform((~truth).astype(np.uint8), cv2.DIST_L2, 5)
+    off = np.maximum(inside, outside)[mask != truth]
+    border = truth.astype(np.uint8) - cv2.erode(truth.astype(np.uint8), np.ones((3, 3), np.uint8))
+    assert off.max(initial=0) <= 2.0, f"a pixel {off.max():.1f} px from the edge"
+    assert off.size < 0.2 * border.sum()  # (a wrong pixel on at most one border pixel in 5)
+
+
+def test_refine_border_keeps_the_mask_where_the_colours_do_not_differ():
+    from pencilstudio.core.selection import refine_border
+
+    img = np.full((60, 60, 3), 0.5, np.float32)
+    soft = np.zeros((60, 60), np.float32)
+    soft[20:40, 20:40] = 1.0
+    assert np.array_equal(refine_border(img, soft, band=4), soft > 0.5)
+    assert not refine_border(img, np.zeros_like(soft), band=4).any()
