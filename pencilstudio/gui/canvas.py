@@ -81,6 +81,7 @@ class Canvas(QWidget):
         self._drag: tuple | None = None
         self._space = False
         self._mouse: QPointF | None = None
+        self.notice = ""  # what is wrong with the picture shown ("" when nothing)
 
     def sizeHint(self) -> QSize:
         return QSize(900, 650)
@@ -141,6 +142,13 @@ class Canvas(QWidget):
             None if bgra is None else _Level(bgra, QImage.Format.Format_ARGB32_Premultiplied)
         )
         if self.overlay_visible:
+            self.update()
+
+    def set_notice(self, text: str) -> None:
+        """Say what is wrong with the picture shown, in its corner ("" when nothing:
+        e.g. "Preview only" while the full-size drawing cannot be made)."""
+        if text != self.notice:
+            self.notice = text
             self.update()
 
     def set_marks(self, marks: list) -> None:
@@ -262,6 +270,8 @@ class Canvas(QWidget):
             self._draw_split(p)
         if self.tool == "brush" and self._mouse is not None:
             self._draw_brush(p)
+        if self.notice:
+            _draw_label(p, self.notice, QPointF(10, self.height() - 10), Qt.AlignmentFlag.AlignLeft)
 
     def _before_for(self, level: str) -> _Level | None:
         return self._before.get(level) or self._before.get("preview")
@@ -457,3 +467,21 @@ class Canvas(QWidget):
         if self._mouse is not None:
             self._update_cursor(self._mouse)
         self.update()
+
+
+def _draw_label(p: QPainter, text: str, anchor: QPointF, align: Qt.AlignmentFlag, top=False):
+    """``text`` in white on a dark rounded plate, readable on any picture; the
+    plate's bottom (``top``: its top) corner on the ``align`` side at ``anchor``."""
+    metrics = p.fontMetrics()
+    pad_x, pad_y = 7, 3
+    width = metrics.horizontalAdvance(text) + 2 * pad_x
+    height = metrics.height() + 2 * pad_y
+    x = anchor.x() - width if align == Qt.AlignmentFlag.AlignRight else anchor.x()
+    y = anchor.y() if top else anchor.y() - height
+    plate = QRectF(x, y, width, height)
+    p.setRenderHint(QPainter.RenderHint.Antialiasing, True)
+    p.setPen(Qt.PenStyle.NoPen)
+    p.setBrush(QColor(20, 20, 22, 190))
+    p.drawRoundedRect(plate, 4, 4)
+    p.setPen(QColor(255, 255, 255))
+    p.drawText(plate, Qt.AlignmentFlag.AlignCenter, text)

@@ -327,7 +327,9 @@ class Files(QObject):
             if then is not None:
                 then()
 
-        self._run(write, f"Saving {path.name}…", done, "Saving failed")
+        self._run(
+            write, f"Saving {path.name}…", done, "Saving failed", "The project could not be saved"
+        )
 
     def _render(self, state, outputs, report):
         """The snapshot's layers at full size, in a job (the full-size cache helps)."""
@@ -363,7 +365,7 @@ class Files(QObject):
             report("writing", 0, 0)
             save_image(path, drawing)
 
-        self._export(path, export)
+        self._export(path, export, "The drawing could not be exported")
 
     def export_layers(self, path) -> None:
         """Render at full resolution and write a layered file (ORA, PSD, TIFF), with
@@ -386,19 +388,20 @@ class Files(QObject):
                 )
             write_layers(path, stack, progress=lambda done, total: report("layers", done, total))
 
-        self._export(path, export)
+        self._export(path, export, "The layers could not be exported")
 
-    def _export(self, path, work) -> None:
+    def _export(self, path, work, failure: str) -> None:
         def done(_):
             self.message.emit(f"Exported {path}", 8000)
             self.exported.emit(str(path))
 
-        self._run(work, f"Exporting {Path(path).name}…", done, "Export failed")
+        self._run(work, f"Exporting {Path(path).name}…", done, "Export failed", failure)
 
-    def _run(self, work, message: str, done, failure: str) -> None:
+    def _run(self, work, message: str, done, title: str, failure: str) -> None:
         """``work(report)`` in a job, ``message`` and a progress bar in the status bar
         meanwhile: ``report(step, done, total)`` from the job's thread (a render
-        stage, "layers"; a total of 0 for a step of unknown length)."""
+        stage, "layers"; a total of 0 for a step of unknown length). A failure is
+        ``failed(title, "FAILURE: reason.")``."""
         what = message.rstrip("…")
 
         def report(step: str, k: int, total: int) -> None:
@@ -412,5 +415,5 @@ class Files(QObject):
         self.jobs.run(
             lambda: work(report),
             lambda result: ended(done, result),
-            lambda reason: ended(self.failed.emit, failure, reason),
+            lambda reason: ended(self.failed.emit, title, f"{failure}: {reason}."),
         )

@@ -26,6 +26,7 @@ import cv2
 from PySide6.QtCore import QEventLoop, QObject, Qt, QTimer, Signal
 from PySide6.QtWidgets import QApplication
 
+from pencilstudio.errorlog import internal_reason
 from pencilstudio.errors import PencilError
 
 log = logging.getLogger("pencilstudio")
@@ -71,15 +72,16 @@ def one_opencv_thread() -> None:
     cv2.setNumThreads(1)
 
 
-def describe(error: BaseException) -> str:
+def describe(error: BaseException, context: dict[str, str] | None = None) -> str:
     """What the user reads when background work fails: a PencilError's reason,
-    or, for a bug, its type and message (the traceback goes to the log)."""
+    or, for a bug, a plain line naming the error log, where it goes with
+    ``context`` (what was being made, the photo: :mod:`pencilstudio.errorlog`)."""
     if isinstance(error, PencilError):
         return str(error)
     if isinstance(error, MemoryError):
-        return "not enough memory"
+        return "there was not enough memory (close other programs, or open a smaller photo)"
     log.error("background work failed", exc_info=error)
-    return f"{type(error).__name__}: {error}"
+    return internal_reason(error, context)
 
 
 @dataclass(eq=False)
@@ -107,6 +109,8 @@ class Jobs(QObject):
         ``epoch()`` names the current document (the photo's revision): the outcome
         of a job started under another epoch is dropped, unless it was run with
         ``bound=False``.
+    context : callable, optional
+        ``context()`` describes the document for the error log (:func:`describe`).
 
     Signals
     -------
@@ -116,10 +120,11 @@ class Jobs(QObject):
     failed = Signal(str)
     _finished = Signal(object)
 
-    def __init__(self, parent=None, *, threads: int = 4, epoch=None) -> None:
+    def __init__(self, parent=None, *, threads: int = 4, epoch=None, context=None) -> None:
         super().__init__(parent)
         self._threads = threads
         self._epoch = epoch or (lambda: None)
+        self._context = context or dict
         self._pool: ThreadPoolExecutor | None = None
         self._running: set[Job] = set()
         self._finished.connect(self._deliver, Qt.ConnectionType.QueuedConnection)
@@ -155,7 +160,7 @@ class Jobs(QObject):
         try:
             job.result = job.work()
         except Exception as error:
-            job.error = describe(error)
+            job.error = describe(error, self._context())
         self._finished.emit(job)
 
     def _deliver(self, job: Job) -> None:

@@ -48,6 +48,19 @@ TEXTURE_FILTER = "Images (*.png *.jpg *.jpeg *.tif *.tiff *.bmp)"
 #: Largest photo the editor opens (its caches hold several copies of it).
 EDITOR_MAX_PIXELS = 40_000_000
 PANEL_WIDTH = 330
+#: what a failed render of each channel could not make, and what the user can do
+RENDER_FAILURES = {
+    "full": (
+        "The full-size drawing could not be made",
+        "The canvas shows the preview only, and export needs the full size. Try other "
+        "settings; your work is kept, and Save Project keeps it in a file.",
+    ),
+    "preview": (
+        "The drawing could not be updated",
+        "Try other settings, or undo the last change; your work is kept, and Save "
+        "Project keeps it in a file.",
+    ),
+}
 
 
 class MainWindow(QMainWindow):
@@ -86,10 +99,13 @@ class MainWindow(QMainWindow):
         self.setObjectName("mainWindow")
         self.setWindowTitle("PencilStudio")
         self.last_error: QMessageBox | None = None
+        self._render_box: QMessageBox | None = None  # the box of a failed render
         self._discarding = False  # closing without saving, as answered
         self.store = Store(settings if settings is not None else QSettings())
         one_opencv_thread()  # (before the first render)
-        self.jobs = Jobs(self, epoch=lambda: self.document.revision["image"])
+        self.jobs = Jobs(
+            self, epoch=lambda: self.document.revision["image"], context=self._job_context
+        )
         self.document = doc = Document(self._saved_params(), self, jobs=self.jobs)
         self.undo = undo = QUndoStack(self)
         self.history = History(undo, self.jobs, undo)  # (lives as long as its stack)
@@ -161,6 +177,14 @@ class MainWindow(QMainWindow):
         except PencilError:  # the saved texture file is gone
             params = params.replace(texture=Params().texture)
         return params
+
+    def _job_context(self) -> dict[str, str]:
+        """The document, for the error log when a job fails (read on its thread)."""
+        doc = self.document
+        if doc.image is None:
+            return {}
+        h, w = doc.shape
+        return {"photo": f"{doc.photo_name}, {w} x {h} px", "settings": repr(doc.params)}
 
     def _dock(self, title: str, widget) -> QDockWidget:
         dock = QDockWidget(title, self)
@@ -347,9 +371,11 @@ class MainWindow(QMainWindow):
         r.beforeReady.connect(canvas.set_before)
         r.histogramReady.connect(self.tone.set_histogram)
         r.progressed.connect(lambda info: self.status.show_progress(info[0], *info[2:]))
-        r.failed.connect(lambda message: self.report_error("Rendering failed", message))
+        r.failed.connect(self._on_render_failed)
         self.jobs.failed.connect(
-            lambda message: self.report_error("Background work failed", message)
+            lambda reason: self.report_error(
+                "Background work failed", f"A task in the background could not finish: {reason}."
+            )
         )
         canvas.viewResized.connect(r.set_view_size)
         canvas.zoomChanged.connect(self.status.set_zoom)
@@ -482,6 +508,7 @@ class MainWindow(QMainWindow):
         self.status.set_zoom(self.canvas.zoom)
         self.pages.setCurrentWidget(self.canvas)
         self.canvas.setFocus()
+        self._sync_notice()
         self._set_document_actions(True)
         self._update_title()
 
@@ -501,16 +528,49 @@ class MainWindow(QMainWindow):
         self.preferences.setAttribute(Qt.WidgetAttribute.WA_DeleteOnClose)
         self.preferences.open()
 
-    def report_error(self, title: str, message: str) -> None:
-        """Tell the user what went wrong (a window-modal box that does not block)."""
+    def report_error(self, title: str, message: str, advice: str = "") -> QMessageBox:
+        """Tell the user what went wrong (a window-modal box that does not block):
+        ``message`` is what could not be done and why, ``advice`` what to do."""
         box = QMessageBox(
             QMessageBox.Icon.Warning, title, message, QMessageBox.StandardButton.Ok, self
         )
         box.setObjectName("errorBox")
+        box.setInformativeText(advice)
+        box.setTextInteractionFlags(
+            Qt.TextInteractionFlag.TextSelectableByMouse
+        )  # (the log's path)
         box.setAttribute(Qt.WidgetAttribute.WA_DeleteOnClose)
         self.last_error = box
-        self.status.showMessage(f"{title}: {message}", 10000)
+        self.status.showMessage(message, 10000)
         box.open()
+        return box
+
+    def _on_render_failed(self, channel: str, reason: str, new: bool) -> None:
+        """A render failed: its progress goes, the canvas says what it shows, and a
+        box says why, once until the failure changes or a render succeeds (not after
+        every edit that fails the same way)."""
+        self.status.show_failed(channel)
+        self._sync_notice()
+        if not new:
+            return
+        what, advice = RENDER_FAILURES[channel]
+        message = f"{what}: {reason}."
+        box = self._render_box
+        if box is not None and box.isVisible():  # (another failure while it is open)
+            box.setText(message)
+            box.setInformativeText(advice)
+            return
+        self._render_box = self.report_error("Drawing failed", message, advice)
+        self._render_box.destroyed.connect(lambda: setattr(self, "_render_box", None))
+
+    def _sync_notice(self) -> None:
+        """Mark the canvas while what it shows is not the drawing (a render failed)."""
+        failures, notice = self.renderer.failures, ""
+        if "preview" in failures:
+            notice = "Not up to date: the drawing could not be made"
+        elif "full" in failures and not self.renderer.preview_is_full:
+            notice = "Preview only: the full-size drawing could not be made"
+        self.canvas.set_notice(notice)
 
     # -- edits -----------------------------------------------------------------------
     def _edit(self, control: str, text: str, **changes) -> None:
@@ -616,6 +676,7 @@ class MainWindow(QMainWindow):
             frame.channel, frame.generation, frame.image, frame.overlay, frame.box, frame.halves
         )
         self.status.show_frame(frame)
+        self._sync_notice()
 
     def _set_document_actions(self, on: bool) -> None:
         """What needs a photo works only with one (no edit, no undo step before)."""

@@ -271,7 +271,12 @@ class Objects(QObject):
             scribbles = scribble_map(image.shape[:2], marks, width) if marks else None
             return grabcut_select(image, rect=rect, scribbles=scribbles)
 
-        self._run(cut, "Cutting out the object…", lambda mask: self._land(mask, target))
+        self._run(
+            cut,
+            "Cutting out the object…",
+            lambda mask: self._land(mask, target),
+            "The object could not be cut out",
+        )
 
     def from_saliency(self) -> None:
         """Start an object from the salient region (``core.mask.foreground_from_saliency``)."""
@@ -284,9 +289,10 @@ class Objects(QObject):
             lambda: foreground_from_saliency(image).astype(bool),
             "Finding the salient object…",
             lambda mask: self._land(mask, None, SALIENT_NAME),
+            "The salient object could not be found",
         )
 
-    def _run(self, work, message: str, done) -> None:
+    def _run(self, work, message: str, done, failure: str) -> None:
         self._pending += 1
         self.busy.emit(message)
 
@@ -301,7 +307,7 @@ class Objects(QObject):
 
         def failed(reason):
             ended()
-            self.failed.emit("Selection failed", reason)
+            self.failed.emit("Selection failed", f"{failure}: {reason}.")
 
         self.jobs.run(work, finished, failed)
 
@@ -336,7 +342,7 @@ class Objects(QObject):
         def failed(reason: str) -> None:
             if self._cuts and self._cuts[0][0] is mask:
                 self._cuts.pop(0)
-            self.failed.emit("Selection failed", reason)
+            self.failed.emit("Selection failed", f"The object could not be cut out: {reason}.")
             if self._cuts:
                 self._work_out()
 

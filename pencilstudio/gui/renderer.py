@@ -41,7 +41,9 @@ FULL_DELAY_MS = 300
 
 
 class Renderer(QObject):
-    """Signals: frameReady(Frame), progressed(tuple), failed(str),
+    """Signals: frameReady(Frame), progressed(tuple),
+    failed(channel, message, new) when the newest render of a channel failed
+    (``new``: not the failure it already stands in, see :attr:`failures`),
     beforeReady(level, BGRX array) with the photo to compare against,
     histogramReady(ndarray) with the photo's lightness histogram,
     noiseReady(float) with the photo's measured noise (the full pipeline's, cached),
@@ -49,7 +51,7 @@ class Renderer(QObject):
 
     frameReady = Signal(object)
     progressed = Signal(object)
-    failed = Signal(str)
+    failed = Signal(str, str, bool)
     beforeReady = Signal(str, object)
     histogramReady = Signal(object)
     noiseReady = Signal(object)
@@ -64,6 +66,8 @@ class Renderer(QObject):
         self.view = "drawing"
         self.generation = 0
         self.latest = {"preview": 0, "full": 0}
+        #: channel -> why its newest render failed; gone with its next frame or photo
+        self.failures: dict[str, str] = {}
         self._view_size = (1024, 768)
         self._small: dict | None = None  # the downscaled sources
         self._resizing: tuple[int, int] | None = None  # the preview shape being made
@@ -175,6 +179,7 @@ class Renderer(QObject):
 
     # -- document changes -------------------------------------------------------------
     def _on_photo(self) -> None:
+        self.failures.clear()
         for thread in self.threads.values():
             thread.forget()
         self._resizing = self._resize_edits = None
@@ -440,12 +445,15 @@ class Renderer(QObject):
     def _on_frame(self, frame: Frame) -> None:
         if frame.generation != self.latest[frame.channel]:
             return  # stale: a newer request is on its way
+        self.failures.pop(frame.channel, None)
         self.frameReady.emit(frame)
 
     def _on_failed(self, info) -> None:
         channel, generation, message = info
         if generation == self.latest[channel]:
-            self.failed.emit(message)
+            new = self.failures.get(channel) != message
+            self.failures[channel] = message
+            self.failed.emit(channel, message, new)
 
     # -- one-off jobs ------------------------------------------------------------------------
     def full_pipeline(self) -> AbstractContextManager[Pipeline]:

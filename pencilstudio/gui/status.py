@@ -32,13 +32,18 @@ class StatusBar(QStatusBar):
         self.rho = QLabel()
         self.rho.setObjectName("rhoSource")
         self.rho.hide()
+        self.warning = QLabel()  # stays until what it warns of is over (autosave)
+        self.warning.setObjectName("warning")
+        self.warning.setStyleSheet("color: #b00020;")
+        self.warning.hide()
         self.addWidget(self.stage)
         self.addWidget(self.progress)
-        for label in (self.rho, self.timing, self.size, self.zoom):
+        for label in (self.warning, self.rho, self.timing, self.size, self.zoom):
             label.setContentsMargins(10, 0, 6, 0)
             self.addPermanentWidget(label)
         self.zoom.setMinimumWidth(50)
         self._times: dict[str, float] = {}
+        self._failed: set[str] = set()  # channels whose newest render failed
 
     def show_progress(self, channel: str, stage: str, done: int, total: int) -> None:
         """A render's progress: which one, its stage."""
@@ -61,17 +66,34 @@ class StatusBar(QStatusBar):
         self.progress.setValue(done)
         self.progress.show()
 
+    def show_failed(self, channel: str) -> None:
+        """A render failed: its progress goes, and the stage says so (until a
+        frame of that channel comes, or another photo)."""
+        self._failed.add(channel)
+        if not self._work:
+            self.stage.setText(f"{_CHANNEL[channel]} could not be made")
+            self.progress.hide()
+
+    def set_warning(self, text: str, tip: str = "") -> None:
+        """A warning that stays in view until it is set to "" (a failing autosave)."""
+        self.warning.setText(f"⚠ {text}" if text else "")
+        self.warning.setToolTip(tip)
+        self.warning.setVisible(bool(text))
+
     def show_frame(self, frame: Frame) -> None:
         self._times[frame.channel] = frame.seconds
+        self._failed.discard(frame.channel)
         parts = [f"{_CHANNEL[c].lower()} {_format(s)}" for c, s in self._times.items()]
         self.timing.setText("Render: " + " · ".join(parts))
         if not self._work:
-            self.stage.setText(f"{_CHANNEL[frame.channel]} ready")
+            failed = "".join(f" · {_CHANNEL[c].lower()} could not be made" for c in self._failed)
+            self.stage.setText(f"{_CHANNEL[frame.channel]} ready{failed}")
             self.progress.hide()
 
     def set_image_size(self, width: int, height: int) -> None:
         self.size.setText(f"{width} × {height} px ({width * height / 1e6:.1f} MP)")
         self._times.clear()
+        self._failed.clear()
         self.timing.clear()
 
     def set_rho_source(self, source: str | None) -> None:

@@ -366,7 +366,13 @@ class RenderThread(QThread):
         except Exception as error:
             with self._cond:
                 self._dirty = _ALL
-            self.failed.emit((self.channel, request.generation, describe(error)))
+            h, w = request.sources.image.shape[:2]
+            context = {
+                "making": "the full-size drawing" if self.channel == "full" else "the preview",
+                "photo": f"{w} x {h} px at this size",
+                "settings": repr(request.params),
+            }
+            self.failed.emit((self.channel, request.generation, describe(error, context)))
             return
         finally:
             self.running_generation = None

@@ -31,7 +31,7 @@ def test_work_runs_on_a_job_thread_and_its_result_comes_back_on_the_gui_thread(j
     assert not jobs.busy
 
 
-def test_a_failure_is_one_line_and_a_bug_goes_to_the_log(jobs, qtbot, caplog):
+def test_a_failure_is_one_line_and_a_bug_goes_to_the_log(jobs, qtbot, caplog, data_dir):
     mine, unhandled = [], []
     jobs.failed.connect(unhandled.append)
 
@@ -42,7 +42,9 @@ def test_a_failure_is_one_line_and_a_bug_goes_to_the_log(jobs, qtbot, caplog):
     jobs.run(lambda: 1 / 0)
     qtbot.waitUntil(lambda: bool(mine and unhandled))
     assert mine == ["cannot write x.png: permission denied"]
-    assert unhandled == ["ZeroDivisionError: division by zero"]
+    log = data_dir / "logs" / "pencilstudio.log"
+    assert unhandled == [f"an error inside PencilStudio (the details are in {log})"]
+    assert "ZeroDivisionError: division by zero" in log.read_text()
     logged = [r for r in caplog.records if r.exc_info]
     assert len(logged) == 1 and logged[0].exc_info[0] is ZeroDivisionError  # the bug only
 

@@ -140,16 +140,19 @@ def test_a_borrowed_pipeline_waits_for_the_running_render_and_goes_first(worker,
         worker.stop()
 
 
-def test_a_failed_render_is_one_line(worker, caplog):
+def test_a_failed_render_is_one_plain_line_and_its_details_go_to_the_log(worker, caplog, data_dir):
     def broken(*args, **kwargs):
         raise RuntimeError("boom")
 
     worker.pipeline.run = broken
     worker.submit(request(1, None, None, None))
     worker.step()
-    assert worker.failures == [("test", 1, "RuntimeError: boom")]
+    log = data_dir / "logs" / "pencilstudio.log"
+    reason = f"an error inside PencilStudio (the details are in {log})"
+    assert worker.failures == [("test", 1, reason)]
     assert worker.frames == []
-    assert "boom" in caplog.text  # the traceback went to the log
+    assert "boom" in caplog.text
+    assert "RuntimeError: boom" in log.read_text() and "px at this size" in log.read_text()
 
 
 def test_stop_ends_a_running_thread(worker, qtbot):
