@@ -58,6 +58,27 @@ def versions() -> str:
     return ", ".join(parts)
 
 
+def note(line: str) -> Path | None:
+    """Add one dated line to the log (a failure that is not a fault of the program
+    but worth keeping: an autosave that could not be written); its path, or None."""
+    with _LOCK:
+        return _append(f"{time.strftime('%Y-%m-%d %H:%M:%S')} {line}\n")
+
+
+def _append(text: str) -> Path | None:
+    """(with _LOCK held)"""
+    path = log_path()
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if path.exists() and path.stat().st_size > MAX_BYTES:
+            os.replace(path, path.with_name(LOG_NAME + ".1"))
+        with open(path, "a", encoding="utf-8") as f:
+            f.write(text)
+    except OSError:
+        return None
+    return path
+
+
 def record(error: BaseException, context: dict[str, str] | None = None) -> Path | None:
     """Write ``error`` to the log with ``context`` (label -> text: what was being
     made, the photo's size, the settings); returns the log's path, or None if it
@@ -78,13 +99,7 @@ def record(error: BaseException, context: dict[str, str] | None = None) -> Path 
             lines.append(f"versions: {versions()}")
             lines += traceback.format_exception(error)
             text = "\n".join(line.rstrip("\n") for line in lines) + "\n\n"
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            if path.exists() and path.stat().st_size > MAX_BYTES:
-                os.replace(path, path.with_name(LOG_NAME + ".1"))
-            with open(path, "a", encoding="utf-8") as f:
-                f.write(text)
-        except OSError:
+        if _append(text) is None:
             return None
         _last = signature
     return path

@@ -1,14 +1,18 @@
 """Not losing work: autosave, and restoring after a crash.
 
-* Every ``interval_ms`` while there are unsaved changes, the document is
-  written as a project to ``FOLDER/SESSION.pencil`` in a job, atomically
-  (:func:`pencilstudio.io.project.save_project`), one write at a time. An
-  autosave is not a save: the undo stack stays unclean.
+* A few seconds (``pause_ms``) after the edits since the last save pause, and
+  then every ``interval_ms`` (a preference) while there are unsaved changes,
+  the document is written as a project to ``FOLDER/SESSION.pencil`` in a job,
+  atomically (:func:`pencilstudio.io.project.save_project`), one write at a
+  time, with ``SESSION.json`` naming the project file it was opened from or
+  saved to. An autosave is not a save: the undo stack stays unclean. A failed
+  autosave says so (``failed``) and goes to the error log; it never asks.
 * A session holds ``SESSION.lock`` (a QLockFile) while its autosave exists. A
   clean close, a save, or discarding the changes deletes both. At start, an
   autosave whose lock is free or stale (its process died) is offered for
   restoring; Restore opens it as an unsaved document and takes its session
-  over, so its file goes on being the autosave until the work is saved.
+  over, so its file goes on being the autosave until the work is saved; the
+  project it came from is its project again (Save writes there).
 
 The unsaved-changes question before closing or opening is :meth:`Files.ask
 <pencilstudio.gui.files.Files.ask>`.
@@ -22,19 +26,24 @@ import uuid
 import zipfile
 from pathlib import Path
 
-from PySide6.QtCore import QLockFile, QObject, QStandardPaths, Qt, QTimer, Signal
+from PySide6.QtCore import QLockFile, QObject, Qt, QTimer, Signal
 from PySide6.QtGui import QPixmap, QUndoStack
 from PySide6.QtWidgets import QMessageBox, QWidget
 
+from pencilstudio.errorlog import note
 from pencilstudio.errors import PencilError
 from pencilstudio.gui.document import Document
 from pencilstudio.gui.files import Files
 from pencilstudio.gui.jobs import Job, Jobs
-from pencilstudio.io.atomic import temporaries
+from pencilstudio.io.atomic import atomic_file, temporaries
 from pencilstudio.io.project import MANIFEST, PROJECT_SUFFIX, THUMBNAIL_ENTRY
+from pencilstudio.paths import data_dir
 
-#: How often unsaved changes are autosaved (milliseconds).
+#: How often unsaved changes are autosaved (milliseconds), unless the user chose.
 AUTOSAVE_MS = 60_000
+#: The first autosave after a save (or the start): once edits pause this long (ms).
+AUTOSAVE_PAUSE_MS = 3_000
+_SIDECAR = ".json"  # SESSION.json: which project the autosave is of
 _PEEK_BYTES = 4 << 20  # the most the restore offer reads of a manifest or thumbnail
 
 
@@ -55,9 +64,8 @@ def _take_lock(folder: Path, session: str) -> QLockFile:
 
 
 def default_folder() -> Path:
-    """``autosave`` in the user's data folder (QStandardPaths.AppDataLocation)."""
-    location = QStandardPaths.StandardLocation.AppDataLocation
-    return Path(QStandardPaths.writableLocation(location)) / "autosave"
+    """``autosave`` in the user's data folder (:func:`pencilstudio.paths.data_dir`)."""
+    return data_dir() / "autosave"
 
 
 class Autosave(QObject):
@@ -76,7 +84,9 @@ class Autosave(QObject):
         Where autosaves go (tests pass a temporary folder); :func:`default_folder`
         otherwise, which is only looked at when needed.
     interval_ms : int
-        Time between autosaves.
+        Time between autosaves (:meth:`set_interval` changes it).
+    pause_ms : int
+        How long edits pause before the first autosave since the last save.
 
     Signals
     -------
@@ -99,6 +109,7 @@ class Autosave(QObject):
         *,
         folder=None,
         interval_ms: int = AUTOSAVE_MS,
+        pause_ms: int = AUTOSAVE_PAUSE_MS,
     ) -> None:
         super().__init__(window)
         self.document = document
@@ -122,7 +133,14 @@ class Autosave(QObject):
         self.timer.setInterval(interval_ms)
         self.timer.timeout.connect(self.tick)
         self.timer.start()
+        # the first autosave: soon, not a whole interval after the first edit
+        self.soon = QTimer(self, singleShot=True, interval=pause_ms)
+        self.soon.timeout.connect(self.tick)
         QTimer.singleShot(0, self.offer_restore)
+
+    def set_interval(self, ms: int) -> None:
+        """Autosave every ``ms`` from now on (the preference)."""
+        self.timer.start(ms)
 
     # -- state ---------------------------------------------------------------------------
     @property
@@ -148,6 +166,8 @@ class Autosave(QObject):
 
     def _on_change(self, _index: int) -> None:
         self._changes += 1
+        if self._lock is None and not self._finished:  # no autosave of ours yet
+            self.soon.start()  # (again: once the edits pause)
 
     def _on_clean(self, clean: bool) -> None:
         if clean and not self.busy:  # saved, or undone to the saved state
@@ -159,16 +179,19 @@ class Autosave(QObject):
         self.ticked.emit()
         if self._finished or self.busy or not self.files.unsaved or self.up_to_date:
             return
-        if self.document.copy_first(self.tick):
+        if self.document.copy_first(self.tick, self._report):
             return
         from pencilstudio.io.project import save_project
 
         state, path = self.document.snapshot(), self.path
         held, folder, session = self._lock, self.folder, self.session
+        project = self.document.project_path
 
         def write() -> QLockFile:  # (the lock is written and synced to disk: not here)
             lock = held if held is not None else _take_lock(folder, session)
             try:
+                with atomic_file(path.with_suffix(_SIDECAR)) as f:  # (first: never older)
+                    f.write(json.dumps({"project": project and str(project)}).encode())
                 save_project(path, state.project())  # the photo's thumbnail: no render
             except BaseException:
                 if lock is not held:  # (no autosave of ours exists without it)
@@ -198,6 +221,7 @@ class Autosave(QObject):
         self.saved.emit(str(self.path))
 
     def _report(self, message: str) -> None:
+        note(f"autosave to {self.path} failed: {message}")
         self.failed.emit(message)
 
     def _remove(self) -> None:
@@ -229,6 +253,9 @@ class Autosave(QObject):
         path, lock = found
         self._offered = found
         name, pixmap = _peek(path)
+        project = _project_of(path)
+        if project is not None:
+            name = project.name
         when = time.strftime("%d %b %Y at %H:%M", time.localtime(path.stat().st_mtime))
         box = QMessageBox(self.window)
         box.setObjectName("restoreBox")
@@ -288,7 +315,7 @@ class Autosave(QObject):
 
     def _restore(self, path: Path, lock: QLockFile) -> None:
         self._settle()  # a running autosave of the document replaced now
-        if not self.files.restore(path):
+        if not self.files.restore(path, _project_of(path)):
             self._forget_offer()  # said why; it is offered again next time
             return
         self._offered = None
@@ -307,11 +334,21 @@ class Autosave(QObject):
 
 
 def _delete(path: Path) -> None:
+    for each in (path, path.with_suffix(_SIDECAR)):
+        try:
+            each.unlink(missing_ok=True)
+        except OSError:
+            pass  # a read-only folder: it is offered again, and can be discarded then
+        _delete_temporaries(each)
+
+
+def _project_of(path: Path) -> Path | None:
+    """The project file the autosave ``path`` is of (its SESSION.json), if any."""
     try:
-        path.unlink(missing_ok=True)
-    except OSError:
-        pass  # a read-only folder: it is offered again, and can be discarded then
-    _delete_temporaries(path)
+        project = json.loads(path.with_suffix(_SIDECAR).read_text(encoding="utf-8"))["project"]
+    except (OSError, KeyError, TypeError, ValueError):
+        return None
+    return Path(project) if isinstance(project, str) and project else None
 
 
 def _delete_temporaries(path: Path) -> None:

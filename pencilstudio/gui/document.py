@@ -378,12 +378,14 @@ class Document(QObject):
         mirrors = self._mirrors
         return all(id(a) in mirrors and mirrors[id(a)].ready(a) for a in self._layers())
 
-    def copy_now(self, then) -> None:
+    def copy_now(self, then, failed=None) -> None:
         """Have a job make the snapshot copies :meth:`copies_ready` waits for, now,
         and call ``then()`` once they have landed (not if another photo comes
         first): an invert or autosave asked meanwhile takes its snapshot then,
-        instead of copying whole layers on the GUI thread (60-120 ms at 12 MP)."""
-        self._then.append(then)
+        instead of copying whole layers on the GUI thread (60-120 ms at 12 MP).
+        If the job fails, ``failed(reason)`` instead (the jobs' ``failed`` signal
+        when not given)."""
+        self._then.append((then, failed))
         for layer in self._layers():
             mirror = self._mirrors.get(id(layer))
             if mirror is None or not (mirror.building or mirror.ready(layer)):
@@ -391,14 +393,14 @@ class Document(QObject):
         self._copy_timer.stop()
         self._start_copy()
 
-    def copy_first(self, then) -> bool:
+    def copy_first(self, then, failed=None) -> bool:
         """Whether a :meth:`snapshot` waits for a job's copies (a layer put back
         whole, or a big stroke since the last one): if so, :meth:`copy_now` makes
         them and calls ``then()``, which asks again (an invert, an autosave, a save
-        or an export)."""
+        or an export), or ``failed(reason)``."""
         if self.copies_ready():
             return False
-        self.copy_now(then)
+        self.copy_now(then, failed)
         return True
 
     def _start_copy(self) -> None:
@@ -409,7 +411,7 @@ class Document(QObject):
         due = [(a, m) for a, m in due if m.building and m._layer() is a]
         if not due:
             then, self._then = self._then, []
-            for call in then:
+            for call, _ in then:
                 call()
             return
 
@@ -423,8 +425,10 @@ class Document(QObject):
 
         def failed(message: str) -> None:
             self._copying = False  # (a snapshot copies what it finds missing itself)
-            if self._then:  # (an invert or autosave waited for it: it does not happen)
-                self._then = []
+            then, self._then = self._then, []  # (what waited for it does not happen)
+            for report in dict.fromkeys(failed for _, failed in then if failed is not None):
+                report(message)
+            if any(failed is None for _, failed in then):
                 self.jobs.failed.emit(message)
 
         self._copying = True

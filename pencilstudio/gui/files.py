@@ -130,7 +130,7 @@ class Files(QObject):
         path = Path(path)
         try:
             if path.suffix.lower() == PROJECT_SUFFIX:
-                self._open_project(path)
+                self._open_project(path, saves_to=path)
             else:
                 self._open_photo(path)
         except PencilError as error:
@@ -166,17 +166,19 @@ class Files(QObject):
             )
         self._show(path, image, path=path, photo_bytes=photo_bytes, params=params)
 
-    def restore(self, path) -> bool:
-        """Open an autosaved project as an unsaved document: Save asks where."""
+    def restore(self, path, project: Path | None = None) -> bool:
+        """Open an autosaved project as an unsaved document of ``project`` (the
+        project file it was opened from or saved to: Save writes there), or of
+        none (Save asks where)."""
         try:
-            self._open_project(Path(path), keep_path=False)
+            self._open_project(Path(path), saves_to=project)
         except PencilError as error:
             self.failed.emit("Cannot restore the autosave", str(error))
             return False
         self.undo.resetClean()  # unsaved until saved (the title says so)
         return True
 
-    def _open_project(self, path: Path, *, keep_path: bool = True) -> None:
+    def _open_project(self, path: Path, *, saves_to: Path | None) -> None:
         from pencilstudio.io.project import decode_photo, load_project
 
         project = self.jobs.result(lambda: load_project(path))
@@ -200,7 +202,7 @@ class Files(QObject):
             params=project.params,
             paint=None if project.rho_paint is None else project.rho_paint.copy(),
             objects=project.objects,
-            project_path=path if keep_path else None,
+            project_path=saves_to,
         )
         if project.textures < TEXTURES and project.params.texture.strip().lower() != "none":
             self.message.emit(

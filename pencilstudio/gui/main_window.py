@@ -22,7 +22,7 @@ from pencilstudio.core.brush import inverted
 from pencilstudio.core.params import Params
 from pencilstudio.errors import PencilError
 from pencilstudio.gui.about_dialog import AboutDialog
-from pencilstudio.gui.autosave import AUTOSAVE_MS, Autosave
+from pencilstudio.gui.autosave import Autosave
 from pencilstudio.gui.canvas import Canvas
 from pencilstudio.gui.commands import EditQueue, SetParams, seal
 from pencilstudio.gui.dialogs import choose_file
@@ -37,10 +37,10 @@ from pencilstudio.gui.panels.mask import MaskPanel
 from pencilstudio.gui.panels.objects import ObjectsPanel
 from pencilstudio.gui.panels.outline import VIEWS, OutlinePanel
 from pencilstudio.gui.panels.tone import TonePanel
-from pencilstudio.gui.preferences import PreferencesDialog
+from pencilstudio.gui.preferences import PreferencesDialog, autosave_minutes
 from pencilstudio.gui.presets import Presets
 from pencilstudio.gui.renderer import Renderer
-from pencilstudio.gui.settings import Store
+from pencilstudio.gui.settings import Store, default_settings
 from pencilstudio.gui.status import StatusBar
 from pencilstudio.gui.welcome import WelcomePage
 
@@ -75,8 +75,9 @@ class MainWindow(QMainWindow):
     autosave_dir : path-like, optional
         Where unsaved work is autosaved (tests pass a temporary folder); the
         user's data folder otherwise. See :mod:`pencilstudio.gui.autosave`.
-    autosave_ms : int
-        Time between autosaves.
+    autosave_ms : int, optional
+        Time between autosaves (tests pass a short one); the user's preference
+        otherwise (:func:`~pencilstudio.gui.preferences.autosave_minutes`).
     presets_dir : path-like, optional
         The user's presets (tests pass a temporary folder); the data folder's otherwise.
 
@@ -92,7 +93,7 @@ class MainWindow(QMainWindow):
         parent=None,
         *,
         autosave_dir=None,
-        autosave_ms: int = AUTOSAVE_MS,
+        autosave_ms: int | None = None,
         presets_dir=None,
     ) -> None:
         super().__init__(parent)
@@ -101,7 +102,7 @@ class MainWindow(QMainWindow):
         self.last_error: QMessageBox | None = None
         self._render_box: QMessageBox | None = None  # the box of a failed render
         self._discarding = False  # closing without saving, as answered
-        self.store = Store(settings if settings is not None else QSettings())
+        self.store = Store(settings if settings is not None else default_settings())
         one_opencv_thread()  # (before the first render)
         self.jobs = Jobs(
             self, epoch=lambda: self.document.revision["image"], context=self._job_context
@@ -125,6 +126,8 @@ class MainWindow(QMainWindow):
             max_pixels=EDITOR_MAX_PIXELS,
             start_params=self.presets.new_photo_params,
         )
+        if autosave_ms is None:
+            autosave_ms = autosave_minutes(self.store) * 60_000
         self.autosave = Autosave(
             doc, undo, self.jobs, self.files, self, folder=autosave_dir, interval_ms=autosave_ms
         )
@@ -444,9 +447,8 @@ class MainWindow(QMainWindow):
         files.message.connect(status.showMessage)
         files.progressed.connect(status.show_work)
         files.failed.connect(self.report_error)
-        self.autosave.failed.connect(
-            lambda reason: status.showMessage(f"Autosave failed: {reason}", 15000)
-        )
+        self.autosave.failed.connect(self._on_autosave_failed)
+        self.autosave.saved.connect(lambda _path: status.set_warning(""))
 
         self.presets.message.connect(status.showMessage)
         self.presets.failed.connect(self.report_error)
@@ -523,8 +525,14 @@ class MainWindow(QMainWindow):
         self.about_box.setAttribute(Qt.WidgetAttribute.WA_DeleteOnClose)
         self.about_box.open()
 
+    def _on_autosave_failed(self, reason: str) -> None:
+        """Never a box (it comes back every interval): a status line, and a warning
+        that stays until an autosave is written."""
+        self.status.showMessage(f"Autosave failed: {reason}", 15000)
+        self.status.set_warning("Autosave failed", f"{reason}\n(tried again every interval)")
+
     def show_preferences(self) -> None:
-        self.preferences = PreferencesDialog(self.presets, self)
+        self.preferences = PreferencesDialog(self.presets, self.autosave, self.store, self)
         self.preferences.setAttribute(Qt.WidgetAttribute.WA_DeleteOnClose)
         self.preferences.open()
 

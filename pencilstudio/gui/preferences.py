@@ -1,4 +1,4 @@
-"""Preferences: what a newly opened photo starts from."""
+"""Preferences: what a newly opened photo starts from, how often work is autosaved."""
 
 from __future__ import annotations
 
@@ -9,18 +9,33 @@ from PySide6.QtWidgets import (
     QDialogButtonBox,
     QFormLayout,
     QLabel,
+    QSpinBox,
     QVBoxLayout,
 )
 
+from pencilstudio.gui.autosave import AUTOSAVE_MS
+
+#: the stored minutes between autosaves, and their range
+AUTOSAVE_KEY = "autosave/minutes"
+AUTOSAVE_RANGE = (1, 60)
+
+
+def autosave_minutes(store) -> int:
+    """The minutes between autosaves the user chose (a bad stored value: the default)."""
+    minutes = store.get(AUTOSAVE_KEY, AUTOSAVE_MS // 60_000)
+    low, high = AUTOSAVE_RANGE
+    return minutes if low <= minutes <= high else AUTOSAVE_MS // 60_000
+
 
 class PreferencesDialog(QDialog):
-    """Edits :class:`~pencilstudio.gui.presets.Presets`' new-photo settings on OK."""
+    """Edits :class:`~pencilstudio.gui.presets.Presets`' new-photo settings and the
+    :class:`~pencilstudio.gui.autosave.Autosave` interval (kept in ``store``) on OK."""
 
-    def __init__(self, presets, parent=None) -> None:
+    def __init__(self, presets, autosave, store, parent=None) -> None:
         super().__init__(parent)
         self.setObjectName("preferences")
         self.setWindowTitle("Preferences")
-        self.presets = presets
+        self.presets, self.autosave, self.store = presets, autosave, store
         self.start = QComboBox()
         self.start.setObjectName("newPhotoPreset")
         for preset in presets.presets:
@@ -32,10 +47,20 @@ class PreferencesDialog(QDialog):
         self.keep.setChecked(presets.keep_settings)
         self.keep.toggled.connect(lambda on: self.start.setEnabled(not on))
         self.start.setEnabled(not self.keep.isChecked())
+        self.minutes = QSpinBox()
+        self.minutes.setObjectName("autosaveMinutes")
+        self.minutes.setRange(*AUTOSAVE_RANGE)
+        self.minutes.setSuffix(" min")
+        self.minutes.setValue(autosave_minutes(store))
+        self.minutes.setToolTip(
+            "Unsaved work is also autosaved a few seconds after the first change\n"
+            "since the last save, and offered for restoring if PencilStudio stops"
+        )
 
         form = QFormLayout()
         form.addRow("New photos start from:", self.start)
         form.addRow("", self.keep)
+        form.addRow("Autosave every:", self.minutes)
         note = QLabel("Projects always open with their own settings.")
         note.setObjectName("hint")
         buttons = QDialogButtonBox(
@@ -50,4 +75,6 @@ class PreferencesDialog(QDialog):
 
     def accept(self) -> None:
         self.presets.set_new_photo(self.start.currentText(), self.keep.isChecked())
+        self.store.set(AUTOSAVE_KEY, self.minutes.value())
+        self.autosave.set_interval(self.minutes.value() * 60_000)
         super().accept()

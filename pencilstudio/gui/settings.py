@@ -6,6 +6,7 @@ temporary file and never touch the user's settings.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 from PySide6.QtCore import QSettings
@@ -33,6 +34,17 @@ _TYPES = {
     "saturation": str,
     "denoise": _denoise,
 }  # never a per-photo field (core.params.PER_PHOTO): a project keeps those
+
+
+def default_settings() -> QSettings:
+    """The editor's settings: ``settings.ini`` in ``PENCILSTUDIO_DATA_DIR`` when it
+    is set (then everything the editor writes is in that one folder), else where
+    the platform keeps an application's settings (QSettings' default for the
+    organisation and application "PencilStudio")."""
+    own = os.environ.get("PENCILSTUDIO_DATA_DIR")
+    if own:
+        return QSettings(str(Path(own) / "settings.ini"), QSettings.Format.IniFormat)
+    return QSettings()
 
 
 class Store:

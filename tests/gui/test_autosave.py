@@ -299,3 +299,130 @@ def test_the_autosave_of_a_running_editor_is_not_offered(edited, make_window, qt
     qtbot.waitUntil(lambda: len(ticks) >= 2)  # the offer would come before the first tick
     assert second.autosave.offer is None
     assert first.autosave.up_to_date
+
+
+def crash(window, folder, name="crashed"):
+    """What a session killed after its autosave leaves: its autosave and the note
+    of its project, without a live lock."""
+    autosave = window.autosave.path
+    shutil.copy(autosave, folder / f"{name}.pencil")
+    shutil.copy(autosave.with_suffix(".json"), folder / f"{name}.json")
+
+
+def restore(qtbot, ui, window):
+    qtbot.waitUntil(lambda: window.autosave.offer is not None and window.autosave.offer.isVisible())
+    offer = window.autosave.offer
+    text = offer.text()
+    button = next(b for b in offer.buttons() if b.text() == "Restore")
+    ui.wait_frames(qtbot, window, button.click)
+    return text
+
+
+def test_restoring_after_a_crash_keeps_the_project_it_was_of(
+    edited, make_window, qtbot, ui, tmp_path
+):
+    folder = tmp_path / "autosave"
+    first = edited(autosave_ms=FAST)
+    project = tmp_path / "holiday.pencil"
+    with qtbot.waitSignal(first.files.saved, timeout=10000):
+        first.files.write_project(project)
+    first.tone.kappa.setValue(0.2)
+    qtbot.waitUntil(lambda: first.autosave.up_to_date, timeout=10000)
+    crash(first, folder)
+
+    second = make_window(autosave_ms=FAST)
+    offer = restore(qtbot, ui, second)
+    assert "Restore the unsaved work on holiday.pencil?" in offer
+    assert second.document.project_path == project
+    assert second.document.params.kappa == 0.2 and not second.undo.isClean()
+    assert second.windowTitle().startswith("holiday.pencil •")
+    assert not second.close()  # the close prompt names it
+    box = second.files.prompt
+    assert box.text() == "Save the changes to the project holiday.pencil before closing?"
+    answer(qtbot, box, Button.Cancel)
+    # Save writes to it, without asking where
+    with qtbot.waitSignal(second.files.saved, timeout=10000) as saved:
+        second.save_project_action.trigger()
+    assert saved.args == [str(project)] and load_project(project).params.kappa == 0.2
+    assert not (folder / "crashed.pencil").exists() and not (folder / "crashed.json").exists()
+
+
+def test_an_autosave_of_a_new_photo_restores_without_a_project(
+    edited, make_window, qtbot, ui, tmp_path
+):
+    first = edited(autosave_ms=FAST)
+    wait_autosaved(qtbot, first)
+    crash(first, tmp_path / "autosave")
+    second = make_window(autosave_ms=FAST)
+    assert "on astronaut.png?" in restore(qtbot, ui, second)
+    assert second.document.project_path is None
+
+
+def test_the_first_autosave_comes_soon_after_the_first_edit(edited, qtbot):
+    window = edited()  # the interval: a minute, the default preference
+    assert window.autosave.timer.interval() == 60_000
+    with qtbot.waitSignal(window.autosave.saved, timeout=15000):
+        pass  # (edited already: the pause is a few seconds)
+    assert window.autosave.up_to_date
+    # after a save, the next edit is autosaved soon again
+    window.undo.setClean()
+    assert not window.autosave.path.exists()
+    window.tone.kappa.setValue(0.35)
+    with qtbot.waitSignal(window.autosave.saved, timeout=15000):
+        pass
+
+
+def test_the_autosave_interval_is_a_preference(make_window, settings, qtbot):
+    settings.setValue("autosave/minutes", 5)
+    window = make_window()
+    assert window.autosave.timer.interval() == 5 * 60_000
+    window.show_preferences()
+    dialog = window.preferences
+    qtbot.waitUntil(dialog.isVisible)
+    dialog.minutes.setValue(7)
+    dialog.accept()
+    assert window.autosave.timer.interval() == 7 * 60_000
+    assert window.store.get("autosave/minutes", 1) == 7
+    settings.setValue("autosave/minutes", "often")  # a bad stored value: the default
+    assert make_window().autosave.timer.interval() == 60_000
+
+
+def test_a_failure_of_the_copy_an_autosave_waits_for_never_asks(
+    edited, qtbot, monkeypatch, data_dir
+):
+    window = edited(autosave_ms=10**8)  # (ticked by hand)
+    window.invert_rho()
+    qtbot.waitUntil(lambda: window.undo.index() == 3, timeout=20000)
+    window.undo.undo()  # the stroke's layer, put back whole: the autosave waits for a copy
+    real = window.jobs.run
+
+    def run(work, done=None, failed=None, **options):
+        if "_start_copy" in getattr(work, "__qualname__", ""):
+
+            def work():
+                raise MemoryError
+
+        return real(work, done, failed, **options)
+
+    monkeypatch.setattr(window.jobs, "run", run)
+    with qtbot.waitSignal(window.autosave.failed, timeout=10000):
+        window.autosave.tick()
+    assert window.last_error is None  # no box
+    assert window.status.warning.isVisible() and "Autosave failed" in window.status.warning.text()
+    assert "not enough memory" in window.status.warning.toolTip()
+    assert "autosave to" in (data_dir / "logs" / "pencilstudio.log").read_text()
+    monkeypatch.setattr(window.jobs, "run", real)
+    window.autosave.tick()
+    wait_autosaved(qtbot, window)
+    assert window.status.warning.isHidden()  # until the next good autosave
+
+
+def test_autosaves_go_to_the_data_folder(make_window, data_dir):
+    window = make_window(autosave_dir=None)
+    assert window.autosave.folder == data_dir / "autosave"
+
+
+def test_the_settings_go_to_the_data_folder_when_it_is_given(data_dir):
+    from pencilstudio.gui.settings import default_settings
+
+    assert default_settings().fileName() == str(data_dir / "settings.ini")
