@@ -108,6 +108,7 @@ class MainWindow(QMainWindow):
             self, epoch=lambda: self.document.revision["image"], context=self._job_context
         )
         self.document = doc = Document(self._saved_params(), self, jobs=self.jobs)
+        self._kept_params = doc.params  # (what was saved or opened: see _keep_params)
         self.undo = undo = QUndoStack(self)
         self.history = History(undo, self.jobs, undo)  # (lives as long as its stack)
         self.renderer = Renderer(doc, self.jobs, self)
@@ -169,15 +170,21 @@ class MainWindow(QMainWindow):
         self._build_actions()
         self._connect()
         self._restore()
+        if self.store.notes:  # (each such value is the default: the others are kept)
+            notes = "; ".join(self.store.notes)
+            self.status.showMessage(f"{notes[0].upper()}{notes[1:]}.", 30000)
         self.keys = KeyGuard(self, self.canvas)
         self.setAcceptDrops(True)
 
     # -- construction -----------------------------------------------------------------
     def _saved_params(self) -> Params:
+        """The parameters of the last session; a saved value that cannot be used is
+        the default, and a note says so once the window is up."""
         params = self.store.params()
         try:
             Document.load_texture(params.texture)
-        except PencilError:  # the saved texture file is gone
+        except PencilError as error:  # the saved texture file is gone
+            self.store.notes.append(f"the saved texture could not be used ({error})")
             params = params.replace(texture=Params().texture)
         return params
 
@@ -438,11 +445,14 @@ class MainWindow(QMainWindow):
         self.welcome.sampleRequested.connect(self.files.open_sample)
         self.welcome.recentChosen.connect(self.open_photo)
         self.undo.cleanChanged.connect(self._update_title)
+        self.undo.cleanChanged.connect(lambda clean: clean and self._keep_params())
 
         files, status = self.files, self.status
         files.opening.connect(canvas.set_image_size)  # before the renderer sends images
         files.opened.connect(self._on_opened)
         files.saved.connect(self._update_title)  # the name, also when it was clean
+        files.saved.connect(self._keep_params)
+        files.opened.connect(self._keep_params)
         files.recentChanged.connect(lambda: self.welcome.set_recent(self.store.recent()))
         files.message.connect(status.showMessage)
         files.progressed.connect(status.show_work)
@@ -476,12 +486,12 @@ class MainWindow(QMainWindow):
             self.restoreState(state)
         self.brush.update(
             size=s.get("brush/size", self.brush.size),
-            hardness=s.get("brush/hardness", self.brush.hardness),
-            opacity=s.get("brush/opacity", self.brush.opacity),
+            hardness=s.within("brush/hardness", self.brush.hardness, 0.0, 1.0),
+            opacity=s.within("brush/opacity", self.brush.opacity, 0.0, 1.0),
         )
         mode = s.get("brush/mode", self.brush.mode)
         self.brush.update(mode=mode if mode in TARGETS else self.brush.mode)
-        self._set_overlay_opacity(s.get("view/overlay_opacity", 0.5))
+        self._set_overlay_opacity(s.within("view/overlay_opacity", 0.5, 0.0, 1.0))
         self.mask.overlay_action.setChecked(s.get("view/overlay", True))
         self.mask.set_overlay_opacity(self.canvas.overlay_opacity)
         self._sync_panels(self.document.params)
@@ -492,7 +502,8 @@ class MainWindow(QMainWindow):
         s = self.store
         s.set("window/geometry", self.saveGeometry())
         s.set("window/state", self.saveState())
-        s.set_params(self.document.params)
+        # what was discarded does not come back: the settings as last saved or opened
+        s.set_params(self._kept_params if self._discarding else self.document.params)
         for name in ("size", "hardness", "opacity", "mode"):
             s.set(f"brush/{name}", getattr(self.brush, name))
         s.set("view/overlay_opacity", self.canvas.overlay_opacity)
@@ -513,6 +524,11 @@ class MainWindow(QMainWindow):
         self._sync_notice()
         self._set_document_actions(True)
         self._update_title()
+
+    def _keep_params(self, *_) -> None:
+        """The settings of the document as saved or opened: what the next start shows
+        if the changes since are discarded."""
+        self._kept_params = self.document.params
 
     def _update_title(self) -> None:
         doc = self.document

@@ -6,6 +6,7 @@ temporary file and never touch the user's settings.
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 
@@ -52,6 +53,11 @@ class Store:
 
     def __init__(self, settings: QSettings) -> None:
         self.q = settings
+        #: what could not be used of the stored values (each is the default instead)
+        self.notes: list[str] = []
+
+    def _note(self, name: str, stored, default) -> None:
+        self.notes.append(f"the saved {name} {stored!r} could not be used: it is {default!r}")
 
     def _get(self, key: str, default, kind):
         value = self.q.value(key, default)
@@ -64,15 +70,21 @@ class Store:
 
     # parameters
     def params(self) -> Params:
-        defaults = Params()
-        values = {
-            name: self._get(f"params/{name}", getattr(defaults, name), kind)
-            for name, kind in _TYPES.items()
-        }
-        try:
-            return Params(**values)
-        except PencilError:
-            return defaults
+        """The stored parameters; a stored value that cannot be used (of another
+        type, out of range, from another version) is the default, that value alone,
+        with a note (:attr:`notes`)."""
+        params = Params()
+        for name, kind in _TYPES.items():
+            key = f"params/{name}"
+            if not self.q.contains(key):
+                continue
+            stored = self.q.value(key)
+            try:
+                value = kind(stored)
+                params = params.replace(**{name: value})
+            except (TypeError, ValueError, PencilError):
+                self._note(name, stored, getattr(params, name))
+        return params
 
     def set_params(self, params: Params) -> None:
         for name in _TYPES:
@@ -104,6 +116,17 @@ class Store:
     # anything else: plain typed values
     def get(self, key: str, default, kind=None):
         return self._get(key, default, kind or type(default))
+
+    def within(self, key: str, default: float, low: float, high: float) -> float:
+        """A stored number in [low, high]; anything else is ``default``, with a note."""
+        if not self.q.contains(key):
+            return default
+        stored = self.q.value(key)
+        value = self._get(key, math.nan, float)
+        if low <= value <= high:  # (never NaN)
+            return value
+        self._note(key.rsplit("/", 1)[-1].replace("_", " "), stored, default)
+        return default
 
     def set(self, key: str, value) -> None:
         self.q.setValue(key, value)

@@ -341,3 +341,50 @@ def test_exports_show_their_progress(opened, qtbot, tmp_path, name):
         assert [s[1] for s in layers] == list(range(1, layers[0][2] + 1))
     assert any(": tone" in s[0] or ": drawing" in s[0] for s in seen)  # the render's stages
     assert seen[-1][1:3] == (1, 1) and not bar.isVisible()  # gone at the end
+
+
+def test_one_bad_stored_setting_costs_that_value_only_with_a_note(make_window, settings):
+    settings.setValue("params/kappa", 0.3)
+    settings.setValue("params/gamma", 99.0)  # out of range
+    settings.setValue("params/neighborhood", "wide")  # of another type
+    settings.setValue("params/saturation", "vivid")  # from another version
+    settings.setValue("brush/hardness", "nan")
+    window = make_window()
+    params = window.document.params
+    assert params.kappa == 0.3  # kept
+    assert (params.gamma, params.neighborhood, params.saturation) == (2.0, 5, "paper")
+    assert window.brush.hardness == 0.5
+    note = window.status.currentMessage()
+    assert "The saved gamma 99.0 could not be used: it is 2.0" in note
+    assert "neighborhood 'wide'" in note and "saturation 'vivid'" in note and "hardness" in note
+    assert "kappa" not in note and "\n" not in note
+
+
+def test_the_settings_of_discarded_work_do_not_come_back(make_window, qtbot, ui, photo, tmp_path):
+    from PySide6.QtWidgets import QMessageBox
+
+    def close_discarding(window):
+        assert not window.close()
+        box = window.files.prompt
+        qtbot.waitUntil(box.isVisible)
+        box.button(QMessageBox.StandardButton.Discard).click()
+        assert not window.isVisible()
+
+    first = make_window()
+    ui.wait_frames(qtbot, first, lambda: first.open_photo(photo))
+    first.tone.kappa.setValue(0.323)
+    qtbot.waitUntil(lambda: first.document.params.kappa == 0.323)
+    close_discarding(first)
+    second = make_window()
+    assert second.document.params.kappa == 0.15 and second.tone.kappa.value() == 0.15
+
+    # saved, then changed and discarded: the next start has the saved settings
+    ui.wait_frames(qtbot, second, lambda: second.open_photo(photo))
+    second.tone.kappa.setValue(0.2)
+    qtbot.waitUntil(lambda: second.document.params.kappa == 0.2)
+    with qtbot.waitSignal(second.files.saved, timeout=10000):
+        second.files.write_project(tmp_path / "kept.pencil")
+    second.tone.kappa.setValue(0.323)
+    qtbot.waitUntil(lambda: second.document.params.kappa == 0.323)
+    close_discarding(second)
+    assert make_window().document.params.kappa == 0.2
