@@ -48,6 +48,11 @@ TEXTURE_FILTER = "Images (*.png *.jpg *.jpeg *.tif *.tiff *.bmp)"
 #: Largest photo the editor opens (its caches hold several copies of it).
 EDITOR_MAX_PIXELS = 40_000_000
 PANEL_WIDTH = 330
+#: said at the first ρ → 1 stroke where ρ is still 1 everywhere
+RHO_ONE_HINT = (
+    "ρ is 1 everywhere until saliency or objects lower it, so ρ → 1 changes nothing yet: "
+    "paint ρ → 0 where the background is, or start from saliency or objects (Mask panel)"
+)
 #: what a failed render of each channel could not make, and what the user can do
 RENDER_FAILURES = {
     "full": (
@@ -101,6 +106,7 @@ class MainWindow(QMainWindow):
         self.setWindowTitle("PencilStudio")
         self.last_error: QMessageBox | None = None
         self._render_box: QMessageBox | None = None  # the box of a failed render
+        self._rho_one_hinted = None  # the photo the ρ → 1 hint was given on
         self._discarding = False  # closing without saving, as answered
         self.store = Store(settings if settings is not None else default_settings())
         one_opencv_thread()  # (before the first render)
@@ -390,6 +396,7 @@ class MainWindow(QMainWindow):
         canvas.viewResized.connect(r.set_view_size)
         canvas.zoomChanged.connect(self.status.set_zoom)
         canvas.strokeStarted.connect(r.begin_gesture)
+        canvas.strokeStarted.connect(self._hint_rho_one)  # (before the stroke paints)
         canvas.strokeStarted.connect(self.painter.begin)
         canvas.strokeMoved.connect(self.painter.extend)
         canvas.strokeFinished.connect(self.painter.finish)
@@ -633,6 +640,21 @@ class MainWindow(QMainWindow):
         self.tone.set_params(params)
         self.outline.set_params(params)
         self.mask.set_auto_mask(params.auto_mask)
+
+    def _hint_rho_one(self) -> None:
+        """The first ρ → 1 stroke on a photo where ρ is 1 everywhere changes nothing
+        (no saliency, no objects, no paint yet): the status bar says why, once."""
+        doc = self.document
+        if (
+            self.brush.mode != "max"
+            or self._rho_one_hinted is doc.image
+            or doc.params.auto_mask
+            or doc.labels is not None
+            or doc.paint is not None
+        ):
+            return
+        self._rho_one_hinted = doc.image
+        self.status.showMessage(RHO_ONE_HINT, 20000)
 
     def invert_rho(self) -> None:
         """Swap rho = 1 and 0 (needs the full-resolution rho first)."""

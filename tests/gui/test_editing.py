@@ -530,3 +530,24 @@ def test_clearing_most_of_the_layer_exchanges_it_and_undo_brings_it_back(opened,
     for _ in range(3):
         w.undo.redo()
     assert w.document.paint is cleared
+
+
+def test_the_first_rho_one_stroke_where_rho_is_one_everywhere_says_why_nothing_changes(
+    opened, qtbot, ui
+):
+    tip = opened.mask.tool_actions["max"].toolTip()
+    assert "ρ is 1 everywhere until saliency or objects lower it" in tip
+    opened.status.clearMessage()
+    paint_stroke(opened, qtbot, ui, [(300, 300), (500, 320)], tool="max")
+    hint = opened.status.currentMessage()
+    assert hint.startswith("ρ is 1 everywhere") and "paint ρ → 0 where the background is" in hint
+    opened.status.clearMessage()
+    paint_stroke(opened, qtbot, ui, [(300, 400), (500, 420)], tool="max")
+    assert opened.status.currentMessage() == ""  # once
+
+
+def test_no_rho_one_hint_where_something_lowers_rho(opened, qtbot, ui):
+    ui.wait_frames(qtbot, opened, lambda: opened.mask.auto_action.setChecked(True))
+    opened.status.clearMessage()
+    paint_stroke(opened, qtbot, ui, [(300, 300), (500, 320)], tool="max")
+    assert not opened.status.currentMessage().startswith("ρ is 1")

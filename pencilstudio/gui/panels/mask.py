@@ -28,7 +28,13 @@ from pencilstudio.gui.painting import SIZE_RANGE, BrushSettings
 #: tool name -> (text, shortcut, tip)
 TOOLS = {
     "navigate": ("Pan", "H", "Pan and zoom (left-drag pans)"),
-    "max": ("ρ → 1", "B", "Paint ρ toward 1: the maximal operator, outlines on the darker side"),
+    "max": (
+        "ρ → 1",
+        "B",
+        "Paint ρ toward 1: the maximal operator, outlines on the darker side.\n"
+        "ρ is 1 everywhere until saliency or objects lower it: on a new photo, paint\n"
+        "ρ → 0 where the background is, or start from saliency or objects",
+    ),
     "min": ("ρ → 0", "N", "Paint ρ toward 0: the minimal operator, outlines on the brighter side"),
     "erase": ("Eraser", "E", "Erase hand paint: back to the automatic ρ"),
 }
