@@ -18,7 +18,7 @@ from PySide6.QtWidgets import QFileDialog, QMessageBox, QWidget
 from pencilstudio import engine
 from pencilstudio.core.params import PER_PHOTO, Params
 from pencilstudio.core.texture import TEXTURES
-from pencilstudio.errors import PencilError
+from pencilstudio.errors import PencilError, TooLarge
 from pencilstudio.gui.dialogs import choose_file
 from pencilstudio.gui.document import Document
 from pencilstudio.gui.jobs import Jobs
@@ -33,6 +33,26 @@ PHOTO_FILTER = (
 PROJECT_FILTER = f"PencilStudio projects (*{PROJECT_SUFFIX})"
 DRAWING_FILTER = "PNG (*.png);;JPEG (*.jpg *.jpeg);;TIFF (*.tif *.tiff)"
 LAYERS_FILTER = "OpenRaster (*.ora);;Photoshop (*.psd);;Layered TIFF (*.tif *.tiff)"
+
+
+def too_large(path: Path, width: int, height: int, limit: int) -> str:
+    """Why the editor does not open a photo of ``width`` x ``height``: whose limit
+    ``limit`` is, and the way out (the command line's limit, which is larger)."""
+    from pencilstudio.io.images import MAX_PIXELS
+
+    def mp(pixels: int) -> str:
+        return f"{pixels / 1e6:.3g} MP"
+
+    way = "make it smaller in another program"
+    if limit < MAX_PIXELS:
+        way += (
+            f", or draw it from the command line, which takes up to {mp(MAX_PIXELS)} "
+            f"(more with --max-pixels): pencilstudio render {path.name} -o drawing.png"
+        )
+    return (
+        f"{path.name} is {width} x {height} pixels ({mp(width * height)}), more than the "
+        f"editor opens ({mp(limit)}): {way}"
+    )
 
 
 class Files(QObject):
@@ -150,7 +170,10 @@ class Files(QObject):
         from pencilstudio.io.images import load_image
 
         def read():
-            image = load_image(path, max_pixels=self.max_pixels)
+            try:
+                image = load_image(path, max_pixels=self.max_pixels)
+            except TooLarge as error:
+                raise PencilError(too_large(path, error.width, error.height, error.limit)) from None
             try:
                 photo_bytes = path.read_bytes()  # kept for Save Project
             except OSError as error:
@@ -184,16 +207,13 @@ class Files(QObject):
         project = self.jobs.result(lambda: load_project(path))
         h, w = project.shape or (0, 0)
         if h * w > self.max_pixels:
-            raise PencilError(
-                f"cannot open {path}: {w} x {h} pixels is more than the editor "
-                f"opens ({self.max_pixels:,})"
-            )
-        image = self.jobs.result(lambda: decode_photo(project))
+            raise PencilError(too_large(path, w, h, self.max_pixels))
+        try:
+            image = self.jobs.result(lambda: decode_photo(project))
+        except TooLarge as error:
+            raise PencilError(too_large(path, error.width, error.height, self.max_pixels)) from None
         if image.shape[0] * image.shape[1] > self.max_pixels:
-            raise PencilError(
-                f"cannot open {path}: its photo has more pixels than the editor "
-                f"opens ({self.max_pixels:,})"
-            )
+            raise PencilError(too_large(path, image.shape[1], image.shape[0], self.max_pixels))
         self._show(
             path,
             image,

@@ -34,7 +34,7 @@ import cv2
 import numpy as np
 from PIL import Image, UnidentifiedImageError
 
-from pencilstudio.errors import PencilError
+from pencilstudio.errors import PencilError, TooLarge
 from pencilstudio.io import icc
 from pencilstudio.io.atomic import atomic_file
 
@@ -299,9 +299,12 @@ def _decode_stream(f: BinaryIO, name: str | Path, max_pixels: int, palette_indic
 
 def _check_size(path: Path, width: int, height: int, max_pixels: int) -> None:
     if width * height > max_pixels:
-        raise PencilError(
+        raise TooLarge(
             f"{path}: the image declares {width} x {height} = {width * height:,} pixels, "
-            f"over the limit of {max_pixels:,}"
+            f"over the limit of {max_pixels:,}",
+            width,
+            height,
+            max_pixels,
         )
 
 

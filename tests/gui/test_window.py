@@ -61,13 +61,37 @@ def test_broken_file_says_why_and_keeps_the_document(opened, tmp_path):
     box.close()
 
 
-def test_oversized_photo_says_why_and_keeps_the_document(opened, small_photo):
-    opened.files.max_pixels = 1000
+def test_oversized_photo_says_whose_limit_and_the_way_out_and_keeps_the_document(
+    opened, small_photo
+):
+    from pencilstudio.gui.main_window import EDITOR_MAX_PIXELS
+    from pencilstudio.io.images import MAX_PIXELS
+
+    assert opened.files.max_pixels == EDITOR_MAX_PIXELS
+    cli = f"{MAX_PIXELS / 1e6:.3g} MP"
+    opened.files.max_pixels = 50_000  # (the limit as it may become: the text follows it)
     before = opened.document.image
     assert not opened.open_photo(small_photo)
-    text = opened.last_error.text()
-    assert "astronaut.png" in text and "pixel" in text.lower()
+    assert opened.last_error.text() == (
+        "astronaut.png is 240 x 240 pixels (0.0576 MP), more than the editor opens (0.05 MP): "
+        f"make it smaller in another program, or draw it from the command line, which takes "
+        f"up to {cli} (more with --max-pixels): pencilstudio render astronaut.png -o drawing.png"
+    )
     assert opened.document.image is before
+    opened.last_error.close()
+
+
+def test_an_oversized_project_says_whose_limit_too(opened, qtbot, small_photo, tmp_path):
+    project = tmp_path / "big.pencil"
+    with qtbot.waitSignal(opened.files.saved, timeout=10000):
+        opened.files.write_project(project)
+    opened.files.max_pixels = 1_000_000  # the opened photo: 1200 x 900
+    assert not opened.open_photo(project)
+    text = opened.last_error.text()
+    assert text.startswith(
+        "big.pencil is 1200 x 900 pixels (1.08 MP), more than the editor opens (1 MP)"
+    )
+    assert "pencilstudio render big.pencil" in text
     opened.last_error.close()
 
 
