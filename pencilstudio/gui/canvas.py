@@ -295,9 +295,9 @@ class Canvas(QWidget):
         p.setBrush(QColor(255, 255, 255, 220))
         p.setPen(Qt.PenStyle.NoPen)
         p.drawEllipse(QPointF(x, self.height() / 2), 7, 7)
-        p.setPen(QColor(255, 255, 255))
-        p.drawText(QRectF(x - 90, 8, 82, 20), Qt.AlignmentFlag.AlignRight, "Before")
-        p.drawText(QRectF(x + 8, 8, 82, 20), Qt.AlignmentFlag.AlignLeft, "After")
+        # on plates: white text alone is lost on the light drawing
+        _draw_label(p, "Before", QPointF(x - 8, 8), Qt.AlignmentFlag.AlignRight, top=True)
+        _draw_label(p, "After", QPointF(x + 8, 8), Qt.AlignmentFlag.AlignLeft, top=True)
 
     def _draw_brush(self, p: QPainter) -> None:
         r = max(self.brush_radius * self.zoom, 1.0)

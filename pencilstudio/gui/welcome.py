@@ -4,15 +4,60 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from PySide6.QtCore import Qt, Signal
+from PySide6.QtCore import QSize, Qt, Signal
+from PySide6.QtGui import QPainter
 from PySide6.QtWidgets import (
+    QApplication,
+    QHBoxLayout,
     QLabel,
     QListWidget,
     QListWidgetItem,
     QPushButton,
+    QStyle,
+    QStyledItemDelegate,
     QVBoxLayout,
     QWidget,
 )
+
+#: the widest the column of buttons and recent files gets, px
+MAX_WIDTH = 640
+#: a recent file's folder, shown under its name
+FOLDER_ROLE = Qt.ItemDataRole.UserRole + 1
+
+
+class _RecentDelegate(QStyledItemDelegate):
+    """A recent file as its name, and under it its folder in grey, shortened in
+    the middle when it does not fit (the whole path is the tooltip)."""
+
+    def sizeHint(self, option, index) -> QSize:
+        line = option.fontMetrics.height()
+        return QSize(option.rect.width(), 2 * line + 8)
+
+    def paint(self, painter: QPainter, option, index) -> None:
+        self.initStyleOption(option, index)
+        name, folder, option.text = option.text, index.data(FOLDER_ROLE) or "", ""
+        style = option.widget.style() if option.widget else QApplication.style()
+        style.drawControl(QStyle.ControlElement.CE_ItemViewItem, option, painter, option.widget)
+        rect, metrics = option.rect.adjusted(8, 4, -8, -4), option.fontMetrics
+        palette, line = option.palette, metrics.height()
+        if option.state & QStyle.StateFlag.State_Selected:
+            colours = (palette.highlightedText().color(),) * 2
+        else:
+            colours = palette.text().color(), palette.placeholderText().color()
+        painter.save()
+        for k, (text, colour) in enumerate(zip((name, folder), colours, strict=True)):
+            painter.setPen(colour)
+            text = metrics.elidedText(text, Qt.TextElideMode.ElideMiddle, rect.width())
+            painter.drawText(rect.adjusted(0, k * line, 0, 0), Qt.AlignmentFlag.AlignLeft, text)
+        painter.restore()
+
+
+def _home(folder: Path) -> str:
+    """``folder`` with the home folder as ~ (shorter, and what people call it)."""
+    try:
+        return str(Path("~") / folder.relative_to(Path.home()))
+    except ValueError:
+        return str(folder)
 
 
 class WelcomePage(QWidget):
@@ -49,7 +94,13 @@ class WelcomePage(QWidget):
         self.recent_label = QLabel("Recent files")
         self.recent = QListWidget()
         self.recent.setObjectName("recent")
-        self.recent.setMaximumHeight(150)
+        self.recent.setMaximumHeight(190)
+        # a long folder is shortened in its middle (the whole path is the tooltip),
+        # never scrolled sideways
+        self.recent.setTextElideMode(Qt.TextElideMode.ElideMiddle)
+        self.recent.setHorizontalScrollBarPolicy(Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
+        self.recent.setUniformItemSizes(True)
+        self.recent.setItemDelegate(_RecentDelegate(self.recent))
         self.recent.itemActivated.connect(
             lambda item: self.recentChosen.emit(item.data(Qt.ItemDataRole.UserRole))
         )
@@ -69,16 +120,20 @@ class WelcomePage(QWidget):
         column.addWidget(self.recent)
         column.addStretch(3)
         holder = QWidget()
-        holder.setMaximumWidth(420)
         holder.setLayout(column)
-        outer = QVBoxLayout(self)
-        outer.addWidget(holder, 0, Qt.AlignmentFlag.AlignHCenter)
+        holder.setMinimumWidth(360)
+        holder.setMaximumWidth(MAX_WIDTH)
+        outer = QHBoxLayout(self)  # the column takes 3/5 of the page, up to MAX_WIDTH
+        outer.addStretch(1)
+        outer.addWidget(holder, 3)
+        outer.addStretch(1)
 
     def set_recent(self, paths: list[str]) -> None:
         self.recent.clear()
         for path in paths:
-            item = QListWidgetItem(f"{Path(path).name}   —   {Path(path).parent}")
+            item = QListWidgetItem(Path(path).name)
             item.setData(Qt.ItemDataRole.UserRole, path)
+            item.setData(FOLDER_ROLE, _home(Path(path).parent))
             item.setToolTip(path)
             self.recent.addItem(item)
         self.recent.setVisible(bool(paths))

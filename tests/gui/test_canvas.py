@@ -222,3 +222,32 @@ def test_shrinking_a_window_that_showed_the_whole_photo_brings_the_full_size_dra
     )
     window.canvas.set_zoom(1.0)
     assert window.canvas.shown_level() == "full"
+
+
+def grey(widget) -> np.ndarray:
+    """The widget as painted, grey levels 0-255."""
+    image = (
+        widget.grab().toImage().convertToFormat(widget.grab().toImage().Format.Format_Grayscale8)
+    )
+    return np.array(image.constBits(), np.uint8).reshape(image.height(), image.bytesPerLine())[
+        :, : image.width()
+    ]
+
+
+def test_the_split_views_labels_read_on_a_light_drawing(qtbot):
+    from pencilstudio.gui.canvas import Canvas
+
+    canvas = Canvas()
+    qtbot.addWidget(canvas)
+    canvas.resize(400, 300)
+    canvas.set_image_size(400, 300)
+    white = np.full((300, 400, 4), 255, np.uint8)
+    canvas.set_before("preview", white)
+    canvas.set_frame("preview", 1, white, np.zeros((300, 400, 4), np.uint8))
+    canvas.fit()
+    canvas.compare = True
+    pixels = grey(canvas)
+    x = round(canvas.split * canvas.width())
+    for label in (pixels[8:26, x + 8 : x + 50], pixels[8:26, x - 58 : x - 8]):  # After, Before
+        assert (label < 120).mean() > 0.4  # a dark plate under it
+        assert (label > 200).any()  # and its white letters

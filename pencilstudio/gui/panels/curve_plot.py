@@ -122,14 +122,10 @@ class CurvePlot(QWidget):
                 ]
             )
         )
-        p.setPen(QColor(200, 200, 205))
         if self.kappa is not None:
-            p.drawText(
-                r.adjusted(6, 4, -6, -4),
-                Qt.AlignmentFlag.AlignRight | Qt.AlignmentFlag.AlignBottom,
-                f"f(l), κ = {self.kappa:.3f}",
-            )
-        p.drawText(r.adjusted(6, 4, -6, -4), Qt.AlignmentFlag.AlignLeft, "output")
+            bottom_right = Qt.AlignmentFlag.AlignRight | Qt.AlignmentFlag.AlignBottom
+            _text(p, r, bottom_right, f"f(l), κ = {self.kappa:.3f}")
+        _text(p, r, Qt.AlignmentFlag.AlignLeft | Qt.AlignmentFlag.AlignTop, "output")
         p.setPen(QPen(QColor(90, 90, 96), 1))
         p.setBrush(Qt.BrushStyle.NoBrush)
         p.drawRect(r)
@@ -149,3 +145,12 @@ class CurvePlot(QWidget):
         path.closeSubpath()
         self._paths[key] = (hist, QRectF(r), path)
         return path
+
+
+def _text(p: QPainter, r: QRectF, align: Qt.AlignmentFlag, text: str) -> None:
+    """A label in a corner of the plot, on a plate: the histograms (the drawing's
+    is tallest at the light end, bottom right) do not run through its letters."""
+    box = p.boundingRect(r.adjusted(6, 4, -6, -4), align, text).adjusted(-3, -1, 3, 1)
+    p.fillRect(box, QColor(30, 30, 32, 215))
+    p.setPen(QColor(200, 200, 205))
+    p.drawText(box, Qt.AlignmentFlag.AlignCenter, text)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 from PySide6.QtCore import QSize, Qt, Signal
-from PySide6.QtGui import QIcon, QImage, QPixmap
+from PySide6.QtGui import QColor, QIcon, QImage, QPainter, QPixmap
 from PySide6.QtWidgets import (
     QComboBox,
     QFormLayout,
@@ -56,7 +56,11 @@ def _thumbnail(path: Path | None) -> QIcon:
     are calibrated to faint graphite, and a thumbnail shows their character."""
     image = QImage(THUMB, THUMB, QImage.Format.Format_RGB32)
     image.fill(0xFFFFFFFF)
-    if path is None:  # "none": plain paper
+    if path is None:  # "none": plain paper, framed (white alone is lost on the list)
+        painter = QPainter(image)
+        painter.setPen(QColor(170, 170, 175))
+        painter.drawRect(0, 0, THUMB - 1, THUMB - 1)
+        painter.end()
         return QIcon(QPixmap.fromImage(image))
     from pencilstudio.io.textures import load_texture
 
@@ -83,10 +87,15 @@ def _thumbnail(path: Path | None) -> QIcon:
 class TextureStrip(QListWidget):
     """The textures as thumbnails in rows that wrap to the panel's width, the
     cells sharing it evenly: a file of one's own adds a row, never a horizontal
-    scrollbar, and the names keep their letters."""
+    scrollbar, and the names keep their letters: a cell is as wide as the
+    longest name (up to :data:`WIDEST`), and a longer one wraps to a second line
+    (a file of one's own shows its name without the extension)."""
 
     #: narrowest cell, px
     CELL = THUMB + 20
+    #: widest cell a long name asks for, px (beyond: two lines)
+    WIDEST = 2 * THUMB + 20
+    _MARGIN = 10  # of a name in its cell, px
 
     def __init__(self, parent=None) -> None:
         super().__init__(parent)
@@ -97,7 +106,7 @@ class TextureStrip(QListWidget):
         self.setWrapping(True)
         self.setResizeMode(QListView.ResizeMode.Adjust)
         self.setTextElideMode(Qt.TextElideMode.ElideMiddle)
-        self.setWordWrap(False)
+        self.setWordWrap(True)
         self.setHorizontalScrollBarPolicy(Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
         self.setVerticalScrollBarPolicy(Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
         font = self.font()
@@ -105,21 +114,30 @@ class TextureStrip(QListWidget):
         self.setFont(font)
         self._fit()
 
+    def _names(self) -> list[int]:
+        metrics = self.fontMetrics()
+        return [metrics.horizontalAdvance(self.item(i).text()) for i in range(self.count())]
+
+    def _cell(self) -> int:
+        """The narrowest cell that shows the longest name on one line (within WIDEST)."""
+        return min(max([self.CELL, *(w + self._MARGIN for w in self._names())]), self.WIDEST)
+
     def rows(self) -> int:
         return max(1, -(-self.count() // self._per_row()))
 
     def _per_row(self) -> int:
         # until it is shown, the width of the Tone dock it will have: five cells
         width = self.viewport().width() if self.isVisible() else 5 * self.CELL
-        return max(1, width // self.CELL)
+        return max(1, width // self._cell())
 
     def _fit(self) -> None:
         width = self.viewport().width() if self.isVisible() else 5 * self.CELL
-        cell = QSize(width // self._per_row() - 1, THUMB + 22)
-        if cell.width() >= self.CELL - 1 and cell != self.gridSize():
+        narrowest = self._cell()
+        cell_width = max(width // self._per_row() - 1, narrowest)
+        lines = 2 if any(w + self._MARGIN > cell_width for w in self._names()) else 1
+        cell = QSize(cell_width, THUMB + 8 + lines * self.fontMetrics().height())
+        if cell != self.gridSize():
             self.setGridSize(cell)
-        elif self.gridSize().width() < self.CELL - 1:
-            self.setGridSize(QSize(self.CELL, THUMB + 22))
         frame = 2 * self.frameWidth()
         self.setFixedHeight(self.rows() * self.gridSize().height() + frame + 4)
 
@@ -292,7 +310,7 @@ class TonePanel(QWidget):
         item = self._item_for(params.texture)
         if item is None:  # a file of one's own
             item = self.textures.add(
-                Path(params.texture).name, params.texture, _thumbnail(Path(params.texture))
+                Path(params.texture).stem, params.texture, _thumbnail(Path(params.texture))
             )
         with signals_blocked(self.textures):
             self.textures.setCurrentItem(item)
