@@ -67,6 +67,7 @@ class Canvas(QWidget):
         self._after: dict[str, _Level] = {}
         self._overlay: dict[str, _Level] = {}
         self._tint: _Level | None = None  # the objects' colours (preview size)
+        self._tint_full: _Level | None = None  # ... at full size, when zoomed in
         self.marks: list = []  # scribbles of the selection under way, image coords
         self._before: dict[str, _Level] = {}
         self.zoom = 1.0
@@ -93,7 +94,7 @@ class Canvas(QWidget):
         self._after.clear()
         self._overlay.clear()
         self._before.clear()
-        self._tint = None
+        self._tint = self._tint_full = None
         self.marks = []
         self.fit()
 
@@ -149,6 +150,15 @@ class Canvas(QWidget):
         e.g. "Preview only" while the full-size drawing cannot be made)."""
         if text != self.notice:
             self.notice = text
+            self.update()
+
+    def set_full_tint(self, bgra: np.ndarray | None) -> None:
+        """The object masks in their colours at full size (drawn when zoomed past
+        the preview's scale; changed in place, so it is wrapped again each time)."""
+        self._tint_full = (
+            None if bgra is None else _Level(bgra, QImage.Format.Format_ARGB32_Premultiplied)
+        )
+        if self.overlay_visible:
             self.update()
 
     def set_marks(self, marks: list) -> None:
@@ -256,9 +266,10 @@ class Canvas(QWidget):
                 self._draw(p, self._after.get(level), right)
             else:
                 self._draw(p, self._after.get(level), region)
-            if self.overlay_visible and self._tint is not None:
+            tint = self._tint_full if level != "preview" and self._tint_full else self._tint
+            if self.overlay_visible and tint is not None:
                 p.setOpacity(self.overlay_opacity)
-                self._draw(p, self._tint, region)
+                self._draw(p, tint, region)
                 p.setOpacity(1.0)
             if self.overlay_visible and level in self._overlay:
                 p.setOpacity(self.overlay_opacity)

@@ -475,6 +475,7 @@ class MainWindow(QMainWindow):
         canvas.selectionMade.connect(objects.select_from_canvas)
         objects.marksChanged.connect(canvas.set_marks)
         r.tintReady.connect(canvas.set_tint)
+        r.fullTintReady.connect(canvas.set_full_tint)
         self.mask.toolChosen.connect(lambda tool: objects.clear_marks())
         objects.busy.connect(lambda m: status.showMessage(m) if m else status.clearMessage())
         objects.message.connect(status.showMessage)

@@ -47,7 +47,10 @@ class Renderer(QObject):
     beforeReady(level, BGRX array) with the photo to compare against,
     histogramReady(ndarray) with the photo's lightness histogram,
     noiseReady(float) with the photo's measured noise (the full pipeline's, cached),
-    tintReady(BGRA array or None) with the objects in their colours (preview size)."""
+    tintReady(BGRA array or None) with the objects in their colours (preview size),
+    fullTintReady(BGRA array or None) the same at full size, for the zooms past the
+    preview's scale (the preview's tint, magnified, draws every border in steps of
+    its pixels); edited in place by object strokes."""
 
     frameReady = Signal(object)
     progressed = Signal(object)
@@ -56,6 +59,7 @@ class Renderer(QObject):
     histogramReady = Signal(object)
     noiseReady = Signal(object)
     tintReady = Signal(object)
+    fullTintReady = Signal(object)
 
     def __init__(
         self, document: Document, jobs: Jobs, parent=None, *, full_delay_ms: int = FULL_DELAY_MS
@@ -77,6 +81,8 @@ class Renderer(QObject):
         self._shrinking = None  # (layer, shape) a job shrinks for the preview: sends wait
         self._shrink_running = False
         self._preview_box: Box | None | str = "all"
+        self._tint_full: np.ndarray | None = None  # the objects' tint at full size
+        self._tint_job = False  # a job makes it
         self._full_box: Box | None | str = "all"
         self._gesture = False  # a drag or stroke under way
         self._preview_busy = False
@@ -180,6 +186,7 @@ class Renderer(QObject):
     # -- document changes -------------------------------------------------------------
     def _on_photo(self) -> None:
         self.failures.clear()
+        self._tint_full = None  # (the canvas forgets it with the photo)
         for thread in self.threads.values():
             thread.forget()
         self._resizing = self._resize_edits = None
@@ -251,6 +258,43 @@ class Renderer(QObject):
                 region, old = box, labels
             small["labels"], small["tint"] = old, object_tint(old, colours, region, into=tint)
         self.tintReady.emit(small["tint"])
+        self._full_tint(box)
+
+    def _full_tint(self, box: Box | None) -> None:
+        """The tint at full size: remade in a job when the masks or the list changed
+        whole (60-100 ms at 12 MP), redone in place inside ``box`` after a stroke."""
+        doc = self.document
+        labels = doc.labels
+        if labels is None or self.preview_is_full:  # (then the preview's is full size)
+            if self._tint_full is not None:
+                self._tint_full = None
+                self.fullTintReady.emit(None)
+            return
+        colours = [o.colour for o in doc.objects if o.visible]
+        tint = self._tint_full
+        if box is not None and tint is not None and not self._tint_job:
+            object_tint(labels, colours, box, into=tint, in_place=True)
+            self.fullTintReady.emit(tint)
+            return
+        if self._tint_job:
+            return  # (it is made again when the running one lands: the labels changed)
+        self._tint_job = True
+        revision = doc.revision["labels"]
+
+        def landed(made) -> None:
+            self._tint_job = False
+            if doc.labels is None or self.preview_is_full:
+                return
+            if doc.revision["labels"] != revision:  # edited meanwhile
+                self._full_tint(None)
+                return
+            self._tint_full = made
+            self.fullTintReady.emit(made)
+
+        def failed(_reason) -> None:
+            self._tint_job = False
+
+        self.jobs.run(lambda: object_tint(labels, colours), landed, failed)
 
     def _on_objects(self, box: Box | None) -> None:
         """Object masks or the list changed: labels are not pointwise (rho looks
@@ -522,14 +566,20 @@ def preview_region(full: tuple[int, ...], shape: tuple[int, int], box: Box) -> B
 
 
 def object_tint(
-    labels: np.ndarray, colours, box: Box | None = None, into: np.ndarray | None = None
+    labels: np.ndarray,
+    colours,
+    box: Box | None = None,
+    into: np.ndarray | None = None,
+    *,
+    in_place: bool = False,
 ) -> np.ndarray:
     """Premultiplied BGRA: each depth label in its object's colour, stronger on
     the outlines so that touching objects stay apart; clear on the background.
 
     ``colours[k - 1]`` is the (r, g, b) of label ``k``. With ``box`` and ``into``
     (the tint of the labels before they changed inside ``box`` only), a copy of
-    ``into`` redone around the box: the same as the whole tint.
+    ``into`` (``in_place``: ``into`` itself) redone around the box: the same as
+    the whole tint.
     """
     if box is None or into is None:
         return _tint(labels, colours)
@@ -539,7 +589,7 @@ def object_tint(
         return max(box[0] - by, 0), min(box[1] + by, h), max(box[2] - by, 0), min(box[3] + by, w)
 
     (y0, y1, x0, x1), (py0, py1, px0, px1) = grown(1), grown(2)
-    out = into.copy()
+    out = into if in_place else into.copy()
     if y0 < y1 and x0 < x1:
         part = _tint(labels[py0:py1, px0:px1], colours)
         out[y0:y1, x0:x1] = part[y0 - py0 : y1 - py0, x0 - px0 : x1 - px0]

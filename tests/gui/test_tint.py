@@ -92,3 +92,33 @@ def test_object_strokes_keep_the_preview_tint_as_a_rebuild_makes_it(window, qtbo
     colours = [o.colour for o in window.document.objects if o.visible]
     np.testing.assert_array_equal(tints[-1], object_tint(small["labels"], colours))
     assert (small["labels"] == 2).any() and (small["labels"] == 1).any()
+
+
+def test_zoomed_in_the_tint_is_drawn_from_a_full_size_one_kept_as_a_rebuild_makes_it(
+    window, qtbot, ui, photo
+):
+    """The preview's tint, magnified at 100 %, draws every border in steps of its
+    pixels (4-8 px on a 12 MP photo): zoomed in, the canvas draws the full-size
+    tint, which object strokes redo in their box."""
+    ui.wait_frames(qtbot, window, lambda: window.open_photo(photo))
+    r, canvas = window.renderer, window.canvas
+    full = []
+    r.fullTintReady.connect(full.append)
+    window.objects.add()
+    window.brush.update(size=90, hardness=1.0)
+    window.set_tool("object")
+    for k, (x, y) in enumerate([(300, 300), (700, 420)]):
+        points = [canvas.to_widget(QPointF(x + 25 * j, y + 9 * j)) for j in range(4)]
+        ui.wait_frames(qtbot, window, lambda p=points: ui.drag(canvas, p))
+        if k == 0:
+            window.objects.add()
+    qtbot.waitUntil(lambda: not r._tint_job)
+    labels = window.document.labels
+    colours = [o.colour for o in window.document.objects if o.visible]
+    assert full[-1].shape[:2] == labels.shape == (900, 1200)
+    np.testing.assert_array_equal(full[-1], object_tint(labels, colours))
+    canvas.actual_size()
+    assert canvas.shown_level() == "full" and canvas._tint_full.array is full[-1]
+    window.objects.remove(0)
+    window.objects.remove(0)  # no objects: no tint
+    qtbot.waitUntil(lambda: full[-1] is None)
