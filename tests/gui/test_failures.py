@@ -19,23 +19,28 @@ def log_path():
 RAW = "OpenCV(5.1.0) arithm_expr.cpp:1214: error: (-215:Assertion failed) broadcastShape"
 
 
-@pytest.fixture
-def failing(monkeypatch):
-    """The lightness stage (run again after every kappa edit) raises cv2.error at
-    the photo's full size (1200 px wide) while ``failing["on"]``; the preview works."""
-    state = {"on": True}
+def break_lightness(monkeypatch, when):
+    """Have the lightness stage (run again after every kappa edit) raise cv2.error
+    on the lightness ``l`` for which ``when(l)``."""
     stage = pipeline._BY_NAME["lightness"]
 
     def broken(l, **params):
-        if state["on"] and l.shape[1] >= 1200:
+        if when(l):
             raise cv2.error(RAW)
         return stage.func(l, **params)
 
     patched = dataclasses.replace(stage, func=broken)
-    monkeypatch.setattr(
-        pipeline, "STAGES", tuple(patched if s is stage else s for s in pipeline.STAGES)
-    )
+    stages = tuple(patched if s is stage else s for s in pipeline.STAGES)
+    monkeypatch.setattr(pipeline, "STAGES", stages)
     monkeypatch.setattr(pipeline, "_BY_NAME", {**pipeline._BY_NAME, "lightness": patched})
+
+
+@pytest.fixture
+def failing(monkeypatch):
+    """The full-size render (1200 px wide) fails while ``failing["on"]``; the
+    preview works."""
+    state = {"on": True}
+    break_lightness(monkeypatch, lambda l: state["on"] and l.shape[1] >= 1200)
     return state
 
 
@@ -113,3 +118,15 @@ def test_a_new_photo_clears_the_mark_of_a_failed_render(
     qtbot.waitUntil(lambda: window.canvas.notice != "")
     ui.wait_frames(qtbot, window, lambda: window.open_photo(small_photo))
     assert window.canvas.notice == ""
+
+
+def test_when_the_preview_fails_too_it_is_one_box_and_the_canvas_says_so(
+    window, monkeypatch, qtbot, photo
+):
+    break_lightness(monkeypatch, lambda l: True)
+    with qtbot.waitSignal(window.renderer.failed, check_params_cb=lambda c, m, n: c == "preview"):
+        window.open_photo(photo)
+    qtbot.waitUntil(lambda: set(window.renderer.failures) == {"preview", "full"}, timeout=20000)
+    assert len(error_boxes(window)) == 1
+    assert window.canvas.notice.startswith("Not up to date")
+    window.last_error.close()
