@@ -46,7 +46,7 @@ def _run_until(qapp, path, tmp_path, done):
     return code, seen
 
 
-def test_run_opens_the_photo_and_returns_zero_when_closed(qapp, tmp_path, small_photo):
+def test_run_opens_the_photo_and_returns_zero_when_closed(qapp, tmp_path, small_photo, data_dir):
     def rendered(window):
         return window.document.path == small_photo and window.canvas.shown_level() is not None
 
@@ -55,7 +55,8 @@ def test_run_opens_the_photo_and_returns_zero_when_closed(qapp, tmp_path, small_
     assert code == 0
     assert window is not None and window.windowTitle().startswith("astronaut.png")
     assert not any(t.isRunning() for t in window.renderer.threads.values())
-    assert (tmp_path / "PencilStudio").exists()  # settings went to the temporary folder
+    # the settings went to the data folder PENCILSTUDIO_DATA_DIR names (a temporary one)
+    assert (data_dir / "settings.ini").exists() and not (tmp_path / "PencilStudio").exists()
     assert gc.get_freeze_count() > 10_000  # the start-up objects: no full collector passes
 
 
