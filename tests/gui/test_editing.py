@@ -298,7 +298,9 @@ def test_a_stale_render_is_dropped(opened, qtbot):
     finally:
         gate.set()
     newest = r.generation
-    qtbot.waitUntil(lambda: ("preview", newest) in shown, timeout=10000)
+    # (both lists fill from queued calls of one signal: wait for each, or the renderer's
+    # slot may have run and the test's not yet)
+    qtbot.waitUntil(lambda: ("preview", newest) in shown and newest in raw, timeout=10000)
     assert ("preview", stale) not in shown
     assert stale not in raw  # cancelled at its first stage boundary, never finished
     assert raw[-1] == newest
