@@ -16,7 +16,6 @@ changes the keys of that stage and everything downstream, and nothing upstream.
 from __future__ import annotations
 
 import hashlib
-import os
 import sys
 import threading
 from collections import OrderedDict
@@ -31,6 +30,7 @@ import numpy as np
 
 from pencilstudio.core import color, fusion, mask, noise, orientation, outline, texture, tone
 from pencilstudio.core.params import Params
+from pencilstudio.core.threads import budget as thread_budget
 
 LAYERS = ("drawing", "tone", "outline", "outline_strength", "rho")
 #: outputs that are numbers, not layers: the gray map's estimated noise (sigma in [0, 1])
@@ -217,7 +217,7 @@ def _strip_pool() -> ThreadPoolExecutor:
     global _STRIPS
     with _STRIPS_LOCK:
         if _STRIPS is None:
-            _STRIPS = ThreadPoolExecutor(max(1, min(4, os.cpu_count() or 1)), "pencilstudio-strip")
+            _STRIPS = ThreadPoolExecutor(thread_budget(4), "pencilstudio-strip")
         return _STRIPS
 
 

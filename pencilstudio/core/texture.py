@@ -38,6 +38,8 @@ from typing import TYPE_CHECKING, NamedTuple
 import cv2
 import numpy as np
 
+from pencilstudio.core.threads import budget as thread_budget
+
 if TYPE_CHECKING:
     from pencilstudio.core.orientation import StrokeField
 
@@ -535,7 +537,7 @@ def _pool() -> ThreadPoolExecutor:
     global _POOL
     with _LOCK:
         if _POOL is None:
-            _POOL = ThreadPoolExecutor(_THREADS, thread_name_prefix="pencilstudio-texture")
+            _POOL = ThreadPoolExecutor(thread_budget(8), thread_name_prefix="pencilstudio-texture")
     return _POOL
 
 
