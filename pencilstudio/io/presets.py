@@ -10,6 +10,11 @@ user's presets are small JSON files in ``presets`` of the data folder
 
 A file that is not such a preset, or holds a bad value, is refused with a one-line
 reason (a PencilError) before anything changes.
+
+Names are unique, whatever their case: a name picks the bundled preset of that name,
+else the user's file that sorts first; saving refuses a bundled name, importing gives
+a clashing preset a free name ("Graphite (2)"), and the listing says which files a
+name cannot pick (:func:`user_presets`).
 """
 
 from __future__ import annotations
@@ -147,7 +152,14 @@ def _from_json(raw: bytes, path: Path) -> Preset:
     description = data.get("description", "")
     if not isinstance(description, str):
         raise PencilError("its description is not text")
-    params = Params.from_json(data.get("params", {}), names=FIELDS)
+    values = data.get("params", {})
+    for key in PER_PHOTO if isinstance(values, dict) else ():
+        if key in values:
+            raise PencilError(
+                f"it sets {key!r}, which belongs to one photo, not to a drawing style: "
+                "a preset may not hold it"
+            )
+    params = Params.from_json(values, names=FIELDS)
     return Preset(name, params, description, path)
 
 
@@ -183,21 +195,58 @@ def file_name(name: str) -> str:
 # -- the user's folder ----------------------------------------------------------------
 
 
-def user_presets(folder: str | os.PathLike | None = None) -> tuple[list[Preset], list[str]]:
-    """The presets in the user's folder, by name, and a reason per file refused."""
-    folder = Path(folder) if folder is not None else presets_dir()
-    found, refused = [], []
+@dataclass(frozen=True)
+class _Folder:
+    presets: list[Preset]  # one per name, by file name
+    shadowed: list[tuple[Preset, Preset]]  # (a file no name picks, the preset its name picks)
+    refused: list[str]  # why each unreadable file is
+
+
+def _scan(folder: Path) -> _Folder:
+    picked = {b.name.casefold(): b for b in BUNDLED}
+    presets, shadowed, refused = [], [], []
     for path in sorted(folder.glob("*" + SUFFIX)) if folder.is_dir() else []:
         try:
-            found.append(load_preset(path))
+            preset = load_preset(path)
         except PencilError as e:
             refused.append(str(e))
-    return sorted(found, key=lambda p: p.name.casefold()), refused
+            continue
+        first = picked.setdefault(preset.name.casefold(), preset)
+        if first is preset:
+            presets.append(preset)
+        else:
+            shadowed.append((preset, first))
+    return _Folder(presets, shadowed, refused)
+
+
+def _owner(preset: Preset) -> str:
+    return "a bundled preset" if preset.bundled else f"the preset in {preset.path}"
+
+
+def user_presets(folder: str | os.PathLike | None = None) -> tuple[list[Preset], list[str]]:
+    """The presets in the user's folder, by name, and a reason per file left out.
+
+    A file is left out when it cannot be read, or when its preset's name (in any case)
+    is a bundled preset's or that of a file sorting before it: that name picks the
+    other one, and the reason says which.
+    """
+    found = _scan(Path(folder) if folder is not None else presets_dir())
+    reasons = list(found.refused)
+    for preset, first in found.shadowed:
+        reasons.append(
+            f"preset {preset.path} is left out: its name {preset.name!r} is that of "
+            f"{_owner(first)}, which the name picks; rename one of them"
+        )
+    return sorted(found.presets, key=lambda p: p.name.casefold()), reasons
 
 
 def all_presets(folder: str | os.PathLike | None = None) -> list[Preset]:
-    """The bundled presets, then the user's (unreadable files left out)."""
+    """The bundled presets, then the user's (unreadable and shadowed files left out)."""
     return [*BUNDLED, *user_presets(folder)[0]]
+
+
+def _is_file_spec(spec: str) -> bool:
+    return spec.lower().endswith(SUFFIX) or os.sep in spec or "/" in spec
 
 
 def find_preset(spec: str, folder: str | os.PathLike | None = None) -> Preset:
@@ -208,7 +257,7 @@ def find_preset(spec: str, folder: str | os.PathLike | None = None) -> Preset:
     PencilError
         For an unknown name or an unreadable file.
     """
-    if spec.lower().endswith(SUFFIX) or os.sep in spec or "/" in spec:
+    if _is_file_spec(spec):
         return load_preset(spec)
     for preset in all_presets(folder):
         if preset.name.casefold() == " ".join(spec.split()).casefold():
@@ -216,10 +265,44 @@ def find_preset(spec: str, folder: str | os.PathLike | None = None) -> Preset:
     raise PencilError(f"no preset is named {spec!r} ('pencilstudio presets' lists them)")
 
 
+def others_named(spec: str, folder: str | os.PathLike | None = None) -> list[Path]:
+    """The user's files whose preset has the name ``spec`` but which it does not pick."""
+    if _is_file_spec(spec):
+        return []
+    name = " ".join(spec.split()).casefold()
+    found = _scan(Path(folder) if folder is not None else presets_dir())
+    return [p.path for p, _ in found.shadowed if p.name.casefold() == name]
+
+
+def free_name(name: str, taken) -> str:
+    """``name``, or "name (2)", "name (3)", ... : the first not in ``taken`` (any case)."""
+    taken = {t.casefold() for t in taken}
+    candidate, n = name, 1
+    while candidate.casefold() in taken:
+        n += 1
+        tail = f" ({n})"
+        candidate = name[: MAX_NAME - len(tail)].rstrip() + tail
+    return candidate
+
+
+def _free_file(folder: Path, name: str) -> Path:
+    """A file for a new preset ``name`` that holds no other ("a/b" and "a_b" share one)."""
+    stem = file_name(name)[: -len(SUFFIX)]
+    path, n = folder / (stem + SUFFIX), 1
+    while path.exists():
+        n += 1
+        path = folder / f"{stem} ({n}){SUFFIX}"
+    return path
+
+
 def save_user_preset(
     preset: Preset, folder: str | os.PathLike | None = None, *, overwrite: bool = False
 ) -> Preset:
     """Save ``preset`` into the user's folder under its name; returns it with its path.
+
+    A new name gets a file of its own (never another preset's, even one whose name
+    makes the same file name); ``overwrite`` replaces the preset of that name, and
+    removes any other file that has its name.
 
     Raises
     ------
@@ -231,18 +314,19 @@ def save_user_preset(
     if any(b.name.casefold() == name.casefold() for b in BUNDLED):
         raise PencilError(f"{name!r} is a bundled preset; choose another name")
     folder = Path(folder) if folder is not None else presets_dir()
-    path = folder / file_name(name)
-    same = [p for p in user_presets(folder)[0] if p.name.casefold() == name.casefold()]
-    if not overwrite and (same or path.exists()):
-        raise PresetExists(f"a preset named {name!r} exists")
+    found = _scan(folder)
+    same = [p for p in found.presets if p.name.casefold() == name.casefold()]
+    if same and not overwrite:
+        raise PresetExists(f"a preset named {same[0].name!r} exists")
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise PencilError(f"cannot create the folder {folder}: {e.strerror or e}") from None
+    path = same[0].path if same else _free_file(folder, name)
     saved = Preset(name, preset.params, preset.description, path)
     save_preset(path, saved)
-    for old in same:  # the same name in another file (written by hand, or renamed)
-        if old.path != path:
+    for old, _ in found.shadowed:  # the same name in another file (written by hand)
+        if old.name.casefold() == name.casefold():
             old.path.unlink(missing_ok=True)
     return saved
 
@@ -259,8 +343,36 @@ def delete_preset(preset: Preset) -> None:
         raise PencilError(f"cannot delete {preset.path}: {e.strerror or e}") from None
 
 
-def import_preset(
-    path: str | os.PathLike, folder: str | os.PathLike | None = None, *, overwrite: bool = False
+def add_preset(
+    preset: Preset,
+    folder: str | os.PathLike | None = None,
+    *,
+    overwrite: bool = False,
+    rename: bool = False,
 ) -> Preset:
-    """Copy a preset file into the user's folder (read and checked first)."""
-    return save_user_preset(load_preset(path), folder, overwrite=overwrite)
+    """Save a preset from elsewhere (a file imported) into the user's folder; returns
+    it as saved.
+
+    A preset named like a bundled one is saved under a free name ("Graphite (2)"), as
+    is one named like a user's preset when ``rename`` is given; ``overwrite`` replaces
+    that one instead; with neither, PresetExists.
+    """
+    folder = Path(folder) if folder is not None else presets_dir()
+    bundled = [b.name for b in BUNDLED]
+    own = [p.name for p in _scan(folder).presets]
+    taken = [*bundled, *own] if rename and not overwrite else bundled
+    name = free_name(preset.name, taken)
+    renamed = Preset(name, preset.params, preset.description)
+    return save_user_preset(renamed, folder, overwrite=overwrite)
+
+
+def import_preset(
+    path: str | os.PathLike,
+    folder: str | os.PathLike | None = None,
+    *,
+    overwrite: bool = False,
+    rename: bool = False,
+) -> Preset:
+    """Copy a preset file into the user's folder (read and checked first), as
+    :func:`add_preset` does."""
+    return add_preset(load_preset(path), folder, overwrite=overwrite, rename=rename)

@@ -12,8 +12,10 @@ from pencilstudio.io.presets import (
     all_presets,
     delete_preset,
     find_preset,
+    free_name,
     import_preset,
     load_preset,
+    others_named,
     presets_dir,
     save_preset,
     save_user_preset,
@@ -75,7 +77,11 @@ GOOD = {"format": "pencilstudio-preset", "version": 1, "name": "x", "params": {}
         ({**GOOD, "params": {"kappa": 0.9}}, "kappa must lie strictly between"),
         ({**GOOD, "params": {"kappa": "0.1"}}, "kappa must be a finite number"),
         ({**GOOD, "params": {"glow": 1}}, "unknown parameter 'glow'"),
-        ({**GOOD, "params": {"auto_mask": True}}, "unknown parameter 'auto_mask'"),
+        (
+            {**GOOD, "params": {"auto_mask": True}},
+            "it sets 'auto_mask', which belongs to one photo, not to a drawing style: "
+            "a preset may not hold it",
+        ),
         ({**GOOD, "params": [0.1]}, "the parameters are not a table"),
         ("x" * 70_000, "larger than a preset"),
     ],
@@ -104,7 +110,7 @@ def test_user_presets_save_list_overwrite_delete(tmp_path):
     assert user_presets(folder) == ([], [])  # no folder yet
     saved = save_user_preset(Preset("  My   style ", STYLE), folder)
     assert saved.name == "My style" and saved.path == folder / "My style.json"
-    with pytest.raises(PencilError, match="a preset named 'my style' exists"):
+    with pytest.raises(PencilError, match="a preset named 'My style' exists"):
         save_user_preset(Preset("my style", Params()), folder)
     save_user_preset(Preset("my style", Params(gamma=1.0)), folder, overwrite=True)
     (only,), refused = user_presets(folder)
@@ -156,3 +162,58 @@ def test_import_and_export(tmp_path):
 
 def test_presets_live_in_the_data_folder(data_dir):
     assert presets_dir() == data_dir / "presets"
+
+
+def test_a_name_picks_one_preset_and_the_others_are_said(tmp_path):
+    """A bundled name picks the bundled preset; two files of one name, the first."""
+    save_preset(tmp_path / "Graphite.json", Preset("Graphite", STYLE))  # written by hand
+    save_preset(tmp_path / "a.json", Preset("Mine", Params(kappa=0.1)))
+    save_preset(tmp_path / "b.json", Preset("MINE", Params(kappa=0.2)))
+    found, reasons = user_presets(tmp_path)
+    assert [p.path.name for p in found] == ["a.json"]
+    assert reasons == [
+        f"preset {tmp_path / 'Graphite.json'} is left out: its name 'Graphite' is that of a "
+        "bundled preset, which the name picks; rename one of them",
+        f"preset {tmp_path / 'b.json'} is left out: its name 'MINE' is that of the preset in "
+        f"{tmp_path / 'a.json'}, which the name picks; rename one of them",
+    ]
+    assert find_preset("graphite", tmp_path).bundled
+    assert find_preset("mine", tmp_path).params.kappa == 0.1
+    assert others_named("Graphite", tmp_path) == [tmp_path / "Graphite.json"]
+    assert others_named("mine", tmp_path) == [tmp_path / "b.json"]
+    assert others_named(str(tmp_path / "b.json"), tmp_path) == []  # a file is what it is
+    assert find_preset(str(tmp_path / "b.json"), tmp_path).params.kappa == 0.2
+
+
+def test_saving_never_takes_another_presets_file(tmp_path):
+    first = save_user_preset(Preset("a/b", Params(kappa=0.1)), tmp_path)
+    second = save_user_preset(Preset("a_b", Params(kappa=0.2)), tmp_path)  # the same file name
+    assert first.path != second.path and second.path.name == "a_b (2).json"
+    assert {p.name: p.params.kappa for p in user_presets(tmp_path)[0]} == {"a/b": 0.1, "a_b": 0.2}
+    # overwriting the name replaces its file and the hand-made one of the same name
+    save_preset(tmp_path / "z.json", Preset("A_B", Params(kappa=0.3)))
+    save_user_preset(Preset("a_b", Params(kappa=0.4)), tmp_path, overwrite=True)
+    assert not (tmp_path / "z.json").exists()
+    assert {p.name: p.params.kappa for p in user_presets(tmp_path)[0]} == {"a/b": 0.1, "a_b": 0.4}
+
+
+def test_import_renames_a_clash(tmp_path):
+    folder = tmp_path / "mine"
+    save_preset(tmp_path / "g.json", Preset("Graphite", STYLE))
+    got = import_preset(tmp_path / "g.json", folder)  # a bundled name: never shadowed
+    assert got.name == "Graphite (2)" and find_preset("Graphite (2)", folder).params == STYLE
+    save_preset(tmp_path / "m.json", Preset("Mine", Params(kappa=0.1)))
+    import_preset(tmp_path / "m.json", folder)
+    with pytest.raises(PencilError, match="a preset named 'Mine' exists"):
+        import_preset(tmp_path / "m.json", folder)
+    assert import_preset(tmp_path / "m.json", folder, rename=True).name == "Mine (2)"
+    assert import_preset(tmp_path / "m.json", folder, overwrite=True).name == "Mine"
+    names = sorted(p.name for p in user_presets(folder)[0])
+    assert names == ["Graphite (2)", "Mine", "Mine (2)"]
+
+
+def test_free_name():
+    assert free_name("Mine", ["other"]) == "Mine"
+    assert free_name("Mine", ["mine", "Mine (2)"]) == "Mine (3)"
+    long = "x" * 60
+    assert free_name(long, [long]) == "x" * 56 + " (2)"
