@@ -3,7 +3,9 @@ exporting and deleting the user's, their thumbnails, and what a new photo starts
 from (Preferences).
 
 The files are :mod:`pencilstudio.io.presets`' (shared with the command line); this
-module only shows them and turns clicks into edits.
+module only shows them and turns clicks into edits. Its dialogs are window-modal and
+answered through signals, as every dialog of the editor: the canvas goes on painting
+and rendering behind them.
 """
 
 from __future__ import annotations
@@ -11,9 +13,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from PySide6.QtCore import QObject, Signal
+from PySide6.QtCore import QObject, Qt, Signal
 from PySide6.QtGui import QUndoStack
-from PySide6.QtWidgets import QFileDialog, QInputDialog, QMessageBox, QWidget
+from PySide6.QtWidgets import QDialog, QInputDialog, QMessageBox, QWidget
 
 from pencilstudio.core.params import Params
 from pencilstudio.errors import PencilError
@@ -113,7 +115,7 @@ class Presets(QObject):
         self.document.photoChanged.connect(self._draw_thumbnails)
         self.document.paramsChanged.connect(lambda old, new: self._show_current())
         self.presets: list[Preset] = list(files.BUNDLED)  # until reload() reads the user's
-        self.dialog: QFileDialog | None = None  # the file dialog last shown
+        self.dialog: QDialog | None = None  # the dialog last shown (window-modal)
 
     def shutdown(self) -> None:
         self._jobs.shutdown()
@@ -174,35 +176,78 @@ class Presets(QObject):
 
     def choose_name(self) -> None:
         selected = self.panel.selected()
-        suggestion = "" if selected is None or selected.bundled else selected.name
-        name, ok = QInputDialog.getText(
-            self.window, "Save as Preset", "Name of the preset:", text=suggestion
-        )
-        if ok:
-            self._save_as(name)
+        dialog = QInputDialog(self.window)
+        dialog.setObjectName("presetNameDialog")
+        dialog.setWindowTitle("Save as Preset")
+        dialog.setLabelText("Name of the preset:")
+        dialog.setTextValue("" if selected is None or selected.bundled else selected.name)
+        dialog.textValueSelected.connect(self._save_as)
+        self._show(dialog)
+
+    def _show(self, dialog: QDialog) -> None:
+        dialog.setAttribute(Qt.WidgetAttribute.WA_DeleteOnClose)
+        dialog.setWindowModality(Qt.WindowModality.WindowModal)
+        self.dialog = dialog
+        dialog.open()
 
     def _save_as(self, name: str) -> None:
-        if self._ask_to_overwrite(
-            lambda overwrite: self.save_current(name, overwrite=overwrite), "save"
-        ):
-            self.message.emit(f"Saved the preset “{' '.join(name.split())}”", 8000)
+        self._ask_to_overwrite(
+            lambda overwrite: self.save_current(name, overwrite=overwrite),
+            "save",
+            lambda saved: self.message.emit(f"Saved the preset “{saved.name}”", 8000),
+        )
 
-    def _ask_to_overwrite(self, action, verb: str) -> bool:
-        """``action(overwrite=False)``; if the name is taken, ask, then ``action(True)``.
-        Says what went wrong and returns False when nothing was written."""
+    def _ask_to_overwrite(self, action, verb: str, done, *, rename=None) -> None:
+        """``action(overwrite=False)``; if the name is taken, ask whether to replace
+        that preset (``action(True)``) or, given ``rename``, keep both (``rename()``),
+        and say what went wrong when nothing was written. ``done(preset)`` once saved."""
         try:
-            action(False)
-            return True
+            done(action(False))
+            return
         except files.PresetExists as error:
-            answer = QMessageBox.question(
-                self.window, "Replace the preset?", f"{error}. Replace it?"
-            )
-            if answer != QMessageBox.StandardButton.Yes:
-                return False
-            return self._report(lambda: action(True), verb)
+            exists = str(error)[:1].upper() + str(error)[1:]  # a sentence in a box
         except PencilError as error:
             self.failed.emit(f"Cannot {verb} the preset", str(error))
-            return False
+            return
+
+        def replace() -> None:
+            self._report(lambda: done(action(True)), verb)
+
+        if rename is None:
+            self._ask("replacePresetBox", "Replace the preset?", f"{exists}. Replace it?", replace)
+            return
+        box = self._ask(
+            "replacePresetBox",
+            "Replace the preset?",
+            f"{exists}: replace it, or keep both?",
+            replace,
+            other=("Keep Both", lambda: self._report(lambda: done(rename()), verb)),
+        )
+        box.button(QMessageBox.StandardButton.Yes).setText("Replace")
+        box.button(QMessageBox.StandardButton.No).setText("Cancel")
+
+    def _ask(self, name: str, title: str, text: str, yes, *, other=None) -> QMessageBox:
+        """A window-modal question: ``yes()`` if answered Yes; ``other``, a (label,
+        action) pair, adds a third answer."""
+        buttons = QMessageBox.StandardButton
+        box = QMessageBox(
+            QMessageBox.Icon.Question, title, text, buttons.Yes | buttons.No, self.window
+        )
+        box.setObjectName(name)
+        box.setDefaultButton(buttons.No)
+        extra = (
+            None if other is None else box.addButton(other[0], QMessageBox.ButtonRole.AcceptRole)
+        )
+
+        def answered(button) -> None:
+            if button is extra:
+                other[1]()
+            elif box.standardButton(button) == buttons.Yes:
+                yes()
+
+        box.buttonClicked.connect(answered)
+        self._show(box)
+        return box
 
     def delete(self, preset: Preset) -> None:
         files.delete_preset(preset)
@@ -211,21 +256,42 @@ class Presets(QObject):
     def confirm_delete(self, preset: Preset | None) -> None:
         if preset is None or preset.bundled:
             return
-        answer = QMessageBox.question(
-            self.window, "Delete the preset?", f"Delete your preset “{preset.name}”?"
+        self._ask(
+            "deletePresetBox",
+            "Delete the preset?",
+            f"Delete your preset “{preset.name}”?",
+            lambda: self._report(lambda: self.delete(preset), "delete"),
         )
-        if answer == QMessageBox.StandardButton.Yes:
-            self._report(lambda: self.delete(preset), "delete")
 
-    def import_file(self, path, *, overwrite: bool = False) -> Preset:
-        preset = files.import_preset(path, self.folder, overwrite=overwrite)
+    def import_file(self, path, *, overwrite: bool = False, rename: bool = False) -> Preset:
+        """Add the preset file ``path`` to the user's (a bundled name is given a free one)."""
+        preset = files.import_preset(path, self.folder, overwrite=overwrite, rename=rename)
         self.reload()
         return preset
 
     def choose_import(self) -> None:
         def chosen(path: str) -> None:
+            try:
+                name = files.load_preset(path).name
+            except PencilError as error:
+                self.failed.emit("Cannot import the preset", str(error))
+                return
+
+            def done(saved: Preset) -> None:
+                if saved.name == name:
+                    self.message.emit(f"Imported the preset “{name}”", 8000)
+                    return
+                bundled = any(b.name.casefold() == name.casefold() for b in files.BUNDLED)
+                why = (
+                    ": a bundled preset has its name" if bundled else ", beside yours of that name"
+                )
+                self.message.emit(f"Imported the preset “{name}” as “{saved.name}”{why}", 10000)
+
             self._ask_to_overwrite(
-                lambda overwrite: self.import_file(path, overwrite=overwrite), "import"
+                lambda overwrite: self.import_file(path, overwrite=overwrite),
+                "import",
+                done,
+                rename=lambda: self.import_file(path, rename=True),
             )
 
         self.dialog = choose_file(

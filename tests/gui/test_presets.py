@@ -5,7 +5,8 @@ import subprocess
 import sys
 
 import numpy as np
-from PySide6.QtWidgets import QMessageBox
+from PySide6.QtCore import Qt, QTimer
+from PySide6.QtWidgets import QApplication, QMessageBox
 
 from pencilstudio.core.params import Params
 from pencilstudio.io.presets import BUNDLED, Preset, load_preset, save_preset
@@ -75,37 +76,89 @@ def test_applying_a_preset_is_one_undo_step(opened):
     assert opened.presets.panel.selected() is None  # no preset matches
 
 
-def test_save_overwrite_and_delete(opened, monkeypatch, data_dir):
+def answer(window, text=None, button=None):
+    """Answer the preset dialog on screen (window-modal, not blocking): type ``text``
+    and accept, or click ``button`` (a standard button or a label)."""
+    dialog = window.presets.dialog
+    assert dialog.isVisible() and dialog.windowModality() == Qt.WindowModality.WindowModal
+    if text is not None:
+        dialog.setTextValue(text)
+        dialog.accept()
+        return
+    found = (
+        dialog.button(button)
+        if isinstance(button, Button)
+        else next(b for b in dialog.buttons() if b.text() == button)
+    )
+    found.click()
+
+
+def returns_at_once(call) -> None:
+    """``call()`` shows its dialog and returns: it runs no event loop of its own. (A
+    blocking ``exec()`` would run the timer, which closes the dialog and says so.)"""
+    blocked = []
+
+    def unblock():
+        widget = QApplication.activeModalWidget()
+        blocked.append((widget.objectName() or type(widget).__name__) if widget else "?")
+        if widget is not None:
+            widget.reject()
+
+    timer = QTimer()
+    timer.setSingleShot(True)
+    timer.timeout.connect(unblock)
+    timer.start(0)
+    call()
+    timer.stop()
+    assert blocked == [], f"{blocked[0]} blocked the editor (exec)"
+
+
+def test_preset_dialogs_never_block_the_editor(opened, qtbot, ui, tmp_path):
+    presets = opened.presets
+    returns_at_once(presets.choose_name)
+    assert presets.dialog.objectName() == "presetNameDialog"
+    returns_at_once(lambda: answer(opened, "Mine"))
+    returns_at_once(presets.choose_name)  # the same name: asked to replace it
+    returns_at_once(lambda: answer(opened, "Mine"))
+    assert presets.dialog.objectName() == "replacePresetBox"
+    answer(opened, button=Button.No)
+    returns_at_once(lambda: presets.confirm_delete(named(opened, "Mine")))
+    assert presets.dialog.objectName() == "deletePresetBox"
+    answer(opened, button=Button.No)
+    assert named(opened, "Mine") is not None
+    save_preset(tmp_path / "mine.json", Preset("Mine", Params(kappa=0.05)))
+    returns_at_once(presets.choose_import)
+    returns_at_once(lambda: ui.answer_file(qtbot, tmp_path / "mine.json"))
+    assert presets.dialog.objectName() == "replacePresetBox"
+    answer(opened, button="Cancel")
+    assert named(opened, "Mine").params.kappa != 0.05
+
+
+def test_save_overwrite_and_delete(opened, data_dir):
     presets = opened.presets
     opened.document.set_params(Params(kappa=0.3, gamma=1.0))
-    monkeypatch.setattr(
-        "pencilstudio.gui.presets.QInputDialog.getText", lambda *a, **k: ("My style", True)
-    )
     presets.choose_name()
+    answer(opened, "My style")
     mine = named(opened, "My style")
     assert mine.params == Params(kappa=0.3, gamma=1.0)
     assert mine.path.parent == data_dir / "presets"
     assert load_preset(mine.path).params == mine.params
     # the same name again: asked, then replaced
     opened.document.set_params(Params(kappa=0.4))
-    asked = []
-    monkeypatch.setattr(
-        "pencilstudio.gui.presets.QMessageBox.question",
-        lambda *a, **k: asked.append(a[2]) or Button.Yes,
-    )
     presets.choose_name()
-    assert "a preset named 'My style' exists" in asked[0]
+    answer(opened, "my style")
+    assert presets.dialog.text() == "A preset named 'My style' exists. Replace it?"
+    answer(opened, button=Button.Yes)
     assert named(opened, "My style").params.kappa == 0.4
-    assert [p.name for p in presets.presets].count("My style") == 1
+    assert [p.name for p in presets.presets].count("my style") == 1
     presets.confirm_delete(named(opened, "My style"))
+    answer(opened, button=Button.Yes)
     assert named(opened, "My style") is None and not mine.path.exists()
 
 
-def test_bundled_name_is_refused(opened, monkeypatch):
-    monkeypatch.setattr(
-        "pencilstudio.gui.presets.QInputDialog.getText", lambda *a, **k: ("graphite", True)
-    )
+def test_bundled_name_is_refused(opened):
     opened.presets.choose_name()
+    answer(opened, "graphite")
     assert "'graphite' is a bundled preset" in opened.last_error.text()
     assert [p.name for p in opened.presets.presets] == [p.name for p in BUNDLED]
 
@@ -122,6 +175,57 @@ def test_import_export(opened, qtbot, ui, tmp_path):
     ui.answer_file(qtbot, tmp_path / "out")
     back = load_preset(tmp_path / "out.json")
     assert back.name == "Graphite" and back.params == named(opened, "Graphite").params
+
+
+def test_import_of_a_taken_name_renames_or_replaces(opened, qtbot, ui, tmp_path):
+    presets = opened.presets
+    said = []
+    presets.message.connect(lambda text, ms: said.append(text))
+    save_preset(tmp_path / "g.json", Preset("Graphite", Params(kappa=0.05)))
+    presets.choose_import()
+    ui.answer_file(qtbot, tmp_path / "g.json")  # a bundled name: a free one, said
+    assert (
+        said[-1]
+        == "Imported the preset “Graphite” as “Graphite (2)”: a bundled preset has its name"
+    )
+    assert named(opened, "Graphite").bundled and named(opened, "Graphite (2)").params.kappa == 0.05
+    presets.choose_import()
+    ui.answer_file(qtbot, tmp_path / "g.json")
+    assert (
+        presets.dialog.text() == "A preset named 'Graphite (2)' exists: replace it, or keep both?"
+    )
+    answer(opened, button="Keep Both")
+    assert (
+        said[-1]
+        == "Imported the preset “Graphite” as “Graphite (3)”: a bundled preset has its name"
+    )
+    save_preset(tmp_path / "m.json", Preset("Mine", Params(kappa=0.1)))
+    for _ in range(2):
+        presets.choose_import()
+        ui.answer_file(qtbot, tmp_path / "m.json")
+    answer(opened, button="Keep Both")
+    assert said[-1] == "Imported the preset “Mine” as “Mine (2)”, beside yours of that name"
+    save_preset(tmp_path / "g.json", Preset("Graphite (2)", Params(kappa=0.2)))
+    presets.choose_import()
+    ui.answer_file(qtbot, tmp_path / "g.json")
+    answer(opened, button="Replace")
+    assert said[-1] == "Imported the preset “Graphite (2)”"
+    assert named(opened, "Graphite (2)").params.kappa == 0.2
+    own = [p.name for p in presets.presets if not p.bundled]
+    assert own == ["Graphite (2)", "Graphite (3)", "Mine", "Mine (2)"]
+
+
+def test_a_shadowed_preset_is_said_not_listed(window, data_dir):
+    (data_dir / "presets").mkdir(parents=True)
+    save_preset(data_dir / "presets" / "g.json", Preset("GRAPHITE", Params(kappa=0.05)))
+    said = []
+    window.presets.message.connect(lambda text, ms: said.append(text))
+    window.presets.reload()
+    assert [p.name for p in window.presets.presets] == [p.name for p in BUNDLED]
+    assert said == [
+        f"preset {data_dir / 'presets' / 'g.json'} is left out: its name 'GRAPHITE' is that "
+        "of a bundled preset, which the name picks; rename one of them"
+    ]
 
 
 def test_broken_import_changes_nothing(opened, qtbot, ui, tmp_path):
