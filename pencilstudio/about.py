@@ -15,6 +15,8 @@ from pencilstudio.paths import resources_dir
 
 APP_NAME = "PencilStudio"
 APP_ID = "io.github.pencilstudio.PencilStudio"  # the .desktop / AppStream id
+HOMEPAGE = "https://github.com/pencilstudio/pencilstudio"
+ISSUES_URL = f"{HOMEPAGE}/issues"  # where a bug is reported (the AppStream bugtracker)
 ICON_SIZES = (16, 32, 48, 64, 128, 256, 512)
 
 PAPER_AUTHORS = "Dong Wang, Guiqing Li, Chengying Gao, Shengwu Fu, Yun Liang"

@@ -4,10 +4,19 @@
     pencilstudio render INPUT... (-o OUTPUT | --out-dir DIR) [options]
     pencilstudio presets
 
-Exit status of ``render``: 0 when every input rendered, 1 when any failed (the
-others are still rendered, and a summary names the failures), 2 for a usage
-error, 130 when interrupted. A user's mistake is one line on stderr, never a
-traceback. Output folders (of -o, --out-dir and --layers) are created as needed.
+Exit status of ``render``: 0 when every input rendered (or was skipped), 1 when any
+failed (the others are still rendered, and a summary names the failures), 2 for a
+usage error, 130 when interrupted. A user's mistake is one line on stderr, never a
+traceback; an internal error is a one-line bug report (the file, its size, where in
+the code, the versions, where to report it).
+
+Before anything renders, every file a run writes is checked against every other and
+against every file it reads (by device and inode where it exists, so links count),
+existing outputs against the overwrite rule, and every output folder (created as
+needed) for a write. Each photo's files are written into a staging folder beside
+their places and moved there together, so a failure or Ctrl-C leaves a photo with
+all its files or none; ``--jobs N`` runs N worker processes that share the cores
+(:mod:`pencilstudio.core.threads`) and that Ctrl-C stops at once.
 
 This module imports only the standard library at start, so ``--help`` is quick
 and a one-shot render pays for numpy and OpenCV alone (no Qt, scipy or
@@ -17,8 +26,14 @@ scikit-image).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
+import re
+import secrets
+import signal
 import sys
+import tempfile
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -141,9 +156,16 @@ def _render_parser() -> argparse.ArgumentParser:
         prog=f"{PROG} render",
         description="Render photographs (or .pencil projects) as colour pencil drawings.",
         epilog=(
-            "Mask and layer paths may contain {stem}, replaced by each input's name without "
-            "its extension (masks/{stem}.png). Output folders are created as needed. "
-            "Exit status: 0 all rendered, 1 some failed, 2 usage error, 130 interrupted."
+            "Paths of outputs and masks may contain {stem}, replaced by each input's name "
+            "without its extension (-o 'drawings/{stem}-pencil.jpg', --rho 'masks/{stem}.png'). "
+            "Output folders are created as needed. Nothing is written over an input, and "
+            "nothing renders until every output has been checked: a clash between two "
+            "outputs, or an output and an input, is refused. An existing drawing or layers "
+            "file is replaced (as image tools do) if it is an image of the output's format; "
+            "any other file only with --overwrite; --no-overwrite skips such inputs. A "
+            "photo's files are written together or not at all. "
+            "Exit status: 0 all rendered (or skipped), 1 some failed, 2 usage error, "
+            "130 interrupted."
         ),
     )
     p.add_argument(
@@ -153,7 +175,12 @@ def _render_parser() -> argparse.ArgumentParser:
         help="photos (transparent parts drawn on white paper) or .pencil projects",
     )
     where = p.add_mutually_exclusive_group(required=True)
-    where.add_argument("-o", "--output", metavar="OUTPUT", help="the drawing (one input only)")
+    where.add_argument(
+        "-o",
+        "--output",
+        metavar="OUTPUT",
+        help="the drawing (one input, or several with {stem} in the name)",
+    )
     where.add_argument("--out-dir", metavar="DIR", help="write DIR/<input stem>.<format>")
     p.add_argument("--format", choices=OUT_FORMATS, help="file type for --out-dir (png)")
 
@@ -198,8 +225,9 @@ def _render_parser() -> argparse.ArgumentParser:
         "--texture-angle",
         type=float,
         metavar="DEG",
-        help="stroke angle, degrees counter-clockwise from horizontal; when following, "
-        "that of the photo's smooth areas (45)",
+        help="stroke angle, degrees counter-clockwise from horizontal, any number (a "
+        "stroke has no head: 180 is 0, -30 is 150, 400 is 40); when following, that of "
+        "the photo's smooth areas (45)",
     )
     method.add_argument("--smoothness", type=float, help="texture solve lambda (0.2)")
     method.add_argument(
@@ -223,8 +251,9 @@ def _render_parser() -> argparse.ArgumentParser:
     out.add_argument(
         "--layers",
         metavar="PATH",
-        help="also write the layers: FILE.ora, FILE.psd or FILE.tif (layered), else a folder "
-        "of PNGs; with several inputs use {stem} in the name or give a folder",
+        help="also write the layers: FILE.ora, FILE.psd or FILE.tif (layered), or a folder "
+        "of PNGs (a path ending in /, or an existing folder); with several inputs use "
+        "{stem} in the name, or a folder (one subfolder per input)",
     )
     out.add_argument(
         "--bit-depth",
@@ -240,7 +269,25 @@ def _render_parser() -> argparse.ArgumentParser:
         metavar="N",
         help="refuse larger images before decoding them (100000000: 100 megapixels)",
     )
-    out.add_argument("--jobs", type=int, default=1, metavar="N", help="files rendered at once")
+    existing = out.add_mutually_exclusive_group()
+    existing.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace existing outputs whatever they hold (by default only images of "
+        "the output's format are replaced)",
+    )
+    existing.add_argument(
+        "--no-overwrite",
+        action="store_true",
+        help="skip an input whose drawing or layers exist, one line per input skipped",
+    )
+    out.add_argument(
+        "--jobs",
+        type=int,
+        default=1,
+        metavar="N",
+        help="files rendered at once, in N processes that share the cores",
+    )
     out.add_argument("-q", "--quiet", action="store_true", help="report failures only")
     return p
 
@@ -272,14 +319,32 @@ class Job:
     bit_depth: int = 8
     quality: int = 95
     max_pixels: int | None = None  # None: the loaders' own limit
+    layers_folder: bool = False  # the layers are a folder of PNGs
+    #: names the staging folders of this job's files (see _Staged); unique per run
+    token: str = field(default_factory=lambda: secrets.token_hex(6))
+
+    def staging(self) -> list[Path]:
+        """The folders where this job's files are written before they are put in place."""
+        homes = [self.output.parent]
+        if self.layers is not None:
+            homes.append(self.layers if self.layers_folder else self.layers.parent)
+        return [home / f".pencilstudio-{self.token}.tmp" for home in dict.fromkeys(homes)]
 
 
 @dataclass(frozen=True)
 class Outcome:
     input: Path
     output: Path
-    error: str | None  # None when rendered
+    error: str | None  # None when rendered: the whole line to print otherwise
     seconds: float
+    short: str | None = None  # the reason in the summary of several inputs
+
+
+@dataclass
+class Plan:
+    jobs: list[Job]
+    skipped: list[str] = field(default_factory=list)  # a line per input skipped
+    notes: list[str] = field(default_factory=list)
 
 
 def _render_command(argv: list[str]) -> int:
@@ -288,15 +353,19 @@ def _render_command(argv: list[str]) -> int:
     args = _render_parser().parse_args(argv)
     _quiet_libraries()
     try:
-        jobs = _plan(args)
+        plan = _plan(args)
     except (UsageError, PencilError) as e:  # kappa 0.9, an unknown texture, ...
-        print(f"{PROG} render: error: {e}", file=sys.stderr)
+        print(f"{PROG} render: error: {_one_line(str(e))}", file=sys.stderr)
         return 2
-    if args.quality is not None and not any(_is_jpeg(job.output) for job in jobs):
-        print(f"{PROG} render: note: --quality applies to JPEG outputs only", file=sys.stderr)
-    report = _Report(len(jobs), quiet=args.quiet)
+    for note in plan.notes:
+        print(f"{PROG} render: note: {note}", file=sys.stderr)
+    if not args.quiet:
+        for line in plan.skipped:
+            print(f"{PROG} render: {line}", file=sys.stderr)
+    jobs = plan.jobs
+    report = _Report(len(jobs), quiet=args.quiet, skipped=len(plan.skipped))
     try:
-        if args.jobs == 1 or len(jobs) == 1:
+        if args.jobs == 1 or len(jobs) <= 1:
             outcomes = [report.done(render_job(job, progress=report.stage)) for job in jobs]
         else:
             outcomes = _render_in_processes(jobs, args.jobs, report)
@@ -316,11 +385,52 @@ def _quiet_libraries() -> None:
     logging.getLogger("tifffile").setLevel(logging.CRITICAL)
 
 
-def _plan(args: argparse.Namespace) -> list[Job]:
-    """Check the whole command line before any rendering, and make one Job per input."""
+def _one_line(text: str) -> str:
+    """A message as one line (OpenCV's end in a newline, some span several)."""
+    return " ".join(text.split())
+
+
+#: options whose paths may hold {stem}; --texture and --preset are one for all inputs
+_TEMPLATES = ("output", "out_dir", "layers", "rho", "foreground", "objects")
+_PLACEHOLDER = re.compile(r"\{[A-Za-z_]*\}")
+
+
+def _check_placeholders(args: argparse.Namespace) -> None:
+    for name in (*_TEMPLATES, "texture", "preset"):
+        value = getattr(args, name)
+        flag = "-o" if name == "output" else "--" + name.replace("_", "-")
+        for found in _PLACEHOLDER.findall(value or ""):
+            if name not in _TEMPLATES:
+                raise UsageError(
+                    f"{flag} {value}: {found} has no meaning here: one {name} is used for "
+                    "every input ({stem} is replaced in -o, --out-dir, --layers and the masks)"
+                )
+            if found != "{stem}":
+                raise UsageError(
+                    f"{flag} {value}: unknown placeholder {found}; the only one is {{stem}}, "
+                    "the input's name without its extension"
+                )
+
+
+def _wrap_angle(degrees: float) -> float:
+    """An angle in [0, 180): a stroke at 180 degrees is the stroke at 0."""
+    wrapped = degrees % 180.0
+    return 0.0 if wrapped == 180.0 else wrapped  # -1e-20 % 180 rounds to 180
+
+
+def _plan(args: argparse.Namespace) -> Plan:
+    """Check the whole command line and every file it names before any rendering, and
+    make one Job per input."""
+    from pencilstudio.io.project import PROJECT_SUFFIX
+
     inputs = [Path(p) for p in args.inputs]
-    if args.output is not None and len(inputs) > 1:
-        raise UsageError(f"-o takes one input, not {len(inputs)}; use --out-dir for several")
+    several = len(inputs) > 1
+    _check_placeholders(args)
+    if args.output is not None and several and "{stem}" not in args.output:
+        raise UsageError(
+            f"-o takes one input, not {len(inputs)}; use --out-dir, or {{stem}} in the "
+            "name (-o 'drawings/{stem}.jpg')"
+        )
     if args.format is not None and args.output is not None:
         raise UsageError("--format goes with --out-dir; -o takes the type from its extension")
     for name, low, high in (("quality", 1, 100), ("jobs", 1, 256), ("max-pixels", 1, None)):
@@ -329,35 +439,35 @@ def _plan(args: argparse.Namespace) -> list[Job]:
             bounds = f"from {low} to {high}" if high is not None else f"at least {low}"
             raise UsageError(f"--{name} must be {bounds}, not {value}")
 
-    from pencilstudio.io.layers import LAYER_FORMATS
-    from pencilstudio.io.project import PROJECT_SUFFIX
-
+    plan = Plan([])
     given = {k: getattr(args, k) for k in PARAM_FLAGS if getattr(args, k) is not None}
+    if "texture_angle" in given:
+        given["texture_angle"] = _wrap_angle(given["texture_angle"])
     if args.preset is not None:  # the flags override the preset
-        from pencilstudio.io.presets import find_preset
+        from pencilstudio.io.presets import find_preset, others_named
 
-        given = {**find_preset(args.preset).values(), **given}
+        preset = find_preset(args.preset)
+        for other in others_named(args.preset):
+            which = "the bundled one" if preset.bundled else str(preset.path)
+            plan.notes.append(
+                f"--preset {args.preset} is {which}; {other} has the same name "
+                "(give its file to use it)"
+            )
+        given = {**preset.values(), **given}
     _check_params(given, auto_mask=args.auto_mask)
     projects = [p for p in inputs if p.suffix.lower() == PROJECT_SUFFIX]
     if projects and (args.rho or args.foreground or args.objects or args.auto_mask):
         raise UsageError(f"{projects[0]} is a project: it brings its own masks")
 
     outputs = _outputs(args, inputs)
-    several = len(inputs) > 1
-    layered = args.layers is not None and Path(args.layers).suffix.lower() in LAYER_FORMATS
-    if layered and several and "{stem}" not in args.layers:
-        raise UsageError(
-            "with several inputs, --layers needs {stem} in its file name "
-            "(layers/{stem}.ora) or a folder"
-        )
+    layers_folder = args.layers is not None and _layers_folder(args.layers, several)
     jobs = []
     for src, dst in zip(inputs, outputs, strict=True):
         layers = None
         if args.layers is not None:
-            if "{stem}" in args.layers:
-                layers = _per_input(args.layers, src)
-            else:
-                layers = Path(args.layers) / src.stem if several else Path(args.layers)
+            layers = _per_input(args.layers, src)
+            if layers_folder and several and "{stem}" not in args.layers:
+                layers = layers / src.stem
         jobs.append(
             Job(
                 input=src,
@@ -371,14 +481,42 @@ def _plan(args: argparse.Namespace) -> list[Job]:
                 bit_depth=args.bit_depth,
                 quality=95 if args.quality is None else args.quality,
                 max_pixels=args.max_pixels,
+                layers_folder=layers_folder,
             )
         )
-    for job in jobs:  # everything checked: make the folders the outputs go to
-        _make_folder(job.output.parent)
-        if job.layers is not None:
-            layered = job.layers.suffix.lower() in LAYER_FORMATS
-            _make_folder(job.layers.parent if layered else job.layers)
-    return jobs
+    shared = [_File(Path(args.preset), "the preset")] if args.preset else []
+    texture = _texture_file(given.get("texture"))
+    shared += [_File(texture, "the texture")] if texture is not None else []
+    _check_clashes(jobs, [f for f in shared if f.path.is_file()])  # (a preset's name: none)
+    policy = "overwrite" if args.overwrite else "skip" if args.no_overwrite else "images"
+    for job in jobs:
+        existing = _existing(job, policy)
+        if existing is None:
+            plan.jobs.append(job)
+        else:
+            plan.skipped.append(f"skipped {job.input}: {existing} exists (--no-overwrite)")
+    if args.quality is not None and not any(_is_jpeg(job.output) for job in jobs):
+        plan.notes.append("--quality applies to JPEG outputs only")
+    _prepare_folders(plan.jobs)
+    return plan
+
+
+def _layers_folder(text: str, several: bool) -> bool:
+    """Whether --layers names a folder of PNGs, not a layered file (UsageError if neither)."""
+    from pencilstudio.io.layers import LAYER_FORMATS
+
+    folder = text.endswith(("/", os.sep)) or Path(text).is_dir()
+    if not folder and Path(text).suffix.lower() not in LAYER_FORMATS:
+        raise UsageError(
+            f"--layers {text}: a layered file ends in .ora, .psd, .tif or .tiff, and a "
+            f"folder of PNGs in / ({text}/), not in {Path(text).suffix or 'no suffix'}"
+        )
+    if several and not folder and "{stem}" not in text:
+        raise UsageError(
+            "with several inputs, --layers needs {stem} in its file name "
+            "(layers/{stem}.ora) or a folder"
+        )
+    return folder
 
 
 def _is_jpeg(path: Path) -> bool:
@@ -396,48 +534,200 @@ def _check_params(given: dict, *, auto_mask: bool) -> None:
         load_texture(params.texture)
 
 
+def _texture_file(spec: str | None) -> Path | None:
+    """The file a texture spec reads (None for "none" and the bundled textures)."""
+    if spec is None or spec.strip().lower() == "none":
+        return None
+    from pencilstudio.io.textures import bundled_textures
+
+    return None if spec.strip().lower() in bundled_textures() else Path(spec).expanduser()
+
+
 def _outputs(args: argparse.Namespace, inputs: list[Path]) -> list[Path]:
     from pencilstudio.io.images import SAVE_FORMATS
 
     if args.output is not None:
-        outputs = [Path(args.output)]
-        if outputs[0].is_dir():
-            raise UsageError(f"-o {outputs[0]} is a folder; give a file name or use --out-dir")
+        outputs = [_per_input(args.output, src) for src in inputs]
     else:
-        folder = Path(args.out_dir)
-        if folder.exists() and not folder.is_dir():
-            raise UsageError(f"--out-dir {folder} is a file, not a folder")
         ext = "." + (args.format or "png")
-        outputs = [folder / (p.stem + ext) for p in inputs]
+        outputs = [_per_input(args.out_dir, src) / (src.stem + ext) for src in inputs]
+        for folder in {out.parent for out in outputs}:
+            if folder.exists() and not folder.is_dir():
+                raise UsageError(f"--out-dir {folder} is a file, not a folder")
     for out in outputs:
+        if args.output is not None and out.is_dir():
+            raise UsageError(f"-o {out} is a folder; give a file name or use --out-dir")
         ext = out.suffix.lower()
         if ext not in SAVE_FORMATS:
             known = ", ".join(SAVE_FORMATS)
             raise UsageError(f"cannot write {out}: the name must end in one of {known}")
         if args.bit_depth not in SAVE_FORMATS[ext]:
             raise UsageError(f"cannot write {out} with 16 bits: JPEG holds 8; use png or tif")
-    seen: dict[Path, Path] = {}
-    for src, out in zip(inputs, outputs, strict=True):
-        key = Path(os.path.abspath(out))
-        if key in seen:
-            raise UsageError(f"{seen[key]} and {src} would both be drawn into {out}")
-        if key == Path(os.path.abspath(src)):
-            raise UsageError(f"{src} would be overwritten by its own drawing")
-        seen[key] = src
     return outputs
-
-
-def _make_folder(folder: Path) -> None:
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-    except FileExistsError:
-        raise UsageError(f"cannot create the folder {folder}: a file has that name") from None
-    except OSError as e:
-        raise UsageError(f"cannot create the folder {folder}: {e.strerror or e}") from None
 
 
 def _per_input(template: str | None, src: Path) -> Path | None:
     return None if template is None else Path(template.replace("{stem}", src.stem))
+
+
+# ---------------------------------------------------------------------------
+# render: what a run reads and writes, checked before it renders
+
+#: the files of a folder of PNG layers (io.layers.write_png_folder), and the object
+#: masks' prefix (mask-01-cup.png)
+FOLDER_LAYERS = ("tone", "outline_multiply", "outline", "outline_strength", "rho", "photo")
+MASK_PREFIX = "mask-"
+
+
+@dataclass(frozen=True)
+class _File:
+    path: Path
+    role: str  # "the drawing of a.png"
+
+    def __str__(self) -> str:
+        return f"{self.role} ({self.path})"
+
+
+def _identity(path: Path):
+    """What two paths share when they are one file: its device and inode where it
+    exists (links, hard links, case-blind file systems), else its resolved path."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return os.path.normcase(os.path.realpath(path))
+    return (st.st_dev, st.st_ino)
+
+
+def _written(job: Job) -> list[_File]:
+    """The files (and the folder of PNG layers) a job writes, the drawing last."""
+    files = []
+    if job.layers is not None:
+        of = f"of {job.input}"
+        if job.layers_folder:
+            files.append(_File(job.layers, f"the layers folder {of}"))
+            for name in (*FOLDER_LAYERS, "drawing"):
+                files.append(_File(job.layers / f"{name}.png", f"the {name} layer {of}"))
+        else:
+            files.append(_File(job.layers, f"the layers {of}"))
+    files.append(_File(job.output, f"the drawing of {job.input}"))
+    return files
+
+
+def _read(job: Job) -> list[_File]:
+    from pencilstudio.io.project import PROJECT_SUFFIX
+
+    kind = "project" if job.input.suffix.lower() == PROJECT_SUFFIX else "photo"
+    files = [_File(job.input, f"the {kind}")]
+    for name in ("rho", "foreground", "objects"):
+        mask = getattr(job, name)
+        if mask is not None:
+            what = "label image" if name == "objects" else f"{name} mask"
+            files.append(_File(mask, f"the {what} of {job.input}"))
+    return files
+
+
+def _check_clashes(jobs: list[Job], shared: list[_File]) -> None:
+    """Refuse a run in which two outputs are one file, or an output is an input."""
+    written: dict[object, _File] = {}
+    for job in jobs:
+        for out in _written(job):
+            key = _identity(out.path)
+            if key in written:
+                first = written[key].role
+                raise UsageError(f"{first} and {out.role} would both be {out.path}")
+            written[key] = out
+    read = [*shared, *(f for job in jobs for f in _read(job))]
+    for f in read:
+        key = _identity(f.path)
+        if key in written:
+            raise UsageError(f"{written[key]} would overwrite {f.role} {f.path}")
+    folders = {_identity(j.layers): j for j in jobs if j.layers_folder}
+    for f in [*read, *(out for job in jobs for out in _written(job))]:
+        name = f.path.name
+        job = folders.get(_identity(f.path.parent))
+        if job is not None and name.startswith(MASK_PREFIX) and name.endswith(".png"):
+            raise UsageError(
+                f"{f} could be overwritten by an object mask layer of {job.input} "
+                f"({MASK_PREFIX}NN-name.png); write the layers elsewhere"
+            )
+
+
+#: the first bytes of each output format
+_SIGNATURES = {
+    ".png": (b"\x89PNG\r\n\x1a\n",),
+    ".jpg": (b"\xff\xd8\xff",),
+    ".jpeg": (b"\xff\xd8\xff",),
+    ".tif": (b"II*\x00", b"MM\x00*", b"II+\x00", b"MM\x00+"),
+    ".tiff": (b"II*\x00", b"MM\x00*", b"II+\x00", b"MM\x00+"),
+    ".psd": (b"8BPS",),
+    ".ora": (b"PK\x03\x04",),
+}
+_KINDS = {".png": "PNG", ".jpg": "JPEG", ".jpeg": "JPEG", ".tif": "TIFF", ".tiff": "TIFF"}
+_KINDS.update({".psd": "Photoshop", ".ora": "OpenRaster"})
+
+
+def _holds_format(path: Path) -> bool:
+    """Whether an existing file is an image of the format its name says."""
+    ext = path.suffix.lower()
+    try:
+        with open(path, "rb") as f:
+            head = f.read(64)
+    except OSError:
+        return False
+    if not head.startswith(_SIGNATURES[ext]):
+        return False
+    return ext != ".ora" or b"mimetypeimage/openraster" in head  # its first entry
+
+
+def _existing(job: Job, policy: str) -> Path | None:
+    """Check the files a job would replace; returns the first that exists when the
+    policy is to skip such jobs, else None.
+
+    A folder in a file's place, or a file in the PNG layers folder's place, is refused
+    whatever the policy; an existing file that is not an image of the output's
+    format only with ``overwrite``.
+    """
+    found = None
+    for out in _written(job):
+        path = out.path
+        if job.layers_folder and path == job.layers:
+            if path.exists() and not path.is_dir():
+                raise UsageError(f"cannot write {out}: it is a file, not a folder")
+            continue
+        if path.is_dir():
+            raise UsageError(f"cannot write {out}: it is a folder")
+        if not (path.exists() or path.is_symlink()):
+            continue
+        found = found or path
+        if policy == "images" and not _holds_format(path):
+            kind = _KINDS[path.suffix.lower()]
+            raise UsageError(
+                f"{path} exists and is not a {kind} image: it would be lost as "
+                f"{out.role}; --overwrite replaces it anyway"
+            )
+    return found if policy == "skip" else None
+
+
+def _prepare_folders(jobs: list[Job]) -> None:
+    """Make the folders the outputs go to, and check each can be written to."""
+    folders = []
+    for job in jobs:
+        folders.append(job.output.parent)
+        if job.layers is not None:
+            folders.append(job.layers if job.layers_folder else job.layers.parent)
+    for folder in dict.fromkeys(folders):
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except FileExistsError:
+            raise UsageError(f"cannot create the folder {folder}: a file has that name") from None
+        except OSError as e:
+            raise UsageError(f"cannot create the folder {folder}: {e.strerror or e}") from None
+        try:  # permissions, a read-only disk, an immutable folder: what a write meets
+            fd, probe = tempfile.mkstemp(prefix=".pencilstudio-", suffix=".probe", dir=folder)
+        except OSError as e:
+            raise UsageError(f"cannot write to the folder {folder}: {e.strerror or e}") from None
+        os.close(fd)
+        os.unlink(probe)
 
 
 # ---------------------------------------------------------------------------
@@ -483,36 +773,96 @@ def render_job(job: Job, progress=None) -> Outcome:
     from pencilstudio.errors import PencilError
 
     start = time.perf_counter()
+    facts: dict = {}  # what is known of the input when it fails: its size
+    error = short = None
     try:
-        _render(job, progress)
-        error = None
+        _render(job, progress, facts)
     except PencilError as e:
-        error = str(e)
+        short = _reason(job.input, _one_line(str(e)))
+        error = f"{job.input}: {short}"
     except MemoryError:
-        error = "internal error: out of memory"
+        short = "out of memory"
+        error = f"{job.input}{_size(facts)}: out of memory; try fewer --jobs, or a smaller photo"
     except Exception as e:  # a bug, not the user's mistake: one line, then the next file
-        error = f"internal error: {type(e).__name__}: {e}"
-    return Outcome(job.input, job.output, error, time.perf_counter() - start)
+        short = "internal error, a bug"
+        error = _bug_report(job.input, facts, e)
+    return Outcome(job.input, job.output, error, time.perf_counter() - start, short)
 
 
-def _render(job: Job, progress) -> None:
+def _reason(src: Path, message: str) -> str:
+    """A message without the file name it starts with (the line names the file)."""
+    for prefix in (f"{src}: ", f"cannot open {src}: "):
+        if message.startswith(prefix):
+            return message[len(prefix) :]
+    return message
+
+
+def _size(facts: dict) -> str:
+    if "size" in facts:
+        return " ({} x {} px)".format(*facts["size"])
+    return f" ({facts['bytes']:,} bytes)" if "bytes" in facts else ""
+
+
+def _bug_report(src: Path, facts: dict, error: Exception) -> str:
+    """The one line an internal error prints: what failed, on which file, where in
+    the code, the versions, and where to report it."""
+    import platform
+    import traceback
+
+    import cv2
+    import numpy
+
+    from pencilstudio import __version__
+    from pencilstudio.about import ISSUES_URL
+
+    package = Path(__file__).parent
+    where = ""
+    for frame in traceback.extract_tb(error.__traceback__):
+        path = Path(frame.filename)
+        if path.is_relative_to(package):
+            where = f" at {path.relative_to(package.parent).as_posix()}:{frame.lineno}"
+    if "size" not in facts:
+        with contextlib.suppress(OSError):
+            facts["bytes"] = src.stat().st_size
+    what = _one_line(f"{type(error).__name__}: {error}")
+    return (
+        f"{src}{_size(facts)}: internal error{where}: {what} -- a bug in PencilStudio "
+        f"{__version__} (OpenCV {cv2.__version__}, numpy {numpy.__version__}, Python "
+        f"{platform.python_version()}, {platform.system()}); please report it with this "
+        f"line at {ISSUES_URL}"
+    )
+
+
+def _render(job: Job, progress, facts: dict) -> None:
     from pencilstudio import engine
+    from pencilstudio.errors import PencilError
     from pencilstudio.io.images import save_image
 
-    sources, params, objects = _inputs(job)
+    sources, params, objects = _inputs(job, facts)
     report = None if progress is None else lambda *stage: progress(job.input, *stage)
+    stack = None
     if job.layers is None:
         drawing = engine.render(sources, params, ("drawing",), progress=report)["drawing"]
     else:
-        from pencilstudio.io.layers import write_layers
-
         stack = engine.layer_stack(sources, params, objects=objects, progress=report)
-        write_layers(job.layers, stack, bit_depth=job.bit_depth)
         drawing = stack.drawing
-    save_image(job.output, drawing, bit_depth=job.bit_depth, quality=job.quality)
+    reads = [f.path for f in _read(job)] + [_texture_file(params.texture)]  # a project's too
+    with _Staged(job, reads=[p for p in reads if p is not None]) as staged:
+        try:
+            if stack is not None:
+                from pencilstudio.io.layers import write_layers
+
+                target = staged.path(job.layers)
+                folder = f"{target}{os.sep}" if job.layers_folder else target
+                write_layers(folder, stack, bit_depth=job.bit_depth)
+            out = staged.path(job.output)
+            save_image(out, drawing, bit_depth=job.bit_depth, quality=job.quality)
+        except PencilError as e:  # "cannot write .../.pencilstudio-*.tmp/d.png": say d.png
+            raise PencilError(staged.unstaged(str(e))) from None
+        staged.commit()
 
 
-def _inputs(job: Job):
+def _inputs(job: Job, facts: dict):
     """The Sources, Params and objects of a job (None: the label image's), the seam
     between files and the engine. A project brings its own; the flags given go on top."""
     from dataclasses import replace
@@ -524,7 +874,9 @@ def _inputs(job: Job):
     if job.input.suffix.lower() == PROJECT_SUFFIX:
         project = load_project(job.input)
         project = replace(project, params=project.params.replace(**job.params))
-        return engine.project_sources(project), project.params, project.objects
+        sources = engine.project_sources(project)
+        facts["size"] = sources.image.shape[1::-1]
+        return sources, project.params, project.objects
 
     from pencilstudio.io.images import MAX_PIXELS, load_image, load_labels, load_mask
 
@@ -532,6 +884,7 @@ def _inputs(job: Job):
     limit = MAX_PIXELS if job.max_pixels is None else job.max_pixels
     image = load_image(job.input, max_pixels=limit)
     shape = image.shape[:2]
+    facts["size"] = shape[::-1]
     rho = foreground = labels = None
     if job.rho is not None:
         rho = load_mask(job.rho, shape, max_pixels=limit)
@@ -546,56 +899,264 @@ def _inputs(job: Job):
     return sources, params, None if labels is not None else ()
 
 
+class _Staged:
+    """A job's files, written beside their places and put in place together.
+
+    Each file is written into a hidden staging folder (``.pencilstudio-TOKEN.tmp``)
+    in the folder it goes to; :meth:`commit` moves them all into place (the layers
+    first, the drawing last) with Ctrl-C held off, so a photo gets all its files or
+    none; leaving the ``with`` block removes what is left of the staging folders,
+    after a failure or an interruption too. ``reads``: the files the render read,
+    which a file put in place must not be (a project's texture, a link made since).
+    """
+
+    def __init__(self, job: Job, *, reads: list[Path]) -> None:
+        self.job = job
+        self.reads = {_identity(p) for p in reads}
+        self.moves: list[tuple[Path, Path]] = []
+
+    def __enter__(self) -> _Staged:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        _discard(self.job)
+
+    def path(self, final: Path) -> Path:
+        """Where to write ``final`` (a file, or the folder of PNG layers) for now."""
+        folder = final if final == self.job.layers and self.job.layers_folder else final.parent
+        staging = folder / f".pencilstudio-{self.job.token}.tmp"
+        staging.mkdir(exist_ok=True)
+        tmp = staging / ("layers" if folder == final else final.name)  # a drawing has a suffix
+        self.moves.append((tmp, final))
+        return tmp
+
+    def unstaged(self, message: str) -> str:
+        """A message with the staged paths it names turned into their places."""
+        for tmp, final in self.moves:
+            message = message.replace(str(tmp), str(final))
+        return message
+
+    def commit(self) -> None:
+        from pencilstudio.errors import PencilError
+
+        pairs = []
+        for tmp, final in self.moves:
+            if tmp.is_dir():  # a folder of PNGs: its files go into the folder
+                pairs += [(f, final / f.name) for f in sorted(tmp.iterdir())]
+            else:
+                pairs.append((tmp, final))
+        for _, final in pairs:
+            if _identity(final) in self.reads:
+                raise PencilError(f"{final} is a file this render read; it is not overwritten")
+        with _signals_held():
+            for tmp, final in pairs:
+                try:
+                    os.replace(tmp, final)
+                except OSError as e:
+                    raise PencilError(f"cannot write {final}: {e.strerror or e}") from None
+
+
+def _discard(job: Job) -> None:
+    """Remove a job's staging folders and what they hold (after a kill too)."""
+    import shutil
+
+    for staging in job.staging():
+        shutil.rmtree(staging, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def _signals_held():
+    """Ctrl-C (SIGINT) and SIGTERM wait until the block has run (in the main thread;
+    elsewhere they cannot be caught anyway)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    got: list[int] = []
+    held = [signal.SIGINT] + ([signal.SIGTERM] if hasattr(signal, "SIGTERM") else [])
+    old = {s: signal.signal(s, lambda signum, frame: got.append(signum)) for s in held}
+    try:
+        yield
+    finally:
+        for s, handler in old.items():
+            signal.signal(s, handler)
+        if got:
+            signal.raise_signal(got[0])
+
+
 # ---------------------------------------------------------------------------
 # render: many inputs
 
+#: how long stopped workers get to clean up before they are killed
+STOP_GRACE = 0.5
+
 
 def _render_in_processes(jobs: list[Job], workers: int, report: _Report) -> list[Outcome]:
-    """Several files at once, one process each (the engine holds the GIL in places)."""
+    """Several files at once, one process each (the engine holds the GIL in places).
+
+    Each process gets its share of the cores (core.threads) and one job at a time,
+    so that Ctrl-C stops the batch at once: the workers are told to stop (SIGTERM),
+    given STOP_GRACE seconds to remove their unfinished files, then killed, and what
+    a killed one left is removed here. A worker that dies (killed, out of memory)
+    fails its own input only; another takes its place.
+    """
     import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from collections import deque
+    from multiprocessing.connection import wait
+
+    from pencilstudio.core.threads import cores
 
     workers = min(workers, len(jobs))
-    threads = max(1, (os.cpu_count() or 1) // workers)
+    budget = max(1, cores() // workers)
     # spawn, not fork: a clean interpreter on every platform, no inherited threads
     context = multiprocessing.get_context("spawn")
+    todo = deque(enumerate(jobs))
     outcomes: list[Outcome | None] = [None] * len(jobs)
-    with ProcessPoolExecutor(
-        workers, context, initializer=_worker_init, initargs=(threads,)
-    ) as pool:
-        futures = {pool.submit(render_job, job): i for i, job in enumerate(jobs)}
-        try:
-            for future in as_completed(futures):
-                i = futures[future]
+    busy: dict[object, int] = {}  # connection -> the index of its job
+    processes: dict[object, multiprocessing.process.BaseProcess] = {}  # working
+    retired: list = []  # told that there is no more (or dead)
+    connections: list = []
+
+    def start() -> None:
+        here, there = context.Pipe()
+        process = context.Process(target=_worker, args=(there, budget), daemon=True)
+        with _sigint_ignored():  # inherited: Ctrl-C reaches the workers through us
+            process.start()
+        there.close()
+        processes[here] = process
+        connections.append(here)
+        feed(here)
+
+    def feed(conn) -> None:
+        item = todo.popleft() if todo else None
+        if item is None:
+            retired.append(processes.pop(conn))
+        else:
+            busy[conn] = item[0]
+        with contextlib.suppress(OSError):  # it died: found by the wait below
+            conn.send(item)
+
+    def finish(i: int, outcome: Outcome) -> None:
+        outcomes[i] = report.done(outcome)
+
+    try:
+        for _ in range(workers):
+            start()
+        while busy:
+            sentinels = {p.sentinel: conn for conn, p in processes.items()}
+            for ready in wait([*busy, *sentinels]):
+                conn = sentinels.get(ready, ready)
+                if conn not in busy:
+                    continue  # (seen twice: its connection and its sentinel)
                 try:
-                    outcome = future.result()
-                except Exception as e:  # the worker died (killed, out of memory)
-                    job = jobs[i]
-                    outcome = Outcome(job.input, job.output, f"internal error: {e}", 0.0)
-                outcomes[i] = report.done(outcome)
-        except KeyboardInterrupt:
-            pool.shutdown(wait=False, cancel_futures=True)
-            raise
+                    i, outcome = conn.recv()
+                except (EOFError, OSError):  # it died: its job fails, another takes over
+                    i = busy.pop(conn)
+                    _discard(jobs[i])
+                    process = processes.pop(conn)
+                    retired.append(process)
+                    finish(i, _died(jobs[i], process))
+                    if todo:
+                        start()
+                    continue
+                del busy[conn]
+                finish(i, outcome)
+                feed(conn)
+    except KeyboardInterrupt:
+        _stop([*processes.values(), *retired])
+        for i in busy.values():
+            _discard(jobs[i])
+        raise
+    finally:
+        for conn in connections:
+            conn.close()
+        for process in [*processes.values(), *retired]:
+            process.join(STOP_GRACE)
     return outcomes
 
 
+def _worker(conn, budget: int) -> None:
+    """A worker process: render the jobs the connection brings until None."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _interrupt)
+    _worker_init(budget)
+    try:
+        while (item := conn.recv()) is not None:
+            i, job = item
+            conn.send((i, render_job(job)))
+    except (KeyboardInterrupt, EOFError, OSError):  # stopped, or the batch is gone
+        pass
+
+
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
 def _worker_init(threads: int) -> None:
+    """N processes share the cores: each pool of the engine, and OpenCV's, gets
+    ``threads`` threads at most (before anything starts them)."""
+    for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(name, str(threads))  # read when numpy is first imported
     _quiet_libraries()
     import cv2
 
-    cv2.setNumThreads(threads)  # N processes share the cores
+    from pencilstudio.core import threads as budget
+
+    budget.set_budget(threads)
+    cv2.setNumThreads(threads)
+
+
+@contextlib.contextmanager
+def _sigint_ignored():
+    """Ctrl-C ignored while a worker starts: it inherits that, and leaves stopping to us."""
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
+def _stop(processes: list) -> None:
+    """Tell the workers to stop, give them STOP_GRACE seconds to clean up, kill the rest."""
+    from multiprocessing.connection import wait
+
+    alive = [p for p in processes if p.is_alive()]
+    for process in alive:
+        process.terminate()
+    deadline = time.monotonic() + STOP_GRACE
+    while alive and (left := deadline - time.monotonic()) > 0:
+        wait([p.sentinel for p in alive], left)
+        alive = [p for p in alive if p.is_alive()]
+    for process in alive:
+        process.kill()
+        process.join()
+
+
+def _died(job: Job, process) -> Outcome:
+    process.join()
+    code = process.exitcode
+    if code is not None and code < 0:
+        try:
+            how = f"was killed ({signal.Signals(-code).name}"
+        except ValueError:
+            how = f"was killed (signal {-code}"
+        how += ", perhaps for want of memory)" if -code == getattr(signal, "SIGKILL", 9) else ")"
+    else:
+        how = f"stopped (exit status {code})"
+    short = f"its process {how}"
+    return Outcome(job.input, job.output, f"{job.input}: {short}", 0.0, short)
 
 
 class _Report:
     """Progress and the final summary, on stderr.
 
     On a terminal one line is redrawn (file count, current stage); otherwise,
-    one line per finished file. Failures always get their own line.
+    one line per finished file. Failures always get their own line, one each.
     """
 
-    def __init__(self, total: int, *, quiet: bool) -> None:
+    def __init__(self, total: int, *, quiet: bool, skipped: int = 0) -> None:
         self.total = total
         self.quiet = quiet
+        self.skipped = skipped
         self.finished = 0
         self.tty = sys.stderr.isatty()
         self._shown = False
@@ -632,21 +1193,17 @@ class _Report:
         return outcome
 
     def summary(self, outcomes: list[Outcome]) -> int:
+        """The last line (none for one input: its own line said it all); the exit status."""
         self.clear()
         failed = [o for o in outcomes if o.error is not None]
+        total = len(outcomes) + self.skipped
+        skipped = f", {self.skipped} skipped (--no-overwrite)" if self.skipped else ""
         if not failed:
-            if len(outcomes) > 1 and not self.quiet:
-                print(f"{len(outcomes)} of {len(outcomes)} rendered", file=sys.stderr)
+            if total > 1 and not self.quiet:
+                print(f"{len(outcomes)} of {total} rendered{skipped}", file=sys.stderr)
             return 0
-        reasons = ", ".join(f"{o.input} ({_reason(o)})" for o in failed)
-        rendered = len(outcomes) - len(failed)
-        print(f"{rendered} of {len(outcomes)} rendered; failed: {reasons}", file=sys.stderr)
+        if total > 1:
+            reasons = ", ".join(f"{o.input} ({o.short})" for o in failed)
+            rendered = len(outcomes) - len(failed)
+            print(f"{rendered} of {total} rendered{skipped}; failed: {reasons}", file=sys.stderr)
         return 1
-
-
-def _reason(outcome: Outcome) -> str:
-    """The error without the file name it starts with (the summary names the file)."""
-    for prefix in (f"{outcome.input}: ", f"cannot open {outcome.input}: "):
-        if outcome.error.startswith(prefix):
-            return outcome.error[len(prefix) :]
-    return outcome.error

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import os
+import signal
 import subprocess
 import sys
 import types
@@ -155,7 +156,7 @@ def test_jpeg_quality(photos, tmp_path):
         (["--gamma", "-1"], "gamma must lie between 0 and 10"),
         (["--texture", "velvet"], "texture 'velvet' is neither a bundled texture"),
         (["--texture-strength", "3"], "texture_strength must lie between 0 and 2, not 3"),
-        (["--texture-angle", "180"], "texture_angle must lie in [0, 180) degrees, not 180"),
+        (["--texture-angle", "nan"], "texture_angle must be a finite number, not nan"),
         (["--quality", "0"], "--quality must be from 1 to 100, not 0"),
         (["--jobs", "0"], "--jobs must be from 1 to 256, not 0"),
         (["--max-pixels", "0"], "--max-pixels must be at least 1, not 0"),
@@ -199,8 +200,8 @@ def test_usage_errors_found_before_rendering(photos, tmp_path, capsys):
         (["render", a, "-o", tmp_path / "x.jpg", "--bit-depth", "16"], "JPEG holds 8"),
         (["render", a, "-o", tmp_path], "is a folder; give a file name or use --out-dir"),
         (["render", a, "-o", a / "x.png"], f"cannot create the folder {a}: a file has that name"),
-        (["render", a, "--out-dir", tmp_path], f"{a} would be overwritten by its own drawing"),
-        (["render", a, tmp_path / "sub" / "a.jpg", "--out-dir", out], "would both be drawn into"),
+        (["render", a, "--out-dir", tmp_path], f"would overwrite the photo {a}"),
+        (["render", a, tmp_path / "sub" / "a.jpg", "--out-dir", out], "a.jpg would both be"),
         (["render", a, "--out-dir", a], "is a file, not a folder"),
     ]
     for args, message in cases:
@@ -208,6 +209,186 @@ def test_usage_errors_found_before_rendering(photos, tmp_path, capsys):
         (line,) = stderr_lines(capsys)
         assert message in line, (args, line)
     assert not out.exists()
+
+
+# ---------------------------------------------------------------------------
+# nothing is destroyed: clashes, existing files, placeholders
+
+
+def refused(capsys, *args) -> str:
+    """Run a command that must be refused before rendering; its one line."""
+    assert run(*args) == 2, args
+    (line,) = stderr_lines(capsys)
+    assert line.startswith("pencilstudio render: error: "), line
+    return line
+
+
+def test_an_output_through_a_link_never_overwrites_the_input(photos, tmp_path, capsys):
+    (photo,) = photos("in.png")
+    original = photo.read_bytes()
+    (tmp_path / "here").symlink_to(".")  # ln -s . here
+    line = refused(capsys, "render", photo, "--out-dir", tmp_path / "here")
+    assert line.endswith(f"would overwrite the photo {photo}")
+    assert f"the drawing of {photo} ({tmp_path / 'here' / 'in.png'})" in line
+    (tmp_path / "o").mkdir()
+    os.link(photo, tmp_path / "o" / "in.png")  # a hard link: another path, the same file
+    assert "would overwrite the photo" in refused(
+        capsys, "render", photo, "--out-dir", tmp_path / "o"
+    )
+    (tmp_path / "link.png").symlink_to(photo)
+    assert "would overwrite the photo" in refused(
+        capsys, "render", photo, "-o", tmp_path / "link.png"
+    )
+    assert photo.read_bytes() == original
+
+
+def test_outputs_never_overwrite_one_another_or_an_input(photos, tmp_path, capsys):
+    photo, named = photos("in.png", "photo.png")  # photo.png: a layer's name too
+    out = tmp_path / "out"
+    out.mkdir()
+    mask = out / "in.png"
+    save_image(mask, np.ones((H, W), np.float32))
+    texture = tmp_path / "paper.png"
+    save_image(texture, np.full((32, 32), 0.8, np.float32))
+    before = {p: p.read_bytes() for p in (photo, named, mask, texture)}
+    d = tmp_path / "d"
+    cases = [
+        (
+            ["-o", f"{d}.tif", "--layers", f"{d}.tif"],
+            f"the layers of {photo} and the drawing of {photo} would both be {d}.tif",
+        ),
+        (
+            ["-o", f"{d}.png", "--layers", f"{d}.png/"],
+            f"the layers folder of {photo} and the drawing of {photo} would both be {d}.png",
+        ),
+        (
+            ["--out-dir", out, "--foreground", f"{out}/{{stem}}.png"],
+            f"would overwrite the foreground mask of {photo} {mask}",
+        ),
+        (["-o", texture, "--texture", texture], f"would overwrite the texture {texture}"),
+        (
+            ["-o", tmp_path / "mask-01-x.png", "--layers", f"{tmp_path}/"],
+            "could be overwritten by an object mask layer",
+        ),
+    ]
+    for flags, message in cases:
+        line = refused(capsys, "render", photo, *flags)
+        assert message in line, (flags, line)
+    line = refused(capsys, "render", named, "-o", f"{d}.png", "--layers", f"{tmp_path}/")
+    assert line.endswith(f"the photo layer of {named} ({named}) would overwrite the photo {named}")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["in.png", "out", "paper.png", "photo.png"]
+    assert [p.name for p in out.iterdir()] == ["in.png"]
+    assert all(p.read_bytes() == data for p, data in before.items())
+
+
+def test_existing_files(photos, tmp_path, capsys):
+    """Images of the output's format are replaced; other files only with --overwrite."""
+    (photo,) = photos("in.png")
+    out = tmp_path / "out.png"
+    save_image(out, np.zeros((4, 4), np.float32))  # an old drawing: replaced
+    assert run("render", photo, "-o", out, "-q") == 0
+    assert load_image(out).shape == (H, W, 3)
+    notes = tmp_path / "notes.png"
+    notes.write_text("my notes, named by mistake")
+    jpeg = tmp_path / "photo.png"
+    jpeg.write_bytes(cv2.imencode(".jpg", np.zeros((8, 8, 3), np.uint8))[1].tobytes())
+    layered = tmp_path / "layers.ora"
+    layered.write_text("not a layered file")
+    for target, kind, flags in (
+        (notes, "PNG", ["-o", notes]),
+        (jpeg, "PNG", ["-o", jpeg]),
+        (layered, "OpenRaster", ["-o", tmp_path / "x.png", "--layers", layered]),
+    ):
+        before = target.read_bytes()
+        line = refused(capsys, "render", photo, *flags)
+        role = "the layers" if kind == "OpenRaster" else "the drawing"
+        assert line.endswith(
+            f"{target} exists and is not a {kind} image: it would be lost as {role} of "
+            f"{photo}; --overwrite replaces it anyway"
+        )
+        assert target.read_bytes() == before
+        assert run("render", photo, *flags, "--overwrite", "-q") == 0
+        assert target.read_bytes() != before
+    assert not (tmp_path / "x.png").exists() or load_image(tmp_path / "x.png").shape == (H, W, 3)
+
+
+def test_no_overwrite_skips_inputs_whose_files_exist(photos, tmp_path, capsys):
+    a, b = photos("a.png", "b.png")
+    (tmp_path / "o").mkdir()
+    kept = tmp_path / "o" / "a.png"
+    kept.write_text("anything")
+    assert run("render", a, b, "--out-dir", tmp_path / "o", "--no-overwrite") == 0
+    lines = stderr_lines(capsys)
+    assert lines[0] == f"pencilstudio render: skipped {a}: {kept} exists (--no-overwrite)"
+    assert lines[-1] == "1 of 2 rendered, 1 skipped (--no-overwrite)"
+    assert kept.read_text() == "anything"
+    assert load_image(tmp_path / "o" / "b.png").shape == (H, W, 3)
+    assert run("render", a, "-o", "x.png", "--overwrite", "--no-overwrite") == 2  # one or other
+
+
+def test_help_says_what_is_overwritten(capsys):
+    assert main(["render", "--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert (
+        "An existing drawing or layers file is replaced (as image tools do) if it is an image "
+        "of the output's format; any other file only with --overwrite" in text
+    )
+    assert "--no-overwrite" in text and "{stem}" in text
+    assert "any number (a stroke has no head: 180 is 0, -30 is 150, 400 is 40)" in text
+
+
+def test_stem_in_every_output_path(photos, tmp_path):
+    a, b = photos("a.png", "b.png")
+    assert run("render", a, b, "--out-dir", f"{tmp_path}/od/{{stem}}", "-q") == 0
+    assert (tmp_path / "od" / "a" / "a.png").is_file() and (
+        tmp_path / "od" / "b" / "b.png"
+    ).is_file()
+    assert run("render", a, b, "-o", f"{tmp_path}/d/{{stem}}-pencil.jpg", "-q") == 0
+    assert sorted(p.name for p in (tmp_path / "d").iterdir()) == ["a-pencil.jpg", "b-pencil.jpg"]
+
+
+@pytest.mark.parametrize(
+    ("flags", "message"),
+    [
+        (
+            ["--out-dir", "od/{name}"],
+            "--out-dir od/{name}: unknown placeholder {name}; the only one is {stem}",
+        ),
+        (
+            ["-o", "x.png", "--texture", "{stem}.png"],
+            "--texture {stem}.png: {stem} has no meaning here: one texture is used for every input",
+        ),
+        (
+            ["-o", "x.png", "--preset", "{stem}.json"],
+            "--preset {stem}.json: {stem} has no meaning here",
+        ),
+        (
+            ["-o", "x.png", "--layers", "out.pds"],
+            "--layers out.pds: a layered file ends in .ora, .psd, .tif or .tiff, and a folder "
+            "of PNGs in / (out.pds/), not in .pds",
+        ),
+        (["-o", "x.png", "--layers", "out.png"], "not in .png"),
+        (["-o", "x.png", "--layers", "layers"], "(layers/), not in no suffix"),
+    ],
+)
+def test_paths_that_mean_nothing_are_refused(photos, tmp_path, capsys, monkeypatch, flags, message):
+    (photo,) = photos("in.png")
+    monkeypatch.chdir(tmp_path)
+    assert message in refused(capsys, "render", photo, *flags)
+    assert {p.name for p in tmp_path.iterdir()} <= {"data", "in.png"}  # nothing made
+
+
+def test_any_texture_angle_is_wrapped(photos, tmp_path):
+    (photo,) = photos("in.png")
+    fixed = ["--texture-direction", "fixed"]
+    drawn = {
+        a: rendered(photo, tmp_path / f"{a}.png", *fixed, "--texture-angle", a)
+        for a in ("0", "180", "150", "-30", "40", "400")
+    }
+    assert np.array_equal(drawn["180"], drawn["0"])
+    assert np.array_equal(drawn["-30"], drawn["150"])
+    assert np.array_equal(drawn["400"], drawn["40"])
+    assert not np.array_equal(drawn["0"], drawn["40"])
 
 
 # ---------------------------------------------------------------------------
@@ -252,13 +433,150 @@ def test_two_processes_with_a_failure(photos, tmp_path, capsys):
 
 
 # ---------------------------------------------------------------------------
+# several processes: stopping, dying, sharing the cores
+
+
+def photo_files(folder: Path, count: int, size=(480, 640)) -> list[Path]:
+    """``count`` photos big enough to take a while (a few tenths of a second each)."""
+    y, x = np.mgrid[0 : size[0], 0 : size[1]] / np.array(size)[:, None, None]
+    paths = []
+    for i in range(count):
+        rng = np.random.default_rng(i)
+        image = np.stack([x, y, 1 - x * y], axis=-1) * 0.6 + 0.2 + rng.normal(0, 0.03, (*size, 3))
+        paths.append(folder / f"p{i:02d}.png")
+        save_image(paths[-1], np.clip(image, 0, 1).astype(np.float32))
+    return paths
+
+
+def cli_process(args, tmp_path, *, faults: str | None = None, **popen) -> subprocess.Popen:
+    """``python -m pencilstudio ARGS`` in a process of its own; ``faults``: code run at
+    the start of it and of each worker it starts (a sitecustomize), to break things."""
+    path = [str(ROOT)]
+    if faults is not None:
+        hooks = tmp_path / "hooks"
+        hooks.mkdir(exist_ok=True)
+        (hooks / "sitecustomize.py").write_text(faults)
+        path.insert(0, str(hooks))
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(path), "PENCILSTUDIO_TEST": tmp_path.name}
+    cmd = [sys.executable, "-m", "pencilstudio", "render", *map(str, args)]
+    return subprocess.Popen(cmd, env=env, stderr=subprocess.PIPE, text=True, **popen)
+
+
+def ours(tmp_path) -> list[int]:
+    """Processes still running with this test's mark in their environment (Linux)."""
+    mark = f"PENCILSTUDIO_TEST={tmp_path.name}".encode()
+    found = []
+    for entry in os.scandir("/proc"):
+        try:
+            if entry.name.isdigit():
+                if mark in Path(entry.path, "environ").read_bytes().split(b"\0"):
+                    found.append(int(entry.name))
+        except OSError:
+            pass
+    return found
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+@pytest.mark.parametrize("to", ["the command", "its process group"])
+def test_ctrl_c_stops_a_batch_of_processes(tmp_path, to):
+    photos_ = photo_files(tmp_path, 12)
+    out = tmp_path / "out"
+    process = cli_process(
+        [*photos_, "--out-dir", out, "--jobs", "2", "--layers", f"{tmp_path}/L/"],
+        tmp_path,
+        start_new_session=True,
+    )
+    first = process.stderr.readline()  # the first photo is done: the others are under way
+    assert first.startswith("[1/12] "), first
+    if to == "the command":
+        process.send_signal(signal.SIGINT)
+    else:  # what a terminal's Ctrl-C does
+        os.killpg(process.pid, signal.SIGINT)
+    rest = process.communicate(timeout=60)[1]
+    assert process.returncode == 130
+    assert rest.splitlines()[-1] == "pencilstudio render: interrupted"
+    assert ours(tmp_path) == []  # no worker left running
+    drawings = sorted(out.iterdir())
+    # those reported, and at most one per worker that was putting its files in place
+    reported = 1 + sum(line.startswith("[") for line in rest.splitlines())
+    assert reported <= len(drawings) <= reported + 2 < 12
+    for drawing in drawings:  # each whole, nothing half-written or staged left
+        assert drawing.suffix == ".png" and load_image(drawing).shape == (480, 640, 3)
+        assert len(list((tmp_path / "L" / drawing.stem).iterdir())) == 7
+    assert list(tmp_path.rglob(".*")) == []  # no staging folder, no temporary
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_a_worker_that_dies_fails_its_own_input_only(tmp_path):
+    photos_ = photo_files(tmp_path, 4, size=(48, 64))
+    faults = (
+        "import os, signal\n"
+        "from pencilstudio.io import images\n"
+        "load = images.load_image\n"
+        "def dying(path, **kw):\n"
+        "    if str(path).endswith('p01.png'):\n"
+        "        os.kill(os.getpid(), signal.SIGKILL)\n"
+        "    if str(path).endswith('p02.png'):\n"
+        "        raise RuntimeError('a bug\\nover two lines\\n')\n"
+        "    return load(path, **kw)\n"
+        "images.load_image = dying\n"
+    )
+    process = cli_process(
+        [*photos_, "--out-dir", tmp_path / "o", "--jobs", "2", "-q"], tmp_path, faults=faults
+    )
+    err = process.communicate(timeout=120)[1]
+    assert process.returncode == 1
+    lines = err.splitlines()
+    p01, p02 = photos_[1], photos_[2]
+    assert (
+        f"pencilstudio render: {p01}: its process was killed (SIGKILL, perhaps for want of memory)"
+        in lines
+    )
+    (bug,) = [line for line in lines if line.startswith(f"pencilstudio render: {p02} (")]
+    assert (
+        "internal error at pencilstudio/cli.py:" in bug
+        and "RuntimeError: a bug over two lines -- a bug" in bug
+    )
+    assert lines[-1] == (
+        f"2 of 4 rendered; failed: {p01} (its process was killed (SIGKILL, perhaps for want of "
+        f"memory)), {p02} (internal error, a bug)"
+    )
+    assert len(lines) == 3
+    assert sorted(p.name for p in (tmp_path / "o").iterdir()) == ["p00.png", "p03.png"]
+
+
+def test_worker_processes_share_the_cores(tmp_path):
+    """A --jobs worker's pools (the strips, the texture solve) take its share of the
+    cores, as OpenCV does, not every core each."""
+    (photo,) = photo_files(tmp_path, 1)
+    code = (
+        "import sys, threading\n"
+        "from pathlib import Path\n"
+        "from pencilstudio import cli\n"
+        "cli._worker_init(1)\n"
+        "outcome = cli.render_job(cli.Job(Path(sys.argv[1]), Path(sys.argv[2]), None))\n"
+        "assert outcome.error is None, outcome.error\n"
+        "names = [t.name.rsplit('_', 1)[0] for t in threading.enumerate()]\n"
+        "print(names.count('pencilstudio-strip'), names.count('pencilstudio-texture'))\n"
+    )
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    done = subprocess.run(
+        [sys.executable, "-c", code, photo, tmp_path / "d.png"],
+        capture_output=True,
+        text=True,
+        env=env,
+    )
+    assert done.stdout.split() == ["1", "1"], done.stderr
+
+
+# ---------------------------------------------------------------------------
 # layers and masks
 
 
 def test_layers(photos, tmp_path):
     (photo,) = photos("in.png")
     layers = tmp_path / "layers"
-    assert run("render", photo, "-o", tmp_path / "d.png", "--layers", layers, "-q") == 0
+    assert run("render", photo, "-o", tmp_path / "d.png", "--layers", f"{layers}/", "-q") == 0
     names = {"tone", "outline", "outline_multiply", "outline_strength", "rho", "photo", "drawing"}
     assert {p.stem for p in layers.iterdir()} == names
     assert np.array_equal(load_image(layers / "drawing.png"), load_image(tmp_path / "d.png"))
@@ -270,7 +588,7 @@ def test_layers(photos, tmp_path):
 def test_layers_of_several_inputs_go_to_subfolders(photos, tmp_path):
     a, b = photos("a.png", "b.png")
     layers = tmp_path / "layers"
-    assert run("render", a, b, "--out-dir", tmp_path / "o", "--layers", layers, "-q") == 0
+    assert run("render", a, b, "--out-dir", tmp_path / "o", "--layers", f"{layers}/", "-q") == 0
     assert sorted(p.name for p in layers.iterdir()) == ["a", "b"]
     assert len(list((layers / "b").iterdir())) == 7
 
@@ -279,7 +597,8 @@ def test_layers_of_several_inputs_go_to_subfolders(photos, tmp_path):
 def test_layered_files(photos, tmp_path, suffix):
     (photo,) = photos("in.png")
     target = tmp_path / f"layers{suffix}"
-    assert run("render", photo, "-o", tmp_path / "d.png", "--layers", target, "-q") == 0
+    for _ in range(2):  # the second time, the first run's file is replaced
+        assert run("render", photo, "-o", tmp_path / "d.png", "--layers", target, "-q") == 0
     assert target.stat().st_size > 0
     assert sorted(p.name for p in tmp_path.iterdir()) == ["d.png", "in.png", target.name]
 
@@ -303,7 +622,7 @@ def test_rho_mask(photos, tmp_path):
     mask = np.zeros((H, W), np.float32)
     mask[:, W // 2 :] = 1.0
     save_image(tmp_path / "rho.png", mask)
-    args = ["render", photo, "-o", tmp_path / "d.png", "--layers", tmp_path / "layers", "-q"]
+    args = ["render", photo, "-o", tmp_path / "d.png", "--layers", f"{tmp_path}/layers/", "-q"]
     assert run(*args, "--rho", tmp_path / "rho.png") == 0
     assert np.array_equal(_layer(tmp_path), mask)  # the painted rho, taken as is
 
@@ -314,7 +633,7 @@ def test_foreground_and_objects(photos, tmp_path):
     fg[12:36, 16:48] = 255
     Image.fromarray(fg).save(tmp_path / "fg.png")
     Image.fromarray((fg > 0).astype(np.uint8)).save(tmp_path / "labels.png")
-    args = ["render", photo, "-o", tmp_path / "d.png", "--layers", tmp_path / "layers", "-q"]
+    args = ["render", photo, "-o", tmp_path / "d.png", "--layers", f"{tmp_path}/layers/", "-q"]
     assert run(*args, "--foreground", tmp_path / "fg.png") == 0
     assert not list((tmp_path / "layers").glob("mask-*.png"))  # a foreground is no object
     from_mask = _layer(tmp_path)
@@ -331,7 +650,7 @@ def test_mask_per_input_stem(photos, tmp_path):
         save_image(tmp_path / "masks" / f"{stem}.png", np.full((H, W), value, np.float32))
     rho = str(tmp_path / "masks" / "{stem}.png")
     layers = tmp_path / "layers"
-    args = ["render", a, b, "--out-dir", tmp_path / "o", "--rho", rho, "--layers", layers]
+    args = ["render", a, b, "--out-dir", tmp_path / "o", "--rho", rho, "--layers", f"{layers}/"]
     assert run(*args, "-q") == 0
     assert load_image(layers / "a" / "rho.png").max() == 0.0
     assert load_image(layers / "b" / "rho.png").min() == 1.0
@@ -355,13 +674,77 @@ def test_bad_masks_fail_that_file(photos, tmp_path, capsys, flag, content, messa
     if content is not None:
         Image.fromarray(content.astype(np.uint8)).save(mask)
     assert run("render", photo, "-o", tmp_path / "d.png", flag, mask) == 1
-    lines = stderr_lines(capsys)
-    assert message in lines[0] and lines[-1].startswith("0 of 1 rendered; failed: ")
+    (line,) = stderr_lines(capsys)  # one input: its reason once, no summary
+    assert line.startswith(f"pencilstudio render: {photo}: {mask}: ") and message in line
     assert not (tmp_path / "d.png").exists()
 
 
 # ---------------------------------------------------------------------------
 # failures leave nothing behind
+
+
+@pytest.fixture
+def read_only(tmp_path):
+    """``make(folder)``: a folder nothing can be written into, root included (chmod, and
+    chattr +i for root); skips where the system cannot make one."""
+    made = []
+
+    def make(folder: Path) -> Path:
+        folder.mkdir(parents=True, exist_ok=True)
+        folder.chmod(0o555)
+        made.append(folder)
+        if os.geteuid() == 0:
+            subprocess.run(["chattr", "+i", str(folder)], capture_output=True)
+        try:
+            (folder / "probe").touch()
+        except OSError:
+            return folder
+        (folder / "probe").unlink()
+        pytest.skip("this system cannot make a folder read-only to root")
+
+    yield make
+    for folder in made:
+        subprocess.run(["chattr", "-i", str(folder)], capture_output=True)
+        folder.chmod(0o755)
+
+
+def test_unwritable_folder_is_found_before_rendering(
+    photos, tmp_path, capsys, read_only, monkeypatch
+):
+    from pencilstudio.core import pipeline
+
+    def never(*args, **kwargs):
+        raise AssertionError("rendered")
+
+    monkeypatch.setattr(pipeline.Pipeline, "run", never)  # a render would exit 1, not 2
+    a, b = photos("a.png", "b.png")
+    locked = read_only(tmp_path / "locked")
+    line = refused(capsys, "render", a, b, "--out-dir", locked)
+    assert line.startswith(f"pencilstudio render: error: cannot write to the folder {locked}: ")
+    # only the drawing's folder is locked: the layers are not written either
+    layers = tmp_path / "layers.ora"
+    refused(capsys, "render", a, "-o", locked / "a.png", "--layers", layers)
+    assert not layers.exists()
+
+
+def test_a_photo_gets_all_its_files_or_none(photos, tmp_path, capsys, monkeypatch):
+    """The drawing fails to write after the layers did: the layers are not left behind."""
+    from pencilstudio.errors import PencilError
+    from pencilstudio.io import images
+
+    def full(path, *args, **kwargs):
+        raise PencilError(f"cannot write {path}: No space left on device")
+
+    monkeypatch.setattr(images, "save_image", full)
+    (photo,) = photos("in.png")
+    out = tmp_path / "out"
+    for layers in (out / "d.ora", f"{out}/layers/"):
+        assert run("render", photo, "-o", out / "d.png", "--layers", layers) == 1
+        (line,) = stderr_lines(capsys)
+        reason = f"cannot write {out / 'd.png'}: No space left on device"
+        assert line == f"pencilstudio render: {photo}: {reason}"
+        folder = isinstance(layers, str)  # the PNGs' folder is made before rendering
+        assert sorted(p.name for p in out.rglob("*")) == (["layers"] if folder else [])
 
 
 def test_failed_save_leaves_no_file(photos, tmp_path, capsys, monkeypatch):
@@ -375,8 +758,8 @@ def test_failed_save_leaves_no_file(photos, tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(os, "replace", read_only)
     assert run("render", photo, "-o", out / "d.png") == 1
     assert list(out.iterdir()) == []
-    reason = f"cannot write {out / 'd.png'}: permission denied"
-    assert stderr_lines(capsys)[-1] == f"0 of 1 rendered; failed: {photo} ({reason})"
+    reason = f"cannot write {out / 'd.png'}: permission denied"  # not its staged copy
+    assert stderr_lines(capsys) == [f"pencilstudio render: {photo}: {reason}"]
 
 
 def test_output_is_a_folder(photos, tmp_path, capsys):
@@ -395,7 +778,7 @@ def test_output_folders_are_created(photos, tmp_path):
     layers = str(tmp_path / "layers" / "{stem}.ora")
     assert run("render", a, b, "--out-dir", tmp_path / "out", "--layers", layers, "-q") == 0
     assert sorted(p.name for p in (tmp_path / "layers").iterdir()) == ["a.ora", "b.ora"]
-    assert run("render", a, "-o", tmp_path / "c.png", "--layers", tmp_path / "f" / "g", "-q") == 0
+    assert run("render", a, "-o", tmp_path / "c.png", "--layers", f"{tmp_path}/f/g/", "-q") == 0
     assert (tmp_path / "f" / "g" / "drawing.png").is_file()
 
 
@@ -409,19 +792,44 @@ def test_quality_with_png_says_it_applies_to_jpeg(photos, tmp_path, capsys):
     assert stderr_lines(capsys) == []
 
 
-def test_internal_error_is_one_line(photos, tmp_path, capsys, monkeypatch):
+def test_internal_error_is_a_bug_report(photos, tmp_path, capsys, monkeypatch):
+    """A bug: one line per file, naming it, its size, the versions and where to report."""
+    from pencilstudio import __version__
+    from pencilstudio.about import ISSUES_URL
     from pencilstudio.core import pipeline
 
-    def boom(*args, **kwargs):
-        raise RuntimeError("boom")
+    def boom(*args, **kwargs):  # as OpenCV words its errors: over lines, a newline at the end
+        raise cv2.error("OpenCV(5.1.0) x.cpp:1214: error: (-215:Assertion failed)\n in 'f'\n")
 
     monkeypatch.setattr(pipeline.Pipeline, "run", boom)
     a, b = photos("a.png", "b.png")
     assert run("render", a, b, "--out-dir", tmp_path / "o") == 1
-    err = capsys.readouterr().err
-    assert "Traceback" not in err
-    assert "pencilstudio render: internal error: RuntimeError: boom" in err.splitlines()
-    assert err.splitlines()[-1].startswith("0 of 2 rendered; failed: ")
+    lines = stderr_lines(capsys)
+    assert len(lines) == 3 and "" not in lines
+    for photo, line in zip((a, b), lines, strict=False):
+        assert line.startswith(f"pencilstudio render: {photo} ({W} x {H} px): internal error at ")
+        assert " at pencilstudio/engine.py:" in line  # the innermost frame of ours
+        assert "error: (-215:Assertion failed) in 'f' -- a bug in PencilStudio " in line
+        assert (
+            f"PencilStudio {__version__} (OpenCV {cv2.__version__}, numpy {np.__version__}" in line
+        )
+        assert line.endswith(f"please report it with this line at {ISSUES_URL}")
+    assert (
+        lines[-1]
+        == f"0 of 2 rendered; failed: {a} (internal error, a bug), {b} (internal error, a bug)"
+    )
+    assert run("render", a, "-o", tmp_path / "one.png") == 1  # one input: the line once
+    (line,) = stderr_lines(capsys)
+    assert line.startswith(f"pencilstudio render: {a} ({W} x {H} px): internal error")
+
+
+def test_bug_report_points_at_the_issue_tracker():
+    import xml.etree.ElementTree as ET
+
+    from pencilstudio.about import APP_ID, ISSUES_URL
+
+    metainfo = ET.parse(ROOT / "packaging" / f"{APP_ID}.metainfo.xml").getroot()
+    assert metainfo.find("url[@type='bugtracker']").text == ISSUES_URL
 
 
 # ---------------------------------------------------------------------------
@@ -445,14 +853,19 @@ def rendered(photo, out, *flags) -> np.ndarray:
     return load_image(out)
 
 
+def graphite_flags(preset) -> list:
+    """The flags that draw as the bundled Graphite does (its saturation last)."""
+    p = preset.params
+    flags = ["--kappa", p.kappa, "--gamma", p.gamma, "--texture", p.texture]
+    return [*flags, "--texture-strength", p.texture_strength, "--saturation", p.saturation]
+
+
 def test_preset_then_flags(photos, tmp_path):
     """Override order: the defaults, then the preset, then each flag given."""
     from pencilstudio.io.presets import find_preset
 
     (photo,) = photos("in.png")
-    graphite = find_preset("Graphite").params
-    flags = ["--kappa", graphite.kappa, "--gamma", graphite.gamma, "--texture", graphite.texture]
-    flags += ["--texture-strength", graphite.texture_strength]
+    flags = graphite_flags(find_preset("Graphite"))[:-2]
     by_hand = rendered(photo, tmp_path / "a.png", *flags, "--saturation", "grey")
     by_preset = rendered(photo, tmp_path / "b.png", "--preset", "graphite")
     assert np.array_equal(by_hand, by_preset)
@@ -524,6 +937,42 @@ def test_presets_lists_bundled_and_own(data_dir, capsys):
     assert "\nMine" in captured.out and "my portraits" in captured.out
     (line,) = captured.err.splitlines()
     assert line.startswith("pencilstudio presets: cannot read preset ") and "not JSON" in line
+
+
+def test_a_preset_name_says_which_file_it_picks(photos, tmp_path, data_dir, capsys):
+    from pencilstudio.io.presets import Preset, find_preset, save_preset
+
+    (photo,) = photos("in.png")
+    folder = data_dir / "presets"
+    folder.mkdir(parents=True)
+    save_preset(folder / "Graphite.json", Preset("Graphite", Params(kappa=0.05)))  # by hand
+    save_preset(folder / "a.json", Preset("Mine", Params(kappa=0.1, texture="none")))
+    save_preset(folder / "b.json", Preset("mine", Params(kappa=0.3, texture="none")))
+    assert run("presets") == 0
+    listed = capsys.readouterr()
+    assert "Graphite  " not in listed.out.split("your presets")[1]  # not listed as yours
+    assert listed.err.splitlines() == [
+        f"pencilstudio presets: preset {folder / 'Graphite.json'} is left out: its name "
+        "'Graphite' is that of a bundled preset, which the name picks; rename one of them",
+        f"pencilstudio presets: preset {folder / 'b.json'} is left out: its name 'mine' is "
+        f"that of the preset in {folder / 'a.json'}, which the name picks; rename one of them",
+    ]
+    assert run("render", photo, "-o", tmp_path / "g.png", "--preset", "Graphite") == 0
+    assert stderr_lines(capsys)[0] == (
+        f"pencilstudio render: note: --preset Graphite is the bundled one; "
+        f"{folder / 'Graphite.json'} has the same name (give its file to use it)"
+    )
+    bundled = rendered(photo, tmp_path / "b.png", *graphite_flags(find_preset("Graphite")))
+    assert np.array_equal(load_image(tmp_path / "g.png"), bundled)
+    assert run("render", photo, "-o", tmp_path / "m.png", "--preset", "MINE", "-q") == 0
+    assert stderr_lines(capsys) == [
+        f"pencilstudio render: note: --preset MINE is {folder / 'a.json'}; "
+        f"{folder / 'b.json'} has the same name (give its file to use it)"
+    ]
+    assert np.array_equal(
+        load_image(tmp_path / "m.png"),
+        rendered(photo, tmp_path / "k.png", "--kappa", "0.1", "--texture", "none"),
+    )
 
 
 # ---------------------------------------------------------------------------
