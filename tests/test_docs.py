@@ -388,3 +388,14 @@ def test_every_picture_is_there_listed_with_its_script_and_small():
         assert picture in listed or f"`{name}`" in listed, f"{picture}: no script listed"
         assert (ROOT / picture).stat().st_size < 4 << 20, f"{picture} is over 4 MB"
     assert png_size(ROOT / "docs" / "editor.png") == (1280, 820)
+
+
+@pytest.mark.parametrize("package", ["core", "io"])
+def test_development_md_lists_every_module_of_the_core_and_io(package):
+    listed = named_paths(DEVELOPMENT)
+    modules = {
+        p.relative_to(ROOT).as_posix()
+        for p in (ROOT / "pencilstudio" / package).glob("*.py")
+        if p.name != "__init__.py"
+    }
+    assert modules <= listed, f"not in docs/development.md: {sorted(modules - listed)}"
