@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -51,7 +52,7 @@ def editor_peak(path: Path | None) -> float:
     from interactive import start_editor
     from soak import status_mb
 
-    window, bench, _ = start_editor(0.01, "pencilstudio-footprint-")
+    window, bench, scratch = start_editor(0.01, "pencilstudio-footprint-")
     if path is not None:
         if not window.open_photo(path):
             raise SystemExit(f"the editor did not open {path} (over its limit?)")
@@ -61,6 +62,7 @@ def editor_peak(path: Path | None) -> float:
     mb = status_mb("VmHWM")
     window.undo.setClean()
     window.close()
+    shutil.rmtree(scratch.parent, ignore_errors=True)  # its settings and test photo
     return mb
 
 
@@ -94,7 +96,12 @@ def main() -> int:
         print(editor_peak(child))
         return 0
 
-    folder = Path(tempfile.mkdtemp(prefix="pencilstudio-footprint-"))
+    with tempfile.TemporaryDirectory(prefix="pencilstudio-footprint-") as folder:
+        return measure(args, Path(folder))
+
+
+def measure(args: argparse.Namespace, folder: Path) -> int:
+    """Write the photos into ``folder``, measure, print the table."""
     os.environ["PENCILSTUDIO_DATA_DIR"] = str(folder / "data")  # (the children's too)
     photos, shapes = {}, {}
     for mp in sorted({*args.sizes, *args.editor}):

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import sys
 import tempfile
 from pathlib import Path
@@ -70,6 +71,7 @@ def grab_editor(photo: Path, size: tuple[int, int] = SIZE):
     image = window.grab().toImage()
     window.undo.setClean()
     window.close()
+    shutil.rmtree(folder, ignore_errors=True)
     return image
 
 
