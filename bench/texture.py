@@ -35,6 +35,7 @@ from engine import photo  # noqa: E402
 
 from pencilstudio.core import texture  # noqa: E402
 from pencilstudio.core.color import lightness as hsl_lightness  # noqa: E402
+from pencilstudio.core.grid import resample, texture_grid  # noqa: E402
 from pencilstudio.core.orientation import stroke_field  # noqa: E402
 from pencilstudio.core.tone import map_lightness  # noqa: E402
 from pencilstudio.io.textures import load_texture  # noqa: E402
@@ -56,6 +57,11 @@ def block_means(image: np.ndarray, n: int) -> np.ndarray:
     return image[:h, :w].reshape(h // n, n, w // n, n).mean(axis=(1, 3), dtype=np.float64)
 
 
+def on_grid(lightness: np.ndarray) -> np.ndarray:
+    """A whole picture's lightness area-averaged onto its texture grid."""
+    return resample(lightness, texture_grid(lightness.shape))
+
+
 def measure(mp: float, tile: np.ndarray, repeat: int):
     """The photo at ``mp`` megapixels, its lightness, T_L*, and its table row."""
     bgr = photo(mp)
@@ -67,13 +73,14 @@ def measure(mp: float, tile: np.ndarray, repeat: int):
     texture._tile(tile, 0.2)
     corrector = time.perf_counter() - start
     f_wall, f_cpu, field = timed(
-        lambda: stroke_field(lightness, texture_direction="follow", texture_angle=45.0), repeat
+        lambda: stroke_field(on_grid(lightness), texture_direction="follow", texture_angle=45.0),
+        repeat,
     )
     c_wall, c_cpu, canvas = timed(
         lambda: texture.pencil_canvas(field, tile, smoothness=0.2), repeat
     )
     t_wall, t_cpu, result = timed(lambda: texture.textured_lightness(target, canvas, field), repeat)
-    small = np.clip(texture.resample(target, canvas.log_h.shape), 1 / 1024, 1 - 1 / 1024)
+    small = np.clip(resample(target, canvas.log_h.shape), 1 / 1024, 1 - 1 / 1024)
     iterations = max(texture.solve_exponent(small, canvas)[1])
     tight = texture.textured_lightness(target, canvas, field, rtol=1e-6, max_iter=1000)
     # blocks of 16 texture-grid px: the scale at which the tone is kept
@@ -111,7 +118,7 @@ def main() -> None:
         print(row)
 
     def ours():
-        f = stroke_field(lightness, texture_direction="follow", texture_angle=45.0)
+        f = stroke_field(on_grid(lightness), texture_direction="follow", texture_angle=45.0)
         texture.textured_lightness(target, texture.pencil_canvas(f, tile, smoothness=0.2), f)
 
     # Interleaved, so that both see the same load on a shared machine.

@@ -245,18 +245,23 @@ def photo_rows(photos, params: Params) -> None:
 
 
 def calibrate(kinds) -> None:
-    """Print the darkness (texture.AMOUNT) that gives each generated kind the
+    """Print the darkness (the generator's AMOUNT) that gives each generated kind the
     graphite's local std at T_L* = 0.60 (bisection; the others follow)."""
-    from pencilstudio.core import texture
+    import importlib.util
 
+    path = ROOT / "resources" / "textures" / "generate.py"
+    spec = importlib.util.spec_from_file_location("generate_textures", path)
+    generator = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(generator)
+    amount = generator.AMOUNT
     found = {}
     for kind in kinds:
         lo, hi = 0.02, 0.95
         for _ in range(16):
-            texture.AMOUNT[kind] = 0.5 * (lo + hi)
-            tile = texture.generate_texture(kind)
+            amount[kind] = 0.5 * (lo + hi)
+            tile = generator.generate_texture(kind)
             std, _ = flat_std(Params(), SMALL, TONES[1], tile=tile)
-            lo, hi = (texture.AMOUNT[kind], hi) if std < GRAPHITE[1] else (lo, texture.AMOUNT[kind])
+            lo, hi = (amount[kind], hi) if std < GRAPHITE[1] else (lo, amount[kind])
         found[kind] = round(0.5 * (lo + hi), 4)
         print(f"{kind}: {found[kind]}", flush=True)
     print("AMOUNT = {" + ", ".join(f'"{k}": {v}' for k, v in found.items()) + "}")
@@ -266,9 +271,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--textures", nargs="+", default=list(bundled_textures()))
     parser.add_argument("--photos", nargs="+", default=list(PHOTOS))
-    parser.add_argument(
-        "--calibrate", action="store_true", help="print texture.AMOUNT for the generator"
-    )
+    parser.add_argument("--calibrate", action="store_true", help="print the generator's AMOUNT")
     args = parser.parse_args()
     if args.calibrate:
         from pencilstudio.core.texture import TEXTURE_KINDS

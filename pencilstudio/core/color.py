@@ -6,6 +6,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from pencilstudio.core import lanes
+
 #: OKLab (B. Ottosson, "A perceptual color space for image processing", 2020): linear
 #: sRGB -> LMS, then the cube root of LMS -> (L, a, b)
 OKLAB_LMS = np.array(
@@ -63,7 +65,7 @@ def srgb_to_linear(rgb: np.ndarray) -> np.ndarray:
     float32 ndarray
         ``x / 12.92`` up to 0.04045, ``((x + 0.055) / 1.055)^2.4`` above.
     """
-    out = cv2.addWeighted(rgb, 1.0 / 1.055, rgb, 0.0, 0.055 / 1.055)
+    out = lanes.affine(rgb, 1.0 / 1.055, 0.055 / 1.055)
     cv2.log(out, dst=out)  # u^2.4 as exp(2.4 ln u): 3x faster than cv2.pow
     out *= np.float32(2.4)
     cv2.exp(out, dst=out)
@@ -85,9 +87,9 @@ def oklab_lms(rgb: np.ndarray) -> np.ndarray:
     """
     _check_rgb(rgb)
     lin = srgb_to_linear(rgb)
-    lms = cv2.transform(lin, _OKLAB_LMS32, dst=lin)  # (in place: per pixel)
+    lms = lanes.transform(lin, _OKLAB_LMS32)
     # lms >= 0 (the matrix is positive); cv2.pow is 7x faster than np.cbrt here
-    return cv2.pow(lms, 1.0 / 3.0, dst=lms)
+    return lanes.power(lms, 1.0 / 3.0)
 
 
 def rgb_to_oklab(rgb: np.ndarray) -> np.ndarray:
@@ -110,4 +112,4 @@ def rgb_to_oklab(rgb: np.ndarray) -> np.ndarray:
     [1.0, 0.0, 0.0]
     """
     lms = oklab_lms(rgb)
-    return cv2.transform(lms, _OKLAB_LAB32, dst=lms)  # (in place: per pixel)
+    return lanes.transform(lms, _OKLAB_LAB32)

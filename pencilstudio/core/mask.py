@@ -12,7 +12,11 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from pencilstudio.core.grid import Region, linear_box
 from pencilstudio.core.selection import grabcut
+
+#: Long side of the photo's copy the saliency works on, px.
+SALIENCY_SIZE = 200
 
 
 def rho_from_labels(gray: np.ndarray, labels: np.ndarray, neighborhood: int) -> np.ndarray:
@@ -81,7 +85,65 @@ def rho_from_labels(gray: np.ndarray, labels: np.ndarray, neighborhood: int) -> 
     return rho
 
 
-def foreground_from_saliency(image: np.ndarray, *, work_size: int = 200) -> np.ndarray:
+def saliency_size(shape: tuple[int, ...], work_size: int = SALIENCY_SIZE) -> tuple[int, int]:
+    """(h, w) of the copy the saliency works on: the long side ``work_size``."""
+    h, w = int(shape[0]), int(shape[1])
+    scale = min(1.0, work_size / max(h, w))
+    return max(8, round(h * scale)), max(8, round(w * scale))
+
+
+def saliency_map(small: np.ndarray) -> np.ndarray | None:
+    """The salient foreground on a small copy of the photo, soft (the paper's
+    saliency step, Section 3.3.4; :func:`foreground_from_saliency` in full).
+
+    Parameters
+    ----------
+    small : (h, w, 3) float32 ndarray
+        The photo area-averaged to :func:`saliency_size`.
+
+    Returns
+    -------
+    (h, w) float32 ndarray, or None when the saliency cannot be computed
+        Above 0.5 is foreground.
+    """
+    u8 = (small * 255 + 0.5).astype(np.uint8)
+    sh, sw = small.shape[:2]
+    ok, sal = cv2.saliency.StaticSaliencyFineGrained_create().computeSaliency(u8)
+    if not ok:
+        return None
+    sal = cv2.GaussianBlur(sal.astype(np.float32), (0, 0), max(sh, sw) / 30)
+    yy, xx = np.mgrid[:sh, :sw]
+    sal *= np.exp(-(((yy - sh / 2) / (0.45 * sh)) ** 2 + ((xx - sw / 2) / (0.45 * sw)) ** 2))
+    seeds = np.full((sh, sw), cv2.GC_PR_BGD, np.uint8)
+    seeds[sal > np.quantile(sal, 0.7)] = cv2.GC_PR_FGD
+    seeds[sal > np.quantile(sal, 0.95)] = cv2.GC_FGD
+    b = max(2, min(sh, sw) // 40)
+    seeds[:b], seeds[-b:], seeds[:, :b], seeds[:, -b:] = (cv2.GC_BGD,) * 4
+    fg = grabcut(u8, seeds, 4).astype(np.uint8)
+    count, comp, stats, _ = cv2.connectedComponentsWithStats(fg, connectivity=8)
+    if count > 1:
+        areas = stats[1:, cv2.CC_STAT_AREA]
+        fg = np.isin(comp, 1 + np.flatnonzero(areas >= 0.2 * areas.max())).astype(np.uint8)
+    return cv2.ximgproc.guidedFilter(small, fg.astype(np.float32), 4, 1e-3)
+
+
+def foreground_box(soft: np.ndarray | None, region: Region) -> np.ndarray:
+    """The foreground over a box of the photo: :func:`saliency_map` brought to full
+    size (bilinear, any box the same crop of the whole) and thresholded.
+
+    Returns
+    -------
+    (h, w) uint8 ndarray
+        1 for foreground, 0 for background.
+    """
+    y0, y1, x0, x1 = region.box
+    if soft is None:
+        return np.zeros((y1 - y0, x1 - x0), np.uint8)
+    full = linear_box(soft, (0, 0), soft.shape, region.shape, region.box)
+    return (full > 0.5).astype(np.uint8)
+
+
+def foreground_from_saliency(image: np.ndarray, *, work_size: int = SALIENCY_SIZE) -> np.ndarray:
     """Estimate the salient foreground (the paper's saliency step, Section 3.3.4).
 
     Fine-grained saliency (``cv2.saliency``) with a centre prior seeds GrabCut on a
@@ -102,30 +164,9 @@ def foreground_from_saliency(image: np.ndarray, *, work_size: int = 200) -> np.n
         1 for foreground, 0 for background.
     """
     h, w = image.shape[:2]
-    scale = min(1.0, work_size / max(h, w))
-    size = (max(8, round(w * scale)), max(8, round(h * scale)))
-    small = cv2.resize(image, size, interpolation=cv2.INTER_AREA)
-    u8 = (small * 255 + 0.5).astype(np.uint8)
-    sh, sw = small.shape[:2]
-    ok, sal = cv2.saliency.StaticSaliencyFineGrained_create().computeSaliency(u8)
-    if not ok:
-        return np.zeros((h, w), np.uint8)
-    sal = cv2.GaussianBlur(sal.astype(np.float32), (0, 0), max(sh, sw) / 30)
-    yy, xx = np.mgrid[:sh, :sw]
-    sal *= np.exp(-(((yy - sh / 2) / (0.45 * sh)) ** 2 + ((xx - sw / 2) / (0.45 * sw)) ** 2))
-    seeds = np.full((sh, sw), cv2.GC_PR_BGD, np.uint8)
-    seeds[sal > np.quantile(sal, 0.7)] = cv2.GC_PR_FGD
-    seeds[sal > np.quantile(sal, 0.95)] = cv2.GC_FGD
-    b = max(2, min(sh, sw) // 40)
-    seeds[:b], seeds[-b:], seeds[:, :b], seeds[:, -b:] = (cv2.GC_BGD,) * 4
-    fg = grabcut(u8, seeds, 4).astype(np.uint8)
-    count, comp, stats, _ = cv2.connectedComponentsWithStats(fg, connectivity=8)
-    if count > 1:
-        areas = stats[1:, cv2.CC_STAT_AREA]
-        fg = np.isin(comp, 1 + np.flatnonzero(areas >= 0.2 * areas.max())).astype(np.uint8)
-    soft = cv2.ximgproc.guidedFilter(small, fg.astype(np.float32), 4, 1e-3)
-    soft = cv2.resize(soft, (w, h), interpolation=cv2.INTER_LINEAR)
-    return (soft > 0.5).astype(np.uint8)
+    sh, sw = saliency_size(image.shape, work_size)
+    small = cv2.resize(image, (sw, sh), interpolation=cv2.INTER_AREA)
+    return foreground_box(saliency_map(small), Region.whole((h, w)))
 
 
 def compose_rho(auto: np.ndarray | None, paint: np.ndarray | None) -> np.ndarray | None:

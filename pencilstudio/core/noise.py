@@ -22,6 +22,7 @@ from functools import cache
 import cv2
 import numpy as np
 
+from pencilstudio.core.grid import Region, _area_taps, _integral, linear_box, shrink_box
 from pencilstudio.core.outline import outline_strength, window
 
 #: gray-map noise (standard deviation in [0, 1]) below which "auto" leaves the
@@ -96,11 +97,32 @@ def estimate_noise(g: np.ndarray) -> float:
     >>> round(estimate_noise(g), 3)
     0.05
     """
-    blocks = (g.shape[0] // BLOCK) * (g.shape[1] // BLOCK)
-    if blocks == 0:
+    starts = noise_rows(g.shape)
+    if not starts:
         return 0.0
+    return _noise_floor(*_block_deviations(g, starts.step // BLOCK))
+
+
+def noise_rows(shape: tuple[int, ...]) -> range:
+    """The first rows of the rows of 8 x 8 blocks :func:`estimate_noise` reads
+    (every ``step``-th, so that at most about SAMPLES blocks are read)."""
+    blocks = (shape[0] // BLOCK) * (shape[1] // BLOCK)
+    if blocks == 0:
+        return range(0)
     step = max(1, blocks // SAMPLES)
-    mean, dev = _block_deviations(g, step)
+    return range(0, shape[0] // BLOCK * BLOCK, BLOCK * step)
+
+
+def estimate_noise_of_rows(rows: np.ndarray) -> float:
+    """:func:`estimate_noise` of a gray map from the rows it reads only: the 8-row
+    groups at :func:`noise_rows`, stacked (the same blocks, the same number)."""
+    if rows.shape[0] == 0 or rows.shape[1] < BLOCK:
+        return 0.0
+    return _noise_floor(*_block_deviations(rows, 1))
+
+
+def _noise_floor(mean: np.ndarray, dev: np.ndarray) -> float:
+    """The 10th percentile of the unclipped blocks' deviations, as white noise's."""
     dev = dev[(mean > CLIPPED) & (mean < 1 - CLIPPED)]
     if dev.size < 16:
         return 0.0
@@ -163,18 +185,59 @@ def denoise_gray(g: np.ndarray, level: float | None) -> np.ndarray:
     )
 
 
-def _gradient(g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The gate's gradient of G (x and y, per pixel of half size).
+def gate_margin(neighborhood: int, shape: tuple[int, ...]) -> int:
+    """Pixels of G beyond a box that :func:`contour_gate` reads for it: its
+    smoothing at half size, the spread over the window and the way back up; an
+    odd-sized photo's half-size cells do not fall on even pixels, and its half
+    size box is narrowed to the rows' SIMD alignment."""
+    half_radius = ((neighborhood - 1) // 2 + 1) // 2
+    odd = shape[0] % 2 or shape[1] % 2
+    return 2 * half_radius + 16 + (64 if odd else 0)
+
+
+def _half_box(region: Region, half: tuple[int, int]) -> tuple[int, int, int, int]:
+    """The box of G's half-size copy whose cells lie inside ``region`` (x from a
+    multiple of 32, the rows' SIMD alignment, as OpenCV's filters see the whole)."""
+    ends = []
+    for lo, hi, size, dsize in (
+        (region.y0, region.y1, region.height, half[0]),
+        (region.x0, region.x1, region.width, half[1]),
+    ):
+        index, _ = _area_taps(size, dsize)
+        inside = (index.min(axis=0) >= lo) & (index.max(axis=0) < hi)
+        cells = np.flatnonzero(inside)
+        ends.append((int(cells[0]), int(cells[-1]) + 1) if cells.size else (0, 0))
+    (hy0, hy1), (hx0, hx1) = ends
+    if hx0 > 0:
+        hx0 = -(-hx0 // 32) * 32
+    if hx1 < half[1]:
+        hx1 = hx1 // 32 * 32
+    return hy0, hy1, hx0, max(hx0, hx1)
+
+
+def _gradient(g: np.ndarray, region: Region) -> tuple[np.ndarray, np.ndarray, tuple]:
+    """The gate's gradient of G (x and y, per pixel of half size) over the half-size
+    box of ``region`` (its edges, within the smoothing's reach, are not G's).
 
     G smoothed at :data:`GATE_SCALE` px varies slowly, so it is taken on a
     half-size copy: a quarter of the work, and of the memory.
     """
-    h, w = g.shape
-    half = cv2.resize(g, ((w + 1) // 2, (h + 1) // 2), interpolation=cv2.INTER_AREA)
-    smooth = cv2.GaussianBlur(half, (0, 0), GATE_SCALE / 2)
+    h, w = region.shape
+    half = ((h + 1) // 2, (w + 1) // 2)
+    hy0, hy1, hx0, hx1 = box = _half_box(region, half)
+    if _integral(1.0 / (half[0] / h)) and _integral(1.0 / (half[1] / w)):
+        # whole cells of 2 x 2: OpenCV's own, on the cells of the box
+        cells = g[
+            2 * hy0 - region.y0 : 2 * hy1 - region.y0, 2 * hx0 - region.x0 : 2 * hx1 - region.x0
+        ]
+        small = cv2.resize(cells, (hx1 - hx0, hy1 - hy0), interpolation=cv2.INTER_AREA)
+    else:
+        small = shrink_box(g, (region.y0, region.x0), region.shape, half, box)
+    smooth = cv2.GaussianBlur(small, (0, 0), GATE_SCALE / 2)
     return (
         cv2.Sobel(smooth, cv2.CV_32F, 1, 0, scale=1 / 8),
         cv2.Sobel(smooth, cv2.CV_32F, 0, 1, scale=1 / 8),
+        box,
     )
 
 
@@ -183,7 +246,7 @@ def _gradient_noise() -> float:
     """Standard deviation of one component of :func:`_gradient` for white noise of
     deviation 1, measured on seeded noise."""
     white = np.random.default_rng(0).standard_normal((1024, 1024), dtype=np.float32)
-    gx, gy = _gradient(white)
+    gx, gy, _ = _gradient(white, Region.whole(white.shape))
     inner = (slice(16, -16), slice(16, -16))
     return float(np.sqrt((np.var(gx[inner], dtype=np.float64) + np.var(gy[inner])) / 2))
 
@@ -194,6 +257,7 @@ def contour_gate(
     *,
     neighborhood: int,
     neighborhood_shape: str = "square",
+    region: Region | None = None,
 ) -> np.ndarray | None:
     """Where an outline may be drawn: near an edge that noise alone would not make.
 
@@ -209,6 +273,9 @@ def contour_gate(
         Noise level; None returns None (no gate).
     neighborhood, neighborhood_shape
         The window of Eq. 8-9.
+    region : Region, optional
+        Where ``g`` lies in the photo (the whole by default): the gate is the
+        whole photo's, within :func:`gate_margin` of the box's inner edges.
 
     Returns
     -------
@@ -221,7 +288,8 @@ def contour_gate(
     """
     if level is None:
         return None
-    gx, gy = _gradient(g)
+    region = Region.whole(g.shape) if region is None else region
+    gx, gy, (hy0, _, hx0, _) = _gradient(g, region)
     # |grad| by numpy: cv2.magnitude rounds differently with the arrays' alignment
     z = np.sqrt(np.multiply(gx, gx, out=gx) + np.multiply(gy, gy, out=gy), out=gx)
     unit = level * _gradient_noise()
@@ -231,8 +299,8 @@ def contour_gate(
     # spread over the window, at half size too: its radius halved, rounded up
     half_radius = ((neighborhood - 1) // 2 + 1) // 2
     z = cv2.dilate(z, window(2 * half_radius + 1, neighborhood_shape), dst=z)
-    h, w = g.shape
-    return cv2.resize(z, (w, h), interpolation=cv2.INTER_LINEAR)
+    half = ((region.height + 1) // 2, (region.width + 1) // 2)
+    return linear_box(z, (hy0, hx0), half, region.shape, region.box)
 
 
 def contour_strength(

@@ -7,9 +7,9 @@ smoothed structure tensor of the photo's lightness, so strokes run along forms
 little structure the tensor is dominated by a prior for the calm direction
 ``texture_angle``, so flat regions keep one consistent direction.
 
-Everything is computed on the texture grid (:func:`~pencilstudio.core.texture.texture_grid`),
-so the stroke field is the same fraction of the picture at any resolution, in a
-preview or a full-size render.
+Everything is computed on the texture grid (:func:`~pencilstudio.core.grid.texture_grid`),
+from the photo's lightness area-averaged onto it, so the stroke field is the same
+fraction of the picture at any resolution, in a preview or a full-size render.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
-from pencilstudio.core.texture import resample, texture_grid
+from pencilstudio.core.grid import resample
 
 #: Side of the grid the structure tensor is computed on (long side, px).
 COARSE = 256
@@ -105,15 +105,15 @@ def _calm(lightness: np.ndarray) -> np.ndarray:
     return resample(calm, lightness.shape)
 
 
-def stroke_field(
-    lightness: np.ndarray, *, texture_direction: str, texture_angle: float
-) -> StrokeField:
+def stroke_field(small: np.ndarray, *, texture_direction: str, texture_angle: float) -> StrokeField:
     """The direction of the pencil strokes and the photo's calm areas, on the texture grid.
 
     Parameters
     ----------
-    lightness : (H, W) float32 ndarray
-        The photograph's lightness I_L in [0, 1].
+    small : (gh, gw) float32 ndarray
+        The photograph's lightness I_L in [0, 1] on its texture grid (area-averaged
+        onto it: :class:`~pencilstudio.core.grid.Shrink`, or
+        ``resample(l, texture_grid(l.shape))`` of a whole lightness ``l``).
     texture_direction : {"follow", "fixed"}
         "follow": strokes run along the photo's local structure, and at
         ``texture_angle`` where it has none; "fixed": all at ``texture_angle``.
@@ -123,7 +123,7 @@ def stroke_field(
     Returns
     -------
     StrokeField
-        On the grid of :func:`texture_grid` ``(lightness.shape)``.
+        On the grid of ``small``.
 
     Notes
     -----
@@ -137,15 +137,18 @@ def stroke_field(
 
     Examples
     --------
-    >>> field = stroke_field(np.full((40, 60), 0.5, np.float32),
+    A flat photo: every stroke at the calm direction, and nothing calm, since
+    nothing stands out from a photo that is flat all over.
+
+    >>> field = stroke_field(np.full((69, 103), 0.5, np.float32),
     ...                      texture_direction="follow", texture_angle=30.0)
-    >>> field.angle.shape, float(field.angle.mean()), float(field.calm.min())
-    ((342, 512), 30.0, 1.0)
+    >>> field.angle.shape, round(float(field.angle.mean()), 3), float(field.calm.max())
+    ((69, 103), 30.0, 0.0)
     """
-    if lightness.ndim != 2:
-        raise ValueError(f"lightness must be 2-D, not shape {lightness.shape}")
-    grid = texture_grid(lightness.shape)
-    small = resample(lightness.astype(np.float32, copy=False), grid)
+    if small.ndim != 2:
+        raise ValueError(f"lightness must be 2-D, not shape {small.shape}")
+    grid = small.shape
+    small = small.astype(np.float32, copy=False)
     base = float(texture_angle) % 180.0
     calm = _calm(small)
     if texture_direction == "fixed":

@@ -1,16 +1,36 @@
-r"""The method as a small explicit stage graph with a cache.
+r"""The method as a small explicit stage graph with a cache, rendered whole or by regions.
 
 Each stage's cache key folds the keys of its inputs with the values of the
 parameters it reads (as darktable's pixel pipe does): a change to one parameter
 changes the keys of that stage and everything downstream, and nothing upstream.
 
-    image -> photo_lightness -> lightness ---------> texture -> tone -----------------.
-             photo_lightness -> strokes -> canvas -'                                   |
-    image -> gray -> noise -> noise_level                                              |
+    image -> photo_lightness -> lightness ------------------> texture -> tone --------.
+             photo_lightness => lightness_grid -> strokes -> canvas -.               |
+             lightness => target_grid --------------- exponent <-----'               |
+    image -> gray => noise -> noise_level                                            |
              gray + noise_level -> denoised -> dmax, dmin -> strength -> outline -> drawing
              gray + noise_level -> gate ------------------'  |
+    image => image_small -> saliency_map -> saliency                                |
              gray + labels (or saliency) -> auto_rho -> rho -'
 
+Most stages are *local*: a box of their result needs a box of their inputs, as
+large again as their reach (:attr:`Stage.margin`: the outline window, the
+denoising filter, the gate's smoothing). A few are *global*, computed once for a
+state at their own small scale and shared by every box: the texture grid's
+lightness, the stroke field, the canvas and the texture's exponent solve, the
+noise estimate, the saliency. The global stages that read the whole picture
+(``=>``, the *reductions*) read it in bands of rows, so they need no full-size
+array: area averages onto a grid (:class:`~pencilstudio.core.grid.Shrink`), the
+noise estimate's sampled rows.
+
+``run(..., region=box)`` computes the requested layers over any box of the
+picture, at full resolution, each of its pixels with the bits of the same pixel
+of the whole render: every local stage is computed over its box grown by its
+margin (column boxes start at multiples of :data:`ALIGN`, where OpenCV's vector
+code lays out the whole picture's rows), every position-dependent computation
+takes the box's place in the picture (:class:`~pencilstudio.core.grid.Region`),
+and anything random is seeded by position. The whole render is the same code
+over the whole box.
 """
 
 from __future__ import annotations
@@ -19,7 +39,7 @@ import hashlib
 import sys
 import threading
 from collections import OrderedDict
-from collections.abc import Callable, Hashable, Mapping
+from collections.abc import Callable, Hashable, Iterable, Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -28,7 +48,8 @@ from types import MappingProxyType
 import cv2
 import numpy as np
 
-from pencilstudio.core import color, fusion, mask, noise, orientation, outline, texture, tone
+from pencilstudio.core import color, fusion, lanes, mask, noise, orientation, outline, texture, tone
+from pencilstudio.core.grid import Region, Shrink, texture_grid
 from pencilstudio.core.params import Params
 from pencilstudio.core.threads import budget as thread_budget
 
@@ -45,6 +66,16 @@ _LAYER_STAGE = {
     "noise": "noise",
 }
 SOURCES = ("image", "texture", "labels", "rho_paint")
+#: the sources a box reads a crop of (the others are read whole)
+_LOCAL_SOURCES = ("image", "source:labels", "source:rho_paint")
+#: Boxes of local stages start at columns that are multiples of this, and end at
+#: one or at the picture's edge: OpenCV's filters and colour conversions compute a
+#: row in vectors from its start, so a pixel then sits where it sits in the whole.
+ALIGN = lanes.LANES
+#: Pixels per band of rows in which a reduction reads the picture.
+BAND_PIXELS = 1 << 22
+
+Box = tuple[int, int, int, int]
 
 
 class Cancelled(Exception):
@@ -53,23 +84,117 @@ class Cancelled(Exception):
 
 @dataclass(frozen=True)
 class Stage:
+    """One stage of the graph.
+
+    Attributes
+    ----------
+    name, func, inputs, params
+        ``func(*inputs, **params)``; inputs name stages or ``source:*``.
+    kind : {"local", "global", "reduce"}
+        local: computed over a box of the picture; global: once for a state, at
+        its own scale; reduce: a global stage reading its one (local) input over
+        the whole picture: ``func(shape, **params)`` is a reducer (``bands()``,
+        ``add(y0, rows)``, ``result()``).
+    pointwise : bool
+        Local, and output[box] depends on inputs[box] alone, wherever the box lies.
+    margin : callable, optional
+        ``margin(params, shape)``: how far beyond its box a local stage reads its
+        inputs, px (0 when None).
+    region : bool
+        A local stage whose ``func`` takes ``region=``: where its box lies.
+    needs : callable, optional
+        ``needs(params, sources)``: the inputs a run reads (the others are None).
+    """
+
     name: str
     func: Callable
     inputs: tuple[str, ...]
     params: tuple[str, ...] = ()
-    pointwise: bool = False  # output[box] depends only on inputs[box]
+    kind: str = "local"
+    pointwise: bool = False
+    margin: Callable[[Params, tuple[int, int]], int] | None = None
+    region: bool = False
+    needs: Callable[[Params, Sources], tuple[str, ...]] | None = None
 
 
-def _saliency(image, labels, *, auto_mask):
+# --------------------------------------------------------------------------- the stages
+
+
+def _image_box(image: np.ndarray, box: Box) -> np.ndarray:
+    """A box of the photograph as float32 in [0, 1] (an integer photo converted
+    here, at the edge: a 100 MP photo is 300 MB as decoded, 1.2 GB in floats)."""
+    y0, y1, x0, x1 = box
+    crop = image[y0:y1, x0:x1]
+    if image.dtype == np.uint8:
+        return np.divide(crop, np.float32(255), dtype=np.float32)
+    if image.dtype == np.uint16:
+        return np.divide(crop, np.float32(65535), dtype=np.float32)
+    return crop
+
+
+class _Shrink:
+    """A reduction onto a grid: the area average of full-width bands of rows."""
+
+    def __init__(self, shape: tuple[int, int], grid: tuple[int, int], *, area: bool = False):
+        self._shrink = Shrink(shape, grid, area=area)
+
+    def bands(self) -> None:  # every row, in order
+        return None
+
+    def add(self, y0: int, rows: np.ndarray) -> None:
+        self._shrink.add(rows)
+
+    def result(self) -> np.ndarray:
+        return self._shrink.result()
+
+
+class _NoiseRows:
+    """The noise estimate's reduction: the rows of blocks it samples."""
+
+    def __init__(self, shape: tuple[int, int]):
+        self._starts = noise.noise_rows(shape)
+        self._rows: list[np.ndarray] = []
+
+    def bands(self) -> list[tuple[int, int]]:
+        return [(y, y + noise.BLOCK) for y in self._starts]
+
+    def add(self, y0: int, rows: np.ndarray) -> None:
+        self._rows.append(np.array(rows))
+
+    def result(self) -> float:
+        if not self._rows:
+            return 0.0
+        return noise.estimate_noise_of_rows(np.concatenate(self._rows))
+
+
+def _on_grid(shape: tuple[int, int]) -> _Shrink:
+    return _Shrink(shape, texture_grid(shape))
+
+
+def _strokes(small, *, texture_direction, texture_angle):
+    return orientation.stroke_field(
+        small, texture_direction=texture_direction, texture_angle=texture_angle
+    )
+
+
+def _saliency_active(params: Params, sources: Sources) -> bool:
+    return params.auto_mask and sources.labels is None
+
+
+def _image_small(shape: tuple[int, int]) -> _Shrink:
+    return _Shrink(shape, mask.saliency_size(shape), area=True)
+
+
+def _saliency_map(small, labels, *, auto_mask):
     if labels is not None or not auto_mask:
         return None
-    return mask.foreground_from_saliency(image)
+    return mask.saliency_map(small)
 
 
-def _outline(strength, image, l, *, saturation):
-    if saturation == "grey":  # the photo with its saturation at 0, as in the tone map
-        image = cv2.merge([l, l, l])
-    return outline.color_outline(strength, image)
+def _saliency(soft, labels, *, auto_mask, region):
+    if labels is not None or not auto_mask:
+        return None
+    return mask.foreground_box(soft, region)
 
 
 def _auto_rho(g, labels, salient, *, neighborhood):
@@ -79,23 +204,55 @@ def _auto_rho(g, labels, salient, *, neighborhood):
     return mask.rho_from_labels(g, regions, neighborhood)
 
 
+def _outline(strength, image, l, *, saturation):
+    if saturation == "grey":  # the photo with its saturation at 0, as in the tone map
+        image = cv2.merge([l, l, l])
+    return outline.color_outline(strength, image)
+
+
+def _texture(lightness, exponent, *, region):
+    return texture.textured_box(lightness, exponent, region)
+
+
+def _gate(g, level, *, neighborhood, neighborhood_shape, region):
+    return noise.contour_gate(
+        g, level, neighborhood=neighborhood, neighborhood_shape=neighborhood_shape, region=region
+    )
+
+
+def _reach(params: Params, shape) -> int:
+    return (params.neighborhood - 1) // 2
+
+
 _WINDOW = ("neighborhood", "neighborhood_shape")
 STAGES: tuple[Stage, ...] = (
     Stage("photo_lightness", color.lightness, ("image",), pointwise=True),
     Stage("lightness", tone.map_lightness, ("photo_lightness",), ("kappa",), pointwise=True),
+    Stage("lightness_grid", _on_grid, ("photo_lightness",), kind="reduce"),
     Stage(
         "strokes",
-        orientation.stroke_field,
-        ("photo_lightness",),
+        _strokes,
+        ("lightness_grid",),
         ("texture_direction", "texture_angle"),
+        kind="global",
     ),
-    Stage("canvas", texture.pencil_canvas, ("strokes", "source:texture"), ("smoothness",)),
     Stage(
-        "texture",
-        texture.textured_lightness,
-        ("lightness", "canvas", "strokes"),
-        ("texture_strength",),
+        "canvas",
+        texture.pencil_canvas,
+        ("strokes", "source:texture"),
+        ("smoothness",),
+        kind="global",
     ),
+    Stage("target_grid", _on_grid, ("lightness",), kind="reduce"),
+    Stage(
+        "exponent",
+        texture.texture_exponent,
+        ("target_grid", "canvas", "strokes"),
+        ("texture_strength",),
+        kind="global",
+        needs=lambda p, s: () if s.texture is None or p.texture_strength == 0 else None,
+    ),
+    Stage("texture", _texture, ("lightness", "exponent"), region=True),
     Stage(
         "tone",
         tone.tone_map,
@@ -104,14 +261,61 @@ STAGES: tuple[Stage, ...] = (
         pointwise=True,
     ),
     Stage("gray", outline.gray, ("image",)),
-    Stage("noise", noise.estimate_noise, ("gray",)),
-    Stage("noise_level", noise.noise_level, ("noise",), ("denoise",)),
-    Stage("denoised", noise.denoise_gray, ("gray", "noise_level")),
-    Stage("dmax", outline.max_difference, ("denoised",), _WINDOW),
-    Stage("dmin", outline.min_difference, ("denoised",), _WINDOW),
-    Stage("gate", noise.contour_gate, ("gray", "noise_level"), _WINDOW),
-    Stage("saliency", _saliency, ("image", "source:labels"), ("auto_mask",)),
-    Stage("auto_rho", _auto_rho, ("gray", "source:labels", "saliency"), ("neighborhood",)),
+    Stage("noise", _NoiseRows, ("gray",), kind="reduce"),
+    Stage(
+        "noise_level",
+        noise.noise_level,
+        ("noise",),
+        ("denoise",),
+        kind="global",
+        needs=lambda p, s: None if p.denoise == "auto" else (),
+    ),
+    Stage(
+        "denoised",
+        noise.denoise_gray,
+        ("gray", "noise_level"),
+        margin=lambda p, s: noise.BILATERAL_DIAMETER // 2,
+    ),
+    Stage("dmax", outline.max_difference, ("denoised",), _WINDOW, margin=_reach),
+    Stage("dmin", outline.min_difference, ("denoised",), _WINDOW, margin=_reach),
+    Stage(
+        "gate",
+        _gate,
+        ("gray", "noise_level"),
+        _WINDOW,
+        margin=lambda p, s: noise.gate_margin(p.neighborhood, s),
+        region=True,
+    ),
+    Stage(
+        "image_small",
+        _image_small,
+        ("image",),
+        kind="reduce",
+        needs=lambda p, s: None if _saliency_active(p, s) else (),
+    ),
+    Stage(
+        "saliency_map",
+        _saliency_map,
+        ("image_small", "source:labels"),
+        ("auto_mask",),
+        kind="global",
+        needs=lambda p, s: None if _saliency_active(p, s) else ("source:labels",),
+    ),
+    Stage(
+        "saliency",
+        _saliency,
+        ("saliency_map", "source:labels"),
+        ("auto_mask",),
+        region=True,
+    ),
+    Stage(
+        "auto_rho",
+        _auto_rho,
+        ("gray", "source:labels", "saliency"),
+        ("neighborhood",),
+        margin=lambda p, s: p.neighborhood,
+        needs=lambda p, s: None if s.labels is not None or p.auto_mask else ("source:labels",),
+    ),
     Stage("rho", mask.compose_rho, ("auto_rho", "source:rho_paint"), pointwise=True),
     Stage(
         "strength",
@@ -147,8 +351,10 @@ class Sources:
 
     Parameters
     ----------
-    image : (H, W, 3) float32 ndarray
-        The photograph in [0, 1].
+    image : (H, W, 3) float32 ndarray, or uint8 / uint16
+        The photograph in [0, 1]; an integer one (as decoded, a quarter or half of
+        the floats' memory) is converted box by box, as ``value / 255`` or
+        ``value / 65535``.
     texture : (h, w) float32 ndarray or None
         A pencil texture tile; None renders without texture.
     labels : (H, W) uint8/uint16 ndarray or None
@@ -167,8 +373,11 @@ class Sources:
 
     def __post_init__(self) -> None:
         img = self.image
-        if img.dtype != np.float32 or img.ndim != 3 or img.shape[2] != 3:
-            raise ValueError(f"image must be float32 (H, W, 3), got {img.dtype} {img.shape}")
+        kinds = (np.float32, np.uint8, np.uint16)
+        if img.dtype not in kinds or img.ndim != 3 or img.shape[2] != 3:
+            raise ValueError(
+                f"image must be float32, uint8 or uint16 (H, W, 3), got {img.dtype} {img.shape}"
+            )
         hw = img.shape[:2]
         if self.labels is not None and self.labels.shape != hw:
             raise ValueError(f"labels {self.labels.shape} do not match the image {hw}")
@@ -203,6 +412,30 @@ def _crop(value, box):
         return value
     y0, y1, x0, x1 = box
     return value[y0:y1, x0:x1]
+
+
+def _within(value, outer: Box, inner: Box):
+    """The part ``inner`` of ``value``, an array over ``outer`` (None stays None)."""
+    if not isinstance(value, np.ndarray) or inner == outer:
+        return value
+    return value[
+        inner[0] - outer[0] : inner[1] - outer[0], inner[2] - outer[2] : inner[3] - outer[2]
+    ]
+
+
+def _grow(box: Box, margin: int, shape: tuple[int, int]) -> Box:
+    """``box`` grown by ``margin`` px, within the picture, its columns aligned."""
+    y0, y1, x0, x1 = box
+    h, w = shape
+    x0 = max(0, x0 - margin) // ALIGN * ALIGN
+    x1 = min(w, -(-(x1 + margin) // ALIGN) * ALIGN)
+    return max(0, y0 - margin), min(h, y1 + margin), x0, x1
+
+
+def _union(a: Box | None, b: Box) -> Box:
+    if a is None:
+        return b
+    return min(a[0], b[0]), max(a[1], b[1]), min(a[2], b[2]), max(a[3], b[3])
 
 
 #: pixels per strip of a pointwise stage: its temporaries (of up to three channels)
@@ -252,6 +485,13 @@ def _in_strips(func, args, kwargs):
     for _ in _strip_pool().map(strip, range(step, h, step)):
         pass
     return out
+
+
+def _bands(shape: tuple[int, int]) -> list[tuple[int, int]]:
+    """Full-width bands of rows, about BAND_PIXELS each, whole rows of 8 x 8 blocks."""
+    h, w = shape
+    rows = max(8, BAND_PIXELS // max(1, w) // 8 * 8)
+    return [(y, min(y + rows, h)) for y in range(0, h, rows)]
 
 
 class Pipeline:
@@ -320,6 +560,8 @@ class Pipeline:
         progress: Callable[[str, int, int], None] | None = None,
         update_from: Sources | None = None,
         box: tuple[int, int, int, int] | None = None,
+        region: tuple[int, int, int, int] | None = None,
+        shared: dict | None = None,
     ) -> dict[str, np.ndarray | None]:
         """Compute the requested layers, reusing cached stages.
 
@@ -330,26 +572,43 @@ class Pipeline:
         outputs : tuple of str
             Names from :data:`LAYERS` and :data:`MEASURES`.
         cancelled : callable, optional
-            Checked before each stage; when it returns True, :class:`Cancelled` is raised.
+            Checked before each stage (and each band a reduction reads); when it
+            returns True, :class:`Cancelled` is raised.
         progress : callable, optional
             Called as ``progress(stage_name, done, total)`` after each computed stage.
         update_from, box : optional
             A promise that ``sources`` differ from ``update_from`` only inside
             ``box = (y0, y1, x0, x1)``; pointwise stages whose previous result is
-            cached are then recomputed inside the box only.
+            cached are then recomputed inside the box only (whole renders).
+        region : (y0, y1, x0, x1), optional
+            Render this box of the picture only, at full resolution, each pixel with
+            the bits of the whole render's: the global stages once (or from the
+            cache, or ``shared``), the local ones over the box and their margins.
+            The local stages of a box are not cached.
+        shared : dict, optional
+            Stage key -> value of global stages, read and filled: a caller rendering
+            many boxes of one state keeps their global stages here, whatever the
+            cache keeps.
 
         Returns
         -------
         dict
-            Layer name -> read-only array (``rho`` is None when it is 1 everywhere);
-            ``noise`` -> float.
+            Layer name -> read-only array over the picture or the region (``rho``
+            is None when it is 1 everywhere); ``noise`` -> float.
         """
         unknown = set(outputs) - set(_LAYER_STAGE)
         if unknown:
             known = (*LAYERS, *MEASURES)
             raise ValueError(f"unknown outputs {sorted(unknown)}; choose from {known}")
+        shape = sources.image.shape[:2]
+        full = (0, shape[0], 0, shape[1])
+        target = full if region is None else _checked(region, shape)
+        whole = target == full
+        shared = {} if shared is None else shared
         keys = self.stage_keys(sources, params)
-        old_keys = self.stage_keys(update_from, params) if update_from is not None else None
+        old_keys = None
+        if update_from is not None and box is not None and whole:
+            old_keys = self.stage_keys(update_from, params)
         wanted = [_LAYER_STAGE[o] for o in outputs]
         # every cached stage of this state is in use, whether this run reads it or not
         # (a kappa edit stops at the cached outline, but the next stroke's update needs
@@ -358,39 +617,50 @@ class Pipeline:
             if keys[stage.name] in self._cache:
                 self._cache.move_to_end(keys[stage.name])
 
-        # which stages must be computed: walk back from the outputs, stop at cache hits
-        values: dict[str, object] = {"image": sources.image}
-        for name in SOURCES:
-            values[f"source:{name}"] = getattr(sources, name)
-        todo: set[str] = set()
-        need_old: set[str] = set()  # pointwise stages patched in the box only
+        values: dict[str, object] = {f"source:{n}": getattr(sources, n) for n in SOURCES}
+        reads = {s.name: _reads(s, params, sources) for s in STAGES}
 
+        def known(name: str) -> bool:
+            """Whether ``name``'s value is cached (or shared) for this state."""
+            stage = _BY_NAME[name]
+            key = keys[name]
+            if stage.kind != "local" and key in shared:
+                values[name] = shared[key]
+                return True
+            if (stage.kind != "local" or whole) and key in self._cache:
+                self._cache.move_to_end(key)
+                values[name] = self._cache[key]
+                if stage.kind != "local":
+                    shared[key] = values[name]
+                return True
+            return False
+
+        # which stages must be computed: walk back from the outputs, stop at cache hits
         # (a loop, not a recursive closure: that would be a reference cycle holding
         # this run's arrays until the garbage collector's next full pass)
+        todo: set[str] = set()
+        need_old: set[str] = set()  # pointwise stages patched in the box only
         stack = list(wanted)
         while stack:
             name = stack.pop()
-            if name in values or name in todo:
+            if name in values or name in todo or name == "image":
                 continue
-            key = keys[name]
-            if key in self._cache:
-                self._cache.move_to_end(key)
-                values[name] = self._cache[key]
+            if known(name):
                 continue
             todo.add(name)
             stage = _BY_NAME[name]
-            if (
-                stage.pointwise
-                and old_keys is not None
-                and box is not None
-                and old_keys[name] in self._cache
-            ):
+            if stage.pointwise and old_keys is not None and old_keys[name] in self._cache:
                 need_old.add(name)
-            stack.extend(stage.inputs)
+            if stage.kind != "reduce" or whole:  # (a region's reductions read bands)
+                stack.extend(reads[name])
         order = [s for s in STAGES if s.name in todo]
+        boxes_wanted = {n: target for n in wanted}
+        if whole:  # the reductions read their input over the whole picture
+            boxes_wanted.update({s.inputs[0]: full for s in order if s.kind == "reduce"})
+        boxes = _plan(order, boxes_wanted, reads, params, shape)
         last_use = {}
         for i, stage in enumerate(order):
-            for inp in stage.inputs:
+            for inp in reads[stage.name]:
                 last_use[inp] = i
         keep = set(wanted)
 
@@ -400,29 +670,184 @@ class Pipeline:
             if cancelled is not None and cancelled():
                 raise Cancelled(stage.name)
             kwargs = dict(params.pick(stage.params))
-            args = [values[inp] for inp in stage.inputs]
-            # (the previous result may have been evicted by the stages computed before)
-            old_key = old_keys[stage.name] if stage.name in need_old else None
-            if old_key is not None and old_key in self._cache:
-                old = self._cache[old_key]
-                if old is None:
-                    result = stage.func(*args, **kwargs)
-                else:
-                    y0, y1, x0, x1 = box
-                    result = self._base_for_patch(old_key, old)
-                    del old
-                    result[y0:y1, x0:x1] = stage.func(*[_crop(a, box) for a in args], **kwargs)
-            elif stage.pointwise:
-                result = _in_strips(stage.func, args, kwargs)
-            else:
+            if stage.kind == "reduce":
+                result = self._reduce(
+                    stage, order, values, boxes, reads, params, sources, cancelled
+                )
+            elif stage.kind == "global":
+                args = [values[inp] if inp in reads[stage.name] else None for inp in stage.inputs]
                 result = stage.func(*args, **kwargs)
+            else:
+                old_key = old_keys[stage.name] if stage.name in need_old else None
+                if old_key is not None and old_key in self._cache:
+                    # (the previous result may have been evicted by the stages computed before)
+                    result = self._patch(stage, old_key, values, sources, box, kwargs)
+                else:
+                    result = _local(stage, values, boxes, reads, params, sources)
             values[stage.name] = _freeze(result)
-            self._remember(keys[stage.name], result)
+            if stage.kind != "local":
+                shared[keys[stage.name]] = result
+            if stage.kind != "local" or whole:
+                self._remember(keys[stage.name], result)
             self.last_computed.append(stage.name)
-            if self.cache_bytes == 0:
-                for inp in stage.inputs:
-                    if last_use.get(inp) == i and inp not in keep and inp in _BY_NAME:
-                        del values[inp]
+            if self.cache_bytes == 0 or not whole:
+                for inp in reads[stage.name]:
+                    local = inp in _BY_NAME and _BY_NAME[inp].kind == "local"
+                    if last_use.get(inp) == i and inp not in keep and (local or inp == "image"):
+                        values.pop(inp, None)
             if progress is not None:
                 progress(stage.name, i + 1, total)
-        return {o: values[_LAYER_STAGE[o]] for o in outputs}
+        out = {}
+        for o in outputs:
+            name = _LAYER_STAGE[o]
+            out[o] = _within(values[name], boxes[name], target) if name in boxes else values[name]
+        return out
+
+    def _patch(self, stage: Stage, old_key: str, values: dict, sources, box: Box, kwargs):
+        """A pointwise stage's previous result with ``box`` computed again."""
+        old = self._cache[old_key]
+        shape = sources.image.shape[:2]
+
+        def arg(inp: str, b: Box):
+            return _image_box(sources.image, b) if inp == "image" else _crop(values[inp], b)
+
+        if old is None:
+            return stage.func(*[arg(i, (0, shape[0], 0, shape[1])) for i in stage.inputs], **kwargs)
+        y0, y1, x0, x1 = box
+        result = self._base_for_patch(old_key, old)
+        del old
+        result[y0:y1, x0:x1] = stage.func(*[arg(i, box) for i in stage.inputs], **kwargs)
+        return result
+
+    def _reduce(self, stage, order, values, boxes, reads, params, sources, cancelled):
+        """A reduction's result: from its input over the whole picture when this run
+        computed it so, else from bands of rows read for it (with the other
+        reductions of the run that read every row, in one pass)."""
+        shape = sources.image.shape[:2]
+        full = (0, shape[0], 0, shape[1])
+        if not reads[stage.name]:
+            return None
+        inp = stage.inputs[0]
+        reducer = stage.func(shape)
+        if inp in values and boxes.get(inp) == full:
+            whole = values[inp]
+            for y0, y1 in reducer.bands() or [(0, shape[0])]:
+                reducer.add(y0, whole[y0:y1])
+            return reducer.result()
+        if stage.name in values:  # read in the pass of an earlier reduction
+            return values.pop(stage.name)
+        # this reduction, and the later ones reading every row, read in one pass
+        group = [stage]
+        if reducer.bands() is None:
+            group += [
+                s
+                for s in order
+                if s.kind == "reduce"
+                and s.name != stage.name
+                and s.name not in values
+                and reads[s.name]
+                and not (s.inputs[0] in values and boxes.get(s.inputs[0]) == full)
+            ]
+        reducers = {stage.name: reducer}
+        for s in group[1:]:
+            r = s.func(shape)
+            if r.bands() is None:
+                reducers[s.name] = r
+        group = [s for s in group if s.name in reducers]
+        inputs = {s.inputs[0] for s in group}
+        sub = _ancestors(inputs, reads)
+        for y0, y1 in reducer.bands() or _bands(shape):
+            if cancelled is not None and cancelled():
+                raise Cancelled(stage.name)
+            band = (y0, y1, 0, shape[1])
+            band_values = {k: v for k, v in values.items() if not _is_local(k)}
+            band_boxes = _plan(sub, {n: band for n in inputs}, reads, params, shape)
+            for s in sub:
+                band_values[s.name] = _local(s, band_values, band_boxes, reads, params, sources)
+            for s in group:
+                reducers[s.name].add(y0, band_values[s.inputs[0]])
+        for s in group[1:]:
+            values[s.name] = reducers[s.name].result()
+        return reducer.result()
+
+
+def _checked(region, shape: tuple[int, int]) -> Box:
+    y0, y1, x0, x1 = (int(v) for v in region)
+    if not (0 <= y0 < y1 <= shape[0] and 0 <= x0 < x1 <= shape[1]):
+        raise ValueError(f"the region {region} is not a box of the picture {shape}")
+    return y0, y1, x0, x1
+
+
+def _reads(stage: Stage, params: Params, sources: Sources) -> tuple[str, ...]:
+    needs = None if stage.needs is None else stage.needs(params, sources)
+    return stage.inputs if needs is None else tuple(needs)
+
+
+def _is_local(name: str) -> bool:
+    return name in _LOCAL_SOURCES or (name in _BY_NAME and _BY_NAME[name].kind == "local")
+
+
+def _ancestors(names: Iterable[str], reads: Mapping[str, tuple[str, ...]]) -> list[Stage]:
+    """The local stages ``names`` are computed from, themselves included, in order."""
+    found: set[str] = set()
+    stack = list(names)
+    while stack:
+        name = stack.pop()
+        if name in found or name not in _BY_NAME or _BY_NAME[name].kind != "local":
+            continue
+        found.add(name)
+        stack.extend(reads[name])
+    return [s for s in STAGES if s.name in found]
+
+
+def _plan(
+    order: Iterable[Stage],
+    wanted: Mapping[str, Box],
+    reads: Mapping[str, tuple[str, ...]],
+    params: Params,
+    shape: tuple[int, int],
+) -> dict[str, Box]:
+    """The box each local stage of ``order`` is computed over (and the photo's):
+    what its consumers read of it, their boxes grown by their margins."""
+    boxes: dict[str, Box] = {}
+    for name, box in wanted.items():
+        if _is_local(name):
+            boxes[name] = _grow(box, 0, shape)
+    for stage in reversed(list(order)):
+        if stage.kind != "local" or stage.name not in boxes:
+            continue
+        margin = stage.margin(params, shape) if stage.margin is not None else 0
+        grown = _grow(boxes[stage.name], margin, shape)
+        for inp in reads[stage.name]:
+            if _is_local(inp):
+                boxes[inp] = _union(boxes.get(inp), grown)
+    return boxes
+
+
+def _local(stage: Stage, values: dict, boxes: Mapping[str, Box], reads, params, sources) -> object:
+    """A local stage over its box, from its inputs over the box grown by its margin."""
+    shape = sources.image.shape[:2]
+    box = boxes[stage.name]
+    margin = stage.margin(params, shape) if stage.margin is not None else 0
+    grown = _grow(box, margin, shape) if margin else box
+    read = reads[stage.name]
+    if "image" in read and "image" not in values:  # the photo, in floats, over its box
+        values["image"] = _image_box(sources.image, boxes["image"])
+    args = []
+    for inp in stage.inputs:
+        if inp not in read:
+            args.append(None)
+        elif inp in _LOCAL_SOURCES and inp != "image":
+            args.append(_crop(values[inp], grown))
+        elif _is_local(inp):
+            args.append(_within(values[inp], boxes[inp], grown))
+        else:
+            args.append(values[inp])
+    kwargs = dict(params.pick(stage.params))
+    if stage.region:
+        result = stage.func(*args, region=Region(*grown, *shape), **kwargs)
+    elif stage.pointwise:
+        result = _in_strips(stage.func, args, kwargs)
+    else:
+        result = stage.func(*args, **kwargs)
+    return _within(result, grown, box)

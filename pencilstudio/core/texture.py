@@ -11,17 +11,19 @@ and render ``T_L = H ^ beta*``. A pixel of H drawn ``beta`` times over darkens a
 ``H^beta``; the smoothness term keeps beta from simply undoing the texture, so the
 strokes of H show through at the tone of J.
 
-What this module adds to the method is how H is made and laid over the picture:
+What this module adds to the method is how H is laid over the picture:
 
-- the textures are generated here on a torus (seamless), in four characters, each
-  calibrated to the local contrast of scanned graphite (:func:`generate_texture`);
+- the tiles are seamless and calibrated to scanned graphite (the bundled ones are
+  made by ``resources/textures/generate.py``);
 - they are laid over a *texture grid* whose long side is REFERENCE px whatever the
-  picture's size (:func:`texture_grid`), so strokes are a fixed fraction of the
-  picture, in a preview as in a 12 MP render; lambda is defined at that scale;
+  picture's size (:func:`~pencilstudio.core.grid.texture_grid`), so strokes are a
+  fixed fraction of the picture, in a preview as in a 12 MP render; lambda is
+  defined at that scale;
 - the tile is turned along the photo's stroke field, in sixteen directions blended
   without losing contrast (:func:`pencil_canvas`);
-- the solve runs on the grid, and its exponent is carried to the picture's own
-  resolution and scaled by the texture strength (:func:`textured_lightness`).
+- the solve runs on the grid (:func:`texture_exponent`), and its exponent is carried
+  to the picture's own pixels, any box of them (:func:`textured_box`), grained
+  there by the paper's tooth (:func:`paper_tooth`).
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ from typing import TYPE_CHECKING, NamedTuple
 import cv2
 import numpy as np
 
+from pencilstudio.core.grid import Region, cubic_box, resample
 from pencilstudio.core.threads import budget as thread_budget
 
 if TYPE_CHECKING:
@@ -52,7 +55,7 @@ TEXTURES = 3
 
 #: Tone of the bare paper in the generated textures. Below white on purpose: a
 #: texture value of 1 has ln H = 0, which no exponent can darken, so white paper
-#: would lighten dark tones and slow the solve down (see textured_lightness).
+#: would lighten dark tones and slow the solve down (see texture_exponent).
 PAPER = 0.9
 
 #: Lower clamp of the target lightness J, so that ln J stays finite.
@@ -62,25 +65,52 @@ TEXTURE_FLOOR = 1.0 / 255.0
 #: Default relative residual of the conjugate gradients (see solve_exponent).
 RTOL = 3e-3
 MAX_ITER = 200
-#: How much of the texture contrast large smooth mid and dark areas lose (see
-#: textured_lightness).
+#: How much of the texture contrast large smooth mid and dark areas lose, and the
+#: tones over which that cut fades out: whole below the first, none above the
+#: second (see texture_exponent).
 CALM_CUT = 0.75
-#: Weight that keeps the exponent steady where ln J -> 0 (see textured_lightness).
+CALM_TONES = (0.5, 0.85)
+#: Weight that keeps the exponent steady where ln J -> 0 (see texture_exponent).
 STEADY = 0.001
+#: Largest exponent of J: no tone is drawn over more than this many times.
+MAX_EXPONENT = 4.0
 #: The paper's tooth at the picture's own pixels, where a texel spans several of them
-#: (see textured_lightness): its strength, the deviation of its grains in px, and the
+#: (see textured_box): its strength, the deviation of its grains in px, and the
 #: picture pixels per texel from which it starts and at which it is full.
 TOOTH = 0.8
 TOOTH_GRAIN = 0.8
 TOOTH_FROM, TOOTH_FULL = 1.5, 3.0
-#: Rows of the strips T_L = J^m is computed in at full size (the tooth tile's side),
-#: and the pictures computed in one pass instead (a preview: fewer calls, fewer
-#: waits for the GIL).
+#: Side of the tooth's periodic tile, px.
+TOOTH_TILE = 256
+#: Rows of the strips T_L = J^m is computed in, and the boxes computed in one pass
+#: instead (a preview: fewer calls, fewer waits for the GIL).
 STRIP = 256
 ONE_PASS = 1 << 21
 
+#: Directions the texture is drawn in when strokes follow the photo (Lu et al. use
+#: eight; at sixteen, 11.25 degrees apart, strokes that curve along a form show no
+#: kinks at 100 %), and the fraction of the angle between two of them over which
+#: their copies blend (regular lines blended over the whole step beat into moire).
+DIRECTIONS = 16
+BLEND = 0.5
+#: Side of the blocks solved independently (and in parallel); see solve_exponent.
+BLOCK = 1024
 
-# --------------------------------------------------------------------------- textures
+_THREADS = max(1, min(8, os.cpu_count() or 1))
+_LOCK = threading.Lock()  # guards the caches and _POOL: renders may run on several threads
+_POOL: ThreadPoolExecutor | None = None
+_TILES: OrderedDict[tuple, _Tile] = OrderedDict()
+
+
+def _pool() -> ThreadPoolExecutor:
+    global _POOL
+    with _LOCK:
+        if _POOL is None:
+            _POOL = ThreadPoolExecutor(thread_budget(8), thread_name_prefix="pencilstudio-texture")
+    return _POOL
+
+
+# --------------------------------------------------------------------------- periodic noise
 
 
 def _frequencies(size: int) -> tuple[np.ndarray, np.ndarray]:
@@ -88,259 +118,53 @@ def _frequencies(size: int) -> tuple[np.ndarray, np.ndarray]:
     return np.meshgrid(f, f, indexing="ij")
 
 
-def _periodic_noise(
-    rng: np.random.Generator, size: int, sigma: float, *, stretch: float = 1.0, angle: float = 0.0
-) -> np.ndarray:
+def periodic_noise(rng: np.random.Generator, size: int, sigma: float) -> np.ndarray:
     """Gaussian-filtered white noise on the torus, zero mean, unit deviation.
 
-    ``sigma`` is the filter's deviation in pixels; ``stretch`` > 1 elongates the
-    grains along ``angle`` (radians, image x axis towards y).
+    ``sigma`` is the filter's deviation in pixels.
     """
     fy, fx = _frequencies(size)
-    u = np.cos(angle) * fx + np.sin(angle) * fy
-    v = -np.sin(angle) * fx + np.cos(angle) * fy
-    transfer = np.exp(-2.0 * (np.pi * sigma) ** 2 * ((u * stretch) ** 2 + (v / stretch) ** 2))
+    transfer = np.exp(-2.0 * (np.pi * sigma) ** 2 * (fx**2 + fy**2))
     noise = np.fft.ifft2(np.fft.fft2(rng.standard_normal((size, size))) * transfer).real
     noise -= noise.mean()
     return noise / noise.std()
 
 
-def _periodic_blur(image: np.ndarray, sigma: float) -> np.ndarray:
+def periodic_blur(image: np.ndarray, sigma: float) -> np.ndarray:
+    """A square image blurred on the torus by a Gaussian of deviation ``sigma`` px."""
     fy, fx = _frequencies(image.shape[0])
     transfer = np.exp(-2.0 * (np.pi * sigma) ** 2 * (fx**2 + fy**2))
     return np.fft.ifft2(np.fft.fft2(image) * transfer).real
 
 
-def _splat(size: int, x: np.ndarray, y: np.ndarray, weight: np.ndarray) -> np.ndarray:
-    """Bilinear splat of weighted points on the torus (indices modulo ``size``)."""
-    x0, y0 = np.floor(x), np.floor(y)
-    fx, fy = x - x0, y - y0
-    x0 = x0.astype(np.int64) % size
-    y0 = y0.astype(np.int64) % size
-    x1, y1 = (x0 + 1) % size, (y0 + 1) % size
-    density = np.zeros(size * size)
-    for yy, xx, w in (
-        (y0, x0, (1 - fx) * (1 - fy)),
-        (y0, x1, fx * (1 - fy)),
-        (y1, x0, (1 - fx) * fy),
-        (y1, x1, fx * fy),
-    ):
-        density += np.bincount(yy * size + xx, weights=weight * w, minlength=size * size)
-    return density.reshape(size, size)
-
-
-def _hatch(
-    rng: np.random.Generator,
-    size: int,
-    *,
-    spacing: float,
-    band: float,
-    bundle: int,
-    width: float,
-    pressure: tuple[float, float] = (0.55, 1.0),
-    jitter: float = 0.02,
-    lateral: float = 0.25,
-    cloud: float = 0.15,
-) -> np.ndarray:
-    """Pencil density of parallel strokes rising to the right ("/"), on the torus.
-
-    The strokes lie on tracks ``spacing`` px apart (45-degree lines close on a
-    square torus, so the tracks tile exactly), drawn ``bundle`` tracks at a time
-    as a hand hatches: a bundle's strokes start and stop together, in bands of
-    about ``band`` px along the track, with one pressure and tilt per band. Each
-    stroke has its own length, pressure and sideways offset (``lateral`` of the
-    spacing), and a profile that presses in quickly and lifts off slowly. The
-    strokes are splatted every 0.35 px and blurred to lines of deviation
-    ``width``; a slow cloud (``cloud``) varies the pressure over the tile. The
-    density is about the pressure along a line's centre.
-    """
-    root2 = np.sqrt(2.0)
-    groups = max(1, round(size / (root2 * spacing) / bundle))
-    gap = size / root2 / (groups * bundle)  # exact: the tracks wrap onto themselves
-    period = size * root2  # length of a 45-degree line around the torus
-    n = max(1, round(period / band))  # bands per bundle
-    edges = np.sort(rng.uniform(0.0, period, (groups, n)), axis=1)
-    lengths = np.diff(np.concatenate([edges, edges[:, :1] + period], axis=1), axis=1)
-    shape = (groups, bundle, n)
-    press = rng.uniform(*pressure, (groups, 1, n)) * rng.uniform(0.8, 1.0, shape)
-    tilt = np.broadcast_to(rng.normal(0.0, jitter, (groups, 1, n)), shape)
-    start = edges[:, None, :] + rng.normal(0.0, 0.1 * band, shape)
-    length = lengths[:, None, :] * rng.uniform(0.85, 1.1, shape)
-    track = np.arange(groups)[:, None, None] * bundle + np.arange(bundle)[None, :, None] + 0.5
-    # each band of a bundle is laid down afresh: its strokes do not continue the
-    # previous band's lines, as the hand lands a little to the side each time
-    shift = rng.uniform(-0.5, 0.5, (groups, 1, n)) * gap
-    across = track * gap + shift + rng.normal(0.0, lateral * gap, shape)
-    start, length, press, tilt, across = (a.ravel() for a in (start, length, press, tilt, across))
-
-    step = 0.35
-    samples = np.maximum(2, (length / step).astype(np.int64))
-    owner = np.repeat(np.arange(length.size), samples)
-    first = np.cumsum(samples) - samples
-    t = (np.arange(owner.size) - first[owner]) / samples[owner]  # in [0, 1)
-    along = start[owner] + t * length[owner]
-    side = across[owner] + tilt[owner] * (t - 0.5) * length[owner]
-    profile = np.clip(t / 0.1, 0.0, 1.0) * np.clip((1.0 - t) / 0.25, 0.0, 1.0) ** 0.7
-    # along (1, -1) / sqrt 2 in image axes (y down) is "/"; across is (1, 1) / sqrt 2
-    x = (along + side) / root2
-    y = (side - along) / root2
-    density = _splat(size, x, y, press[owner] * profile * step)
-    density = _periodic_blur(density, width) * (np.sqrt(2.0 * np.pi) * width)
-    if cloud:
-        density *= 1.0 + cloud * _periodic_noise(rng, size, size / 16.0)
-    return density
-
-
-def _paper(
-    rng: np.random.Generator, size: int, fine: float, coarse: float, mix: float, contrast: float
-) -> np.ndarray:
-    """The relief of the paper's tooth in (0, 1): fine grains over a coarser cloud."""
-    z = _periodic_noise(rng, size, fine) + mix * _periodic_noise(rng, size, coarse)
-    return 1.0 / (1.0 + np.exp(-contrast * z / np.sqrt(1.0 + mix * mix)))
-
-
-def _caught(pressure: np.ndarray, height: np.ndarray, hardness: float) -> np.ndarray:
-    """Coverage of a waxy or soft lead: it catches where its pressure exceeds the
-    depth of the paper (1 - height), the peaks first."""
-    return 1.0 / (1.0 + np.exp(-hardness * (pressure - (1.0 - height))))
-
-
-#: Darkness of each bundled texture's graphite or wax, calibrated so that a flat
-#: tone gets the local contrast of scanned graphite (bench/texture_look.py).
-AMOUNT = {"hatching": 0.2146, "crosshatch": 0.236, "grain": 0.2669, "tooth": 0.169}
-
-
-def generate_texture(kind: str, size: int = 512, seed: int = 0) -> np.ndarray:
-    """A seamless pencil texture: graphite or coloured pencil on paper, on a torus.
-
-    Parameters
-    ----------
-    kind : {"hatching", "crosshatch", "grain", "tooth"}
-        ``"hatching"``: fine parallel strokes drawn in bundles, rising to the right;
-        ``"crosshatch"``: a second, lighter layer across the first; ``"grain"``:
-        soft shading with the side of the lead, where the paper's tooth shows;
-        ``"tooth"``: broader coloured-pencil strokes on rough paper, the wax
-        catching on the peaks of the tooth.
-    size : int
-        Side of the square texture in pixels (at least 16). The textures are drawn
-        for a grid of REFERENCE px: their strokes are fractions of that.
-    seed : int
-        Seed of the random strokes; the same arguments give the same texture.
-
-    Returns
-    -------
-    (size, size) ndarray of float32
-        Values in [TEXTURE_FLOOR, PAPER]; periodic in both directions, so tiling
-        shows no seam. Each kind's darkness (:data:`AMOUNT`) is calibrated so that
-        a flat tone T_L* of 0.45 / 0.60 / 0.75 has the local deviation of scanned
-        graphite, 0.046 / 0.038 / 0.026 (9 x 9 px windows, at 0.25 MP).
-
-    Examples
-    --------
-    >>> h = generate_texture("hatching", 64)
-    >>> h.shape, h.dtype, bool(h.min() > 0)
-    ((64, 64), dtype('float32'), True)
-    """
-    if kind not in TEXTURE_KINDS:
-        raise ValueError(f"unknown texture kind {kind!r}; expected one of {TEXTURE_KINDS}")
-    if int(size) != size or size < 16:
-        raise ValueError(f"texture size must be a whole number >= 16, not {size!r}")
-    size = int(size)
-    rng = np.random.default_rng([int(seed), TEXTURE_KINDS.index(kind)])
-    if kind == "hatching":
-        height = _paper(rng, size, 0.8, 4.0, 0.45, 1.6)
-        density = _hatch(rng, size, spacing=5.0, band=70.0, bundle=5, width=0.95, jitter=0.06)
-        dark = 1.0 - np.exp(-1.2 * density * (0.3 + 0.7 * height))  # graphite
-    elif kind == "crosshatch":
-        height = _paper(rng, size, 0.8, 4.0, 0.45, 1.6)
-        density = _hatch(rng, size, spacing=5.6, band=60.0, bundle=4, width=0.95, jitter=0.05)
-        across = _hatch(
-            rng, size, spacing=6.2, band=55.0, bundle=4, width=0.9, pressure=(0.4, 0.8), jitter=0.05
-        )
-        density += np.fliplr(across)  # a lighter layer across the first
-        dark = 1.0 - np.exp(-density * (0.3 + 0.7 * height))
-    elif kind == "grain":
-        height = _paper(rng, size, 1.0, 3.0, 0.5, 2.4)
-        density = _hatch(
-            rng,
-            size,
-            spacing=7.0,
-            band=110.0,
-            bundle=3,
-            width=3.0,
-            jitter=0.04,
-            lateral=0.4,
-            cloud=0.25,
-        )
-        dark = _caught(0.55 + 0.5 * (density - density.mean()), height, 4.0)
-    else:  # tooth
-        height = _paper(rng, size, 1.1, 5.0, 0.5, 2.2)
-        density = _hatch(
-            rng, size, spacing=5.6, band=45.0, bundle=4, width=1.5, jitter=0.06, lateral=0.4
-        )
-        dark = _caught(0.9 * density, height, 5.0)
-    paper = PAPER * (1.0 - 0.04 * (1.0 - height))
-    texture = paper * (1.0 - AMOUNT[kind] * dark)
-    return np.clip(texture, TEXTURE_FLOOR, PAPER).astype(np.float32)
-
-
 @functools.lru_cache(maxsize=1)
-def _tooth_tile(size: int = STRIP) -> np.ndarray:
+def _tooth_tile(size: int = TOOTH_TILE) -> np.ndarray:
     """Grains of paper of TOOTH_GRAIN px, periodic, seeded: unit deviation, with no
     variation beyond a few px left (so they change no 16 px block's tone)."""
-    grains = _periodic_noise(np.random.default_rng(20230601), size, TOOTH_GRAIN)
-    grains -= _periodic_blur(grains, 4.0 * TOOTH_GRAIN)
+    grains = periodic_noise(np.random.default_rng(20230601), size, TOOTH_GRAIN)
+    # less what varies beyond four grains: the tooth adds grain, not tone
+    grains -= periodic_blur(grains, 4.0 * TOOTH_GRAIN)
     tile = (grains / grains.std()).astype(np.float32)
     tile.flags.writeable = False
     return tile
 
 
-def _tooth(rows: range, width: int) -> np.ndarray:
-    """The tooth tile over picture rows ``rows`` and columns ``0 .. width - 1``."""
-    tile = _tooth_tile()
-    band = tile[np.arange(rows.start, rows.stop) % tile.shape[0]]
-    return np.tile(band, (1, -(-width // tile.shape[1])))[:, :width]
-
-
-# --------------------------------------------------------------------------- the grid
-
-#: Long side of the texture grid, px. A texture tile is laid over the picture at
-#: its own scale on a grid this size, so its strokes are a fixed fraction of the
-#: picture: a 512 px tile spans half the long side, at 0.25 MP as at 12 MP.
-REFERENCE = 1024
-#: Pictures whose long side is under REFERENCE * MIN_SCALE see the texture at
-#: MIN_SCALE picture pixels per texel (their grid is larger than the picture):
-#: strokes keep at least this fraction of their drawn width in pixels.
-MIN_SCALE = 0.58
-
-
-def texture_grid(shape: tuple[int, ...]) -> tuple[int, int]:
-    """(gh, gw) of the texture grid of a picture of ``shape`` (h, w, ...).
-
-    The picture's long side becomes :data:`REFERENCE`; pictures smaller than
-    ``REFERENCE * MIN_SCALE`` get a grid ``1 / MIN_SCALE`` times their size.
+def paper_tooth(rows: range, columns: range) -> np.ndarray:
+    """The paper's tooth at picture rows ``rows`` and columns ``columns``: seeded
+    zero-mean grains of unit deviation, periodic (a pixel's grain depends on its
+    position in the picture only).
 
     Examples
     --------
-    >>> texture_grid((2829, 4243)), texture_grid((400, 600)), texture_grid((100, 50))
-    ((683, 1024), (683, 1024), (200, 100))
+    >>> whole = paper_tooth(range(0, 300), range(0, 400))
+    >>> bool((paper_tooth(range(100, 120), range(390, 400)) == whole[100:120, 390:]).all())
+    True
     """
-    h, w = int(shape[0]), int(shape[1])
-    scale = max(max(h, w) / REFERENCE, MIN_SCALE)  # picture pixels per grid pixel
-    return max(1, round(h / scale)), max(1, round(w / scale))
-
-
-def resample(image: np.ndarray, shape: tuple[int, int], *, sharp: bool = False) -> np.ndarray:
-    """``image`` at ``shape`` (h, w): area-averaged when shrinking; when growing,
-    bilinear, or bicubic if ``sharp`` (grown and shrunk back, it blurs less)."""
-    h, w = image.shape[:2]
-    if (h, w) == tuple(shape):
-        return image
-    if shape[0] * shape[1] < h * w:
-        interpolation = cv2.INTER_AREA
-    else:
-        interpolation = cv2.INTER_CUBIC if sharp else cv2.INTER_LINEAR
-    return cv2.resize(image, (shape[1], shape[0]), interpolation=interpolation)
+    tile = _tooth_tile()
+    th, tw = tile.shape
+    ys = np.arange(rows.start, rows.stop) % th
+    xs = np.arange(columns.start, columns.stop) % tw
+    return tile[ys[:, None], xs[None, :]]
 
 
 # --------------------------------------------------------------------------- the canvas
@@ -375,13 +199,10 @@ class _Tile(NamedTuple):
     angle: float  # the tile's own stroke direction, degrees (y up)
 
 
-#: Directions the texture is drawn in when strokes follow the photo (Lu et al. use
-#: eight; at sixteen, 11.25 degrees apart, strokes that curve along a form show no
-#: kinks at 100 %), and the fraction of the angle between two of them over which
-#: their copies blend (regular lines blended over the whole step beat into moire).
-DIRECTIONS = 16
-BLEND = 0.5
-_TILES: OrderedDict[tuple, _Tile] = OrderedDict()
+class _Corrector(NamedTuple):
+    gamma: np.ndarray  # (h, w) float32
+    radius: float  # Gaussian deviation approximating the homogenised smoothing, px
+    coupling: float  # mean of gamma ln h
 
 
 def tile_angle(log_tile: np.ndarray) -> float:
@@ -427,6 +248,7 @@ def _rotations(base: float, own: float, shape: tuple[int, int], tile: tuple[int,
     for k in range(DIRECTIONS):
         turn = np.radians(base + k * 180.0 / DIRECTIONS - own)
         a, b = np.cos(turn), np.sin(turn)
+        # shifted by fractions of the golden ratio: no two of the copies line up
         sx, sy = (k * 0.382 * tw) % tw, (k * 0.618 * th) % th
         rows.append((a, b, cx - a * (cx + sx) + b * (cy + sy), cy - b * (cx + sx) - a * (cy + sy)))
     return np.array(rows, np.float32).T
@@ -527,31 +349,9 @@ def pencil_canvas(
 
 # --------------------------------------------------------------------------- the solve
 
-#: Side of the blocks solved independently (and in parallel); see solve_exponent.
-BLOCK = 1024
-_THREADS = max(1, min(8, os.cpu_count() or 1))
-_POOL: ThreadPoolExecutor | None = None
-
-
-def _pool() -> ThreadPoolExecutor:
-    global _POOL
-    with _LOCK:
-        if _POOL is None:
-            _POOL = ThreadPoolExecutor(thread_budget(8), thread_name_prefix="pencilstudio-texture")
-    return _POOL
-
 
 def _dot(x: np.ndarray, y: np.ndarray) -> float:
     return float(np.vdot(x, y))
-
-
-class _Corrector(NamedTuple):
-    gamma: np.ndarray  # (h, w) float32
-    radius: float  # Gaussian deviation approximating the homogenised smoothing, px
-    coupling: float  # mean of gamma ln h
-
-
-_LOCK = threading.Lock()  # guards the caches and _POOL: renders may run on several threads
 
 
 def _operator(d: np.ndarray, smoothness: float, *, periodic: bool = False):
@@ -728,6 +528,17 @@ def _halo(log_h: np.ndarray, smoothness: float) -> int:
     return max(32, int(np.ceil(7.0 * reach))) if reach < BLOCK else BLOCK
 
 
+@functools.lru_cache(maxsize=4)
+def _screen(h: int, w: int, gain: float) -> np.ndarray:
+    """``1 + gain (eigenvalues of L)`` on an (h, w) grid, cosine-transform order."""
+    ky = 2.0 - 2.0 * np.cos(np.pi * np.arange(h) / h)
+    kx = 2.0 - 2.0 * np.cos(np.pi * np.arange(w) / w)
+    response = (ky[:, None] + kx[None, :]).astype(np.float32) * np.float32(gain)
+    response += 1.0
+    response.flags.writeable = False
+    return response
+
+
 def blank_paper(log_j: np.ndarray, log_h: float, smoothness: float) -> np.ndarray:
     r"""ln of Lu et al.'s rendering on blank paper, ``ln H^beta`` for a constant ``ln H``.
 
@@ -755,17 +566,6 @@ def blank_paper(log_j: np.ndarray, log_h: float, smoothness: float) -> np.ndarra
     spectrum = cv2.dct(np.ascontiguousarray(log_j, np.float32))
     spectrum /= response
     return cv2.idct(spectrum)
-
-
-@functools.lru_cache(maxsize=4)
-def _screen(h: int, w: int, gain: float) -> np.ndarray:
-    """``1 + gain (eigenvalues of L)`` on an (h, w) grid, cosine-transform order."""
-    ky = 2.0 - 2.0 * np.cos(np.pi * np.arange(h) / h)
-    kx = 2.0 - 2.0 * np.cos(np.pi * np.arange(w) / w)
-    response = (ky[:, None] + kx[None, :]).astype(np.float32) * np.float32(gain)
-    response += 1.0
-    response.flags.writeable = False
-    return response
 
 
 def solve_exponent(
@@ -848,84 +648,63 @@ def solve_exponent(
     return beta, list(_pool().map(render, blocks))
 
 
-def textured_lightness(
-    target: np.ndarray,
+# --------------------------------------------------------------------------- the textured lightness
+
+
+def texture_exponent(
+    small: np.ndarray,
     canvas: Canvas | None,
     field: StrokeField,
     *,
     texture_strength: float = 1.0,
     rtol: float = RTOL,
     max_iter: int = MAX_ITER,
-) -> np.ndarray:
-    r"""Texture the lightness with a pencil texture, after Lu et al. (2012).
+) -> np.ndarray | None:
+    r"""Lu et al.'s pencil texture on the grid, as an exponent of the target.
 
-    Solves Lu et al.'s pencil-texture problem on the texture grid and returns the
-    textured lightness T_L (Wang et al., Section 3.2.4 and Eq. 7, ``J = T_L*``).
+    Solves Lu et al.'s pencil-texture problem on the texture grid; the textured
+    lightness T_L of Wang et al. (Section 3.2.4 and Eq. 7, ``J = T_L*``) is then
+    ``J^m`` at the picture's pixels (:func:`textured_box`).
 
     Parameters
     ----------
-    target : (H, W) ndarray of float32
-        The lightness J to reproduce, in [0, 1].
+    small : (gh, gw) float32 ndarray
+        The lightness J to reproduce, in [0, 1], on the canvas' grid (the picture's
+        J area-averaged onto it: :class:`~pencilstudio.core.grid.Shrink`).
     canvas : Canvas or None
-        The texture laid over the picture's texture grid (:func:`pencil_canvas`);
-        None returns ``target`` itself.
+        The texture laid over the grid (:func:`pencil_canvas`); None: no texture.
     field : StrokeField
         The same grid's stroke field; its ``calm`` map softens the texture where
         the photo is smooth and the tone mid or dark.
     texture_strength : float
-        0 returns ``target``, 1 the texture as drawn (the bundled textures are
+        0 means no texture, 1 the texture as drawn (the bundled textures are
         calibrated to scanned graphite), 2 twice its contrast.
     rtol, max_iter
         Of the solve (:func:`solve_exponent`).
 
     Returns
     -------
-    (H, W) ndarray of float32
-        The textured lightness, in [0, 1].
+    (gh, gw) float32 ndarray in [0, MAX_EXPONENT], or None (no texture)
 
     Notes
     -----
-    On the grid, with ``J_g`` the target resampled to it and beta from
-    :func:`solve_exponent`, Lu et al.'s ``T_L = H^beta`` is ``J_g^m`` with the
-    exponent ``m = beta ln H / ln J_g`` (1 where the texture leaves the tone as
-    it is). That exponent is normalised by the canvas' coupling (the mean m of a
-    flat tone: so flat tones keep their level), its contrast scaled around 1,
+    On the grid, with ``J_g`` the target there and beta from :func:`solve_exponent`,
+    Lu et al.'s ``T_L = H^beta`` is ``J_g^m`` with the exponent
+    ``m = beta ln H / ln J_g`` (1 where the texture leaves the tone as it is).
+    That exponent is normalised by the canvas' coupling (the mean m of a flat
+    tone: so flat tones keep their level), its contrast scaled around 1,
 
     .. math:: m' = 1 + s\,(1 - c\,q\,d(J_g))\,(m / \langle\gamma \ln h\rangle - 1),
 
     s the strength, q the stroke field's calm map and ``d`` 1 for tones below 0.5,
-    0 above 0.85 (CALM_CUT = c): large smooth mid and dark areas of the photo get
-    less texture contrast than its calibrated look, light ones keep it), and
-    resampled to the picture: ``T_L = J^m'``. Where the picture is its own grid
-    and ``s = 1, q = 0`` this is Lu et al.'s ``H^beta`` up to the coupling.
-
-    Where a texel spans several picture pixels (a large photo, seen at 100 %), the
-    graphite also catches on the paper's tooth at the picture's own scale: the
-    darkening part of the exponent is grained, ``m'' = m' + d n - d^2 ln J / 2``,
-    ``d = t max(m' - 1, 0)``, n seeded zero-mean unit grains of TOOTH_GRAIN px and
-    t rising from 0 at TOOTH_FROM picture pixels per texel to TOOTH at TOOTH_FULL
-    (the last term keeps the mean: E[J^m''] = J^m' for Gaussian n). The grains
-    average out at the texture's scale, so the drawing at Fit and the preview keep
-    their tone.
-
-    Examples
-    --------
-    >>> from pencilstudio.core.orientation import stroke_field
-    >>> J = np.full((64, 64), 0.5, np.float32)
-    >>> field = stroke_field(J, texture_direction="fixed", texture_angle=45.0)
-    >>> canvas = pencil_canvas(field, generate_texture("grain", 32), smoothness=0.2)
-    >>> T = textured_lightness(J, canvas, field)
-    >>> T.shape, T.dtype
-    ((64, 64), dtype('float32'))
+    0 above 0.85 (CALM_TONES; CALM_CUT = c): large smooth mid and dark areas of
+    the photo get less texture contrast than its calibrated look, light ones keep
+    it. Where the picture is its own grid and ``s = 1, q = 0`` this is Lu et al.'s
+    ``H^beta`` up to the coupling.
     """
     if canvas is None or texture_strength == 0:
-        return target
-    if target.ndim != 2:
-        raise ValueError(f"the target must be 2-D, not shape {target.shape}")
-    if target.size == 0:
-        return np.empty(target.shape, np.float32)
-    grid = canvas.log_h.shape
-    small = np.clip(resample(target, grid), TARGET_FLOOR, 1.0 - TARGET_FLOOR)
+        return None
+    small = np.clip(small, TARGET_FLOOR, 1.0 - TARGET_FLOOR)
     beta, _ = solve_exponent(small, canvas, rtol=rtol, max_iter=max_iter)
     log_j = np.log(small)
     paper = blank_paper(log_j, min(float(np.mean(canvas.log_h)), -1e-3), canvas.smoothness)
@@ -940,33 +719,88 @@ def textured_lightness(
     log_j *= log_j
     log_j += np.float32(STEADY)
     exponent /= log_j
-    dark = np.clip((0.85 - small) / 0.35, 0.0, 1.0)
+    low, high = CALM_TONES
+    dark = np.clip((high - small) / (high - low), 0.0, 1.0)
     exponent *= np.float32(texture_strength) * (1.0 - CALM_CUT * field.calm * dark)
     exponent += 1.0
-    np.clip(exponent, 0.0, 4.0, out=exponent)
-    exponent = resample(exponent, target.shape, sharp=True)  # the strokes' exponent
+    np.clip(exponent, 0.0, MAX_EXPONENT, out=exponent)
+    return exponent
+
+
+def _exponent_box(exponent: np.ndarray, region: Region) -> np.ndarray:
+    """The strokes' exponent at the picture pixels of ``region``: bicubic from the
+    grid (any box has the bits of the same crop of the whole), or, for a picture
+    smaller than its grid (under a megapixel), area-averaged over the whole."""
+    y0, y1, x0, x1 = region.box
+    grid, shape = exponent.shape, region.shape
+    if grid == shape:
+        return exponent[y0:y1, x0:x1]
+    if shape[0] * shape[1] < grid[0] * grid[1]:
+        return cv2.resize(exponent, shape[::-1], interpolation=cv2.INTER_AREA)[y0:y1, x0:x1]
+    return cubic_box(exponent, shape, region.box)
+
+
+def tooth_strength(width: int, grid_width: int) -> float:
+    """t of :func:`textured_box`: 0 up to TOOTH_FROM picture pixels per texel, TOOTH
+    from TOOTH_FULL on."""
+    texel = width / grid_width  # picture pixels per texel
+    return TOOTH * float(np.clip((texel - TOOTH_FROM) / (TOOTH_FULL - TOOTH_FROM), 0.0, 1.0))
+
+
+def textured_box(target: np.ndarray, exponent: np.ndarray | None, region: Region) -> np.ndarray:
+    r"""The textured lightness T_L over a box of the picture: ``T_L = J^m``.
+
+    Parameters
+    ----------
+    target : (h, w) float32 ndarray
+        The lightness J over the box, in [0, 1].
+    exponent : (gh, gw) float32 ndarray or None
+        :func:`texture_exponent`; None returns ``target`` itself.
+    region : Region
+        Where the box lies in the picture.
+
+    Returns
+    -------
+    (h, w) float32 ndarray in [0, 1]
+        Each pixel as the whole picture's (its exponent and tooth depend on its
+        position only).
+
+    Notes
+    -----
+    The exponent m' is resampled from the grid to the picture. Where a texel spans
+    several picture pixels (a large photo, seen at 100 %), the graphite also
+    catches on the paper's tooth at the picture's own scale: the darkening part
+    of the exponent is grained, ``m'' = m' + d n - d^2 ln J / 2``,
+    ``d = t max(m' - 1, 0)``, n the :func:`paper_tooth` and t
+    (:func:`tooth_strength`) rising from 0 at TOOTH_FROM picture pixels per texel
+    to TOOTH at TOOTH_FULL (the last term keeps the mean: E[J^m''] = J^m' for
+    Gaussian n). The grains average out at the texture's scale, so the drawing at
+    Fit and the preview keep their tone.
+    """
+    if exponent is None:
+        return target
+    if target.ndim != 2:
+        raise ValueError(f"the target must be 2-D, not shape {target.shape}")
     out = np.empty(target.shape, np.float32)
-    texel = target.shape[1] / grid[1]  # picture pixels per texel
-    tooth = TOOTH * float(np.clip((texel - TOOTH_FROM) / (TOOTH_FULL - TOOTH_FROM), 0.0, 1.0))
+    if target.size == 0:
+        return out
+    tooth = tooth_strength(region.width, exponent.shape[1])
+    whole = exponent.shape[0] * exponent.shape[1] > region.height * region.width
+    if whole:  # a picture smaller than its grid: its exponent once
+        strokes = _exponent_box(exponent, region)
 
-    # the strips below start at multiples of the tile's side: they share one band
-    band = _tooth(range(STRIP), target.shape[1]) if tooth else None
-
-    def apply(rows: slice) -> None:
-        """T_L = J^m, in place over a strip of rows (OpenCV releases the GIL).
+    def apply(y0: int, y1: int) -> None:
+        """T_L = J^m, in place over rows y0..y1 of the box (OpenCV releases the GIL).
 
         Against a number, numpy: OpenCV takes an array of one to four pixels
         in a column for a scalar itself (a 1 x 1 photo, the last rows of a strip)."""
-        part = out[rows]
-        np.maximum(target[rows], np.float32(TARGET_FLOOR), out=part)
+        part = out[y0:y1]
+        np.maximum(target[y0:y1], np.float32(TARGET_FLOOR), out=part)
         cv2.log(part, dst=part)
-        m = exponent[rows]
+        rows = region._replace(y0=region.y0 + y0, y1=region.y0 + y1)
+        m = np.array(strokes[y0:y1]) if whole else _exponent_box(exponent, rows)
         if tooth:  # m + d n - d^2 ln J / 2, d = t max(m - 1, 0): E[J^m''] = J^m
-            start, stop, _ = rows.indices(target.shape[0])
-            if start % STRIP == 0 and stop - start <= STRIP:
-                grains = band[: stop - start]
-            else:
-                grains = _tooth(range(start, stop), m.shape[1])
+            grains = paper_tooth(range(rows.y0, rows.y1), range(rows.x0, rows.x1))
             d = np.subtract(m, np.float32(1.0))
             np.maximum(d, np.float32(0.0), out=d)
             d *= np.float32(tooth)
@@ -978,10 +812,63 @@ def textured_lightness(
         cv2.exp(part, dst=part)
         np.minimum(part, np.float32(1.0), out=part)
 
+    h = target.shape[0]
     if target.size <= ONE_PASS:
-        apply(np.s_[:])
+        apply(0, h)
         return out
-    strips = [slice(y, y + STRIP) for y in range(0, target.shape[0], STRIP)]
-    for _ in _pool().map(apply, strips):
+    for _ in _pool().map(lambda y: apply(y, min(y + STRIP, h)), range(0, h, STRIP)):
         pass
     return out
+
+
+def textured_lightness(
+    target: np.ndarray,
+    canvas: Canvas | None,
+    field: StrokeField,
+    *,
+    texture_strength: float = 1.0,
+    rtol: float = RTOL,
+    max_iter: int = MAX_ITER,
+) -> np.ndarray:
+    r"""Texture a whole picture's lightness with a pencil texture, after Lu et al.:
+    :func:`texture_exponent` of its area average on the grid, then :func:`textured_box`.
+
+    Parameters
+    ----------
+    target : (H, W) float32 ndarray
+        The lightness J to reproduce, in [0, 1].
+    canvas : Canvas or None
+        The texture laid over the picture's texture grid; None returns ``target``.
+    field : StrokeField
+        The same grid's stroke field.
+    texture_strength, rtol, max_iter
+        As :func:`texture_exponent`.
+
+    Returns
+    -------
+    (H, W) float32 ndarray in [0, 1]
+
+    Examples
+    --------
+    >>> from pencilstudio.core.grid import resample, texture_grid
+    >>> from pencilstudio.core.orientation import stroke_field
+    >>> J = np.full((64, 64), 0.5, np.float32)
+    >>> field = stroke_field(resample(J, texture_grid(J.shape)), texture_direction="fixed",
+    ...                      texture_angle=45.0)
+    >>> tile = np.tile(np.linspace(0.5, 0.9, 16, dtype=np.float32), (16, 1))
+    >>> canvas = pencil_canvas(field, tile, smoothness=0.2)
+    >>> T = textured_lightness(J, canvas, field)
+    >>> T.shape, T.dtype
+    ((64, 64), dtype('float32'))
+    """
+    if canvas is None or texture_strength == 0:
+        return target
+    if target.ndim != 2:
+        raise ValueError(f"the target must be 2-D, not shape {target.shape}")
+    if target.size == 0:
+        return np.empty(target.shape, np.float32)
+    small = resample(target, canvas.log_h.shape)
+    exponent = texture_exponent(
+        small, canvas, field, texture_strength=texture_strength, rtol=rtol, max_iter=max_iter
+    )
+    return textured_box(target, exponent, Region.whole(target.shape))

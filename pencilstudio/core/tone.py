@@ -14,7 +14,7 @@ import math
 import cv2
 import numpy as np
 
-from pencilstudio.core import color
+from pencilstudio.core import color, lanes
 from pencilstudio.core.params import KAPPA_MAX
 from pencilstudio.errors import PencilError
 
@@ -187,7 +187,7 @@ def perceptual_chroma(image: np.ndarray) -> np.ndarray:
         in the offset, and the HSL lightness L exactly (see :func:`tone_map`).
     """
     lms = color.oklab_lms(image)
-    return cv2.transform(lms, _CHROMA_OFFSET, dst=lms)  # (in place: per pixel)
+    return lanes.transform(lms, _CHROMA_OFFSET)
 
 
 def _offset_per_chroma(l: np.ndarray) -> np.ndarray:
@@ -197,7 +197,7 @@ def _offset_per_chroma(l: np.ndarray) -> np.ndarray:
     the linear light lin(L) at the grey; above the sRGB curve's toe,
     ``1 / s = 3 (1.055 / 2.4) u^0.2`` with ``u = (L + 0.055) / 1.055``.
     """
-    out = cv2.addWeighted(l, 1.0 / 1.055, l, 0.0, 0.055 / 1.055)
+    out = lanes.affine(l, 1.0 / 1.055, 0.055 / 1.055)
     cv2.log(out, dst=out)
     out *= np.float32(0.2)
     cv2.exp(out, dst=out)

@@ -4,7 +4,7 @@ The preview runs the same pipeline on smaller arrays. So that it looks like a
 downscaled full-resolution render, whatever is measured in pixels is scaled
 too: the outline window (neighborhood). The texture needs nothing: the engine
 lays it over a grid of a fixed size for any picture
-(:func:`pencilstudio.core.texture.texture_grid`), so the preview shows the
+(:func:`pencilstudio.core.grid.texture_grid`), so the preview shows the
 texture the full-size drawing has, seen at the preview's size.
 """
 

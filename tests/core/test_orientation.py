@@ -2,8 +2,13 @@ import cv2
 import numpy as np
 import pytest
 
-from pencilstudio.core.orientation import stroke_field
-from pencilstudio.core.texture import texture_grid
+from pencilstudio.core import orientation
+from pencilstudio.core.grid import resample, texture_grid
+
+
+def stroke_field(lightness, **settings):
+    """The stroke field of a whole picture's lightness (area-averaged onto its grid)."""
+    return orientation.stroke_field(resample(lightness, texture_grid(lightness.shape)), **settings)
 
 
 def rings(shape=(512, 768), period=24.0):

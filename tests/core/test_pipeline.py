@@ -7,9 +7,10 @@ from pencilstudio.core.params import Params
 from pencilstudio.core.pipeline import LAYERS, STAGES, Cancelled, Pipeline, Sources
 
 H, W = 48, 64
-TONE = ["lightness", "texture", "tone"]  # what kappa changes
+TONE = ["lightness", "target_grid", "exponent", "texture", "tone"]  # what kappa changes
 STROKES = ["strokes", "canvas"]  # the texture laid over the photo
-STAGE_COUNT = 19
+TEXTURE = ["exponent", "texture", "tone", "drawing"]  # the texture's solve and after
+STAGE_COUNT = 21  # all but the saliency's three
 OUTLINE = ["rho", "strength", "outline"]
 
 
@@ -35,7 +36,9 @@ def test_first_run_computes_every_stage(image, texture):
     pipe = Pipeline()
     out = pipe.run(Sources(image, texture), Params())
     assert set(out) == set(LAYERS)
-    assert len(pipe.last_computed) == len(STAGES) == STAGE_COUNT
+    assert len(pipe.last_computed) == STAGE_COUNT
+    unused = {s.name for s in STAGES} - set(pipe.last_computed)
+    assert unused == {"image_small", "saliency_map", "saliency"}  # no auto mask
     assert out["rho"] is None  # rho = 1 everywhere by default
     assert out["drawing"].dtype == np.float32 and out["drawing"].shape == (H, W, 3)
     assert not out["drawing"].flags.writeable
@@ -83,14 +86,15 @@ def test_grey_saturation_draws_in_grey(image, texture):
 def test_texture_recomputes_texture_and_after(image, texture):
     pipe = Pipeline()
     run(pipe, Sources(image, texture))
-    assert run(pipe, Sources(image, None)) == ["canvas", "texture", "tone", "drawing"]
+    assert run(pipe, Sources(image, None)) == TEXTURE  # (no canvas to lay)
+    assert run(pipe, Sources(image, texture * 0.9)) == ["canvas", *TEXTURE]
 
 
 def test_texture_strength_recomputes_texture_and_after(image, texture):
     pipe = Pipeline()
     run(pipe, Sources(image, texture))
     done = run(pipe, Sources(image, texture), Params(texture_strength=0.5))
-    assert done == ["texture", "tone", "drawing"]
+    assert done == TEXTURE
 
 
 @pytest.mark.parametrize(
@@ -101,7 +105,7 @@ def test_stroke_settings_lay_the_texture_again(image, texture, change):
     run(pipe, Sources(image, texture))
     done = run(pipe, Sources(image, texture), Params(**change))
     laid = STROKES if "smoothness" not in change else ["canvas"]
-    assert done == [*laid, "texture", "tone", "drawing"]
+    assert done == [*laid, *TEXTURE]
 
 
 def test_rho_recomputes_only_d_c_p(image, texture):
@@ -132,7 +136,16 @@ def test_only_requested_outputs_are_computed(image, texture):
     pipe = Pipeline()
     out = pipe.run(Sources(image, texture), Params(), ("tone",))
     assert list(out) == ["tone"]
-    assert pipe.last_computed == ["photo_lightness", "lightness", *STROKES, "texture", "tone"]
+    assert pipe.last_computed == [
+        "photo_lightness",
+        "lightness",
+        "lightness_grid",
+        *STROKES,
+        "target_grid",
+        "exponent",
+        "texture",
+        "tone",
+    ]
 
 
 @pytest.mark.parametrize("evicted", [False, True])

@@ -8,15 +8,13 @@ import scipy.sparse.linalg as spla
 from skimage import data
 
 from pencilstudio.core import texture
+from pencilstudio.core.grid import resample, texture_grid
 from pencilstudio.core.orientation import StrokeField, stroke_field
 from pencilstudio.core.texture import (
     TEXTURE_KINDS,
     Canvas,
-    generate_texture,
     pencil_canvas,
-    resample,
     solve_exponent,
-    texture_grid,
     textured_lightness,
     tile_angle,
 )
@@ -56,6 +54,11 @@ def exact_beta(target, log_h, smoothness=LAMBDA):
     matrix, a = lu_system(log_h, smoothness)
     b = np.log(np.clip(target.astype(np.float64), texture.TARGET_FLOOR, 1.0)).ravel()
     return spla.spsolve(matrix, a * b).reshape(target.shape)
+
+
+def on_grid(lightness):
+    """A whole picture's lightness area-averaged onto its texture grid."""
+    return resample(lightness, texture_grid(lightness.shape))
 
 
 def fixed_field(shape, angle):
@@ -98,93 +101,18 @@ def drawn(lightness, tile, target=None, **settings):
     target = lightness if target is None else target
     direction = settings.pop("texture_direction", "follow")
     angle = settings.pop("texture_angle", 45.0)
-    field = stroke_field(lightness, texture_direction=direction, texture_angle=angle)
+    field = stroke_field(on_grid(lightness), texture_direction=direction, texture_angle=angle)
     canvas = pencil_canvas(field, tile, smoothness=LAMBDA)
     return textured_lightness(target, canvas, field, **settings)
 
 
-def flat(tone, shape=SMALL, tile=None, **settings):
-    tile = generate_texture("hatching") if tile is None else tile
+def flat(tone, shape, tile, **settings):
     return drawn(np.full(shape, tone, np.float32), tile, **settings)
 
 
-# ------------------------------------------------------------------ generate_texture
-
-
 @pytest.fixture(scope="module")
-def bundled():
+def bundled(generate_texture):
     return {kind: generate_texture(kind) for kind in TEXTURE_KINDS}
-
-
-@pytest.mark.parametrize("kind", TEXTURE_KINDS)
-def test_generated_texture_is_a_positive_light_float32_tile(bundled, kind):
-    tex = bundled[kind]
-    assert tex.shape == (512, 512) and tex.dtype == np.float32
-    assert tex.min() > 0 and tex.max() <= texture.PAPER + 1e-6  # ln H < 0 everywhere
-    assert 0.7 <= tex.mean() <= 0.88
-    assert tex.std() > 0.02  # strokes, not a flat grey
-
-
-@pytest.mark.parametrize("kind", TEXTURE_KINDS)
-def test_generated_texture_is_deterministic(kind):
-    assert np.array_equal(generate_texture(kind, 128), generate_texture(kind, 128))
-    assert not np.array_equal(generate_texture(kind, 128), generate_texture(kind, 128, seed=1))
-
-
-def test_kinds_differ(bundled):
-    tiles = list(bundled.values())
-    for i, a in enumerate(tiles):
-        for b in tiles[i + 1 :]:
-            assert np.abs(a - b).mean() > 0.02
-
-
-def seam_and_interior(tex, axis):
-    """Mean jump across the wrap-around seam, and the largest mean jump between
-    neighbouring columns (axis=1) or rows (axis=0) inside the texture."""
-    t = tex.astype(np.float64)
-    steps = np.abs(np.diff(t, axis=axis)).mean(axis=1 - axis)
-    seam = np.abs(np.take(t, 0, axis=axis) - np.take(t, -1, axis=axis)).mean()
-    return seam, steps.max()
-
-
-@pytest.mark.parametrize("kind", TEXTURE_KINDS)
-@pytest.mark.parametrize("axis", [0, 1])
-def test_generated_texture_is_seamless(kind, axis):
-    tex = generate_texture(kind, 256)
-    seam, interior = seam_and_interior(tex, axis)
-    assert seam <= interior
-    # The check does see a seam: the same texture cut off-period has one.
-    seam, interior = seam_and_interior(tex[:200, :200], axis)
-    assert seam > interior
-
-
-def diagonal_steps(tex):
-    """Mean change one step along "/" (up and right) and along "\\"."""
-    t = tex.astype(np.float64)
-    rising = np.abs(t - np.roll(t, (1, -1), axis=(0, 1))).mean()
-    falling = np.abs(t - np.roll(t, (1, 1), axis=(0, 1))).mean()
-    return rising, falling
-
-
-def test_hatching_strokes_rise_to_the_right(bundled):
-    rising, falling = diagonal_steps(bundled["hatching"])
-    assert rising < 0.4 * falling  # as a right hand hatches
-    assert tile_angle(np.log(bundled["hatching"])) == pytest.approx(45, abs=2)
-
-
-def test_crosshatch_has_two_directions_the_first_stronger(bundled):
-    rising, falling = diagonal_steps(bundled["crosshatch"])
-    assert 0.6 < rising / falling < 1.0
-    assert tile_angle(np.log(bundled["crosshatch"])) == pytest.approx(45, abs=3)
-
-
-@pytest.mark.parametrize(
-    ("kind", "size", "message"),
-    [("charcoal", 64, "unknown texture kind"), ("grain", 8, "size"), ("grain", 20.5, "size")],
-)
-def test_generate_texture_rejects_bad_arguments(kind, size, message):
-    with pytest.raises(ValueError, match=message):
-        generate_texture(kind, size)
 
 
 # ------------------------------------------------------------------ the grid
@@ -255,7 +183,7 @@ def test_directions_meet_without_losing_contrast(bundled):
 
 
 @pytest.mark.parametrize("kind", TEXTURE_KINDS)
-def test_the_solve_matches_a_direct_sparse_solve(kind):
+def test_the_solve_matches_a_direct_sparse_solve(kind, generate_texture):
     target = smooth_target((90, 140))
     canvas = tiled_canvas(generate_texture(kind, 64), target.shape)
     reference = exact_beta(target, canvas.log_h)
@@ -269,7 +197,7 @@ def test_the_solve_matches_a_direct_sparse_solve(kind):
 def test_the_solve_solves_lu_et_al_system(bundled):
     target = smooth_target((80, 120), seed=3)
     canvas = pencil_canvas(
-        stroke_field(target, texture_direction="follow", texture_angle=30.0)._replace(
+        stroke_field(on_grid(target), texture_direction="follow", texture_angle=30.0)._replace(
             angle=np.linspace(0, 180, 120, dtype=np.float32)[None, :].repeat(80, 0)
         ),
         bundled["tooth"],
@@ -283,7 +211,7 @@ def test_the_solve_solves_lu_et_al_system(bundled):
         assert residual < 3 * rtol
 
 
-def test_smoothness_enters_the_system():
+def test_smoothness_enters_the_system(generate_texture):
     target = smooth_target((60, 70), seed=5)
     tile = generate_texture("grain", 32)
     for smoothness in (0.05, 1.0):
@@ -293,7 +221,7 @@ def test_smoothness_enters_the_system():
         assert np.abs(beta - reference).max() < 1e-4 * np.abs(reference).max()
 
 
-def test_blocks_agree_with_one_global_solve(monkeypatch):
+def test_blocks_agree_with_one_global_solve(monkeypatch, generate_texture):
     target = smooth_target((300, 420), seed=7)
     canvas = tiled_canvas(generate_texture("crosshatch", 96), target.shape)
     reference = exact_beta(target, canvas.log_h)
@@ -316,7 +244,7 @@ def test_the_coarse_preconditioner_saves_iterations(bundled):
 
 
 @pytest.mark.parametrize("shape", [(1, 30), (5, 7), (12, 40)])
-def test_tiny_grids_match_a_direct_solve(shape):
+def test_tiny_grids_match_a_direct_solve(shape, generate_texture):
     target = smooth_target(shape, seed=1)
     canvas = tiled_canvas(generate_texture("grain", 16), shape)
     beta, _ = solve_exponent(target, canvas, rtol=1e-6, max_iter=1000)
@@ -352,7 +280,7 @@ def test_no_texture_or_no_strength_is_identity(bundled):
 
 def test_where_the_picture_is_its_grid_it_is_lu_et_al_h_to_the_beta_on_the_tone(bundled):
     target = smooth_target((683, 1024), seed=2)
-    field = stroke_field(target, texture_direction="follow", texture_angle=45.0)
+    field = stroke_field(on_grid(target), texture_direction="follow", texture_angle=45.0)
     field = field._replace(calm=np.zeros_like(field.calm))
     canvas = pencil_canvas(field, bundled["hatching"], smoothness=LAMBDA)
     result = textured_lightness(target, canvas, field)
@@ -372,7 +300,7 @@ def test_where_the_picture_is_its_grid_it_is_lu_et_al_h_to_the_beta_on_the_tone(
 @pytest.mark.parametrize("kind", TEXTURE_KINDS)
 def test_every_bundled_texture_has_the_contrast_of_graphite(bundled, kind):
     for tone, graphite in GRAPHITE.items():
-        std = local_std(flat(tone, tile=bundled[kind]))
+        std = local_std(flat(tone, SMALL, bundled[kind]))
         assert std == pytest.approx(graphite, rel=0.2), tone
 
 
@@ -386,7 +314,7 @@ def test_the_texture_is_a_fraction_of_the_picture_not_of_the_pixel(bundled):
 
 @pytest.mark.parametrize("tone", [0.3, 0.6, 0.9])
 def test_flat_tones_keep_their_level(bundled, tone):
-    result = flat(tone)
+    result = flat(tone, SMALL, bundled["hatching"])
     assert np.abs(block_means(result) - tone).max() < 0.03
     assert result.std() > 0.004  # and they do get grain
 
@@ -401,8 +329,9 @@ def test_block_averages_keep_the_tone_of_a_photo(bundled, kind):
     assert np.abs(result - target).mean() > 0.006  # and it does add grain
 
 
-def test_strength_scales_the_contrast_and_keeps_the_tone():
-    weak, calibrated, strong = (flat(0.6, texture_strength=s) for s in (0.5, 1.0, 2.0))
+def test_strength_scales_the_contrast_and_keeps_the_tone(bundled):
+    tile = bundled["hatching"]
+    weak, calibrated, strong = (flat(0.6, SMALL, tile, texture_strength=s) for s in (0.5, 1.0, 2.0))
     assert local_std(weak) == pytest.approx(0.5 * local_std(calibrated), rel=0.15)
     assert local_std(strong) == pytest.approx(2.0 * local_std(calibrated), rel=0.15)
     for result in (weak, strong):
@@ -422,7 +351,7 @@ def test_smooth_mid_and_dark_areas_of_a_photo_get_less_texture(bundled):
     assert local_std(result[background]) > 0.2 * local_std(alone[background])  # not off
 
 
-def test_strokes_follow_the_photo():
+def test_strokes_follow_the_photo(generate_texture):
     """Vertical bars: with "follow" the strokes turn vertical, with "fixed" they stay."""
     photo = np.zeros((683, 1024), np.float32)
     photo[:, ::24] = 1.0
@@ -447,7 +376,7 @@ def test_extreme_targets(bundled):
     assert result[24:, :60].max() < 0.01  # and black black
 
 
-def test_a_user_texture_with_white_pixels():
+def test_a_user_texture_with_white_pixels(generate_texture):
     tile = generate_texture("grain", 32)
     tile[::4, ::4] = 1.0  # ln H = 0 there
     result = drawn(smooth_target((70, 90), seed=2), tile)
@@ -482,7 +411,7 @@ def test_deterministic(monkeypatch, bundled):
     assert np.array_equal(drawn(target, bundled["hatching"]), drawn(target, bundled["hatching"]))
 
 
-def test_concurrent_calls_agree():
+def test_concurrent_calls_agree(generate_texture):
     target = smooth_target((120, 160), seed=9)
     tiles = [generate_texture(kind, 48) for kind in TEXTURE_KINDS]
     alone = [drawn(target, tile) for tile in tiles]
@@ -510,7 +439,7 @@ def test_rejects_colour_input(bundled):
 
 
 @pytest.mark.parametrize("angle", [45.0, 67.5, 150.0])
-def test_a_small_tile_is_laid_over_a_large_grid_everywhere(angle):
+def test_a_small_tile_is_laid_over_a_large_grid_everywhere(angle, generate_texture):
     """Each texel coordinate is reduced to the tile before the bicubic lookup:
     OpenCV wraps only nearby ones correctly, and far ones came out constant."""
     tile = generate_texture("tooth", 64)

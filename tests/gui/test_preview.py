@@ -7,7 +7,6 @@ from skimage import data
 
 from pencilstudio.core.params import Params
 from pencilstudio.core.pipeline import Pipeline, Sources
-from pencilstudio.core.texture import generate_texture
 from pencilstudio.gui import preview
 
 
@@ -54,7 +53,7 @@ def local_std(image, n=9):
 
 
 @pytest.mark.parametrize("scale", [0.5, 0.25])
-def test_preview_is_close_to_the_downscaled_full_render(scale):
+def test_preview_is_close_to_the_downscaled_full_render(scale, generate_texture):
     image = data.astronaut().astype(np.float32) / 255  # 512 x 512
     texture = generate_texture("hatching")
     params = Params(neighborhood=9)
@@ -72,7 +71,7 @@ def test_preview_is_close_to_the_downscaled_full_render(scale):
     assert error(scaled, "drawing") < 0.035
 
 
-def test_a_large_photo_at_fit_shows_its_texture_as_it_will_look_at_that_size():
+def test_a_large_photo_at_fit_shows_its_texture_as_it_will_look_at_that_size(generate_texture):
     """The preview of a 2.8 MP photo at a 1024 px canvas has the texture of the
     full-size drawing shrunk to that size (issue 13, item 11)."""
     flat = np.full((1365, 2048, 3), 0.25, np.float32)  # T_L* about 0.5

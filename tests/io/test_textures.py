@@ -1,45 +1,18 @@
-import importlib.util
 import os
 
 import numpy as np
 import pytest
 from PIL import Image
 
-from pencilstudio.core.texture import TEXTURE_FLOOR, TEXTURE_KINDS, generate_texture
+from pencilstudio.core.texture import TEXTURE_FLOOR, TEXTURE_KINDS
 from pencilstudio.errors import PencilError
 from pencilstudio.io.textures import bundled_textures, load_texture
-from pencilstudio.paths import resources_dir
-
-
-def generator_script():
-    path = resources_dir() / "textures" / "generate.py"
-    spec = importlib.util.spec_from_file_location("generate_textures", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def test_every_kind_is_bundled():
     bundled = bundled_textures()
     assert set(TEXTURE_KINDS) <= set(bundled)
     assert all(path.is_file() and path.suffix == ".png" for path in bundled.values())
-
-
-@pytest.mark.parametrize("kind", TEXTURE_KINDS)
-def test_shipped_png_is_the_generator_output_in_8_bits(kind):
-    with Image.open(bundled_textures()[kind]) as image:
-        assert image.mode == "L" and image.size == (512, 512)
-        shipped = np.asarray(image)
-    expected = np.round(generate_texture(kind) * 255.0).astype(np.uint8)
-    assert np.array_equal(shipped, expected)
-
-
-def test_generator_script_reproduces_the_files(tmp_path):
-    script = generator_script()
-    for kind in TEXTURE_KINDS:
-        written = script.write(kind, tmp_path)
-        assert written.read_bytes() == bundled_textures()[kind].read_bytes()
-    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(f"{k}.png" for k in TEXTURE_KINDS)
 
 
 @pytest.mark.parametrize("spec", ["none", "None", "NONE", " none "])

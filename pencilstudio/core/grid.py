@@ -1,0 +1,413 @@
+"""The texture grid, and resampling between the picture and smaller grids.
+
+The texture, the stroke field and the saliency are worked out on grids far
+smaller than a photo (:func:`texture_grid`); the picture's pixels reach them and
+they come back to the picture through the resampling here. Two kinds:
+
+- :func:`resample`: a whole array to another size (OpenCV), for arrays already
+  at a grid's scale.
+- Between the picture's own pixels and a grid, resampling that computes any part
+  of its result and gives a pixel the same bits whichever part it was computed
+  in, so that a region of a drawing is the same crop of the whole drawing
+  (:mod:`pencilstudio.core.pipeline`): :class:`Shrink` area-averages a picture
+  read in bands of rows onto a grid, as ``cv2.resize(INTER_AREA)`` of the whole
+  picture does; :func:`shrink_box`, :func:`linear_box` and :func:`cubic_box`
+  compute a box of an area average, a bilinear and a bicubic interpolation.
+
+Exactness: OpenCV's area average (its own code, not Intel's IPP) is reproduced
+operation for operation: weights from its ``computeResizeAreaTab``, float32 sums
+in its order. ``cv2.resize(INTER_LINEAR)`` of float images runs IPP's resize,
+whose rows are ``a + (b - a) t`` with one rounding (a fused multiply-add, as
+``cv2.accumulateProduct`` computes it), horizontal pass first, coordinates in
+double: reproduced the same way. IPP's bicubic resize cannot be reproduced (its
+weights are its own, and it offers no part of its result); :func:`cubic_box`
+uses the same kernel (Keys', a = -0.75) with weights rounded from double and
+plain float32 sums: within 5e-7 of IPP's on values near 1.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from typing import NamedTuple
+
+import cv2
+import numpy as np
+
+#: Long side of the texture grid, px. A texture tile is laid over the picture at
+#: its own scale on a grid this size, so its strokes are a fixed fraction of the
+#: picture: a 512 px tile spans half the long side, at 0.25 MP as at 12 MP.
+REFERENCE = 1024
+#: Pictures whose long side is under REFERENCE * MIN_SCALE see the texture at
+#: MIN_SCALE picture pixels per texel (their grid is larger than the picture):
+#: strokes keep at least this fraction of their drawn width in pixels.
+MIN_SCALE = 0.58
+
+#: OpenCV's bicubic kernel parameter (Keys' a)
+_CUBIC_A = -0.75
+
+
+class Region(NamedTuple):
+    """Where a crop lies in a picture: rows ``y0 .. y1 - 1`` and columns
+    ``x0 .. x1 - 1`` of a ``height`` x ``width`` picture."""
+
+    y0: int
+    y1: int
+    x0: int
+    x1: int
+    height: int
+    width: int
+
+    @classmethod
+    def whole(cls, shape: tuple[int, ...]) -> Region:
+        """The whole of a picture of ``shape`` (h, w, ...)."""
+        return cls(0, int(shape[0]), 0, int(shape[1]), int(shape[0]), int(shape[1]))
+
+    @property
+    def box(self) -> tuple[int, int, int, int]:
+        """(y0, y1, x0, x1)."""
+        return self.y0, self.y1, self.x0, self.x1
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """The picture's (height, width)."""
+        return self.height, self.width
+
+
+def texture_grid(shape: tuple[int, ...]) -> tuple[int, int]:
+    """(gh, gw) of the texture grid of a picture of ``shape`` (h, w, ...).
+
+    The picture's long side becomes :data:`REFERENCE`; pictures smaller than
+    ``REFERENCE * MIN_SCALE`` get a grid ``1 / MIN_SCALE`` times their size.
+
+    Examples
+    --------
+    >>> texture_grid((2829, 4243)), texture_grid((400, 600)), texture_grid((100, 50))
+    ((683, 1024), (683, 1024), (172, 86))
+    """
+    h, w = int(shape[0]), int(shape[1])
+    scale = max(max(h, w) / REFERENCE, MIN_SCALE)  # picture pixels per grid pixel
+    return max(1, round(h / scale)), max(1, round(w / scale))
+
+
+def resample(image: np.ndarray, shape: tuple[int, int], *, sharp: bool = False) -> np.ndarray:
+    """``image`` at ``shape`` (h, w): area-averaged when shrinking; when growing,
+    bilinear, or bicubic if ``sharp`` (grown and shrunk back, it blurs less)."""
+    h, w = image.shape[:2]
+    if (h, w) == tuple(shape):
+        return image
+    if shape[0] * shape[1] < h * w:
+        interpolation = cv2.INTER_AREA
+    else:
+        interpolation = cv2.INTER_CUBIC if sharp else cv2.INTER_LINEAR
+    return cv2.resize(image, (shape[1], shape[0]), interpolation=interpolation)
+
+
+# --------------------------------------------------------------------------- area
+
+
+def _is_area(source: tuple[int, int], grid: tuple[int, int]) -> bool:
+    """Whether :func:`resample` area-averages ``source`` onto ``grid`` (else it
+    interpolates, which OpenCV also does for INTER_AREA when a side grows)."""
+    (h, w), (gh, gw) = source, grid
+    return gh * gw < h * w and gh <= h and gw <= w
+
+
+def _integral(scale: float) -> bool:
+    """OpenCV's test for an area average over whole cells (its fast path)."""
+    return abs(scale - round(scale)) < np.finfo(np.float64).eps
+
+
+@functools.lru_cache(maxsize=32)
+def _area_taps(size: int, dsize: int) -> tuple[np.ndarray, np.ndarray]:
+    """OpenCV's area-average table along one axis, ``size`` -> ``dsize``.
+
+    Returns ``(index, weight)``, both (taps, dsize): output ``d`` sums
+    ``in[index[k, d]] * weight[k, d]`` for k = 0, 1, ... in order; unused taps
+    have weight 0 (adding ``0 * x`` leaves a float sum as it is).
+    """
+    scale = 1.0 / (dsize / size)  # as OpenCV: 1 / inv_scale
+    taps: list[list[tuple[int, np.float32]]] = []
+    for d in range(dsize):
+        start = d * scale
+        end = start + scale
+        cell = min(scale, size - start)
+        first, last = math.ceil(start), math.floor(end)
+        last = min(last, size - 1)
+        first = min(first, last)
+        row = []
+        if first - start > 1e-3:
+            row.append((first - 1, np.float32((first - start) / cell)))
+        row.extend((s, np.float32(1.0 / cell)) for s in range(first, last))
+        if end - last > 1e-3:
+            row.append((last, np.float32(min(min(end - last, 1.0), cell) / cell)))
+        taps.append(row)
+    n = max(len(row) for row in taps)
+    index = np.zeros((n, dsize), np.intp)
+    weight = np.zeros((n, dsize), np.float32)
+    for d, row in enumerate(taps):
+        for k, (s, a) in enumerate(row):
+            index[k, d], weight[k, d] = s, a
+        index[len(row) :, d] = row[-1][0]  # (weight 0)
+    index.flags.writeable = weight.flags.writeable = False
+    return index, weight
+
+
+def _area_rows(
+    image: np.ndarray, index: np.ndarray, weight: np.ndarray, offset: int = 0
+) -> np.ndarray:
+    """The area sums along axis 0: ``sum_k image[index[k] - offset] * weight[k]``
+    in OpenCV's order (its first term is a product, not ``0 + product``)."""
+    shape = (-1,) + (1,) * (image.ndim - 1)
+    out = image[index[0] - offset] * weight[0].reshape(shape)
+    for k in range(1, index.shape[0]):
+        out += image[index[k] - offset] * weight[k].reshape(shape)
+    return out
+
+
+def _area_columns(image: np.ndarray, index: np.ndarray, weight: np.ndarray, offset: int = 0):
+    """The area sums along axis 1, as OpenCV's horizontal pass: ``0 + ...`` in order."""
+    shape = (-1,) + (1,) * (image.ndim - 2)
+    out = np.zeros((image.shape[0], index.shape[1], *image.shape[2:]), np.float32)
+    for k in range(index.shape[0]):
+        out += np.take(image, index[k] - offset, axis=1) * weight[k].reshape(shape)
+    return out
+
+
+def shrink_box(
+    crop: np.ndarray,
+    origin: tuple[int, int],
+    source: tuple[int, int],
+    grid: tuple[int, int],
+    box: tuple[int, int, int, int],
+) -> np.ndarray:
+    """A box of the area average of a picture onto a grid (OpenCV's INTER_AREA
+    where neither scale is a whole number; see :class:`Shrink` for those).
+
+    Parameters
+    ----------
+    crop : (h, w[, c]) float32 ndarray
+        The part of the picture at ``origin`` (y, x) holding every pixel the
+        box's cells touch.
+    origin : (int, int)
+    source : (H, W)
+        The picture's size.
+    grid : (gh, gw)
+        The grid's size.
+    box : (y0, y1, x0, x1)
+        On the grid.
+
+    Returns
+    -------
+    (y1 - y0, x1 - x0[, c]) float32 ndarray
+    """
+    y0, y1, x0, x1 = box
+    yi, yw = _area_taps(source[0], grid[0])
+    xi, xw = _area_taps(source[1], grid[1])
+    rows = _area_columns(crop, xi[:, x0:x1], xw[:, x0:x1], origin[1])
+    return _area_rows(rows, yi[:, y0:y1], yw[:, y0:y1], origin[0])
+
+
+class Shrink:
+    """A picture area-averaged onto a grid, from bands of its rows: the same
+    bits as :func:`resample` (``cv2.resize``) of the whole picture.
+
+    Parameters
+    ----------
+    source : (H, W)
+        The picture's size.
+    grid : (gh, gw)
+        The grid's size.
+    area : bool
+        Average as ``cv2.resize(INTER_AREA)`` even where the grid grows a side
+        (OpenCV's own interpolation then), instead of :func:`resample`'s choice.
+
+    Notes
+    -----
+    OpenCV averages over whole cells when both scales are whole numbers (its
+    fast path): whole rows of cells are resized as they come. Otherwise each
+    band's rows are averaged across (OpenCV itself when the across-scale is not
+    a whole number, this module's copy of it when it is), and the rows are
+    averaged down at the end, at the grid's width. A picture the grid does not
+    shrink (it grows it on a side) is kept whole and resized at the end; such
+    pictures are smaller than a grid.
+    """
+
+    def __init__(
+        self, source: tuple[int, int], grid: tuple[int, int], *, area: bool = False
+    ) -> None:
+        self.source, self.grid = (int(source[0]), int(source[1])), (int(grid[0]), int(grid[1]))
+        h, w = self.source
+        gh, gw = self.grid
+        self._area = area
+        grows = gh > h or gw > w
+        self._whole = grows if area else not _is_area(self.source, self.grid)
+        sy, sx = 1.0 / (gh / h), 1.0 / (gw / w)
+        self._cells = not self._whole and _integral(sx) and _integral(sy)
+        self._cell = (round(sy), round(sx))
+        self._by_opencv = not _integral(sx)  # OpenCV's own generic pass across
+        self._parts: list[np.ndarray] = []
+        self._pending: np.ndarray | None = None  # rows of a cell row not yet complete
+        self._next = 0
+
+    def add(self, rows: np.ndarray) -> None:
+        """The next full-width rows of the picture (in order, top to bottom)."""
+        if rows.shape[1] != self.source[1]:
+            raise ValueError(f"rows of width {rows.shape[1]}, not {self.source[1]}")
+        self._next += rows.shape[0]
+        if self._whole:
+            self._parts.append(np.array(rows, np.float32))
+        elif self._cells:
+            if self._pending is not None:
+                rows = np.concatenate([self._pending, rows])
+            whole = rows.shape[0] // self._cell[0] * self._cell[0]
+            self._pending = rows[whole:].copy() if whole < rows.shape[0] else None
+            if whole:
+                size = (self.grid[1], whole // self._cell[0])
+                self._parts.append(cv2.resize(rows[:whole], size, interpolation=cv2.INTER_AREA))
+        elif self._by_opencv:
+            size = (self.grid[1], rows.shape[0])
+            self._parts.append(cv2.resize(rows, size, interpolation=cv2.INTER_AREA))
+        else:
+            xi, xw = _area_taps(self.source[1], self.grid[1])
+            self._parts.append(_area_columns(rows, xi, xw))
+
+    def result(self) -> np.ndarray:
+        """The grid; every row must have been added."""
+        if self._next != self.source[0]:
+            raise ValueError(f"{self._next} rows of {self.source[0]} were added")
+        parts = np.concatenate(self._parts) if len(self._parts) > 1 else self._parts[0]
+        if self._whole:
+            if self._area:
+                return cv2.resize(parts, self.grid[::-1], interpolation=cv2.INTER_AREA)
+            return resample(parts, self.grid)
+        if self._cells:
+            return parts
+        yi, yw = _area_taps(self.source[0], self.grid[0])
+        return _area_rows(parts, yi, yw)
+
+
+def shrink(image: np.ndarray, grid: tuple[int, int], *, band: int = 256) -> np.ndarray:
+    """:class:`Shrink` of a whole array, in bands of ``band`` rows (for tests)."""
+    s = Shrink(image.shape[:2], grid)
+    for y in range(0, image.shape[0], band):
+        s.add(image[y : y + band])
+    return s.result()
+
+
+# --------------------------------------------------------------------------- growing
+
+
+def _lerp_taps(start: int, stop: int, dsize: int, size: int):
+    """IPP's bilinear taps along one axis: output ``d`` in [start, stop) of
+    ``dsize`` reads ``in[i0]`` and ``in[i1]`` with weight ``t`` (float32) on the
+    second; coordinates in double, the border replicated."""
+    x = (np.arange(start, stop, dtype=np.float64) + 0.5) * (size / dsize) - 0.5
+    x0 = np.floor(x)
+    t = (x - x0).astype(np.float32)
+    x0 = x0.astype(np.intp)
+    return np.clip(x0, 0, size - 1), np.clip(x0 + 1, 0, size - 1), t
+
+
+def _fused_lerp(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """``a + (b - a) t`` rounded once (in place over ``a``); ``t`` of a's shape."""
+    d = np.subtract(b, a)
+    cv2.accumulateProduct(d, t, a)
+    return a
+
+
+def linear_box(
+    crop: np.ndarray,
+    origin: tuple[int, int],
+    source: tuple[int, int],
+    shape: tuple[int, int],
+    box: tuple[int, int, int, int],
+) -> np.ndarray:
+    """A box of the bilinear interpolation of a small array to ``shape``, as
+    ``cv2.resize(INTER_LINEAR)`` of the whole array computes it.
+
+    Parameters
+    ----------
+    crop : (h, w) float32 ndarray
+        The part of the small array at ``origin`` (y, x) holding every pixel the
+        box reads (taps beyond it read its edge: those results are wrong).
+    origin : (int, int)
+    source : (sh, sw)
+        The small array's size.
+    shape : (H, W)
+        The size it is interpolated to.
+    box : (y0, y1, x0, x1)
+        On ``shape``.
+
+    Returns
+    -------
+    (y1 - y0, x1 - x0) float32 ndarray
+    """
+    y0, y1, x0, x1 = box
+    oy, ox = origin
+    i0, i1, tx = _lerp_taps(x0, x1, shape[1], source[1])
+    j0, j1, ty = _lerp_taps(y0, y1, shape[0], source[0])
+    h, w = crop.shape[:2]
+    i0, i1 = np.clip(i0 - ox, 0, w - 1), np.clip(i1 - ox, 0, w - 1)
+    j0, j1 = np.clip(j0 - oy, 0, h - 1), np.clip(j1 - oy, 0, h - 1)
+    first, last = int(j0.min()), int(j1.max()) + 1
+    rows = np.ascontiguousarray(crop[first:last], np.float32)
+    a, b = np.take(rows, i0, axis=1), np.take(rows, i1, axis=1)
+    across = _fused_lerp(a, b, np.tile(tx, (last - first, 1)))
+    down = np.repeat(ty[:, None], x1 - x0, axis=1)
+    return _fused_lerp(across[j0 - first], across[j1 - first], down)
+
+
+def _cubic_weights(t: np.ndarray) -> np.ndarray:
+    """Bicubic weights (4, n) of the taps at -1, 0, 1, 2 for fractions ``t``: Keys'
+    kernel (a = -0.75, OpenCV's) in double at each tap's distance, in float32."""
+    a = _CUBIC_A
+    d = np.abs(t.astype(np.float64)[None, :] - np.arange(-1, 3)[:, None])
+    near = ((a + 2) * d - (a + 3)) * d * d + 1
+    far = ((a * d - 5 * a) * d + 8 * a) * d - 4 * a
+    return np.where(d < 1, near, far).astype(np.float32)
+
+
+def _cubic_taps(start: int, stop: int, dsize: int, size: int):
+    """Bicubic taps along one axis: indices (4, n) (border replicated) and
+    float32 weights (4, n) of outputs [start, stop) of ``dsize``."""
+    x = (np.arange(start, stop, dtype=np.float64) + 0.5) * (size / dsize) - 0.5
+    x0 = np.floor(x)
+    t = (x - x0).astype(np.float32)
+    x0 = x0.astype(np.intp)
+    index = np.clip(x0[None, :] + np.arange(-1, 3)[:, None], 0, size - 1)
+    return index, _cubic_weights(t)
+
+
+def cubic_box(
+    image: np.ndarray, shape: tuple[int, int], box: tuple[int, int, int, int]
+) -> np.ndarray:
+    """A box of a small array grown to ``shape`` by bicubic interpolation.
+
+    Separable: across (``sum_k in[x_k] w_k``, float32 sums in tap order), then
+    down the same way; any box of the result has the bits of the same crop of
+    the whole (each pixel's arithmetic depends on its position only).
+
+    Parameters
+    ----------
+    image : (sh, sw) float32 ndarray
+    shape : (H, W)
+    box : (y0, y1, x0, x1)
+
+    Returns
+    -------
+    (y1 - y0, x1 - x0) float32 ndarray
+    """
+    y0, y1, x0, x1 = box
+    xi, xw = _cubic_taps(x0, x1, shape[1], image.shape[1])
+    yi, yw = _cubic_taps(y0, y1, shape[0], image.shape[0])
+    first, last = int(yi.min()), int(yi.max()) + 1
+    rows = image[first:last]
+    across = np.take(rows, xi[0], axis=1) * xw[0]
+    for k in (1, 2, 3):
+        across += np.take(rows, xi[k], axis=1) * xw[k]
+    yi = yi - first
+    out = across[yi[0]] * yw[0][:, None]
+    for k in (1, 2, 3):
+        out += across[yi[k]] * yw[k][:, None]
+    return out
