@@ -840,23 +840,27 @@ def _render(job: Job, progress, facts: dict) -> None:
 
     sources, params, objects = _inputs(job, facts)
     report = None if progress is None else lambda *stage: progress(job.input, *stage)
-    stack = None
-    if job.layers is None:
-        drawing = engine.render(sources, params, ("drawing",), progress=report)["drawing"]
+    stack = pixels = None
+    if job.layers is None:  # rendered in bands into the file's pixels: no float drawing
+        depth, quality = job.bit_depth, job.quality
+        pixels = engine.drawing_pixels(
+            job.output, sources, params, bit_depth=depth, quality=quality, progress=report
+        )
     else:
         stack = engine.layer_stack(sources, params, objects=objects, progress=report)
-        drawing = stack.drawing
     reads = [f.path for f in _read(job)] + [_texture_file(params.texture)]  # a project's too
     with _Staged(job, reads=[p for p in reads if p is not None]) as staged:
         try:
-            if stack is not None:
+            out = staged.path(job.output)
+            if stack is None:
+                pixels.save(out)
+            else:
                 from pencilstudio.io.layers import write_layers
 
                 target = staged.path(job.layers)
                 folder = f"{target}{os.sep}" if job.layers_folder else target
                 write_layers(folder, stack, bit_depth=job.bit_depth)
-            out = staged.path(job.output)
-            save_image(out, drawing, bit_depth=job.bit_depth, quality=job.quality)
+                save_image(out, stack.drawing, bit_depth=job.bit_depth, quality=job.quality)
         except PencilError as e:  # "cannot write .../.pencilstudio-*.tmp/d.png": say d.png
             raise PencilError(staged.unstaged(str(e))) from None
         staged.commit()
@@ -878,11 +882,11 @@ def _inputs(job: Job, facts: dict):
         facts["size"] = sources.image.shape[1::-1]
         return sources, project.params, project.objects
 
-    from pencilstudio.io.images import MAX_PIXELS, load_image, load_labels, load_mask
+    from pencilstudio.io.images import MAX_PIXELS, load_labels, load_mask, load_photo
 
     params = Params(**job.params, auto_mask=job.auto_mask)
     limit = MAX_PIXELS if job.max_pixels is None else job.max_pixels
-    image = load_image(job.input, max_pixels=limit)
+    image = load_photo(job.input, max_pixels=limit)
     shape = image.shape[:2]
     facts["size"] = shape[::-1]
     rho = foreground = labels = None

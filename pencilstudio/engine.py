@@ -5,8 +5,12 @@ exports and projects) and the benchmarks all render through these functions, so 
 drawing is made the same way whichever face asked for it::
 
     sources = sources_from(image, params.texture, objects=objects, paint=paint)
-    layers = render(sources, params, ("drawing",))         # one pipeline run
+    layers = render(sources, params, ("drawing",))         # the whole drawing
+    save_drawing("drawing.png", sources, params)           # into a file, in bands
     stack = layer_stack(sources, params, objects=objects)  # what a layered file holds
+
+    drawing = Drawing(sources, params, pipeline=pipeline)  # one state of a drawing:
+    drawing.region((y0, y1, x0, x1), ("drawing",))         # any box at full resolution
 
     sources = project_sources(project)                     # a .pencil file renders so
     project = project_from(photo, name, params, paint, objects)  # a document saves so
@@ -15,14 +19,15 @@ drawing is made the same way whichever face asked for it::
 from __future__ import annotations
 
 import uuid
-from collections.abc import Callable, Hashable, Mapping, Sequence
+from collections.abc import Callable, Hashable, Iterator, Mapping, Sequence
 
 import numpy as np
 
 from pencilstudio.core.objects import SceneObject, labels_from_masks
 from pencilstudio.core.params import Params
-from pencilstudio.core.pipeline import LAYERS, SOURCES, Pipeline, Sources
+from pencilstudio.core.pipeline import LAYERS, MEASURES, SOURCES, Pipeline, Sources, image_box
 from pencilstudio.errors import PencilError
+from pencilstudio.io.images import Pixels
 from pencilstudio.io.layers import LayerStack, object_masks
 from pencilstudio.io.project import Project, decode_photo
 from pencilstudio.io.textures import load_texture
@@ -50,8 +55,9 @@ def sources_from(
 
     Parameters
     ----------
-    image : (H, W, 3) float32 ndarray
-        The photograph in [0, 1] (``api.as_image`` converts other arrays).
+    image : (H, W, 3) float32 ndarray, or uint8 / uint16
+        The photograph in [0, 1] (``api.as_image`` converts other arrays), or as
+        decoded (``io.images.load_photo``), converted box by box.
     texture : str, (h, w) float32 ndarray or None
         A ``Params.texture`` spec (loaded with ``io.textures.load_texture``), or the tile.
     rho : (H, W) ndarray, optional
@@ -97,6 +103,106 @@ def sources_from(
     return Sources(image, texture, labels, paint, keys=keys)
 
 
+#: Pixels per band of rows a drawing is rendered in when it is rendered whole
+#: without a cache: the band's layers and intermediates are some twenty float
+#: planes of it at most (a 100 MP drawing's 1.2 GB ones never are).
+BAND_PIXELS = 1 << 21
+
+
+class Drawing:
+    """One state of a drawing, (sources, params): any box of it at full resolution.
+
+    The global stages (the texture grid's solve, the stroke field, the noise
+    estimate, the saliency) are computed once, by the first box asked for, and
+    shared by every box after; each box's local stages are computed over the box
+    and the margins they read (:meth:`Pipeline.run`'s ``region``). Every pixel
+    has the bits of the same pixel of the whole drawing, whichever box it came in.
+
+    Parameters
+    ----------
+    sources, params
+        What to draw.
+    pipeline : Pipeline, optional
+        The cache its global stages are also kept in (keyed by their stage keys,
+        so another Drawing of the same sources and parameters finds them); a
+        one-shot pipeline by default.
+
+    Examples
+    --------
+    The editor renders what the screen shows: a tile of a drawing, then another
+    of the same state (its globals are not computed again), cancellable between
+    stages; a new state is a new Drawing::
+
+        drawing = Drawing(sources, params, pipeline=full_size_pipe)
+        tile = drawing.region((512, 1024, 1024, 1536), ("drawing",), cancelled=stale)
+        for y0, y1, layers in drawing.bands(("drawing",)):  # an export
+            ...
+    """
+
+    def __init__(
+        self, sources: Sources, params: Params, *, pipeline: Pipeline | None = None
+    ) -> None:
+        self.sources, self.params = sources, params
+        self.pipeline = pipeline if pipeline is not None else Pipeline(cache_bytes=0)
+        self.shared: dict = {}  # stage key -> value of the global stages
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(H, W) of the drawing."""
+        return self.sources.image.shape[:2]
+
+    def region(
+        self,
+        box: tuple[int, int, int, int],
+        outputs: tuple[str, ...] = ("drawing",),
+        *,
+        cancelled: Callable[[], bool] | None = None,
+        progress: Callable[[str, int, int], None] | None = None,
+    ) -> dict[str, np.ndarray | None]:
+        """The named layers over ``box = (y0, y1, x0, x1)`` (measures whole).
+
+        Raises
+        ------
+        Cancelled
+            When ``cancelled()`` turns true between two stages.
+        """
+        return self.pipeline.run(
+            self.sources,
+            self.params,
+            outputs,
+            region=box,
+            shared=self.shared,
+            cancelled=cancelled,
+            progress=progress,
+        )
+
+    def bands(
+        self,
+        outputs: tuple[str, ...] = ("drawing",),
+        *,
+        rows: int | None = None,
+        cancelled: Callable[[], bool] | None = None,
+        progress: Callable[[str, int, int], None] | None = None,
+    ) -> Iterator[tuple[int, int, dict[str, np.ndarray | None]]]:
+        """The whole drawing in bands of rows, top to bottom: ``(y0, y1, layers)``.
+
+        ``rows`` per band (by default about BAND_PIXELS a band). ``progress``
+        hears the stages of the first band (which computes the global ones), then
+        ``("rows", done, total)`` after each band.
+        """
+        h, w = self.shape
+        rows = rows if rows is not None else max(16, BAND_PIXELS // max(1, w))
+        starts = range(0, h, rows)
+        for i, y0 in enumerate(starts):
+            y1 = min(h, y0 + rows)
+            band = self.region(
+                (y0, y1, 0, w), outputs, cancelled=cancelled, progress=progress if i == 0 else None
+            )
+            if progress is not None:
+                progress("rows", i + 1, len(starts))
+            yield y0, y1, band
+
+
 def render(
     sources: Sources,
     params: Params,
@@ -106,13 +212,69 @@ def render(
     cancelled: Callable[[], bool] | None = None,
     progress: Callable[[str, int, int], None] | None = None,
 ) -> dict[str, np.ndarray | None]:
-    """Render the named layers (``Pipeline.run``; ``rho`` is None when it is 1 everywhere).
+    """Render the named layers of the whole drawing (``rho`` is None when it is 1
+    everywhere).
 
-    ``pipeline`` is one whose cache to reuse (the editor's full-size pipe); by default
-    a one-shot pipeline frees each intermediate as soon as it has been used.
+    ``pipeline`` is one whose cache to reuse (the editor's full-size pipe): one run
+    over the whole picture. By default the drawing is rendered in bands of rows
+    (:meth:`Drawing.bands`) into the layers asked for, each band's intermediates
+    freed as it is done: the same bits, a band's memory.
     """
-    pipeline = pipeline if pipeline is not None else Pipeline(cache_bytes=0)
-    return pipeline.run(sources, params, outputs, cancelled=cancelled, progress=progress)
+    if pipeline is not None:
+        return pipeline.run(sources, params, outputs, cancelled=cancelled, progress=progress)
+    h, w = sources.image.shape[:2]
+    out: dict[str, np.ndarray | None] = {}
+    for y0, y1, band in Drawing(sources, params).bands(
+        outputs, cancelled=cancelled, progress=progress
+    ):
+        if (y0, y1) == (0, h):  # one band: the layers themselves
+            return band
+        for name, value in band.items():
+            if name in MEASURES or value is None:
+                out[name] = value
+                continue
+            if name not in out:
+                out[name] = np.empty((h, w, *value.shape[2:]), value.dtype)
+            out[name][y0:y1] = value
+    for value in out.values():
+        if isinstance(value, np.ndarray):
+            value.flags.writeable = False
+    return out
+
+
+def drawing_pixels(
+    path,
+    sources: Sources,
+    params: Params,
+    *,
+    bit_depth: int = 8,
+    quality: int = 95,
+    cancelled: Callable[[], bool] | None = None,
+    progress: Callable[[str, int, int], None] | None = None,
+) -> Pixels:
+    """The drawing P (Eq. 12) rendered in bands into the integer pixels of an image
+    file at ``path`` (checked first), not yet written: ``save()`` writes the file of
+    ``io.images.save_image(path, render(...)["drawing"])``, byte for byte, and the
+    drawing's floats are never whole.
+
+    Raises
+    ------
+    PencilError
+        For a path or settings the file cannot take (before anything is rendered),
+        as ``save_image``.
+    """
+    pixels = Pixels(path, (*sources.image.shape[:2], 3), bit_depth=bit_depth, quality=quality)
+    for y0, _, band in Drawing(sources, params).bands(
+        ("drawing",), cancelled=cancelled, progress=progress
+    ):
+        pixels.put(y0, band["drawing"])
+    return pixels
+
+
+def save_drawing(path, sources: Sources, params: Params, **settings) -> None:
+    """:func:`drawing_pixels`, written (``bit_depth``, ``quality``, ``cancelled``,
+    ``progress`` as there)."""
+    drawing_pixels(path, sources, params, **settings).save()
 
 
 def stack_masks(
@@ -141,9 +303,10 @@ def layer_stack(
     the drawing P (Eq. 12), T, C, D, rho, the photo and the object masks
     (:func:`stack_masks`)."""
     layers = render(sources, params, pipeline=pipeline, cancelled=cancelled, progress=progress)
+    h, w = sources.image.shape[:2]
     return LayerStack.from_arrays(
         layers,
-        photo=sources.image,
+        photo=image_box(sources.image, (0, h, 0, w)),
         gamma=params.gamma,
         masks=stack_masks(sources.labels, objects),
     )

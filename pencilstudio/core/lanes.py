@@ -6,10 +6,10 @@ last few of a run (its tail) one by one; for ``cv2.pow``, ``cv2.addWeighted`` an
 place in the run (a run is a whole contiguous array, rows merged). The functions
 here lay an image's rows out at a whole number of :data:`LANES` elements each
 (padded, and one row more for the last run's tail), so that every element is
-computed in full vectors, at an offset set by its column: a box of a drawing whose columns start at a multiple of
-LANES then has the bits of the same crop of the whole drawing
-(:mod:`pencilstudio.core.pipeline`). The other elementwise functions the method
-uses round the same wherever an element lies.
+computed in full vectors, at an offset set by its column: a box of a drawing
+whose columns start at a multiple of LANES then has the bits of the same crop of
+the whole drawing (:mod:`pencilstudio.core.pipeline`). The other elementwise
+functions the method uses round the same wherever an element lies.
 """
 
 from __future__ import annotations

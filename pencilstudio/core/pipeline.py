@@ -120,7 +120,7 @@ class Stage:
 # --------------------------------------------------------------------------- the stages
 
 
-def _image_box(image: np.ndarray, box: Box) -> np.ndarray:
+def image_box(image: np.ndarray, box: Box) -> np.ndarray:
     """A box of the photograph as float32 in [0, 1] (an integer photo converted
     here, at the edge: a 100 MP photo is 300 MB as decoded, 1.2 GB in floats)."""
     y0, y1, x0, x1 = box
@@ -709,7 +709,7 @@ class Pipeline:
         shape = sources.image.shape[:2]
 
         def arg(inp: str, b: Box):
-            return _image_box(sources.image, b) if inp == "image" else _crop(values[inp], b)
+            return image_box(sources.image, b) if inp == "image" else _crop(values[inp], b)
 
         if old is None:
             return stage.func(*[arg(i, (0, shape[0], 0, shape[1])) for i in stage.inputs], **kwargs)
@@ -832,7 +832,7 @@ def _local(stage: Stage, values: dict, boxes: Mapping[str, Box], reads, params, 
     grown = _grow(box, margin, shape) if margin else box
     read = reads[stage.name]
     if "image" in read and "image" not in values:  # the photo, in floats, over its box
-        values["image"] = _image_box(sources.image, boxes["image"])
+        values["image"] = image_box(sources.image, boxes["image"])
     args = []
     for inp in stage.inputs:
         if inp not in read:

@@ -51,6 +51,9 @@ _READABLE = "JPEG, PNG, TIFF, WebP or BMP"
 _TIFF_MAGIC = (b"II*\x00", b"MM\x00*")
 _PNG_END = b"IEND\xaeB`\x82"
 _CV2_MAX_PIXELS = 1 << 30  # OpenCV's CV_IO_MAX_IMAGE_PIXELS default
+#: The sRGB tag goes into a PNG's or JPEG's first bytes (after its header, or
+#: OpenCV's JFIF segment); tagging that much of a file tags the file.
+_TAG_WITHIN = 1 << 16
 # Pillow fails in many ways on a damaged file
 _DECODE_ERRORS = (OSError, SyntaxError, ValueError, EOFError, IndexError, TypeError, struct.error)
 
@@ -94,6 +97,41 @@ def load_image(path: str | os.PathLike, *, max_pixels: int = MAX_PIXELS) -> np.n
         corrupt or too large; the message names the file and the reason.
     """
     return _photo(_decode(Path(path), max_pixels))
+
+
+def load_photo(path: str | os.PathLike, *, max_pixels: int = MAX_PIXELS) -> np.ndarray:
+    """:func:`load_image`'s photograph, in the integers it was stored in where they
+    need nothing but scaling to be it.
+
+    An 8- or 16-bit RGB or grey file without alpha and without a colour profile to
+    convert comes as (H, W, 3) uint8 or uint16, whose ``value / 255`` (``/ 65535``)
+    is :func:`load_image`'s float, number for number; the engine converts it box
+    by box (a 100 MP photo is 300 MB as decoded, 1.2 GB in floats). Other photos
+    come as :func:`load_image` returns them.
+
+    Parameters
+    ----------
+    path : str or path-like
+    max_pixels : int
+
+    Returns
+    -------
+    (H, W, 3) uint8, uint16 or float32 ndarray
+
+    Raises
+    ------
+    PencilError
+        As :func:`load_image`.
+    """
+    raw = _decode(Path(path), max_pixels)
+    plain = raw.alpha is None and raw.mode in ("L", "RGB") and raw.colour.dtype.kind == "u"
+    if plain and raw.icc:  # a profile that converts (to_srgb of a pixel says so)
+        plain = icc.to_srgb(raw.colour[:1, :1], raw.mode, raw.icc) is None
+    if not plain:
+        return _photo(raw)
+    if raw.mode == "L":
+        return cv2.cvtColor(np.ascontiguousarray(raw.colour[..., 0]), cv2.COLOR_GRAY2RGB)
+    return np.ascontiguousarray(raw.colour)
 
 
 def decode_image(data: bytes, name: str, *, max_pixels: int = MAX_PIXELS) -> np.ndarray:
@@ -214,45 +252,99 @@ def save_image(
         For an unknown extension, a depth the format cannot hold, a missing
         folder, or a failed write; no partial file is left behind.
     """
-    path = Path(path)
-    ext = path.suffix.lower()
-    if path.is_dir():
-        raise PencilError(f"{path}: is a folder; give a file name to save to")
-    if ext not in SAVE_FORMATS:
-        known = ", ".join(SAVE_FORMATS)
-        what = f"'{path.suffix}' files" if path.suffix else "a file without extension"
-        raise PencilError(f"{path}: cannot save {what}; use one of {known}")
-    if bit_depth not in (8, 16):
-        raise PencilError(f"{path}: bit depth must be 8 or 16, not {bit_depth!r}")
-    if bit_depth not in SAVE_FORMATS[ext]:
-        raise PencilError(
-            f"{path}: JPEG holds only 8 bits per channel; save 16 bits as .png or .tif"
-        )
-    if isinstance(quality, bool) or not isinstance(quality, int) or not 1 <= quality <= 100:
-        raise PencilError(
-            f"{path}: JPEG quality must be a whole number from 1 to 100, not {quality!r}"
-        )
-    _check_folder(path)
-    pixels = _to_integers(image, bit_depth)
-    grey = pixels.ndim == 2
-    with atomic_file(path) as f:
-        if ext in (".tif", ".tiff"):
-            _write_tiff(f, pixels, grey)
-            return
-        params = [cv2.IMWRITE_JPEG_QUALITY, quality] if ext in (".jpg", ".jpeg") else []
-        ok, encoded = cv2.imencode(ext, pixels, params)
-        if not ok:
-            raise PencilError(f"{path}: the {ext[1:].upper()} encoder failed")
-        # tagged sRGB, so that colour-managed readers (Krita, GIMP) take the numbers as sRGB
-        tag = icc.tag_png if ext == ".png" else functools.partial(icc.tag_jpeg, grey=grey)
-        f.write(tag(encoded.tobytes()))
+    a = np.asarray(image)
+    if a.dtype.kind != "f":
+        raise TypeError(f"save_image takes float images in [0, 1], not {a.dtype}")
+    if a.ndim == 3 and a.shape[2] == 1:
+        a = a[..., 0]
+    if not (a.ndim == 2 or (a.ndim == 3 and a.shape[2] == 3)) or 0 in a.shape:
+        raise ValueError(f"save_image takes (H, W, 3) or (H, W) images, not {a.shape}")
+    pixels = Pixels(path, a.shape, bit_depth=bit_depth, quality=quality)
+    pixels.put(0, a)
+    pixels.save()
 
 
-def _write_tiff(f: BinaryIO, bgr: np.ndarray, grey: bool) -> None:
-    """A deflated, predicted TIFF in RGB order with the sRGB (or grey) profile."""
+class Pixels:
+    """An image file's integer pixels, filled band by band, then written atomically.
+
+    :func:`save_image` is ``Pixels(path, image.shape, ...)``, ``put(0, image)``,
+    ``save()``: a drawing rendered in bands of rows writes the same file without
+    its floats ever being whole (a 100 MP drawing: 300 MB of pixels, not 1.2 GB).
+
+    ``path``, ``bit_depth`` and ``quality`` are :func:`save_image`'s, checked here
+    (a PencilError before any pixel is made); ``shape`` is (H, W, 3) or (H, W).
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        shape: tuple[int, ...],
+        *,
+        bit_depth: int = 8,
+        quality: int = 95,
+    ) -> None:
+        path = Path(path)
+        ext = path.suffix.lower()
+        if path.is_dir():
+            raise PencilError(f"{path}: is a folder; give a file name to save to")
+        if ext not in SAVE_FORMATS:
+            known = ", ".join(SAVE_FORMATS)
+            what = f"'{path.suffix}' files" if path.suffix else "a file without extension"
+            raise PencilError(f"{path}: cannot save {what}; use one of {known}")
+        if bit_depth not in (8, 16):
+            raise PencilError(f"{path}: bit depth must be 8 or 16, not {bit_depth!r}")
+        if bit_depth not in SAVE_FORMATS[ext]:
+            raise PencilError(
+                f"{path}: JPEG holds only 8 bits per channel; save 16 bits as .png or .tif"
+            )
+        if isinstance(quality, bool) or not isinstance(quality, int) or not 1 <= quality <= 100:
+            raise PencilError(
+                f"{path}: JPEG quality must be a whole number from 1 to 100, not {quality!r}"
+            )
+        _check_folder(path)
+        self.path, self.bit_depth, self.quality = path, bit_depth, quality
+        self._tiff = ext in (".tif", ".tiff")
+        self.pixels = np.empty(tuple(shape), np.uint8 if bit_depth == 8 else np.uint16)
+
+    def put(self, y0: int, rows: np.ndarray) -> None:
+        """Rows ``y0 ..`` of the image, floats in [0, 1] (clipped, then rounded)."""
+        out = self.pixels[y0 : y0 + rows.shape[0]]
+        band = quantize(rows, self.bit_depth)
+        if band.ndim == 3 and not self._tiff:  # OpenCV's encoders take BGR
+            cv2.cvtColor(band, cv2.COLOR_RGB2BGR, dst=out)
+        else:
+            out[...] = band
+
+    def save(self, path: str | os.PathLike | None = None) -> None:
+        """Encode and write the file (atomically), at its path or at ``path`` (a
+        file of the same type: a staged copy of it)."""
+        path, pixels = (self.path if path is None else Path(path)), self.pixels
+        _check_folder(path)
+        grey = pixels.ndim == 2
+        with atomic_file(path) as f:
+            if self._tiff:
+                _write_tiff(f, pixels, grey)
+                return
+            ext = path.suffix.lower()
+            jpeg = ext in (".jpg", ".jpeg")
+            params = [cv2.IMWRITE_JPEG_QUALITY, self.quality] if jpeg else []
+            ok, encoded = cv2.imencode(ext, pixels, params)
+            if not ok:
+                raise PencilError(f"{path}: the {ext[1:].upper()} encoder failed")
+            # tagged sRGB, so that colour-managed readers (Krita, GIMP) take the numbers as
+            # sRGB: the tag goes into the file's first bytes, the rest is written as it
+            # is (not copied: a 100 MP drawing's PNG is a few hundred MB)
+            tag = icc.tag_png if ext == ".png" else functools.partial(icc.tag_jpeg, grey=grey)
+            data = encoded.reshape(-1)
+            head = min(data.size, _TAG_WITHIN)
+            f.write(tag(data[:head].tobytes()))
+            f.write(data[head:].data)
+
+
+def _write_tiff(f: BinaryIO, pixels: np.ndarray, grey: bool) -> None:
+    """A deflated, predicted TIFF of RGB (or grey) pixels with the sRGB (or grey) profile."""
     import tifffile
 
-    pixels = bgr if grey else cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
     tifffile.imwrite(
         f,
         pixels,
@@ -662,21 +754,6 @@ def quantize(image: np.ndarray, bit_depth: int) -> np.ndarray:
         return np.where(image, top, 0).astype(np.uint8 if bit_depth == 8 else np.uint16)
     a = np.ascontiguousarray(image, dtype=np.float32)
     return cv2.addWeighted(a, top, a, 0.0, 0.0, dtype=depth).reshape(a.shape)  # saturating
-
-
-def _to_integers(image: np.ndarray, bit_depth: int) -> np.ndarray:
-    """Float [0, 1] to rounded, clipped uint8/uint16, in OpenCV's BGR order."""
-    a = np.asarray(image)
-    if a.dtype.kind != "f":
-        raise TypeError(f"save_image takes float images in [0, 1], not {a.dtype}")
-    if a.ndim == 3 and a.shape[2] == 1:
-        a = a[..., 0]
-    if not (a.ndim == 2 or (a.ndim == 3 and a.shape[2] == 3)) or 0 in a.shape:
-        raise ValueError(f"save_image takes (H, W, 3) or (H, W) images, not {a.shape}")
-    out = quantize(a, bit_depth)
-    if out.ndim == 3:
-        out = cv2.cvtColor(out, cv2.COLOR_RGB2BGR)
-    return out
 
 
 def _check_folder(path: Path) -> None:

@@ -1,0 +1,251 @@
+"""A region of a drawing is the same crop of the whole drawing, bit for bit.
+
+Whatever the settings, the box and its place (the photo's borders, a pixel wide),
+and whether the global stages were computed for it or shared: the editor shows
+boxes, the command line writes bands, and both must be the whole drawing's pixels.
+"""
+
+import cv2
+import numpy as np
+import pytest
+from skimage import data
+
+from pencilstudio import engine
+from pencilstudio.core import grid, lanes, noise
+from pencilstudio.core.objects import SceneObject
+from pencilstudio.core.params import Params
+from pencilstudio.core.pipeline import LAYERS, STAGES, Cancelled, Pipeline
+
+GLOBAL = {s.name for s in STAGES if s.kind != "local"}
+
+
+def photo(size, *, grain=0.0, seed=0):
+    """Chelsea at ``size`` (w, h), float32, with film grain of ``grain`` levels."""
+    img = cv2.resize(data.chelsea(), size, interpolation=cv2.INTER_CUBIC).astype(np.float32)
+    if grain:
+        img += np.random.default_rng(seed).normal(0.0, grain, img.shape).astype(np.float32)
+    return np.clip(img / 255, 0, 1, out=img)
+
+
+def scene(shape):
+    """Two overlapping objects (the nearer inside the farther) and painted rho."""
+    h, w = shape
+    far = np.zeros(shape, bool)
+    far[h // 5 : 4 * h // 5, w // 4 : 3 * w // 4] = True
+    near = np.zeros(shape, bool)
+    near[2 * h // 5 : 3 * h // 5, 2 * w // 5 : 4 * w // 5] = True  # across far's edge
+    objects = [
+        SceneObject("cat", (200, 0, 0), True, far),
+        SceneObject("eye", (0, 200, 0), True, near),
+    ]
+    paint = np.zeros((h, w, 2), np.float32)
+    paint[: h // 4, w // 2 :] = (0.0, 1.0)
+    paint[3 * h // 4 :, : w // 3] = (1.0, 0.6)
+    return objects, paint
+
+
+def boxes(shape, rng, n=6):
+    """Random boxes, and the ones at the borders: the corners, a column a pixel
+    wide at the right edge, a row at the bottom, a tiny box."""
+    h, w = shape
+    out = [(0, 9, 0, 13), (h - 5, h, w - 70, w), (0, h, w - 1, w), (h - 1, h, 0, w), (3, 4, 5, 6)]
+    for _ in range(n):
+        y0, x0 = int(rng.integers(0, h)), int(rng.integers(0, w))
+        out.append((y0, int(rng.integers(y0 + 1, h + 1)), x0, int(rng.integers(x0 + 1, w + 1))))
+    return out
+
+
+def assert_regions_are_crops(sources, params, rng, n=6):
+    whole = Pipeline(cache_bytes=0).run(sources, params, (*LAYERS, "noise"))
+    drawing = engine.Drawing(sources, params)
+    for box in boxes(sources.image.shape[:2], rng, n):
+        part = drawing.region(box, LAYERS)
+        y0, y1, x0, x1 = box
+        for name in LAYERS:
+            if whole[name] is None:
+                assert part[name] is None, (box, name)
+                continue
+            expected = whole[name][y0:y1, x0:x1]
+            assert part[name].shape == expected.shape, (box, name)
+            assert np.array_equal(part[name], expected), (box, name)
+    return whole
+
+
+# 1700 x 1013: odd-sized (the gate's half size averages fractional cells), and over
+# 1.5 px per texel (the paper's tooth); 651 x 433: smaller than its texture grid
+CASES = [
+    ((1700, 1013), dict()),
+    ((1700, 1013), dict(texture="crosshatch", saturation="perceptual", neighborhood=7)),
+    ((1700, 1013), dict(texture="grain", saturation="grey", neighborhood_shape="round")),
+    ((1700, 1013), dict(texture="tooth", denoise=0.04, neighborhood=9, gamma=1.7)),
+    ((1701, 1014), dict(texture="none", denoise="auto", neighborhood_shape="round")),
+    ((1700, 1014), dict(texture_direction="fixed", kappa=0.3, texture_strength=1.6)),
+    ((651, 433), dict(texture="hatching", saturation="perceptual", denoise=0.03)),
+    ((651, 433), dict(texture="tooth", denoise="off", neighborhood=3)),
+]
+
+
+@pytest.mark.parametrize(("size", "settings"), CASES)
+def test_a_region_of_a_drawing_with_objects_and_paint_is_its_crop(size, settings):
+    noisy = settings.get("denoise") == "auto"
+    image = photo(size, grain=6.0 if noisy else 0.0)
+    params = Params(**settings)
+    objects, paint = scene(image.shape[:2])
+    sources = engine.sources_from(image, params.texture, objects=objects, paint=paint)
+    whole = assert_regions_are_crops(sources, params, np.random.default_rng(len(settings)))
+    assert whole["rho"].min() == 0.0  # the objects and the paint shaped rho
+    if noisy:
+        assert noise.noise_level(whole["noise"], denoise="auto") is not None  # the gate ran
+
+
+@pytest.mark.parametrize("size", [(1700, 1013), (480, 321)])
+def test_a_region_of_an_auto_masked_drawing_is_its_crop(size):
+    params = Params(auto_mask=True, saturation="perceptual", neighborhood_shape="round")
+    sources = engine.sources_from(photo(size), params.texture)
+    whole = assert_regions_are_crops(sources, params, np.random.default_rng(7), n=4)
+    assert whole["rho"].min() == 0.0  # the saliency found the cat
+
+
+def test_an_integer_photo_draws_as_its_floats():
+    """A photo as decoded (uint8, uint16) is converted box by box, to the floats
+    ``load_image`` would give."""
+    image8 = (photo((640, 480)) * 255).round().astype(np.uint8)
+    params = Params(texture="grain")
+    floats = engine.render(engine.sources_from(image8.astype(np.float32) / 255, "grain"), params)
+    for image, scale in ((image8, 255), (image8.astype(np.uint16) * 257, 65535)):
+        sources = engine.sources_from(image, params.texture)
+        assert np.array_equal(image.astype(np.float32) / scale, image8.astype(np.float32) / 255)
+        assert_regions_are_crops(sources, params, np.random.default_rng(2), n=3)
+        layers = engine.render(sources, params)
+        for name in LAYERS:
+            assert np.array_equal(layers[name], floats[name]) or layers[name] is floats[name]
+
+
+def test_the_global_stages_are_computed_once_for_all_regions():
+    sources = engine.sources_from(photo((900, 600)), "hatching")
+    pipeline = Pipeline(cache_bytes=0)
+    drawing = engine.Drawing(sources, Params(), pipeline=pipeline)
+    drawing.region((0, 50, 0, 50))
+    first = set(pipeline.last_computed)
+    assert {"strokes", "canvas", "exponent", "lightness_grid", "target_grid"} <= first
+    drawing.region((500, 600, 800, 900))
+    assert not set(pipeline.last_computed) & GLOBAL  # shared, not computed again
+    # a cache that holds them gives them to another Drawing of the same state
+    cached = Pipeline()
+    engine.Drawing(sources, Params(), pipeline=cached).region((0, 10, 0, 10))
+    engine.Drawing(sources, Params(), pipeline=cached).region((10, 20, 0, 10))
+    assert not set(cached.last_computed) & GLOBAL
+
+
+def test_a_region_is_cancelled_between_stages():
+    sources = engine.sources_from(photo((640, 480)), "hatching")
+    calls = []
+
+    def cancelled():
+        calls.append(1)
+        return len(calls) > 4
+
+    drawing = engine.Drawing(sources, Params())
+    with pytest.raises(Cancelled):
+        drawing.region((100, 200, 100, 200), cancelled=cancelled)
+    assert len(calls) == 5
+
+
+def test_a_region_outside_the_photo_is_refused():
+    drawing = engine.Drawing(engine.sources_from(photo((64, 48)), "none"), Params())
+    for box in [(0, 49, 0, 10), (5, 5, 0, 10), (-1, 4, 0, 4), (0, 4, 60, 70)]:
+        with pytest.raises(ValueError, match="not a box of the picture"):
+            drawing.region(box)
+
+
+@pytest.mark.parametrize("rows", [1, 7, 64, 1000])
+def test_bands_of_any_height_make_the_whole_drawing(rows):
+    sources = engine.sources_from(photo((700, 467)), "tooth")
+    params = Params(denoise=0.03)
+    whole = Pipeline(cache_bytes=0).run(sources, params, LAYERS)
+    drawing = engine.Drawing(sources, params)
+    covered = 0
+    for y0, y1, band in drawing.bands(LAYERS, rows=rows):
+        assert y0 == covered and y1 - y0 <= rows
+        covered = y1
+        for name in ("drawing", "tone", "outline_strength"):
+            assert np.array_equal(band[name], whole[name][y0:y1])
+    assert covered == 467
+
+
+def test_a_banded_render_is_the_whole_render(monkeypatch):
+    monkeypatch.setattr(engine, "BAND_PIXELS", 50_000)  # bands of 71 rows
+    sources = engine.sources_from(photo((701, 500)), "crosshatch")
+    params = Params(saturation="perceptual")
+    banded = engine.render(sources, params)
+    whole = Pipeline(cache_bytes=0).run(sources, params)
+    assert banded["rho"] is None and whole["rho"] is None
+    for name in ("drawing", "tone", "outline", "outline_strength"):
+        assert np.array_equal(banded[name], whole[name])
+        assert not banded[name].flags.writeable
+
+
+@pytest.mark.parametrize(
+    ("suffix", "depth"), [(".png", 8), (".png", 16), (".jpg", 8), (".tif", 16)]
+)
+def test_a_drawing_saved_in_bands_is_the_whole_drawing_saved(tmp_path, monkeypatch, suffix, depth):
+    from pencilstudio.io.images import save_image
+
+    monkeypatch.setattr(engine, "BAND_PIXELS", 40_000)
+    sources = engine.sources_from(photo((603, 401)), "grain")
+    banded, whole = tmp_path / f"banded{suffix}", tmp_path / f"whole{suffix}"
+    engine.save_drawing(banded, sources, Params(), bit_depth=depth)
+    drawing = Pipeline(cache_bytes=0).run(sources, Params(), ("drawing",))["drawing"]
+    save_image(whole, drawing, bit_depth=depth)
+    assert banded.read_bytes() == whole.read_bytes()
+
+
+# ------------------------------------------------------------------ the pieces
+
+
+def test_opencv_rounds_a_runs_tail_apart_and_lanes_does_not():
+    """cv2.pow computes a run's last values (fewer than a vector) apart, with other
+    roundings: three values alone are not what they are in a long run (the check
+    sees it); lanes.power's values do not depend on where they lie."""
+    rng = np.random.default_rng(1)
+    x = rng.uniform(0.001, 1.0, (300, 203)).astype(np.float32)
+    runs = cv2.pow(x, 1 / 3)
+    alone = np.concatenate([cv2.pow(x[i : i + 1, :3].copy(), 1 / 3) for i in range(300)])
+    assert not np.array_equal(alone, runs[:, :3])
+    whole = lanes.power(x, 1 / 3)
+    for x0, x1 in ((0, 201), (64, 203), (128, 130), (192, 195)):
+        assert np.array_equal(lanes.power(x[:, x0:x1], 1 / 3), whole[:, x0:x1])
+        assert np.array_equal(lanes.power(x[7:8, x0:x1], 1 / 3), whole[7:8, x0:x1])
+
+
+@pytest.mark.parametrize(
+    ("source", "size"),
+    [((400, 600), (200, 300)), ((1000, 3000), (333, 1000)), ((577, 801), (171, 250))],
+)
+def test_shrink_in_bands_is_opencvs_area_average(source, size):
+    image = np.random.default_rng(0).random((*source, 3), dtype=np.float32)
+    expected = cv2.resize(image, size[::-1], interpolation=cv2.INTER_AREA)
+    for band in (1, 13, source[0]):
+        assert np.array_equal(grid.shrink(image, size, band=band), expected)
+
+
+def test_linear_box_is_opencvs_bilinear_resize():
+    rng = np.random.default_rng(4)
+    small = rng.random((37, 53), dtype=np.float32)
+    expected = cv2.resize(small, (411, 300), interpolation=cv2.INTER_LINEAR)
+    assert np.array_equal(
+        grid.linear_box(small, (0, 0), small.shape, (300, 411), (0, 300, 0, 411)), expected
+    )
+    part = grid.linear_box(
+        small[5:20, 10:30], (5, 10), small.shape, (300, 411), (60, 140, 100, 210)
+    )
+    assert np.array_equal(part, expected[60:140, 100:210])
+
+
+def test_cubic_box_is_any_crop_of_the_whole_and_near_opencvs():
+    rng = np.random.default_rng(5)
+    small = (1 + 0.3 * rng.standard_normal((68, 102))).astype(np.float32)
+    whole = grid.cubic_box(small, (283, 424), (0, 283, 0, 424))
+    assert np.array_equal(grid.cubic_box(small, (283, 424), (17, 18, 400, 424)), whole[17:18, 400:])
+    opencv = cv2.resize(small, (424, 283), interpolation=cv2.INTER_CUBIC)
+    assert np.abs(whole - opencv).max() < 1e-6
