@@ -4,7 +4,7 @@ and over each side of every size the engine switches on.
 The thresholds: the texture's one-pass limit (:data:`texture.ONE_PASS` pixels) and
 its strips of :data:`texture.STRIP` rows, the picture pixels per texel at which the
 paper's tooth starts and is full (1.5 and 3: long sides of 1536 and 3072), the
-texture grid's long side (:data:`texture.REFERENCE`) and the size below which the
+texture grid's long side (:data:`grid.REFERENCE`) and the size below which the
 grid is larger than the picture (``REFERENCE * MIN_SCALE``), the noise estimate's
 8 px blocks, and OpenCV's reading of an array of one to four pixels in a column as
 a number. Most sizes run the texture stage alone (the only stage that pairs arrays
@@ -20,7 +20,8 @@ from pencilstudio.core import texture
 from pencilstudio.core.orientation import StrokeField
 from pencilstudio.core.params import Params
 from pencilstudio.core.pipeline import Pipeline, Sources
-from pencilstudio.core.texture import pencil_canvas, texture_grid, textured_lightness
+from pencilstudio.core.grid import texture_grid
+from pencilstudio.core.texture import pencil_canvas, textured_lightness
 from pencilstudio.io.textures import load_texture
 
 #: (height, width): tiny and degenerate photos
@@ -225,5 +226,5 @@ def test_strips_of_pointwise_stages_end_in_rows_of_any_size(shape, monkeypatch):
     strips = Pipeline(cache_bytes=0).run(sources, Params(saturation="perceptual"))
     assert whole["rho"] is None and strips["rho"] is None
     for name in ("drawing", "tone", "outline", "outline_strength"):
-        # (OpenCV's vector loops round the OKLab tone a float's last bit apart)
-        np.testing.assert_allclose(strips[name], whole[name], atol=1e-6, err_msg=name)
+        # the same bits: the OKLab tone's OpenCV functions run in whole vectors
+        np.testing.assert_array_equal(strips[name], whole[name], err_msg=name)
