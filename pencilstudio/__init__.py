@@ -7,12 +7,6 @@
 """
 
 from importlib import import_module
-from importlib.metadata import PackageNotFoundError, version
-
-try:
-    __version__ = version("pencilstudio")
-except PackageNotFoundError:  # a source checkout that was never installed
-    __version__ = "0.1.0"
 
 # imported on first use, so `pencilstudio --help` and the editor start quickly
 _EXPORTS = {
@@ -28,7 +22,18 @@ _EXPORTS = {
 def __getattr__(name):
     if name in _EXPORTS:
         return getattr(import_module(_EXPORTS[name]), name)
+    if name == "__version__":  # (importlib.metadata takes longer to import than a render)
+        return _version()
     raise AttributeError(f"module 'pencilstudio' has no attribute {name!r}")
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("pencilstudio")
+    except PackageNotFoundError:  # a source checkout that was never installed
+        return "0.1.0"
 
 
 __all__ = [*_EXPORTS, "__version__"]

@@ -36,11 +36,11 @@ import numpy as np
 
 #: Long side of the texture grid, px. A texture tile is laid over the picture at
 #: its own scale on a grid this size, so its strokes are a fixed fraction of the
-#: picture: a 512 px tile spans half the long side, at 0.25 MP as at 12 MP.
+#: picture: a 512 px tile spans half the long side, at 12 MP as at 4 MP.
 REFERENCE = 1024
-#: Pictures whose long side is under REFERENCE * MIN_SCALE see the texture at
-#: MIN_SCALE picture pixels per texel (their grid is larger than the picture):
-#: strokes keep at least this fraction of their drawn width in pixels.
+#: A picture smaller than REFERENCE is its own grid, and the tile is shrunk to the
+#: same fraction of it (:func:`tile_scale`), down to MIN_SCALE: strokes keep at
+#: least this fraction of their drawn width in pixels.
 MIN_SCALE = 0.58
 
 #: OpenCV's bicubic kernel parameter (Keys' a)
@@ -75,19 +75,35 @@ class Region(NamedTuple):
 
 
 def texture_grid(shape: tuple[int, ...]) -> tuple[int, int]:
-    """(gh, gw) of the texture grid of a picture of ``shape`` (h, w, ...).
-
-    The picture's long side becomes :data:`REFERENCE`; pictures smaller than
-    ``REFERENCE * MIN_SCALE`` get a grid ``1 / MIN_SCALE`` times their size.
+    """(gh, gw) of the texture grid of a picture of ``shape`` (h, w, ...): its long
+    side :data:`REFERENCE`, or the picture itself if it is smaller (its cost then
+    follows the picture's pixels), but at least 2 px a side (a solve needs
+    neighbours).
 
     Examples
     --------
-    >>> texture_grid((2829, 4243)), texture_grid((400, 600)), texture_grid((100, 50))
-    ((683, 1024), (683, 1024), (172, 86))
+    >>> texture_grid((2829, 4243)), texture_grid((4000, 3000)), texture_grid((400, 600))
+    ((683, 1024), (1024, 768), (400, 600))
+    >>> texture_grid((1, 1)), texture_grid((50, 10000))
+    ((2, 2), (5, 1024))
     """
     h, w = int(shape[0]), int(shape[1])
-    scale = max(max(h, w) / REFERENCE, MIN_SCALE)  # picture pixels per grid pixel
-    return max(1, round(h / scale)), max(1, round(w / scale))
+    scale = max(max(h, w) / REFERENCE, 1.0)  # picture pixels per grid pixel
+    return max(2, round(h / scale)), max(2, round(w / scale))
+
+
+def tile_scale(grid: tuple[int, ...]) -> float:
+    """Grid pixels per texel of a texture tile laid over a grid of ``grid`` (gh, gw):
+    1 on a grid of REFERENCE px, for which the tiles are drawn; a smaller
+    picture's grid (the picture) shrinks the tile to the same fraction of it,
+    but to MIN_SCALE at most.
+
+    Examples
+    --------
+    >>> tile_scale((683, 1024)), tile_scale((400, 600)), tile_scale((100, 50))
+    (1.0, 0.5859375, 0.58)
+    """
+    return max(max(int(grid[0]), int(grid[1])) / REFERENCE, MIN_SCALE)
 
 
 def resample(image: np.ndarray, shape: tuple[int, int], *, sharp: bool = False) -> np.ndarray:

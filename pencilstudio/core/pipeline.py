@@ -49,7 +49,7 @@ import cv2
 import numpy as np
 
 from pencilstudio.core import color, fusion, lanes, mask, noise, orientation, outline, texture, tone
-from pencilstudio.core.grid import Region, Shrink, texture_grid
+from pencilstudio.core.grid import Region, Shrink, texture_grid, tile_scale
 from pencilstudio.core.params import Params
 from pencilstudio.core.threads import budget as thread_budget
 
@@ -177,6 +177,12 @@ def _strokes(small, *, texture_direction, texture_angle):
     )
 
 
+def _canvas(field, tile, *, smoothness):
+    return texture.pencil_canvas(
+        field, tile, smoothness=smoothness, scale=tile_scale(field.angle.shape)
+    )
+
+
 def _saliency_active(params: Params, sources: Sources) -> bool:
     return params.auto_mask and sources.labels is None
 
@@ -236,13 +242,7 @@ STAGES: tuple[Stage, ...] = (
         ("texture_direction", "texture_angle"),
         kind="global",
     ),
-    Stage(
-        "canvas",
-        texture.pencil_canvas,
-        ("strokes", "source:texture"),
-        ("smoothness",),
-        kind="global",
-    ),
+    Stage("canvas", _canvas, ("strokes", "source:texture"), ("smoothness",), kind="global"),
     Stage("target_grid", _on_grid, ("lightness",), kind="reduce"),
     Stage(
         "exponent",

@@ -15,10 +15,11 @@ What this module adds to the method is how H is laid over the picture:
 
 - the tiles are seamless and calibrated to scanned graphite (the bundled ones are
   made by ``resources/textures/generate.py``);
-- they are laid over a *texture grid* whose long side is REFERENCE px whatever the
-  picture's size (:func:`~pencilstudio.core.grid.texture_grid`), so strokes are a
-  fixed fraction of the picture, in a preview as in a 12 MP render; lambda is
-  defined at that scale;
+- they are laid over a *texture grid* whose long side is REFERENCE px, or over a
+  smaller picture itself with the tile shrunk to match
+  (:func:`~pencilstudio.core.grid.texture_grid`), so strokes are a fixed fraction
+  of the picture, in a preview as in a 12 MP render; lambda is defined at the
+  REFERENCE grid's scale;
 - the tile is turned along the photo's stroke field, in sixteen directions blended
   without losing contrast (:func:`pencil_canvas`);
 - the solve runs on the grid (:func:`texture_exponent`), and its exponent is carried
@@ -95,6 +96,11 @@ DIRECTIONS = 16
 BLEND = 0.5
 #: Side of the blocks solved independently (and in parallel); see solve_exponent.
 BLOCK = 1024
+#: lambda of a tile shrunk for a small picture, as ``lambda scale^SHRUNK_LAMBDA``:
+#: 2 would smooth the same strokes the same, but the tile's averaging and its
+#: laying at the smaller scale soften them; at 1.75 the bundled textures keep
+#: their calibrated contrast at 0.25 MP (within 6 %, bench/texture_look.py).
+SHRUNK_LAMBDA = 1.75
 
 _THREADS = max(1, min(8, os.cpu_count() or 1))
 _LOCK = threading.Lock()  # guards the caches and _POOL: renders may run on several threads
@@ -197,6 +203,7 @@ class _Tile(NamedTuple):
     log_tile: np.ndarray
     corrector: _Corrector | None
     angle: float  # the tile's own stroke direction, degrees (y up)
+    smoothness: float  # lambda at the tile's size
 
 
 class _Corrector(NamedTuple):
@@ -219,20 +226,55 @@ def tile_angle(log_tile: np.ndarray) -> float:
     return float(np.mod(-gradient - 90.0, 180.0))
 
 
-def _tile(texture: np.ndarray, smoothness: float) -> _Tile:
-    """ln h, its corrector and its direction, cached per texture content and lambda."""
-    key = (hashlib.blake2b(texture.tobytes(), digest_size=16).digest(), texture.shape, smoothness)
+def _shrunk(texture: np.ndarray, scale: float) -> np.ndarray:
+    """A periodic tile area-averaged to ``scale`` of its size, still periodic (the
+    tile is averaged among its own copies), its sides whole pixels."""
+    h, w = texture.shape
+    size = (max(2, round(h * scale)), max(2, round(w * scale)))
+    if size == (h, w):
+        return texture
+    copies = cv2.resize(
+        np.tile(texture, (3, 3)), (3 * size[1], 3 * size[0]), interpolation=cv2.INTER_AREA
+    )
+    return np.ascontiguousarray(copies[size[0] : 2 * size[0], size[1] : 2 * size[1]])
+
+
+def _tile(texture: np.ndarray, smoothness: float, scale: float = 1.0) -> _Tile:
+    """ln h, its corrector and its direction, at ``scale`` of the tile's size (its
+    lambda scaled with it, ``lambda scale^SHRUNK_LAMBDA``), cached per texture
+    content, lambda and scale."""
+    key = (
+        hashlib.blake2b(texture.tobytes(), digest_size=16).digest(),
+        texture.shape,
+        smoothness,
+        scale,
+    )
     with _LOCK:
         if key in _TILES:
             _TILES.move_to_end(key)
             return _TILES[key]
+    if scale < 1.0:
+        shrunk = _shrunk(texture, scale)
+        smoothness *= (shrunk.size / texture.size) ** (SHRUNK_LAMBDA / 2)
+        texture = shrunk
     log_tile = np.log(np.clip(texture, TEXTURE_FLOOR, 1.0, dtype=np.float32))
-    tile = _Tile(log_tile, _corrector(log_tile, smoothness), tile_angle(log_tile))
+    tile = _Tile(log_tile, _corrector(log_tile, smoothness), tile_angle(log_tile), smoothness)
     with _LOCK:
         _TILES[key] = tile
         while len(_TILES) > 8:
             _TILES.popitem(last=False)
     return tile
+
+
+def _wrapped(v: np.ndarray, period: int) -> np.ndarray:
+    """``np.mod(v, period)`` of float32 values, the same numbers twice as fast: in
+    double, ``v - floor(v / period) period`` is exact (it needs no more bits than
+    v), then brought into [0, period)."""
+    w = v.astype(np.float64)
+    w -= np.floor(w / period) * period
+    np.add(w, period, out=w, where=w < 0)
+    np.subtract(w, period, out=w, where=w >= period)
+    return w.astype(np.float32)
 
 
 def _rotations(base: float, own: float, shape: tuple[int, int], tile: tuple[int, int]):
@@ -255,7 +297,7 @@ def _rotations(base: float, own: float, shape: tuple[int, int], tile: tuple[int,
 
 
 def pencil_canvas(
-    field: StrokeField, texture: np.ndarray | None, *, smoothness: float
+    field: StrokeField, texture: np.ndarray | None, *, smoothness: float, scale: float = 1.0
 ) -> Canvas | None:
     r"""Lay a texture tile over the texture grid along the stroke field.
 
@@ -269,6 +311,11 @@ def pencil_canvas(
         a white tile (ln H = 0: no exponent draws a tone with it).
     smoothness : float
         lambda of the solve (0.2 in Lu et al.), at the tile's own scale.
+    scale : float
+        Grid pixels per texel (:func:`~pencilstudio.core.grid.tile_scale`): under 1,
+        the tile is area-averaged to that size and lambda scaled by
+        ``scale^SHRUNK_LAMBDA`` (the canvas' smoothness), so that its strokes keep
+        their width and look as fractions of the picture.
 
     Returns
     -------
@@ -293,7 +340,7 @@ def pencil_canvas(
         return None
     if texture.ndim != 2:
         raise ValueError(f"a texture is a 2-D array, not shape {texture.shape}")
-    tile = _tile(texture, float(smoothness))
+    tile = _tile(texture, float(smoothness), float(scale))
     if tile.corrector is None:  # blank paper
         return None
     shape = field.angle.shape
@@ -317,7 +364,7 @@ def pencil_canvas(
         """Texel coordinates of each grid pixel, within one period of the tile
         (OpenCV's bicubic remap wraps only nearby coordinates correctly)."""
         a, b, ox, oy = (cv2.LUT(k, table) for table in tables)
-        return np.mod(a * x - b * y + ox, tw), np.mod(b * x + a * y + oy, th)
+        return _wrapped(a * x - b * y + ox, tw), _wrapped(b * x + a * y + oy, th)
 
     mean = float(np.mean(tile.log_tile))
     corrector = tile.corrector
@@ -344,7 +391,7 @@ def pencil_canvas(
         total /= norm
         total += np.float32(level)
     log_h = np.minimum(out[0], 0.0, out=out[0])
-    return Canvas(log_h, out[1], corrector.radius, corrector.coupling, float(smoothness))
+    return Canvas(log_h, out[1], corrector.radius, corrector.coupling, tile.smoothness)
 
 
 # --------------------------------------------------------------------------- the solve

@@ -4,8 +4,9 @@ and over each side of every size the engine switches on.
 The thresholds: the texture's one-pass limit (:data:`texture.ONE_PASS` pixels) and
 its strips of :data:`texture.STRIP` rows, the picture pixels per texel at which the
 paper's tooth starts and is full (1.5 and 3: long sides of 1536 and 3072), the
-texture grid's long side (:data:`grid.REFERENCE`) and the size below which the
-grid is larger than the picture (``REFERENCE * MIN_SCALE``), the noise estimate's
+texture grid's long side (:data:`grid.REFERENCE`), below which the picture is its
+own grid, and the size below which its tile shrinks no more (``REFERENCE *
+MIN_SCALE``), the noise estimate's
 8 px blocks, and OpenCV's reading of an array of one to four pixels in a column as
 a number. Most sizes run the texture stage alone (the only stage that pairs arrays
 of different shapes: the grid, the strips and the tooth's tile); the whole engine
@@ -17,10 +18,10 @@ import pytest
 
 from pencilstudio import engine
 from pencilstudio.core import texture
+from pencilstudio.core.grid import texture_grid, tile_scale
 from pencilstudio.core.orientation import StrokeField
 from pencilstudio.core.params import Params
 from pencilstudio.core.pipeline import Pipeline, Sources
-from pencilstudio.core.grid import texture_grid
 from pencilstudio.core.texture import pencil_canvas, textured_lightness
 from pencilstudio.io.textures import load_texture
 
@@ -30,7 +31,7 @@ TINY = [(1, 1), (1, 4), (4, 1), (2, 3), (3, 2), (2, 1), (3, 1), (5, 1), (1, 100)
 SIZES = [
     *TINY,
     (8, 100), (100, 8), (8, 8), (9, 15), (16, 7),  # the noise estimate's blocks
-    (593, 400), (594, 400), (595, 400),  # the grid is larger than the picture below 594
+    (593, 400), (594, 400), (595, 400),  # the tile shrinks no more below 594
     (683, 1023), (683, 1024), (683, 1025), (1025, 1024),  # the grid's long side
     (1024, 1535), (1024, 1536), (1024, 1537), (1537, 1024),  # the tooth starts (1.5 px/texel)
     (1000, 3071), (1000, 3072), (1000, 3073), (3073, 1000),  # the tooth is full (3 px/texel)
@@ -77,7 +78,7 @@ def block_means(image, size):
 def test_the_texture_stage_keeps_the_tone_at_every_size(shape, hatching, monkeypatch):
     target = ramp(shape)
     field = fixed_field(shape)
-    canvas = pencil_canvas(field, hatching, smoothness=0.2)
+    canvas = pencil_canvas(field, hatching, smoothness=0.2, scale=tile_scale(field.angle.shape))
     lightness = textured_lightness(target, canvas, field)
     assert lightness.shape == shape and lightness.dtype == np.float32
     assert np.isfinite(lightness).all() and 0.0 <= lightness.min() and lightness.max() <= 1.0

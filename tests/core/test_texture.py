@@ -8,7 +8,7 @@ import scipy.sparse.linalg as spla
 from skimage import data
 
 from pencilstudio.core import texture
-from pencilstudio.core.grid import resample, texture_grid
+from pencilstudio.core.grid import resample, texture_grid, tile_scale
 from pencilstudio.core.orientation import StrokeField, stroke_field
 from pencilstudio.core.texture import (
     TEXTURE_KINDS,
@@ -102,7 +102,8 @@ def drawn(lightness, tile, target=None, **settings):
     direction = settings.pop("texture_direction", "follow")
     angle = settings.pop("texture_angle", 45.0)
     field = stroke_field(on_grid(lightness), texture_direction=direction, texture_angle=angle)
-    canvas = pencil_canvas(field, tile, smoothness=LAMBDA)
+    scale = tile_scale(field.angle.shape)  # as the engine lays it
+    canvas = pencil_canvas(field, tile, smoothness=LAMBDA, scale=scale)
     return textured_lightness(target, canvas, field, **settings)
 
 
@@ -122,14 +123,34 @@ def bundled(generate_texture):
     ("shape", "grid"),
     [
         ((2829, 4243), (683, 1024)),  # 12 MP
-        ((408, 612), (683, 1024)),  # 0.25 MP: the same grid, so the same texture
         ((4000, 3000), (1024, 768)),
-        ((300, 450), (517, 776)),  # under REFERENCE * MIN_SCALE: a larger grid
-        ((1, 30), (2, 52)),
+        ((408, 612), (408, 612)),  # 0.25 MP: its own grid, the tile shrunk to match
+        ((300, 450), (300, 450)),
+        ((1, 30), (2, 30)),  # (a solve needs neighbours)
+        ((1, 1), (2, 2)),
     ],
 )
-def test_the_texture_grid_is_a_fixed_size_above_the_minimum(shape, grid):
+def test_the_texture_grid_is_a_fixed_size_or_the_picture(shape, grid):
     assert texture_grid(shape) == grid
+
+
+def test_a_small_pictures_tile_is_shrunk_to_the_same_fraction_of_it(bundled):
+    """A 0.25 MP picture is its own grid: the tile is laid at 0.6 of its size, so
+    that its strokes span what they span on the 1024 px grid of a large picture."""
+    field = fixed_field((408, 612), 45.0)
+    scale = tile_scale((408, 612))
+    assert scale == pytest.approx(612 / 1024)
+    canvas = pencil_canvas(field, bundled["hatching"], smoothness=LAMBDA, scale=scale)
+    large = pencil_canvas(fixed_field((683, 1024), 45.0), bundled["hatching"], smoothness=LAMBDA)
+
+    # strokes as many across the picture: the dominant wavelength scales with it
+    def period(log_h):
+        row = log_h[log_h.shape[0] // 2] - log_h.mean()
+        spectrum = np.abs(np.fft.rfft(row))
+        return log_h.shape[1] / (1 + np.argmax(spectrum[1:]))
+
+    assert period(canvas.log_h) == pytest.approx(scale * period(large.log_h), rel=0.1)
+    assert canvas.smoothness < LAMBDA  # lambda follows the tile's scale
 
 
 def test_resample_averages_when_shrinking_and_interpolates_when_growing():
