@@ -1,9 +1,12 @@
 """Engine benchmark: stage times, full CLI renders and peak memory vs cv2.pencilSketch.
 
     python bench/engine.py [--sizes 1 4 12] [--repeat 3]
+    python bench/engine.py --scale [--sizes 0.3 1 12 48 100] [--peer-upto 12]
 
 Prints medians. The peer, cv2.pencilSketch, runs on the same file in the same
-session, so the ratios hold on a noisy shared machine.
+session, so the ratios hold on a noisy shared machine. ``--scale`` prints only
+the command line's table (time and peak memory per size), the peer run up to
+``--peer-upto`` megapixels (it takes about 0.4 s a megapixel).
 """
 
 from __future__ import annotations
@@ -99,27 +102,52 @@ def cached_gamma(img: np.ndarray, repeat: int) -> tuple[float, float]:
     return full, statistics.median(again)
 
 
+def render_command(src: Path, out: Path) -> list[str]:
+    return [sys.executable, "-m", "pencilstudio", "render", str(src), "-o", str(out), "-q"]
+
+
+def scale_table(sizes: list[float], repeat: int, peer_upto: float) -> None:
+    """`pencilstudio render` to a JPEG at each size: median wall time, largest peak
+    RSS, and the ratio to cv2.pencilSketch on the same photo (up to ``peer_upto``)."""
+    tmp = Path(tempfile.mkdtemp())
+    print("\n## `pencilstudio render` at each size (medians; peak RSS of the render)\n")
+    print("| MP | size | time s | peak RSS MB | pencilSketch script s | ratio |")
+    print("|---|---|---|---|---|---|")
+    for mp in sizes:
+        img = photo(mp)
+        src = tmp / f"photo_{mp:g}mp.jpg"
+        cv2.imwrite(str(src), img, [cv2.IMWRITE_JPEG_QUALITY, 92])
+        h, w = img.shape[:2]
+        del img
+        ours, rss = timed(render_command(src, tmp / "drawing.jpg"), repeat)
+        peer = ratio = "-"
+        if mp <= peer_upto:
+            peer_cmd = [sys.executable, "-c", PEER, str(src), str(tmp / "peer.jpg")]
+            seconds, _ = timed(peer_cmd, repeat)
+            peer, ratio = f"{seconds:.2f}", f"{ours / seconds:.2f}"
+        row = f"| {mp:g} | {w}x{h} | {ours:.2f} | {rss / 1024:.0f} | {peer} | {ratio} |"
+        print(row, flush=True)
+        src.unlink()
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--sizes", type=float, nargs="+", default=[1, 4, 12])
+    ap.add_argument("--sizes", type=float, nargs="+", default=None)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--scale", action="store_true", help="the command line's scale table only")
+    ap.add_argument("--peer-upto", type=float, default=12.0, metavar="MP")
     args = ap.parse_args()
+    if args.scale:
+        scale_table(args.sizes or [0.3, 1, 12, 48, 100], args.repeat, args.peer_upto)
+        return
+    args.sizes = args.sizes or [1, 4, 12]
     tmp = Path(tempfile.mkdtemp())
     rows, stage_rows = [], {}
     for mp in args.sizes:
         img = photo(mp)
         src = tmp / f"photo_{mp:g}mp.jpg"
         cv2.imwrite(str(src), img, [cv2.IMWRITE_JPEG_QUALITY, 92])
-        ours_cmd = [
-            sys.executable,
-            "-m",
-            "pencilstudio",
-            "render",
-            str(src),
-            "-o",
-            str(tmp / "drawing.jpg"),
-            "-q",
-        ]
+        ours_cmd = render_command(src, tmp / "drawing.jpg")
         peer_cmd = [sys.executable, "-c", PEER, str(src), str(tmp / "peer.jpg")]
         ours, ours_rss = timed(ours_cmd, args.repeat)
         peer, _ = timed(peer_cmd, args.repeat)

@@ -28,6 +28,7 @@ plain float32 sums: within 5e-7 of IPP's on values near 1.
 from __future__ import annotations
 
 import functools
+import itertools
 import math
 from typing import NamedTuple
 
@@ -423,7 +424,12 @@ def cubic_box(
     for k in (1, 2, 3):
         across += np.take(rows, xi[k], axis=1) * xw[k]
     yi = yi - first
-    out = across[yi[0]] * yw[0][:, None]
-    for k in (1, 2, 3):
-        out += across[yi[k]] * yw[k][:, None]
+    out = np.empty((y1 - y0, x1 - x0), np.float32)
+    # down, over each run of rows that read the same four rows across
+    runs = np.flatnonzero(np.any(np.diff(yi, axis=1) != 0, axis=0)) + 1
+    for a, b in itertools.pairwise([0, *runs.tolist(), y1 - y0]):
+        part = out[a:b]
+        np.multiply(yw[0, a:b, None], across[yi[0, a]], out=part)
+        for k in (1, 2, 3):
+            part += yw[k, a:b, None] * across[yi[k, a]]
     return out

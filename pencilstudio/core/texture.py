@@ -168,9 +168,9 @@ def paper_tooth(rows: range, columns: range) -> np.ndarray:
     """
     tile = _tooth_tile()
     th, tw = tile.shape
-    ys = np.arange(rows.start, rows.stop) % th
-    xs = np.arange(columns.start, columns.stop) % tw
-    return tile[ys[:, None], xs[None, :]]
+    band = tile[np.arange(rows.start, rows.stop) % th]
+    band = np.roll(band, -(columns.start % tw), axis=1)  # (its first column, the box's)
+    return np.tile(band, (1, -(-len(columns) // tw)))[:, : len(columns)]
 
 
 # --------------------------------------------------------------------------- the canvas
