@@ -121,6 +121,17 @@ def test_an_integer_photo_draws_as_its_floats():
             assert np.array_equal(layers[name], floats[name]) or layers[name] is floats[name]
 
 
+@pytest.mark.parametrize("shape", [(1, 1), (4, 1), (1, 4), (3, 2), (9, 70)])
+def test_a_tiny_integer_photo_draws_as_its_floats(shape):
+    """A column of one to four pixels: OpenCV could take it for a number."""
+    image = np.random.default_rng(3).integers(0, 256, (*shape, 3), dtype=np.uint8)
+    params = Params(texture="tooth", saturation="perceptual")
+    floats = engine.render(engine.sources_from(image.astype(np.float32) / 255, "tooth"), params)
+    layers = engine.render(engine.sources_from(image, "tooth"), params)
+    for name in ("drawing", "tone", "outline", "outline_strength"):
+        assert np.array_equal(layers[name], floats[name]), name
+
+
 def test_the_global_stages_are_computed_once_for_all_regions():
     sources = engine.sources_from(photo((900, 600)), "hatching")
     pipeline = Pipeline(cache_bytes=0)

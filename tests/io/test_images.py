@@ -662,3 +662,40 @@ def test_saved_drawings_are_tagged_srgb(tmp_path, name, bit_depth, channels):
     want = np.repeat(image[..., None], 3, axis=2) if channels == 1 else image
     tolerance = 0.02 if name.endswith(".jpg") else 0.51 / (255 if bit_depth == 8 else 65535)
     assert np.abs(back - want).mean() < tolerance
+
+
+# ---------------------------------------------------------------------------
+# load_photo: the photo as decoded, where its floats are only a scaling of it
+
+
+@pytest.mark.parametrize(("ext", "depth"), [(".png", 8), (".png", 16), (".jpg", 8), (".tif", 16)])
+def test_load_photo_keeps_the_decoded_integers(tmp_path, photo, noise16, ext, depth):
+    pixels = photo if depth == 8 else noise16
+    path = tmp_path / f"p{ext}"
+    if ext == ".tif":
+        tifffile.imwrite(path, pixels)
+    else:
+        cv2.imwrite(str(path), cv2.cvtColor(pixels, cv2.COLOR_RGB2BGR))
+    kept = images.load_photo(path)
+    assert kept.dtype == (np.uint8 if depth == 8 else np.uint16)
+    assert kept.shape == (*pixels.shape[:2], 3) and kept.flags.c_contiguous
+    assert np.array_equal(as_float(kept), load_image(path))  # the same floats, number for number
+
+
+def test_load_photo_of_a_grey_file_is_rgb(tmp_path, photo):
+    path = tmp_path / "g.png"
+    cv2.imwrite(str(path), photo[..., 0])
+    kept = images.load_photo(path)
+    assert kept.dtype == np.uint8 and kept.shape == (*photo.shape[:2], 3)
+    assert np.array_equal(as_float(kept), load_image(path))
+
+
+def test_load_photo_converts_what_needs_more_than_scaling(tmp_path, photo, adobe_icc):
+    """Transparency over white, or a profile that converts: the floats, as load_image."""
+    rgba = np.dstack([photo, np.full(photo.shape[:2], 128, np.uint8)])
+    transparent = pil_save(tmp_path / "t.png", rgba)
+    adobe = pil_save(tmp_path / "a.png", photo, icc_profile=adobe_icc)
+    for path in (transparent, adobe):
+        got = images.load_photo(path)
+        assert got.dtype == np.float32
+        assert np.array_equal(got, load_image(path))
