@@ -123,20 +123,26 @@ class Drawing:
     sources, params
         What to draw.
     pipeline : Pipeline, optional
-        The cache its global stages are also kept in (keyed by their stage keys,
-        so another Drawing of the same sources and parameters finds them); a
-        one-shot pipeline by default.
+        The cache its stages are also kept in, by their stage keys (a box's local
+        stages by their box too): another Drawing with the same sources and some
+        parameters changed finds every stage the change leaves alone, its global
+        ones and, for the same box, its local ones (a gamma edit recomputes a
+        tile's fusion only). A one-shot pipeline, keeping nothing, by default.
 
     Examples
     --------
     The editor renders what the screen shows: a tile of a drawing, then another
     of the same state (its globals are not computed again), cancellable between
-    stages; a new state is a new Drawing::
+    stages (``pipeline.Cancelled``); an edit is a new Drawing, over the same
+    cache::
 
         drawing = Drawing(sources, params, pipeline=full_size_pipe)
         tile = drawing.region((512, 1024, 1024, 1536), ("drawing",), cancelled=stale)
         for y0, y1, layers in drawing.bands(("drawing",)):  # an export
             ...
+        tile = Drawing(sources, params.replace(gamma=1.5), pipeline=full_size_pipe).region(
+            (512, 1024, 1024, 1536)
+        )  # the outline and tone of that tile come from the cache
     """
 
     def __init__(

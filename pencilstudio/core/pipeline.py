@@ -586,8 +586,9 @@ class Pipeline:
         region : (y0, y1, x0, x1), optional
             Render this box of the picture only, at full resolution, each pixel with
             the bits of the whole render's: the global stages once (or from the
-            cache, or ``shared``), the local ones over the box and their margins.
-            The local stages of a box are not cached.
+            cache, or ``shared``), the local ones over the box and their margins
+            (cached by their keys and boxes: the same box of another state reuses
+            the stages that state did not change).
         shared : dict, optional
             Stage key -> value of global stages, read and filled: a caller rendering
             many boxes of one state keeps their global stages here, whatever the
@@ -622,15 +623,28 @@ class Pipeline:
 
         values: dict[str, object] = {f"source:{n}": getattr(sources, n) for n in SOURCES}
         reads = {s.name: _reads(s, params, sources) for s in STAGES}
+        # the box each local stage is computed over, planned from every stage the
+        # outputs need (so a region's boxes, and their cache keys, are the same
+        # whichever of its stages are cached)
+        boxes_wanted = {n: target for n in wanted}
+        if whole:  # the reductions read their input over the whole picture
+            boxes_wanted.update({s.inputs[0]: full for s in STAGES if s.kind == "reduce"})
+        boxes = _plan(_ancestors(wanted, reads, whole), boxes_wanted, reads, params, shape)
+
+        def cache_key(name: str) -> str:
+            """A stage's key in the cache: a region's local stages by their box too."""
+            if whole or _BY_NAME[name].kind != "local":
+                return keys[name]
+            return f"{keys[name]}@{boxes[name]}"
 
         def known(name: str) -> bool:
             """Whether ``name``'s value is cached (or shared) for this state."""
             stage = _BY_NAME[name]
-            key = keys[name]
+            key = cache_key(name)
             if stage.kind != "local" and key in shared:
                 values[name] = shared[key]
                 return True
-            if (stage.kind != "local" or whole) and key in self._cache:
+            if key in self._cache:
                 self._cache.move_to_end(key)
                 values[name] = self._cache[key]
                 if stage.kind != "local":
@@ -657,10 +671,6 @@ class Pipeline:
             if stage.kind != "reduce" or whole:  # (a region's reductions read bands)
                 stack.extend(reads[name])
         order = [s for s in STAGES if s.name in todo]
-        boxes_wanted = {n: target for n in wanted}
-        if whole:  # the reductions read their input over the whole picture
-            boxes_wanted.update({s.inputs[0]: full for s in order if s.kind == "reduce"})
-        boxes = _plan(order, boxes_wanted, reads, params, shape)
         last_use = {}
         for i, stage in enumerate(order):
             for inp in reads[stage.name]:
@@ -690,8 +700,7 @@ class Pipeline:
             values[stage.name] = _freeze(result)
             if stage.kind != "local":
                 shared[keys[stage.name]] = result
-            if stage.kind != "local" or whole:
-                self._remember(keys[stage.name], result)
+            self._remember(cache_key(stage.name), result)
             self.last_computed.append(stage.name)
             if self.cache_bytes == 0 or not whole:
                 for inp in reads[stage.name]:
@@ -790,17 +799,21 @@ def _is_local(name: str) -> bool:
     return name in _LOCAL_SOURCES or (name in _BY_NAME and _BY_NAME[name].kind == "local")
 
 
-def _ancestors(names: Iterable[str], reads: Mapping[str, tuple[str, ...]]) -> list[Stage]:
-    """The local stages ``names`` are computed from, themselves included, in order."""
+def _ancestors(
+    names: Iterable[str], reads: Mapping[str, tuple[str, ...]], through: bool = False
+) -> list[Stage]:
+    """The local stages ``names`` are computed from, themselves included, in order
+    (``through``: and those the reductions on the way read)."""
     found: set[str] = set()
     stack = list(names)
     while stack:
         name = stack.pop()
-        if name in found or name not in _BY_NAME or _BY_NAME[name].kind != "local":
+        if name in found or name not in _BY_NAME:
             continue
         found.add(name)
-        stack.extend(reads[name])
-    return [s for s in STAGES if s.name in found]
+        if _BY_NAME[name].kind != "reduce" or through:
+            stack.extend(reads[name])
+    return [s for s in STAGES if s.name in found and s.kind == "local"]
 
 
 def _plan(

@@ -148,6 +148,28 @@ def test_the_global_stages_are_computed_once_for_all_regions():
     assert not set(cached.last_computed) & GLOBAL
 
 
+def test_a_cached_region_of_a_new_state_recomputes_only_what_changed():
+    """The editor's tiles: with a cache, a box's local stages are kept by their keys
+    and their box, so after a gamma edit the same tile recomputes the fusion only,
+    and after a kappa edit the tone only (the outline operators are kept)."""
+    sources = engine.sources_from(photo((900, 600)), "hatching")
+    pipeline = Pipeline()
+    box = (100, 356, 128, 640)
+    first = engine.Drawing(sources, Params(), pipeline=pipeline).region(box)
+    gamma = Params(gamma=1.5)
+    tile = engine.Drawing(sources, gamma, pipeline=pipeline).region(box)
+    assert pipeline.last_computed == ["drawing"]
+    assert not np.array_equal(tile["drawing"], first["drawing"])
+    assert np.array_equal(tile["drawing"], Pipeline().run(sources, gamma, region=box)["drawing"])
+    engine.Drawing(sources, Params(kappa=0.3), pipeline=pipeline).region(box)
+    done = set(pipeline.last_computed)
+    assert {"lightness", "target_grid", "exponent", "texture", "tone", "drawing"} <= done
+    assert not done & {"dmax", "dmin", "strength", "outline", "strokes", "canvas"}
+    # another box of the same state is computed, its globals not
+    engine.Drawing(sources, gamma, pipeline=pipeline).region((0, 50, 0, 50))
+    assert "dmax" in pipeline.last_computed and not set(pipeline.last_computed) & GLOBAL
+
+
 def test_a_region_is_cancelled_between_stages():
     sources = engine.sources_from(photo((640, 480)), "hatching")
     calls = []
