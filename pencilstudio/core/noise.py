@@ -62,6 +62,25 @@ def _block_deviations(g: np.ndarray, step: int) -> tuple[np.ndarray, np.ndarray]
     return mean, np.sqrt(np.maximum(var, 0.0) / (b * b))
 
 
+def noise_rows(shape: tuple[int, ...]) -> range:
+    """The first rows of the rows of 8 x 8 blocks :func:`estimate_noise` reads
+    (every ``step``-th, so that at most about SAMPLES blocks are read)."""
+    blocks = (shape[0] // BLOCK) * (shape[1] // BLOCK)
+    if blocks == 0:
+        return range(0)
+    step = max(1, blocks // SAMPLES)
+    return range(0, shape[0] // BLOCK * BLOCK, BLOCK * step)
+
+
+def _noise_floor(mean: np.ndarray, dev: np.ndarray) -> float:
+    """The 10th percentile of the unclipped blocks' deviations, as white noise's."""
+    dev = dev[(mean > CLIPPED) & (mean < 1 - CLIPPED)]
+    if dev.size < 16:
+        return 0.0
+    k = dev.size // 10
+    return float(np.partition(dev, k)[k]) / FLOOR
+
+
 def estimate_noise(g: np.ndarray) -> float:
     """Standard deviation of the noise of a gray map: its floor in the flattest blocks.
 
@@ -103,31 +122,12 @@ def estimate_noise(g: np.ndarray) -> float:
     return _noise_floor(*_block_deviations(g, starts.step // BLOCK))
 
 
-def noise_rows(shape: tuple[int, ...]) -> range:
-    """The first rows of the rows of 8 x 8 blocks :func:`estimate_noise` reads
-    (every ``step``-th, so that at most about SAMPLES blocks are read)."""
-    blocks = (shape[0] // BLOCK) * (shape[1] // BLOCK)
-    if blocks == 0:
-        return range(0)
-    step = max(1, blocks // SAMPLES)
-    return range(0, shape[0] // BLOCK * BLOCK, BLOCK * step)
-
-
 def estimate_noise_of_rows(rows: np.ndarray) -> float:
     """:func:`estimate_noise` of a gray map from the rows it reads only: the 8-row
     groups at :func:`noise_rows`, stacked (the same blocks, the same number)."""
     if rows.shape[0] == 0 or rows.shape[1] < BLOCK:
         return 0.0
     return _noise_floor(*_block_deviations(rows, 1))
-
-
-def _noise_floor(mean: np.ndarray, dev: np.ndarray) -> float:
-    """The 10th percentile of the unclipped blocks' deviations, as white noise's."""
-    dev = dev[(mean > CLIPPED) & (mean < 1 - CLIPPED)]
-    if dev.size < 16:
-        return 0.0
-    k = dev.size // 10
-    return float(np.partition(dev, k)[k]) / FLOOR
 
 
 def noise_level(sigma: float, *, denoise: str | float) -> float | None:

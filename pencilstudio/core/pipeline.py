@@ -490,6 +490,92 @@ def _in_strips(func, args, kwargs):
     return out
 
 
+def _checked(region, shape: tuple[int, int]) -> Box:
+    y0, y1, x0, x1 = (int(v) for v in region)
+    if not (0 <= y0 < y1 <= shape[0] and 0 <= x0 < x1 <= shape[1]):
+        raise ValueError(f"the region {region} is not a box of the picture {shape}")
+    return y0, y1, x0, x1
+
+
+def _reads(stage: Stage, params: Params, sources: Sources) -> tuple[str, ...]:
+    needs = None if stage.needs is None else stage.needs(params, sources)
+    return stage.inputs if needs is None else tuple(needs)
+
+
+def _is_local(name: str) -> bool:
+    return name in _LOCAL_SOURCES or (name in _BY_NAME and _BY_NAME[name].kind == "local")
+
+
+def _ancestors(
+    names: Iterable[str], reads: Mapping[str, tuple[str, ...]], through: bool = False
+) -> list[Stage]:
+    """The local stages ``names`` are computed from, themselves included, in order
+    (``through``: and those the reductions on the way read)."""
+    found: set[str] = set()
+    stack = list(names)
+    while stack:
+        name = stack.pop()
+        if name in found or name not in _BY_NAME:
+            continue
+        found.add(name)
+        if _BY_NAME[name].kind != "reduce" or through:
+            stack.extend(reads[name])
+    return [s for s in STAGES if s.name in found and s.kind == "local"]
+
+
+def _plan(
+    order: Iterable[Stage],
+    wanted: Mapping[str, Box],
+    reads: Mapping[str, tuple[str, ...]],
+    params: Params,
+    shape: tuple[int, int],
+) -> dict[str, Box]:
+    """The box each local stage of ``order`` is computed over (and the photo's):
+    what its consumers read of it, their boxes grown by their margins."""
+    boxes: dict[str, Box] = {}
+    for name, box in wanted.items():
+        if _is_local(name):
+            boxes[name] = _grow(box, 0, shape)
+    for stage in reversed(list(order)):
+        if stage.kind != "local" or stage.name not in boxes:
+            continue
+        margin = stage.margin(params, shape) if stage.margin is not None else 0
+        grown = _grow(boxes[stage.name], margin, shape)
+        for inp in reads[stage.name]:
+            if _is_local(inp):
+                boxes[inp] = _union(boxes.get(inp), grown)
+    return boxes
+
+
+def _local(stage: Stage, values: dict, boxes: Mapping[str, Box], reads, params, sources) -> object:
+    """A local stage over its box, from its inputs over the box grown by its margin."""
+    shape = sources.image.shape[:2]
+    box = boxes[stage.name]
+    margin = stage.margin(params, shape) if stage.margin is not None else 0
+    grown = _grow(box, margin, shape) if margin else box
+    read = reads[stage.name]
+    if "image" in read and "image" not in values:  # the photo, in floats, over its box
+        values["image"] = image_box(sources.image, boxes["image"])
+    args = []
+    for inp in stage.inputs:
+        if inp not in read:
+            args.append(None)
+        elif inp in _LOCAL_SOURCES and inp != "image":
+            args.append(_crop(values[inp], grown))
+        elif _is_local(inp):
+            args.append(_within(values[inp], boxes[inp], grown))
+        else:
+            args.append(values[inp])
+    kwargs = dict(params.pick(stage.params))
+    if stage.region:
+        result = stage.func(*args, region=Region(*grown, *shape), **kwargs)
+    elif stage.pointwise:
+        result = _in_strips(stage.func, args, kwargs)
+    else:
+        result = stage.func(*args, **kwargs)
+    return _within(result, grown, box)
+
+
 def _bands(shape: tuple[int, int]) -> list[tuple[int, int]]:
     """Full-width bands of rows, about BAND_PIXELS each, whole rows of 8 x 8 blocks."""
     h, w = shape
@@ -781,89 +867,3 @@ class Pipeline:
         for s in group[1:]:
             values[s.name] = reducers[s.name].result()
         return reducer.result()
-
-
-def _checked(region, shape: tuple[int, int]) -> Box:
-    y0, y1, x0, x1 = (int(v) for v in region)
-    if not (0 <= y0 < y1 <= shape[0] and 0 <= x0 < x1 <= shape[1]):
-        raise ValueError(f"the region {region} is not a box of the picture {shape}")
-    return y0, y1, x0, x1
-
-
-def _reads(stage: Stage, params: Params, sources: Sources) -> tuple[str, ...]:
-    needs = None if stage.needs is None else stage.needs(params, sources)
-    return stage.inputs if needs is None else tuple(needs)
-
-
-def _is_local(name: str) -> bool:
-    return name in _LOCAL_SOURCES or (name in _BY_NAME and _BY_NAME[name].kind == "local")
-
-
-def _ancestors(
-    names: Iterable[str], reads: Mapping[str, tuple[str, ...]], through: bool = False
-) -> list[Stage]:
-    """The local stages ``names`` are computed from, themselves included, in order
-    (``through``: and those the reductions on the way read)."""
-    found: set[str] = set()
-    stack = list(names)
-    while stack:
-        name = stack.pop()
-        if name in found or name not in _BY_NAME:
-            continue
-        found.add(name)
-        if _BY_NAME[name].kind != "reduce" or through:
-            stack.extend(reads[name])
-    return [s for s in STAGES if s.name in found and s.kind == "local"]
-
-
-def _plan(
-    order: Iterable[Stage],
-    wanted: Mapping[str, Box],
-    reads: Mapping[str, tuple[str, ...]],
-    params: Params,
-    shape: tuple[int, int],
-) -> dict[str, Box]:
-    """The box each local stage of ``order`` is computed over (and the photo's):
-    what its consumers read of it, their boxes grown by their margins."""
-    boxes: dict[str, Box] = {}
-    for name, box in wanted.items():
-        if _is_local(name):
-            boxes[name] = _grow(box, 0, shape)
-    for stage in reversed(list(order)):
-        if stage.kind != "local" or stage.name not in boxes:
-            continue
-        margin = stage.margin(params, shape) if stage.margin is not None else 0
-        grown = _grow(boxes[stage.name], margin, shape)
-        for inp in reads[stage.name]:
-            if _is_local(inp):
-                boxes[inp] = _union(boxes.get(inp), grown)
-    return boxes
-
-
-def _local(stage: Stage, values: dict, boxes: Mapping[str, Box], reads, params, sources) -> object:
-    """A local stage over its box, from its inputs over the box grown by its margin."""
-    shape = sources.image.shape[:2]
-    box = boxes[stage.name]
-    margin = stage.margin(params, shape) if stage.margin is not None else 0
-    grown = _grow(box, margin, shape) if margin else box
-    read = reads[stage.name]
-    if "image" in read and "image" not in values:  # the photo, in floats, over its box
-        values["image"] = image_box(sources.image, boxes["image"])
-    args = []
-    for inp in stage.inputs:
-        if inp not in read:
-            args.append(None)
-        elif inp in _LOCAL_SOURCES and inp != "image":
-            args.append(_crop(values[inp], grown))
-        elif _is_local(inp):
-            args.append(_within(values[inp], boxes[inp], grown))
-        else:
-            args.append(values[inp])
-    kwargs = dict(params.pick(stage.params))
-    if stage.region:
-        result = stage.func(*args, region=Region(*grown, *shape), **kwargs)
-    elif stage.pointwise:
-        result = _in_strips(stage.func, args, kwargs)
-    else:
-        result = stage.func(*args, **kwargs)
-    return _within(result, grown, box)

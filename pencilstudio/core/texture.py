@@ -173,6 +173,55 @@ def paper_tooth(rows: range, columns: range) -> np.ndarray:
     return np.tile(band, (1, -(-len(columns) // tw)))[:, : len(columns)]
 
 
+# --------------------------------------------------------------------------- conjugate gradients
+
+
+def _dot(x: np.ndarray, y: np.ndarray) -> float:
+    return float(np.vdot(x, y))
+
+
+def _operator(d: np.ndarray, smoothness: float, *, periodic: bool = False):
+    """``apply(v, out)``: out = (diag(d - 4 lambda) + lambda L) v, L the 5-point
+    Laplacian, Neumann (replicated border) or periodic."""
+    neighbours = np.array([[0, -1, 0], [-1, 0, -1], [0, -1, 0]], d.dtype) * smoothness
+
+    def apply(v: np.ndarray, out: np.ndarray) -> None:
+        if periodic:
+            wrapped = cv2.copyMakeBorder(v, 1, 1, 1, 1, cv2.BORDER_WRAP)
+            out[...] = cv2.filter2D(wrapped, -1, neighbours)[1:-1, 1:-1]
+        else:
+            cv2.filter2D(v, -1, neighbours, dst=out, borderType=cv2.BORDER_REPLICATE)
+        cv2.accumulateProduct(d, v, out)
+
+    return apply
+
+
+def _conjugate_gradients(apply, precondition, x, r, stop, max_iter, z, p, q) -> int:
+    """Preconditioned conjugate gradients for A x = b, in place.
+
+    On entry ``r = b - A x``; stops when ``||r||^2 <= stop``. ``z``, ``p`` and ``q``
+    are work arrays of x's shape; ``precondition(r, z)`` may use ``q`` as scratch.
+    Returns the number of iterations.
+    """
+    precondition(r, z)
+    rz = _dot(r, z)
+    np.copyto(p, z)
+    iterations = 0
+    while iterations < max_iter and cv2.norm(r, cv2.NORM_L2SQR) > stop:
+        apply(p, q)
+        curvature = _dot(p, q)
+        if not (curvature > 0.0 and rz > 0.0):
+            break  # breakdown: converged to rounding
+        alpha = rz / curvature
+        cv2.addWeighted(x, 1.0, p, alpha, 0.0, dst=x)
+        cv2.addWeighted(r, 1.0, q, -alpha, 0.0, dst=r)
+        precondition(r, z)
+        rz, rz_old = _dot(r, z), rz
+        cv2.addWeighted(p, rz / rz_old, z, 1.0, 0.0, dst=p)
+        iterations += 1
+    return iterations
+
+
 # --------------------------------------------------------------------------- the canvas
 
 
@@ -224,6 +273,41 @@ def tile_angle(log_tile: np.ndarray) -> float:
     jxx, jxy, jyy = np.mean(gx * gx), np.mean(gx * gy), np.mean(gy * gy)
     gradient = 0.5 * np.degrees(np.arctan2(2.0 * jxy, jxx - jyy))  # image axes, y down
     return float(np.mod(-gradient - 90.0, 180.0))
+
+
+def _corrector(log_tile: np.ndarray, smoothness: float) -> _Corrector | None:
+    """The tile's periodic corrector gamma and its homogenised smoothing.
+
+    gamma solves ``(diag(a^2) + lambda L_periodic) gamma = a`` on the tile, with
+    a = ln h: where the target is constant, beta = gamma ln J solves the system of
+    the tiled texture exactly. Over scales longer than the tile's detail, beta /
+    gamma follows ln J smoothed by the homogenised operator ``(I + ell^2 L)^-1``,
+    with ``ell^2 = lambda <gamma_i gamma_j> / <gamma a>`` (means over neighbour
+    pairs and pixels); ``radius`` is the deviation of the Gaussian that
+    approximates that smoothing best (1.2 ell, measured). Solved to a relative
+    residual of 1e-3 (it only steers the iterations, never the result: tighter
+    saves no iteration of the main solve). None for a blank (white) tile.
+    """
+    a = log_tile
+    d = a * a + np.float32(4.0 * smoothness)
+    gamma = a / d
+    r = np.empty_like(gamma)
+    apply = _operator(d, smoothness, periodic=True)
+    apply(gamma, r)
+    cv2.subtract(a, r, dst=r)
+    stop = 1e-6 * cv2.norm(a, cv2.NORM_L2SQR)
+    work = [np.empty_like(gamma) for _ in range(3)]
+    _conjugate_gradients(
+        apply, lambda v, out: cv2.divide(v, d, dst=out), gamma, r, stop, 1000, *work
+    )
+    del apply, r, work  # (a large tile's work arrays, before its float64 copies)
+    gamma64, a = gamma.astype(np.float64), a.astype(np.float64)
+    coupling = float(np.mean(gamma64 * a))
+    if coupling <= 1e-6:
+        return None
+    pairs = np.mean(gamma64 * (np.roll(gamma64, 1, 0) + np.roll(gamma64, 1, 1))) / 2.0
+    radius = 1.2 * float(np.sqrt(smoothness * pairs / coupling))
+    return _Corrector(gamma, radius, coupling)
 
 
 def _shrunk(texture: np.ndarray, scale: float) -> np.ndarray:
@@ -395,87 +479,6 @@ def pencil_canvas(
 
 
 # --------------------------------------------------------------------------- the solve
-
-
-def _dot(x: np.ndarray, y: np.ndarray) -> float:
-    return float(np.vdot(x, y))
-
-
-def _operator(d: np.ndarray, smoothness: float, *, periodic: bool = False):
-    """``apply(v, out)``: out = (diag(d - 4 lambda) + lambda L) v, L the 5-point
-    Laplacian, Neumann (replicated border) or periodic."""
-    neighbours = np.array([[0, -1, 0], [-1, 0, -1], [0, -1, 0]], d.dtype) * smoothness
-
-    def apply(v: np.ndarray, out: np.ndarray) -> None:
-        if periodic:
-            wrapped = cv2.copyMakeBorder(v, 1, 1, 1, 1, cv2.BORDER_WRAP)
-            out[...] = cv2.filter2D(wrapped, -1, neighbours)[1:-1, 1:-1]
-        else:
-            cv2.filter2D(v, -1, neighbours, dst=out, borderType=cv2.BORDER_REPLICATE)
-        cv2.accumulateProduct(d, v, out)
-
-    return apply
-
-
-def _conjugate_gradients(apply, precondition, x, r, stop, max_iter, z, p, q) -> int:
-    """Preconditioned conjugate gradients for A x = b, in place.
-
-    On entry ``r = b - A x``; stops when ``||r||^2 <= stop``. ``z``, ``p`` and ``q``
-    are work arrays of x's shape; ``precondition(r, z)`` may use ``q`` as scratch.
-    Returns the number of iterations.
-    """
-    precondition(r, z)
-    rz = _dot(r, z)
-    np.copyto(p, z)
-    iterations = 0
-    while iterations < max_iter and cv2.norm(r, cv2.NORM_L2SQR) > stop:
-        apply(p, q)
-        curvature = _dot(p, q)
-        if not (curvature > 0.0 and rz > 0.0):
-            break  # breakdown: converged to rounding
-        alpha = rz / curvature
-        cv2.addWeighted(x, 1.0, p, alpha, 0.0, dst=x)
-        cv2.addWeighted(r, 1.0, q, -alpha, 0.0, dst=r)
-        precondition(r, z)
-        rz, rz_old = _dot(r, z), rz
-        cv2.addWeighted(p, rz / rz_old, z, 1.0, 0.0, dst=p)
-        iterations += 1
-    return iterations
-
-
-def _corrector(log_tile: np.ndarray, smoothness: float) -> _Corrector | None:
-    """The tile's periodic corrector gamma and its homogenised smoothing.
-
-    gamma solves ``(diag(a^2) + lambda L_periodic) gamma = a`` on the tile, with
-    a = ln h: where the target is constant, beta = gamma ln J solves the system of
-    the tiled texture exactly. Over scales longer than the tile's detail, beta /
-    gamma follows ln J smoothed by the homogenised operator ``(I + ell^2 L)^-1``,
-    with ``ell^2 = lambda <gamma_i gamma_j> / <gamma a>`` (means over neighbour
-    pairs and pixels); ``radius`` is the deviation of the Gaussian that
-    approximates that smoothing best (1.2 ell, measured). Solved to a relative
-    residual of 1e-3 (it only steers the iterations, never the result: tighter
-    saves no iteration of the main solve). None for a blank (white) tile.
-    """
-    a = log_tile
-    d = a * a + np.float32(4.0 * smoothness)
-    gamma = a / d
-    r = np.empty_like(gamma)
-    apply = _operator(d, smoothness, periodic=True)
-    apply(gamma, r)
-    cv2.subtract(a, r, dst=r)
-    stop = 1e-6 * cv2.norm(a, cv2.NORM_L2SQR)
-    work = [np.empty_like(gamma) for _ in range(3)]
-    _conjugate_gradients(
-        apply, lambda v, out: cv2.divide(v, d, dst=out), gamma, r, stop, 1000, *work
-    )
-    del apply, r, work  # (a large tile's work arrays, before its float64 copies)
-    gamma64, a = gamma.astype(np.float64), a.astype(np.float64)
-    coupling = float(np.mean(gamma64 * a))
-    if coupling <= 1e-6:
-        return None
-    pairs = np.mean(gamma64 * (np.roll(gamma64, 1, 0) + np.roll(gamma64, 1, 1))) / 2.0
-    radius = 1.2 * float(np.sqrt(smoothness * pairs / coupling))
-    return _Corrector(gamma, radius, coupling)
 
 
 def _solve(
