@@ -827,6 +827,8 @@ class Pipeline:
             return None
         inp = stage.inputs[0]
         reducer = stage.func(shape)
+        if inp == "image" and "image" not in values and boxes.get("image") == full:
+            values["image"] = image_box(sources.image, full)  # (the photo, in floats)
         if inp in values and boxes.get(inp) == full:
             whole = values[inp]
             for y0, y1 in reducer.bands() or [(0, shape[0])]:
@@ -860,6 +862,8 @@ class Pipeline:
             band = (y0, y1, 0, shape[1])
             band_values = {k: v for k, v in values.items() if not _is_local(k)}
             band_boxes = _plan(sub, {n: band for n in inputs}, reads, params, shape)
+            if "image" in band_boxes:  # (the photo, in floats, over what the band reads)
+                band_values["image"] = image_box(sources.image, band_boxes["image"])
             for s in sub:
                 band_values[s.name] = _local(s, band_values, band_boxes, reads, params, sources)
             for s in group:

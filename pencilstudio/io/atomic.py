@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import secrets
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -36,7 +35,7 @@ def atomic_file(path: str | os.PathLike) -> Iterator[IO[bytes]]:
         the way, a full disk), naming the file and the reason.
     """
     path = Path(path)
-    tmp = path.with_name(_TEMPORARY.format(name=path.name, token=secrets.token_hex(4)))
+    tmp = path.with_name(_TEMPORARY.format(name=path.name, token=os.urandom(4).hex()))
     try:
         f = open(tmp, "xb")  # closed by the with below, after the fsync
     except OSError as e:

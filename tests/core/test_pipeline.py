@@ -316,3 +316,18 @@ def test_a_cache_that_fits_one_state_keeps_it_whole_through_edits(image, texture
     assert pipe.last_computed == []
     for name in LAYERS:
         np.testing.assert_array_equal(out[name], full[name])
+
+
+def test_turning_the_auto_mask_on_reads_the_photo_for_its_saliency(image, texture):
+    """Its reduction reads the photo itself, which no other stage of the run reads
+    when the rest is cached (it failed: the photo in floats was never made)."""
+    pipe = Pipeline()
+    run(pipe, Sources(image, texture))
+    out = pipe.run(Sources(image, texture), Params(auto_mask=True))
+    assert pipe.last_computed[:3] == ["image_small", "saliency_map", "saliency"]
+    fresh = Pipeline(cache_bytes=0).run(Sources(image, texture), Params(auto_mask=True))
+    for name in LAYERS:
+        if fresh[name] is None:
+            assert out[name] is None
+        else:
+            np.testing.assert_array_equal(out[name], fresh[name])
