@@ -786,7 +786,10 @@ class Pipeline:
             values[stage.name] = _freeze(result)
             if stage.kind != "local":
                 shared[keys[stage.name]] = result
-            self._remember(cache_key(stage.name), result)
+            if stage.kind != "reduce" or not whole:
+                # (a whole render's reductions are made again from its cached
+                # full-size stages in milliseconds; a region's read the whole photo)
+                self._remember(cache_key(stage.name), result)
             self.last_computed.append(stage.name)
             if self.cache_bytes == 0 or not whole:
                 for inp in reads[stage.name]:

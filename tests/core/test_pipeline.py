@@ -8,8 +8,10 @@ from pencilstudio.core.pipeline import LAYERS, STAGES, Cancelled, Pipeline, Sour
 
 H, W = 48, 64
 TONE = ["lightness", "target_grid", "exponent", "texture", "tone"]  # what kappa changes
-STROKES = ["strokes", "canvas"]  # the texture laid over the photo
-TEXTURE = ["exponent", "texture", "tone", "drawing"]  # the texture's solve and after
+#: the texture laid over the photo (a whole render keeps no reduction: it averages
+#: its cached full-size stage onto the grid again)
+STROKES = ["lightness_grid", "strokes", "canvas"]
+TEXTURE = ["target_grid", "exponent", "texture", "tone", "drawing"]  # the solve and after
 STAGE_COUNT = 21  # all but the saliency's three
 OUTLINE = ["rho", "strength", "outline"]
 
@@ -86,7 +88,7 @@ def test_grey_saturation_draws_in_grey(image, texture):
 def test_texture_recomputes_texture_and_after(image, texture):
     pipe = Pipeline()
     run(pipe, Sources(image, texture))
-    assert run(pipe, Sources(image, None)) == TEXTURE  # (no canvas to lay)
+    assert run(pipe, Sources(image, None)) == TEXTURE[1:]  # (no canvas to lay, no solve)
     assert run(pipe, Sources(image, texture * 0.9)) == ["canvas", *TEXTURE]
 
 
@@ -136,16 +138,7 @@ def test_only_requested_outputs_are_computed(image, texture):
     pipe = Pipeline()
     out = pipe.run(Sources(image, texture), Params(), ("tone",))
     assert list(out) == ["tone"]
-    assert pipe.last_computed == [
-        "photo_lightness",
-        "lightness",
-        "lightness_grid",
-        *STROKES,
-        "target_grid",
-        "exponent",
-        "texture",
-        "tone",
-    ]
+    assert pipe.last_computed == ["photo_lightness", "lightness", *STROKES, *TEXTURE[:-1]]
 
 
 @pytest.mark.parametrize("evicted", [False, True])
@@ -218,9 +211,11 @@ def test_progress_and_cancel(image, texture):
     with pytest.raises(Cancelled):
         pipe.run(Sources(image, texture), Params(), cancelled=cancelled)
     assert len(pipe.last_computed) == 3
-    # the stages finished before the cancel are cached
+    # the stages finished before the cancel are cached (a whole render's reductions
+    # are not: the third, lightness_grid, is averaged again from the first)
+    assert pipe.last_computed == ["photo_lightness", "lightness", "lightness_grid"]
     pipe.run(Sources(image, texture), Params())
-    assert len(pipe.last_computed) == STAGE_COUNT - 3
+    assert len(pipe.last_computed) == STAGE_COUNT - 2
 
 
 def test_cache_budget_evicts(image, texture):
