@@ -786,9 +786,9 @@ class Pipeline:
             values[stage.name] = _freeze(result)
             if stage.kind != "local":
                 shared[keys[stage.name]] = result
-            if stage.kind != "reduce" or not whole:
-                # (a whole render's reductions are made again from its cached
-                # full-size stages in milliseconds; a region's read the whole photo)
+            if stage.kind != "reduce" or not whole or not isinstance(result, np.ndarray):
+                # (a whole render's grids are averaged again from its cached full-size
+                # stages in milliseconds; a region's reductions read the whole photo)
                 self._remember(cache_key(stage.name), result)
             self.last_computed.append(stage.name)
             if self.cache_bytes == 0 or not whole:
