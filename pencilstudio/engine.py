@@ -25,7 +25,15 @@ import numpy as np
 
 from pencilstudio.core.objects import SceneObject, labels_from_masks
 from pencilstudio.core.params import Params
-from pencilstudio.core.pipeline import LAYERS, MEASURES, SOURCES, Pipeline, Sources, image_box
+from pencilstudio.core.pipeline import (
+    LAYERS,
+    MEASURES,
+    SOURCES,
+    Pipeline,
+    Sources,
+    image_box,
+    reach,
+)
 from pencilstudio.errors import PencilError
 from pencilstudio.io.images import Pixels
 from pencilstudio.io.layers import LayerStack, object_masks
@@ -107,6 +115,10 @@ def sources_from(
 #: without a cache: the band's layers and intermediates are some twenty float
 #: planes of it at most (a 100 MP drawing's 1.2 GB ones never are).
 BAND_PIXELS = 1 << 21
+#: Pictures up to this many pixels :func:`render` renders in one band (its float
+#: layers are whole anyway, and bands read the photo twice: 12 MP, every layer,
+#: 0.34 s whole, 0.47 s in bands).
+WHOLE_PIXELS = 1 << 24
 
 
 class Drawing:
@@ -156,6 +168,12 @@ class Drawing:
     def shape(self) -> tuple[int, int]:
         """(H, W) of the drawing."""
         return self.sources.image.shape[:2]
+
+    def reach(self, source: str) -> int | None:
+        """How far beyond a box where ``source`` ("rho_paint", "labels", "image",
+        "texture") changed this drawing changes, px; None: all of it. A stroke's
+        box grown by it is what to render again; the rest keeps its pixels."""
+        return reach(self.params, self.shape, source)
 
     def region(
         self,
@@ -222,16 +240,17 @@ def render(
     everywhere).
 
     ``pipeline`` is one whose cache to reuse (the editor's full-size pipe): one run
-    over the whole picture. By default the drawing is rendered in bands of rows
-    (:meth:`Drawing.bands`) into the layers asked for, each band's intermediates
-    freed as it is done: the same bits, a band's memory.
+    over the whole picture. By default a picture over WHOLE_PIXELS is rendered in
+    bands of rows (:meth:`Drawing.bands`) into the layers asked for, each band's
+    intermediates freed as it is done: the same bits, a band's memory.
     """
     if pipeline is not None:
         return pipeline.run(sources, params, outputs, cancelled=cancelled, progress=progress)
     h, w = sources.image.shape[:2]
+    rows = h if h * w <= WHOLE_PIXELS else None
     out: dict[str, np.ndarray | None] = {}
     for y0, y1, band in Drawing(sources, params).bands(
-        outputs, cancelled=cancelled, progress=progress
+        outputs, rows=rows, cancelled=cancelled, progress=progress
     ):
         if (y0, y1) == (0, h):  # one band: the layers themselves
             return band

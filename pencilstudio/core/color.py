@@ -39,12 +39,23 @@ def lightness(rgb: np.ndarray) -> np.ndarray:
 
     Parameters
     ----------
-    rgb : (H, W, 3) float32 ndarray
+    rgb : (H, W, 3) float32, uint8 or uint16 ndarray
+        In [0, 1], or as decoded: then I_L is that of ``rgb / 255`` (``/ 65535``),
+        number for number, from the integer channels' extremes (dividing keeps
+        their order), without the whole photo in floats.
 
     Returns
     -------
     (H, W) float32 ndarray
     """
+    if rgb.dtype in (np.uint8, np.uint16) and rgb.ndim == 3 and rgb.shape[2] == 3:
+        top = np.float32(np.iinfo(rgb.dtype).max)
+        high = np.maximum(np.maximum(rgb[..., 0], rgb[..., 1]), rgb[..., 2])
+        low = np.minimum(np.minimum(rgb[..., 0], rgb[..., 1]), rgb[..., 2])
+        out = np.divide(high, top, dtype=np.float32)
+        out += np.divide(low, top, dtype=np.float32)
+        out *= np.float32(0.5)  # (max + min) * 0.5, as OpenCV's float conversion has it
+        return out
     _check_rgb(rgb)
     hls = cv2.cvtColor(rgb, cv2.COLOR_RGB2HLS, dst=np.empty_like(rgb))
     out = np.empty(rgb.shape[:2], np.float32)

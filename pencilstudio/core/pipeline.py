@@ -31,6 +31,12 @@ code lays out the whole picture's rows), every position-dependent computation
 takes the box's place in the picture (:class:`~pencilstudio.core.grid.Region`),
 and anything random is seeded by position. The whole render is the same code
 over the whole box.
+
+The cache keeps a whole render's stages by their keys (its grids averaged from
+the photo excepted: they are made again from its cached full-size stages in
+milliseconds), and a region's local stages by their keys and their boxes: the
+same box of a new state recomputes only what the edit changed. ``shared`` holds
+one state's global stages for all its boxes, whatever the cache keeps.
 """
 
 from __future__ import annotations
@@ -67,7 +73,7 @@ _LAYER_STAGE = {
 }
 SOURCES = ("image", "texture", "labels", "rho_paint")
 #: the sources a box reads a crop of (the others are read whole)
-_LOCAL_SOURCES = ("image", "source:labels", "source:rho_paint")
+_LOCAL_SOURCES = ("image", "source:image", "source:labels", "source:rho_paint")
 #: Boxes of local stages start at columns that are multiples of this, and end at
 #: one or at the picture's edge: OpenCV's filters and colour conversions compute a
 #: row in vectors from its start, so a pixel then sits where it sits in the whole.
@@ -104,6 +110,8 @@ class Stage:
         A local stage whose ``func`` takes ``region=``: where its box lies.
     needs : callable, optional
         ``needs(params, sources)``: the inputs a run reads (the others are None).
+    presence : tuple of str
+        Inputs read only for whether they are None (their content changes nothing).
     """
 
     name: str
@@ -115,6 +123,7 @@ class Stage:
     margin: Callable[[Params, tuple[int, int]], int] | None = None
     region: bool = False
     needs: Callable[[Params, Sources], tuple[str, ...]] | None = None
+    presence: tuple[str, ...] = ()
 
 
 # --------------------------------------------------------------------------- the stages
@@ -235,7 +244,7 @@ def _reach(params: Params, shape) -> int:
 
 _WINDOW = ("neighborhood", "neighborhood_shape")
 STAGES: tuple[Stage, ...] = (
-    Stage("photo_lightness", color.lightness, ("image",), pointwise=True),
+    Stage("photo_lightness", color.lightness, ("source:image",), pointwise=True),
     Stage("lightness", tone.map_lightness, ("photo_lightness",), ("kappa",), pointwise=True),
     Stage("lightness_grid", _on_grid, ("photo_lightness",), kind="reduce"),
     Stage(
@@ -303,6 +312,7 @@ STAGES: tuple[Stage, ...] = (
         ("auto_mask",),
         kind="global",
         needs=lambda p, s: None if _saliency_active(p, s) else ("source:labels",),
+        presence=("source:labels",),
     ),
     Stage(
         "saliency",
@@ -310,6 +320,7 @@ STAGES: tuple[Stage, ...] = (
         ("saliency_map", "source:labels"),
         ("auto_mask",),
         region=True,
+        presence=("source:labels",),
     ),
     Stage(
         "auto_rho",
@@ -574,6 +585,35 @@ def _local(stage: Stage, values: dict, boxes: Mapping[str, Box], reads, params, 
     else:
         result = stage.func(*args, **kwargs)
     return _within(result, grown, box)
+
+
+def reach(params: Params, shape: tuple[int, int], source: str) -> int | None:
+    """How far beyond a box where ``source`` changed the drawing's layers change, px:
+    the margins of the local stages on the way (a stroke of rho paint: 0, an
+    object's mask: the outline window), or None when a global stage reads it (the
+    photo or the texture: the whole drawing).
+
+    Examples
+    --------
+    >>> reach(Params(), (3000, 4000), "rho_paint"), reach(Params(), (3000, 4000), "labels")
+    (0, 5)
+    >>> reach(Params(), (3000, 4000), "image") is None
+    True
+    """
+    far: dict[str, int | None] = {f"source:{source}": 0}
+    if source == "image":
+        far["image"] = 0
+    for stage in STAGES:
+        reached = [far[i] for i in stage.inputs if i in far and i not in stage.presence]
+        if not reached:
+            continue
+        if stage.kind != "local" or None in reached:
+            far[stage.name] = None
+            continue
+        margin = stage.margin(params, shape) if stage.margin is not None else 0
+        far[stage.name] = max(reached) + margin
+    out = [far.get(_LAYER_STAGE[name], 0) for name in LAYERS]
+    return None if None in out else max(out)
 
 
 def _bands(shape: tuple[int, int]) -> list[tuple[int, int]]:
@@ -863,7 +903,11 @@ class Pipeline:
             if cancelled is not None and cancelled():
                 raise Cancelled(stage.name)
             band = (y0, y1, 0, shape[1])
-            band_values = {k: v for k, v in values.items() if not _is_local(k)}
+            band_values = {  # the sources and global stages (the photo's floats per band)
+                k: v
+                for k, v in values.items()
+                if k != "image" and not (k in _BY_NAME and _BY_NAME[k].kind == "local")
+            }
             band_boxes = _plan(sub, {n: band for n in inputs}, reads, params, shape)
             if "image" in band_boxes:  # (the photo, in floats, over what the band reads)
                 band_values["image"] = image_box(sources.image, band_boxes["image"])

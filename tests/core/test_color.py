@@ -12,7 +12,16 @@ def test_lightness_is_the_mean_of_the_largest_and_smallest_channel():
 
 def test_rejects_wrong_dtype():
     with pytest.raises(ValueError, match="float32"):
-        lightness(np.zeros((4, 4, 3), np.uint8))
+        lightness(np.zeros((4, 4, 3), np.float64))
+
+
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16])
+def test_an_integer_photos_lightness_is_its_floats(dtype):
+    """From the integers' extremes, number for number what OpenCV gives the floats."""
+    top = np.iinfo(dtype).max
+    photo = np.random.default_rng(0).integers(0, top + 1, (61, 203, 3), dtype=dtype)
+    floats = np.divide(photo, np.float32(top), dtype=np.float32)
+    assert np.array_equal(lightness(photo), lightness(floats))
 
 
 def test_srgb_to_linear_is_the_srgb_curve():

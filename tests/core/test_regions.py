@@ -208,6 +208,7 @@ def test_bands_of_any_height_make_the_whole_drawing(rows):
 
 def test_a_banded_render_is_the_whole_render(monkeypatch):
     monkeypatch.setattr(engine, "BAND_PIXELS", 50_000)  # bands of 71 rows
+    monkeypatch.setattr(engine, "WHOLE_PIXELS", 0)  # (a larger picture's)
     sources = engine.sources_from(photo((701, 500)), "crosshatch")
     params = Params(saturation="perceptual")
     banded = engine.render(sources, params)
