@@ -512,14 +512,14 @@ def test_a_worker_that_dies_fails_its_own_input_only(tmp_path):
     faults = (
         "import os, signal\n"
         "from pencilstudio.io import images\n"
-        "load = images.load_image\n"
+        "load = images.load_photo\n"
         "def dying(path, **kw):\n"
         "    if str(path).endswith('p01.png'):\n"
         "        os.kill(os.getpid(), signal.SIGKILL)\n"
         "    if str(path).endswith('p02.png'):\n"
         "        raise RuntimeError('a bug\\nover two lines\\n')\n"
         "    return load(path, **kw)\n"
-        "images.load_image = dying\n"
+        "images.load_photo = dying\n"
     )
     process = cli_process(
         [*photos_, "--out-dir", tmp_path / "o", "--jobs", "2", "-q"], tmp_path, faults=faults
