@@ -155,6 +155,13 @@ class Drawing:
         tile = Drawing(sources, params.replace(gamma=1.5), pipeline=full_size_pipe).region(
             (512, 1024, 1024, 1536)
         )  # the outline and tone of that tile come from the cache
+
+    Boxes whose columns start at multiples of ``pipeline.ALIGN`` (64) add no columns
+    of their own. The first box of a state computes the global stages: its
+    reductions read the whole photo in bands (at 12 MP, about a tenth of a second).
+    After a stroke of rho paint (or an object's edit) in a box, the drawing changes
+    only within that box grown by :meth:`reach` of the source: the tiles that box
+    meets are the ones to render again.
     """
 
     def __init__(
