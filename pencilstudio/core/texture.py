@@ -32,7 +32,6 @@ from __future__ import annotations
 import functools
 import hashlib
 import itertools
-import os
 import threading
 from collections import OrderedDict
 from concurrent.futures import ThreadPoolExecutor
@@ -96,13 +95,18 @@ DIRECTIONS = 16
 BLEND = 0.5
 #: Side of the blocks solved independently (and in parallel); see solve_exponent.
 BLOCK = 1024
+#: Grids over a quarter megapixel are solved in at least this many blocks, on as
+#: many cores. A fixed number, not the machine's cores: the seams' last bits
+#: differ with the split, and a drawing must not depend on the machine it is
+#: drawn on (1 and 8 blocks gave 145,000 and 158,000 of a 12 MP drawing's
+#: values one or two levels off those of 2).
+SOLVE_BLOCKS = 2
 #: lambda of a tile shrunk for a small picture, as ``lambda scale^SHRUNK_LAMBDA``:
 #: 2 would smooth the same strokes the same, but the tile's averaging and its
 #: laying at the smaller scale soften them; at 1.75 the bundled textures keep
 #: their calibrated contrast at 0.25 MP (within 6 %, bench/texture_look.py).
 SHRUNK_LAMBDA = 1.75
 
-_THREADS = max(1, min(8, os.cpu_count() or 1))
 _LOCK = threading.Lock()  # guards the caches and _POOL: renders may run on several threads
 _POOL: ThreadPoolExecutor | None = None
 _TILES: OrderedDict[tuple, _Tile] = OrderedDict()
@@ -552,14 +556,14 @@ def _solve(
 
 
 def _blocks(rows: int, cols: int) -> list[tuple[int, int, int, int]]:
-    """Near-square blocks of at most BLOCK px a side, enough to keep every core
-    busy on grids over a quarter megapixel."""
+    """Near-square blocks of at most BLOCK px a side, at least SOLVE_BLOCKS of
+    them on grids over a quarter megapixel."""
     ny, nx = -(-rows // BLOCK), -(-cols // BLOCK)
-    if ny * nx < _THREADS and rows * cols >= 1 << 18:
+    if ny * nx < SOLVE_BLOCKS and rows * cols >= 1 << 18:
         if rows >= cols:
-            ny = max(ny, _THREADS)
+            ny = max(ny, SOLVE_BLOCKS)
         else:
-            nx = max(nx, _THREADS)
+            nx = max(nx, SOLVE_BLOCKS)
     ys = np.linspace(0, rows, ny + 1).astype(int)
     xs = np.linspace(0, cols, nx + 1).astype(int)
     return [
@@ -693,7 +697,7 @@ def solve_exponent(
         return iterations
 
     blocks = [(0, rows, 0, cols)] if halo > BLOCK // 4 else _blocks(rows, cols)
-    if len(blocks) == 1 or _THREADS == 1:
+    if len(blocks) == 1 or thread_budget(8) == 1:
         return beta, [render(block) for block in blocks]
     return beta, list(_pool().map(render, blocks))
 

@@ -492,3 +492,36 @@ def test_no_tooth_where_a_texel_is_about_a_pixel(bundled, monkeypatch):
     kept = flat(0.6, (700, 1400), bundled["hatching"])  # 1.37 px per texel
     monkeypatch.setattr(texture, "TOOTH", 0.0)
     assert np.array_equal(kept, flat(0.6, (700, 1400), bundled["hatching"]))
+
+
+_CORES_RENDER = """
+import hashlib, os, sys
+cores = int(sys.argv[1])
+os.cpu_count = lambda: cores  # the machine as the engine's modules see it
+os.sched_getaffinity = lambda pid: set(range(cores))
+import numpy as np
+from pencilstudio import engine
+from pencilstudio.core.params import Params
+rng = np.random.default_rng(3)
+photo = np.repeat(np.repeat(rng.random((75, 138, 3), dtype=np.float32), 8, 0), 8, 1)
+out = engine.render(engine.sources_from(photo, "hatching"), Params(), ("tone",))
+print(hashlib.sha256(np.ascontiguousarray(out["tone"]).data).hexdigest())
+"""
+
+
+def test_a_drawing_does_not_depend_on_the_machines_cores():
+    """The solve's blocks (and so the last bits at their seams) are the same on 1 core
+    as on 8: a 600 x 1104 picture's grid is over a quarter megapixel, split in blocks."""
+    import subprocess
+    import sys
+
+    digests = {
+        cores: subprocess.run(
+            [sys.executable, "-c", _CORES_RENDER, str(cores)],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
+        for cores in (1, 2, 8)
+    }
+    assert digests[1] == digests[2] == digests[8]
