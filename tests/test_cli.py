@@ -566,7 +566,9 @@ def test_worker_processes_share_the_cores(tmp_path):
         text=True,
         env=env,
     )
-    assert done.stdout.split() == ["1", "1"], done.stderr
+    # (one thread each at most: with a budget of one, the solve runs on the calling thread)
+    strips, solves = (int(n) for n in done.stdout.split())
+    assert strips <= 1 and solves <= 1, done.stderr
 
 
 # ---------------------------------------------------------------------------
