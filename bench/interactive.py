@@ -40,7 +40,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from pencilstudio import engine  # noqa: E402
 from pencilstudio.core.params import Params  # noqa: E402
-from pencilstudio.gui.app import freeze_startup_objects  # noqa: E402
+from pencilstudio.gui.app import freeze_startup_objects, start_process  # noqa: E402
 from pencilstudio.gui.main_window import MainWindow  # noqa: E402
 
 BUDGET_MS = {
@@ -213,6 +213,7 @@ def start_editor(megapixels: float, prefix: str, noise: float = 0.0, **options):
     go to MainWindow, an ``autosave_dir`` inside that folder), its Bench, and a test
     photo of ``megapixels`` not yet opened."""
     qInstallMessageHandler(_quiet)
+    start_process()  # (as the editor's start does)
     app = QApplication.instance() or QApplication([])
     folder = Path(tempfile.mkdtemp(prefix=prefix))
     photo = test_photo(folder / "photo.jpg", megapixels, noise)
@@ -242,7 +243,7 @@ def main() -> int:
     bench.idle()
     full_first = time.perf_counter() - t0
     h, w = window.document.image.shape[:2]
-    ph, pw = window.renderer._small["shape"]
+    ph, pw = window.renderer.shape
     rows: list[tuple[str, list[float], str]] = []
 
     # brush dabs and stroke moves

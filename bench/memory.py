@@ -81,12 +81,11 @@ def main() -> int:
             print(f"edit {i}: RSS {samples[-1]:.0f} MB (peak {status_mb('VmHWM'):.0f})", flush=True)
     bench.idle()
     half = samples[len(samples) // 2 :]
-    raw, packed = window.history.held_bytes  # what the undo steps keep (no leak)
     print(
         f"{args.megapixels:g} MP, {args.edits} edits in {time.perf_counter() - start:.0f} s: "
         f"peak RSS {status_mb('VmHWM'):.0f} MB, final {status_mb('VmRSS'):.0f} MB, "
         f"second half {min(half):.0f}-{max(half):.0f} MB; the undo history holds "
-        f"{raw / 2**20:.0f} MB as arrays and {packed / 2**20:.0f} MB packed",
+        f"{window.history.held / 2**20:.0f} MB of tiles",
         flush=True,
     )
     window.files.undo.setClean() if hasattr(window.files, "undo") else None

@@ -589,6 +589,8 @@ class Summary:
     seconds: float
     limits_exceeded: list = dataclasses.field(default_factory=list)
     sampler: StallSampler | None = None  # with ``sample_stalls``
+    dropped: int = 0  # undo steps the memory limit let go
+    undo_mb: float = 0.0  # what the undo steps kept at the end of the edits
 
     @property
     def exact(self) -> bool:
@@ -615,7 +617,7 @@ class Summary:
             f"problems={len(self.problems)} peak_rss_mb={self.peak_rss_mb:.0f} ({self.peak_kind})"
             f"{' (with the checks)' if self.peak_has_checks else ''} "
             f"rss_mb_25/50/75/100={rss} stall_ms={self.stall_ms:.0f} ({self.stall_kind}) "
-            f"time_s={self.seconds:.0f}"
+            f"undo_mb={self.undo_mb:.0f} dropped={self.dropped} time_s={self.seconds:.0f}"
             + (f" LIMITS: {'; '.join(self.limits_exceeded)}" if self.limits_exceeded else "")
         )
 
@@ -640,8 +642,8 @@ def make_photo(path: Path, megapixels: float, seed: int) -> Path:
 
 def fresh_drawing(document) -> np.ndarray:
     """The document's drawing rendered from scratch by the engine, as BGRX."""
-    paint = None if document.paint is None else document.paint.copy()
-    objects = tuple(dataclasses.replace(o, mask=o.mask.copy()) for o in document.objects)
+    paint = None if document.paint is None else document.paint.array()
+    objects = tuple(dataclasses.replace(o, mask=o.mask.array()) for o in document.objects)
     sources = engine.sources_from(
         document.image, document.params.texture, paint=paint, objects=objects or None
     )
@@ -650,8 +652,8 @@ def fresh_drawing(document) -> np.ndarray:
 
 def state_of(document) -> dict:
     """A copy of what a drawing depends on: params, paint, objects."""
-    paint = None if document.paint is None else document.paint.copy()
-    objects = [(o.name, o.visible, o.colour, o.mask.copy()) for o in document.objects]
+    paint = None if document.paint is None else document.paint.array()
+    objects = [(o.name, o.visible, o.colour, o.mask.array()) for o in document.objects]
     return {"params": document.params, "paint": paint, "objects": objects}
 
 
@@ -1164,6 +1166,7 @@ def run(
     settle_s: float = 900.0,
     verbose: bool = False,
     sample_stalls: bool = False,
+    undo_limit_mb: int | None = None,
 ) -> Summary:
     """One soak of ``edits`` seeded random edits on a photo of ``megapixels``.
 
@@ -1172,11 +1175,15 @@ def run(
     ranges of its resizes ((w min, w max), (h min, h max)); ``settle_s`` how long
     to wait for the renders to settle before the checks (a problem if they do not);
     ``sample_stalls`` keeps what the GUI thread did during stalls over 80 ms
-    (:class:`StallSampler`, in the summary's ``sampler``).
+    (:class:`StallSampler`, in the summary's ``sampler``); ``undo_limit_mb`` is the
+    undo history's memory limit (Preferences; the default by physical memory if
+    None). Past it the oldest steps go: undo-all then ends at the oldest step kept,
+    and is checked against a fresh render of the document there.
     """
-    from pencilstudio.gui.app import freeze_startup_objects
+    from pencilstudio.gui.app import freeze_startup_objects, start_process
     from pencilstudio.gui.main_window import MainWindow
 
+    start_process()  # (as the editor's start does)
     app = QApplication.instance() or QApplication([])
     QStandardPaths.setTestModeEnabled(True)  # never the user's folders
     started = time.perf_counter()
@@ -1188,6 +1195,10 @@ def run(
         photo = make_photo(folder / f"soak-{seed}.png", megapixels, seed)
         recorder = stack.enter_context(Recorder().installed(MainWindow))
         settings = QSettings(str(folder / "settings.ini"), QSettings.Format.IniFormat)
+        if undo_limit_mb is not None:
+            from pencilstudio.gui.preferences import UNDO_LIMIT_KEY
+
+            settings.setValue(UNDO_LIMIT_KEY, undo_limit_mb)
         window = MainWindow(
             settings, autosave_dir=folder / "autosave", presets_dir=folder / "presets"
         )
@@ -1245,6 +1256,7 @@ def run(
             final = fresh_drawing(document)
             diffs["final"] = max_diff(driver.shown_drawing(), final)
             final_state = state_of(document)
+            undo_mb = window.history.held / 2**20
             final_index = window.undo.index()  # (steps after it, undone by the edits, stay so)
             if verbose:
                 steps = [window.undo.text(i) for i in range(window.undo.count())]
@@ -1252,18 +1264,21 @@ def run(
                 print("  " + " | ".join(steps), file=sys.stderr)
                 print(f"  edits made: {driver.kinds}", file=sys.stderr)
 
-            while window.undo.canUndo():
+            while window.undo_action.isEnabled():  # (not past steps the memory limit let go)
                 window.undo_action.trigger()
             driver.settle()
-            diffs["undo"] = max_diff(driver.shown_drawing(), first)
-            if document.params != first_params:
+            dropped = window.history.floor
+            if dropped:  # (the oldest steps went: what is left to undo ends above them)
+                diffs["undo"] = max_diff(driver.shown_drawing(), fresh_drawing(document))
+            else:
+                diffs["undo"] = max_diff(driver.shown_drawing(), first)
+            if not dropped and document.params != first_params:
                 driver.problems.append("undo all: the parameters are not the first ones")
-            if document.objects:
+            if not dropped and document.objects:
                 driver.problems.append(f"undo all: {len(document.objects)} objects left")
-            if document.paint is not None and document.paint[..., 1].any():
-                driver.problems.append(
-                    f"undo all: {int((document.paint[..., 1] != 0).sum())} px of paint left"
-                )
+            alpha = None if document.paint is None else document.paint.array()[..., 1]
+            if not dropped and alpha is not None and alpha.any():
+                driver.problems.append(f"undo all: {int((alpha != 0).sum())} px of paint left")
             while window.undo.index() < final_index:
                 window.redo_action.trigger()
             driver.settle()
@@ -1299,6 +1314,8 @@ def run(
         kinds=driver.kinds,
         seconds=time.perf_counter() - started,
         sampler=sampler,
+        dropped=dropped,
+        undo_mb=undo_mb,
     )
 
 
@@ -1316,10 +1333,16 @@ def main(argv=None) -> int:
         action="store_true",
         help="sample the GUI thread's stack every 5 ms; print what it did in stalls over 80 ms",
     )
+    parser.add_argument("--undo-limit-mb", type=int, help="the undo history's memory limit")
     args = parser.parse_args(argv)
     edits, megapixels = (40, 0.3) if args.quick else (args.edits, args.megapixels)
     summary = run(
-        args.seed, edits, megapixels, verbose=args.verbose, sample_stalls=args.sample_stalls
+        args.seed,
+        edits,
+        megapixels,
+        verbose=args.verbose,
+        sample_stalls=args.sample_stalls,
+        undo_limit_mb=args.undo_limit_mb,
     )
     if args.max_rss_mb is not None and summary.peak_rss_mb > args.max_rss_mb:
         summary.limits_exceeded.append(f"peak RSS {summary.peak_rss_mb:.0f} > {args.max_rss_mb:g}")

@@ -5,16 +5,14 @@
 Each handler is timed where it runs, on the GUI thread of the real window
 (offscreen): the press and the mouse moves of the object brush and of a 2000 px
 rho brush, an autosave's tick, asking for the invert of rho and applying it,
-undoing and redoing the invert, asking for an invert right after undoing one (its
-layer put back whole, not yet copied for snapshots), an invert, an autosave or
-a save right after a 2000 px rho stroke across the photo (too many tiles edited to copy
-on the GUI thread), and undoing an invert three steps back, its layer packed by
-the history: by the stack (the swap unpacks it) and by the Undo action
-(a job unpacks it while the event loop turns: the row is the longest the loop was
-held, :class:`interactive.Lateness`), then rectangle cut-outs into a new object in
-front of the ones before (the longest the loop was held from the rectangle to the
-renders after it landed), their undo and redo, and hiding the new object. Prints
-the median and the largest of each, in milliseconds.
+undoing and redoing the invert, asking for an invert right after undoing one,
+an invert, an autosave, a save or an export asked right after a 2000 px rho
+stroke across the photo, the undo and redo of that stroke and of an invert made
+after it, undoing an invert three steps back, then rectangle cut-outs into a new
+object in front of the ones before (the longest the loop was held from the
+rectangle to the renders after it landed, :class:`interactive.Lateness`), their
+undo and redo, and hiding the new object. Prints the median and the largest of
+each, in milliseconds.
 """
 
 from __future__ import annotations
@@ -37,7 +35,6 @@ from interactive import Lateness, print_times, start_editor  # noqa: E402
 
 from pencilstudio.core import selection  # noqa: E402
 from pencilstudio.core.brush import inverted  # noqa: E402
-from pencilstudio.gui import history  # noqa: E402
 
 
 def timed(action) -> float:
@@ -113,7 +110,7 @@ def main() -> int:
             )["rho"],
             (h, w),
         )
-        applies.append(timed(lambda r=rho: window.painter._invert(r, None)))
+        applies.append(timed(lambda r=rho: window.painter._invert(r)))
         bench.idle()
         undos.append(timed(window.undo.undo))
         bench.idle()
@@ -143,50 +140,60 @@ def main() -> int:
         bench.idle()
         window.set_tool("navigate")
 
-    swept_inverts, swept_ticks, swept_saves = [], [], []
+    swept = {"invert": [], "tick": [], "save": [], "export": [], "undo": [], "redo": []}
+    swept_steps = {"undo invert": [], "redo invert": []}
     for _ in range(args.repeats):
         sweep()
+        swept["undo"].append(timed(window.undo.undo))
+        bench.idle()
+        swept["redo"].append(timed(window.undo.redo))
+        bench.idle()
         index = window.undo.index()
-        swept_inverts.append(timed(window.invert_rho))
+        swept["invert"].append(timed(window.invert_rho))
         bench.spin(lambda i=index: window.undo.index() > i)
         bench.idle()
+        swept_steps["undo invert"].append(timed(window.undo.undo))
+        bench.idle()
+        swept_steps["redo invert"].append(timed(window.undo.redo))
+        bench.idle()
         sweep()
-        swept_ticks.append(timed(window.autosave.tick))
+        swept["tick"].append(timed(window.autosave.tick))
         bench.spin(lambda: window.autosave.up_to_date)
         bench.idle()
         sweep()
         saved = []
         window.files.saved.connect(saved.append)
-        swept_saves.append(timed(lambda: window.files.write_project(photo.with_suffix(".pencil"))))
+        swept["save"].append(
+            timed(lambda: window.files.write_project(photo.with_suffix(".pencil")))
+        )
         bench.spin(lambda saved=saved: saved)
         window.files.saved.disconnect(saved.append)
         bench.idle()
-    lateness = Lateness(tick_ms=1)
-    history.PACK_ABOVE = 0  # (packed however small the photo: what is timed is the unpacking)
-    far = {"swap": [], "action": []}  # an invert three steps back: its layer packed (History)
-    for k in range(2 * args.repeats):
+        sweep()
+        exported = []
+        window.files.exported.connect(exported.append)
+        out = photo.with_name("export.png")
+        swept["export"].append(timed(lambda out=out: window.files.export_drawing(out)))
+        bench.spin(lambda exported=exported: exported)
+        window.files.exported.disconnect(exported.append)
+        bench.idle()
+    far = []  # an invert three steps back
+    for _ in range(args.repeats):
         count = window.undo.count()
         window.invert_rho()
         bench.spin(lambda c=count: window.undo.count() > c)
-        step = window.undo.command(count)
         for control in ("gamma", "kappa", "gamma"):  # (three steps: not merged)
             value = float(rng.uniform(1.5, 2.5) if control == "gamma" else rng.uniform(0.05, 0.5))
             window._edit(control, control, **{control: value})
-        window.history.update()
-        bench.spin(lambda s=step: not isinstance(s.other, np.ndarray))  # (packed)
         bench.idle()
         for _ in range(3):
             window.undo.undo()
-        if k % 2:  # the Undo action: a job unpacks it (History.prepare)
-            lateness.start()
-            window.undo_action.trigger()
-            far["action"].append(lateness.stop())
-        else:  # the stack's undo: the swap unpacks it on the GUI thread
-            far["swap"].append(timed(window.undo.undo))
+        far.append(timed(window.undo.undo))
         bench.idle()
         while window.undo.canRedo():
             window.undo.redo()
         bench.idle()
+    lateness = Lateness(tick_ms=1)
     objects = window.objects  # cut-outs into new objects, over the ones before
     yy, xx = np.ogrid[:h, :w]
 
@@ -224,11 +231,15 @@ def main() -> int:
     rows["undo invert"] = undos
     rows["redo invert"] = redos
     rows["invert right after undoing one"] = soon
-    rows["invert right after a 2000 px stroke"] = swept_inverts
-    rows["autosave tick right after a 2000 px stroke"] = swept_ticks
-    rows["save right after a 2000 px stroke"] = swept_saves
-    rows["undo invert 3 back: swap"] = far["swap"]
-    rows["undo invert 3 back: Undo"] = far["action"]
+    rows["undo a 2000 px stroke"] = swept["undo"]
+    rows["redo a 2000 px stroke"] = swept["redo"]
+    rows["invert right after a 2000 px stroke"] = swept["invert"]
+    rows["undo that invert"] = swept_steps["undo invert"]
+    rows["redo that invert"] = swept_steps["redo invert"]
+    rows["autosave tick right after a 2000 px stroke"] = swept["tick"]
+    rows["save right after a 2000 px stroke"] = swept["save"]
+    rows["export right after a 2000 px stroke"] = swept["export"]
+    rows["undo invert 3 back"] = far
 
     rows["cut-out, new object (loop held)"] = cuts
     rows["undo cut-out"] = cut_undos

@@ -28,16 +28,14 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
 
-Box = tuple[int, int, int, int]
-#: Side of the tiles whose old values an edit keeps for undo.
-TILE = 128
-#: a swap goes through a buffer of this size, which stays in the cores' caches
-SWAP_BYTES = 1 << 18
+from pencilstudio.core.tiles import TILE, Box, Key, Layer, Tiles, tile_box, tiles_of
+
+__all__ = ["TILE", "Box", "tile_box", "tiles_of"]  # (the tiles' geometry, used with strokes)
 
 
 @dataclass(frozen=True)
@@ -90,21 +88,6 @@ def bounding_box(region: np.ndarray) -> Box | None:
         return None
     xs = np.flatnonzero(region.any(axis=0))
     return int(ys[0]), int(ys[-1]) + 1, int(xs[0]), int(xs[-1]) + 1
-
-
-def tiles_of(box: Box, tile: int = TILE) -> Iterator[tuple[int, int]]:
-    """The (row, column) of every tile that ``box`` touches."""
-    y0, y1, x0, x1 = box
-    for ty in range(y0 // tile, (y1 - 1) // tile + 1):
-        for tx in range(x0 // tile, (x1 - 1) // tile + 1):
-            yield ty, tx
-
-
-def tile_box(shape: tuple[int, ...], key: tuple[int, int], tile: int = TILE) -> Box:
-    """The pixels of tile ``key`` = (row, column), clipped to ``shape``."""
-    ty, tx = key
-    h, w = shape[:2]
-    return ty * tile, min((ty + 1) * tile, h), tx * tile, min((tx + 1) * tile, w)
 
 
 def segment_box(shape: tuple[int, ...], p0, p1, radius: float) -> Box | None:
@@ -250,94 +233,44 @@ def composite(
 
 @dataclass
 class Patch:
-    """What one edit changed: the other values of some layers' tiles, and their union box.
+    """What one edit changed: the tiles it replaced in some layers, and the box
+    they lie in.
 
-    :meth:`swap` exchanges the stored values with the layers', so the same patch
-    undoes and then redoes the edit. Layers are named by identity (the rho paint
-    layer, object masks), so a patch still finds its masks after a reorder.
-
-    A stored value may also be kept packed while the edit is far from the undo
-    index: any object with ``unpack()`` giving the array back and ``nbytes``
-    (:mod:`pencilstudio.gui.history` packs them). :meth:`converted` and
-    :meth:`keep` exchange the stored values for another form of them, from a
-    worker thread; ``swaps`` counts the swaps begun and ended, so a form made
-    while one ran is never kept.
+    :meth:`swap` puts the tiles back and keeps the ones they replace, so the same
+    patch undoes and then redoes the edit; no pixel is copied. Layers are named by
+    identity (the rho paint layer, object masks), so a patch still finds its masks
+    after a reorder.
     """
 
     box: Box
-    tiles: list[tuple[np.ndarray, Box, object]]  # (layer, tile box, other values)
-    swaps: int = 0  # odd while a swap runs
+    tiles: list[tuple[Layer, dict[Key, np.ndarray | None]]]  # (layer, position -> tile)
 
     def swap(self) -> Box:
-        self.swaps += 1
-        for i, (layer, box, stored) in enumerate(self.tiles):
-            y0, y1, x0, x1 = box
-            view = layer[y0:y1, x0:x1]
-            if isinstance(stored, np.ndarray):
-                _swap(view, stored)
-            else:  # packed: the layer takes it unpacked, the patch keeps what was there
-                self.tiles[i] = (layer, box, view.copy())
-                np.copyto(view, stored.unpack())
-        self.swaps += 1
+        self.tiles = [(layer, layer.swap(tiles)) for layer, tiles in self.tiles]
         return self.box
 
     @property
     def nbytes(self) -> int:
-        return sum(values.nbytes for _, _, values in self.tiles)
-
-    @property
-    def raw_bytes(self) -> int:
-        """Bytes of the stored values kept as arrays (not packed)."""
-        return sum(v.nbytes for _, _, v in self.tiles if isinstance(v, np.ndarray))
-
-    @property
-    def packed(self) -> bool:
-        """Whether some stored values are packed."""
-        return any(not isinstance(v, np.ndarray) for _, _, v in self.tiles)
-
-    def converted(self, convert: Callable[[object], object]) -> tuple[int, list] | None:
-        """The stored values through ``convert`` (packed, or unpacked), and the swap
-        count they belong to; None while a swap runs. It only reads, so a worker
-        thread may call it; :meth:`keep` then puts the values in."""
-        swaps = self.swaps
-        if swaps % 2:
-            return None
-        return swaps, [convert(values) for _, _, values in self.tiles]
-
-    def keep(self, converted: tuple[int, list] | None) -> bool:
-        """Store the values :meth:`converted` made, unless the patch swapped since
-        (call it where swaps run: the GUI thread). Returns whether it did."""
-        if converted is None or converted[0] != self.swaps:
-            return False
-        pairs = zip(self.tiles, converted[1], strict=True)
-        self.tiles = [(layer, box, values) for (layer, box, _), values in pairs]
-        return True
-
-    def rebind(self, old: object, new: object) -> None:
-        """Name ``new`` where the tiles named the layer ``old``: a whole layer that
-        an undo step packed away, and unpacked as another array."""
-        if any(layer is old for layer, _, _ in self.tiles):
-            self.tiles = [(new if layer is old else layer, b, v) for layer, b, v in self.tiles]
-
-    @classmethod
-    def of_box(cls, layers: Sequence[np.ndarray], box: Box) -> Patch:
-        """A patch holding the layers' current values inside ``box``."""
-        y0, y1, x0, x1 = box
-        return cls(box, [(layer, box, layer[y0:y1, x0:x1].copy()) for layer in layers])
+        """Bytes of the tiles it keeps (empty ones cost nothing)."""
+        return sum(t.nbytes for _, tiles in self.tiles for t in tiles.values() if t is not None)
 
 
-def inverted(rho: np.ndarray | None, shape: tuple[int, ...]) -> np.ndarray:
+def inverted(rho: np.ndarray | None, shape: tuple[int, ...]) -> Tiles:
     """The paint layer that makes the composed mask ``1 - rho`` everywhere: value
     ``1 - rho`` (0 where ``rho`` is None, i.e. 1 everywhere) at full coverage.
 
     Returns
     -------
-    (H, W, 2) float32 ndarray
+    Tiles of an (H, W, 2) float32 layer
     """
-    layer = np.empty((*shape[:2], 2), np.float32)
-    layer[..., 0] = 0.0 if rho is None else 1.0 - rho
-    layer[..., 1] = 1.0
-    return layer
+
+    def pixels(y0, y1, x0, x1):
+        tile = np.empty((y1 - y0, x1 - x0, 2), np.float32)
+        tile[..., 0] = 0.0 if rho is None else 1.0 - rho[y0:y1, x0:x1]
+        tile[..., 1] = 1.0
+        return tile
+
+    return Tiles.made((*shape[:2], 2), np.float32, pixels)
 
 
 #: Queued tile work of a stroke: the part of the tile a segment may touch, the
@@ -457,44 +390,44 @@ class Stroke(TiledStroke):
 
     :meth:`~TiledStroke.to` paints at once; :meth:`~TiledStroke.queue` and
     :meth:`~TiledStroke.run` (with a deadline) paint in slices, to the same bits.
+    The first time it paints a tile it keeps the tile that was there (shared from
+    then on, never written: the layer copies it) and paints from its values.
 
     Parameters
     ----------
-    layer : (H, W, 2) float32 ndarray
-        Modified in place.
+    layer : Layer, (H, W, 2) float32
+        Edited in place.
     brush : Brush
-    tile : int
-        Side of the tiles whose old values the stroke remembers.
 
     Examples
     --------
-    >>> layer = np.zeros((64, 64, 2), np.float32)
+    >>> layer = Layer((64, 64, 2), np.float32, tile=32)
     >>> stroke = Stroke(layer, Brush(radius=4, target=0.0))
     >>> stroke.to((10, 10))
     (6, 15, 6, 15)
     >>> stroke.queue((50, 10))  # painted later ...
-    >>> bool(layer[10, 30, 1] == 0.0)
+    >>> bool(layer.tile((0, 0))[10, 30, 1] == 0.0)
     True
     >>> box = stroke.run()  # ... here
     >>> patch = stroke.finish()
-    >>> bool(layer[10, 30, 1] == 1.0)
+    >>> bool(layer.tile((0, 0))[10, 30, 1] == 1.0)
     True
     >>> _ = patch.swap()  # undo
-    >>> float(layer[..., 1].max())
-    0.0
+    >>> len(layer)  # (empty again)
+    0
     """
 
-    def __init__(self, layer: np.ndarray, brush: Brush, *, tile: int = TILE) -> None:
-        if layer.ndim != 3 or layer.shape[2] != 2 or layer.dtype != np.float32:
+    def __init__(self, layer: Layer, brush: Brush) -> None:
+        if len(layer.shape) != 3 or layer.shape[2] != 2 or layer.dtype != np.float32:
             raise ValueError(f"the paint layer must be float32 (H, W, 2), not {layer.shape}")
-        super().__init__(layer.shape, brush.radius, tile)
+        super().__init__(layer.shape, brush.radius, layer.tile_size)
         self.layer = layer
         self.brush = brush
-        self._old: dict[tuple[int, int], np.ndarray] = {}
-        self._cover: dict[tuple[int, int], np.ndarray] = {}
-        self._full: set[tuple[int, int]] = set()  # tiles covered at 1 throughout
+        self._old: dict[Key, np.ndarray | None] = {}  # the tiles it replaced
+        self._cover: dict[Key, np.ndarray] = {}
+        self._full: set[Key] = set()  # tiles covered at 1 throughout
 
-    def _paint_tile(self, key: tuple[int, int], work: list[Work]) -> Box | None:
+    def _paint_tile(self, key: Key, work: list[Work]) -> Box | None:
         """Paint the queued segments on one tile: their coverage raises the tile's,
         then the parts it raised are composited from the old values. A tile covered
         fully already, or parts no coverage raises, are skipped, so that a large
@@ -510,7 +443,7 @@ class Stroke(TiledStroke):
             if tile_cover is None:
                 if not w.any():
                     continue
-                self._old[key] = self.layer[ty0:ty1, tx0:tx1].copy()
+                self._old[key] = self.layer.get(key)
                 tile_cover = self._cover[key] = np.zeros((ty1 - ty0, tx1 - tx0), np.float32)
             sy0, sy1, sx0, sx1 = sub
             cover = tile_cover[sy0 - ty0 : sy1 - ty0, sx0 - tx0 : sx1 - tx0]
@@ -524,13 +457,13 @@ class Stroke(TiledStroke):
         if (ty0, ty1, tx0, tx1) in raised:  # (it holds every other part)
             raised = [(ty0, ty1, tx0, tx1)]
         old = self._old[key]
+        if old is None:
+            old = np.zeros((ty1 - ty0, tx1 - tx0, 2), np.float32)
+        out = self.layer.writable(key)
         for sy0, sy1, sx0, sx1 in raised:
             local = (slice(sy0 - ty0, sy1 - ty0), slice(sx0 - tx0, sx1 - tx0))
             composite(
-                old[local],
-                tile_cover[local] * np.float32(b.opacity),
-                b.target,
-                out=self.layer[sy0:sy1, sx0:sx1],
+                old[local], tile_cover[local] * np.float32(b.opacity), b.target, out=out[local]
             )
         if tile_cover.min() == 1.0:  # (no coverage exceeds 1)
             self._full.add(key)
@@ -545,25 +478,8 @@ class Stroke(TiledStroke):
         self.run()
         if self.box is None:
             return None
-        tiles = [
-            (self.layer, tile_box(self.shape, key, self.tile), old)
-            for key, old in self._old.items()
-        ]
-        self._old, self._cover, self._full = {}, {}, set()
-        return Patch(self.box, tiles)
-
-
-def _swap(a: np.ndarray, b: np.ndarray) -> None:
-    """Exchange the values of two arrays of one shape, a few rows at a time through
-    a small buffer: no temporary the size of the arrays (whose fresh pages would
-    cost more than the copies), and each row read from memory once."""
-    step = max(1, SWAP_BYTES // max(a[0].nbytes, 1)) if len(a) else 1
-    buffer = np.empty((min(step, len(a)), *a.shape[1:]), a.dtype)
-    for r0 in range(0, len(a), step):
-        kept = buffer[: min(step, len(a) - r0)]
-        np.copyto(kept, a[r0 : r0 + step])
-        np.copyto(a[r0 : r0 + step], b[r0 : r0 + step])
-        np.copyto(b[r0 : r0 + step], kept)
+        old, self._old, self._cover, self._full = self._old, {}, {}, set()
+        return Patch(self.box, [(self.layer, old)])
 
 
 def _centres(box: Box) -> tuple[float, float, float, float]:

@@ -20,7 +20,6 @@ import cv2
 import numpy as np
 
 from pencilstudio.core.brush import (
-    TILE,
     Box,
     Patch,
     TiledStroke,
@@ -30,6 +29,7 @@ from pencilstudio.core.brush import (
     tile_box,
     union,
 )
+from pencilstudio.core.tiles import Derived, Key, Layer, Tiles, all_tiles
 from pencilstudio.errors import PencilError
 
 
@@ -44,8 +44,9 @@ class SceneObject:
         Its overlay colour in the editor.
     visible : bool
         Hidden objects are left out of the labels (``labels_from_masks``).
-    mask : (H, W) bool ndarray
-        (uint8 0/1 is accepted and saved as bool.)
+    mask : (H, W) bool ndarray, or a Layer or Tiles of one
+        (uint8 0/1 is accepted and saved as bool.) The editor's objects hold
+        layers of tiles (:mod:`pencilstudio.core.tiles`).
     """
 
     name: str
@@ -67,7 +68,11 @@ class SceneObject:
         if not isinstance(self.visible, bool):
             raise PencilError(f"object {self.name!r}: visible must be true or false")
         m = self.mask
-        if not isinstance(m, np.ndarray) or m.ndim != 2 or m.dtype not in (np.bool_, np.uint8):
+        if (
+            not isinstance(m, np.ndarray | Layer | Tiles)
+            or len(m.shape) != 2
+            or m.dtype not in (np.bool_, np.uint8)
+        ):
             raise PencilError(f"object {self.name!r}: its mask must be an (H, W) bool array")
 
 
@@ -120,109 +125,87 @@ def affected(masks: Sequence[np.ndarray], index: int, erase: bool) -> list[np.nd
     return [masks[index]] if erase else list(masks[: index + 1])
 
 
-def set_mask(masks: Sequence[np.ndarray], index: int, new: np.ndarray) -> Patch | None:
+def tiled_labels(masks: Sequence[Tiles], before: Derived | None = None) -> Derived | None:
+    """The depth labels of the visible masks (farthest first) as tiles
+    (:func:`labels_from_masks`, tile by tile): ``before``, the labels of earlier
+    masks, brought up to date where their tiles changed (a stroke's tiles, those
+    of an object hidden, moved or removed, and of the objects in front of it).
+
+    Returns
+    -------
+    Derived or None
+        ``.tiles`` holds the labels; None when there are no visible masks.
+    """
+    if not masks:
+        return None
+    kind = np.dtype(np.uint8 if len(masks) < 256 else np.uint16)
+    first = masks[0]
+    if before is None or (before.shape, before.dtype, before.tile_size) != (
+        first.shape,
+        kind,
+        first.tile_size,
+    ):
+        before = Derived(_labels_tile, first.shape, kind, first.tile_size)
+    before.update(masks)
+    return before
+
+
+def _labels_tile(pairs, shape, dtype) -> np.ndarray | None:
+    """One tile of the labels: the rank of the nearest mask holding each pixel, of
+    the (index, tile) of the visible masks not empty there."""
+    out = np.zeros(shape, dtype)
+    for i, tile in pairs:
+        np.copyto(out, out.dtype.type(i + 1), where=tile.astype(bool, copy=False))
+    return out if out.any() else None
+
+
+def set_mask(masks: Sequence[Layer], index: int, new: np.ndarray) -> Patch | None:
     """Make object ``index`` exactly ``new``, in place: what it gains is taken from
     the objects behind, what it loses goes back to the background.
 
     Returns the patch that undoes it, None if nothing changed.
     """
-    patch = mask_change(masks, index, new)
-    if patch is not None:
-        patch.swap()
+    change = mask_change([m.snapshot() for m in masks], index, new)
+    if change is None:
+        return None
+    box, tiles = change
+    patch = Patch(box, [(masks[i], t) for i, t in tiles.items()])
+    patch.swap()
     return patch
 
 
-def mask_change(masks: Sequence[np.ndarray], index: int, new: np.ndarray) -> Patch | None:
+def mask_change(
+    masks: Sequence[Tiles], index: int, new: np.ndarray
+) -> tuple[Box, dict[int, dict[Key, np.ndarray | None]]] | None:
     """What :func:`set_mask` changes, worked out without writing a mask (a job may
-    do it): a patch holding the new values of the masks it changes inside its box,
-    whose :meth:`~pencilstudio.core.brush.Patch.swap` makes the change and leaves
-    it holding the old values (the undo); None if nothing would change.
+    do it): the box of the pixels it changes, and the new tiles of each mask it
+    changes (by index; None for a tile left empty); None if nothing would change.
     """
-    box = bounding_box(masks[index] != new)
-    if box is None:
-        return None
-    # the pixels of ``new`` that objects behind hold (taken from them) lie in its box;
-    # the objects behind that hold none are left alone (no copy, no pass)
-    inside = bounding_box(new) if index else None
-    losing = []
-    if inside is not None:
-        y0, y1, x0, x1 = inside
-        part = new[y0:y1, x0:x1]
-        for behind in masks[:index]:
-            taken = bounding_box(behind[y0:y1, x0:x1] & part)
-            if taken is not None:
-                losing.append(behind)
-                box = union(box, (y0 + taken[0], y0 + taken[1], x0 + taken[2], x0 + taken[3]))
-    y0, y1, x0, x1 = box
-    part = new[y0:y1, x0:x1]
-    tiles = [(behind, box, behind[y0:y1, x0:x1] & ~part) for behind in losing]
-    return Patch(box, [*tiles, (masks[index], box, part.copy())])
+    target = masks[index]
+    box, tiles = None, {}
+    for key in all_tiles(target.shape, target.tile_size):
+        y0, y1, x0, x1 = target.box(key)
+        part = new[y0:y1, x0:x1].astype(bool, copy=False)
+        now = target.tile(key)
+        if not np.array_equal(now, part):
+            tiles.setdefault(index, {})[key] = part.copy() if part.any() else None
+            box = union(box, _offset(bounding_box(now != part), y0, x0))
+        if index == 0 or not part.any():
+            continue
+        for i, behind in enumerate(masks[:index]):  # (the pixels taken from those behind)
+            was = behind.table.get(key)
+            if was is None:
+                continue
+            taken = was & part
+            if taken.any():
+                kept = was & ~part
+                tiles.setdefault(i, {})[key] = kept if kept.any() else None
+                box = union(box, _offset(bounding_box(taken), y0, x0))
+    return None if box is None else (box, tiles)
 
 
-def labels_without(
-    labels: np.ndarray, masks: Sequence[np.ndarray], rank: int, gone: np.ndarray
-) -> np.ndarray | None:
-    """The labels once the visible object of ``rank`` (1-based; its mask ``gone``)
-    is removed or hidden, as a new array: ``masks`` are the visible ones left, in
-    order. The ranks in front of it drop by one; where it was nearest, the
-    objects behind it decide. None for uint16 labels (made again whole).
-    """
-    if labels.dtype != np.uint8:
-        return None
-    lut = np.arange(256, dtype=np.uint8)
-    lut[rank + 1 :] -= 1
-    out = cv2.LUT(labels, lut)
-    box = bounding_box(gone)
-    if box is not None:
-        y0, y1, x0, x1 = box
-        was = labels[y0:y1, x0:x1] == rank
-        behind = labels_from_masks([m[y0:y1, x0:x1] for m in masks[: rank - 1]])
-        np.copyto(out[y0:y1, x0:x1], 0 if behind is None else behind, where=was)
-    return out
-
-
-def labels_moved(
-    labels: np.ndarray, shown: Sequence[np.ndarray], ranks: Sequence[int], moved: np.ndarray
-) -> np.ndarray | None:
-    """The labels once one visible object (its mask ``moved``) is moved in depth,
-    as a new array: ``shown`` are the visible masks in their new order, and the
-    object of rank r before has rank ``ranks[r]`` now (``ranks[0]`` is 0). Only
-    where ``moved`` lies can the nearest object change: outside its bounding box
-    the ranks are mapped, inside it the labels are made again. None for uint16
-    labels (made again whole).
-    """
-    if labels.dtype != np.uint8:
-        return None
-    lut = np.arange(256, dtype=np.uint8)
-    lut[: len(ranks)] = ranks
-    out = cv2.LUT(labels, lut)
-    box = bounding_box(moved)
-    if box is not None:
-        y0, y1, x0, x1 = box
-        out[y0:y1, x0:x1] = labels_from_masks([m[y0:y1, x0:x1] for m in shown])
-    return out
-
-
-def labels_in_box(
-    masks: Sequence[np.ndarray],
-    visible: Sequence[bool],
-    labels: np.ndarray,
-    box: Box,
-    parts: dict[int, np.ndarray] | None = None,
-) -> np.ndarray:
-    """``labels`` (of these masks but inside ``box``) made again inside ``box``,
-    as a new array (a render may still read ``labels``).
-
-    ``parts`` (by ``id`` of a mask) stand for masks' values inside ``box``: the
-    labels of a change worked out ahead (:func:`mask_change`) before it is made.
-    """
-    y0, y1, x0, x1 = box
-    parts = parts or {}
-    boxed = [parts.get(id(m), m[y0:y1, x0:x1]) for m in masks]
-    part = labels_from_masks(boxed, visible)
-    out = labels.astype(part.dtype)  # (a copy)
-    out[y0:y1, x0:x1] = part
-    return out
+def _offset(box: Box | None, y: int, x: int) -> Box | None:
+    return None if box is None else (box[0] + y, box[1] + y, box[2] + x, box[3] + x)
 
 
 class ObjectStroke(TiledStroke):
@@ -237,42 +220,40 @@ class ObjectStroke(TiledStroke):
 
     Examples
     --------
-    >>> masks = [np.zeros((64, 64), bool), np.zeros((64, 64), bool)]
+    >>> masks = [Layer((64, 64), bool), Layer((64, 64), bool)]
     >>> stroke = ObjectStroke(masks, 1, radius=4, hardness=1.0, erase=False)
     >>> stroke.to((10, 10))
     (6, 15, 6, 15)
     >>> patch = stroke.finish()
-    >>> bool(masks[1][10, 10])
+    >>> bool(masks[1].tile((0, 0))[10, 10])
     True
     >>> _ = patch.swap()  # undo
-    >>> bool(masks[1].any())
-    False
+    >>> len(masks[1])
+    0
     """
 
     def __init__(
         self,
-        masks: Sequence[np.ndarray],
+        masks: Sequence[Layer],
         index: int,
         radius: float,
         hardness: float,
         erase: bool,
-        *,
-        tile: int = TILE,
     ) -> None:
         self.masks = list(masks)
-        super().__init__(self.masks[0].shape, radius, tile)
+        super().__init__(self.masks[0].shape, radius, self.masks[0].tile_size)
         self.index = index
         self.hardness = hardness
         self.erase = erase
-        self._old: dict[tuple[int, int], list[np.ndarray]] = {}
-        self._full: set[tuple[int, int]] = set()  # tiles painted (or erased) throughout
+        self._old: dict[Key, list[tuple[Layer, np.ndarray | None]]] = {}  # the tiles replaced
+        self._full: set[Key] = set()  # tiles painted (or erased) throughout
 
-    def _paint_tile(self, key: tuple[int, int], work: list[Work]) -> Box | None:
+    def _paint_tile(self, key: Key, work: list[Work]) -> Box | None:
         """Paint the queued segments' regions on one tile; a tile painted throughout
         already is skipped (painting it again changes nothing)."""
         if key in self._full:
             return None
-        tb = ty0, ty1, tx0, tx1 = tile_box(self.shape, key, self.tile)
+        tb = ty0, _, tx0, _ = tile_box(self.shape, key, self.tile)
         changed = None
         for sub, p0, p1, first in work:
             region = capsule_weights(sub, p0, p1, self.radius, self.hardness, start_cap=first)
@@ -280,17 +261,22 @@ class ObjectStroke(TiledStroke):
             if not region.any():
                 continue
             if key not in self._old:
-                # (an object behind empty here stays empty: painting only takes pixels
-                # from them; no copy kept, nothing to compare when the stroke ends)
+                # (a mask empty here stays so: erasing or being painted over only
+                # takes pixels from it; nothing to copy, nothing to compare at the end)
                 target = self.masks[self.index]
                 self._old[key] = [
-                    tile.copy() if m is target or tile.any() else None
+                    (m, tile)
                     for m in affected(self.masks, self.index, self.erase)
-                    for tile in [m[ty0:ty1, tx0:tx1]]
+                    for tile in [m.get(key)]
+                    if tile is not None or (m is target and not self.erase)
                 ]
+            written = self._old[key]
+            if not written:
+                return None
             y0, y1, x0, x1 = sub
-            crops = [m[y0:y1, x0:x1] for m in self.masks]
-            paint_object(crops, self.index, region, erase=self.erase)
+            local = (slice(y0 - ty0, y1 - ty0), slice(x0 - tx0, x1 - tx0))
+            crops = [m.writable(key)[local] for m, _ in written]  # (the target last)
+            paint_object(crops, len(crops) - 1, region, erase=self.erase)
             changed = union(changed, sub)
             if sub == tb and region.all():
                 self._full.add(key)
@@ -299,19 +285,23 @@ class ObjectStroke(TiledStroke):
 
     def finish(self) -> Patch | None:
         """The patch that undoes the stroke, None if it changed nothing. Work still
-        queued is done first."""
+        queued is done first. Tiles it left as they were keep their old tile, and
+        tiles left empty become empty."""
         self.run()
         if self.box is None:
             return None
-        masks = affected(self.masks, self.index, self.erase)
-        tiles = []
-        for key, olds in self._old.items():
-            tb = tile_box(self.shape, key, self.tile)
-            for mask, old in zip(masks, olds, strict=True):
-                if old is not None and not np.array_equal(mask[tb[0] : tb[1], tb[2] : tb[3]], old):
-                    tiles.append((mask, tb, old))
+        olds: dict[int, tuple[Layer, dict]] = {}
+        for key, written in self._old.items():
+            for mask, old in written:
+                now = mask.tile(key)
+                if not now.any() if old is None else np.array_equal(now, old):
+                    mask.swap({key: old})  # (unchanged: the tile it was)
+                    continue
+                if not now.any():
+                    mask.swap({key: None})
+                olds.setdefault(id(mask), (mask, {}))[1][key] = old
         self._old = {}
-        return Patch(self.box, tiles) if tiles else None
+        return Patch(self.box, list(olds.values())) if olds else None
 
 
 def contour_coherence(strength: np.ndarray, labels: np.ndarray, neighborhood: int) -> float:

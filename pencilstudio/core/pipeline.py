@@ -42,7 +42,6 @@ one state's global stages for all its boxes, whatever the cache keeps.
 from __future__ import annotations
 
 import hashlib
-import sys
 import threading
 from collections import OrderedDict
 from collections.abc import Callable, Hashable, Iterable, Mapping
@@ -638,6 +637,7 @@ class Pipeline:
         self.cache_bytes = cache_bytes
         self._cache: OrderedDict[str, object] = OrderedDict()
         self._cached_bytes = 0
+        self._lent: set[str] = set()  # keys of cached results a caller may still hold
         self.last_computed: list[str] = []
 
     # keys -------------------------------------------------------------------
@@ -653,6 +653,7 @@ class Pipeline:
     def clear(self) -> None:
         self._cache.clear()
         self._cached_bytes = 0
+        self._lent.clear()
 
     def _remember(self, key: str, value) -> None:
         size = _nbytes(value)
@@ -661,17 +662,18 @@ class Pipeline:
         self._cache[key] = value
         self._cached_bytes += size
         while self._cached_bytes > self.cache_bytes:
-            _, old = self._cache.popitem(last=False)
+            gone, old = self._cache.popitem(last=False)
             self._cached_bytes -= _nbytes(old)
+            self._lent.discard(gone)
 
     def _base_for_patch(self, key: str, old: np.ndarray) -> np.ndarray:
         """What a box update of a pointwise stage writes its box into: the stage's
-        previous result itself when only this cache holds it (its key names a state
-        of the sources that is gone, and leaves the cache), else a copy. Patching in
+        previous result itself when no caller holds it (it was only ever returned
+        by runs whose caller let go of it, ``hold=False``: its key names a state of
+        the sources that is gone, and leaves the cache), else a copy. Patching in
         place spares a full-size array (a 12 MP colour layer is 144 MB, whose fresh
         pages cost more than computing a stroke's box)."""
-        # the references: the cache's, the caller's, this frame's and getrefcount's
-        if sys.getrefcount(old) <= 4 and old.base is None:
+        if key not in self._lent and old.base is None:
             self._cache.pop(key)
             self._cached_bytes -= _nbytes(old)
             old.flags.writeable = True
@@ -691,6 +693,7 @@ class Pipeline:
         box: tuple[int, int, int, int] | None = None,
         region: tuple[int, int, int, int] | None = None,
         shared: dict | None = None,
+        hold: bool = True,
     ) -> dict[str, np.ndarray | None]:
         """Compute the requested layers, reusing cached stages.
 
@@ -719,6 +722,10 @@ class Pipeline:
             Stage key -> value of global stages, read and filled: a caller rendering
             many boxes of one state keeps their global stages here, whatever the
             cache keeps.
+        hold : bool
+            Whether the caller may hold the results past its next run (they are then
+            never written again); False promises to let go of them before it, so a
+            later box update may write them in place (the render workers).
 
         Returns
         -------
@@ -838,6 +845,9 @@ class Pipeline:
                         values.pop(inp, None)
             if progress is not None:
                 progress(stage.name, i + 1, total)
+        if hold:
+            held = (cache_key(_LAYER_STAGE[o]) for o in outputs)
+            self._lent.update(k for k in held if k in self._cache)
         out = {}
         for o in outputs:
             name = _LAYER_STAGE[o]

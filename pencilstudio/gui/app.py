@@ -6,11 +6,13 @@ import gc
 import os
 import sys
 
+import cv2
 from PySide6.QtCore import QTimer
 from PySide6.QtGui import QIcon
 from PySide6.QtWidgets import QApplication
 
 from pencilstudio.gui.main_window import MainWindow
+from pencilstudio.gui.memory import limit_arenas, map_large_arrays
 
 ORGANIZATION = "PencilStudio"
 APPLICATION = "PencilStudio"
@@ -24,6 +26,19 @@ def _icon() -> QIcon:
         if path.exists():
             icon.addFile(str(path))
     return icon
+
+
+def start_process() -> None:
+    """The settings of the whole process, made once at start, before any thread
+    that renders: OpenCV runs each call on the thread that makes it
+    (``cv2.setNumThreads(1)``: its own pool threads, started by the GUI thread,
+    kept the GUI thread's priority and ran the renders' filters above the
+    background priority, 10 s of CPU in a 400-edit 12 MP soak, while the renders
+    already keep both cores busy), and the allocator keeps few arenas and maps
+    large arrays on their own (:mod:`pencilstudio.gui.memory`)."""
+    cv2.setNumThreads(1)
+    limit_arenas()
+    map_large_arrays()
 
 
 def freeze_startup_objects() -> None:
@@ -45,6 +60,7 @@ def run(path=None) -> int:
         A photograph to open at start. A file that cannot be opened is reported
         in the window, which then offers Open, recent files and the sample.
     """
+    start_process()
     app = QApplication.instance() or QApplication(sys.argv[:1])
     app.setOrganizationName(ORGANIZATION)
     app.setApplicationName(APPLICATION)

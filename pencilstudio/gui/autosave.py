@@ -179,8 +179,6 @@ class Autosave(QObject):
         self.ticked.emit()
         if self._finished or self.busy or not self.files.unsaved or self.up_to_date:
             return
-        if self.document.copy_first(self.tick, self._report):
-            return
         from pencilstudio.io.project import save_project
 
         state, path = self.document.snapshot(), self.path

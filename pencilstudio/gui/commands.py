@@ -4,23 +4,24 @@ changed, never a whole document.
 * :class:`SetParams`: a parameter edit. Edits of the same control merge into
   one step while they come in quick succession (a slider drag, arrow keys)
   until :func:`seal` closes the step (the slider is released).
-* :class:`PatchEdit`: an edit of layers already made in place (a rho stroke,
-  clear, invert; an object stroke or cut-out); it holds a
-  :class:`~pencilstudio.core.brush.Patch` of the touched tiles only.
-* :class:`ReplacePaint`: the paint layer replaced whole (invert); undo and
-  redo exchange the layers themselves, no pixel copied.
+* :class:`PatchEdit`: an edit of layers' tiles already made (a rho stroke,
+  Clear, Invert; an object stroke or cut-out); it holds a
+  :class:`~pencilstudio.core.brush.Patch`: the tiles it replaced, swapped back
+  and forth by undo and redo (no pixel copied).
 * :class:`ObjectsEdit`: the object list went from one tuple of records to
   another (the masks are shared, never copied), perhaps with a patch.
 * :class:`EditQueue`: edits that write layers in place wait for an open stroke.
+
+Each step says how many bytes of tiles it keeps (``nbytes``), for the undo
+memory limit (:class:`~pencilstudio.gui.history.History`), and can let them go
+(``drop``) when it is past that limit.
 """
 
 from __future__ import annotations
 
-import contextlib
 import time
 from collections.abc import Callable
 
-import numpy as np
 from PySide6.QtGui import QUndoCommand, QUndoStack
 
 from pencilstudio.core.brush import Box, Patch
@@ -66,6 +67,13 @@ class SetParams(QUndoCommand):
     def undo(self) -> None:
         self.document.set_params(self.old)
 
+    @property
+    def nbytes(self) -> int:
+        return 0
+
+    def drop(self) -> None:
+        pass
+
 
 def seal(stack: QUndoStack) -> None:
     """End the current merged step: the next edit starts a new one."""
@@ -77,18 +85,14 @@ def seal(stack: QUndoStack) -> None:
 
 
 class PatchEdit(QUndoCommand):
-    """An edit of layers already made; undo and redo swap the patch back in and
-    announce its box (``Document.paint_edited`` or ``Document.masks_edited``)."""
+    """An edit of layers already made; undo and redo swap the patch's tiles back
+    in and announce its box (``Document.paint_edited`` or ``Document.masks_edited``)."""
 
     def __init__(self, text: str, patch: Patch, edited: Callable[[Box], None]) -> None:
         super().__init__(text)
         self.patch = patch
         self.edited = edited
         self._applied = True
-
-    def held(self) -> list[Patch]:
-        """What it keeps (:mod:`pencilstudio.gui.history` packs it when far)."""
-        return [self.patch]
 
     def redo(self) -> None:
         if self._applied:  # the first redo: the edit is already on the layer
@@ -99,41 +103,17 @@ class PatchEdit(QUndoCommand):
     def undo(self) -> None:
         self.edited(self.patch.swap())
 
+    @property
+    def nbytes(self) -> int:
+        return self.patch.nbytes
 
-class ReplacePaint(QUndoCommand):
-    """The paint layer was replaced whole by ``Document.replace_paint``, which
-    returned ``other``; undo and redo put the other layer back the same way.
-
-    Far from the undo index, :class:`~pencilstudio.gui.history.History` may keep
-    ``other`` packed; it then sets ``restore``, which unpacks it (and renames it
-    in the patches of the strokes made on it)."""
-
-    def __init__(self, text: str, document: Document, other) -> None:
-        super().__init__(text)
-        self.document = document
-        self.other = other
-        self.restore: Callable[[object], np.ndarray] | None = None
-        self._applied = True
-
-    def redo(self) -> None:
-        if self._applied:  # the first redo: already done
-            self._applied = False
-            return
-        self._exchange()
-
-    def undo(self) -> None:
-        self._exchange()
-
-    def _exchange(self) -> None:
-        other = self.other
-        if other is not None and not isinstance(other, np.ndarray):
-            other = self.restore(other)
-        self.other = self.document.replace_paint(other)
+    def drop(self) -> None:
+        self.patch.tiles = []
 
 
 class ObjectsEdit(QUndoCommand):
     """An object list edit already made: the list went from ``old`` to ``new``
-    (records sharing their masks), and ``patch`` (if any) changed mask pixels."""
+    (records sharing their masks), and ``patch`` (if any) changed mask tiles."""
 
     def __init__(self, document: Document, text: str, old, new, patch: Patch | None = None):
         super().__init__(text)
@@ -141,23 +121,36 @@ class ObjectsEdit(QUndoCommand):
         self.old, self.new = tuple(old), tuple(new)
         self.patch = patch
         self._applied = True
-
-    def held(self) -> list[Patch]:
-        return [] if self.patch is None else [self.patch]
+        self._done = True
 
     def redo(self) -> None:
+        self._done = True
         if self._applied:  # the first redo: already done
             self._applied = False
             return
         self._apply(self.new)
 
     def undo(self) -> None:
+        self._done = False
         self._apply(self.old)
 
     def _apply(self, objects) -> None:
         if self.patch is not None:
             self.patch.swap()
         self.document.set_objects(objects, None if self.patch is None else self.patch.box)
+
+    @property
+    def nbytes(self) -> int:
+        """The tiles of its patch, and the masks of the objects only the list not
+        shown holds (an object removed, while the step is done)."""
+        shown, other = (self.new, self.old) if self._done else (self.old, self.new)
+        held = {id(o.mask) for o in shown}
+        kept = sum(o.mask.nbytes for o in other if id(o.mask) not in held)
+        return kept + (0 if self.patch is None else self.patch.nbytes)
+
+    def drop(self) -> None:
+        self.old = self.new = ()
+        self.patch = None
 
 
 class EditQueue:
@@ -192,16 +185,6 @@ class EditQueue:
         self.stroke_open = False
         while self._waiting and not self.stroke_open:
             self._waiting.pop(0)()
-
-    @contextlib.contextmanager
-    def holding(self):
-        """Edits wait while inside (job results landing while an event loop turns
-        there), then go in order."""
-        self.stroke_open = True
-        try:
-            yield
-        finally:
-            self.end_stroke()
 
     def clear(self) -> None:
         """Forget the open stroke and what waits for it (another photo was opened)."""

@@ -8,6 +8,7 @@ open document stays as it was.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from pathlib import Path
 
@@ -18,6 +19,7 @@ from PySide6.QtWidgets import QFileDialog, QMessageBox, QWidget
 from pencilstudio import engine
 from pencilstudio.core.params import PER_PHOTO, Params
 from pencilstudio.core.texture import TEXTURES
+from pencilstudio.core.tiles import Tiles
 from pencilstudio.errors import PencilError, TooLarge
 from pencilstudio.gui.dialogs import choose_file
 from pencilstudio.gui.document import Document
@@ -204,7 +206,16 @@ class Files(QObject):
     def _open_project(self, path: Path, *, saves_to: Path | None) -> None:
         from pencilstudio.io.project import decode_photo, load_project
 
-        project = self.jobs.result(lambda: load_project(path))
+        def read():  # (the layers as tiles, made here, not on the GUI thread)
+            project = load_project(path)
+            paint = None if project.rho_paint is None else Tiles.from_array(project.rho_paint)
+            objects = tuple(
+                dataclasses.replace(o, mask=Tiles.from_array(o.mask.astype(bool, copy=False)))
+                for o in project.objects
+            )
+            return project, paint, objects
+
+        project, paint, objects = self.jobs.result(read)
         h, w = project.shape or (0, 0)
         if h * w > self.max_pixels:
             raise PencilError(too_large(path, w, h, self.max_pixels))
@@ -220,8 +231,8 @@ class Files(QObject):
             path=path.with_name(project.photo_name),
             photo_bytes=project.photo,
             params=project.params,
-            paint=None if project.rho_paint is None else project.rho_paint.copy(),
-            objects=project.objects,
+            paint=paint,
+            objects=objects,
             project_path=saves_to,
         )
         if project.textures < TEXTURES and project.params.texture.strip().lower() != "none":
@@ -329,8 +340,6 @@ class Files(QObject):
 
         path = Path(path)
         self.document.settle()  # (strokes whole)
-        if self.document.copy_first(lambda: self.write_project(path, then=then)):
-            return
         clean_at = self.undo.index()
         state = self.document.snapshot()
 
@@ -378,8 +387,6 @@ class Files(QObject):
         from pencilstudio.io.images import save_image
 
         self.document.settle()
-        if self.document.copy_first(lambda: self.export_drawing(path)):
-            return
         state = self.document.snapshot()
 
         def export(report):
@@ -395,8 +402,6 @@ class Files(QObject):
         from pencilstudio.io.layers import write_layers
 
         self.document.settle()
-        if self.document.copy_first(lambda: self.export_layers(path)):
-            return
         state = self.document.snapshot()
 
         def export(report):

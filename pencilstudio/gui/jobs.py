@@ -22,7 +22,6 @@ from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass
 
-import cv2
 from PySide6.QtCore import QEventLoop, QObject, Qt, QTimer, Signal
 from PySide6.QtWidgets import QApplication
 
@@ -56,20 +55,6 @@ def background_priority(nice: int = BACKGROUND_NICE) -> None:
             os.setpriority(os.PRIO_PROCESS, tid, target)
     except OSError:  # (a sandbox that forbids it: the thread keeps its priority)
         pass
-
-
-def one_opencv_thread() -> None:
-    """Have OpenCV run each call on the thread that makes it, process-wide.
-
-    OpenCV's own pool threads are started by the first caller, the GUI thread,
-    and keep its priority: they ran the renders' filters above the background
-    priority (10 s of CPU in a 400-edit 12 MP soak), taking the cores from the
-    background threads that hold the GIL the GUI thread waits for. The editor's
-    renders already keep both cores busy (a preview and a full-size render, the
-    strip and texture pools): one full 12 MP render alone takes 0.71 s instead
-    of 0.67 s, a 1 MP one 0.23 s instead of 0.24 s.
-    """
-    cv2.setNumThreads(1)
 
 
 def describe(error: BaseException, context: dict[str, str] | None = None) -> str:

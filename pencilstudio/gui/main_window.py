@@ -29,15 +29,15 @@ from pencilstudio.gui.dialogs import choose_file
 from pencilstudio.gui.document import Document
 from pencilstudio.gui.files import Files
 from pencilstudio.gui.focus import KeyGuard
-from pencilstudio.gui.history import History
-from pencilstudio.gui.jobs import Jobs, one_opencv_thread
+from pencilstudio.gui.history import History, default_limit
+from pencilstudio.gui.jobs import Jobs
 from pencilstudio.gui.objects import Objects
 from pencilstudio.gui.painting import TARGETS, BrushSettings, Painter
 from pencilstudio.gui.panels.mask import MaskPanel
 from pencilstudio.gui.panels.objects import ObjectsPanel
 from pencilstudio.gui.panels.outline import VIEWS, OutlinePanel
 from pencilstudio.gui.panels.tone import TonePanel
-from pencilstudio.gui.preferences import PreferencesDialog, autosave_minutes
+from pencilstudio.gui.preferences import UNDO_LIMIT_KEY, PreferencesDialog, autosave_minutes
 from pencilstudio.gui.presets import Presets
 from pencilstudio.gui.renderer import Renderer
 from pencilstudio.gui.settings import Store, default_settings
@@ -87,7 +87,7 @@ class MainWindow(QMainWindow):
         The user's presets (tests pass a temporary folder); the data folder's otherwise.
 
     The parts: :attr:`document` and :attr:`undo` (the model), :attr:`jobs`
-    (background work), :attr:`history` (packs old undo steps), :attr:`renderer`, :attr:`files`
+    (background work), :attr:`history` (the undo memory limit), :attr:`renderer`, :attr:`files`
     (:class:`~pencilstudio.gui.files.Files`), :attr:`autosave`, :attr:`objects`,
     :attr:`painter`, :attr:`presets`, and the widgets.
     """
@@ -109,14 +109,14 @@ class MainWindow(QMainWindow):
         self._rho_one_hinted = None  # the photo the ρ → 1 hint was given on
         self._discarding = False  # closing without saving, as answered
         self.store = Store(settings if settings is not None else default_settings())
-        one_opencv_thread()  # (before the first render)
         self.jobs = Jobs(
             self, epoch=lambda: self.document.revision["image"], context=self._job_context
         )
-        self.document = doc = Document(self._saved_params(), self, jobs=self.jobs)
+        self.document = doc = Document(self._saved_params(), self)
         self._kept_params = doc.params  # (what was saved or opened: see _keep_params)
         self.undo = undo = QUndoStack(self)
-        self.history = History(undo, self.jobs, undo)  # (lives as long as its stack)
+        limit = self.store.get(UNDO_LIMIT_KEY, default_limit() >> 20) << 20
+        self.history = History(undo, limit, undo)  # (lives as long as its stack)
         self.renderer = Renderer(doc, self.jobs, self)
         self.brush = BrushSettings(self)
         self.edits = EditQueue()
@@ -234,7 +234,7 @@ class MainWindow(QMainWindow):
         return action
 
     def _undo_action(self, prefix: str, step, enabled, text) -> QAction:
-        """Undo or redo, applied once no stroke is open (an undo's patch swap must
+        """Undo or redo, applied once no stroke is open (an undo's tile swap must
         not land on tiles a stroke is painting from). The Edit menu and the tooltip
         name the step; the toolbar button keeps its one word, so nothing moves."""
         action = self._action(prefix, lambda: self.edits.apply(step))
@@ -251,19 +251,6 @@ class MainWindow(QMainWindow):
         action.setEnabled(False)
         return action
 
-    def _undo_step(self) -> None:
-        self._step(self.undo.index() - 1, self.undo.undo)
-
-    def _redo_step(self) -> None:
-        self._step(self.undo.index(), self.undo.redo)
-
-    def _step(self, index: int, step) -> None:
-        """Undo or redo the step at ``index``, what it keeps packed unpacked by a job
-        first (``History.prepare``)."""
-        with self.edits.holding():
-            self.history.prepare(self.undo.command(index))
-            step()
-
     def _build_actions(self) -> None:
         a = self._action
         f = self.files
@@ -276,11 +263,11 @@ class MainWindow(QMainWindow):
         self.quit_action = a("&Quit", self.close, QKeySequence.StandardKey.Quit)
 
         self.undo_action = self._undo_action(
-            "&Undo", self._undo_step, self.undo.canUndoChanged, self.undo.undoTextChanged
+            "&Undo", self.undo.undo, self.history.undoable, self.undo.undoTextChanged
         )
         self.undo_action.setShortcut(QKeySequence.StandardKey.Undo)
         self.redo_action = self._undo_action(
-            "&Redo", self._redo_step, self.undo.canRedoChanged, self.undo.redoTextChanged
+            "&Redo", self.undo.redo, self.undo.canRedoChanged, self.undo.redoTextChanged
         )
         self.redo_action.setShortcuts([QKeySequence("Ctrl+Shift+Z"), QKeySequence("Ctrl+Y")])
 
@@ -466,6 +453,7 @@ class MainWindow(QMainWindow):
         files.failed.connect(self.report_error)
         self.autosave.failed.connect(self._on_autosave_failed)
         self.autosave.saved.connect(lambda _path: status.set_warning(""))
+        self.history.message.connect(status.showMessage)
 
         self.presets.message.connect(status.showMessage)
         self.presets.failed.connect(self.report_error)
@@ -556,7 +544,9 @@ class MainWindow(QMainWindow):
         self.status.set_warning("Autosave failed", f"{reason}\n(tried again every interval)")
 
     def show_preferences(self) -> None:
-        self.preferences = PreferencesDialog(self.presets, self.autosave, self.store, self)
+        self.preferences = PreferencesDialog(
+            self.presets, self.autosave, self.history, self.store, self
+        )
         self.preferences.setAttribute(Qt.WidgetAttribute.WA_DeleteOnClose)
         self.preferences.open()
 
@@ -633,7 +623,7 @@ class MainWindow(QMainWindow):
         """Visible objects decide rho; the saliency parameter waits meanwhile. The
         status bar says when saliency decides it (nothing else on screen does)."""
         doc = self.document
-        free = doc.image is not None and doc.labels is None
+        free = doc.image is not None and not doc.has_labels
         self.mask.auto_action.setEnabled(free)
         self.status.set_rho_source("saliency" if free and doc.params.auto_mask else None)
 
@@ -650,7 +640,7 @@ class MainWindow(QMainWindow):
             self.brush.mode != "max"
             or self._rho_one_hinted is doc.image
             or doc.params.auto_mask
-            or doc.labels is not None
+            or doc.has_labels
             or doc.paint is not None
         ):
             return
@@ -658,27 +648,21 @@ class MainWindow(QMainWindow):
         self.status.showMessage(RHO_ONE_HINT, 20000)
 
     def invert_rho(self) -> None:
-        """Swap rho = 1 and 0 (needs the full-resolution rho first)."""
+        """Swap rho = 1 and 0 (needs the full-resolution rho first, of the strokes
+        whole)."""
         if self.document.image is None:
             return
-        if self.document.copy_first(self.invert_rho):
-            return
-        held, params = [self.document.snapshot()], self.document.params
+        self.document.settle()
+        held = [self.document.snapshot()]
 
-        def full_rho():  # and the paint layer it inverts to, ready to swap in, and its copy
-            sources = held.pop().sources  # (its layers are put together here)
+        def full_rho():  # and the paint layer it inverts to, as tiles ready to swap in
+            state = held.pop()
+            sources = state.sources  # (its layers are put together here)
             with self.renderer.full_pipeline() as pipeline:
-                rho = engine.render(sources, params, ("rho",), pipeline=pipeline)["rho"]
-            layer = inverted(rho, sources.image.shape)
-            del sources, rho  # (let go before the copy is made)
-            copy = (
-                layer.copy()
-            )  # (where the next snapshot starts: made here, not on the GUI thread)
-            copy.flags.writeable = False
-            return layer, copy
+                rho = engine.render(sources, state.params, ("rho",), pipeline=pipeline)["rho"]
+            return inverted(rho, sources.image.shape)
 
-        # (once no stroke is open)
-        self.jobs.run(full_rho, lambda made: self.painter.apply_inverted(*made))
+        self.jobs.run(full_rho, self.painter.apply_inverted)  # (once no stroke is open)
 
     # -- view ------------------------------------------------------------------------------
     def set_view(self, view: str) -> None:

@@ -8,12 +8,12 @@ memory never more than its share.
 
 glibc keeps the blocks of freed arrays for reuse (in several arenas, one per
 thread that allocated), so a process that allocates and frees many layers
-holds far more than it uses. :func:`limit_arenas` keeps the arenas few,
-:func:`map_layers` gives every array of at least half a gray layer of the photo
-its own mapping (returned to the system when it is freed), and
-:func:`release_freed` hands free blocks back to the system (``malloc_trim``)
-beyond what the next render will reuse, once renders pause; all do nothing
-where glibc is not the allocator.
+holds far more than it uses. :func:`limit_arenas` keeps the arenas few and
+:func:`map_large_arrays` gives every large array its own mapping (returned to
+the system when it is freed), both once at start
+(:func:`pencilstudio.gui.app.start_process`); :func:`release_freed` hands free
+blocks back to the system (``malloc_trim``) beyond what the next render will
+reuse, once renders pause. All do nothing where glibc is not the allocator.
 """
 
 from __future__ import annotations
@@ -44,10 +44,9 @@ DEFAULT_RAM = 8 << 30
 KEEP_FREED = 256 << 20
 #: seconds without a render after which the freed memory goes back to the system
 IDLE_TRIM_S = 1.0
-#: glibc's largest mmap threshold (64-bit): larger arrays are always mapped
-MMAP_MAX = 32 << 20
-#: arrays below this stay in the heap whatever the photo: strips, tiles, brush work
-MMAP_MIN = 1 << 20
+#: arrays from this size get their own mapping: layers of a 1 MP photo and up;
+#: tiles, strips and brush work stay in the heap
+MMAP_BYTES = 8 << 20
 #: malloc arenas: glibc makes up to eight per core, one for each thread that
 #: allocates, and a block freed in one serves no other thread's next array
 ARENAS = 2
@@ -149,25 +148,8 @@ def limit_arenas(arenas: int = ARENAS) -> bool:
     return _MALLOPT is not None and _MALLOPT(_M_ARENA_MAX, arenas) == 1
 
 
-def mmap_threshold(shape: tuple[int, ...]) -> int:
-    """The size from which arrays get their own mapping while a photo of ``shape``
-    is open: half a gray layer (float32) of it, within [1 MB, 32 MB].
-
-    Examples
-    --------
-    >>> mmap_threshold((1500, 2667)) >> 20  # 4 MP: its 16 MB gray layers are mapped
-    7
-    >>> mmap_threshold((3000, 4000)) >> 20  # 12 MP
-    22
-    >>> mmap_threshold((100, 100)) >> 20
-    1
-    """
-    h, w = shape[:2]
-    return int(min(max(h * w * 2, MMAP_MIN), MMAP_MAX))
-
-
-def map_layers(shape: tuple[int, ...]) -> bool:
-    """Map every array of at least :func:`mmap_threshold` afresh (glibc
+def map_large_arrays(threshold: int = MMAP_BYTES) -> bool:
+    """Map every array of at least ``threshold`` bytes afresh (glibc
     ``M_MMAP_THRESHOLD``), and return it to the system when it is freed.
 
     glibc's own threshold grows to the largest array freed, up to 32 MB: a 4 MP
@@ -179,7 +161,6 @@ def map_layers(shape: tuple[int, ...]) -> bool:
     allocator took it."""
     if _MALLOPT is None:
         return False
-    threshold = mmap_threshold(shape)
     return _MALLOPT(_M_MMAP_THRESHOLD, threshold) == 1 and (
         _MALLOPT(_M_TRIM_THRESHOLD, 2 * threshold) == 1
     )

@@ -8,10 +8,11 @@ puts each contour on the nearer object's side.
 
 Edits of the list (add, remove, rename, reorder, visibility, colour) swap one
 tuple of records for another: the masks are shared, never copied. Edits of the
-pixels (the object brush, GrabCut, saliency) change masks in place
-(``core.objects``) and keep only the touched tiles' old values, naming the
-masks by identity, so undo still finds them after a reorder. A cut-out is worked
-out in a job (:func:`_cut`) and made on the GUI thread by one patch swap.
+pixels (the object brush, GrabCut, saliency) replace masks' tiles
+(``core.objects``) and keep the tiles they replaced, naming the masks by
+identity, so undo still finds them after a reorder. A cut-out is worked out in a
+job against a snapshot of the masks (:func:`_cut`) and made on the GUI thread by
+one patch swap.
 """
 
 from __future__ import annotations
@@ -24,8 +25,9 @@ from PySide6.QtCore import QObject, QPointF, Signal
 from PySide6.QtGui import QUndoStack
 
 from pencilstudio.core.brush import Patch
-from pencilstudio.core.objects import ObjectStroke, SceneObject, labels_in_box, mask_change
+from pencilstudio.core.objects import ObjectStroke, SceneObject, mask_change
 from pencilstudio.core.selection import scribble_map
+from pencilstudio.core.tiles import Layer, Tiles
 from pencilstudio.gui.commands import EditQueue, ObjectsEdit, PatchEdit
 from pencilstudio.gui.document import Document
 from pencilstudio.gui.jobs import Jobs
@@ -101,18 +103,17 @@ class Objects(QObject):
 
     # -- queries ----------------------------------------------------------------------
     @property
-    def masks(self) -> list[np.ndarray]:
+    def masks(self) -> list[Layer]:
         return [o.mask for o in self.document.objects]
 
-    def _push(self, text: str, new, patch: Patch | None = None, labels=None) -> None:
-        """A list edit (``new`` objects), perhaps with a patch of their pixels (and
-        the labels after it, made already)."""
+    def _push(self, text: str, new, patch: Patch | None = None) -> None:
+        """A list edit (``new`` objects), perhaps with a patch of their pixels."""
         old = self.document.objects
-        self.document.set_objects(new, None if patch is None else patch.box, labels)
+        self.document.set_objects(new, None if patch is None else patch.box)
         self.undo.push(ObjectsEdit(self.document, text, old, new, patch))
 
-    def _push_pixels(self, text: str, patch: Patch, labels=None) -> None:
-        self.document.masks_edited(patch.box, labels)
+    def _push_pixels(self, text: str, patch: Patch) -> None:
+        self.document.masks_edited(patch.box)
         self.undo.push(PatchEdit(text, patch, self.document.masks_edited))
 
     def set_current(self, index: int) -> None:
@@ -133,7 +134,7 @@ class Objects(QObject):
         self.currentChanged.emit(self.current)
 
     # -- list edits ----------------------------------------------------------------------
-    def _new_object(self, name: str | None = None, mask: np.ndarray | None = None):
+    def _new_object(self, name: str | None = None, mask: Layer | None = None):
         objects = self.document.objects
         used = {o.colour for o in objects}
         colour = next((c for c in PALETTE if c not in used), PALETTE[len(objects) % len(PALETTE)])
@@ -143,7 +144,7 @@ class Objects(QObject):
                 f"Object {k}" for k in range(1, len(objects) + 2) if f"Object {k}" not in names
             )
         if mask is None:
-            mask = np.zeros(self.document.shape, bool)
+            mask = Layer(self.document.shape, bool)
         return SceneObject(name, colour, True, mask)
 
     def add(self, name: str | None = None) -> None:
@@ -324,7 +325,8 @@ class Objects(QObject):
         the objects as they are now; if they are edited before it lands, again (up
         to ``tries`` times, then on landing)."""
         doc, (mask, target, name) = self.document, self._cuts[0]
-        objects, labels, revision = doc.objects, doc.labels, doc.revision["labels"]
+        objects, revision = doc.objects, doc.revision["labels"]
+        frozen = [o.mask.snapshot() for o in objects]
 
         def land(cut: _Cut | None) -> None:
             if not self._cuts or self._cuts[0][0] is not mask:  # (another photo came)
@@ -333,7 +335,7 @@ class Objects(QObject):
                 if tries:
                     self._work_out(tries - 1)
                     return
-                cut = _cut(doc.objects, doc.labels, mask, target)
+                cut = _cut(doc.objects, [o.mask.snapshot() for o in doc.objects], mask, target)
             self._cuts.pop(0)
             self._apply(cut, name)
             if self._cuts:
@@ -347,7 +349,7 @@ class Objects(QObject):
                 self._work_out()
 
         self.jobs.run(
-            lambda: _cut(objects, labels, mask, target),
+            lambda: _cut(objects, frozen, mask, target),
             lambda cut: self.edits.apply(lambda: land(cut)),  # (after a stroke still open)
             failed,
         )
@@ -361,11 +363,11 @@ class Objects(QObject):
             if cut.index < 0:
                 obj = self._new_object(name, cut.mask)
                 new = (*self.document.objects, obj)
-                self._push(f"Cut out “{obj.name}”", new, cut.patch, cut.labels)
+                self._push(f"Cut out “{obj.name}”", new, cut.patch)
                 self.set_current(len(new) - 1)
             else:
                 into = self.document.objects[cut.index].name
-                self._push_pixels(f"Cut out “{into}”", cut.patch, cut.labels)
+                self._push_pixels(f"Cut out “{into}”", cut.patch)
         self.cutDone.emit()
 
 
@@ -374,25 +376,25 @@ class _Cut:
     """A cut-out worked out against a list of objects, not yet made."""
 
     index: int  # the object it goes into; -1: a new one, whose mask is ``mask``
-    patch: Patch | None  # the new values (Patch.swap makes the change); None: no change
-    labels: np.ndarray | None  # the labels after it (None: the document makes them)
-    mask: np.ndarray | None = None
+    patch: Patch | None  # the new tiles (Patch.swap makes the change); None: no change
+    mask: Layer | None = None
 
 
-def _cut(objects, labels, mask: np.ndarray, target) -> _Cut | None:
+def _cut(objects, frozen: list[Tiles], mask: np.ndarray, target) -> _Cut | None:
     """The cut-out of ``mask`` into the object holding ``target``, else a new one
-    (None if it would be empty): reads the masks, writes none."""
+    (None if it would be empty), from ``frozen``, the objects' masks as tiles:
+    reads them, writes none."""
     index = next((i for i, o in enumerate(objects) if o.mask is target), -1)
-    masks, visible, empty = [o.mask for o in objects], [o.visible for o in objects], None
+    layers, empty = [o.mask for o in objects], None
     if index < 0:
         if not mask.any():
             return None
-        empty = np.zeros(mask.shape, bool)
-        masks.append(empty)
-        visible.append(True)
-    patch = mask_change(masks, index if index >= 0 else len(masks) - 1, mask)
-    after = None
-    if patch is not None and labels is not None:
-        parts = {id(layer): values for layer, _, values in patch.tiles}
-        after = labels_in_box(masks, visible, labels, patch.box, parts)
-    return _Cut(index, patch, after, empty)
+        empty = Layer(mask.shape, bool)
+        layers.append(empty)
+        frozen = [*frozen, empty.snapshot()]
+    change = mask_change(frozen, index if index >= 0 else len(layers) - 1, mask)
+    patch = None
+    if change is not None:
+        box, tiles = change
+        patch = Patch(box, [(layers[i], t) for i, t in tiles.items()])
+    return _Cut(index, patch, empty)

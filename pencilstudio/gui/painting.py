@@ -12,12 +12,12 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-import numpy as np
 from PySide6.QtCore import QObject, QPointF, QTimer, Signal
 from PySide6.QtGui import QUndoStack
 
-from pencilstudio.core.brush import Box, Brush, Patch, Stroke, TiledStroke, bounding_box
-from pencilstudio.gui.commands import EditQueue, PatchEdit, ReplacePaint
+from pencilstudio.core.brush import Box, Brush, Patch, Stroke, TiledStroke
+from pencilstudio.core.tiles import Tiles, box_of
+from pencilstudio.gui.commands import EditQueue, PatchEdit
 from pencilstudio.gui.document import Document
 
 #: brush mode -> painted rho value (None erases back to the automatic rho)
@@ -286,35 +286,26 @@ class Painter(QObject):
 
     def _clear(self) -> None:
         layer = self.document.paint
-        box = None if layer is None else bounding_box(layer[..., 1] != 0)
-        if box is None:
-            return
-        text = "Clear ρ paint"
-        if 4 * (box[1] - box[0]) * (box[3] - box[2]) < layer.shape[0] * layer.shape[1]:
-            patch = Patch.of_box([layer], box)  # (a small part: its values kept for undo)
-            layer[box[0] : box[1], box[2] : box[3]] = 0.0
-            self.document.paint_edited(box)
-            self.undo.push(PatchEdit(text, patch, self.document.paint_edited))
-            return
-        # most of the layer: a new one, whose zero pages cost nothing until painted
-        # (copying 12 MP of paint for undo held the GUI thread 100-200 ms), and the
-        # old one kept whole, as invert does
-        empty, copy = np.zeros(layer.shape, layer.dtype), np.zeros(layer.shape, layer.dtype)
-        copy.flags.writeable = False  # (what snapshots start from)
-        old = self.document.replace_paint(empty, copy)
-        self.undo.push(ReplacePaint(text, self.document, old))
+        if layer is not None and len(layer):
+            self._replace("Clear ρ paint", dict.fromkeys(layer.keys()))
 
-    def apply_inverted(self, layer: np.ndarray, copy: np.ndarray | None = None) -> None:
-        """Make ``layer`` (from :func:`~pencilstudio.core.brush.inverted`, which a job
-        can run) the paint layer, as the undo step "Invert ρ"; once no stroke is
-        open. The layers themselves are exchanged: no copy on the GUI thread.
-        ``layer`` is taken over, and ``copy`` (read-only, equal to it) is where
-        snapshots start from (``Document.replace_paint``)."""
-        self.edits.apply(lambda: self._invert(layer, copy))
+    def apply_inverted(self, tiles: Tiles) -> None:
+        """Make ``tiles`` (from :func:`~pencilstudio.core.brush.inverted`, which a job
+        can run) the paint layer, as the undo step "Invert ρ"; once no stroke is open."""
+        self.edits.apply(lambda: self._invert(tiles))
 
-    def _invert(self, layer: np.ndarray, copy: np.ndarray | None) -> None:
-        if self.document.image is None:
-            return
-        self.document.ensure_paint()  # (undone, the layer is an empty one, as before)
-        old = self.document.replace_paint(layer, copy)
-        self.undo.push(ReplacePaint("Invert ρ", self.document, old))
+    def _invert(self, tiles: Tiles) -> None:
+        if self.document.image is None or tiles.shape[:2] != self.document.shape:
+            return  # (another photo came meanwhile)
+        layer = self.document.ensure_paint()
+        new = dict.fromkeys(layer.keys() - tiles.keys())
+        new.update(tiles.table)
+        self._replace("Invert ρ", new)
+
+    def _replace(self, text: str, tiles: dict) -> None:
+        """One undo step putting ``tiles`` (position -> tile, None: empty) in the
+        paint layer: a swap of tile references, whatever the layer's size."""
+        layer = self.document.paint
+        patch = Patch(box_of(layer.shape, tiles), [(layer, layer.swap(tiles))])
+        self.document.paint_edited(patch.box)
+        self.undo.push(PatchEdit(text, patch, self.document.paint_edited))

@@ -1,4 +1,5 @@
-"""Preferences: what a newly opened photo starts from, how often work is autosaved."""
+"""Preferences: what a newly opened photo starts from, how often work is autosaved,
+and how much memory the undo history may keep."""
 
 from __future__ import annotations
 
@@ -14,10 +15,13 @@ from PySide6.QtWidgets import (
 )
 
 from pencilstudio.gui.autosave import AUTOSAVE_MS
+from pencilstudio.gui.history import MIN_LIMIT
 
 #: the stored minutes between autosaves, and their range
 AUTOSAVE_KEY = "autosave/minutes"
 AUTOSAVE_RANGE = (1, 60)
+#: where the undo memory limit is kept (MB)
+UNDO_LIMIT_KEY = "undo/limit_mb"
 
 
 def autosave_minutes(store) -> int:
@@ -29,13 +33,23 @@ def autosave_minutes(store) -> int:
 
 class PreferencesDialog(QDialog):
     """Edits :class:`~pencilstudio.gui.presets.Presets`' new-photo settings and the
-    :class:`~pencilstudio.gui.autosave.Autosave` interval (kept in ``store``) on OK."""
+    :class:`~pencilstudio.gui.autosave.Autosave` interval and the
+    :class:`~pencilstudio.gui.history.History`'s memory limit (kept in ``store``)
+    on OK."""
 
-    def __init__(self, presets, autosave, store, parent=None) -> None:
+    def __init__(self, presets, autosave, history, store, parent=None) -> None:
         super().__init__(parent)
         self.setObjectName("preferences")
         self.setWindowTitle("Preferences")
         self.presets, self.autosave, self.store = presets, autosave, store
+        self.history = history
+        self.undo_limit = QSpinBox()
+        self.undo_limit.setObjectName("undoLimit")
+        self.undo_limit.setRange(MIN_LIMIT >> 20, 1 << 20)
+        self.undo_limit.setSingleStep(256)
+        self.undo_limit.setSuffix(" MB")
+        self.undo_limit.setValue(history.limit >> 20)
+        self.undo_limit.setToolTip("Past it, the oldest undo steps can no longer be undone")
         self.start = QComboBox()
         self.start.setObjectName("newPhotoPreset")
         for preset in presets.presets:
@@ -61,6 +75,7 @@ class PreferencesDialog(QDialog):
         form.addRow("New photos start from:", self.start)
         form.addRow("", self.keep)
         form.addRow("Autosave every:", self.minutes)
+        form.addRow("Undo history memory:", self.undo_limit)
         note = QLabel("Projects always open with their own settings.")
         note.setObjectName("hint")
         buttons = QDialogButtonBox(
@@ -77,4 +92,6 @@ class PreferencesDialog(QDialog):
         self.presets.set_new_photo(self.start.currentText(), self.keep.isChecked())
         self.store.set(AUTOSAVE_KEY, self.minutes.value())
         self.autosave.set_interval(self.minutes.value() * 60_000)
+        self.store.set(UNDO_LIMIT_KEY, self.undo_limit.value())
+        self.history.set_limit(self.undo_limit.value() << 20)
         super().accept()

@@ -17,6 +17,7 @@ import numpy as np
 
 from pencilstudio.core.brush import Box
 from pencilstudio.core.params import Params
+from pencilstudio.core.tiles import Tiles
 
 #: Preview long sides are rounded up to a multiple of this, so that small
 #: window resizes do not re-render.
@@ -84,16 +85,107 @@ def scale_box(box: Box, sy: float, sx: float, shape: tuple[int, int]) -> Box:
     )
 
 
-def sync_region(full: np.ndarray, small: np.ndarray, box: Box) -> Box:
-    """Bring ``small`` up to date with ``full`` inside the full-resolution ``box``.
+def sync_region(full: np.ndarray | Tiles, small: np.ndarray, box: Box) -> Box:
+    """Bring ``small`` (a :func:`downscale` of ``full``, an array or a layer's
+    tiles) up to date with ``full`` inside the full-resolution ``box``: the same
+    pixels as a whole downscale, as the region is grown to where the two grids'
+    pixel edges meet.
 
     Returns the preview box that was rewritten.
     """
-    sy, sx = small.shape[0] / full.shape[0], small.shape[1] / full.shape[1]
-    py0, py1, px0, px1 = scale_box(box, sy, sx, small.shape[:2])
-    fy0, fy1 = math.floor(py0 / sy), min(full.shape[0], math.ceil(py1 / sy))
-    fx0, fx1 = math.floor(px0 / sx), min(full.shape[1], math.ceil(px1 / sx))
-    small[py0:py1, px0:px1] = cv2.resize(
-        full[fy0:fy1, fx0:fx1], (px1 - px0, py1 - py0), interpolation=cv2.INTER_AREA
-    )
+    (h, w), (sh, sw) = full.shape[:2], small.shape[:2]
+    py0, py1, px0, px1 = scale_box(box, sh / h, sw / w, (sh, sw))
+    py0, py1, fy0, fy1 = _aligned(h, sh, py0, py1)
+    px0, px1, fx0, fx1 = _aligned(w, sw, px0, px1)
+    if py0 < py1 and px0 < px1:
+        region = (fy0, fy1, fx0, fx1)
+        part = full.read(region) if isinstance(full, Tiles) else full[fy0:fy1, fx0:fx1]
+        small[py0:py1, px0:px1] = cv2.resize(
+            part, (px1 - px0, py1 - py0), interpolation=cv2.INTER_AREA
+        )
     return (py0, py1, px0, px1)
+
+
+def _aligned(n: int, m: int, p0: int, p1: int) -> tuple[int, int, int, int]:
+    """Preview pixels [p0, p1) of an axis of ``n`` pixels shrunk to ``m`` grown to
+    where the pixel edges of both meet (every m / gcd preview pixels), and the
+    full-size pixels they cover: (p0, p1, f0, f1)."""
+    g = math.gcd(n, m)
+    step, full = m // g, n // g
+    p0, p1 = p0 // step * step, min(-(-p1 // step) * step, m)
+    return p0, p1, p0 // step * full, (p1 // step * full if p1 < m else n)
+
+
+#: tint opacity inside an object, and on its outline
+TINT_FILL, TINT_EDGE = 0.45, 1.0
+
+
+def nearest(labels: np.ndarray, shape: tuple[int, int], box: Box | None = None) -> np.ndarray:
+    """``labels`` resized to ``shape`` by picking the nearest pixel (never averaged);
+    with ``box`` (in the resized pixels), only that part of the result.
+
+    Output pixel ``(i, j)`` is input pixel ``(floor(i H / h), floor(j W / w))``, so
+    a box of the result equals that box of the whole result.
+    """
+    y0, y1, x0, x1 = (0, shape[0], 0, shape[1]) if box is None else box
+    rows = (np.arange(y0, y1) * labels.shape[0]) // shape[0]
+    cols = (np.arange(x0, x1) * labels.shape[1]) // shape[1]
+    # whole rows first, then the columns of the few rows kept: 4x faster than one
+    # gather of (rows, cols) pairs (2.1 -> 0.5 ms at 4 MP), and the same pixels;
+    # take keeps rows in memory order, where [:, cols] gives column order, which
+    # OpenCV copies and the tint walks across (its tint 3.8 -> 1.3 ms at 0.8 MP)
+    return labels[rows].take(cols, axis=1)
+
+
+def preview_region(full: tuple[int, ...], shape: tuple[int, int], box: Box) -> Box:
+    """The preview pixels (of a ``shape`` preview of a ``full`` photo) whose nearest
+    full-size pixel (:func:`nearest`) lies in ``box``."""
+    (h, w), (sh, sw) = full[:2], shape
+    y0, y1, x0, x1 = box
+    # the i with y0 <= floor(i h / sh) < y1 are ceil(y0 sh / h) <= i < ceil(y1 sh / h)
+    return -(-y0 * sh // h), -(-y1 * sh // h), -(-x0 * sw // w), -(-x1 * sw // w)
+
+
+def object_tint(
+    labels: np.ndarray,
+    colours,
+    box: Box | None = None,
+    into: np.ndarray | None = None,
+    *,
+    in_place: bool = False,
+) -> np.ndarray:
+    """Premultiplied BGRA: each depth label in its object's colour, stronger on
+    the outlines so that touching objects stay apart; clear on the background.
+
+    ``colours[k - 1]`` is the (r, g, b) of label ``k``. With ``box`` and ``into``
+    (the tint of the labels before they changed inside ``box`` only), a copy of
+    ``into`` (``in_place``: ``into`` itself) redone around the box: the same as
+    the whole tint.
+    """
+    if box is None or into is None:
+        return _tint(labels, colours)
+    h, w = labels.shape
+
+    def grown(by):  # the outline test looks one pixel around
+        return max(box[0] - by, 0), min(box[1] + by, h), max(box[2] - by, 0), min(box[3] + by, w)
+
+    (y0, y1, x0, x1), (py0, py1, px0, px1) = grown(1), grown(2)
+    out = into if in_place else into.copy()
+    if y0 < y1 and x0 < x1:
+        part = _tint(labels[py0:py1, px0:px1], colours)
+        out[y0:y1, x0:x1] = part[y0 - py0 : y1 - py0, x0 - px0 : x1 - px0]
+    return out
+
+
+def _tint(labels: np.ndarray, colours) -> np.ndarray:
+    colour = np.zeros((len(colours) + 1, 4), np.float32)
+    for k, (r, g, b) in enumerate(colours, start=1):
+        colour[k] = (b, g, r, 255)
+    # one premultiplied uint8 table: labels 0..n filled, n+1..2n+1 on an outline
+    table = np.concatenate([colour * np.float32(TINT_FILL), colour * np.float32(TINT_EDGE)])
+    table = (table + np.float32(0.5)).astype(np.uint8).view(np.uint32)[:, 0]  # a pixel a row
+    kernel = np.ones((3, 3), np.uint8)
+    edge = cv2.dilate(labels, kernel) != cv2.erode(labels, kernel)
+    index = labels.astype(np.uint16)
+    index[edge] += len(colours) + 1  # (label 0 is clear either way)
+    return np.take(table, index).view(np.uint8).reshape(*labels.shape, 4)

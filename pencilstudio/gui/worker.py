@@ -6,10 +6,13 @@ makes the running run stop at its next stage boundary (``Pipeline.run``'s
 ``cancelled``), and requests that were never started are simply replaced.
 Results cross back as :class:`Frame` objects through ``Signal(object)``.
 
-For brush strokes a request names the box its sources changed in since the
-previous request. The worker folds those boxes together from the last run it
-completed, and passes them to ``Pipeline.run(update_from=..., box=...)`` so
-the pointwise stages are recomputed only there.
+A request of the editor carries a snapshot of the document
+(:class:`~pencilstudio.gui.document.Snapshot`): the worker's
+:class:`~pencilstudio.gui.feed.Feed` makes it into arrays on the worker's thread,
+and says where they changed since the last request. (A request may carry its
+sources and that box itself.) The worker folds those boxes together from the
+last run it completed, and passes them to ``Pipeline.run(update_from=...,
+box=...)`` so the pointwise stages are recomputed only there.
 
 A one-off job that needs this pipeline (an export, the full-size rho)
 borrows it with :meth:`RenderThread.borrow` from its own thread: it waits for
@@ -32,6 +35,8 @@ from PySide6.QtCore import QThread, Signal
 from pencilstudio.core.brush import Box, union
 from pencilstudio.core.params import Params
 from pencilstudio.core.pipeline import LAYERS, Cancelled, Pipeline, Sources
+from pencilstudio.gui.feed import ALL as _ALL  # a dirty region covering everything
+from pencilstudio.gui.feed import Feed
 from pencilstudio.gui.jobs import background_priority, describe
 from pencilstudio.gui.memory import IDLE_TRIM_S, KEEP_FREED, release_freed
 
@@ -40,7 +45,6 @@ OVERLAY_RGB = (255, 96, 32)
 OVERLAY_ONE_RGB = (40, 70, 255)
 #: how strongly rho = 0 shows where it is automatic (hand paint shows at 1)
 OVERLAY_AUTO = 0.5
-_ALL = "all"  # a dirty region covering everything
 
 
 @dataclass(frozen=True)
@@ -48,18 +52,24 @@ class RenderRequest:
     """What to render.
 
     generation : edits are numbered; a frame is shown only if it is the latest.
+    sources : what to render; or None, made from ``state`` by the worker's feed.
     box : region (y0, y1, x0, x1) where ``sources`` differ from the previous
-        request of this worker, or None if anything may differ.
+        request of this worker, or None if anything may differ (with ``state``:
+        the feed says).
     half : also make half-size copies of the frame, for zooms between the
         preview's scale and 1/2, where drawing the full size would alias.
+    state : the document's snapshot to render (instead of ``sources``).
+    shape : the size to render ``state`` at (None: full size).
     """
 
     generation: int
-    sources: Sources
+    sources: Sources | None
     params: Params
     view: str = "drawing"
     box: Box | None = None
     half: bool = False  # also make half-size copies of the frame (for mid zooms)
+    state: object = None
+    shape: tuple[int, int] | None = None
 
 
 @dataclass(frozen=True)
@@ -169,11 +179,12 @@ class RenderThread(QThread):
     failed = Signal(object)
     settled = Signal(int)
 
-    def __init__(self, channel: str, *, cache_bytes: int, parent=None) -> None:
+    def __init__(self, channel: str, *, cache_bytes: int, feed: Feed | None = None, parent=None):
         super().__init__(parent)
         self.setObjectName(f"render-{channel}")
         self.channel = channel
         self.pipeline = Pipeline(cache_bytes=cache_bytes)
+        self.feed = feed if feed is not None else Feed(tint=False)
         self._cond = threading.Condition()
         self._pending: RenderRequest | None = None
         self._borrowers = 0  # jobs waiting for the pipeline
@@ -194,7 +205,9 @@ class RenderThread(QThread):
     def submit(self, request: RenderRequest) -> None:
         """Queue a render; it replaces any request not yet started."""
         with self._cond:
-            if request.box is None or self._dirty == _ALL:
+            if request.state is not None:  # (the feed says what changed, when it runs)
+                pass
+            elif request.box is None or self._dirty == _ALL:
                 self._dirty = _ALL
             else:
                 self._dirty = union(self._dirty, request.box)
@@ -329,15 +342,22 @@ class RenderThread(QThread):
             return half_size(image), half_size(overlay)
         return half_size(image, box, old[0]), half_size(overlay, box, old[1])
 
-    def _render(self, request: RenderRequest, base: RenderRequest | None, dirty) -> None:
-        update_from, box = None, None
+    @staticmethod
+    def _update(request: RenderRequest, base: RenderRequest | None, dirty):
+        """(update_from, box) for ``Pipeline.run``: a box update from the base when
+        only the region ``dirty`` changed since."""
         if (
             base is not None
+            and request.sources is not None
             and dirty not in (None, _ALL)
             and base.params == request.params
             and base.sources.image is request.sources.image
         ):
-            update_from, box = base.sources, dirty
+            return base.sources, dirty
+        return None, None
+
+    def _render(self, request: RenderRequest, base: RenderRequest | None, dirty) -> None:
+        update_from, box = self._update(request, base, dirty)
 
         def progress(stage: str, done: int, total: int) -> None:
             self.progressed.emit((self.channel, request.generation, stage, done, total))
@@ -345,6 +365,12 @@ class RenderThread(QThread):
         self.running_generation = request.generation
         start = time.perf_counter()
         try:
+            if request.state is not None:
+                sources, fed = self.feed.sources(request.state, request.shape, request.generation)
+                request = dataclasses.replace(request, sources=sources)
+                if fed is not None:
+                    dirty = _ALL if _ALL in (dirty, fed) else union(dirty, fed)
+                update_from, box = self._update(request, base, dirty)
             layers = self.pipeline.run(
                 request.sources,
                 request.params,
@@ -353,6 +379,7 @@ class RenderThread(QThread):
                 progress=progress,
                 update_from=update_from,
                 box=box,
+                hold=False,  # (the next box update may write them: frames hold images)
             )
             image, overlay = self._display(request, layers, box)
             halves = self._halves(request, image, overlay, box)

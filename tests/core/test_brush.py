@@ -3,18 +3,24 @@ import pytest
 
 from pencilstudio.core.brush import (
     Brush,
-    Patch,
     Stroke,
     capsule_weights,
     composite,
+    inverted,
     segment_box,
     union,
 )
 from pencilstudio.core.mask import compose_rho
+from pencilstudio.core.tiles import TILE, Layer
 
 
-def empty(h=64, w=80):
-    return np.zeros((h, w, 2), np.float32)
+def empty(h=64, w=80, tile=TILE):
+    return Layer((h, w, 2), np.float32, tile=tile)
+
+
+def px(layer):
+    """The layer's pixels as an array."""
+    return np.asarray(layer)
 
 
 def test_dab_is_round_soft_and_clipped_to_radius():
@@ -48,12 +54,12 @@ def test_eraser_moves_rho_back_to_the_automatic_value():
     layer = empty()
     Stroke(layer, Brush(radius=30, hardness=1.0, target=0.0)).to((40, 32))
     auto = np.full(layer.shape[:2], 0.25, np.float32)
-    assert compose_rho(auto, layer)[32, 40] == 0.0
+    assert compose_rho(auto, px(layer))[32, 40] == 0.0
     stroke = Stroke(layer, Brush(radius=30, hardness=1.0, opacity=0.5, target=None))
     stroke.to((40, 32))
-    assert compose_rho(auto, layer)[32, 40] == pytest.approx(0.125)
+    assert compose_rho(auto, px(layer))[32, 40] == pytest.approx(0.125)
     Stroke(layer, Brush(radius=30, hardness=1.0, target=None)).to((40, 32))
-    assert compose_rho(auto, layer)[32, 40] == pytest.approx(0.25)
+    assert compose_rho(auto, px(layer))[32, 40] == pytest.approx(0.25)
 
 
 def test_fast_stroke_has_no_gaps():
@@ -61,8 +67,8 @@ def test_fast_stroke_has_no_gaps():
     stroke = Stroke(layer, Brush(radius=3, hardness=1.0, target=0.0))
     stroke.to((5, 20))
     stroke.to((395, 20))  # one mouse move across the whole layer
-    assert (layer[20, 5:395, 1] == 1.0).all()
-    assert (layer[20, 5:395, 0] == 0.0).all()
+    assert (px(layer)[20, 5:395, 1] == 1.0).all()
+    assert (px(layer)[20, 5:395, 0] == 0.0).all()
 
 
 def test_overlapping_dabs_of_one_stroke_do_not_build_up():
@@ -71,42 +77,50 @@ def test_overlapping_dabs_of_one_stroke_do_not_build_up():
     for x in range(20, 60, 2):
         stroke.to((x, 30))
     stroke.finish()
-    assert layer[30, 40, 1] == pytest.approx(0.4)
+    assert px(layer)[30, 40, 1] == pytest.approx(0.4)
     # a second stroke adds on top, as "over" does
     Stroke(layer, Brush(radius=8, hardness=1.0, opacity=0.4, target=0.0)).to((40, 30))
-    assert layer[30, 40, 1] == pytest.approx(0.4 + 0.6 * 0.4)
+    assert px(layer)[30, 40, 1] == pytest.approx(0.4 + 0.6 * 0.4)
 
 
 def test_changes_stay_inside_the_returned_box():
     layer = empty()
-    before = layer.copy()
+    before = px(layer)
     stroke = Stroke(layer, Brush(radius=5, target=1.0))
     box = union(stroke.to((20, 20)), stroke.to((30, 25)))
     y0, y1, x0, x1 = box
-    changed = np.argwhere((layer != before).any(axis=2))
+    changed = np.argwhere((px(layer) != before).any(axis=2))
     assert changed.size
     assert changed[:, 0].min() >= y0 and changed[:, 0].max() < y1
     assert changed[:, 1].min() >= x0 and changed[:, 1].max() < x1
     assert stroke.box == box
 
 
-def test_patch_undoes_and_redoes_exactly():
+def test_patch_undoes_and_redoes_exactly_by_swapping_tiles():
     layer, before, after, patch = painted_patch()
     assert not np.array_equal(after, before)
+    tiles = {k: layer.get(k) for k in layer.keys()}
     patch.swap()
-    np.testing.assert_array_equal(layer, before)
+    np.testing.assert_array_equal(px(layer), before)
     patch.swap()
-    np.testing.assert_array_equal(layer, after)
+    np.testing.assert_array_equal(px(layer), after)
+    assert all(layer.get(k) is t for k, t in tiles.items())  # (the same tiles: no copy)
 
 
-def test_patch_stores_touched_tiles_not_the_layer():
-    layer = empty(1024, 1024)
-    stroke = Stroke(layer, Brush(radius=4), tile=64)
+def test_patch_keeps_the_tiles_it_replaced_not_the_layer():
+    rng = np.random.default_rng(2)
+    layer = Layer.from_array(rng.random((1024, 1024, 2), dtype=np.float32), tile=64)
+    stroke = Stroke(layer, Brush(radius=4))
     stroke.to((10, 10))
     stroke.to((1000, 1000))  # a diagonal: its bounding box is the whole layer
     patch = stroke.finish()
     assert patch.box[1] - patch.box[0] > 990
-    assert patch.nbytes < layer.nbytes / 4
+    assert 0 < patch.nbytes < layer.nbytes / 4
+    # on an empty layer it keeps nothing: the tiles it replaced were empty
+    stroke = Stroke(empty(1024, 1024, tile=64), Brush(radius=4))
+    stroke.to((10, 10))
+    stroke.to((1000, 1000))
+    assert stroke.finish().nbytes == 0
 
 
 def test_stroke_outside_the_layer_changes_nothing():
@@ -114,21 +128,21 @@ def test_stroke_outside_the_layer_changes_nothing():
     stroke = Stroke(layer, Brush(radius=4))
     assert stroke.to((-100, -100)) is None
     assert stroke.finish() is None
-    assert not layer.any()
+    assert len(layer) == 0
     assert segment_box(layer.shape, (-100, 5), (-50, 5), 4) is None
 
 
-def test_patch_of_box_round_trips():
-    layer = np.ones((10, 10, 2), np.float32)
-    patch = Patch.of_box([layer], (2, 5, 3, 7))
-    layer[2:5, 3:7] = 0
-    edited = layer.copy()
-    assert patch.swap() == (2, 5, 3, 7)  # undo
-    assert layer.all()
-    patch.swap()  # redo
-    np.testing.assert_array_equal(layer, edited)
-    patch.swap()  # and undo again
-    assert layer.all()
+def test_an_inverted_layer_is_1_minus_rho_at_full_cover_and_shares_its_uniform_tiles():
+    rho = np.ones((300, 400), np.float32)
+    rho[100:150, 50:90] = 0.25
+    tiles = inverted(rho, rho.shape)
+    layer = tiles.array()
+    np.testing.assert_array_equal(layer[..., 0], 1.0 - rho)
+    assert (layer[..., 1] == 1.0).all()
+    # the two tiles the square touches, and those of rho = 1, (0, 1) throughout,
+    # one array for each tile shape (the edges' are smaller)
+    assert len(tiles) == 12 and len({id(t) for t in tiles.table.values()}) == 2 + 4
+    assert (inverted(None, rho.shape).array() == (0.0, 1.0)).all()
 
 
 @pytest.mark.parametrize(
@@ -147,7 +161,7 @@ def test_bad_brush_is_rejected(kwargs, match):
 
 def test_stroke_needs_a_float32_two_plane_layer():
     with pytest.raises(ValueError, match="paint layer"):
-        Stroke(np.zeros((8, 8), np.float32), Brush(radius=2))
+        Stroke(Layer((8, 8), np.float32), Brush(radius=2))
 
 
 # -- a large brush recomputes only what a move can change ------------------------------
@@ -199,24 +213,24 @@ def random_path(rng, shape, n, spread):
 )
 def test_a_large_brush_paints_what_the_full_recompute_paints(brush, spread):
     rng = np.random.default_rng(int(brush.radius + 10 * spread))
-    layer = rng.random((180, 230, 2), dtype=np.float32)
-    layer[rng.random(layer.shape[:2]) < 0.3] = 0.0  # unpainted pixels too
-    before = layer.copy()
+    before = rng.random((180, 230, 2), dtype=np.float32)
+    before[rng.random(before.shape[:2]) < 0.3] = 0.0  # unpainted pixels too
+    layer = Layer.from_array(before, tile=16)
     points = random_path(rng, layer.shape, 25, spread)
     cover, expected = full_recompute(before, brush, points, tile=16)
-    stroke = Stroke(layer, brush, tile=16)
+    stroke = Stroke(layer, brush)
     boxes = [stroke.to(p) for p in points]
     touched = cover > 0
     assert touched.sum() > 1000 and not touched.all()
-    np.testing.assert_array_equal(layer[touched], expected[touched])
+    np.testing.assert_array_equal(px(layer)[touched], expected[touched])
     # elsewhere unchanged (up to the rounding of compositing with zero coverage)
-    np.testing.assert_allclose(layer[~touched], before[~touched], atol=1e-6)
+    np.testing.assert_allclose(px(layer)[~touched], before[~touched], atol=1e-6)
     # every change lies in the box its move returned
-    stroke2 = Stroke(before.copy(), brush, tile=16)
+    stroke2 = Stroke(Layer.from_array(before, tile=16), brush)
     for p, box in zip(points, boxes, strict=True):
-        was = stroke2.layer.copy()
+        was = px(stroke2.layer)
         assert stroke2.to(p) == box
-        moved = np.any(stroke2.layer != was, axis=2)
+        moved = np.any(px(stroke2.layer) != was, axis=2)
         if box is None:
             assert not moved.any()
         else:
@@ -225,7 +239,7 @@ def test_a_large_brush_paints_what_the_full_recompute_paints(brush, spread):
             assert not moved.any()
     patch = stroke.finish()
     patch.swap()
-    np.testing.assert_array_equal(layer, before)
+    np.testing.assert_array_equal(px(layer), before)
 
 
 def test_leaving_out_the_start_caps_paints_what_whole_capsules_paint():
@@ -233,9 +247,9 @@ def test_leaving_out_the_start_caps_paints_what_whole_capsules_paint():
     lies in the previous end cap), to the rounding of the distances."""
     brush = Brush(radius=40, hardness=0.3, opacity=1.0, target=0.0)
     rng = np.random.default_rng(5)
-    layer = empty(150, 200)
+    layer = empty(150, 200, tile=32)
     points = random_path(rng, layer.shape, 30, 10)
-    stroke = Stroke(layer, brush, tile=32)
+    stroke = Stroke(layer, brush)
     for p in points:
         stroke.to(p)
     whole = np.zeros(layer.shape[:2], np.float32)
@@ -249,7 +263,7 @@ def test_leaving_out_the_start_caps_paints_what_whole_capsules_paint():
             np.maximum(whole[y0:y1, x0:x1], w, out=whole[y0:y1, x0:x1])
         last = p
     assert (whole > 0).mean() > 0.2
-    np.testing.assert_allclose(layer[..., 1], whole, atol=1e-5)
+    np.testing.assert_allclose(px(layer)[..., 1], whole, atol=1e-5)
 
 
 def test_a_short_move_of_a_large_brush_recomputes_a_fraction_of_its_box(monkeypatch):
@@ -273,90 +287,32 @@ def test_a_short_move_of_a_large_brush_recomputes_a_fraction_of_its_box(monkeypa
     assert 0 < sum(computed) < 0.6 * (box[1] - box[0]) * (box[3] - box[2])  # (was all)
 
 
-def test_a_swap_in_row_chunks_exchanges_exactly(monkeypatch):
-    from pencilstudio.core import brush as brush_module
-
-    monkeypatch.setattr(brush_module, "SWAP_BYTES", 3 * 37 * 2 * 4 + 5)  # three rows a chunk
-    rng = np.random.default_rng(7)
-    layer = rng.random((50, 80, 2), dtype=np.float32)
-    mask = rng.random((50, 80)) > 0.5
-    before, mask_before = layer.copy(), mask.copy()
-    box = (3, 53, 10, 47)  # (clipped to the layer at 50 rows)
-    patch = Patch.of_box([layer, mask], box)
-    layer[3:50, 10:47] = 0.25
-    mask[3:50, 10:47] = ~mask[3:50, 10:47]
-    after, mask_after = layer.copy(), mask.copy()
-    assert patch.swap() == box
-    np.testing.assert_array_equal(layer, before)
-    np.testing.assert_array_equal(mask, mask_before)
-    patch.swap()
-    np.testing.assert_array_equal(layer, after)
-    np.testing.assert_array_equal(mask, mask_after)
-
-
-class Kept:
-    """A stand-in for a packed value (gui.history packs them): an array's copy."""
-
-    def __init__(self, array):
-        self.array = array.copy()
-        self.nbytes = 1
-
-    def unpack(self):
-        return self.array.copy()
-
-
 def painted_patch():
     rng = np.random.default_rng(5)
-    layer = rng.random((200, 260, 2), dtype=np.float32)
-    before = layer.copy()
-    stroke = Stroke(layer, Brush(radius=12, hardness=0.4, opacity=0.6, target=1.0), tile=64)
+    before = rng.random((200, 260, 2), dtype=np.float32)
+    layer = Layer.from_array(before, tile=64)
+    stroke = Stroke(layer, Brush(radius=12, hardness=0.4, opacity=0.6, target=1.0))
     for x in range(10, 250, 30):
         stroke.to((x, 0.6 * x + 20))
-    return layer, before, layer.copy(), stroke.finish()
+    return layer, before, px(layer), stroke.finish()
 
 
-def test_a_patch_with_packed_values_still_undoes_and_redoes_exactly():
-    layer, before, after, patch = painted_patch()
-    assert not patch.packed and patch.raw_bytes == patch.nbytes > 0
-    assert patch.keep(patch.converted(Kept))
-    assert patch.packed and patch.raw_bytes == 0
-    patch.swap()  # undo: the layer takes the packed values, the patch keeps arrays again
-    np.testing.assert_array_equal(layer, before)
-    assert not patch.packed
-    assert patch.keep(patch.converted(Kept))
-    patch.swap()  # redo
-    np.testing.assert_array_equal(layer, after)
-    assert patch.keep(patch.converted(lambda v: v.unpack() if isinstance(v, Kept) else v))
-    assert not patch.packed
+def test_a_stroke_never_writes_a_tile_a_snapshot_holds():
+    """A snapshot (an autosave, a render) taken mid-stroke keeps the layer as it was
+    then, however the stroke goes on; the layer copies a shared tile first."""
+    layer = empty(200, 300, tile=32)
+    stroke = Stroke(layer, Brush(radius=20, hardness=0.5, target=0.0))
+    stroke.to((50, 100))
+    held = layer.snapshot()
+    kept = held.array()
+    for x in range(60, 260, 10):
+        stroke.to((x, 100 + (x % 30)))
+        stroke.to((x, 100))  # (the tiles it painted before the snapshot again)
+    np.testing.assert_array_equal(held.array(), kept)
+    assert not np.array_equal(px(layer), kept)
+    patch = stroke.finish()
     patch.swap()
-    np.testing.assert_array_equal(layer, before)
-
-
-def test_values_converted_before_a_swap_are_not_kept():
-    layer, before, after, patch = painted_patch()
-    converted = patch.converted(Kept)  # (a job packs what the patch held then)
-    patch.swap()  # undo meanwhile: the patch now holds the stroke's values
-    assert not patch.keep(converted)
-    assert not patch.packed
-    patch.swap()
-    np.testing.assert_array_equal(layer, after)
-
-
-def test_nothing_is_converted_while_a_swap_runs(monkeypatch):
-    from pencilstudio.core import brush as brush_module
-
-    layer, before, after, patch = painted_patch()
-    seen = []
-    swap = brush_module._swap
-
-    def swap_and_look(a, b):  # (a worker thread converting meanwhile)
-        seen.append(patch.converted(Kept))
-        swap(a, b)
-
-    monkeypatch.setattr(brush_module, "_swap", swap_and_look)
-    patch.swap()
-    assert seen and all(c is None for c in seen)
-    np.testing.assert_array_equal(layer, before)
+    assert len(layer) == 0 and np.array_equal(held.array(), kept)
 
 
 @pytest.mark.parametrize("target", [0.0, 1.0, 0.4, None])
@@ -461,56 +417,56 @@ def sliced(stroke, points, rng):
 @pytest.mark.parametrize("brush, spread", SLICED_BRUSHES)
 def test_a_stroke_painted_in_slices_is_bit_for_bit_the_stroke_painted_at_once(brush, spread):
     rng = np.random.default_rng(int(brush.radius + 10 * spread))
-    layer = rng.random((180, 230, 2), dtype=np.float32)
-    layer[rng.random(layer.shape[:2]) < 0.3] = 0.0  # unpainted pixels too
-    before = layer.copy()
+    before = rng.random((180, 230, 2), dtype=np.float32)
+    before[rng.random(before.shape[:2]) < 0.3] = 0.0  # unpainted pixels too
+    layer = Layer.from_array(before, tile=16)
     # partly off the layer: from inside, drifting out past the left edge
     h, w = layer.shape[:2]
     drift = np.linspace((0.0, 0.0), (-0.45 * w - brush.radius - 3 * spread, 0.2 * h), 30)
     points = (0.45 * w, 0.4 * h) + np.cumsum(rng.normal(0, spread / 3, (30, 2)), axis=0) + drift
     assert (points[:, 0] < -brush.radius).any() and (points[:, 0] > 0).any()
-    at_once = before.copy()
-    whole = Stroke(at_once, brush, tile=16)
+    whole = Stroke(Layer.from_array(before, tile=16), brush)
     for p in points:
         whole.to(p)
-    stroke = Stroke(layer, brush, tile=16)
+    at_once = px(whole.layer)
+    stroke = Stroke(layer, brush)
     boxes = sliced(stroke, points, rng)
     assert len(boxes) > len(points)  # it did go in slices
-    np.testing.assert_array_equal(layer.view(np.uint32), at_once.view(np.uint32))
+    np.testing.assert_array_equal(px(layer).view(np.uint32), at_once.view(np.uint32))
     # and both are the reference computed in one go, where the stroke painted
     cover, expected = full_recompute(before, brush, points, tile=16)
     touched = cover > 0
     assert touched.sum() > 200 and not touched.all()
-    np.testing.assert_array_equal(layer[touched], expected[touched])
+    np.testing.assert_array_equal(px(layer)[touched], expected[touched])
     # each slice's changes lie in the box it returned; together they are the stroke's
     assert stroke.box == whole.box
-    moved = np.any(layer != before, axis=2)
+    moved = np.any(px(layer) != before, axis=2)
     for box in boxes:
         if box is not None:
             moved[box[0] : box[1], box[2] : box[3]] = False
     assert not moved.any()
     patch = stroke.finish()
     patch.swap()  # undo: exactly the layer before
-    np.testing.assert_array_equal(layer.view(np.uint32), before.view(np.uint32))
+    np.testing.assert_array_equal(px(layer).view(np.uint32), before.view(np.uint32))
     patch.swap()  # redo
-    np.testing.assert_array_equal(layer.view(np.uint32), at_once.view(np.uint32))
+    np.testing.assert_array_equal(px(layer).view(np.uint32), at_once.view(np.uint32))
 
 
 def test_finishing_a_stroke_does_its_queued_work_first():
-    layer = empty(200, 300)
-    stroke = Stroke(layer, Brush(radius=40, hardness=0.5, target=0.0), tile=32)
+    layer = empty(200, 300, tile=32)
+    stroke = Stroke(layer, Brush(radius=40, hardness=0.5, target=0.0))
     stroke.queue((50, 100))
     stroke.queue((250, 100))
-    assert stroke.pending > 3 and not layer.any()
+    assert stroke.pending > 3 and not px(layer).any()
     patch = stroke.finish()
-    assert stroke.pending == 0 and layer[100, 150, 1] == 1.0
+    assert stroke.pending == 0 and px(layer)[100, 150, 1] == 1.0
     patch.swap()
-    assert not layer.any()
+    assert not px(layer).any()
 
 
 def test_a_deadline_stops_a_slice_after_a_tile_and_dropping_forgets_the_rest():
-    layer = empty(200, 300)
-    stroke = Stroke(layer, Brush(radius=60, hardness=0.5, target=1.0), tile=32)
+    layer = empty(200, 300, tile=32)
+    stroke = Stroke(layer, Brush(radius=60, hardness=0.5, target=1.0))
     stroke.queue((150, 100))
     queued = stroke.pending
     box = stroke.run(deadline=0.0)  # (long past)

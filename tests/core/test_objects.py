@@ -10,9 +10,19 @@ from pencilstudio.core.objects import (
     labels_from_masks,
     paint_object,
     set_mask,
+    tiled_labels,
 )
 from pencilstudio.core.outline import max_difference, min_difference, outline_strength
+from pencilstudio.core.tiles import TILE, Layer
 from pencilstudio.errors import PencilError
+
+
+def layers(masks, tile=TILE):
+    return [Layer.from_array(m, tile) for m in masks]
+
+
+def arrays(masks):
+    return [np.asarray(m) for m in masks]
 
 
 def scene(kind: int, size=96, noise=0.003):
@@ -107,6 +117,7 @@ def test_a_scene_object_checks_its_fields():
         SceneObject("cup", (1, 2, 3), 1, mask)
     with pytest.raises(PencilError, match=r"its mask must be an \(H, W\) bool array"):
         SceneObject("cup", (1, 2, 3), True, np.zeros((4, 4), np.float32))
+    assert SceneObject("cup", (1, 2, 3), True, Layer((4, 4), bool)).visible  # (the editor's)
 
 
 def disc(shape, cx, cy, r):
@@ -116,34 +127,35 @@ def disc(shape, cx, cy, r):
 
 def test_an_object_stroke_takes_pixels_from_behind_and_its_patch_undoes_and_redoes_it():
     shape = (600, 800)  # 5 x 7 tiles
-    back, front = np.ones(shape, bool), np.zeros(shape, bool)
-    before = [back.copy(), front.copy()]
+    back, front = layers([np.ones(shape, bool), np.zeros(shape, bool)])
+    before = arrays([back, front])
     stroke = ObjectStroke([back, front], 1, radius=20, hardness=1.0, erase=False)
     assert stroke.to((50, 60)) == (40, 81, 30, 71)
     stroke.to((750, 560))
     patch = stroke.finish()
-    after = [back.copy(), front.copy()]
-    assert front[60, 50] and front[560, 750] and not back[60, 50]
-    np.testing.assert_array_equal(back, ~front)  # taken from the object behind
+    after = arrays([back, front])
+    assert after[1][60, 50] and after[1][560, 750] and not after[0][60, 50]
+    np.testing.assert_array_equal(after[0], ~after[1])  # taken from the object behind
     assert patch.box == stroke.box
     patch.swap()  # undo
-    np.testing.assert_array_equal(back, before[0])
-    np.testing.assert_array_equal(front, before[1])
+    np.testing.assert_array_equal(np.asarray(back), before[0])
+    np.testing.assert_array_equal(np.asarray(front), before[1])
+    assert len(front) == 0  # (empty again: its tiles gone)
     patch.swap()  # redo
-    np.testing.assert_array_equal(back, after[0])
-    np.testing.assert_array_equal(front, after[1])
+    np.testing.assert_array_equal(np.asarray(back), after[0])
+    np.testing.assert_array_equal(np.asarray(front), after[1])
     # only tiles that changed are kept, of the masks the stroke could change
-    assert {id(layer) for layer, _, _ in patch.tiles} == {id(back), id(front)}
-    assert patch.nbytes < (back.nbytes + front.nbytes) / 2  # the diagonal's tiles only
+    assert {id(layer) for layer, _ in patch.tiles} == {id(back), id(front)}
+    assert patch.nbytes < back.nbytes / 2  # the diagonal's tiles only
 
 
 def test_erasing_an_object_gives_pixels_to_the_background_only():
-    back, front = np.zeros((64, 64), bool), disc((64, 64), 32, 32, 20)
+    back, front = layers([np.zeros((64, 64), bool), disc((64, 64), 32, 32, 20)])
     stroke = ObjectStroke([back, front], 1, radius=5, hardness=1.0, erase=True)
     stroke.to((32, 32))
     patch = stroke.finish()
-    assert not front[30:34, 30:34].any() and not back.any()
-    assert {id(layer) for layer, _, _ in patch.tiles} == {id(front)}
+    assert not np.asarray(front)[30:34, 30:34].any() and len(back) == 0
+    assert {id(layer) for layer, _ in patch.tiles} == {id(front)}
     assert ObjectStroke([back], 0, 5, 1.0, False).finish() is None  # never moved
     outside = ObjectStroke([back], 0, 5, 1.0, False)
     assert outside.to((-50, -50)) is None and outside.finish() is None
@@ -151,18 +163,18 @@ def test_erasing_an_object_gives_pixels_to_the_background_only():
 
 def test_set_mask_makes_an_object_exactly_the_cut_out_and_undoes():
     shape = (40, 50)
-    back, front = disc(shape, 20, 20, 15), disc(shape, 35, 20, 10)
-    before = [back.copy(), front.copy()]
+    before = [disc(shape, 20, 20, 15), disc(shape, 35, 20, 10)]
+    back, front = layers(before, tile=16)
     new = np.zeros(shape, bool)
     new[5:35, 10:30] = True
     patch = set_mask([back, front], 1, new)
-    np.testing.assert_array_equal(front, new)
-    np.testing.assert_array_equal(back, before[0] & ~new)  # gains taken from behind
+    np.testing.assert_array_equal(np.asarray(front), new)
+    np.testing.assert_array_equal(np.asarray(back), before[0] & ~new)  # taken from behind
     patch.swap()
-    np.testing.assert_array_equal(back, before[0])
-    np.testing.assert_array_equal(front, before[1])
+    np.testing.assert_array_equal(np.asarray(back), before[0])
+    np.testing.assert_array_equal(np.asarray(front), before[1])
     patch.swap()
-    np.testing.assert_array_equal(front, new)
+    np.testing.assert_array_equal(np.asarray(front), new)
     assert set_mask([back, front], 1, new.copy()) is None  # no change, no patch
 
 
@@ -178,7 +190,8 @@ def test_set_mask_takes_from_the_objects_behind_and_copies_only_those_it_changes
         masks.append(m)
     masks.append(np.zeros(shape, bool))  # far from everything
     masks[-1][:3, :3] = True
-    before = [m.copy() for m in masks]
+    before = masks
+    masks = layers(masks, tile=16)
     index = int(rng.integers(1, 5))
     new = np.zeros(shape, bool)
     y, x = rng.integers(0, 30), rng.integers(0, 40)
@@ -187,12 +200,12 @@ def test_set_mask_takes_from_the_objects_behind_and_copies_only_those_it_changes
     patch = set_mask(masks, index, new)
     for i, (m, b) in enumerate(zip(masks, before, strict=True)):
         expected = new if i == index else b & ~new if i < index else b
-        np.testing.assert_array_equal(m, expected)
+        np.testing.assert_array_equal(np.asarray(m), expected)
     changed = {id(m) for m, b in zip(masks, before, strict=True) if not np.array_equal(m, b)}
-    assert {id(layer) for layer, _, _ in patch.tiles} == changed | {id(masks[index])}
+    assert {id(layer) for layer, _ in patch.tiles} == changed | {id(masks[index])}
     patch.swap()
     for m, b in zip(masks, before, strict=True):
-        np.testing.assert_array_equal(m, b)
+        np.testing.assert_array_equal(np.asarray(m), b)
 
 
 # -- an object stroke paints each segment's front, tile by tile, in slices -------------
@@ -238,14 +251,14 @@ def test_an_object_stroke_in_slices_paints_exactly_the_one_go_region(
 ):
     rng = np.random.default_rng(int(radius * 7 + spread))
     shape = (170, 220)
-    masks = three_objects(rng, shape)
-    before = [m.copy() for m in masks]
+    before = three_objects(rng, shape)
+    masks = layers(before, tile=16)
     # from inside, drifting out past the right edge
     drift = np.linspace((0.0, 0.0), (0.5 * shape[1] + radius + 3 * spread, -0.1 * shape[0]), 25)
     points = (0.5 * shape[1], 0.5 * shape[0]) + np.cumsum(rng.normal(0, spread / 3, (25, 2)), 0)
     points = points + drift
     assert (points[:, 0] > shape[1] + radius).any()
-    stroke = ObjectStroke(masks, 1, radius, hardness, erase, tile=16)
+    stroke = ObjectStroke(masks, 1, radius, hardness, erase)
     boxes, left = [], []
     for p in points:
         stroke.queue(p)
@@ -261,27 +274,27 @@ def test_an_object_stroke_in_slices_paints_exactly_the_one_go_region(
     expected = [m.copy() for m in before]
     paint_object(expected, 1, region, erase=erase)
     for got, want in zip(masks, expected, strict=True):
-        np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(np.asarray(got), want)
     # each change inside a box a slice returned
-    moved = np.logical_or.reduce([m != b for m, b in zip(masks, before, strict=True)])
+    moved = np.logical_or.reduce([np.asarray(m) != b for m, b in zip(masks, before, strict=True)])
     for box in boxes:
         if box is not None:
             moved[box[0] : box[1], box[2] : box[3]] = False
     assert not moved.any()
     # and painted at once, the same
-    again = [m.copy() for m in before]
-    at_once = ObjectStroke(again, 1, radius, hardness, erase, tile=16)
+    again = layers(before, tile=16)
+    at_once = ObjectStroke(again, 1, radius, hardness, erase)
     for p in points:
         at_once.to(p)
     for got, want in zip(again, expected, strict=True):
-        np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(np.asarray(got), want)
     patch = stroke.finish()
     patch.swap()  # undo
     for got, want in zip(masks, before, strict=True):
-        np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(np.asarray(got), want)
     patch.swap()  # redo
     for got, want in zip(masks, expected, strict=True):
-        np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(np.asarray(got), want)
 
 
 def test_a_move_of_a_big_object_brush_computes_its_front_only(monkeypatch):
@@ -295,7 +308,7 @@ def test_a_move_of_a_big_object_brush_computes_its_front_only(monkeypatch):
         return weights(box, *args, **kwargs)
 
     monkeypatch.setattr(objects_module, "capsule_weights", counting)
-    masks = [np.zeros((1200, 1600), bool)]
+    masks = [Layer((1200, 1600), bool)]
     stroke = ObjectStroke(masks, 0, radius=400, hardness=0.5, erase=False)
     stroke.to((800, 600))
     assert sum(computed) > 0.9 * 801 * 801  # the first dab: all of it
@@ -317,31 +330,55 @@ def random_discs(rng, n=5, shape=(90, 120)):
 
 
 @pytest.mark.parametrize("seed", range(10))
-def test_labels_without_an_object_are_those_made_again(seed):
-    from pencilstudio.core.objects import labels_without
-
+def test_tiled_labels_follow_every_edit_and_work_out_only_the_tiles_it_changed(seed):
+    """The labels worked out tile by tile after a stroke, a hide, a move in depth or
+    a removal are those made again from the masks; only the tiles where the masks
+    changed (and, for a list edit, where the objects in front lie) are worked out."""
     rng = np.random.default_rng(seed)
-    masks = random_discs(rng)
-    labels = labels_from_masks(masks)
+    masks = layers(random_discs(rng, 5, (200, 260)), tile=32)
+
+    def check(shown, derived):
+        want = labels_from_masks([np.asarray(m) for m in shown])
+        np.testing.assert_array_equal(derived.tiles.array(), want)
+
+    def frozen(shown):
+        return [m.snapshot() for m in shown]
+
+    labels = tiled_labels(frozen(masks))
+    check(masks, labels)
+    assert labels.changed == set().union(*(m.keys() for m in masks))
+    # a stroke on one object: the tiles it changed only
+    before = frozen(masks)
+    stroke = ObjectStroke(masks, 2, radius=30, hardness=1.0, erase=False)
+    stroke.to((60, 50))
+    stroke.finish()
+    after = frozen(masks)
+    edited = set().union(*(a.changed(b) for a, b in zip(after, before, strict=True)))
+    assert edited and edited <= {(ty, tx) for ty in range(3) for tx in range(3)}
+    again = tiled_labels(after, labels)
+    assert again is labels and labels.changed == edited
+    check(masks, labels)
+    # hidden (or removed): where it lay, and where the objects in front of it lie
     k = int(rng.integers(0, 5))
-    left = masks[:k] + masks[k + 1 :]
-    np.testing.assert_array_equal(
-        labels_without(labels, left, k + 1, masks[k]), labels_from_masks(left)
-    )
+    shown = masks[:k] + masks[k + 1 :]
+    tiled_labels(frozen(shown), labels)
+    check(shown, labels)
+    assert labels.changed <= set().union(*(m.keys() for m in masks[k:]))
+    # one moved in depth
+    i, j = rng.choice(4, 2, replace=False)
+    order = [shown[n] for n in range(4) if n != i]
+    order.insert(j, shown[i])
+    tiled_labels(frozen(order), labels)
+    check(order, labels)
+    # nothing changed: nothing worked out
+    assert not tiled_labels(frozen(order), labels).changed
+    assert tiled_labels([]) is None
 
 
-@pytest.mark.parametrize("seed", range(10))
-def test_labels_with_an_object_moved_in_depth_are_those_made_again(seed):
-    from pencilstudio.core.objects import labels_moved
-
-    rng = np.random.default_rng(seed)
-    masks = random_discs(rng)
-    labels = labels_from_masks(masks)
-    i, j = rng.choice(5, 2, replace=False)
-    order = [k for k in range(5) if k != i]
-    order.insert(j, i)
-    shown = [masks[k] for k in order]
-    ranks = [0] + [order.index(k) + 1 for k in range(5)]
-    np.testing.assert_array_equal(
-        labels_moved(labels, shown, ranks, masks[i]), labels_from_masks(shown)
-    )
+def test_tiled_labels_go_past_255_objects():
+    masks = [np.zeros((3, 400), bool) for _ in range(300)]
+    for k, m in enumerate(masks):
+        m[:, k : k + 2] = True
+    derived = tiled_labels([m.snapshot() for m in layers(masks)])
+    assert derived.tiles.dtype == np.uint16
+    np.testing.assert_array_equal(derived.tiles.array(), labels_from_masks(masks))

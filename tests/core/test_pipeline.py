@@ -143,13 +143,13 @@ def test_only_requested_outputs_are_computed(image, texture):
 
 @pytest.mark.parametrize("evicted", [False, True])
 def test_region_update_equals_full_render(image, texture, evicted):
-    """Evicted: with the previous layers held elsewhere (a frame shows them), a box
+    """Evicted: with the previous layers held elsewhere (a job saves them), a box
     update copies them, and a tight cache evicts the previous state's stages to make
     room; one that a later stage of the same run would patch is computed whole."""
     pipe = Pipeline()
     paint = np.zeros((H, W, 2), np.float32)
     before = Sources(image, texture, rho_paint=paint)
-    held = pipe.run(before, Params())
+    held = pipe.run(before, Params(), hold=evicted)
     if evicted:
         pipe.cache_bytes = pipe._cached_bytes + 1  # (full: each copy evicts)
         # the previous drawing the least recently used (a render of another view came between)
@@ -159,7 +159,7 @@ def test_region_update_equals_full_render(image, texture, evicted):
     paint2 = paint.copy()
     paint2[12:20, 22:30] = (0.0, 0.8)
     after = Sources(image, texture, rho_paint=paint2)
-    out = pipe.run(after, Params(), update_from=before, box=(12, 20, 22, 30))
+    out = pipe.run(after, Params(), update_from=before, box=(12, 20, 22, 30), hold=False)
     assert pipe.last_computed == [*OUTLINE, "drawing"]
     full = Pipeline().run(after, Params())
     for name in LAYERS:
@@ -168,17 +168,19 @@ def test_region_update_equals_full_render(image, texture, evicted):
 
 def test_a_region_update_patches_in_place_what_nothing_else_holds(image, texture):
     """A stroke's update writes its box into the previous layers (no full-size copy)
-    unless someone still holds them: what was handed out never changes."""
+    unless a caller that keeps them was handed them: what such a caller holds never
+    changes. The render worker lets go of its results (hold=False)."""
     pipe = Pipeline()
     paint = np.zeros((H, W, 2), np.float32)
     sources = [Sources(image, texture, rho_paint=paint.copy())]
-    ids = {name: id(layer) for name, layer in pipe.run(sources[0], Params()).items()}
-    held = pipe.run(sources[0], Params())["drawing"]  # someone keeps the drawing
+    layers = pipe.run(sources[0], Params(), hold=False).items()
+    ids = {name: id(layer) for name, layer in layers}
+    held = pipe.run(sources[0], Params(), ("drawing",))["drawing"]  # a job keeps the drawing
     kept = held.copy()
     for k, box in enumerate([(12, 20, 22, 30), (0, 8, 0, 8)], start=1):
         paint[box[0] : box[1], box[2] : box[3]] = (k % 2, 1.0)
         sources.append(Sources(image, texture, rho_paint=paint.copy()))
-        out = pipe.run(sources[-1], Params(), update_from=sources[-2], box=box)
+        out = pipe.run(sources[-1], Params(), update_from=sources[-2], box=box, hold=False)
         full = Pipeline().run(sources[-1], Params())
         for name in LAYERS:
             np.testing.assert_array_equal(out[name], full[name])

@@ -60,6 +60,26 @@ def test_run_opens_the_photo_and_returns_zero_when_closed(qapp, tmp_path, small_
     assert gc.get_freeze_count() > 10_000  # the start-up objects: no full collector passes
 
 
+def test_run_makes_the_process_settings_once_before_the_window(qapp, tmp_path, monkeypatch):
+    """OpenCV runs each call on the thread that makes it (its pool threads keep the
+    priority of their first caller, the GUI thread: they would run the renders'
+    filters above the background priority), and the allocator keeps few arenas and
+    maps large arrays, all set before the window and its render threads exist."""
+    import cv2
+
+    made = []
+    monkeypatch.setattr(app_module, "limit_arenas", lambda: made.append("arenas"))
+    monkeypatch.setattr(app_module, "map_large_arrays", lambda: made.append("mmap"))
+    init = MainWindow.__init__
+    monkeypatch.setattr(
+        MainWindow, "__init__", lambda *a, **k: (made.append("window"), init(*a, **k))[1]
+    )
+    cv2.setNumThreads(2)
+    _run_until(qapp, None, tmp_path, lambda window: True)
+    assert cv2.getNumThreads() == 1
+    assert made == ["arenas", "mmap", "window"]
+
+
 def test_run_on_a_missing_photo_says_why(qapp, tmp_path):
     missing = tmp_path / "nowhere.jpg"
 

@@ -176,22 +176,43 @@ def test_the_lock_is_taken_off_the_gui_thread(edited, qtbot, monkeypatch):
     assert threads and threading.main_thread() not in threads
 
 
-def test_an_autosave_right_after_a_layer_is_put_back_waits_for_the_jobs_copy(
-    edited, qtbot, monkeypatch
+def test_an_autosave_writes_the_document_as_it_was_at_the_tick_while_edits_go_on(
+    edited, qtbot, ui, monkeypatch
 ):
+    """Right after an undo of Invert put the layer before back, an autosave takes its
+    snapshot at once (tile tables, no copy) and writes that state, whatever is
+    painted while its job writes."""
+    import threading
+
+    from pencilstudio.io import project
+
     window = edited(autosave_ms=10**8)  # (ticked by hand)
     doc = window.document
     window.invert_rho()
     qtbot.waitUntil(lambda: window.undo.index() == 3, timeout=20000)
     window.undo.undo()  # the stroke's layer, put back whole
-    ready = []
-    take = doc.snapshot
-    monkeypatch.setattr(doc, "snapshot", lambda: (ready.append(doc.copies_ready()), take())[1])
+    at_tick = doc.paint.array()
+    painted, save = threading.Event(), project.save_project
+
+    def held(*args, **kwargs):  # (the job reads the snapshot once the edits are made)
+        assert painted.wait(20)
+        return save(*args, **kwargs)
+
+    monkeypatch.setattr(project, "save_project", held)
     window.autosave.tick()
-    assert ready == []  # (the copy is being made)
-    path = wait_autosaved(qtbot, window)
-    assert ready == [True]
-    np.testing.assert_array_equal(load_project(path).rho_paint, doc.paint)
+    assert window.autosave.busy
+    window.brush.update(size=80, mode="max")
+    window.set_tool("max")
+    canvas = window.canvas
+    ui.drag(canvas, [canvas.to_widget(QPointF(x, 120)) for x in (40, 120, 200)])
+    qtbot.waitUntil(lambda: window.undo.index() == 3)
+    assert not np.array_equal(doc.paint.array(), at_tick)  # painted meanwhile...
+    window.undo.undo()
+    window.undo.undo()  # ... and undone past the state written
+    assert not doc.paint.array().any()
+    painted.set()
+    qtbot.waitUntil(lambda: not window.autosave.busy, timeout=10000)
+    np.testing.assert_array_equal(load_project(window.autosave.path).rho_paint, at_tick)
 
 
 def test_close_with_unsaved_changes_and_cancel_keeps_everything(edited, qtbot, ui):

@@ -139,11 +139,11 @@ def test_resizing_the_window_re_renders_the_preview_only(opened, qtbot):
     r = opened.renderer
     generation = r.generation
     full = opened.canvas._after["full"]
-    old = r._small["shape"]
+    old = r.shape
     opened.resize(1300, 900)
-    qtbot.waitUntil(lambda: r._small["shape"] != old, timeout=5000)
+    qtbot.waitUntil(lambda: r.shape != old, timeout=5000)
     qtbot.waitUntil(
-        lambda: opened.canvas._after["preview"].array.shape[:2] == r._small["shape"], timeout=10000
+        lambda: opened.canvas._after["preview"].array.shape[:2] == r.shape, timeout=10000
     )
     assert r.generation == generation  # nothing changed but the size
     assert opened.canvas._after["full"] is full

@@ -14,7 +14,8 @@ from PySide6.QtCore import QEvent, QPointF, Qt
 import pencilstudio.core.selection as selection
 from pencilstudio import engine
 from pencilstudio.core.brush import Brush, Stroke, TiledStroke
-from pencilstudio.core.objects import ObjectStroke
+from pencilstudio.core.objects import ObjectStroke, labels_from_masks
+from pencilstudio.core.tiles import Layer
 
 Press, Move, Release = (
     QEvent.Type.MouseButtonPress,
@@ -72,6 +73,16 @@ def mouse(ui, window, kind, image_point):
     ui.send_mouse(window.canvas, kind, widget_point, button, buttons)
 
 
+def px(layer):
+    """A layer's pixels as an array."""
+    return np.asarray(layer)
+
+
+def labels(document):
+    """The labels the document renders with (None: no visible object)."""
+    return document.snapshot().sources.labels
+
+
 def undo_all(window):
     while window.undo.canUndo():
         window.undo.undo()
@@ -105,25 +116,25 @@ def test_invert_arriving_during_a_rho_stroke_waits_and_undo_never_lies(
     held.release()
     qtbot.waitUntil(lambda: w.edits.waiting == 1, timeout=20000)  # it arrived mid-stroke
     paint = w.document.paint  # the layer the stroke paints
-    assert not paint[0:200, 0:200, 1].any()  # not applied under the open stroke
+    assert not px(paint)[0:200, 0:200, 1].any()  # not applied under the open stroke
     mouse(ui, w, Move, (600, 360))
     mouse(ui, w, Release, (600, 360))
     qtbot.waitUntil(lambda: not w.painter.busy, timeout=20000)  # painted and pushed
     assert w.edits.waiting == 0
     assert [w.undo.text(i) for i in range(w.undo.count())] == ["Paint ρ → 0", "Invert ρ"]
-    final = w.document.paint.copy()
+    final = w.document.paint.array()
     assert (final[..., 1] == 1).all()  # inverted everywhere, after the stroke
 
     # the stroke alone, painted on an empty layer, is what undoing the invert leaves
-    alone = np.zeros_like(paint)
+    alone = Layer(paint.shape, np.float32)
     stroke = Stroke(alone, Brush(radius=30, hardness=0.5, opacity=0.6, target=0.0))
     for p in list(points):  # (a copy: replaying queues points too)
         stroke.to(p)
     w.undo.undo()
     assert w.document.paint is paint
-    np.testing.assert_array_equal(paint, alone)
+    np.testing.assert_array_equal(px(paint), px(alone))
     w.undo.undo()
-    assert not paint.any()  # everything undone: nothing painted, at any opacity
+    assert not px(paint).any()  # everything undone: nothing painted, at any opacity
     redo_all(w)
     np.testing.assert_array_equal(w.document.paint, final)
 
@@ -138,14 +149,14 @@ def test_undo_pressed_during_a_stroke_waits_for_it(opened, qtbot, ui):
     w.undo_action.trigger()  # Ctrl+Z with the button still down
     assert w.edits.waiting == 1 and w.undo.index() == 1
     qtbot.waitUntil(lambda: w.painter.queued == 0, timeout=20000)
-    assert w.document.paint[200, 230, 1] == 1.0  # the stroke goes on meanwhile
+    assert px(w.document.paint)[200, 230, 1] == 1.0  # the stroke goes on meanwhile
     assert w.edits.waiting == 1
     mouse(ui, w, Release, (260, 200))
     qtbot.waitUntil(lambda: not w.painter.busy, timeout=20000)
     assert w.undo.count() == 2 and w.undo.index() == 1  # pushed, then undone
-    assert not w.document.paint.any() and w.document.params.kappa == pytest.approx(0.3)
+    assert not px(w.document.paint).any() and w.document.params.kappa == pytest.approx(0.3)
     w.undo.redo()
-    assert w.document.paint[200, 230, 1] == 1.0
+    assert px(w.document.paint)[200, 230, 1] == 1.0
 
 
 @pytest.fixture
@@ -180,60 +191,71 @@ def test_a_cut_out_arriving_during_an_object_stroke_waits_and_undo_never_lies(
         mouse(ui, w, Release, (300, 200))
     texts = [w.undo.text(i) for i in range(w.undo.count())]
     assert texts == ["Add object “Object 1”", "Paint “Object 1”", "Cut out “Object 1”"]
-    final = mask.copy()
+    final = mask.array()
     assert 0 < final.sum() < final.size
 
-    alone = [np.zeros_like(mask)]
+    alone = [Layer(mask.shape, bool)]
     stroke = ObjectStroke(alone, 0, radius=15, hardness=1.0, erase=False)
     for p in list(points):  # (a copy: replaying queues points too)
         stroke.to(p)
     w.undo.undo()
-    np.testing.assert_array_equal(mask, alone[0])  # the stroke alone
+    np.testing.assert_array_equal(px(mask), px(alone[0]))  # the stroke alone
     w.undo.undo()
-    assert not mask.any()  # back to "Add object": empty
+    assert not px(mask).any()  # back to "Add object": empty
     w.undo.undo()
-    assert w.document.objects == () and w.document.labels is None
+    assert w.document.objects == () and labels(w.document) is None
     redo_all(w)
     assert w.document.objects[0].mask is mask
-    np.testing.assert_array_equal(mask, final)
-    np.testing.assert_array_equal(w.document.labels, final.astype(np.uint8))
+    np.testing.assert_array_equal(px(mask), final)
+    np.testing.assert_array_equal(labels(w.document), final.astype(np.uint8))
 
 
 def test_paint_edited_while_the_preview_is_shrunk_for_a_resize_reaches_it(
     opened, qtbot, ui, monkeypatch
 ):
-    """A resize shrinks the photo and the paint in a job; a stroke painted after the
-    job read the paint is in the new preview's paint once it lands."""
-    import pencilstudio.gui.renderer as renderer_module
+    """A resize has the preview worker shrink the photo and the paint (from a
+    snapshot); a stroke painted meanwhile is in the new preview all the same."""
     from pencilstudio.gui import preview
 
     window, r = opened, opened.renderer
     window.brush.update(size=80, hardness=1.0)
     window.set_tool("min")
     ui.drag(window.canvas, [window.canvas.to_widget(QPointF(300, 300))])  # a layer to shrink
-    old_shape, layer = r._small["shape"], window.document.paint
+    old_shape = r.shape
     shrunk, gate = threading.Event(), threading.Event()
     downscale = preview.downscale
 
     def held_after(array, shape):
         out = downscale(array, shape)
-        if threading.current_thread() is not threading.main_thread() and array is layer:
-            shrunk.set()  # the job has the paint of before the second stroke
+        if threading.current_thread() is not threading.main_thread() and array.ndim == 3:
+            shrunk.set()  # the worker shrinks the photo for the new size
             assert gate.wait(20)
         return out
 
-    monkeypatch.setattr(renderer_module.preview, "downscale", held_after)
+    frames = []
+    r.frameReady.connect(frames.append)
+    monkeypatch.setattr(preview, "downscale", held_after)
     window.resize(1300, 900)
-    assert shrunk.wait(20)
+    assert shrunk.wait(20) and r.shape != old_shape
     ui.drag(window.canvas, [window.canvas.to_widget(QPointF(800, 500))])
-    assert window.document.paint is layer and r._small["shape"] == old_shape
     gate.set()
-    qtbot.waitUntil(lambda: r._small["shape"] != old_shape, timeout=10000)
-    small, scale = r._small["paint"], r._small["shape"][1] / layer.shape[1]
+
+    def shown():
+        return next(
+            (
+                f
+                for f in reversed(frames)
+                if f.channel == "preview" and f.generation == r.generation
+            ),
+            None,
+        )
+
+    qtbot.waitUntil(
+        lambda: shown() is not None and shown().image.shape[:2] == r.shape, timeout=10000
+    )
+    rho, scale = shown().layers["rho"], r.shape[1] / window.document.shape[1]
     for x, y in ((300, 300), (800, 500)):  # both strokes, painted rho -> 0
-        value, painted = small[round(y * scale), round(x * scale)]
-        assert painted == pytest.approx(1.0) and value == pytest.approx(0.0)
-    assert small[round(100 * scale), round(1100 * scale), 1] == 0.0  # and nothing else
+        assert rho[round(y * scale), round(x * scale)] == pytest.approx(0.0, abs=1e-6)
 
 
 # -- strokes painted in slices: the undo step waits for the queue to drain ----------------
@@ -289,16 +311,16 @@ def test_a_big_stroke_is_painted_in_slices_bit_for_bit_and_pushed_once_drained(
     assert [w.undo.text(i) for i in range(w.undo.count())] == ["Paint ρ → 0"]
     assert len(announced) > 20  # a box a slice
     assert len(points) == 4
-    alone = np.zeros_like(w.document.paint)
+    alone = Layer(w.document.paint.shape, np.float32)
     stroke = Stroke(alone, Brush(radius=300, hardness=0.4, opacity=0.7, target=0.0))
     for p in list(points):  # (a copy: replaying queues points too)
         stroke.to(p)
-    final = w.document.paint.copy()
-    np.testing.assert_array_equal(final.view(np.uint32), alone.view(np.uint32))
+    final = w.document.paint.array()
+    np.testing.assert_array_equal(final.view(np.uint32), px(alone).view(np.uint32))
     w.undo.undo()
-    assert not w.document.paint.any()
+    assert not px(w.document.paint).any()
     w.undo.redo()
-    np.testing.assert_array_equal(w.document.paint.view(np.uint32), final.view(np.uint32))
+    np.testing.assert_array_equal(px(w.document.paint).view(np.uint32), final.view(np.uint32))
 
 
 def test_a_job_result_arriving_while_a_stroke_drains_waits_and_lands_after_it(
@@ -319,22 +341,22 @@ def test_a_job_result_arriving_while_a_stroke_drains_waits_and_lands_after_it(
     qtbot.waitUntil(lambda: w.edits.waiting == 1, timeout=20000)  # it arrived: it waits
     paint = w.document.paint
     assert w.painter.busy and w.undo.count() == 0
-    assert not paint[..., 1].any()  # neither the stroke nor the invert yet
+    assert not px(paint)[..., 1].any()  # neither the stroke nor the invert yet
     work.release()
     qtbot.waitUntil(lambda: w.edits.waiting == 0 and not w.painter.busy, timeout=20000)
     assert [w.undo.text(i) for i in range(w.undo.count())] == ["Paint ρ → 0", "Invert ρ"]
-    final = w.document.paint.copy()
+    final = w.document.paint.array()
     assert (final[..., 1] == 1).all()
 
-    alone = np.zeros_like(paint)
+    alone = Layer(paint.shape, np.float32)
     stroke = Stroke(alone, Brush(radius=200, hardness=0.5, opacity=0.6, target=0.0))
     for p in list(points):  # (a copy: replaying queues points too)
         stroke.to(p)
     w.undo.undo()  # the invert
     assert w.document.paint is paint
-    np.testing.assert_array_equal(paint, alone)
+    np.testing.assert_array_equal(px(paint), px(alone))
     w.undo.undo()  # the stroke
-    assert not paint.any()
+    assert not px(paint).any()
     redo_all(w)
     np.testing.assert_array_equal(w.document.paint, final)
 
@@ -362,18 +384,20 @@ def test_a_stroke_pressed_while_the_last_drains_queues_behind_it(
 
     first, second = points.by_stroke.values()
     assert first == [(400, 400), (600, 450)] and second == [(500, 300), (520, 600)]
-    expected = np.zeros_like(w.document.paint)
+    expected = Layer(w.document.paint.shape, np.float32)
     for target, stroke_points in ((0.0, list(first)), (1.0, list(second))):
         stroke = Stroke(expected, Brush(radius=150, hardness=0.3, opacity=0.8, target=target))
         for p in stroke_points:
             stroke.to(p)
         if target == 0.0:
-            only_first = expected.copy()
-    np.testing.assert_array_equal(w.document.paint.view(np.uint32), expected.view(np.uint32))
+            only_first = expected.array()
+    np.testing.assert_array_equal(
+        px(w.document.paint).view(np.uint32), px(expected).view(np.uint32)
+    )
     w.undo.undo()
-    np.testing.assert_array_equal(w.document.paint.view(np.uint32), only_first.view(np.uint32))
+    np.testing.assert_array_equal(px(w.document.paint).view(np.uint32), only_first.view(np.uint32))
     w.undo.undo()
-    assert not w.document.paint.any()
+    assert not px(w.document.paint).any()
 
 
 def test_another_photo_drops_the_strokes_still_draining(
@@ -401,12 +425,12 @@ def test_another_photo_drops_the_strokes_still_draining(
     assert not w.edits.stroke_open and w.edits.waiting == 0
     work.release()
     qtbot.wait(50)  # (events run: nothing is left to paint or push)
-    assert w.undo.count() == 0 and not old_paint.any() and not waited
+    assert w.undo.count() == 0 and not px(old_paint).any() and not waited
     assert w.document.paint is None
     mouse(ui, w, Press, (100, 100))  # the next stroke paints the new photo
     mouse(ui, w, Release, (100, 100))
     qtbot.waitUntil(lambda: not w.painter.busy, timeout=20000)
-    assert w.undo.count() == 1 and w.document.paint[100, 100, 1] == 1.0
+    assert w.undo.count() == 1 and px(w.document.paint)[100, 100, 1] == 1.0
 
 
 def test_an_object_stroke_is_painted_in_slices_and_pushed_once_drained(
@@ -426,15 +450,15 @@ def test_an_object_stroke_is_painted_in_slices_and_pushed_once_drained(
     qtbot.waitUntil(lambda: not w.painter.busy, timeout=20000)
     texts = [w.undo.text(i) for i in range(w.undo.count())]
     assert texts == ["Add object “Object 1”", "Paint “Object 1”"]
-    alone = [np.zeros_like(mask)]
+    alone = [Layer(mask.shape, bool)]
     stroke = ObjectStroke(alone, 0, radius=200, hardness=0.5, erase=False)
     for p in list(points):  # (a copy: replaying queues points too)
         stroke.to(p)
-    assert alone[0].sum() > 100000
-    np.testing.assert_array_equal(mask, alone[0])
-    np.testing.assert_array_equal(w.document.labels, mask.astype(np.uint8))
+    assert px(alone[0]).sum() > 100000
+    np.testing.assert_array_equal(px(mask), px(alone[0]))
+    np.testing.assert_array_equal(labels(w.document), labels_from_masks([px(mask)]))
     w.undo.undo()
-    assert not mask.any() and not w.document.labels.any()
+    assert not px(mask).any() and not labels(w.document).any()
 
 
 def test_saving_while_a_stroke_drains_saves_it_whole(opened, qtbot, ui, tmp_path, one_tile_slices):
@@ -452,7 +476,7 @@ def test_saving_while_a_stroke_drains_saves_it_whole(opened, qtbot, ui, tmp_path
     assert not w.painter.busy and w.undo.count() == 1 and w.undo.isClean()
     project = load_project(tmp_path / "drained.pencil")
     np.testing.assert_array_equal(project.rho_paint, w.document.paint)
-    assert w.document.paint[420, 500, 1] == 1.0
+    assert px(w.document.paint)[420, 500, 1] == 1.0
 
 
 def test_moves_that_come_while_the_work_is_behind_fold_into_one_segment(
@@ -471,8 +495,10 @@ def test_moves_that_come_while_the_work_is_behind_fold_into_one_segment(
     work.release()
     qtbot.waitUntil(lambda: not w.painter.busy, timeout=20000)
     assert points == [(300, 300), (500, 350)]  # one segment to the newest
-    expected = np.zeros_like(w.document.paint)
+    expected = Layer(w.document.paint.shape, np.float32)
     stroke = Stroke(expected, Brush(radius=200, hardness=0.5, target=1.0))
     for p in list(points):  # (a copy: replaying queues points too)
         stroke.to(p)
-    np.testing.assert_array_equal(w.document.paint.view(np.uint32), expected.view(np.uint32))
+    np.testing.assert_array_equal(
+        px(w.document.paint).view(np.uint32), px(expected).view(np.uint32)
+    )

@@ -7,6 +7,7 @@ from PySide6.QtGui import QKeySequence
 
 from pencilstudio.core.noise import estimate_noise
 from pencilstudio.core.outline import gray
+from pencilstudio.core.tiles import box_of, tiles_of
 from pencilstudio.gui.panels.outline import noise_text
 from pencilstudio.io.images import load_image
 
@@ -141,10 +142,12 @@ def test_a_stroke_changes_rho_and_the_drawing_only_near_it(opened, qtbot, ui):
     full_before = opened.canvas._after["full"].array.copy()
     shown = paint_stroke(opened, qtbot, ui, [(300, 300), (500, 320), (700, 300)])
     full = shown["full"]
-    # the full render redid only the pointwise stages, inside the stroke's box
+    # the full render redid only the pointwise stages, inside the tiles the stroke
+    # painted (its box grown to whole tiles)
     assert set(full.computed) <= {"rho", "strength", "outline", "drawing"}
     y0, y1, x0, x1 = full.box
-    assert y0 >= 300 - 21 and y1 <= 321 + 21 and x0 >= 300 - 21 and x1 <= 700 + 21
+    tiles = box_of(opened.document.shape, tiles_of((300 - 21, 321 + 21, 300 - 21, 700 + 21)))
+    assert tiles[0] <= y0 < y1 <= tiles[1] and tiles[2] <= x0 < x1 <= tiles[3]
     rho = full.layers["rho"]
     assert rho[310, 500] == 0.0
     assert (rho[:250] == 1).all() and (rho[400:] == 1).all()
@@ -157,7 +160,7 @@ def test_a_stroke_changes_rho_and_the_drawing_only_near_it(opened, qtbot, ui):
     ui.screenshot(opened, "stroke")
 
     shown = ui.wait_frames(qtbot, opened, opened.undo.undo)
-    assert (opened.document.paint[..., 1] == 0).all()
+    assert (opened.document.paint.array()[..., 1] == 0).all()
     assert shown["full"].layers["rho"] is None or (shown["full"].layers["rho"] == 1).all()
     np.testing.assert_array_equal(shown["full"].image, full_before)
     shown = ui.wait_frames(qtbot, opened, opened.undo.redo)
@@ -168,48 +171,57 @@ def test_eraser_clear_and_invert(opened, qtbot, ui):
     opened.brush.update(size=60, hardness=1.0)
     paint_stroke(opened, qtbot, ui, [(200, 200), (400, 200)])
     paint_stroke(opened, qtbot, ui, [(300, 200)], tool="erase")
-    paint = opened.document.paint
+    paint = opened.document.paint.array()
     assert paint[200, 300, 1] == 0.0 and paint[200, 220, 1] == 1.0
     shown = ui.wait_frames(qtbot, opened, opened.mask.clear_action.trigger)
-    assert (opened.document.paint[..., 1] == 0).all()
+    assert (opened.document.paint.array()[..., 1] == 0).all()
     shown = ui.wait_frames(qtbot, opened, opened.mask.invert_action.trigger)
     rho = shown["full"].layers["rho"]
     assert (rho == 0).all()
     assert opened.undo.count() == 4
     opened.undo.undo()
-    assert (opened.document.paint[..., 1] == 0).all()
+    assert (opened.document.paint.array()[..., 1] == 0).all()
 
 
-def test_invert_exchanges_layers_and_undo_and_redo_stay_exact(opened, qtbot, ui):
-    """Invert replaces the paint layer whole, undo puts the old one back (the same
-    array, so the strokes before it still undo in it), and the drawings match."""
+def tiles(layer):
+    """Position -> tile object of a layer (to see what a step swapped)."""
+    return {key: layer.get(key) for key in layer.keys()}
+
+
+def same(a, b) -> bool:
+    return a.keys() == b.keys() and all(a[k] is b[k] for k in a)
+
+
+def test_invert_is_a_step_of_tiles_and_undo_and_redo_stay_exact(opened, qtbot, ui):
+    """Invert replaces every tile of the paint layer; undo puts the very tiles
+    back (no pixel copied), the strokes before it still undo, and the drawings
+    match."""
     w = opened
     w.brush.update(size=50, hardness=0.5, opacity=0.7)
     drawing = paint_stroke(w, qtbot, ui, [(200, 200), (420, 260)])["full"].image.copy()
-    first = w.document.paint
-    painted = first.copy()
+    layer = w.document.paint
+    painted, before = layer.array(), tiles(layer)
     shown = ui.wait_frames(qtbot, w, w.mask.invert_action.trigger)
-    inverted = w.document.paint
-    assert inverted is not first and (inverted[..., 1] == 1).all()
+    inverted = layer.array()
+    assert w.document.paint is layer and (inverted[..., 1] == 1).all()
     assert w.undo.text(w.undo.index() - 1) == "Invert ρ"
     # painted toward 0 at opacity 0.7 (rho 0.3): 0.7 now
     assert inverted[230, 310, 0] == pytest.approx(0.7, abs=1e-5)
     assert shown["full"].layers["rho"][230, 310] == pytest.approx(0.7, abs=1e-5)
     last = paint_stroke(w, qtbot, ui, [(600, 400), (650, 420)], tool="max")["full"].image.copy()
-    after = inverted.copy()
+    after = layer.array()
 
     ui.wait_frames(qtbot, w, w.undo.undo)  # the second stroke, in the inverted layer
     shown = ui.wait_frames(qtbot, w, w.undo.undo)  # the invert
-    assert w.document.paint is first
-    np.testing.assert_array_equal(first, painted)
+    assert same(tiles(layer), before)
+    np.testing.assert_array_equal(layer.array(), painted)
     np.testing.assert_array_equal(shown["full"].image, drawing)
     w.undo.undo()
-    assert not first.any()
+    assert not layer.array().any()
     w.undo.redo()
     ui.wait_frames(qtbot, w, w.undo.redo)
     shown = ui.wait_frames(qtbot, w, w.undo.redo)
-    assert w.document.paint is inverted
-    np.testing.assert_array_equal(inverted, after)
+    np.testing.assert_array_equal(layer.array(), after)
     np.testing.assert_array_equal(shown["full"].image, last)
 
 
@@ -504,34 +516,29 @@ def test_the_full_size_drawing_starts_as_an_edit_ends(opened, qtbot):
     assert frame.overlay is old_overlay  # the same rho: its overlay is not made again
 
 
-def test_clearing_most_of_the_layer_exchanges_it_and_undo_brings_it_back(opened, qtbot, ui):
-    """After an invert the paint covers everything: Clear puts in a new empty layer
-    (no copy of the old one for undo), undo puts the old one back, the same array,
-    and the strokes before it still undo in it."""
+def test_clear_empties_the_layer_and_undo_brings_its_tiles_back(opened, qtbot, ui):
+    """After an invert the paint covers everything: Clear leaves every tile empty
+    (the step keeps the tiles it replaced, no copy), undo puts them back, and the
+    strokes before still undo."""
     w = opened
     w.brush.update(size=50, hardness=0.5, opacity=0.7)
     paint_stroke(w, qtbot, ui, [(200, 200), (420, 260)])
-    first = w.document.paint
+    layer = w.document.paint
     ui.wait_frames(qtbot, w, w.mask.invert_action.trigger)
-    inverted = w.document.paint
-    kept = inverted.copy()
+    kept, inverted = layer.array(), tiles(layer)
     shown = ui.wait_frames(qtbot, w, w.mask.clear_action.trigger)
-    cleared = w.document.paint
-    assert cleared is not inverted and not cleared.any()
-    assert w.undo.text(w.undo.index() - 1) == "Clear ρ paint"
+    assert len(layer) == 0 and w.undo.text(w.undo.index() - 1) == "Clear ρ paint"
     assert shown["full"].layers["rho"] is None or (shown["full"].layers["rho"] == 1).all()
-    snap = w.document.snapshot()  # (it starts from the empty copy: nothing to copy)
-    assert not snap.sources.rho_paint.any() and snap.sources.rho_paint is not cleared
-    del snap
+    assert not w.document.snapshot().sources.rho_paint.any()
     w.undo.undo()
-    assert w.document.paint is inverted
-    np.testing.assert_array_equal(inverted, kept)
+    assert same(tiles(layer), inverted)
+    np.testing.assert_array_equal(layer.array(), kept)
     w.undo.undo()
     w.undo.undo()
-    assert w.document.paint is first and not first.any()
+    assert w.document.paint is layer and len(layer) == 0
     for _ in range(3):
         w.undo.redo()
-    assert w.document.paint is cleared
+    assert len(layer) == 0
 
 
 def test_the_first_rho_one_stroke_where_rho_is_one_everywhere_says_why_nothing_changes(

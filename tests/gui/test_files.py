@@ -147,3 +147,43 @@ def test_a_name_typed_without_extension_gets_the_chosen_type(opened, qtbot, ui, 
     with qtbot.waitSignal(opened.files.exported, timeout=20000):
         ui.answer_file(qtbot, tmp_path / "plain")
     assert (tmp_path / "plain.jpg").is_file()
+
+
+def test_a_project_opens_as_tiles_saves_again_byte_for_byte_and_renders_the_same(
+    window, qtbot, ui, tmp_path, photo
+):
+    """A project written by the project format (as the editor before its layers were
+    tiles wrote one) opens, renders the drawing its own render gives, bit for bit,
+    and saves again to the same bytes."""
+    from pencilstudio import engine
+    from pencilstudio.core.objects import SceneObject
+    from pencilstudio.core.params import Params
+    from pencilstudio.gui.worker import to_bgrx
+    from pencilstudio.io.project import Project, load_project, save_project
+
+    image = images.load_image(photo)
+    h, w = image.shape[:2]
+    yy, xx = np.mgrid[:h, :w]
+    paint = np.zeros((h, w, 2), np.float32)
+    paint[100:400, 150:700] = (0.2, 0.8)
+    paint[600:, :300] = (1.0, 1.0)
+    near = (xx - 700) ** 2 + (yy - 450) ** 2 < 200**2
+    far = (xx - 400) ** 2 + (yy - 400) ** 2 < 250**2
+    objects = (
+        SceneObject("Far", (40, 150, 240), True, far & ~near),
+        SceneObject("Near", (60, 200, 90), True, near),
+        SceneObject("Hidden", (170, 90, 230), False, (xx < 100) & (yy < 100)),
+    )
+    project = Project(photo.read_bytes(), photo.name, Params(kappa=0.2), paint, objects)
+    first = tmp_path / "first.pencil"
+    save_project(first, project)
+    shown = ui.wait_frames(qtbot, window, lambda: window.open_photo(first))
+    fresh = engine.render(engine.project_sources(load_project(first)), project.params)
+    np.testing.assert_array_equal(shown["full"].image, to_bgrx(fresh["drawing"]))
+    np.testing.assert_array_equal(window.document.paint.array(), paint)
+    again = tmp_path / "again.pencil"
+    with qtbot.waitSignal(window.files.saved, timeout=20000):
+        window.files.write_project(again)
+    first_bytes = first.read_bytes()  # (with the photo's thumbnail: no drawing given)
+    save_project(first, project, drawing=fresh["drawing"])  # as the editor saves it
+    assert again.read_bytes() == first.read_bytes() != first_bytes

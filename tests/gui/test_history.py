@@ -1,266 +1,120 @@
-"""The undo history packs the steps far from the undo index, and undo stays exact."""
+"""The undo history keeps the tiles its steps replaced within a memory limit: past
+it the oldest steps go, the rest undo and redo exactly."""
+
+import gc
+import weakref
 
 import numpy as np
-import pytest
-import shiboken6
 from PySide6.QtCore import QPointF
 
-from pencilstudio.gui import history
-from pencilstudio.gui.history import NEAR, Packed
+from pencilstudio.gui.history import MIN_LIMIT, default_limit
 
 
-@pytest.mark.parametrize(
-    "array",
-    [
-        np.random.default_rng(1).random((70, 90, 2), dtype=np.float32),
-        (np.random.default_rng(2).random((64, 50)) > 0.7).astype(np.uint8),
-        np.zeros((300, 400, 2), np.float32),
-        np.arange(6000, dtype=np.float32).reshape(60, 100)[5:40:2, 3:77],  # a strided view
-    ],
-)
-def test_packed_arrays_come_back_bit_for_bit(array):
-    kept = Packed(array)
-    out = kept.unpack()
-    assert out.dtype == array.dtype and out.shape == array.shape
-    np.testing.assert_array_equal(out, array)
-
-
-def test_paint_packs_to_a_few_percent():
-    layer = np.zeros((600, 800, 2), np.float32)
-    layer[100:300, 200:500] = (0.7, 1.0)
-    assert Packed(layer).nbytes < layer.nbytes / 50
-
-
-def stroke(window, qtbot, ui, y):
-    window.set_tool("min")
+def stroke(window, ui, y, tool="min"):
+    window.set_tool(tool)
     canvas = window.canvas
-    points = [canvas.to_widget(QPointF(x, y)) for x in (150, 400, 650)]
-    ui.drag(canvas, points)
+    ui.drag(canvas, [canvas.to_widget(QPointF(x, y)) for x in (150, 400, 650)])
 
 
-def states(window):
-    """(step index, packed) of the steps that keep a patch."""
-    return [(i, holder.packed) for i, holder in window.history.steps()]
+def held(window):
+    """What the steps keep, counted from the steps themselves."""
+    stack = window.undo
+    return sum(stack.command(i).nbytes for i in range(stack.count()))
 
 
-def test_far_steps_are_packed_and_undo_and_redo_stay_exact(opened, qtbot, ui, monkeypatch):
-    monkeypatch.setattr(history, "PACK_ABOVE", 0)
+def test_the_default_limit_is_a_quarter_of_physical_memory_and_at_least_512_mb():
+    assert default_limit(8 << 30) == 2 << 30
+    assert default_limit(1 << 30) == MIN_LIMIT == 512 << 20
+
+
+def test_the_history_counts_the_tiles_the_steps_keep_as_they_swap(opened, ui):
     w = opened
-    w.brush.update(size=60, hardness=0.5, opacity=0.8)
-    assert w.document.paint is None  # (made by the first stroke)
-    paints = []
-    for y in range(120, 620, 100):
-        stroke(w, qtbot, ui, y)
-        paints.append(w.document.paint.copy())
-    paints.insert(0, np.zeros_like(paints[0]))
-    steps = w.undo.count()
-    assert steps == 5 and w.undo.index() == 5
-    # the steps more than NEAR from the index get packed, the near ones stay arrays
-    qtbot.waitUntil(lambda: [p for _, p in states(w)] == [True] * (steps - NEAR) + [False] * NEAR)
-    raw, packed = w.history.held_bytes
-    assert 0 < packed < raw  # (the packed steps take less than the two near ones)
-
-    for i in range(steps, 0, -1):  # undo all, through packed steps
-        w.undo.undo()
-        np.testing.assert_array_equal(w.document.paint, paints[i - 1])
-    assert not w.document.paint[..., 1].any()
-    for i in range(1, steps + 1):
-        w.undo.redo()
-        np.testing.assert_array_equal(w.document.paint, paints[i])
-
-
-def test_steps_that_come_near_the_index_are_unpacked(opened, qtbot, ui, monkeypatch):
-    monkeypatch.setattr(history, "PACK_ABOVE", 0)
-    w = opened
-    w.brush.update(size=40, hardness=1.0, opacity=1.0)
-    for y in range(150, 650, 100):
-        stroke(w, qtbot, ui, y)
-    qtbot.waitUntil(lambda: sum(p for _, p in states(w)) == 5 - NEAR)
+    w.brush.update(size=60, hardness=1.0)
+    stroke(w, ui, 200)  # on empty tiles: its step keeps nothing
+    assert w.history.held == held(w) == 0
+    stroke(w, ui, 210, tool="max")  # over the first: it keeps the tiles it painted over
+    kept = w.history.held
+    assert kept == held(w) > 0
     w.undo.undo()
-    w.undo.undo()  # index 3: steps 1-4 are near
-    qtbot.waitUntil(lambda: [p for _, p in states(w)] == [True] + [False] * 4)
+    w.undo.undo()  # undone, the steps keep the painted tiles
+    assert w.history.held == held(w) > kept
+    w.undo.redo()
+    w.undo.redo()
+    assert w.history.held == held(w) == kept
     w.undo.undo()
-    w.undo.undo()
-    w.undo.undo()  # index 0: steps 0 and 1 near, the others far again
-    qtbot.waitUntil(lambda: [p for _, p in states(w)] == [False, False, True, True, True])
-    assert not w.document.paint[..., 1].any()
+    stroke(w, ui, 500)  # (the step to redo goes)
+    assert w.history.held == held(w)
 
 
-def test_small_histories_are_left_as_they_are(opened, qtbot, ui):
+def test_past_the_limit_the_oldest_steps_go_and_the_rest_undo_exactly(opened, qtbot, ui):
     w = opened
-    w.brush.update(size=40)
-    for y in range(150, 650, 100):
-        stroke(w, qtbot, ui, y)
-    qtbot.wait(3 * history.SETTLE_MS)
-    assert not any(p for _, p in states(w))  # a few hundred kilobytes: not worth a job
-
-
-def invert(window, qtbot):
-    before = window.document.paint
-    window.mask.invert_action.trigger()
-    qtbot.waitUntil(lambda: window.document.paint is not before)
-
-
-@pytest.mark.parametrize("wait", [False, True], ids=["burst", "one by one"])
-def test_an_inverted_layer_far_away_is_packed_and_its_strokes_still_undo(
-    opened, qtbot, ui, monkeypatch, wait
-):
-    """Invert keeps the old paint layer whole; far from the index it is packed, and
-    the strokes made on it undo in the array it comes back as."""
-    monkeypatch.setattr(history, "PACK_ABOVE", 0)
-    w = opened
-    w.brush.update(size=50, hardness=0.6, opacity=0.7)
-    paints = []
-    for step in range(6):
-        if step == 2:
-            invert(w, qtbot)
-        else:
-            stroke(w, qtbot, ui, 150 + 80 * step)
-        paints.append(w.document.paint.copy())
-    paints.insert(0, np.zeros_like(paints[0]))
-    inverted = w.undo.command(2)
-    assert inverted.text() == "Invert ρ"
-    qtbot.waitUntil(lambda: not isinstance(inverted.other, np.ndarray))  # packed
-    assert w.history.held_bytes[1] < inverted.other.shape[0] * inverted.other.shape[1]
-
-    for i in range(6, 0, -1):
-        w.undo.undo()
-        if wait:  # the job unpacks what comes near
-            qtbot.wait(2 * history.SETTLE_MS)
-            qtbot.waitUntil(lambda: not w.history._busy)
-            # near the index (1-4) the layer is an array again, far (5, 0) packed
-            assert isinstance(inverted.other, np.ndarray) == (0 < w.undo.index() <= 4)
-        np.testing.assert_array_equal(w.document.paint, paints[i - 1])
-    for i in range(1, 7):
-        w.undo.redo()
-        np.testing.assert_array_equal(w.document.paint, paints[i])
-
-
-def test_values_that_do_not_pack_are_not_tried_again(qtbot, monkeypatch):
-    from PySide6.QtGui import QUndoStack
-
-    from pencilstudio.core.brush import Patch
-    from pencilstudio.gui.commands import PatchEdit
-    from pencilstudio.gui.jobs import Jobs
-
-    monkeypatch.setattr(history, "PACK_ABOVE", 0)
-    stack, jobs = QUndoStack(), Jobs()
-    kept = history.History(stack, jobs, stack)
-    runs = []
-    run = jobs.run
-    monkeypatch.setattr(jobs, "run", lambda *a, **k: runs.append(1) or run(*a, **k))
-    noise = np.random.default_rng(3).random((400, 400, 2), dtype=np.float32)  # packs to ~90 %
-    for i in range(5):
-        stack.push(PatchEdit(f"edit {i}", Patch.of_box([noise], (0, 400, 0, 400)), print))
-    qtbot.waitUntil(lambda: len(runs) == 1 and not kept._busy)
-    assert not any(p.packed for _, p in kept.steps())
-    stack.undo()  # the index moves: the far steps are still the ones that would not pack
-    qtbot.wait(3 * history.SETTLE_MS)
-    assert len(runs) == 1
-    zeros = np.zeros((400, 400, 2), np.float32)
-    for i in range(3):
-        stack.push(PatchEdit(f"zeros {i}", Patch.of_box([zeros], (0, 400, 0, 400)), print))
-    qtbot.waitUntil(lambda: len(runs) == 2 and not kept._busy)
-    assert [p.packed for _, p in kept.steps()] == [False] * 4 + [True, False, False]
-    jobs.shutdown()
-    shiboken6.delete(stack)  # (with its History, now rather than at exit)
-
-
-def test_undo_and_redo_unpack_what_the_step_keeps_in_a_job_and_in_order(
-    opened, qtbot, ui, monkeypatch
-):
-    """The Undo and Redo actions have a job unpack the step's packed layer and tiles
-    (the window goes on painting meanwhile) instead of the GUI thread; an edit
-    landing meanwhile goes after the undo, in order."""
-    import threading
-
-    monkeypatch.setattr(history, "PACK_ABOVE", 0)
-    w = opened
-    w.brush.update(size=50, hardness=0.6, opacity=0.7)
-    paints = [np.zeros((*w.document.image.shape[:2], 2), np.float32)]
-    stroke(w, qtbot, ui, 150)
-    paints.append(w.document.paint.copy())
-    invert(w, qtbot)
-    paints.append(w.document.paint.copy())
-    for y in (300, 420, 540):
-        stroke(w, qtbot, ui, y)
-        paints.append(w.document.paint.copy())
-    first, inverted = w.undo.command(0), w.undo.command(1)
-    qtbot.waitUntil(lambda: not isinstance(inverted.other, np.ndarray) and first.patch.packed)
-
-    unpacking, unpack = [], history.Packed.unpack
-    monkeypatch.setattr(
-        history.Packed,
-        "unpack",
-        lambda self: unpacking.append(threading.current_thread()) or unpack(self),
-    )
-    w.history._timer.timeout.disconnect()  # (the history's own job stays out)
-    for i in (4, 3, 2):
+    w.brush.update(size=80, hardness=1.0)
+    messages = []
+    w.history.message.connect(lambda text, ms: messages.append(text))
+    stroke(w, ui, 300)
+    first = w.undo.command(0).patch.tiles[0][0]  # (the layer)
+    states = [w.document.paint.array()]
+    tiles = []
+    for k in range(6):  # each over the one before: each keeps the tiles it painted over
+        tool = "max" if k % 2 == 0 else "min"
+        # (the renders of it done: they hold the tiles of the state they rendered)
+        ui.wait_frames(qtbot, w, lambda k=k, tool=tool: stroke(w, ui, 300 + 5 * (k % 2), tool))
+        tiles.append(
+            {key: weakref.ref(t) for key, t in w.undo.command(k + 1).patch.tiles[0][1].items()}
+        )
+        states.append(w.document.paint.array())
+    step = w.history.held // 6
+    assert step > 0 and not messages and w.history.floor == 0
+    w.history.set_limit(3 * step + step // 2)  # room for three steps' tiles
+    assert w.history.held <= w.history.limit and w.history.floor == 4
+    assert len(messages) == 1 and "memory limit" in messages[0]
+    gc.collect()
+    assert all(ref() is None for ref in tiles[0].values())  # the oldest steps' tiles went
+    assert all(ref() is not None for ref in tiles[-1].values())
+    # undo goes down to the oldest step kept, no further
+    for index in (6, 5, 4):  # (states[i]: the paint at undo index i + 1)
+        assert w.undo_action.isEnabled()
         w.undo_action.trigger()
-        np.testing.assert_array_equal(w.document.paint, paints[i])
-    order, result = [], w.history.jobs.result
-
-    def landing(work, **options):  # a job's result lands while the layer is unpacked
-        w.edits.apply(lambda: order.append(w.undo.index()))
-        return result(work, **options)
-
-    monkeypatch.setattr(w.history.jobs, "result", landing)
-    w.undo_action.trigger()  # the invert: its old layer comes back from a job
-    assert order == [1]  # (after the undo, not before it)
-    np.testing.assert_array_equal(w.document.paint, paints[1])
-    w.undo_action.trigger()  # the first stroke: its packed tiles too
-    np.testing.assert_array_equal(w.document.paint, paints[0])
-    assert unpacking and threading.main_thread() not in unpacking
-    for i in range(1, 6):
+        np.testing.assert_array_equal(w.document.paint.array(), states[index - 1])
+    assert w.undo.index() == 4 and not w.undo_action.isEnabled()
+    assert w.document.paint is first
+    for index in (5, 6, 7):
         w.redo_action.trigger()
-        np.testing.assert_array_equal(w.document.paint, paints[i])
+        np.testing.assert_array_equal(w.document.paint.array(), states[index - 1])
+    stroke(w, ui, 600)  # more steps: the oldest of them go in turn, one note only
+    assert w.history.held <= w.history.limit and len(messages) == 1
 
 
-def test_an_undo_burst_packs_the_steps_it_leaves_behind_as_it_goes(
-    make_window, photo, qtbot, ui, monkeypatch
-):
-    """Each undo unpacks the step it comes to; the steps a burst leaves far behind
-    are packed again while it goes on, not only once the stack settles (12 MP
-    edits held 1 GB of arrays in a burst)."""
-    monkeypatch.setattr(history, "PACK_ABOVE", 0)
-    monkeypatch.setattr(history, "SETTLE_MS", 600_000)  # (the stack never settles here)
+def test_an_undo_into_a_step_that_went_changes_nothing(opened, ui):
+    """The stack deletes a step the limit let go when an undo reaches it (as the
+    Undo action never does): the document stays as it is."""
+    w = opened
+    w.brush.update(size=80, hardness=1.0)
+    for k in range(4):
+        stroke(w, ui, 300, tool="max" if k % 2 else "min")
+    w.history.set_limit(1)  # (all but the last step done go)
+    assert w.history.floor == 3
+    kept = w.document.paint.array()
+    w.undo.undo()  # the last step: undone
+    before = w.document.paint.array()
+    assert not np.array_equal(before, kept)
+    w.undo.undo()  # a step that went: deleted, nothing changes
+    np.testing.assert_array_equal(w.document.paint.array(), before)
+    assert w.undo.count() == 3 and w.history.floor == 2
+    w.undo.redo()
+    np.testing.assert_array_equal(w.document.paint.array(), kept)
+
+
+def test_the_limit_is_a_preference_kept_between_runs(make_window, settings, qtbot):
+    from pencilstudio.gui.preferences import UNDO_LIMIT_KEY
+
     w = make_window()
-    ui.wait_frames(qtbot, w, lambda: w.open_photo(photo))
-    w.brush.update(size=40, hardness=1.0, opacity=1.0)
-    for y in range(150, 750, 100):
-        stroke(w, qtbot, ui, y)
-    w.history.update()  # (as the stack settles)
-    qtbot.waitUntil(lambda: sum(p for _, p in states(w)) == 6 - NEAR)
-    monkeypatch.setattr(history, "BURST_BYTES", 0)  # (none may wait)
-    for _ in range(6):
-        w.undo_action.trigger()  # (each unpacks the step in a job first)
-    assert w.undo.index() == 0
-    near_then_far = [False] * NEAR + [True] * (6 - NEAR)
-    qtbot.waitUntil(lambda: [p for _, p in states(w)] == near_then_far, timeout=10000)
-
-
-def test_an_undo_waits_for_the_packing_once_the_far_steps_hold_too_much(
-    opened, qtbot, ui, monkeypatch
-):
-    """When the packing jobs fall behind a burst (other programs keep the cores
-    busy), an undo packs the far steps in its own job first: memory stays put."""
-    monkeypatch.setattr(history, "PACK_ABOVE", 0)
-    w = opened
-    w.brush.update(size=40, hardness=1.0, opacity=1.0)
-    for y in range(150, 750, 100):
-        stroke(w, qtbot, ui, y)
-    w.history.update()
-    qtbot.waitUntil(lambda: sum(p for _, p in states(w)) == 6 - NEAR)
-    monkeypatch.setattr(history, "BURST_BYTES", 0)
-    monkeypatch.setattr(w.history, "update", lambda: None)  # (the packing jobs never run)
-    last = w.document.paint.copy()
-    for _ in range(6):
-        w.undo_action.trigger()
-    assert w.undo.index() == 0
-    # at once: behind the index packed (but the step the last undo left), near it arrays
-    packed = [p for _, p in states(w)]
-    assert packed[:NEAR] == [False] * NEAR and sum(packed[NEAR:]) >= 6 - NEAR - 1
-    assert not w.document.paint[..., 1].any()
-    for _ in range(6):
-        w.redo_action.trigger()
-    np.testing.assert_array_equal(w.document.paint, last)  # (through the packed steps)
+    assert w.history.limit == default_limit() >> 20 << 20  # (whole megabytes)
+    w.show_preferences()
+    dialog = w.preferences
+    assert dialog.undo_limit.value() == default_limit() >> 20
+    dialog.undo_limit.setValue(700)
+    dialog.accept()
+    assert w.history.limit == 700 << 20
+    assert int(settings.value(UNDO_LIMIT_KEY)) == 700
+    assert make_window(settings=settings).history.limit == 700 << 20

@@ -135,13 +135,3 @@ def test_jobs_run_below_the_gui_threads_priority(jobs, qtbot):
     qtbot.waitUntil(lambda: bool(seen))
     assert seen == [gui + BACKGROUND_NICE]
     assert _nice() == gui  # (the GUI thread's own is left alone)
-
-
-def test_the_editor_runs_opencv_on_the_calling_thread(make_window):
-    """OpenCV's pool threads keep the priority of their first caller, the GUI
-    thread: they would run the renders' filters above the background priority."""
-    import cv2
-
-    cv2.setNumThreads(2)
-    make_window()
-    assert cv2.getNumThreads() == 1

@@ -70,7 +70,7 @@ def test_the_caches_are_budgeted_for_the_photo_and_emptied_for_the_next(
     r = window.renderer
     full, preview = r.threads["full"].pipeline, r.threads["preview"].pipeline
     assert full.cache_bytes == full_budget(window.document.image.shape)
-    assert preview.cache_bytes == preview_budget(r._small["shape"])
+    assert preview.cache_bytes == preview_budget(r.shape)
     assert full._cache and preview._cache
     old_keys = set(full._cache) | set(preview._cache)
 
@@ -135,7 +135,7 @@ from pencilstudio.gui import memory
 def rss():
     with open("/proc/self/statm") as f:
         return int(f.read().split()[1]) * memory.os.sysconf("SC_PAGE_SIZE")
-mapped = memory.map_layers((1000, 1000)) if {mapped} else False
+mapped = memory.map_large_arrays(2_000_000) if {mapped} else False
 np.ones(12 << 20, np.uint8)  # (glibc's own threshold is 12 MB from now on)
 before = rss()
 layer = np.ones(8 << 20, np.uint8)
@@ -145,7 +145,7 @@ print(mapped, during >> 20, (rss() - before) >> 20)
 """
 
 
-def test_layers_of_the_open_photo_go_back_to_the_system_when_freed():
+def test_large_arrays_go_back_to_the_system_when_freed():
     # in a fresh process: glibc serves a large array from free heap blocks (of
     # earlier tests) before it maps one
     import subprocess
@@ -162,14 +162,17 @@ def test_layers_of_the_open_photo_go_back_to_the_system_when_freed():
     if not took:  # not glibc: nothing to do, and it says so
         assert memory._MALLOPT is None
         return
-    assert memory.mmap_threshold((1000, 1000)) == 2_000_000
     assert during >= 7 and after == 0  # mapped, and unmapped when freed
     assert run(False)[2] >= 7  # glibc's own rule: in the heap, kept resident
 
 
-def test_the_threshold_keeps_small_work_in_the_heap_and_stays_within_glibcs():
-    assert memory.mmap_threshold((10, 10)) == memory.MMAP_MIN
-    assert memory.mmap_threshold((8000, 8000)) == memory.MMAP_MAX
+def test_the_threshold_keeps_tiles_and_strips_in_the_heap_and_maps_layers():
+    from pencilstudio.core.pipeline import STRIP_PIXELS
+    from pencilstudio.core.tiles import TILE
+
+    assert TILE * TILE * 2 * 4 < memory.MMAP_BYTES  # a paint tile
+    assert STRIP_PIXELS * 3 * 4 < memory.MMAP_BYTES  # a colour strip
+    assert 1000 * 1000 * 4 * 3 > memory.MMAP_BYTES  # a colour layer of 1 MP
 
 
 @pytest.mark.parametrize("budget", [full_budget, preview_budget])

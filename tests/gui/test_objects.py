@@ -46,6 +46,16 @@ def names(window):
     return [o.name for o in window.document.objects]
 
 
+def px(layer):
+    """A layer's pixels as an array."""
+    return np.asarray(layer)
+
+
+def labels(document):
+    """The labels the document renders with (None: no visible object)."""
+    return document.snapshot().sources.labels
+
+
 def rows(window):
     lst = window.objects_panel.list
     return [lst.item(r).text() for r in range(lst.count())]
@@ -150,11 +160,11 @@ def test_the_arrows_and_the_context_menu_edit_the_selected_object(doc_window, qt
 def test_painting_an_object_changes_rho_and_the_drawing_along_its_boundary(doc_window, qtbot, ui):
     w = doc_window
     before = w.canvas._after["preview"].array.copy()
-    assert w.document.labels is None
+    assert labels(w.document) is None
     shown = dab(w, qtbot, ui, BRIGHT[:2], BRIGHT[2])  # no object yet: the brush adds one
     assert names(w) == ["Object 1"]
     mask = w.document.objects[0].mask
-    np.testing.assert_array_equal(mask, disc(*BRIGHT))
+    np.testing.assert_array_equal(px(mask), disc(*BRIGHT))
     frame = shown["preview"]
     rho = frame.layers["rho"]
     x_edge, y = int(BRIGHT[0] - BRIGHT[2]), int(BRIGHT[1])  # left rim of the bright disc
@@ -171,15 +181,15 @@ def test_painting_an_object_changes_rho_and_the_drawing_along_its_boundary(doc_w
     assert w.undo.text(1) == "Paint “Object 1”"
 
     ui.wait_frames(qtbot, w, w.undo.undo)
-    assert not w.document.objects[0].mask.any()
-    assert w.document.labels is not None and not w.document.labels.any()
+    assert not px(w.document.objects[0].mask).any()
+    assert labels(w.document) is not None and not labels(w.document).any()
     ui.wait_frames(qtbot, w, w.undo.redo)
-    np.testing.assert_array_equal(w.document.objects[0].mask, disc(*BRIGHT))
+    np.testing.assert_array_equal(px(w.document.objects[0].mask), disc(*BRIGHT))
 
     dab(w, qtbot, ui, BRIGHT[:2], 20, tool="object_erase")
-    assert not w.document.objects[0].mask[disc(BRIGHT[0], BRIGHT[1], 19)].any()
+    assert not px(w.document.objects[0].mask)[disc(BRIGHT[0], BRIGHT[1], 19)].any()
     w.undo.undo()
-    np.testing.assert_array_equal(w.document.objects[0].mask, disc(*BRIGHT))
+    np.testing.assert_array_equal(px(w.document.objects[0].mask), disc(*BRIGHT))
 
 
 def test_reordering_flips_the_side_of_the_shared_boundary(doc_window, qtbot, ui):
@@ -187,7 +197,8 @@ def test_reordering_flips_the_side_of_the_shared_boundary(doc_window, qtbot, ui)
     dab(w, qtbot, ui, BRIGHT[:2], BRIGHT[2])
     w.objects.add()
     shown = dab(w, qtbot, ui, DARK[:2], DARK[2])
-    bright, dark = (o.mask for o in w.document.objects)
+    bright_layer = w.document.objects[0].mask
+    bright, dark = (px(o.mask) for o in w.document.objects)
     np.testing.assert_array_equal(dark, disc(*DARK))
     assert not (bright & dark).any()  # painting took the overlap from the object behind
     # a point on the shared boundary: the dark disc's left rim, inside the bright one
@@ -203,7 +214,7 @@ def test_reordering_flips_the_side_of_the_shared_boundary(doc_window, qtbot, ui)
     assert on_dark > on_bright + 0.2
 
     shown = ui.wait_frames(qtbot, w, lambda: w.objects.move(1, 0))
-    assert w.document.objects[1].mask is bright
+    assert w.document.objects[1].mask is bright_layer
     rho, on_bright, on_dark = sides(shown["preview"])
     assert (rho == 0.0).all()  # now the brighter one is nearer: D_m, contour on it
     assert on_bright > on_dark + 0.2
@@ -226,11 +237,12 @@ def test_grabcut_from_a_rectangle_is_one_undo_step(window, qtbot, ui, ellipse_ph
     assert window.status.currentMessage() == ""
     assert names(window) == ["Object 1"] and window.undo.count() == 1
     mask = window.document.objects[0].mask
-    iou = (mask & truth).sum() / (mask | truth).sum()
+    iou = (px(mask) & truth).sum() / (px(mask) | truth).sum()
     assert iou > 0.9
-    assert window.document.labels is not None
+    assert labels(window.document) is not None
+    cut = px(mask)
     window.undo.undo()
-    assert window.document.objects == () and window.document.labels is None
+    assert window.document.objects == () and labels(window.document) is None
     window.undo.redo()
     assert window.document.objects[0].mask is mask
 
@@ -240,11 +252,11 @@ def test_grabcut_from_a_rectangle_is_one_undo_step(window, qtbot, ui, ellipse_ph
         ui.drag(window.canvas, scribble, modifiers=Qt.KeyboardModifier.ControlModifier)
     assert window.objects.marks and window.objects.marks[0][0] == "bg"
     assert names(window) == ["Object 1"]  # it went into the selected object
-    cut = window.document.objects[0].mask
-    assert not cut[115, 200:250].any() and cut[115, 120]
+    again = px(window.document.objects[0].mask)
+    assert not again[115, 200:250].any() and again[115, 120]
     assert window.undo.count() == 2
     window.undo.undo()
-    np.testing.assert_array_equal(window.document.objects[0].mask, mask)
+    np.testing.assert_array_equal(px(window.document.objects[0].mask), cut)
 
 
 def test_from_saliency_starts_an_object_as_one_step(doc_window, qtbot):
@@ -253,7 +265,7 @@ def test_from_saliency_starts_an_object_as_one_step(doc_window, qtbot):
     with qtbot.waitSignal(w.objects.cutDone, timeout=30000):
         w.objects_panel.salient_button.click()
     assert names(w) == ["Salient object"] and w.objects.current == 0
-    assert w.document.objects[0].mask.any()
+    assert px(w.document.objects[0].mask).any()
     assert not w.mask.auto_action.isEnabled()  # the objects decide rho now
     assert w.undo.count() == 1
     w.undo.undo()
@@ -296,7 +308,7 @@ def test_projects_and_layers_keep_the_objects(doc_window, make_window, qtbot, ui
     for a, b in zip(w.document.objects, again.document.objects, strict=True):
         assert (a.name, a.colour, a.visible) == (b.name, b.colour, b.visible)
         np.testing.assert_array_equal(a.mask, b.mask)
-    np.testing.assert_array_equal(again.document.labels, w.document.labels)
+    np.testing.assert_array_equal(labels(again.document), labels(w.document))
     assert rows(again) == ["Hidden", "Object 1", "Front"]
     assert again.objects.current == 2
 
@@ -317,62 +329,90 @@ def test_projects_and_layers_keep_the_objects(doc_window, make_window, qtbot, ui
         np.testing.assert_array_equal(mask, obj.mask)
 
 
-def test_a_cut_out_into_a_new_object_relabels_its_box_only_and_exactly(qapp, monkeypatch):
-    """The labels after a cut-out (and its undo and redo) are those of a whole
-    rebuild, with objects behind it that lose pixels and a hidden one; outside
-    the cut-out's box nothing is recomputed (the old labels there are kept)."""
-    from PySide6.QtGui import QUndoStack
-
-    from pencilstudio.core.objects import SceneObject, labels_from_masks, set_mask
-    from pencilstudio.gui.commands import ObjectsEdit
+def scene(shapes, visible=None):
+    """A document on an empty photo with an object for each mask."""
+    from pencilstudio.core.objects import SceneObject
     from pencilstudio.gui.document import Document
 
     doc = Document()
     doc.set_photo(np.zeros((H, W, 3), np.float32))
-    shapes = [disc(100, 100, 60), disc(200, 120, 50), disc(150, 60, 40)]
+    visible = [True] * len(shapes) if visible is None else visible
     doc.set_objects(
-        SceneObject(f"o{i}", (40 * i, 80, 200), i != 1, m) for i, m in enumerate(shapes)
+        SceneObject(f"o{i}", (40 * i, 80, 200), v, m)
+        for i, (m, v) in enumerate(zip(shapes, visible, strict=True))
     )
+    doc.set_photo(doc.image, objects=doc.objects)  # (the masks as layers)
+    return doc
 
-    def whole():
-        objects = doc.objects
-        return labels_from_masks([o.mask for o in objects], [o.visible for o in objects])
 
-    before = doc.labels
-    new = (*doc.objects, SceneObject("cut", (9, 9, 9), True, np.zeros((H, W), bool)))
+class Labels:
+    """The labels a render works out from a document's snapshots, tile by tile
+    (``core.objects.tiled_labels``, as the render workers' feeds do)."""
+
+    def __init__(self, doc):
+        self.doc, self.derived = doc, None
+
+    def update(self):
+        from pencilstudio.core.objects import tiled_labels
+
+        self.derived = tiled_labels(self.doc.snapshot().shown, self.derived)
+        return self.derived
+
+    def whole(self):
+        from pencilstudio.core.objects import labels_from_masks
+
+        objects = self.doc.objects
+        return labels_from_masks([px(o.mask) for o in objects], [o.visible for o in objects])
+
+    def check(self):
+        derived = self.update()
+        whole = self.whole()
+        if whole is None:
+            assert derived is None
+        else:
+            np.testing.assert_array_equal(derived.tiles.array(), whole)
+        return derived
+
+
+def tiles_of_box(box):
+    from pencilstudio.core.tiles import tiles_of
+
+    return set(tiles_of(box))
+
+
+def test_a_cut_out_into_a_new_object_relabels_its_tiles_only_and_exactly(qapp):
+    """The labels after a cut-out (and its undo and redo) are those of a whole
+    rebuild, with objects behind it that lose pixels and a hidden one; only the
+    tiles the cut-out changed are worked out again."""
+    from PySide6.QtGui import QUndoStack
+
+    from pencilstudio.core.objects import SceneObject, set_mask
+    from pencilstudio.core.tiles import Layer
+    from pencilstudio.gui.commands import ObjectsEdit
+
+    doc = scene([disc(100, 100, 60), disc(200, 120, 50), disc(150, 60, 40)], [True, False, True])
+    made = Labels(doc)
+    made.check()
+    new = (*doc.objects, SceneObject("cut", (9, 9, 9), True, Layer((H, W), bool)))
     patch = set_mask([o.mask for o in new], 3, disc(150, 110, 45))
     old = doc.objects
-    from pencilstudio.core import objects as core_objects
-
-    sizes = []
-    real = core_objects.labels_from_masks
-    monkeypatch.setattr(
-        core_objects, "labels_from_masks", lambda m, *a: sizes.append(m[0].shape) or real(m, *a)
-    )
     doc.set_objects(new, patch.box)
-    monkeypatch.undo()
-    y0, y1, x0, x1 = patch.box
-    assert sizes == [(y1 - y0, x1 - x0)]  # the box's pixels only
-    np.testing.assert_array_equal(doc.labels, whole())
-    outside = np.ones((H, W), bool)
-    outside[y0:y1, x0:x1] = False
-    assert outside.any() and (doc.labels[outside] == before[outside]).all()
+    assert made.check().changed <= tiles_of_box(patch.box)
     stack = QUndoStack()
     stack.push(ObjectsEdit(doc, "Cut out", old, new, patch))
     stack.undo()
-    np.testing.assert_array_equal(doc.labels, whole())
-    assert len(doc.objects) == 3 and doc.labels.max() == 2
+    assert made.check().changed <= tiles_of_box(patch.box) and len(doc.objects) == 3
     stack.redo()
-    np.testing.assert_array_equal(doc.labels, whole())
-    assert doc.labels.max() == 3
+    assert made.check().tiles.array().max() == 3
 
 
 @pytest.mark.parametrize("seed", range(12))
-def test_a_cut_out_worked_out_ahead_is_set_mask_and_its_labels(seed):
-    """What a job works out for a cut-out (gui.objects._cut), once made, is what
-    set_mask does on the GUI thread, its patch undoes it, and its labels are those
-    of a whole rebuild (objects behind losing pixels, a hidden one, a new object)."""
-    from pencilstudio.core.objects import SceneObject, labels_from_masks, set_mask
+def test_a_cut_out_worked_out_ahead_is_set_mask(seed):
+    """What a job works out for a cut-out (gui.objects._cut), from snapshots of
+    the masks, once made is what set_mask does on the GUI thread, and its patch
+    undoes it (objects behind losing pixels, a hidden one, a new object)."""
+    from pencilstudio.core.objects import SceneObject, set_mask
+    from pencilstudio.core.tiles import Layer
     from pencilstudio.gui.objects import _cut
 
     rng = np.random.default_rng(seed)
@@ -381,31 +421,28 @@ def test_a_cut_out_worked_out_ahead_is_set_mask_and_its_labels(seed):
         return disc(rng.uniform(40, W - 40), rng.uniform(40, H - 40), rng.uniform(15, 80))
 
     objects = tuple(
-        SceneObject(f"o{i}", (9, 9, 9), bool(rng.random() > 0.2), blob()) for i in range(4)
+        SceneObject(f"o{i}", (9, 9, 9), bool(rng.random() > 0.2), Layer.from_array(blob()))
+        for i in range(4)
     )
-    visible = [o.visible for o in objects]
-    labels = labels_from_masks([o.mask for o in objects], visible)
     new = blob()
     into = int(rng.integers(-1, len(objects)))  # (-1: a new object)
     target = objects[into].mask if into >= 0 else None
-    masks = [o.mask.copy() for o in objects] + ([] if into >= 0 else [np.zeros((H, W), bool)])
+    masks = [Layer.from_array(px(o.mask)) for o in objects]
+    masks += [] if into >= 0 else [Layer((H, W), bool)]
     expected = set_mask(masks, into if into >= 0 else len(masks) - 1, new)
 
-    before = [o.mask.copy() for o in objects]
-    cut = _cut(objects, labels, new, target)
+    before = [px(o.mask) for o in objects]
+    cut = _cut(objects, [o.mask.snapshot() for o in objects], new, target)
     for o, b in zip(objects, before, strict=True):
-        np.testing.assert_array_equal(o.mask, b)  # nothing written yet
+        np.testing.assert_array_equal(px(o.mask), b)  # nothing written yet
     assert cut.index == into and cut.patch.box == expected.box
     cut.patch.swap()
     after = [o.mask for o in objects] + ([] if into >= 0 else [cut.mask])
     for got, want in zip(after, masks, strict=True):
-        np.testing.assert_array_equal(got, want)
-    whole = labels_from_masks(after, visible + ([] if into >= 0 else [True]))
-    if labels is not None:
-        np.testing.assert_array_equal(cut.labels, whole)
+        np.testing.assert_array_equal(px(got), px(want))
     cut.patch.swap()  # undo
     for got, b in zip(after, before + [np.zeros((H, W), bool)], strict=False):
-        np.testing.assert_array_equal(got, b)
+        np.testing.assert_array_equal(px(got), b)
 
 
 def test_a_cut_out_is_worked_out_in_a_job_unless_edited_meanwhile(
@@ -426,29 +463,22 @@ def test_a_cut_out_is_worked_out_in_a_job_unless_edited_meanwhile(
     with qtbot.waitSignal(window.objects.cutDone, timeout=30000):
         ui.drag(window.canvas, corners)
     assert len(threads) == 1 and threads[0] is not threading.main_thread()
-    assert names(window) == ["Object 1"] and window.document.objects[0].mask.any()
+    assert names(window) == ["Object 1"] and px(window.document.objects[0].mask).any()
 
 
-def test_adding_an_empty_object_keeps_the_labels(doc_window, qtbot, ui):
-    from pencilstudio.core.objects import labels_from_masks
-
+def test_adding_an_empty_object_works_out_no_label_tile(doc_window, qtbot, ui):
     w = doc_window
     w.objects.add()
     dab(w, qtbot, ui, BRIGHT[:2], 30)
-    labels = w.document.labels
-    assert labels.max() == 1
+    made = Labels(w.document)
+    assert made.check().tiles.array().max() == 1
     w.objects.add()
-    objects = w.document.objects
-    assert len(objects) == 2 and w.document.labels is labels  # not made again
-    whole = labels_from_masks([o.mask for o in objects], [o.visible for o in objects])
-    np.testing.assert_array_equal(w.document.labels, whole)
-    assert w.document.labels.dtype == whole.dtype
+    assert len(w.document.objects) == 2 and not made.check().changed  # (nothing again)
     dab(w, qtbot, ui, DARK[:2], 20)  # into the new one, in front
-    assert w.document.labels.max() == 2
+    assert made.check().tiles.array().max() == 2
     w.undo.undo()
     w.undo.undo()
-    assert len(w.document.objects) == 1
-    np.testing.assert_array_equal(w.document.labels, labels)
+    assert len(w.document.objects) == 1 and made.check().tiles.array().max() == 1
 
 
 def test_cut_outs_worked_out_again_in_a_job_still_land_in_the_order_they_came(
@@ -468,97 +498,70 @@ def test_cut_outs_worked_out_again_in_a_job_still_land_in_the_order_they_came(
     target = w.document.objects[0].mask
     first, second = disc(110, 120, 60), disc(190, 120, 50)
     landed = []
-    w.objects.cutDone.connect(lambda: landed.append(target.copy()))
+    w.objects.cutDone.connect(lambda: landed.append(target.array()))
     w.objects._land(first, target)  # (as GrabCut's masks come)
     w.objects._land(second, target)
     dab(w, qtbot, ui, (40, 40), 10)  # the object edited before the first lands
     qtbot.waitUntil(lambda: len(landed) == 2, timeout=20000)
     np.testing.assert_array_equal(landed[0], first)
-    np.testing.assert_array_equal(target, second)  # the last to come, the last to land
+    np.testing.assert_array_equal(px(target), second)  # the last to come, the last to land
     assert threading.main_thread() not in threads and len(threads) >= 3  # (one again)
     texts = [w.undo.text(i) for i in range(w.undo.count())]
     assert texts == ["Add object “Object 1”", "Paint “Object 1”", *["Cut out “Object 1”"] * 2]
     w.undo.undo()
-    np.testing.assert_array_equal(target, first)
+    np.testing.assert_array_equal(px(target), first)
 
 
-def test_removing_or_hiding_an_object_relabels_what_it_held_only(qapp, monkeypatch):
+def test_removing_or_hiding_an_object_relabels_the_tiles_it_and_those_in_front_hold(qapp):
+    """Hiding the front object gives its pixels back to the objects behind: the
+    labels are worked out again where it lay and where the objects in front of
+    it lie (their ranks change), nowhere else."""
     import dataclasses
 
-    from pencilstudio.core import objects as core_objects
-    from pencilstudio.core.objects import SceneObject
-    from pencilstudio.gui.document import Document
-
-    doc = Document()
-    doc.set_photo(np.zeros((H, W, 3), np.float32))
     shapes = [disc(100, 100, 60), disc(200, 120, 50), disc(150, 60, 40), disc(160, 150, 45)]
-    doc.set_objects(SceneObject(f"o{i}", (9, 9, 9), i != 0, m) for i, m in enumerate(shapes))
-    sizes = []
-    real = core_objects.labels_from_masks
-    monkeypatch.setattr(
-        core_objects, "labels_from_masks", lambda m, *a: sizes.append(m[0].shape) or real(m, *a)
-    )
-
-    def whole():
-        objects = doc.objects
-        return real([o.mask for o in objects], [o.visible for o in objects])
-
+    doc = scene(shapes, [False, True, True, True])
+    made = Labels(doc)
+    made.check()
     objects = doc.objects
     doc.set_objects(objects[:2] + objects[3:])  # remove the third (rank 2 of 3 shown)
-    np.testing.assert_array_equal(doc.labels, whole())
-    hidden = doc.objects[2]
-    doc.set_objects(doc.objects[:2] + (dataclasses.replace(hidden, visible=False),))
-    np.testing.assert_array_equal(doc.labels, whole())
-    assert (H, W) not in sizes  # never every mask again, at full size
+    where = set(objects[2].mask.keys()) | set(objects[3].mask.keys())
+    assert made.check().changed <= where
+    front = doc.objects[2]
+    doc.set_objects(doc.objects[:2] + (dataclasses.replace(front, visible=False),))
+    assert made.check().changed <= set(front.mask.keys())
+    behind = px(doc.objects[1].mask) & disc(160, 150, 45)
+    assert behind.any() and (made.derived.tiles.array()[behind] == 1).all()  # (given back)
 
 
-def test_moving_an_object_in_depth_relabels_its_box_only(doc_window, qtbot, monkeypatch):
-    """A move (and its undo) maps the ranks and makes the labels again where the
-    moved object lies; a rename or a move past a hidden object keeps them."""
-    from pencilstudio.core import objects as core_objects
-
+def test_moving_an_object_in_depth_keeps_the_labels_exact_and_a_rename_keeps_them(
+    doc_window, qtbot
+):
+    """A move (and its undo) makes the labels again where the objects whose ranks
+    changed lie; a rename or a move past a hidden object changes no label."""
     w = doc_window
     shapes = [disc(100, 100, 60), disc(200, 120, 50), disc(150, 60, 40), disc(160, 150, 45)]
     for shape in shapes:
         w.objects.add()
-        w.document.objects[-1].mask[:] = shape
+        w.document.objects[-1].mask.write((0, H, 0, W), shape)
     w.document.masks_edited(None)
     w.objects.set_visible(1, False)
-    sizes = []
-    real = core_objects.labels_from_masks
-    monkeypatch.setattr(
-        core_objects, "labels_from_masks", lambda m, *a: sizes.append(m[0].shape) or real(m, *a)
-    )
-
-    def check():
-        objects = w.document.objects
-        whole = real([o.mask for o in objects], [o.visible for o in objects])
-        np.testing.assert_array_equal(w.document.labels, whole)
-
+    made = Labels(w.document)
+    made.check()
     for index, to in ((3, 0), (0, 2), (2, 3)):
         w.objects.move(index, to)
-        check()
+        made.check()
     for _ in range(3):
         w.undo.undo()
-        check()
-    labels = w.document.labels
+        made.check()
+    revision = w.document.revision["labels"]
     w.objects.move(0, 1)  # past the hidden one: shown in the same order
     w.objects.rename(0, "renamed")
-    assert w.document.labels is labels
-    assert (H, W) not in sizes  # never every mask again, at full size
+    assert not made.check().changed and w.document.revision["labels"] == revision
 
 
-def test_the_first_empty_object_gets_labels_of_zeros_without_a_rebuild(doc_window, monkeypatch):
-    from pencilstudio.core import objects as core_objects
-
+def test_the_first_empty_object_gets_labels_of_zeros(doc_window):
     w = doc_window
-    calls = []
-    real = core_objects.labels_from_masks
-    monkeypatch.setattr(
-        core_objects, "labels_from_masks", lambda m, *a: calls.append(m[0].shape) or real(m, *a)
-    )
-    assert w.document.labels is None
+    assert labels(w.document) is None
     w.objects.add()
-    labels = w.document.labels
-    assert labels.dtype == np.uint8 and labels.shape == (H, W) and not labels.any()
-    assert (H, W) not in calls
+    made = labels(w.document)
+    assert made.dtype == np.uint8 and made.shape == (H, W) and not made.any()

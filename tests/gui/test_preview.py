@@ -3,6 +3,7 @@
 import cv2
 import numpy as np
 import pytest
+from PySide6.QtCore import QPointF
 from skimage import data
 
 from pencilstudio.core.params import Params
@@ -36,14 +37,20 @@ def test_preview_params_scale_what_is_measured_in_pixels():
     assert preview.preview_params(p, 0.5).denoise == "auto"
 
 
-def test_sync_region_matches_a_whole_downscale():
+@pytest.mark.parametrize(
+    "full, small", [((300, 400), (150, 200)), ((900, 1200), (576, 768)), ((1333, 2000), (512, 768))]
+)
+def test_sync_region_matches_a_whole_downscale(full, small):
     rng = np.random.default_rng(0)
-    full = rng.random((300, 400, 2), dtype=np.float32)
-    small = preview.downscale(full, (150, 200)).copy()
-    full[100:140, 50:90] = 0.25
-    box = preview.sync_region(full, small, (100, 140, 50, 90))
-    assert box == (50, 70, 25, 45)
-    np.testing.assert_allclose(small, preview.downscale(full, (150, 200)), atol=1e-6)
+    layer = rng.random((*full, 2), dtype=np.float32)
+    shrunk = preview.downscale(layer, small).copy()
+    box = (full[0] // 3, full[0] // 3 + 40, full[1] // 8, full[1] // 8 + 40)
+    layer[box[0] : box[1], box[2] : box[3]] = 0.25
+    region = preview.sync_region(layer, shrunk, box)
+    np.testing.assert_array_equal(shrunk, preview.downscale(layer, small))
+    y0, y1, x0, x1 = region  # (the box, grown to where the pixel edges meet)
+    assert y0 <= box[0] * small[0] / full[0] and y1 >= box[1] * small[0] / full[0]
+    assert x0 <= box[2] * small[1] / full[1] and x1 >= box[3] * small[1] / full[1]
 
 
 def local_std(image, n=9):
@@ -118,72 +125,36 @@ def texture_correlation(a, b):
     return float(np.corrcoef(a.ravel(), b.ravel())[0, 1])
 
 
-def test_paint_edits_reach_the_preview_once_when_it_is_sent(opened, monkeypatch):
-    """Moves of a stroke while a preview render runs are shrunk to the preview's
-    paint when the held request goes: overlapping boxes together, a distant one
-    apart (their union would be mostly untouched)."""
-    import pencilstudio.gui.renderer as renderer_module
+def test_strokes_and_whole_layer_edits_reach_the_preview_shrunk_off_the_gui_thread(
+    opened, qtbot, ui, monkeypatch
+):
+    """The preview worker shrinks what changed of the paint (a stroke's tiles, every
+    tile after an Invert or its undo), never the GUI thread, and the preview shows
+    it: the preview's rho is the full-size rho at its size."""
+    import threading
 
     window, r = opened, opened.renderer
     assert not r.preview_is_full
-    synced, sync = [], preview.sync_region
+    threads, sync = [], preview.sync_region
     monkeypatch.setattr(
-        renderer_module.preview, "sync_region", lambda *a: synced.append(a[2]) or sync(*a)
+        preview, "sync_region", lambda *a: threads.append(threading.current_thread()) or sync(*a)
     )
-    doc = window.document
-    layer = doc.ensure_paint()
-    r.begin_gesture()
-    r._preview_busy = True  # a preview render runs: the next request is held
-    for x in (100, 120, 140, 500):
-        layer[100:140, x : x + 40] = (0.0, 1.0)
-        doc.paint_edited((100, 140, x, x + 40))
-    assert synced == [] and r._preview_held
-    r._on_preview_settled(r.latest["preview"])  # it ended: the held request goes
-    assert synced == [(100, 140, 100, 180), (100, 140, 500, 540)]
-    small, (sh, sw) = r._small["paint"], r._small["shape"]
-    sy, sx = sh / layer.shape[0], sw / layer.shape[1]
-    for x in (120, 160, 520):  # the painted middles are painted on the preview too
-        assert small[round(120 * sy), round(x * sx), 1] == pytest.approx(1.0)
-    assert small[round(120 * sy), round(320 * sx), 1] == 0.0  # and between them not
-    r.end_gesture()
+    window.brush.update(size=120, hardness=1.0, opacity=0.7)
+    window.set_tool("min")
+    canvas = window.canvas
+    points = [canvas.to_widget(QPointF(x, 300)) for x in (200, 500, 800)]
+    scale = r.shape[1] / window.document.shape[1]
 
+    def rho_at(shown, x, y):
+        return shown["preview"].layers["rho"][round(y * scale), round(x * scale)]
 
-def test_a_layer_put_in_whole_is_shrunk_for_the_preview_by_a_job(opened, qtbot, monkeypatch):
-    """Invert, Clear and their undo put in another paint layer: a job shrinks it for
-    the preview (not the GUI thread), the preview waits for it, and what is painted
-    on the layer meanwhile is in the preview all the same."""
-    import threading
-
-    import pencilstudio.gui.renderer as renderer_module
-
-    window, r = opened, opened.renderer
-    doc = window.document
-    doc.ensure_paint()
-    doc.paint_edited((0, 1, 0, 1))  # (the preview has its copy of the layer)
-    release, threads = threading.Event(), []
-    shrink = preview.downscale
-
-    def held(array, shape):
-        threads.append(threading.current_thread())
-        assert release.wait(10)
-        return shrink(array, shape)
-
-    monkeypatch.setattr(renderer_module.preview, "downscale", held)
-    sent = r.latest["preview"]
-    layer = np.zeros_like(doc.paint)
-    layer[..., 0], layer[..., 1] = 0.3, 1.0
-    doc.replace_paint(layer)
-    assert r.latest["preview"] == sent  # (held: its paint is being made)
-    layer[100:140, 200:260] = (0.9, 1.0)  # painted while the job reads the layer
-    doc.paint_edited((100, 140, 200, 260))
-    release.set()
-    qtbot.waitUntil(lambda: r.latest["preview"] > sent, timeout=5000)
+    shown = ui.wait_frames(qtbot, window, lambda: ui.drag(canvas, points))
+    assert rho_at(shown, 500, 300) == pytest.approx(0.3, abs=1e-5)
+    shown = ui.wait_frames(qtbot, window, window.mask.invert_action.trigger)
+    assert rho_at(shown, 500, 300) == pytest.approx(0.7, abs=1e-5)
+    full = shown["full"].layers["rho"]
+    small = shown["preview"].layers["rho"]
+    np.testing.assert_allclose(small, preview.downscale(full, small.shape), atol=1e-6)
+    shown = ui.wait_frames(qtbot, window, window.undo.undo)
+    assert rho_at(shown, 500, 300) == pytest.approx(0.3, abs=1e-5)
     assert threads and threading.main_thread() not in threads
-    small, (sh, sw) = r._small["paint"], r._small["shape"]
-    sy, sx = sh / layer.shape[0], sw / layer.shape[1]
-    assert small[round(120 * sy), round(230 * sx), 0] == pytest.approx(0.9)  # painted meanwhile
-    assert small[round(300 * sy), round(100 * sx), 0] == pytest.approx(0.3)  # the new layer
-    # as a whole shrink, but at the painted box's edges (a part's area weights)
-    near = np.zeros((sh, sw), bool)
-    near[int(100 * sy) - 2 : int(140 * sy) + 3, int(200 * sx) - 2 : int(260 * sx) + 3] = True
-    np.testing.assert_allclose(small[~near], shrink(layer, (sh, sw))[~near], atol=1e-6)

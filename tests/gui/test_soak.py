@@ -40,32 +40,14 @@ def test_random_edits_end_exact_and_undo_never_lies(soak, qapp, tmp_path, seed, 
     assert sum(summary.kinds.values()) == 30
 
 
-def test_random_edits_stay_exact_with_every_far_step_packed(soak, qapp, tmp_path, monkeypatch):
-    """The same soak with the undo history packing whatever is more than two steps
-    from the index, at once: undo-all and redo-all go through packed patches and
-    packed inverted layers."""
-    from pencilstudio.gui import history
-
-    packs, unpacks = [], []
-    pack, unpack = history.Packed.__init__, history.Packed.unpack
-
-    def counted(self, array):
-        packs.append(array.nbytes)
-        pack(self, array)
-
-    def counted_unpack(self):
-        unpacks.append(self.shape)
-        return unpack(self)
-
-    monkeypatch.setattr(history, "PACK_ABOVE", 0)
-    monkeypatch.setattr(history, "SETTLE_MS", 20)
-    monkeypatch.setattr(history.Packed, "__init__", counted)
-    monkeypatch.setattr(history.Packed, "unpack", counted_unpack)
-    summary = soak.run(5, edits=40, megapixels=0.8, folder=tmp_path, **OPTIONS)
+def test_random_edits_stay_exact_with_the_oldest_steps_let_go(soak, qapp, tmp_path):
+    """The same soak with an undo memory limit of 1 MB: the oldest steps go all the
+    time, the steps kept undo and redo exactly, and undo-all stops at the oldest."""
+    summary = soak.run(5, edits=40, megapixels=0.8, folder=tmp_path, undo_limit_mb=1, **OPTIONS)
     assert summary.exceptions == [] and summary.warnings == [] and summary.problems == []
     assert {"open", "final", "undo", "redo"} <= set(summary.diffs)
     assert all(d <= 1 for d in summary.diffs.values()), summary.diffs
-    assert packs and unpacks  # (the history packed, and undo went through packed steps)
+    assert summary.dropped > 0
 
 
 def test_the_checks_catch_an_undo_that_lies(soak, qapp, tmp_path, monkeypatch):

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from PySide6.QtCore import QPointF
 
-from pencilstudio.gui.renderer import nearest, object_tint, preview_region
+from pencilstudio.gui.preview import nearest, object_tint, preview_region
 
 COLOURS = [(230, 60, 40), (40, 200, 90), (30, 80, 240)]
 
@@ -69,8 +69,8 @@ def test_the_preview_labels_of_a_box_equal_the_whole_resize(full, small):
 
 
 def test_object_strokes_keep_the_preview_tint_as_a_rebuild_makes_it(window, qtbot, ui, photo):
-    """On a photo larger than the preview: each object stroke's tint, made in its
-    box, is the tint of the labels made from scratch."""
+    """On a photo larger than the preview: each object stroke's tint, made by the
+    preview worker in its box, is the tint of the labels made from scratch."""
     ui.wait_frames(qtbot, window, lambda: window.open_photo(photo))
     r = window.renderer
     assert not r.preview_is_full
@@ -85,13 +85,11 @@ def test_object_strokes_keep_the_preview_tint_as_a_rebuild_makes_it(window, qtbo
         ui.wait_frames(qtbot, window, lambda p=points: ui.drag(canvas, p))
         if k == 1:
             window.objects.add()
-    small = r._small
-    assert tints[-1] is small["tint"]
-    labels = window.document.labels
-    np.testing.assert_array_equal(small["labels"], nearest(labels, small["shape"]))
+    small = nearest(window.document.snapshot().sources.labels, r.shape)
     colours = [o.colour for o in window.document.objects if o.visible]
-    np.testing.assert_array_equal(tints[-1], object_tint(small["labels"], colours))
-    assert (small["labels"] == 2).any() and (small["labels"] == 1).any()
+    np.testing.assert_array_equal(tints[-1], object_tint(small, colours))
+    assert (small == 2).any() and (small == 1).any()
+    assert len(tints) > 4  # (made again for each stroke, in its box)
 
 
 def test_zoomed_in_the_tint_is_drawn_from_a_full_size_one_kept_as_a_rebuild_makes_it(
@@ -99,7 +97,7 @@ def test_zoomed_in_the_tint_is_drawn_from_a_full_size_one_kept_as_a_rebuild_make
 ):
     """The preview's tint, magnified at 100 %, draws every border in steps of its
     pixels (4-8 px on a 12 MP photo): zoomed in, the canvas draws the full-size
-    tint, which object strokes redo in their box."""
+    tint, which the preview worker makes and object strokes redo in their box."""
     ui.wait_frames(qtbot, window, lambda: window.open_photo(photo))
     r, canvas = window.renderer, window.canvas
     full = []
@@ -112,8 +110,7 @@ def test_zoomed_in_the_tint_is_drawn_from_a_full_size_one_kept_as_a_rebuild_make
         ui.wait_frames(qtbot, window, lambda p=points: ui.drag(canvas, p))
         if k == 0:
             window.objects.add()
-    qtbot.waitUntil(lambda: not r._tint_job)
-    labels = window.document.labels
+    labels = window.document.snapshot().sources.labels
     colours = [o.colour for o in window.document.objects if o.visible]
     assert full[-1].shape[:2] == labels.shape == (900, 1200)
     np.testing.assert_array_equal(full[-1], object_tint(labels, colours))

@@ -40,7 +40,7 @@ def test_open_renders_a_preview_then_the_full_size(opened, qtbot, photo):
     assert not r.preview_is_full
     h, w = opened.document.image.shape[:2]
     assert (w, h) == (1200, 900)
-    assert r._small["shape"][1] < w
+    assert r.shape[1] < w
     assert opened.canvas.shown_level() == "preview"  # fitted: drawn from the small copy
     opened.canvas.actual_size()
     assert opened.canvas.shown_level() == "full"
