@@ -34,6 +34,7 @@ from pencilstudio.core.pipeline import (
     image_box,
     reach,
 )
+from pencilstudio.core.tiles import Tiles
 from pencilstudio.errors import PencilError
 from pencilstudio.io.images import Pixels
 from pencilstudio.io.layers import LayerStack, object_masks
@@ -360,11 +361,13 @@ def project_from(
     photo: bytes,
     photo_name: str,
     params: Params,
-    paint: np.ndarray | None,
+    paint: np.ndarray | Tiles | None,
     objects: Sequence[SceneObject],
 ) -> Project:
-    """The project a document is saved as; a paint layer with nothing painted on it
-    is left out (the file then holds no rho layer at all)."""
-    if paint is not None and not paint[..., 1].any():
+    """The project a document is saved as (the layers as arrays, or as the editor's
+    tiles); a paint layer with nothing painted on it is left out (the file then
+    holds no rho layer at all)."""
+    tiles = paint.table.values() if isinstance(paint, Tiles) else [paint]
+    if paint is not None and not any(t[..., 1].any() for t in tiles):
         paint = None
     return Project(photo, photo_name, params, paint, tuple(objects))

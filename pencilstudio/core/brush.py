@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pencilstudio.core.tiles import TILE, Box, Key, Layer, Tiles, tile_box, tiles_of
+from pencilstudio.core.tiles import TILE, Box, Key, Layer, Tiles, tile_box, tiles_of, unique_bytes
 
 __all__ = ["TILE", "Box", "tile_box", "tiles_of"]  # (the tiles' geometry, used with strokes)
 
@@ -251,8 +251,8 @@ class Patch:
 
     @property
     def nbytes(self) -> int:
-        """Bytes of the tiles it keeps (empty ones cost nothing)."""
-        return sum(t.nbytes for _, tiles in self.tiles for t in tiles.values() if t is not None)
+        """Bytes of the tiles it keeps (empty ones cost nothing, a shared one once)."""
+        return unique_bytes(t for _, tiles in self.tiles for t in tiles.values())
 
 
 def inverted(rho: np.ndarray | None, shape: tuple[int, ...]) -> Tiles:

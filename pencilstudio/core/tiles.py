@@ -73,6 +73,11 @@ def _empty(shape: tuple[int, ...], dtype: np.dtype) -> np.ndarray:
     return tile
 
 
+def unique_bytes(tiles: Iterable[np.ndarray | None]) -> int:
+    """Bytes of ``tiles``, each array once (None for an empty tile: nothing)."""
+    return sum({id(t): t.nbytes for t in tiles if t is not None}.values())
+
+
 def changed(a: Mapping[Key, np.ndarray], b: Mapping[Key, np.ndarray]) -> set[Key]:
     """The positions whose tiles differ between two tables: not the same object
     (the symmetric difference of their items)."""
@@ -118,8 +123,9 @@ class _Reading:
 
     @property
     def nbytes(self) -> int:
-        """Bytes of the tiles held (the empty ones cost nothing)."""
-        return sum(t.nbytes for t in self._table.values())
+        """Bytes of the tiles held (the empty ones cost nothing; a tile shared by
+        several positions, once)."""
+        return unique_bytes(self._table.values())
 
     def read(self, box: Box) -> np.ndarray:
         """The pixels of ``box`` as a new array."""

@@ -72,9 +72,8 @@ class Snapshot:
         return tuple(dataclasses.replace(o, mask=o.mask.array()) for o in self.scene)
 
     def project(self) -> Project:
-        """The project this state saves as."""
-        paint = None if self.paint is None else self.paint.array()
-        return project_from(self.photo, self.photo_name, self.params, paint, self.objects)
+        """The project this state saves as (its layers' tiles, written as they are)."""
+        return project_from(self.photo, self.photo_name, self.params, self.paint, self.scene)
 
 
 class Document(QObject):

@@ -404,7 +404,9 @@ class RenderThread(QThread):
         finally:
             self.running_generation = None
         with self._cond:
-            self._base = request
+            # (its sources' keys and its params; not its snapshot, whose tiles the
+            # document may have replaced since)
+            self._base = dataclasses.replace(request, state=None)
         frame = Frame(
             channel=self.channel,
             generation=request.generation,

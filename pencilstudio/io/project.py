@@ -34,6 +34,7 @@ from PIL import Image, ImageOps
 from pencilstudio.core.objects import SceneObject
 from pencilstudio.core.params import Params
 from pencilstudio.core.texture import TEXTURES
+from pencilstudio.core.tiles import Tiles
 from pencilstudio.errors import PencilError
 from pencilstudio.io.images import MAX_PIXELS
 from pencilstudio.io.layers import atomic_file, encode_png, thumbnail, zip_entry
@@ -84,10 +85,11 @@ class Project:
     photo_name : str
         Its original file name (the folder is dropped).
     params : Params
-    rho_paint : (H, W, 2) float32 ndarray or None
-        Hand-painted rho value and coverage, both in [0, 1].
+    rho_paint : (H, W, 2) float32 ndarray, Tiles of one, or None
+        Hand-painted rho value and coverage, both in [0, 1]. (The editor saves its
+        layers' tiles: written a band of rows at a time, to the same bytes.)
     objects : sequence of SceneObject
-        Depth order: the last is nearest the viewer.
+        Depth order: the last is nearest the viewer (their masks arrays or Tiles).
     version : int
         The format version it was read from (files are written at FORMAT_VERSION).
     textures : int
@@ -99,7 +101,7 @@ class Project:
     photo: bytes
     photo_name: str
     params: Params = field(default_factory=Params)
-    rho_paint: np.ndarray | None = None
+    rho_paint: np.ndarray | Tiles | None = None
     objects: tuple[SceneObject, ...] = ()
     version: int = FORMAT_VERSION
     textures: int = TEXTURES
@@ -120,9 +122,9 @@ class Project:
             raise PencilError("the project's objects must be SceneObject records")
         paint = self.rho_paint
         if paint is not None and (
-            not isinstance(paint, np.ndarray)
+            not isinstance(paint, np.ndarray | Tiles)
             or paint.dtype != np.float32
-            or paint.ndim != 3
+            or len(paint.shape) != 3
             or paint.shape[2] != 2
         ):
             raise PencilError("the rho paint layer must be a float32 (H, W, 2) array")
@@ -248,14 +250,32 @@ def save_project(
         z.writestr(zip_entry(MANIFEST, zipfile.ZIP_DEFLATED), text.encode())
         z.writestr(zip_entry(project.photo_entry), project.photo)
         if paint is not None:
-            big = paint.nbytes > (1 << 30)
+            big = 8 * shape[0] * shape[1] > (1 << 30)
             info = zip_entry(RHO_ENTRY, zipfile.ZIP_DEFLATED)
             with z.open(info, "w", force_zip64=big) as out:
-                np.save(out, np.ascontiguousarray(paint), allow_pickle=False)
+                _save_npy(out, paint)
         for obj, entry in zip(project.objects, objects, strict=True):
-            z.writestr(zip_entry(entry["mask"]), encode_png(obj.mask.astype(bool, copy=False)))
+            mask = obj.mask.array() if isinstance(obj.mask, Tiles) else obj.mask
+            z.writestr(zip_entry(entry["mask"]), encode_png(mask.astype(bool, copy=False)))
         if preview is not None:
             z.writestr(zip_entry(THUMBNAIL_ENTRY), encode_png(preview))
+
+
+def _save_npy(out, array: np.ndarray | Tiles, rows: int = 512) -> None:
+    """``np.save(out, array)``, byte for byte; a layer's tiles are written a band of
+    ``rows`` rows at a time, never put together whole."""
+    if isinstance(array, np.ndarray):
+        np.save(out, np.ascontiguousarray(array), allow_pickle=False)
+        return
+    header = {
+        "descr": np.lib.format.dtype_to_descr(array.dtype),
+        "fortran_order": False,
+        "shape": tuple(array.shape),
+    }
+    np.lib.format.write_array_header_1_0(out, header)
+    h, w = array.shape[:2]
+    for y in range(0, h, rows):
+        out.write(array.read((y, min(y + rows, h), 0, w)).tobytes())
 
 
 # --- opening --------------------------------------------------------------------------------

@@ -112,6 +112,30 @@ def test_round_trip_keeps_everything_exactly(saved, project):
         assert got.mask.dtype == bool and np.array_equal(got.mask, want.mask)
 
 
+def test_a_project_of_tiles_saves_the_same_bytes_as_of_arrays(tmp_path, project, monkeypatch):
+    """The editor saves its layers' tiles: the paint written a band of rows at a
+    time (here 7 rows, crossing tiles), the masks one at a time: the same file."""
+    import dataclasses
+
+    from pencilstudio.core.tiles import Tiles
+
+    tiled = dataclasses.replace(
+        project,
+        rho_paint=Tiles.from_array(project.rho_paint, 32),
+        objects=tuple(
+            dataclasses.replace(o, mask=Tiles.from_array(o.mask, 32)) for o in project.objects
+        ),
+    )
+    save, rows = project_module._save_npy, []
+    monkeypatch.setattr(
+        project_module, "_save_npy", lambda out, a: rows.append(1) or save(out, a, rows=7)
+    )
+    save_project(tmp_path / "arrays.pencil", project)
+    save_project(tmp_path / "tiles.pencil", tiled)
+    assert len(rows) == 2
+    assert (tmp_path / "tiles.pencil").read_bytes() == (tmp_path / "arrays.pencil").read_bytes()
+
+
 def test_manifest_is_versioned_and_lists_every_parameter(saved):
     with zipfile.ZipFile(saved) as z:
         manifest = json.loads(z.read("manifest.json"))
