@@ -55,7 +55,6 @@ COMPONENTS = (
     Component("attrs", "MIT", "used by psd-tools"),
     Component("psdtags", "BSD-3-Clause", "Photoshop layers in TIFF export"),
     Component("superqt", "BSD-3-Clause", "editor widgets"),
-    Component("python-blosc (Blosc, LZ4)", "BSD-3-Clause", "packs the undo history"),
     Component("QtPy", "MIT", "used by superqt"),
     Component("Pygments", "BSD-2-Clause", "used by superqt"),
     Component("typing_extensions", "PSF-2.0", "used by superqt"),

@@ -222,7 +222,6 @@ def test_about_text_names_the_paper_version_and_licences():
         ("psd-tools", "MIT"),
         ("psdtags", "BSD-3-Clause"),
         ("superqt", "BSD-3-Clause"),
-        ("python-blosc (Blosc, LZ4)", "BSD-3-Clause"),
         ("scikit-image", "BSD-3-Clause"),
         ("Sample photograph (resources/sample.jpg)", "CC0-1.0"),
         ("Pencil textures and icon", "MIT"),

@@ -12,9 +12,9 @@ changed, never a whole document.
   another (the masks are shared, never copied), perhaps with a patch.
 * :class:`EditQueue`: edits that write layers in place wait for an open stroke.
 
-Each step says how many bytes of tiles it keeps (``nbytes``), for the undo
-memory limit (:class:`~pencilstudio.gui.history.History`), and can let them go
-(``drop``) when it is past that limit.
+The steps that keep tiles say how many bytes (``nbytes``), for the undo memory
+limit (:class:`~pencilstudio.gui.history.History`), and can let them go
+(``drop``) when they are past that limit.
 """
 
 from __future__ import annotations
@@ -66,13 +66,6 @@ class SetParams(QUndoCommand):
 
     def undo(self) -> None:
         self.document.set_params(self.old)
-
-    @property
-    def nbytes(self) -> int:
-        return 0
-
-    def drop(self) -> None:
-        pass
 
 
 def seal(stack: QUndoStack) -> None:
@@ -156,7 +149,7 @@ class ObjectsEdit(QUndoCommand):
 class EditQueue:
     """Edits that write a layer in place wait while a brush stroke is open.
 
-    A stroke keeps copies of the tiles it touched and paints from them; an edit
+    A stroke keeps the tiles it replaced and paints from their values; an edit
     landing meanwhile (a job's result, an undo) would be painted over, and the
     stroke's undo would bring back tiles from before it. Such edits go through
     :meth:`apply`: at once when no stroke is open, else in order when it ends.

@@ -145,9 +145,7 @@ class Feed(QObject):
             region = None if box is None else preview.preview_region(full, shape, box)
             if region is not None and region[0] < region[1] and region[2] < region[3]:
                 y0, y1, x0, x1 = region
-                labels = self._labels.copy()  # (a render may still read the last)
-                labels[y0:y1, x0:x1] = _nearest(derived.tiles, shape, region)
-                self._labels = labels
+                self._labels[y0:y1, x0:x1] = _nearest(derived.tiles, shape, region)
             labels = self._labels
         changed = new or bool(keys)
         if self.tint and shape != full:

@@ -74,8 +74,9 @@ class History(QObject):
         self._index = index
         for i in range(lo, min(hi, len(self._steps))):  # (undone or redone: they hold others)
             step = self._steps[i]
-            self.held += step[0].nbytes - step[1]
-            step[1] = step[0].nbytes
+            nbytes = getattr(step[0], "nbytes", 0)
+            self.held += nbytes - step[1]
+            step[1] = nbytes
         self._trim(index)
         self.undoable.emit(index > self.floor)
 
@@ -91,7 +92,7 @@ class History(QObject):
         del steps[n:]
         for i in range(n, stack.count()):
             command = stack.command(i)
-            nbytes = command.nbytes
+            nbytes = getattr(command, "nbytes", 0)  # (a step of another kind keeps no tiles)
             steps.append([command, nbytes])
             self.held += nbytes
         self.floor = min(self.floor, n)
@@ -102,7 +103,8 @@ class History(QObject):
         dropped = self.floor
         while self.held > self.limit and self.floor < index - 1:
             step = self._steps[self.floor]
-            step[0].drop()
+            if hasattr(step[0], "drop"):
+                step[0].drop()
             step[0].setObsolete(True)
             step[0].setText("")
             self.held -= step[1]
