@@ -161,7 +161,6 @@ class Feed(QObject):
         self._colours = colours
         return changed
 
-
     def _tint_full(self, derived, anew: bool, colours, generation: int) -> None:
         """The tint at full size: made whole when the list changed (50-60 ms at
         12 MP), else redone in place where the labels changed (the canvas may be

@@ -393,7 +393,7 @@ class RenderThread(QThread):
         except Exception as error:
             with self._cond:
                 self._dirty = _ALL
-            h, w = request.sources.image.shape[:2]
+            h, w = (request.state or request.sources).image.shape[:2]
             context = {
                 "making": "the full-size drawing" if self.channel == "full" else "the preview",
                 "photo": f"{w} x {h} px at this size",

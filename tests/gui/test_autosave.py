@@ -408,31 +408,31 @@ def test_the_autosave_interval_is_a_preference(make_window, settings, qtbot):
     assert make_window().autosave.timer.interval() == 60_000
 
 
-def test_a_failure_of_the_copy_an_autosave_waits_for_never_asks(
+def test_an_autosave_out_of_memory_right_after_an_undo_of_invert_never_asks(
     edited, qtbot, monkeypatch, data_dir
 ):
+    """Right after an undo of Invert put every tile of the layer back, an autosave
+    that fails (out of memory while it writes) says so in the status bar and the
+    log, never in a box, and the next one writes."""
+    from pencilstudio.io import project
+
     window = edited(autosave_ms=10**8)  # (ticked by hand)
     window.invert_rho()
     qtbot.waitUntil(lambda: window.undo.index() == 3, timeout=20000)
-    window.undo.undo()  # the stroke's layer, put back whole: the autosave waits for a copy
-    real = window.jobs.run
+    window.undo.undo()
+    real = project.save_project
 
-    def run(work, done=None, failed=None, **options):
-        if "_start_copy" in getattr(work, "__qualname__", ""):
+    def fails(*args, **kwargs):
+        raise MemoryError
 
-            def work():
-                raise MemoryError
-
-        return real(work, done, failed, **options)
-
-    monkeypatch.setattr(window.jobs, "run", run)
+    monkeypatch.setattr(project, "save_project", fails)
     with qtbot.waitSignal(window.autosave.failed, timeout=10000):
         window.autosave.tick()
     assert window.last_error is None  # no box
     assert window.status.warning.isVisible() and "Autosave failed" in window.status.warning.text()
     assert "not enough memory" in window.status.warning.toolTip()
     assert "autosave to" in (data_dir / "logs" / "pencilstudio.log").read_text()
-    monkeypatch.setattr(window.jobs, "run", real)
+    monkeypatch.setattr(project, "save_project", real)
     window.autosave.tick()
     wait_autosaved(qtbot, window)
     assert window.status.warning.isHidden()  # until the next good autosave

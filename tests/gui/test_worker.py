@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from pencilstudio.core.params import Params
-from pencilstudio.core.pipeline import Sources
+from pencilstudio.core.pipeline import Pipeline, Sources
 from pencilstudio.gui.worker import RenderRequest, RenderThread, rho_overlay, to_bgrx
 
 
@@ -153,6 +153,40 @@ def test_a_failed_render_is_one_plain_line_and_its_details_go_to_the_log(worker,
     assert worker.frames == []
     assert "boom" in caplog.text
     assert "RuntimeError: boom" in log.read_text() and "px at this size" in log.read_text()
+
+
+def test_a_snapshot_is_made_into_sources_on_the_worker_and_a_stroke_is_its_box(worker, qapp):
+    """A request of the editor carries a snapshot: the worker's feed makes its
+    arrays and says the box the paint changed in (the tiles a stroke touched),
+    and a failure there is a failed render like any other."""
+    from pencilstudio.core.brush import Brush, Stroke
+    from pencilstudio.gui.document import Document
+
+    doc = Document(Params(texture="none"))
+    doc.set_photo(IMAGE)
+
+    def state_request(generation):
+        return RenderRequest(generation, None, doc.params, state=doc.snapshot())
+
+    worker.submit(state_request(1))
+    worker.step()
+    stroke = Stroke(doc.ensure_paint(), Brush(radius=6, target=0.0))
+    doc.paint_edited(stroke.to((20, 20)))
+    worker.submit(state_request(2))
+    worker.step()
+    frame = worker.frames[-1]
+    assert frame.generation == 2 and frame.box == (0, 64, 0, 80)  # (the tile: 128 px)
+    assert frame.layers["rho"][20, 20] == 0.0 and "rho" in frame.computed
+    fresh = Pipeline().run(doc.sources(), doc.params)
+    np.testing.assert_array_equal(frame.layers["drawing"], fresh["drawing"])
+
+    def broken(*args):
+        raise RuntimeError("boom")
+
+    worker.feed.sources = broken
+    worker.submit(state_request(3))
+    worker.step()
+    assert [f[:2] for f in worker.failures] == [("test", 3)]
 
 
 def test_stop_ends_a_running_thread(worker, qtbot):
