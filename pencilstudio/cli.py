@@ -40,20 +40,19 @@ from pathlib import Path
 
 PROG = "pencilstudio"
 OUT_FORMATS = ("png", "jpg", "tif")
-#: Params fields settable from the command line (None = keep the default / the project's)
-PARAM_FLAGS = (
-    "kappa",
-    "gamma",
-    "neighborhood",
-    "neighborhood_shape",
-    "denoise",
-    "texture",
-    "texture_strength",
-    "texture_direction",
-    "texture_angle",
-    "smoothness",
-    "saturation",
-)
+
+
+def param_flags() -> tuple[str, ...]:
+    """The Params fields settable from the command line (each has a ``--flag``; a
+    field left unset keeps the default, the preset's or the project's): every
+    field of a drawing style, none of one photo's (``core.params.PER_PHOTO``)."""
+    from dataclasses import fields
+
+    from pencilstudio.core.params import PER_PHOTO, Params  # (no numpy: --help stays quick)
+
+    return tuple(f.name for f in fields(Params) if f.name not in PER_PHOTO)
+
+
 #: the words that start a subcommand rather than name a photo
 SUBCOMMANDS = ("render", "presets")
 
@@ -149,7 +148,7 @@ def _open_editor(photo: str | None) -> int:
 # render: the command line
 
 
-def _render_parser() -> argparse.ArgumentParser:
+def render_parser() -> argparse.ArgumentParser:
     from pencilstudio.core.params import SATURATIONS  # (no numpy: --help stays quick)
 
     p = argparse.ArgumentParser(
@@ -350,7 +349,7 @@ class Plan:
 def _render_command(argv: list[str]) -> int:
     from pencilstudio.errors import PencilError
 
-    args = _render_parser().parse_args(argv)
+    args = render_parser().parse_args(argv)
     _quiet_libraries()
     try:
         plan = _plan(args)
@@ -440,7 +439,7 @@ def _plan(args: argparse.Namespace) -> Plan:
             raise UsageError(f"--{name} must be {bounds}, not {value}")
 
     plan = Plan([])
-    given = {k: getattr(args, k) for k in PARAM_FLAGS if getattr(args, k) is not None}
+    given = {k: getattr(args, k) for k in param_flags() if getattr(args, k) is not None}
     if "texture_angle" in given:
         given["texture_angle"] = _wrap_angle(given["texture_angle"])
     if args.preset is not None:  # the flags override the preset

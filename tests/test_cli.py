@@ -1152,6 +1152,17 @@ def test_python_m_pencilstudio(photos, tmp_path):
     assert load_image(tmp_path / "o" / "a.png").shape == (H, W, 3)
 
 
+def test_every_parameter_of_a_drawing_style_has_a_flag():
+    from dataclasses import fields
+
+    from pencilstudio.core.params import PER_PHOTO, Params
+
+    parsed = vars(cli.render_parser().parse_args(["photo.jpg", "-o", "d.png"]))
+    style = [f.name for f in fields(Params) if f.name not in PER_PHOTO]
+    assert sorted(cli.param_flags()) == sorted(style)
+    assert all(name in parsed and parsed[name] is None for name in style)
+
+
 def test_cli_module_imports_little():
     """`pencilstudio --help` must not pay for numpy, OpenCV or Qt."""
     heavy = "{'numpy', 'cv2', 'PySide6'}"

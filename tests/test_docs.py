@@ -158,7 +158,7 @@ def expanded(line: str) -> list[str]:
 
 def written(args: list[str]) -> list[Path]:
     """The files a render command line says it writes."""
-    opts = cli._render_parser().parse_args(args)
+    opts = cli.render_parser().parse_args(args)
     inputs = [Path(p) for p in opts.inputs]
     if opts.output is not None:
         outputs = [Path(opts.output)]
@@ -186,7 +186,7 @@ def render_options() -> list[tuple[str, ...]]:
     """The option strings of each option of ``pencilstudio render`` but --help."""
     return [
         tuple(action.option_strings)
-        for action in cli._render_parser()._actions
+        for action in cli.render_parser()._actions
         if action.option_strings and "--help" not in action.option_strings
     ]
 
@@ -202,7 +202,7 @@ def test_every_flag_the_readme_names_is_the_command_lines_and_the_other_way_roun
 
 def test_the_readme_exit_statuses_are_the_command_lines():
     statuses = {int(row[0]) for row in table(section(README, "The command line"))}
-    epilog = cli._render_parser().epilog
+    epilog = cli.render_parser().epilog
     assert statuses == {int(n) for n in re.findall(r"(\d+) [a-z]", epilog.split("Exit status:")[1])}
     assert statuses == {0, 1, 2, 130}
 

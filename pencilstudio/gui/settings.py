@@ -8,11 +8,12 @@ from __future__ import annotations
 
 import math
 import os
+from dataclasses import fields
 from pathlib import Path
 
 from PySide6.QtCore import QSettings
 
-from pencilstudio.core.params import Params
+from pencilstudio.core.params import PER_PHOTO, Params
 from pencilstudio.errors import PencilError
 
 MAX_RECENT = 8
@@ -22,19 +23,18 @@ def _denoise(value):
     return value if value in ("auto", "off") else float(value)
 
 
-_TYPES = {
-    "kappa": float,
-    "gamma": float,
-    "neighborhood": int,
-    "neighborhood_shape": str,
-    "texture": str,
-    "texture_strength": float,
-    "texture_direction": str,
-    "texture_angle": float,
-    "smoothness": float,
-    "saturation": str,
-    "denoise": _denoise,
-}  # never a per-photo field (core.params.PER_PHOTO): a project keeps those
+#: how a stored value of each kind of Params field is read back (QSettings may
+#: give strings)
+_KINDS = {"float": float, "int": int, "str": str, "str | float": _denoise}
+
+
+def _types() -> dict:
+    """Field -> reader, for every field of a drawing style (a per-photo field,
+    core.params.PER_PHOTO, is the project's to keep): a new field is stored too."""
+    return {f.name: _KINDS[f.type] for f in fields(Params) if f.name not in PER_PHOTO}
+
+
+_TYPES = _types()
 
 
 def default_settings() -> QSettings:
