@@ -5,10 +5,13 @@ the viewer. :func:`labels_from_masks` turns them into the depth labels that
 :func:`pencilstudio.core.mask.rho_from_labels` reads, and :func:`contour_coherence`
 measures how much of the outline lies on the nearer side of each boundary.
 
-Masks are edited in place: :func:`paint_object` (the rule: painting takes pixels
-from the objects behind), :class:`ObjectStroke` (the object brush) and
-:func:`set_mask` (a cut-out); each edit returns a :class:`~pencilstudio.core.brush.Patch`
-of the touched tiles that undoes and redoes it.
+Each object keeps its own mask whole, as a layer does: masks may overlap, and
+where they do the nearest visible object wins the pixel (:func:`labels_from_masks`),
+so hiding, removing or moving the front object gives its area back to the ones
+behind it. An edit of an object changes its own mask only, in place:
+:class:`ObjectStroke` (the object brush) and :func:`set_mask` (a cut-out); each
+returns a :class:`~pencilstudio.core.brush.Patch` of the touched tiles that undoes
+and redoes it.
 """
 
 from __future__ import annotations
@@ -105,26 +108,6 @@ def labels_from_masks(
     return labels
 
 
-def paint_object(masks: list[np.ndarray], index: int, region: np.ndarray, *, erase=False) -> None:
-    """Paint (or erase) ``region`` into object ``index`` in place.
-
-    Painting takes the pixels away from the objects behind it (lower indices);
-    erasing gives them back to the background.
-    """
-    # (masked copies: no index of the pixels is made, as ``mask[region] = 1`` would)
-    if erase:
-        np.copyto(masks[index], False, where=region)
-        return
-    np.copyto(masks[index], True, where=region)
-    for behind in masks[:index]:
-        np.copyto(behind, False, where=region)
-
-
-def affected(masks: Sequence[np.ndarray], index: int, erase: bool) -> list[np.ndarray]:
-    """The masks an edit of object ``index`` may change (:func:`paint_object`'s rule)."""
-    return [masks[index]] if erase else list(masks[: index + 1])
-
-
 def tiled_labels(masks: Sequence[Tiles], before: Derived | None = None) -> Derived | None:
     """The depth labels of the visible masks (farthest first) as tiles
     (:func:`labels_from_masks`, tile by tile): ``before``, the labels of earlier
@@ -159,48 +142,33 @@ def _labels_tile(pairs, shape, dtype) -> np.ndarray | None:
     return out if out.any() else None
 
 
-def set_mask(masks: Sequence[Layer], index: int, new: np.ndarray) -> Patch | None:
-    """Make object ``index`` exactly ``new``, in place: what it gains is taken from
-    the objects behind, what it loses goes back to the background.
+def set_mask(mask: Layer, new: np.ndarray) -> Patch | None:
+    """Make the object's ``mask`` exactly ``new``, in place (the other objects'
+    masks are left as they are: where they overlap, the nearest visible wins).
 
     Returns the patch that undoes it, None if nothing changed.
     """
-    change = mask_change([m.snapshot() for m in masks], index, new)
+    change = mask_change(mask.snapshot(), new)
     if change is None:
         return None
-    box, tiles = change
-    patch = Patch(box, [(masks[i], t) for i, t in tiles.items()])
+    patch = Patch(change[0], [(mask, change[1])])
     patch.swap()
     return patch
 
 
-def mask_change(
-    masks: Sequence[Tiles], index: int, new: np.ndarray
-) -> tuple[Box, dict[int, dict[Key, np.ndarray | None]]] | None:
-    """What :func:`set_mask` changes, worked out without writing a mask (a job may
-    do it): the box of the pixels it changes, and the new tiles of each mask it
-    changes (by index; None for a tile left empty); None if nothing would change.
+def mask_change(mask: Tiles, new: np.ndarray) -> tuple[Box, dict[Key, np.ndarray | None]] | None:
+    """What :func:`set_mask` changes, worked out without writing the mask (a job
+    may do it): the box of the pixels it changes and the mask's new tiles (None
+    for a tile left empty); None if nothing would change.
     """
-    target = masks[index]
     box, tiles = None, {}
-    for key in all_tiles(target.shape, target.tile_size):
-        y0, y1, x0, x1 = target.box(key)
+    for key in all_tiles(mask.shape, mask.tile_size):
+        y0, y1, x0, x1 = mask.box(key)
         part = new[y0:y1, x0:x1].astype(bool, copy=False)
-        now = target.tile(key)
+        now = mask.tile(key)
         if not np.array_equal(now, part):
-            tiles.setdefault(index, {})[key] = part.copy() if part.any() else None
+            tiles[key] = part.copy() if part.any() else None
             box = union(box, _offset(bounding_box(now != part), y0, x0))
-        if index == 0 or not part.any():
-            continue
-        for i, behind in enumerate(masks[:index]):  # (the pixels taken from those behind)
-            was = behind.table.get(key)
-            if was is None:
-                continue
-            taken = was & part
-            if taken.any():
-                kept = was & ~part
-                tiles.setdefault(i, {})[key] = kept if kept.any() else None
-                box = union(box, _offset(bounding_box(taken), y0, x0))
     return None if box is None else (box, tiles)
 
 
@@ -209,10 +177,12 @@ def _offset(box: Box | None, y: int, x: int) -> Box | None:
 
 
 class ObjectStroke(TiledStroke):
-    """A brush stroke on object ``index`` (the object brush): dabs joined by
-    capsules (:func:`pencilstudio.core.brush.capsule_weights`); a pixel is in where
-    the soft coverage exceeds one half. The masks are painted in place, tile by
-    tile, from the same queue as a rho stroke's (:class:`~pencilstudio.core.brush.TiledStroke`):
+    """A brush stroke on one object's ``mask`` (the object brush): dabs joined by
+    capsules (:func:`pencilstudio.core.brush.capsule_weights`); a pixel is in
+    (out, erasing) where the soft coverage exceeds one half. Only this mask
+    changes: painting over an object behind leaves its mask as it was, and
+    erasing shows it again. The mask is painted in place, tile by tile, from the
+    same queue as a rho stroke's (:class:`~pencilstudio.core.brush.TiledStroke`):
     the first dab whole, then each segment's front only (painting a mask is
     idempotent, so the start caps, inside the end caps before, need no repainting);
     :meth:`~pencilstudio.core.brush.TiledStroke.to` paints at once, ``queue`` and
@@ -220,37 +190,30 @@ class ObjectStroke(TiledStroke):
 
     Examples
     --------
-    >>> masks = [Layer((64, 64), bool), Layer((64, 64), bool)]
-    >>> stroke = ObjectStroke(masks, 1, radius=4, hardness=1.0, erase=False)
+    >>> mask = Layer((64, 64), bool)
+    >>> stroke = ObjectStroke(mask, radius=4, hardness=1.0, erase=False)
     >>> stroke.to((10, 10))
     (6, 15, 6, 15)
     >>> patch = stroke.finish()
-    >>> bool(masks[1].tile((0, 0))[10, 10])
+    >>> bool(mask.tile((0, 0))[10, 10])
     True
     >>> _ = patch.swap()  # undo
-    >>> len(masks[1])
+    >>> len(mask)
     0
     """
 
-    def __init__(
-        self,
-        masks: Sequence[Layer],
-        index: int,
-        radius: float,
-        hardness: float,
-        erase: bool,
-    ) -> None:
-        self.masks = list(masks)
-        super().__init__(self.masks[0].shape, radius, self.masks[0].tile_size)
-        self.index = index
+    def __init__(self, mask: Layer, radius: float, hardness: float, erase: bool) -> None:
+        super().__init__(mask.shape, radius, mask.tile_size)
+        self.mask = mask
         self.hardness = hardness
         self.erase = erase
-        self._old: dict[Key, list[tuple[Layer, np.ndarray | None]]] = {}  # the tiles replaced
+        self._old: dict[Key, np.ndarray | None] = {}  # the tiles replaced
         self._full: set[Key] = set()  # tiles painted (or erased) throughout
 
     def _paint_tile(self, key: Key, work: list[Work]) -> Box | None:
         """Paint the queued segments' regions on one tile; a tile painted throughout
-        already is skipped (painting it again changes nothing)."""
+        already is skipped (painting it again changes nothing), and so is an empty
+        tile an erasing stroke meets."""
         if key in self._full:
             return None
         tb = ty0, _, tx0, _ = tile_box(self.shape, key, self.tile)
@@ -261,22 +224,13 @@ class ObjectStroke(TiledStroke):
             if not region.any():
                 continue
             if key not in self._old:
-                # (a mask empty here stays so: erasing or being painted over only
-                # takes pixels from it; nothing to copy, nothing to compare at the end)
-                target = self.masks[self.index]
-                self._old[key] = [
-                    (m, tile)
-                    for m in affected(self.masks, self.index, self.erase)
-                    for tile in [m.get(key)]
-                    if tile is not None or (m is target and not self.erase)
-                ]
-            written = self._old[key]
-            if not written:
-                return None
+                self._old[key] = self.mask.get(key)
+            if self.erase and self._old[key] is None:
+                return None  # (nothing to erase here)
             y0, y1, x0, x1 = sub
             local = (slice(y0 - ty0, y1 - ty0), slice(x0 - tx0, x1 - tx0))
-            crops = [m.writable(key)[local] for m, _ in written]  # (the target last)
-            paint_object(crops, len(crops) - 1, region, erase=self.erase)
+            # (a masked copy: no index of the pixels is made, as ``tile[region] = 1`` would)
+            np.copyto(self.mask.writable(key)[local], not self.erase, where=region)
             changed = union(changed, sub)
             if sub == tb and region.all():
                 self._full.add(key)
@@ -290,18 +244,17 @@ class ObjectStroke(TiledStroke):
         self.run()
         if self.box is None:
             return None
-        olds: dict[int, tuple[Layer, dict]] = {}
-        for key, written in self._old.items():
-            for mask, old in written:
-                now = mask.tile(key)
-                if not now.any() if old is None else np.array_equal(now, old):
-                    mask.swap({key: old})  # (unchanged: the tile it was)
-                    continue
-                if not now.any():
-                    mask.swap({key: None})
-                olds.setdefault(id(mask), (mask, {}))[1][key] = old
+        olds = {}
+        for key, old in self._old.items():
+            now = self.mask.tile(key)
+            if not now.any() if old is None else np.array_equal(now, old):
+                self.mask.swap({key: old})  # (unchanged: the tile it was)
+                continue
+            if not now.any():
+                self.mask.swap({key: None})
+            olds[key] = old
         self._old = {}
-        return Patch(self.box, list(olds.values())) if olds else None
+        return Patch(self.box, [(self.mask, olds)]) if olds else None
 
 
 def contour_coherence(strength: np.ndarray, labels: np.ndarray, neighborhood: int) -> float:

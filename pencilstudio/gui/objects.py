@@ -8,9 +8,11 @@ puts each contour on the nearer object's side.
 
 Edits of the list (add, remove, rename, reorder, visibility, colour) swap one
 tuple of records for another: the masks are shared, never copied. Edits of the
-pixels (the object brush, GrabCut, saliency) replace masks' tiles
-(``core.objects``) and keep the tiles they replaced, naming the masks by
-identity, so undo still finds them after a reorder. A cut-out is worked out in a
+pixels (the object brush, GrabCut, saliency) replace the tiles of one object's
+mask (``core.objects``), never another's: masks may overlap, the nearest
+visible object winning each pixel, so hiding, removing or moving an object
+gives its area back to those behind it. An edit keeps the tiles it replaced,
+naming the mask by identity, so undo still finds it after a reorder. A cut-out is worked out in a
 job against a snapshot of the masks (:func:`_cut`) and made on the GUI thread by
 one patch swap.
 """
@@ -102,10 +104,6 @@ class Objects(QObject):
         document.photoChanged.connect(self._on_photo)
 
     # -- queries ----------------------------------------------------------------------
-    @property
-    def masks(self) -> list[Layer]:
-        return [o.mask for o in self.document.objects]
-
     def _push(self, text: str, new, patch: Patch | None = None) -> None:
         """A list edit (``new`` objects), perhaps with a patch of their pixels."""
         old = self.document.objects
@@ -217,17 +215,15 @@ class Objects(QObject):
                 return None
             self.add()
         brush = self.brush
-        return ObjectStroke(
-            self.masks, self.current, max(brush.size / 2, 0.5), brush.hardness, erase
-        )
+        mask = self.document.objects[self.current].mask
+        return ObjectStroke(mask, max(brush.size / 2, 0.5), brush.hardness, erase)
 
     def push_stroke(self, stroke: ObjectStroke) -> bool:
         """Push a finished object stroke as one undo step; whether it changed anything."""
         patch = stroke.finish()
         if patch is None:
             return False
-        mask = stroke.masks[stroke.index]
-        name = next((o.name for o in self.document.objects if o.mask is mask), "object")
+        name = next((o.name for o in self.document.objects if o.mask is stroke.mask), "object")
         text = f"Erase from “{name}”" if stroke.erase else f"Paint “{name}”"
         self.undo.push(PatchEdit(text, patch, self.document.masks_edited))
         return True
@@ -383,18 +379,15 @@ class _Cut:
 def _cut(objects, frozen: list[Tiles], mask: np.ndarray, target) -> _Cut | None:
     """The cut-out of ``mask`` into the object holding ``target``, else a new one
     (None if it would be empty), from ``frozen``, the objects' masks as tiles:
-    reads them, writes none."""
+    reads them, writes none. Only that object's mask changes."""
     index = next((i for i, o in enumerate(objects) if o.mask is target), -1)
-    layers, empty = [o.mask for o in objects], None
-    if index < 0:
+    if index >= 0:
+        layer, tiles, new = objects[index].mask, frozen[index], None
+    else:
         if not mask.any():
             return None
-        empty = Layer(mask.shape, bool)
-        layers.append(empty)
-        frozen = [*frozen, empty.snapshot()]
-    change = mask_change(frozen, index if index >= 0 else len(layers) - 1, mask)
-    patch = None
-    if change is not None:
-        box, tiles = change
-        patch = Patch(box, [(layers[i], t) for i, t in tiles.items()])
-    return _Cut(index, patch, empty)
+        layer = new = Layer(mask.shape, bool)
+        tiles = layer.snapshot()
+    change = mask_change(tiles, mask)
+    patch = None if change is None else Patch(change[0], [(layer, change[1])])
+    return _Cut(index, patch, new)

@@ -16,7 +16,8 @@ tone T                      normal      shown    the textured tone map of Eq. 7
 The two visible layers composite to the drawing: multiplying C^gamma over T is
 ``P = C^gamma T``, Eq. 12, so a layered file opens looking exactly like the
 flattened drawing, which is also stored as the merged image, number for number
-the drawing's own PNG. Object layers carry the objects' names.
+the drawing's own PNG. Object layers carry the objects' names, and each holds its
+object's own mask, whole where a nearer object covers it (a cup under its spoon).
 
 Every image in every format is tagged sRGB (an sRGB ICC profile, grey images a
 grey one with the sRGB curve: :mod:`~pencilstudio.io.icc`), so 16-bit files open
@@ -203,7 +204,8 @@ class LayerStack:
 
 
 def object_masks(objects: Iterable) -> list[tuple[str, np.ndarray]]:
-    """(name, mask) of the visible objects, the ones that shaped rho, farthest first.
+    """(name, mask) of the visible objects, the ones that shaped rho, farthest first:
+    each its own mask (masks may overlap; rho took the nearest at each pixel).
 
     Parameters
     ----------

@@ -8,6 +8,12 @@ A project is a zip archive::
     masks/NNN.png        one 1-bit mask per object, in depth order (last nearest)
     thumbnail.png        a preview of at most 256 pixels
 
+Each mask is its object's own: masks may overlap, and where they do the nearest
+visible object wins the pixel (``core.objects.labels_from_masks``). Earlier
+versions of PencilStudio read such files the same way and draw them the same;
+files whose masks never overlap (all that earlier versions wrote) are as they
+were, so the format version stays 1.
+
 Saving is atomic. Opening trusts nothing in the file: names, sizes, types and
 shapes are checked before anything large is read, so a damaged, hostile or
 newer file is refused with a :class:`~pencilstudio.errors.PencilError` and the

@@ -8,7 +8,6 @@ from pencilstudio.core.objects import (
     SceneObject,
     contour_coherence,
     labels_from_masks,
-    paint_object,
     set_mask,
     tiled_labels,
 )
@@ -95,19 +94,6 @@ def test_labels_take_any_nonzero_uint8_mask_and_go_past_255_objects():
     assert not labels[:, 301:].any()
 
 
-def test_painting_takes_pixels_from_objects_behind():
-    masks = [np.zeros((4, 4), np.uint8) for _ in range(3)]
-    masks[0][:] = 1
-    masks[2][:2] = 1
-    region = np.zeros((4, 4), bool)
-    region[1:3, 1:3] = True
-    paint_object(masks, 1, region)
-    assert masks[1][region].all() and not masks[0][region].any()
-    assert masks[2][1, 1] == 1  # the nearer object keeps its pixels
-    paint_object(masks, 1, region, erase=True)
-    assert not masks[1].any()
-
-
 def test_a_scene_object_checks_its_fields():
     mask = np.zeros((4, 4), bool)
     assert SceneObject("cup", [1, 2, 3], True, mask).colour == (1, 2, 3)
@@ -125,39 +111,47 @@ def disc(shape, cx, cy, r):
     return (xx + 0.5 - cx) ** 2 + (yy + 0.5 - cy) ** 2 <= r * r
 
 
-def test_an_object_stroke_takes_pixels_from_behind_and_its_patch_undoes_and_redoes_it():
+def test_painting_the_front_object_over_the_back_one_leaves_the_back_ones_mask_as_it_was():
     shape = (600, 800)  # 5 x 7 tiles
     back, front = layers([np.ones(shape, bool), np.zeros(shape, bool)])
-    before = arrays([back, front])
-    stroke = ObjectStroke([back, front], 1, radius=20, hardness=1.0, erase=False)
+    stroke = ObjectStroke(front, radius=20, hardness=1.0, erase=False)
     assert stroke.to((50, 60)) == (40, 81, 30, 71)
     stroke.to((750, 560))
     patch = stroke.finish()
-    after = arrays([back, front])
-    assert after[1][60, 50] and after[1][560, 750] and not after[0][60, 50]
-    np.testing.assert_array_equal(after[0], ~after[1])  # taken from the object behind
+    painted = np.asarray(front)
+    assert painted[60, 50] and painted[560, 750] and not painted[300, 50]
+    assert np.asarray(back).all()  # the object behind keeps what it had
+    np.testing.assert_array_equal(labels_from_masks(arrays([back, front])), 1 + painted)
+    # hidden (or removed), the front object gives its area back: no hole
+    assert (labels_from_masks(arrays([back, front]), [True, False]) == 1).all()
     assert patch.box == stroke.box
     patch.swap()  # undo
-    np.testing.assert_array_equal(np.asarray(back), before[0])
-    np.testing.assert_array_equal(np.asarray(front), before[1])
-    assert len(front) == 0  # (empty again: its tiles gone)
+    assert len(front) == 0 and np.asarray(back).all()  # (empty again: its tiles gone)
     patch.swap()  # redo
-    np.testing.assert_array_equal(np.asarray(back), after[0])
-    np.testing.assert_array_equal(np.asarray(front), after[1])
-    # only tiles that changed are kept, of the masks the stroke could change
-    assert {id(layer) for layer, _ in patch.tiles} == {id(back), id(front)}
-    assert patch.nbytes < back.nbytes / 2  # the diagonal's tiles only
+    np.testing.assert_array_equal(np.asarray(front), painted)
+    # only the painted mask's changed tiles are kept
+    assert [layer for layer, _ in patch.tiles] == [front]
+    assert patch.nbytes == 0  # (they were empty: nothing to keep)
 
 
-def test_erasing_an_object_gives_pixels_to_the_background_only():
-    back, front = layers([np.zeros((64, 64), bool), disc((64, 64), 32, 32, 20)])
-    stroke = ObjectStroke([back, front], 1, radius=5, hardness=1.0, erase=True)
+def test_erasing_the_front_object_shows_the_one_behind_again():
+    shape = (64, 64)
+    back, front = layers([disc(shape, 32, 32, 30), disc(shape, 32, 32, 20)])
+    before = arrays([back, front])
+    stroke = ObjectStroke(front, radius=5, hardness=1.0, erase=True)
     stroke.to((32, 32))
     patch = stroke.finish()
-    assert not np.asarray(front)[30:34, 30:34].any() and len(back) == 0
-    assert {id(layer) for layer, _ in patch.tiles} == {id(front)}
-    assert ObjectStroke([back], 0, 5, 1.0, False).finish() is None  # never moved
-    outside = ObjectStroke([back], 0, 5, 1.0, False)
+    erased = before[1] & ~np.asarray(front)
+    assert erased[30:34, 30:34].all()
+    np.testing.assert_array_equal(np.asarray(back), before[0])  # never erased from
+    assert (labels_from_masks(arrays([back, front]))[erased] == 1).all()  # the cup, not a hole
+    assert [layer for layer, _ in patch.tiles] == [front]
+    patch.swap()
+    np.testing.assert_array_equal(np.asarray(front), before[1])
+    empty = Layer(shape, bool)
+    assert ObjectStroke(empty, 5, 1.0, True).to((32, 32)) is None  # nothing to erase
+    assert ObjectStroke(empty, 5, 1.0, False).finish() is None  # never moved
+    outside = ObjectStroke(empty, 5, 1.0, False)
     assert outside.to((-50, -50)) is None and outside.finish() is None
 
 
@@ -167,45 +161,35 @@ def test_set_mask_makes_an_object_exactly_the_cut_out_and_undoes():
     back, front = layers(before, tile=16)
     new = np.zeros(shape, bool)
     new[5:35, 10:30] = True
-    patch = set_mask([back, front], 1, new)
+    patch = set_mask(front, new)
     np.testing.assert_array_equal(np.asarray(front), new)
-    np.testing.assert_array_equal(np.asarray(back), before[0] & ~new)  # taken from behind
+    np.testing.assert_array_equal(np.asarray(back), before[0])  # the one behind kept whole
     patch.swap()
-    np.testing.assert_array_equal(np.asarray(back), before[0])
     np.testing.assert_array_equal(np.asarray(front), before[1])
     patch.swap()
     np.testing.assert_array_equal(np.asarray(front), new)
-    assert set_mask([back, front], 1, new.copy()) is None  # no change, no patch
+    assert set_mask(front, new.copy()) is None  # no change, no patch
 
 
 @pytest.mark.parametrize("seed", range(5))
-def test_set_mask_takes_from_the_objects_behind_and_copies_only_those_it_changes(seed):
+def test_set_mask_keeps_the_tiles_it_does_not_change(seed):
     rng = np.random.default_rng(seed)
     shape = (60, 80)
-    masks = []
-    for _ in range(4):
-        m = np.zeros(shape, bool)
-        y, x = rng.integers(0, 40), rng.integers(0, 60)
-        m[y : y + 20, x : x + 20] = True
-        masks.append(m)
-    masks.append(np.zeros(shape, bool))  # far from everything
-    masks[-1][:3, :3] = True
-    before = masks
-    masks = layers(masks, tile=16)
-    index = int(rng.integers(1, 5))
-    new = np.zeros(shape, bool)
-    y, x = rng.integers(0, 30), rng.integers(0, 40)
-    new[y : y + 30, x : x + 35] = True
-    new[:3, :3] = False
-    patch = set_mask(masks, index, new)
-    for i, (m, b) in enumerate(zip(masks, before, strict=True)):
-        expected = new if i == index else b & ~new if i < index else b
-        np.testing.assert_array_equal(np.asarray(m), expected)
-    changed = {id(m) for m, b in zip(masks, before, strict=True) if not np.array_equal(m, b)}
-    assert {id(layer) for layer, _ in patch.tiles} == changed | {id(masks[index])}
+    old = np.zeros(shape, bool)
+    y, x = rng.integers(0, 40), rng.integers(0, 60)
+    old[y : y + 20, x : x + 20] = True
+    old[:3, :3] = True  # far from the change
+    mask = Layer.from_array(old, tile=16)
+    kept = mask.get((0, 0))
+    new = old.copy()
+    y, x = rng.integers(16, 30), rng.integers(16, 40)
+    new[y : y + 30, x : x + 35] = ~new[y : y + 30, x : x + 35]
+    patch = set_mask(mask, new)
+    np.testing.assert_array_equal(np.asarray(mask), new)
+    assert mask.get((0, 0)) is kept  # (not copied: the same tile)
+    assert patch.box == (y, y + 30, x, x + 35) and (0, 0) not in patch.tiles[0][1]
     patch.swap()
-    for m, b in zip(masks, before, strict=True):
-        np.testing.assert_array_equal(np.asarray(m), b)
+    np.testing.assert_array_equal(np.asarray(mask), old)
 
 
 # -- an object stroke paints each segment's front, tile by tile, in slices -------------
@@ -231,9 +215,7 @@ def one_go_region(shape, points, radius, hardness, tile):
 
 
 def three_objects(rng, shape):
-    masks = [rng.random(shape) < p for p in (0.5, 0.3, 0.2)]
-    masks[0] &= ~masks[1]  # (overlaps too: the painted object takes them)
-    return masks
+    return [rng.random(shape) < p for p in (0.5, 0.3, 0.2)]  # (overlapping)
 
 
 @pytest.mark.parametrize(
@@ -258,7 +240,7 @@ def test_an_object_stroke_in_slices_paints_exactly_the_one_go_region(
     points = (0.5 * shape[1], 0.5 * shape[0]) + np.cumsum(rng.normal(0, spread / 3, (25, 2)), 0)
     points = points + drift
     assert (points[:, 0] > shape[1] + radius).any()
-    stroke = ObjectStroke(masks, 1, radius, hardness, erase)
+    stroke = ObjectStroke(masks[1], radius, hardness, erase)
     boxes, left = [], []
     for p in points:
         stroke.queue(p)
@@ -272,7 +254,7 @@ def test_an_object_stroke_in_slices_paints_exactly_the_one_go_region(
     region = one_go_region(shape, points, radius, hardness, tile=16)
     assert region.sum() > 50 and not region.all()
     expected = [m.copy() for m in before]
-    paint_object(expected, 1, region, erase=erase)
+    expected[1][region] = not erase  # (the other objects never change)
     for got, want in zip(masks, expected, strict=True):
         np.testing.assert_array_equal(np.asarray(got), want)
     # each change inside a box a slice returned
@@ -283,7 +265,7 @@ def test_an_object_stroke_in_slices_paints_exactly_the_one_go_region(
     assert not moved.any()
     # and painted at once, the same
     again = layers(before, tile=16)
-    at_once = ObjectStroke(again, 1, radius, hardness, erase)
+    at_once = ObjectStroke(again[1], radius, hardness, erase)
     for p in points:
         at_once.to(p)
     for got, want in zip(again, expected, strict=True):
@@ -309,7 +291,7 @@ def test_a_move_of_a_big_object_brush_computes_its_front_only(monkeypatch):
 
     monkeypatch.setattr(objects_module, "capsule_weights", counting)
     masks = [Layer((1200, 1600), bool)]
-    stroke = ObjectStroke(masks, 0, radius=400, hardness=0.5, erase=False)
+    stroke = ObjectStroke(masks[0], radius=400, hardness=0.5, erase=False)
     stroke.to((800, 600))
     assert sum(computed) > 0.9 * 801 * 801  # the first dab: all of it
     computed.clear()
@@ -349,7 +331,7 @@ def test_tiled_labels_follow_every_edit_and_work_out_only_the_tiles_it_changed(s
     assert labels.changed == set().union(*(m.keys() for m in masks))
     # a stroke on one object: the tiles it changed only
     before = frozen(masks)
-    stroke = ObjectStroke(masks, 2, radius=30, hardness=1.0, erase=False)
+    stroke = ObjectStroke(masks[2], radius=30, hardness=1.0, erase=False)
     stroke.to((60, 50))
     stroke.finish()
     after = frozen(masks)

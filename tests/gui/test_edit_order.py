@@ -195,7 +195,7 @@ def test_a_cut_out_arriving_during_an_object_stroke_waits_and_undo_never_lies(
     assert 0 < final.sum() < final.size
 
     alone = [Layer(mask.shape, bool)]
-    stroke = ObjectStroke(alone, 0, radius=15, hardness=1.0, erase=False)
+    stroke = ObjectStroke(alone[0], radius=15, hardness=1.0, erase=False)
     for p in list(points):  # (a copy: replaying queues points too)
         stroke.to(p)
     w.undo.undo()
@@ -451,7 +451,7 @@ def test_an_object_stroke_is_painted_in_slices_and_pushed_once_drained(
     texts = [w.undo.text(i) for i in range(w.undo.count())]
     assert texts == ["Add object “Object 1”", "Paint “Object 1”"]
     alone = [Layer(mask.shape, bool)]
-    stroke = ObjectStroke(alone, 0, radius=200, hardness=0.5, erase=False)
+    stroke = ObjectStroke(alone[0], radius=200, hardness=0.5, erase=False)
     for p in list(points):  # (a copy: replaying queues points too)
         stroke.to(p)
     assert px(alone[0]).sum() > 100000

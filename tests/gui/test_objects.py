@@ -20,19 +20,24 @@ def disc(cx, cy, r):
     return (xx + 0.5 - cx) ** 2 + (yy + 0.5 - cy) ** 2 <= r * r
 
 
-@pytest.fixture(scope="module")
-def discs_photo(tmp_path_factory):
-    """A bright disc partly behind a dark one, on mid grey: small enough that the
-    preview is the full-size render."""
-    rng = np.random.default_rng(1)
-    image = np.full((H, W, 3), 0.5, np.float32)
-    image[disc(*BRIGHT)] = (0.97, 0.9, 0.75)
-    image[disc(*DARK)] = (0.1, 0.12, 0.3)
-    image += rng.normal(0, 0.004, image.shape).astype(np.float32)
-    path = tmp_path_factory.mktemp("objects") / "discs.png"
+def shapes_photo(path, background, shapes, noise, seed):
+    """A photo of flat ``shapes`` ((mask, colour), later on top) on ``background``,
+    with noise: small enough that the preview is the full-size render."""
+    rng = np.random.default_rng(seed)
+    image = np.full((H, W, 3), background, np.float32)
+    for mask, colour in shapes:
+        image[mask] = colour
+    image += rng.normal(0, noise, image.shape).astype(np.float32)
     u8 = (np.clip(image, 0, 1) * 255 + 0.5).astype(np.uint8)
     cv2.imwrite(str(path), cv2.cvtColor(u8, cv2.COLOR_RGB2BGR))
     return path
+
+
+@pytest.fixture(scope="module")
+def discs_photo(tmp_path_factory):
+    """A bright disc partly behind a dark one, on mid grey."""
+    shapes = [(disc(*BRIGHT), (0.97, 0.9, 0.75)), (disc(*DARK), (0.1, 0.12, 0.3))]
+    return shapes_photo(tmp_path_factory.mktemp("objects") / "discs.png", 0.5, shapes, 0.004, 1)
 
 
 @pytest.fixture
@@ -200,7 +205,12 @@ def test_reordering_flips_the_side_of_the_shared_boundary(doc_window, qtbot, ui)
     bright_layer = w.document.objects[0].mask
     bright, dark = (px(o.mask) for o in w.document.objects)
     np.testing.assert_array_equal(dark, disc(*DARK))
-    assert not (bright & dark).any()  # painting took the overlap from the object behind
+    np.testing.assert_array_equal(bright, disc(*BRIGHT))  # painting over it took nothing
+    # the part of the bright disc the dark one hides, erased from the bright object
+    w.objects.set_current(0)
+    shown = dab(w, qtbot, ui, DARK[:2], DARK[2], tool="object_erase")
+    bright = px(bright_layer)
+    np.testing.assert_array_equal(bright, disc(*BRIGHT) & ~disc(*DARK))
     # a point on the shared boundary: the dark disc's left rim, inside the bright one
     y, x = int(DARK[1]), int(DARK[0] - DARK[2])
     assert bright[y, x - 1] and dark[y, x]
@@ -382,7 +392,7 @@ def tiles_of_box(box):
 
 def test_a_cut_out_into_a_new_object_relabels_its_tiles_only_and_exactly(qapp):
     """The labels after a cut-out (and its undo and redo) are those of a whole
-    rebuild, with objects behind it that lose pixels and a hidden one; only the
+    rebuild, with objects behind it that it overlaps and a hidden one; only the
     tiles the cut-out changed are worked out again."""
     from PySide6.QtGui import QUndoStack
 
@@ -394,7 +404,7 @@ def test_a_cut_out_into_a_new_object_relabels_its_tiles_only_and_exactly(qapp):
     made = Labels(doc)
     made.check()
     new = (*doc.objects, SceneObject("cut", (9, 9, 9), True, Layer((H, W), bool)))
-    patch = set_mask([o.mask for o in new], 3, disc(150, 110, 45))
+    patch = set_mask(new[3].mask, disc(150, 110, 45))
     old = doc.objects
     doc.set_objects(new, patch.box)
     assert made.check().changed <= tiles_of_box(patch.box)
@@ -410,7 +420,8 @@ def test_a_cut_out_into_a_new_object_relabels_its_tiles_only_and_exactly(qapp):
 def test_a_cut_out_worked_out_ahead_is_set_mask(seed):
     """What a job works out for a cut-out (gui.objects._cut), from snapshots of
     the masks, once made is what set_mask does on the GUI thread, and its patch
-    undoes it (objects behind losing pixels, a hidden one, a new object)."""
+    undoes it (objects it overlaps, a hidden one, a new object), and changes no
+    other object's mask."""
     from pencilstudio.core.objects import SceneObject, set_mask
     from pencilstudio.core.tiles import Layer
     from pencilstudio.gui.objects import _cut
@@ -429,7 +440,7 @@ def test_a_cut_out_worked_out_ahead_is_set_mask(seed):
     target = objects[into].mask if into >= 0 else None
     masks = [Layer.from_array(px(o.mask)) for o in objects]
     masks += [] if into >= 0 else [Layer((H, W), bool)]
-    expected = set_mask(masks, into if into >= 0 else len(masks) - 1, new)
+    expected = set_mask(masks[into], new)
 
     before = [px(o.mask) for o in objects]
     cut = _cut(objects, [o.mask.snapshot() for o in objects], new, target)
@@ -565,3 +576,197 @@ def test_the_first_empty_object_gets_labels_of_zeros(doc_window):
     w.objects.add()
     made = labels(w.document)
     assert made.dtype == np.uint8 and made.shape == (H, W) and not made.any()
+
+
+# -- objects are layers: one cut from inside another leaves it whole ----------------------
+
+CUP, SPOON = (165.0, 125.0, 100.0, 80.0), (150.0, 120.0, 50.0, 11.0)  # centre x, y, semi-axes
+CUP_RECT, SPOON_RECT = ((55, 35), (275, 210)), ((92, 100), (208, 140))  # corners to drag
+
+
+def ellipse(cx, cy, ax, ay):
+    yy, xx = np.mgrid[:H, :W]
+    return ((xx + 0.5 - cx) / ax) ** 2 + ((yy + 0.5 - cy) / ay) ** 2 <= 1
+
+
+@pytest.fixture(scope="module")
+def cup_photo(tmp_path_factory):
+    """A white cup on blue with a wooden spoon lying in it: the spoon is cut out from
+    inside the cup."""
+    shapes = [(ellipse(*CUP), (0.93, 0.9, 0.84)), (ellipse(*SPOON), (0.55, 0.38, 0.22))]
+    path = tmp_path_factory.mktemp("objects") / "cup.png"
+    return shapes_photo(path, (0.2, 0.3, 0.45), shapes, 0.02, 5)
+
+
+def test_an_object_cut_from_inside_another_leaves_it_whole_so_hiding_removing_or_sending_it_back_gives_the_area_back(  # noqa: E501
+    qapp, qtbot
+):
+    """The document and its undo steps, without a window: the spoon's cut-out
+    leaves the cup's mask as it was; hiding, removing or moving the spoon behind
+    the cup gives its area back to the cup (never to the background), and each
+    step undoes and redoes exactly."""
+    from PySide6.QtGui import QUndoStack
+
+    from pencilstudio.core.objects import labels_from_masks
+    from pencilstudio.gui.commands import EditQueue
+    from pencilstudio.gui.document import Document
+    from pencilstudio.gui.jobs import Jobs
+    from pencilstudio.gui.objects import Objects
+    from pencilstudio.gui.painting import BrushSettings
+
+    doc = Document()
+    doc.set_photo(np.zeros((H, W, 3), np.float32))
+    undo, jobs = QUndoStack(), Jobs()
+    objects = Objects(doc, undo, BrushSettings(), jobs, EditQueue())
+    made = Labels(doc)
+    cup, spoon = ellipse(*CUP), ellipse(*SPOON)
+    try:
+        with qtbot.waitSignal(objects.cutDone, timeout=20000):
+            objects._land(cup, None)  # (as GrabCut's mask comes: into a new object)
+        objects.add("Spoon")
+        with qtbot.waitSignal(objects.cutDone, timeout=20000):
+            objects._land(spoon, doc.objects[1].mask)
+    finally:
+        jobs.shutdown()
+    assert [undo.text(i) for i in range(undo.count())] == [
+        "Cut out “Object 1”",
+        "Add object “Spoon”",
+        "Cut out “Spoon”",
+    ]
+    cup_layer, spoon_layer = (o.mask for o in doc.objects)
+    np.testing.assert_array_equal(px(cup_layer), cup)  # whole under the spoon
+    np.testing.assert_array_equal(px(spoon_layer), spoon)
+    both = labels_from_masks([cup, spoon])
+    alone = cup.astype(np.uint8)
+    assert (both[spoon] == 2).all()
+
+    def shows(want):
+        np.testing.assert_array_equal(labels(doc), want)
+        np.testing.assert_array_equal(made.check().tiles.array(), want)  # (as a render's)
+        np.testing.assert_array_equal(px(cup_layer), cup)
+
+    shows(both)
+    objects.set_visible(1, False)
+    shows(alone)  # the spoon's area is the cup's again, not a hole
+    undo.undo()
+    shows(both)
+    undo.redo()
+    shows(alone)
+    undo.undo()
+
+    objects.remove(1)
+    assert names_of(doc) == ["Object 1"]
+    shows(alone)
+    undo.undo()
+    assert doc.objects[1].mask is spoon_layer
+    shows(both)
+    undo.redo()
+    shows(alone)
+    undo.undo()
+
+    objects.move(1, 0)  # the spoon behind the cup: hidden by it
+    assert doc.objects[0].mask is spoon_layer
+    shows(2 * alone)
+    undo.undo()
+    shows(both)
+
+    assert undo.index() == 3 and undo.text(3) == "Reorder objects"
+    for _ in range(3):  # all the way back, and forward again: the same masks
+        undo.undo()
+    assert doc.objects == () and labels(doc) is None
+    for _ in range(3):
+        undo.redo()
+    assert [o.mask for o in doc.objects] == [cup_layer, spoon_layer]
+    shows(both)
+    np.testing.assert_array_equal(px(spoon_layer), spoon)
+
+
+def names_of(document):
+    return [o.name for o in document.objects]
+
+
+def test_in_the_window_hiding_deleting_or_lowering_a_spoon_cut_from_the_cup_gives_the_cup_its_area_back(  # noqa: E501
+    window, qtbot, ui, cup_photo, tmp_path
+):
+    """As a user does it: a rectangle round the cup, Add, a rectangle round the spoon
+    inside it; then hide the spoon (its row's tick), delete it, send it farther.
+    Each time the drawing is the one of the cup alone, and undo brings back the
+    drawing with the spoon, bit for bit. A layered file holds the cup whole."""
+    from psd_tools import PSDImage
+    from PySide6.QtWidgets import QToolButton
+
+    w, panel = window, window.objects_panel
+    ui.wait_frames(qtbot, w, lambda: w.open_photo(cup_photo))
+    assert w.renderer.preview_is_full
+    cup, spoon = ellipse(*CUP), ellipse(*SPOON)
+    w.set_tool("select")
+
+    def cut_out(corners):
+        (x0, y0), (x1, y1) = corners
+        points = [QPointF(x0, y0), QPointF((x0 + x1) / 2, (y0 + y1) / 2), QPointF(x1, y1)]
+        points = [w.canvas.to_widget(p) for p in points]
+
+        def drag():
+            with qtbot.waitSignal(w.objects.cutDone, timeout=30000):
+                ui.drag(w.canvas, points)
+
+        return ui.wait_frames(qtbot, w, drag)["preview"]
+
+    alone = cut_out(CUP_RECT)
+    cup_mask = px(w.document.objects[0].mask)
+    assert (cup_mask & cup).sum() / (cup_mask | cup).sum() > 0.95
+    assert cup_mask[spoon].all()  # GrabCut took the spoon as part of the cup
+    panel.add_button.click()
+    both = cut_out(SPOON_RECT)
+    assert rows(w) == ["Object 2", "Object 1"]
+    spoon_mask = px(w.document.objects[1].mask)
+    assert (spoon_mask & spoon).sum() / (spoon_mask | spoon).sum() > 0.9
+    np.testing.assert_array_equal(px(w.document.objects[0].mask), cup_mask)  # left whole
+    assert (labels(w.document)[spoon_mask] == 2).all()
+    psd = tmp_path / "cup.psd"
+    with qtbot.waitSignal(w.files.exported, timeout=20000):
+        w.files.export_layers(psd)
+    layers = {layer.name: layer for layer in PSDImage.open(psd)}
+    for name, mask in (("Object 1", cup_mask), ("Object 2", spoon_mask)):
+        assert layers[name].bbox == (0, 0, W, H)
+        np.testing.assert_array_equal(layers[name].numpy()[..., 0] > 0.5, mask)  # each whole
+
+    def step(action, frame, spoon_shown: bool):
+        """Do ``action``: the drawing shown is ``frame``'s; the cup's mask is as it
+        was cut; the spoon's area is the spoon's (nearer) or the cup's, never the
+        background's."""
+        shown = ui.wait_frames(qtbot, w, action)["preview"]
+        np.testing.assert_array_equal(shown.image, frame.image)
+        np.testing.assert_array_equal(shown.layers["rho"], frame.layers["rho"])
+        assert any(np.array_equal(px(o.mask), cup_mask) for o in w.document.objects)
+        got = labels(w.document)
+        cup_rank = got[cup_mask & ~spoon_mask]
+        assert cup_rank.min() == cup_rank.max() > 0 and not got[~cup_mask].any()
+        under = got[spoon_mask]
+        if spoon_shown:
+            assert (under > cup_rank.max()).all()
+        else:
+            assert (under == cup_rank.max()).all()  # the cup's, not a hole
+
+    undo, redo = w.undo_action.trigger, w.redo_action.trigger  # (as the Edit menu does)
+    spoon_row = panel.list.item(0)
+    ui.screenshot(w, "objects_cup_and_spoon")
+    step(lambda: spoon_row.setCheckState(Qt.CheckState.Unchecked), alone, False)
+    ui.screenshot(w, "objects_spoon_hidden")
+    step(undo, both, True)
+    step(redo, alone, False)
+    step(undo, both, True)
+
+    w.objects.set_current(1)
+    step(panel.delete_action.trigger, alone, False)
+    assert names(w) == ["Object 1"]
+    step(undo, both, True)
+    step(redo, alone, False)
+    step(undo, both, True)
+
+    w.objects.set_current(1)
+    lower = panel.findChild(QToolButton, "lowerObject")
+    step(lambda: qtbot.mouseClick(lower, Qt.MouseButton.LeftButton), alone, False)
+    assert rows(w) == ["Object 1", "Object 2"]
+    step(undo, both, True)
+    assert rows(w) == ["Object 2", "Object 1"]

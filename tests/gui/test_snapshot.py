@@ -32,7 +32,7 @@ def stroke(doc, points, radius=20):
 
 
 def object_stroke(doc, points, radius=15):
-    s = ObjectStroke([o.mask for o in doc.objects], 0, radius, 1.0, False)
+    s = ObjectStroke(doc.objects[0].mask, radius, 1.0, False)
     for p in points:
         doc.masks_edited(s.to(p))
     return s.finish()

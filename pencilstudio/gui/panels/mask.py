@@ -43,12 +43,12 @@ OBJECT_TOOLS = {
     "object": (
         "Paint object",
         "O",
-        "Paint the selected object (it takes pixels from objects behind)",
+        "Paint the selected object (those behind it keep their own masks)",
     ),
     "object_erase": (
         "Erase object",
         "Shift+O",
-        "Erase from the selected object (back to background)",
+        "Erase from the selected object (what lies behind it shows again)",
     ),
     "select": (
         "Select object",

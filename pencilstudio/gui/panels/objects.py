@@ -55,8 +55,10 @@ class ObjectsPanel(QWidget):
 
         title = QLabel("<b>Objects</b> · top row nearest")
         title.setToolTip(
-            "Each object is a mask; the order is depth. Where two objects meet,\n"
-            "the outline goes on the nearer one and takes its colour."
+            "Each object is a mask; the order is depth, as in a layer stack: a nearer\n"
+            "object covers the farther ones, which keep their own masks (hide, delete\n"
+            "or lower it and they show again). Where two objects meet, the outline\n"
+            "goes on the nearer one and takes its colour."
         )
         self.list = QListWidget()
         self.list.setObjectName("objectList")
