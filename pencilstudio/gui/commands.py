@@ -9,7 +9,9 @@ changed, never a whole document.
   :class:`~pencilstudio.core.brush.Patch`: the tiles it replaced, swapped back
   and forth by undo and redo (no pixel copied).
 * :class:`ObjectsEdit`: the object list went from one tuple of records to
-  another (the masks are shared, never copied), perhaps with a patch.
+  another (the masks are shared, never copied), perhaps with a patch. An object
+  the object brush added takes in the brush's first stroke (``mergeWith``):
+  one step, named after the stroke.
 * :class:`EditQueue`: edits that write layers in place wait for an open stroke.
 
 The steps that keep tiles say how many bytes (``nbytes``), for the undo memory
@@ -31,6 +33,7 @@ from pencilstudio.gui.document import Document
 #: Edits of one control this close together (seconds) make one undo step.
 MERGE_SECONDS = 1.0
 _SET_PARAMS_ID = 1
+_FIRST_STROKE_ID = 2
 
 
 class SetParams(QUndoCommand):
@@ -79,13 +82,27 @@ def seal(stack: QUndoStack) -> None:
 
 class PatchEdit(QUndoCommand):
     """An edit of layers already made; undo and redo swap the patch's tiles back
-    in and announce its box (``Document.paint_edited`` or ``Document.masks_edited``)."""
+    in and announce its box (``Document.paint_edited`` or ``Document.masks_edited``).
 
-    def __init__(self, text: str, patch: Patch, edited: Callable[[Box], None]) -> None:
+    ``joins``: the :class:`ObjectsEdit` that added the object this stroke paints
+    first; pushed right after it, the two merge into one step.
+    """
+
+    def __init__(
+        self,
+        text: str,
+        patch: Patch,
+        edited: Callable[[Box], None],
+        joins: ObjectsEdit | None = None,
+    ) -> None:
         super().__init__(text)
         self.patch = patch
         self.edited = edited
+        self.joins = joins
         self._applied = True
+
+    def id(self) -> int:
+        return -1 if self.joins is None else _FIRST_STROKE_ID
 
     def redo(self) -> None:
         if self._applied:  # the first redo: the edit is already on the layer
@@ -106,15 +123,36 @@ class PatchEdit(QUndoCommand):
 
 class ObjectsEdit(QUndoCommand):
     """An object list edit already made: the list went from ``old`` to ``new``
-    (records sharing their masks), and ``patch`` (if any) changed mask tiles."""
+    (records sharing their masks), and ``patch`` (if any) changed mask tiles.
+
+    An object added for a brush stroke (``waits_for_stroke``) takes in that
+    stroke's :class:`PatchEdit` when it is pushed next: undo then takes the
+    object and its pixels away in one step.
+    """
 
     def __init__(self, document: Document, text: str, old, new, patch: Patch | None = None):
         super().__init__(text)
         self.document = document
         self.old, self.new = tuple(old), tuple(new)
         self.patch = patch
+        self.waits_for_stroke = False
         self._applied = True
         self._done = True
+
+    def id(self) -> int:
+        return _FIRST_STROKE_ID if self.waits_for_stroke else -1
+
+    def mergeWith(self, other: QUndoCommand) -> bool:
+        if not (
+            self.waits_for_stroke
+            and self.patch is None
+            and isinstance(other, PatchEdit)
+            and other.joins is self
+        ):
+            return False
+        self.patch, self.waits_for_stroke = other.patch, False
+        self.setText(other.text())
+        return True
 
     def redo(self) -> None:
         self._done = True

@@ -100,15 +100,18 @@ class Objects(QObject):
         self.rect: tuple[int, int, int, int] | None = None  # and its rectangle
         self._pending = 0  # cut-outs under way
         self._cuts: list = []  # GrabCut's masks come, in order: the first is being landed
+        self._added: dict[ObjectStroke, ObjectsEdit] = {}  # strokes that added their object
         document.objectsChanged.connect(self._on_objects)
         document.photoChanged.connect(self._on_photo)
 
     # -- queries ----------------------------------------------------------------------
-    def _push(self, text: str, new, patch: Patch | None = None) -> None:
+    def _push(self, text: str, new, patch: Patch | None = None) -> ObjectsEdit:
         """A list edit (``new`` objects), perhaps with a patch of their pixels."""
         old = self.document.objects
         self.document.set_objects(new, None if patch is None else patch.box)
-        self.undo.push(ObjectsEdit(self.document, text, old, new, patch))
+        edit = ObjectsEdit(self.document, text, old, new, patch)
+        self.undo.push(edit)
+        return edit
 
     def _push_pixels(self, text: str, patch: Patch) -> None:
         self.document.masks_edited(patch.box)
@@ -127,6 +130,7 @@ class Objects(QObject):
 
     def _on_photo(self) -> None:
         self._cuts.clear()  # (their jobs' results are dropped)
+        self._added.clear()
         self.clear_marks()
         self.current = len(self.document.objects) - 1
         self.currentChanged.emit(self.current)
@@ -145,13 +149,14 @@ class Objects(QObject):
             mask = Layer(self.document.shape, bool)
         return SceneObject(name, colour, True, mask)
 
-    def add(self, name: str | None = None) -> None:
-        """A new empty object, nearest the viewer, selected for the brush."""
+    def add(self, name: str | None = None) -> ObjectsEdit | None:
+        """A new empty object, nearest the viewer, selected for the brush; its step."""
         if self.document.image is None:
-            return
+            return None
         obj = self._new_object(name)
-        self._push(f"Add object “{obj.name}”", (*self.document.objects, obj))
+        edit = self._push(f"Add object “{obj.name}”", (*self.document.objects, obj))
         self.set_current(len(self.document.objects) - 1)
+        return edit
 
     def remove(self, index: int | None = None) -> None:
         index = self.current if index is None else index
@@ -205,27 +210,49 @@ class Objects(QObject):
     # -- the object brush (the Painter drives its strokes) ----------------------------------
     def start_stroke(self, erase: bool) -> ObjectStroke | None:
         """A stroke of the object brush on the selected object (a new one if none is
-        selected and it paints); None when there is nothing to erase from. The
+        selected and it paints: the object and its first stroke are one undo step,
+        :meth:`push_stroke`); None when there is nothing to erase from. The
         :class:`~pencilstudio.gui.painting.Painter` queues its points, paints it in
         slices and hands it to :meth:`push_stroke` once drained."""
         if self.document.image is None:
             return None
+        added = None
         if self.current < 0:
             if erase:
                 return None
-            self.add()
+            added = self.add()
         brush = self.brush
         mask = self.document.objects[self.current].mask
-        return ObjectStroke(mask, max(brush.size / 2, 0.5), brush.hardness, erase)
+        stroke = ObjectStroke(mask, max(brush.size / 2, 0.5), brush.hardness, erase)
+        if added is not None:
+            added.waits_for_stroke = True
+            self._added[stroke] = added
+        return stroke
 
     def push_stroke(self, stroke: ObjectStroke) -> bool:
-        """Push a finished object stroke as one undo step; whether it changed anything."""
+        """Push a finished object stroke as one undo step; whether it changed anything.
+
+        A stroke that added its object joins that step (named after the stroke),
+        unless another step came between them; one that changed nothing takes its
+        object away again, leaving no step."""
+        added = self._added.pop(stroke, None)
         patch = stroke.finish()
+        undo = self.undo
+        if added is not None:
+            on_top = undo.index() == undo.count() and undo.command(undo.index() - 1) is added
+            added.waits_for_stroke = on_top and patch is not None
+            if on_top and patch is None:
+                self.document.set_objects(added.old)
+                added.setObsolete(True)  # (undo deletes it without undoing it again)
+                undo.undo()
         if patch is None:
             return False
         name = next((o.name for o in self.document.objects if o.mask is stroke.mask), "object")
         text = f"Erase from “{name}”" if stroke.erase else f"Paint “{name}”"
-        self.undo.push(PatchEdit(text, patch, self.document.masks_edited))
+        joins = added if added is not None and added.waits_for_stroke else None
+        undo.push(PatchEdit(text, patch, self.document.masks_edited, joins=joins))
+        if joins is not None:
+            joins.waits_for_stroke = False  # (merged, or kept apart by a clean state)
         return True
 
     # -- quick selection ---------------------------------------------------------------------

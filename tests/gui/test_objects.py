@@ -182,13 +182,14 @@ def test_painting_an_object_changes_rho_and_the_drawing_along_its_boundary(doc_w
     assert changed.size
     distance = np.hypot(changed[:, 1] + 0.5 - BRIGHT[0], changed[:, 0] + 0.5 - BRIGHT[1])
     assert np.abs(distance - BRIGHT[2]).max() < 2 * w.document.params.neighborhood + 2
-    assert w.undo.count() == 2  # the new object, then the stroke
-    assert w.undo.text(1) == "Paint “Object 1”"
+    # the object the brush added and its first stroke: one step, named after the stroke
+    assert w.undo.count() == 1 and w.undo.text(0) == "Paint “Object 1”"
+    assert w.undo_action.text() == "&Undo Paint “Object 1”"
 
-    ui.wait_frames(qtbot, w, w.undo.undo)
-    assert not px(w.document.objects[0].mask).any()
-    assert labels(w.document) is not None and not labels(w.document).any()
+    ui.wait_frames(qtbot, w, w.undo_action.trigger)  # one Ctrl+Z: no empty object left
+    assert w.document.objects == () and labels(w.document) is None and rows(w) == []
     ui.wait_frames(qtbot, w, w.undo.redo)
+    assert names(w) == ["Object 1"] and rows(w) == ["Object 1"]
     np.testing.assert_array_equal(px(w.document.objects[0].mask), disc(*BRIGHT))
 
     dab(w, qtbot, ui, BRIGHT[:2], 20, tool="object_erase")
@@ -770,3 +771,78 @@ def test_in_the_window_hiding_deleting_or_lowering_a_spoon_cut_from_the_cup_give
     assert rows(w) == ["Object 1", "Object 2"]
     step(undo, both, True)
     assert rows(w) == ["Object 2", "Object 1"]
+
+
+def objects_of_a_document(qapp):
+    """An Objects controller on a document of an empty photo, with its undo stack."""
+    from PySide6.QtGui import QUndoStack
+
+    from pencilstudio.gui.commands import EditQueue
+    from pencilstudio.gui.document import Document
+    from pencilstudio.gui.objects import Objects
+    from pencilstudio.gui.painting import BrushSettings
+
+    doc = Document()
+    doc.set_photo(np.zeros((H, W, 3), np.float32))
+    brush = BrushSettings()
+    brush.update(size=40, hardness=1.0)
+    undo = QUndoStack()
+    return Objects(doc, undo, brush, jobs=None, edits=EditQueue()), undo
+
+
+def test_the_object_brush_with_no_object_adds_it_and_its_first_stroke_as_one_step(qapp):
+    from pencilstudio.gui.history import History
+
+    objects, undo = objects_of_a_document(qapp)
+    doc = objects.document
+    history = History(undo, 1 << 30)
+    stroke = objects.start_stroke(erase=False)
+    assert names_of(doc) == ["Object 1"] and objects.current == 0  # (painted into, live)
+    stroke.to((100, 120))
+    stroke.to((200, 120))
+    assert objects.push_stroke(stroke)
+    assert [undo.text(i) for i in range(undo.count())] == ["Paint “Object 1”"]
+    painted = px(doc.objects[0].mask)
+    assert painted[120, 100] and painted[120, 200]
+    assert history.held == 0  # (the tiles it replaced were empty)
+    kept = doc.objects[0].mask.nbytes
+    undo.undo()  # one step: the object and its pixels
+    assert doc.objects == () and objects.current == -1 and labels(doc) is None
+    assert history.held == kept > 0  # the undone step keeps the painted tiles
+    undo.redo()
+    assert names_of(doc) == ["Object 1"]
+    np.testing.assert_array_equal(px(doc.objects[0].mask), painted)
+    np.testing.assert_array_equal(labels(doc), painted.astype(np.uint8))
+    # a second stroke is a step of its own
+    second = objects.start_stroke(erase=False)
+    second.to((40, 40))
+    objects.push_stroke(second)
+    assert undo.count() == 2 and undo.text(1) == "Paint “Object 1”"
+
+
+def test_an_object_brush_stroke_that_paints_nothing_leaves_no_object_and_no_step(qapp):
+    objects, undo = objects_of_a_document(qapp)
+    stroke = objects.start_stroke(erase=False)
+    stroke.to((-100, -100))  # off the photo
+    assert not objects.push_stroke(stroke)
+    assert objects.document.objects == () and undo.count() == 0 and objects.current == -1
+    assert objects.start_stroke(erase=True) is None  # nothing to erase from
+
+
+def test_a_step_between_the_object_the_brush_added_and_its_stroke_keeps_them_apart(qapp):
+    objects, undo = objects_of_a_document(qapp)
+    doc = objects.document
+    stroke = objects.start_stroke(erase=False)
+    stroke.to((100, 120))
+    objects.rename(0, "Cup")  # while the stroke drains
+    assert objects.push_stroke(stroke)
+    texts = [undo.text(i) for i in range(undo.count())]
+    assert texts == ["Add object “Object 1”", "Rename “Object 1” to “Cup”", "Paint “Cup”"]
+    undo.undo()
+    assert names_of(doc) == ["Cup"] and not px(doc.objects[0].mask).any()
+    undo.undo()
+    undo.undo()
+    assert doc.objects == ()
+    for _ in range(3):
+        undo.redo()
+    assert names_of(doc) == ["Cup"] and px(doc.objects[0].mask)[120, 100]
