@@ -3,7 +3,7 @@
     python bench/export.py [--megapixels 12] [--repeat 3] [--depths 8 16]
 
 Renders one real photograph (scikit-image's coffee, scaled, with film grain)
-once, then times each layered format, and a project save and load, printing
+into the layers of each bit depth, then times each layered format, and a project save and load, printing
 medians and file sizes. The peer is a flat PNG of the drawing alone written by
 cv2.imwrite in the same process, so the ratios hold on a noisy machine.
 """
@@ -84,19 +84,24 @@ def main() -> None:
     paint[: h // 3, : w // 3] = (0.0, 1.0)  # a painted corner
 
     params = Params()
-    t = time.perf_counter()
     sources = engine.sources_from(image, params.texture, objects=objects, paint=paint)
-    stack = engine.layer_stack(sources, params, objects=objects)
-    render_s = time.perf_counter() - t
+    t = time.perf_counter()
+    stacks = {
+        depth: engine.layer_stack(
+            sources, params, objects=objects, bit_depth=depth, plain_outline=True
+        )
+        for depth in args.depths
+    }
+    render_s = (time.perf_counter() - t) / len(stacks)
     print(f"{w} x {h} ({w * h / 1e6:.1f} MP), render {render_s:.1f} s, {args.repeat} runs each\n")
 
     folder = Path(tempfile.mkdtemp(prefix="pencil-bench-"))
     try:
         peer_path = folder / "flat.png"
-        drawing_bgr = cv2.cvtColor((stack.drawing * 255 + 0.5).astype(np.uint8), cv2.COLOR_RGB2BGR)
+        drawing_bgr = engine.layer_stack(sources, params).drawing  # 8-bit, as OpenCV takes it
         peer = median_time(args.repeat, cv2.imwrite, str(peer_path), drawing_bgr)
         rows = [("flat PNG, drawing only (cv2.imwrite)", 8, peer, size_of(peer_path))]
-        for depth in args.depths:
+        for depth, stack in stacks.items():
             for label, name in [
                 ("OpenRaster .ora", "d.ora"),
                 ("Photoshop .psd", "d.psd"),
@@ -105,12 +110,13 @@ def main() -> None:
             ]:
                 target = folder / f"{depth}-{name}"
                 spelled = f"{target}/" if name.endswith("/") else target
-                seconds = median_time(args.repeat, write_layers, spelled, stack, bit_depth=depth)
+                seconds = median_time(args.repeat, write_layers, spelled, stack)
                 rows.append((label, depth, seconds, size_of(target)))
 
         project = Project(jpeg, "coffee.jpg", params, paint, objects)
         path = folder / "coffee.pencil"
-        save_s = median_time(args.repeat, save_project, path, project, drawing=stack.drawing)
+        drawing = engine.render(sources, params, ("drawing",))["drawing"]
+        save_s = median_time(args.repeat, save_project, path, project, drawing=drawing)
         rows.append(("project save (.pencil)", None, save_s, size_of(path)))
         load_s = median_time(args.repeat, load_project, path)
         rows.append(("project load (.pencil)", None, load_s, size_of(path)))

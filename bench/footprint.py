@@ -2,10 +2,12 @@
 editor opening a photo, each in a fresh process.
 
     python bench/footprint.py [--sizes 1 12 48 100] [--editor 12 39.9]
+    python bench/footprint.py --layers ora psd tif folder [--bit-depth 16] [--editor]
 
 The photos are scikit-image's coffee scaled to each size, with film grain, as JPEG
 (bench/engine.py's). ``render`` is the command line with the default parameters, to
-a PNG; the editor is the real window (1280 x 820, offscreen) from its start until the
+a PNG (with ``--layers``, also each layered format: ``--layers d.psd`` and so
+on, a folder of PNGs for ``folder``); the editor is the real window (1280 x 820, offscreen) from its start until the
 full-size drawing of the photo is on its canvas, and, for scale, the same window
 with no photo. Each figure is the process's peak resident set (ru_maxrss, VmHWM) in
 MB; "per MP" is the peak over the photo's megapixels once the size of the process
@@ -35,6 +37,8 @@ sys.path.insert(0, str(HERE))
 
 from engine import photo, timed  # noqa: E402
 
+#: --layers: the layered file each format writes (a folder of PNGs: a path ending in /)
+LAYERED = {"ora": "d.ora", "psd": "d.psd", "tif": "d.tif", "folder": "layers/"}
 #: the same Python with what a render imports, for the baseline
 IMPORTS = "import numpy, cv2, pencilstudio.engine, pencilstudio.io.images"
 
@@ -89,6 +93,14 @@ def main() -> int:
     parser.add_argument(
         "--editor", type=float, nargs="*", default=[12, 39.9], help="MP; none: skip"
     )
+    parser.add_argument(
+        "--layers",
+        nargs="+",
+        choices=LAYERED,
+        default=[],
+        help="also render with --layers to each of these formats",
+    )
+    parser.add_argument("--bit-depth", type=int, choices=(8, 16), default=8)
     parser.add_argument("--editor-child", help=argparse.SUPPRESS)  # PHOTO, or "-" for none
     args = parser.parse_args()
     if args.editor_child is not None:
@@ -113,20 +125,29 @@ def measure(args: argparse.Namespace, folder: Path) -> int:
 
     _, base = peak([sys.executable, "-c", IMPORTS])
     rows = [("Python with numpy, OpenCV and the engine imported", "", "", f"{base:.0f}", "")]
+    depth = [] if args.bit_depth == 8 else ["--bit-depth", str(args.bit_depth)]
     for mp in args.sizes:
         h, w = shapes[mp]
-        cmd = [sys.executable, "-m", "pencilstudio", "render", str(photos[mp])]
-        seconds, mb = peak([*cmd, "-o", str(folder / "drawing.png"), "-q"])
-        per = (mb - base) / mp
-        rows.append(
-            (
-                f"`pencilstudio render`, {mp:g} MP",
-                f"{w} x {h}",
-                f"{seconds:.1f}",
-                f"{mb:.0f}",
-                f"{per:.0f}",
+        cmd = [sys.executable, "-m", "pencilstudio", "render", str(photos[mp]), *depth]
+        cmd += ["-o", str(folder / "drawing.png"), "-q", "--overwrite"]
+        for kind in [None, *args.layers]:
+            what = "" if kind is None else f" --layers {LAYERED[kind]}"
+            extra = [] if kind is None else ["--layers", f"{folder}/{LAYERED[kind]}"]
+            seconds, mb = peak([*cmd, *extra])
+            if kind is not None:  # (a 100 MP drawing's layers are a few GB)
+                written = folder / LAYERED[kind]
+                shutil.rmtree(written) if written.is_dir() else written.unlink()
+            rows.append(
+                (
+                    f"`pencilstudio render`{what}, {mp:g} MP",
+                    f"{w} x {h}",
+                    f"{seconds:.1f}",
+                    f"{mb:.0f}",
+                    f"{(mb - base) / mp:.0f}",
+                )
             )
-        )
+    if args.bit_depth != 8:
+        print(f"{args.bit_depth} bits per channel\n")
     if args.editor:
         script = [sys.executable, str(Path(__file__).resolve()), "--editor-child"]
 

@@ -835,31 +835,38 @@ def _bug_report(src: Path, facts: dict, error: Exception) -> str:
 def _render(job: Job, progress, facts: dict) -> None:
     from pencilstudio import engine
     from pencilstudio.errors import PencilError
-    from pencilstudio.io.images import save_image
 
     sources, params, objects = _inputs(job, facts)
     report = None if progress is None else lambda *stage: progress(job.input, *stage)
-    stack = pixels = None
+    depth, quality = job.bit_depth, job.quality
+    stack = None
     if job.layers is None:  # rendered in bands into the file's pixels: no float drawing
-        depth, quality = job.bit_depth, job.quality
         pixels = engine.drawing_pixels(
             job.output, sources, params, bit_depth=depth, quality=quality, progress=report
         )
-    else:
-        stack = engine.layer_stack(sources, params, objects=objects, progress=report)
+    else:  # ... into the layers' integers, the drawing's among them
+        from pencilstudio.io.images import Pixels
+
+        stack = engine.layer_stack(
+            sources,
+            params,
+            objects=objects,
+            bit_depth=depth,
+            plain_outline=job.layers_folder,
+            progress=report,
+        )
+        drawing = stack.drawing
+        pixels = Pixels(job.output, drawing.shape, bit_depth=depth, quality=quality, pixels=drawing)
     reads = [f.path for f in _read(job)] + [_texture_file(params.texture)]  # a project's too
     with _Staged(job, reads=[p for p in reads if p is not None]) as staged:
         try:
             out = staged.path(job.output)
-            if stack is None:
-                pixels.save(out)
-            else:
+            if stack is not None:
                 from pencilstudio.io.layers import write_layers
 
                 target = staged.path(job.layers)
-                folder = f"{target}{os.sep}" if job.layers_folder else target
-                write_layers(folder, stack, bit_depth=job.bit_depth)
-                save_image(out, stack.drawing, bit_depth=job.bit_depth, quality=job.quality)
+                write_layers(f"{target}{os.sep}" if job.layers_folder else target, stack)
+            pixels.save(out)
         except PencilError as e:  # "cannot write .../.pencilstudio-*.tmp/d.png": say d.png
             raise PencilError(staged.unstaged(str(e))) from None
         staged.commit()

@@ -7,7 +7,8 @@ drawing is made the same way whichever face asked for it::
     sources = sources_from(image, params.texture, objects=objects, paint=paint)
     layers = render(sources, params, ("drawing",))         # the whole drawing
     save_drawing("drawing.png", sources, params)           # into a file, in bands
-    stack = layer_stack(sources, params, objects=objects)  # what a layered file holds
+    stack = layer_stack(sources, params, objects=objects)  # what a layered file holds,
+                                                           # in bands (io.layers writes it)
 
     drawing = Drawing(sources, params, pipeline=pipeline)  # one state of a drawing:
     drawing.region((y0, y1, x0, x1), ("drawing",))         # any box at full resolution
@@ -31,7 +32,6 @@ from pencilstudio.core.pipeline import (
     SOURCES,
     Pipeline,
     Sources,
-    image_box,
     reach,
 )
 from pencilstudio.core.tiles import Tiles
@@ -255,10 +255,9 @@ def render(
     if pipeline is not None:
         return pipeline.run(sources, params, outputs, cancelled=cancelled, progress=progress)
     h, w = sources.image.shape[:2]
-    rows = h if h * w <= WHOLE_PIXELS else None
     out: dict[str, np.ndarray | None] = {}
     for y0, y1, band in Drawing(sources, params).bands(
-        outputs, rows=rows, cancelled=cancelled, progress=progress
+        outputs, rows=_band_rows((h, w)), cancelled=cancelled, progress=progress
     ):
         if (y0, y1) == (0, h):  # one band: the layers themselves
             return band
@@ -273,6 +272,13 @@ def render(
         if isinstance(value, np.ndarray):
             value.flags.writeable = False
     return out
+
+
+def _band_rows(shape: tuple[int, int]) -> int | None:
+    """Rows per band of a whole render: all of them up to WHOLE_PIXELS, else
+    :meth:`Drawing.bands`' default."""
+    h, w = shape
+    return h if h * w <= WHOLE_PIXELS else None
 
 
 def drawing_pixels(
@@ -328,21 +334,38 @@ def layer_stack(
     params: Params,
     *,
     objects: Sequence[SceneObject] | None = None,
-    pipeline: Pipeline | None = None,
+    bit_depth: int = 8,
+    plain_outline: bool = False,
     cancelled: Callable[[], bool] | None = None,
     progress: Callable[[str, int, int], None] | None = None,
 ) -> LayerStack:
-    """Render every layer, ready for :func:`~pencilstudio.io.layers.write_layers`:
-    the drawing P (Eq. 12), T, C, D, rho, the photo and the object masks
-    (:func:`stack_masks`)."""
-    layers = render(sources, params, pipeline=pipeline, cancelled=cancelled, progress=progress)
-    h, w = sources.image.shape[:2]
-    return LayerStack.from_arrays(
-        layers,
-        photo=image_box(sources.image, (0, h, 0, w)),
+    """Render every layer into what a layered file holds, ready for
+    :func:`~pencilstudio.io.layers.write_layers`: the drawing P (Eq. 12), T, C^gamma
+    (and C itself with ``plain_outline``, which a folder of PNGs needs), D, rho, the
+    photo and the object masks (:func:`stack_masks`), in integers of ``bit_depth``.
+
+    Rendered as :func:`render` renders, in bands of rows past WHOLE_PIXELS, each
+    band's floats rounded into the stack and freed: the same numbers as rounding
+    the whole render's layers (a 100 MP drawing's stack is 1.1 GB at 8 bits, its
+    float layers 5 GB; the photo's layer is made from the photo when written).
+
+    Raises
+    ------
+    PencilError
+        For a bit depth other than 8 or 16, before anything is rendered.
+    """
+    stack = LayerStack(
+        sources.image,
         gamma=params.gamma,
+        bit_depth=bit_depth,
         masks=stack_masks(sources.labels, objects),
+        plain_outline=plain_outline,
     )
+    for y0, _, band in Drawing(sources, params).bands(
+        LAYERS, rows=_band_rows(stack.shape), cancelled=cancelled, progress=progress
+    ):
+        stack.put(y0, band)
+    return stack
 
 
 def project_sources(project: Project) -> Sources:

@@ -587,6 +587,20 @@ def test_layers(photos, tmp_path):
     assert grey.ndim == 2
 
 
+@pytest.mark.parametrize(
+    ("name", "depth"), [("d.png", "8"), ("d.png", "16"), ("d.jpg", "8"), ("d.tif", "16")]
+)
+def test_the_drawing_is_the_same_file_with_its_layers(photos, tmp_path, name, depth):
+    """With --layers the drawing is written from the layers' merged image: the
+    file of the drawing rendered alone, byte for byte."""
+    (photo,) = photos("in.png")
+    alone, layered = tmp_path / "alone", tmp_path / "layered"
+    args = ["render", photo, "--bit-depth", depth, "-q"]
+    assert run(*args, "-o", alone / name) == 0
+    assert run(*args, "-o", layered / name, "--layers", layered / "d.psd") == 0
+    assert (layered / name).read_bytes() == (alone / name).read_bytes()
+
+
 def test_layers_of_several_inputs_go_to_subfolders(photos, tmp_path):
     a, b = photos("a.png", "b.png")
     layers = tmp_path / "layers"
@@ -734,11 +748,11 @@ def test_a_photo_gets_all_its_files_or_none(photos, tmp_path, capsys, monkeypatc
     from pencilstudio.errors import PencilError
     from pencilstudio.io import images
 
-    def full(path, *args, **kwargs):
+    def full(pixels, path):
         raise PencilError(f"cannot write {path}: No space left on device")
 
-    monkeypatch.setattr(images, "save_image", full)
     (photo,) = photos("in.png")
+    monkeypatch.setattr(images.Pixels, "save", full)
     out = tmp_path / "out"
     for layers in (out / "d.ora", f"{out}/layers/"):
         assert run("render", photo, "-o", out / "d.png", "--layers", layers) == 1

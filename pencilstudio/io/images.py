@@ -24,7 +24,7 @@ import os
 import struct
 import threading
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -273,6 +273,8 @@ class Pixels:
 
     ``path``, ``bit_depth`` and ``quality`` are :func:`save_image`'s, checked here
     (a PencilError before any pixel is made); ``shape`` is (H, W, 3) or (H, W).
+    ``pixels``: the file's integers already made, of ``shape`` and ``bit_depth``
+    (RGB in OpenCV's B, G, R order, as :attr:`pixels` holds them), kept, not copied.
     """
 
     def __init__(
@@ -282,6 +284,7 @@ class Pixels:
         *,
         bit_depth: int = 8,
         quality: int = 95,
+        pixels: np.ndarray | None = None,
     ) -> None:
         path = Path(path)
         ext = path.suffix.lower()
@@ -303,14 +306,19 @@ class Pixels:
             )
         _check_folder(path)
         self.path, self.bit_depth, self.quality = path, bit_depth, quality
-        self._tiff = ext in (".tif", ".tiff")
-        self.pixels = np.empty(tuple(shape), np.uint8 if bit_depth == 8 else np.uint16)
+        dtype = np.uint8 if bit_depth == 8 else np.uint16
+        if pixels is None:
+            pixels = np.empty(tuple(shape), dtype)
+        elif pixels.shape != tuple(shape) or pixels.dtype != dtype:
+            want = f"{np.dtype(dtype)} {tuple(shape)}"
+            raise ValueError(f"pixels must be {want}, not {pixels.dtype} {pixels.shape}")
+        self.pixels = pixels  # RGB as B, G, R: what OpenCV's encoders take
 
     def put(self, y0: int, rows: np.ndarray) -> None:
         """Rows ``y0 ..`` of the image, floats in [0, 1] (clipped, then rounded)."""
         out = self.pixels[y0 : y0 + rows.shape[0]]
         band = quantize(rows, self.bit_depth)
-        if band.ndim == 3 and not self._tiff:  # OpenCV's encoders take BGR
+        if band.ndim == 3:
             cv2.cvtColor(band, cv2.COLOR_RGB2BGR, dst=out)
         else:
             out[...] = band
@@ -321,24 +329,37 @@ class Pixels:
         path, pixels = (self.path if path is None else Path(path)), self.pixels
         _check_folder(path)
         grey = pixels.ndim == 2
+        ext = path.suffix.lower()
         with atomic_file(path) as f:
-            if self._tiff:
-                _write_tiff(f, pixels, grey)
+            if ext in (".tif", ".tiff"):
+                _write_tiff(f, pixels if grey else pixels[..., ::-1], grey)
                 return
-            ext = path.suffix.lower()
             jpeg = ext in (".jpg", ".jpeg")
             params = [cv2.IMWRITE_JPEG_QUALITY, self.quality] if jpeg else []
-            ok, encoded = cv2.imencode(ext, pixels, params)
-            if not ok:
-                raise PencilError(f"{path}: the {ext[1:].upper()} encoder failed")
-            # tagged sRGB, so that colour-managed readers (Krita, GIMP) take the numbers as
-            # sRGB: the tag goes into the file's first bytes, the rest is written as it
-            # is (not copied: a 100 MP drawing's PNG is a few hundred MB)
-            tag = icc.tag_png if ext == ".png" else functools.partial(icc.tag_jpeg, grey=grey)
-            data = encoded.reshape(-1)
-            head = min(data.size, _TAG_WITHIN)
-            f.write(tag(data[:head].tobytes()))
-            f.write(data[head:].data)
+            for part in encode_tagged(path, ext, pixels, params):
+                f.write(part)
+
+
+def encode_tagged(name, ext: str, pixels: np.ndarray, params: Sequence[int] = ()) -> list:
+    """A PNG or JPEG of integer pixels (RGB in OpenCV's B, G, R order) tagged sRGB
+    (grey ones with the grey profile), so that colour-managed readers (Krita, GIMP)
+    take the numbers as sRGB: the file's first bytes, which hold the tag, and the
+    rest as OpenCV encoded it (not copied: a 100 MP drawing's PNG is a few hundred
+    MB).
+
+    Raises
+    ------
+    PencilError
+        When OpenCV's encoder fails (``name``: the file's, for the message).
+    """
+    ok, encoded = cv2.imencode(ext, pixels, list(params))
+    if not ok:
+        raise PencilError(f"{name}: the {ext[1:].upper()} encoder failed")
+    grey = pixels.ndim == 2
+    tag = icc.tag_png if ext == ".png" else functools.partial(icc.tag_jpeg, grey=grey)
+    data = encoded.reshape(-1)
+    head = min(data.size, _TAG_WITHIN)
+    return [tag(data[:head].tobytes()), data[head:].data]
 
 
 def _write_tiff(f: BinaryIO, pixels: np.ndarray, grey: bool) -> None:

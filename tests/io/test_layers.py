@@ -4,6 +4,7 @@ to the rendered drawing P = C^gamma T (Eq. 12)."""
 import io
 import xml.etree.ElementTree as ET
 import zipfile
+from types import SimpleNamespace
 
 import cv2
 import numpy as np
@@ -21,12 +22,20 @@ from pencilstudio.errors import PencilError
 from pencilstudio.io import layers as layers_module
 from pencilstudio.io.icc import GREY_PROFILE, SRGB_PROFILE
 from pencilstudio.io.images import quantize, save_image
-from pencilstudio.io.layers import LayerStack, encode_png, object_masks, write_layers
+from pencilstudio.io.layers import (
+    Layer,
+    LayerStack,
+    encode_png,
+    object_masks,
+    thumbnail,
+    write_layers,
+)
 
 H, W = 90, 300  # wider than the 256 px thumbnail
 
 
-def synthetic(gamma=2.0, seed=0, masks=True) -> LayerStack:
+def synthetic(gamma=2.0, seed=0, masks=True, bit_depth=8):
+    """A stack of random layers, and the floats it was made of (``floats.drawing`` ...)."""
     rng = np.random.default_rng(seed)
     tone = rng.uniform(0.3, 1.0, (H, W, 3)).astype(np.float32)
     outline = rng.uniform(0.0, 1.0, (H, W, 3)).astype(np.float32)
@@ -47,7 +56,10 @@ def synthetic(gamma=2.0, seed=0, masks=True) -> LayerStack:
         "outline_strength": strength,
         "rho": rho,
     }
-    return LayerStack.from_arrays(result, photo=photo, gamma=gamma, masks=objects)
+    stack = LayerStack.from_arrays(
+        result, photo=photo, gamma=gamma, masks=objects, bit_depth=bit_depth
+    )
+    return stack, SimpleNamespace(**result, photo=photo, masks=objects)
 
 
 def decode(data: bytes) -> np.ndarray:
@@ -80,10 +92,10 @@ def expected_profile(png: bytes) -> bytes:
     return GREY_PROFILE if png[25] == 0 else SRGB_PROFILE
 
 
-def drawing_png(tmp_path, stack, bit_depth) -> np.ndarray:
+def drawing_png(tmp_path, drawing, bit_depth) -> np.ndarray:
     """The drawing as save_image writes it (the CLI's -o), read back as stored numbers."""
     path = tmp_path / f"drawing-{bit_depth}.png"
-    save_image(path, stack.drawing, bit_depth=bit_depth)
+    save_image(path, drawing, bit_depth=bit_depth)
     return cv2.imread(str(path), cv2.IMREAD_UNCHANGED)[..., ::-1]
 
 
@@ -145,7 +157,7 @@ def psd_composite(psd):
 
 
 def test_ora_container_follows_the_spec(tmp_path):
-    stack = synthetic()
+    stack, floats = synthetic()
     path = tmp_path / "drawing.ora"
     write_layers(path, stack)
     with zipfile.ZipFile(path) as z:
@@ -177,38 +189,39 @@ def test_ora_container_follows_the_spec(tmp_path):
     assert visible == ["Outline C^2", "Tone T"]
     assert all(el.get("src").startswith("data/") for el in elements)
     assert max(thumb.shape[:2]) == 256 and thumb.shape[1] == 256
-    assert np.abs(merged[..., :3] - stack.drawing).max() <= 0.5 / 255 + 1e-6
+    assert np.abs(thumb[..., :3] - thumbnail(floats.drawing)).max() <= 0.5 / 255 + 1e-6
+    assert np.abs(merged[..., :3] - floats.drawing).max() <= 0.5 / 255 + 1e-6
 
 
 @pytest.mark.parametrize(("bit_depth", "tolerance"), [(8, 2 / 255), (16, 2 / 65535)])
 @pytest.mark.parametrize("gamma", [2.0, 1.3, 0.0])
 def test_ora_visible_layers_composite_to_the_drawing(tmp_path, bit_depth, tolerance, gamma):
-    stack = synthetic(gamma=gamma)
+    stack, floats = synthetic(gamma=gamma, bit_depth=bit_depth)
     path = tmp_path / "drawing.ora"
-    write_layers(path, stack, bit_depth=bit_depth)
+    write_layers(path, stack)
     color, alpha = ora_composite(path)
     assert np.all(alpha == 1)
-    assert np.abs(color - stack.drawing).max() <= tolerance
+    assert np.abs(color - floats.drawing).max() <= tolerance
 
 
 def test_ora_hidden_layers_hold_the_photo_strength_rho_and_masks(tmp_path):
-    stack = synthetic()
+    stack, floats = synthetic(bit_depth=16)
     path = tmp_path / "drawing.ora"
-    write_layers(path, stack, bit_depth=16)
+    write_layers(path, stack)
     _, elements, images, _, _ = read_ora(path)
     src = {el.get("name"): el.get("src") for el in elements}
-    assert np.abs(images[src["Photograph"]][..., :3] - stack.photo).max() <= 0.5 / 65535 + 1e-7
+    assert np.abs(images[src["Photograph"]][..., :3] - floats.photo).max() <= 0.5 / 65535 + 1e-7
     d = images[src["Outline strength D"]][..., 0]
-    assert np.abs(d - stack.outline_strength).max() <= 0.5 / 65535 + 1e-7
-    assert np.array_equal(images[src["rho (1 = max operator)"]][..., 0], stack.rho)
-    assert np.array_equal(images[src["cup ☕"]][..., 0] == 1, stack.masks[1][1])
+    assert np.abs(d - floats.outline_strength).max() <= 0.5 / 65535 + 1e-7
+    assert np.array_equal(images[src["rho (1 = max operator)"]][..., 0], floats.rho)
+    assert np.array_equal(images[src["cup ☕"]][..., 0] == 1, floats.masks[1][1])
 
 
 @pytest.mark.parametrize("bit_depth", [8, 16])
 def test_ora_every_png_is_tagged_and_the_merged_image_is_the_drawing_png(tmp_path, bit_depth):
-    stack = synthetic()
+    stack, floats = synthetic(bit_depth=bit_depth)
     path = tmp_path / "drawing.ora"
-    write_layers(path, stack, bit_depth=bit_depth)
+    write_layers(path, stack)
     with zipfile.ZipFile(path) as z:
         pngs = {name: z.read(name) for name in z.namelist() if name.endswith(".png")}
     assert len(pngs) == 7 + 2  # the layers, the merged image, the thumbnail
@@ -217,7 +230,7 @@ def test_ora_every_png_is_tagged_and_the_merged_image_is_the_drawing_png(tmp_pat
     for name, png in pngs.items():
         assert profile_of(png) == expected_profile(png), name
     merged = cv2.imdecode(np.frombuffer(pngs["mergedimage.png"], np.uint8), cv2.IMREAD_UNCHANGED)
-    assert np.array_equal(merged[..., ::-1], drawing_png(tmp_path, stack, bit_depth))
+    assert np.array_equal(merged[..., ::-1], drawing_png(tmp_path, floats.drawing, bit_depth))
 
 
 # --- Photoshop ------------------------------------------------------------------------------
@@ -225,9 +238,9 @@ def test_ora_every_png_is_tagged_and_the_merged_image_is_the_drawing_png(tmp_pat
 
 @pytest.mark.parametrize(("bit_depth", "tolerance"), [(8, 2 / 255), (16, 2 / 65535)])
 def test_psd_visible_layers_composite_to_the_drawing(tmp_path, bit_depth, tolerance):
-    stack = synthetic(gamma=1.7)
+    stack, floats = synthetic(gamma=1.7, bit_depth=bit_depth)
     path = tmp_path / "drawing.psd"
-    write_layers(path, stack, bit_depth=bit_depth)
+    write_layers(path, stack)
     psd = PSDImage.open(path)
     assert psd.depth == bit_depth and psd.size == (W, H)
     names = [(layer.name, layer.blend_mode, layer.visible) for layer in psd]
@@ -242,29 +255,29 @@ def test_psd_visible_layers_composite_to_the_drawing(tmp_path, bit_depth, tolera
     ]
     color, alpha = psd_composite(psd)
     assert np.all(alpha == 1)
-    assert np.abs(color - stack.drawing).max() <= tolerance
+    assert np.abs(color - floats.drawing).max() <= tolerance
     # the merged image, which viewers without layers show, is the drawing PNG's numbers
     top = 255 if bit_depth == 8 else 65535
     merged = np.rint(psd.numpy()[..., :3].astype(np.float64) * top)
-    assert np.array_equal(merged, drawing_png(tmp_path, stack, bit_depth))
+    assert np.array_equal(merged, drawing_png(tmp_path, floats.drawing, bit_depth))
     assert psd.image_resources.get_data(Resource.ICC_PROFILE) == SRGB_PROFILE
 
 
 def test_psd_tools_own_composite_matches_the_drawing(tmp_path):
-    stack = synthetic()
+    stack, floats = synthetic()
     path = tmp_path / "drawing.psd"
     write_layers(path, stack)
     rendered = PSDImage.open(path).composite(ignore_preview=True)
     rgb = np.asarray(rendered.convert("RGB"), np.float64) / 255
-    assert np.abs(rgb - stack.drawing).max() <= 2 / 255
+    assert np.abs(rgb - floats.drawing).max() <= 2 / 255
 
 
 def test_psd_hidden_photo_layer_holds_the_photo(tmp_path):
-    stack = synthetic(masks=False)
+    stack, floats = synthetic(masks=False, bit_depth=16)
     path = tmp_path / "drawing.psd"
-    write_layers(path, stack, bit_depth=16)
+    write_layers(path, stack)
     photo = next(layer for layer in PSDImage.open(path) if layer.name == "Photograph")
-    assert np.abs(photo.numpy()[..., :3] - stack.photo).max() <= 0.5 / 65535 + 1e-7
+    assert np.abs(photo.numpy()[..., :3] - floats.photo).max() <= 0.5 / 65535 + 1e-7
 
 
 # --- TIFF ------------------------------------------------------------------------------------
@@ -272,13 +285,13 @@ def test_psd_hidden_photo_layer_holds_the_photo(tmp_path):
 
 @pytest.mark.parametrize(("bit_depth", "tolerance"), [(8, 2 / 255), (16, 2 / 65535)])
 def test_tiff_is_the_drawing_with_photoshop_layers_in_a_tag(tmp_path, bit_depth, tolerance):
-    stack = synthetic()
+    stack, floats = synthetic(bit_depth=bit_depth)
     path = tmp_path / "drawing.tif"
-    write_layers(path, stack, bit_depth=bit_depth)
+    write_layers(path, stack)
     with tifffile.TiffFile(path) as tif:
         assert len(tif.pages) == 1  # readers that ignore the layers show the drawing
         page = tif.pages.first
-        assert np.array_equal(page.asarray(), drawing_png(tmp_path, stack, bit_depth))
+        assert np.array_equal(page.asarray(), drawing_png(tmp_path, floats.drawing, bit_depth))
         assert page.tags.valueof(34675) == SRGB_PROFILE
 
     layers = TiffImageSourceData.fromtiff(path).layers.layers  # bottom first
@@ -305,10 +318,10 @@ def test_tiff_is_the_drawing_with_photoshop_layers_in_a_tag(tmp_path, bit_depth,
     bottom_up = [(rgba(la), "multiply" if i else "normal", 1.0) for i, la in enumerate(layers[:2])]
     color, alpha = composite(bottom_up)
     assert np.all(alpha == 1)
-    assert np.abs(color - stack.drawing).max() <= tolerance
+    assert np.abs(color - floats.drawing).max() <= tolerance
     photo = rgba(layers[2])[..., :3]
-    assert np.abs(photo - stack.photo).max() <= 0.5 / top + 1e-7
-    assert np.array_equal(rgba(layers[-1])[..., 0] == 1, stack.masks[1][1])
+    assert np.abs(photo - floats.photo).max() <= 0.5 / top + 1e-7
+    assert np.array_equal(rgba(layers[-1])[..., 0] == 1, floats.masks[1][1])
 
 
 # --- folder of PNGs -----------------------------------------------------------------------------
@@ -316,7 +329,7 @@ def test_tiff_is_the_drawing_with_photoshop_layers_in_a_tag(tmp_path, bit_depth,
 
 @pytest.mark.parametrize("spelling", ["existing", "trailing-slash"])
 def test_png_folder_holds_every_layer(tmp_path, spelling):
-    stack = synthetic()
+    stack, floats = synthetic()
     if spelling == "existing":
         folder = tmp_path / "layers"
         folder.mkdir()
@@ -339,12 +352,12 @@ def test_png_folder_holds_every_layer(tmp_path, spelling):
     ]
     tone = decode((folder / "tone.png").read_bytes())[..., :3]
     multiply = decode((folder / "outline_multiply.png").read_bytes())[..., :3]
-    assert np.abs(multiply - stack.outline**2).max() <= 0.5 / 255 + 1e-6  # C^gamma
-    assert np.abs(tone * multiply - stack.drawing).max() <= 2 / 255
+    assert np.abs(multiply - floats.outline**2).max() <= 0.5 / 255 + 1e-6  # C^gamma
+    assert np.abs(tone * multiply - floats.drawing).max() <= 2 / 255
     outline = decode((folder / "outline.png").read_bytes())[..., :3]
-    assert np.abs(outline - stack.outline).max() <= 0.5 / 255 + 1e-6  # C itself
+    assert np.abs(outline - floats.outline).max() <= 0.5 / 255 + 1e-6  # C itself
     drawing = decode((folder / "drawing.png").read_bytes())[..., :3]
-    assert np.abs(drawing - stack.drawing).max() <= 0.5 / 255 + 1e-6
+    assert np.abs(drawing - floats.drawing).max() <= 0.5 / 255 + 1e-6
     for name in files:
         png = (folder / name).read_bytes()
         assert profile_of(png) == expected_profile(png), name
@@ -355,7 +368,7 @@ def test_png_folder_holds_every_layer(tmp_path, spelling):
 
 @pytest.mark.parametrize("name", ["d.ora", "d.psd", "d.tif", "pngs/"])
 def test_writing_reports_each_layer(tmp_path, name):
-    stack = synthetic()
+    stack, _ = synthetic()
     steps = []
     write_layers(
         f"{tmp_path}/{name}", stack, progress=lambda done, total: steps.append((done, total))
@@ -367,46 +380,50 @@ def test_writing_reports_each_layer(tmp_path, name):
 
 def test_unknown_extension_is_refused(tmp_path):
     with pytest.raises(PencilError, match=r"drawing\.xcf: unknown extension '\.xcf'"):
-        write_layers(tmp_path / "drawing.xcf", synthetic())
+        write_layers(tmp_path / "drawing.xcf", synthetic()[0])
     with pytest.raises(PencilError, match="unknown extension '\\(none\\)'"):
-        write_layers(tmp_path / "drawing", synthetic())
+        write_layers(tmp_path / "drawing", synthetic()[0])
     assert list(tmp_path.iterdir()) == []
 
 
 def test_missing_folder_is_refused(tmp_path):
     with pytest.raises(PencilError, match="does not exist"):
-        write_layers(tmp_path / "nowhere" / "drawing.ora", synthetic())
+        write_layers(tmp_path / "nowhere" / "drawing.ora", synthetic()[0])
     with pytest.raises(PencilError, match="does not exist"):
-        write_layers(f"{tmp_path}/nowhere/deeper/", synthetic())
+        write_layers(f"{tmp_path}/nowhere/deeper/", synthetic()[0])
 
 
 def test_a_file_cannot_be_a_png_folder(tmp_path):
     (tmp_path / "taken").write_bytes(b"x")
     with pytest.raises(PencilError, match="it is a file, not a folder"):
-        write_layers(f"{tmp_path}/taken/", synthetic())
+        write_layers(f"{tmp_path}/taken/", synthetic()[0])
 
 
-def test_bad_bit_depth_is_refused(tmp_path):
+def test_bad_bit_depth_is_refused():
     with pytest.raises(PencilError, match="bit depth must be 8 or 16, not 12"):
-        write_layers(tmp_path / "drawing.psd", synthetic(), bit_depth=12)
+        synthetic(bit_depth=12)
 
 
-@pytest.mark.parametrize("name", ["drawing.ora", "drawing.tif", "drawing.psd"])
-def test_failed_write_keeps_the_previous_file(tmp_path, monkeypatch, name):
+@pytest.mark.parametrize(
+    ("name", "encoder"),
+    [("drawing.ora", "_png"), ("drawing.tif", "_planes"), ("drawing.psd", "_planes")],
+)
+def test_failed_write_keeps_the_previous_file(tmp_path, monkeypatch, name, encoder):
     path = tmp_path / name
     path.write_bytes(b"previous export")
     calls = []
+    original = getattr(layers_module, encoder)
 
-    def failing_quantize(image, bit_depth):
+    def failing(*args):
         calls.append(1)
         if len(calls) == 3:  # midway through the layers
             raise MemoryError("out of memory")
-        return original(image, bit_depth)
+        return original(*args)
 
-    original = layers_module.quantize
-    monkeypatch.setattr(layers_module, "quantize", failing_quantize)
+    monkeypatch.setattr(layers_module, encoder, failing)
     with pytest.raises(MemoryError):
-        write_layers(path, synthetic())
+        write_layers(path, synthetic()[0])
+    assert len(calls) >= 3  # (two are encoded at once)
     assert path.read_bytes() == b"previous export"
     assert sorted(p.name for p in tmp_path.iterdir()) == [name]
 
@@ -417,22 +434,26 @@ def test_unwritable_folder_is_a_pencil_error(tmp_path, monkeypatch):
 
     monkeypatch.setattr("builtins.open", refuse)
     with pytest.raises(PencilError, match=r"cannot write .*drawing\.ora: permission denied"):
-        write_layers(tmp_path / "drawing.ora", synthetic())
+        write_layers(tmp_path / "drawing.ora", synthetic()[0])
 
 
 # --- the stack itself ----------------------------------------------------------------------------
 
 
 def test_layer_stack_checks_shapes():
-    stack = synthetic()
+    _, floats = synthetic()
     with pytest.raises(ValueError, match=r"tone must be float32 \(90, 300, 3\)"):
         LayerStack.from_arrays(
-            {**vars(stack), "tone": stack.tone[:10]}, photo=stack.photo, gamma=2.0
+            {**vars(floats), "tone": floats.tone[:10]}, photo=floats.photo, gamma=2.0
         )
     with pytest.raises(ValueError, match="mask 'x' must be an"):
         LayerStack.from_arrays(
-            vars(stack), photo=stack.photo, gamma=2.0, masks=[("x", np.zeros((3, 3), bool))]
+            vars(floats), photo=floats.photo, gamma=2.0, masks=[("x", np.zeros((3, 3), bool))]
         )
+    stack = LayerStack(floats.photo, gamma=2.0)
+    with pytest.raises(ValueError, match=r"rho must be float32 \(10, 300\)"):
+        band = {k: v[:10] for k, v in vars(floats).items() if k != "masks"}
+        stack.put(0, {**band, "rho": floats.rho[:10, :5]})
 
 
 def test_object_layers_are_named_after_the_visible_objects():
@@ -445,7 +466,7 @@ def test_object_layers_are_named_after_the_visible_objects():
         SceneObject("hidden", (0, 0, 0), False, ~mask),
         SceneObject("x" * 150, (0, 0, 0), True, ~mask),
     ]
-    plain = synthetic(masks=False)
+    _, plain = synthetic(masks=False)
     stack = LayerStack.from_arrays(
         vars(plain), photo=plain.photo, gamma=2.0, masks=object_masks(objects)
     )
@@ -454,10 +475,12 @@ def test_object_layers_are_named_after_the_visible_objects():
     assert np.array_equal(top[0].pixels, ~mask) and np.array_equal(top[1].pixels, mask)
 
 
-def test_rho_none_means_ones():
-    stack = synthetic()
-    result = {**vars(stack), "rho": None}
-    assert np.all(LayerStack.from_arrays(result, photo=stack.photo, gamma=2.0).rho == 1)
+@pytest.mark.parametrize("bit_depth", [8, 16])
+def test_rho_none_means_ones(bit_depth):
+    _, floats = synthetic()
+    result = {**vars(floats), "rho": None}
+    stack = LayerStack.from_arrays(result, photo=floats.photo, gamma=2.0, bit_depth=bit_depth)
+    assert np.all(stack.rho == (255 if bit_depth == 8 else 65535))
 
 
 def test_bool_masks_encode_as_one_bit_png():
@@ -510,10 +533,226 @@ def test_layered_export_at_odd_sizes(tmp_path, shape, name):
     stack = engine.layer_stack(sources, params)
     path = tmp_path / name
     write_layers(path, stack)
-    drawing = stack.drawing
+    drawing = engine.render(sources, params, ("drawing",))["drawing"]
     if name.endswith(".tif"):
         assert np.array_equal(tifffile.imread(path), quantize(drawing, 8))
         return
     color, _ = ora_composite(path) if name.endswith(".ora") else psd_composite(PSDImage.open(path))
     assert color.shape == (h, w, 3)
     assert np.abs(color - drawing).max() <= 2 / 255
+
+
+# --- the files are the libraries' own, written a layer at a time --------------------------
+
+
+def planes_of(layer, bit_depth):
+    """A layer's R, G, B planes as its document holds them (grey repeated)."""
+    pixels = layer.array()
+    if pixels.dtype.kind in "bf":
+        pixels = quantize(pixels, bit_depth)
+    return [pixels] * 3 if pixels.ndim == 2 else [pixels[..., c] for c in (2, 1, 0)]
+
+
+def psd_tools_writes(path, stack):
+    """The PSD of the stack through psd-tools' own API, every layer whole."""
+    from psd_tools.api.layers import PixelLayer
+    from psd_tools.psd.image_resources import ImageResource
+
+    h, w = stack.shape
+    psd = PSDImage.new("RGB", (w, h), color=(1.0, 1.0, 1.0), depth=stack.bit_depth)
+    psd.image_resources[Resource.ICC_PROFILE] = ImageResource(
+        key=Resource.ICC_PROFILE, data=SRGB_PROFILE
+    )
+    for layer in reversed(stack.layers()):
+        made = PixelLayer.fromarray(np.stack(planes_of(layer, stack.bit_depth), axis=-1), psd)
+        made.name = layer.name
+        if layer.blend == "multiply":
+            made.blend_mode = BlendMode.MULTIPLY
+        made.visible = layer.visible
+    record = psd._record  # (save() would composite the layers for the merged image)
+    big = ">u1" if stack.bit_depth == 8 else ">u2"
+    merged = [c.astype(big).tobytes() for c in planes_of(Layer("", "", stack.drawing), 8)]
+    record.image_data.set_data(merged, record.header)
+    with open(path, "wb") as f:
+        record.write(f)
+
+
+def psdtags_writes(path, stack):
+    """The layered TIFF of the stack through tifffile and psdtags, the tag given whole."""
+    import zlib
+
+    from psdtags import (
+        PsdChannel,
+        PsdChannelId,
+        PsdColorSpaceType,
+        PsdCompressionType,
+        PsdFormat,
+        PsdKey,
+        PsdLayer,
+        PsdLayerFlag,
+        PsdLayerMask,
+        PsdLayers,
+        PsdRectangle,
+        PsdString,
+        PsdUserMask,
+    )
+
+    class Packed(PsdChannel):
+        def __init__(self, channelid, plane):
+            super().__init__(channelid, PsdCompressionType.ZIP)
+            self.packed = zlib.compress(plane.astype(plane.dtype.newbyteorder(">")), 1)
+
+        def tobytes(self, psdformat, /, compression=None):
+            data = psdformat.pack("H", self.compression) + self.packed
+            return psdformat.pack("h", self.channelid) + psdformat.pack_size(len(data)), data
+
+    h, w = stack.shape
+    top = np.iinfo(stack.drawing.dtype).max
+    opaque = np.full((h, w), top, stack.drawing.dtype)
+    records = []
+    for layer in reversed(stack.layers()):
+        planes = [opaque, *planes_of(layer, stack.bit_depth)]
+        flags = PsdLayerFlag.PHOTOSHOP5 | (0 if layer.visible else PsdLayerFlag.VISIBLE)
+        records.append(
+            PsdLayer(
+                name=layer.name.encode("macroman", "replace").decode("macroman"),
+                rectangle=PsdRectangle(0, 0, h, w),
+                channels=[
+                    Packed(PsdChannelId(i), p) for i, p in zip((-1, 0, 1, 2), planes, strict=True)
+                ],
+                mask=PsdLayerMask(),
+                blendmode=PsdBlendMode.MULTIPLY
+                if layer.blend == "multiply"
+                else PsdBlendMode.NORMAL,
+                flags=flags,
+                info=[PsdString(PsdKey.UNICODE_LAYER_NAME, layer.name)],
+            )
+        )
+    source = TiffImageSourceData(
+        name="PencilStudio drawing",
+        psdformat=PsdFormat.LE32BIT,
+        layers=PsdLayers(
+            key=PsdKey.LAYER if stack.bit_depth == 8 else PsdKey.LAYER_16,
+            has_transparency=False,
+            layers=records,
+        ),
+        usermask=PsdUserMask(
+            colorspace=PsdColorSpaceType.RGB, components=(65535, 0, 0, 0), opacity=50
+        ),
+    )
+    with tifffile.TiffWriter(path, byteorder="<") as tif:
+        tif.write(stack.drawing[..., ::-1], **layers_module.TIFF_PAGE, extratags=[source.tifftag()])
+
+
+@pytest.mark.parametrize("bit_depth", [8, 16])
+@pytest.mark.parametrize(
+    ("shape", "gamma"), [((90, 300), 2.0), ((1, 1), 1.3), ((65, 7), 0.0), ((128, 33), 2.0)]
+)
+@pytest.mark.parametrize(
+    ("name", "library"),
+    [("d.psd", psd_tools_writes), ("d.tif", psdtags_writes)],
+    ids=["psd", "tif"],
+)
+def test_layered_files_are_the_libraries_own(tmp_path, bit_depth, shape, gamma, name, library):
+    """A layer at a time, the channels compressed here, the same bytes as the file
+    psd-tools (or tifffile with psdtags) writes when given every layer whole."""
+    h, w = shape
+    rng = np.random.default_rng(5)
+    floats = {
+        name: rng.uniform(
+            0, 1, (h, w, 3) if name in ("drawing", "tone", "outline") else (h, w)
+        ).astype(np.float32)
+        for name in ("drawing", "tone", "outline", "outline_strength", "rho")
+    }
+    photo = rng.uniform(0, 1, (h, w, 3)).astype(np.float32)
+    masks = [("cup ☕", rng.uniform(0, 1, (h, w)) > 0.5), ("soft", floats["rho"])]
+    stack = LayerStack.from_arrays(
+        floats, photo=photo, gamma=gamma, bit_depth=bit_depth, masks=masks
+    )
+    write_layers(tmp_path / name, stack)
+    library(tmp_path / f"library-{name}", stack)
+    assert (tmp_path / name).read_bytes() == (tmp_path / f"library-{name}").read_bytes()
+
+
+def test_png_folder_needs_the_plain_outline(tmp_path):
+    _, floats = synthetic()
+    stack = LayerStack.from_arrays(vars(floats), photo=floats.photo, gamma=2.0, plain_outline=False)
+    assert stack.outline is None
+    with pytest.raises(ValueError, match="plain_outline"):
+        write_layers(f"{tmp_path}/pngs/", stack)
+
+
+STACKED = ("drawing", "tone", "outline_multiply", "outline", "outline_strength", "rho", "photo")
+
+
+@pytest.mark.parametrize("bit_depth", [8, 16])
+@pytest.mark.parametrize("rows", [1, 7, 64])
+def test_a_stack_filled_in_bands_holds_the_whole_stacks_numbers(bit_depth, rows):
+    stack, floats = synthetic(bit_depth=bit_depth, gamma=1.7)
+    banded = LayerStack(floats.photo, gamma=1.7, bit_depth=bit_depth, plain_outline=True)
+    for y0 in range(0, H, rows):
+        banded.put(y0, {k: v[y0 : y0 + rows] for k, v in vars(floats).items() if k != "masks"})
+    for name in STACKED:
+        assert np.array_equal(getattr(banded, name), getattr(stack, name)), name
+    # W = 300 is no whole multiple of the thumbnail's 256: the very same numbers
+    assert np.array_equal(banded.thumbnail, stack.thumbnail)
+    assert np.array_equal(stack.thumbnail, thumbnail(floats.drawing))
+
+
+def test_a_thumbnail_in_bands_of_a_side_a_whole_multiple_of_its_own():
+    """OpenCV's faster path for whole multiples rounds its sums otherwise: the
+    thumbnail of a picture in bands is then within 1e-6 of the whole one's."""
+    drawing = np.random.default_rng(2).uniform(0, 1, (300, 512, 3)).astype(np.float32)
+    stack = LayerStack(drawing, gamma=1.0)
+    zero = np.zeros((100, 512), np.float32)
+    for y0 in range(0, 300, 100):
+        rows = drawing[y0 : y0 + 100]
+        stack.put(y0, dict(drawing=rows, tone=rows, outline=rows, outline_strength=zero, rho=None))
+    assert stack.thumbnail.shape == (150, 256, 3)
+    assert np.abs(stack.thumbnail - thumbnail(drawing)).max() <= 1e-6
+
+
+def test_the_engines_stack_in_bands_is_its_whole_render_rounded(monkeypatch):
+    """Past WHOLE_PIXELS, layer_stack renders in bands into the integers: every layer
+    holds the numbers of the whole render's floats, rounded."""
+    from pencilstudio import engine
+    from pencilstudio.core.objects import SceneObject
+
+    h, w = 150, 200
+    rng = np.random.default_rng(4)
+    photo = rng.integers(0, 256, (h, w, 3), dtype=np.uint8)  # as the command line keeps it
+    cup = np.zeros((h, w), bool)
+    cup[30:90, 40:160] = True
+    objects = [SceneObject("cup", (1, 2, 3), True, cup)]
+    paint = np.zeros((h, w, 2), np.float32)
+    paint[:60, :80] = (0.0, 1.0)
+    params = Params(gamma=1.5)
+    sources = engine.sources_from(photo, params.texture, objects=objects, paint=paint)
+    whole = engine.render(sources, params)
+    monkeypatch.setattr(engine, "WHOLE_PIXELS", 0)
+    monkeypatch.setattr(engine, "BAND_PIXELS", 37 * w)  # bands of 37 rows
+    for bit_depth in (8, 16):
+        stack = engine.layer_stack(
+            sources, params, objects=objects, bit_depth=bit_depth, plain_outline=True
+        )
+        expected = LayerStack.from_arrays(
+            whole,
+            photo=np.arange(256, dtype=np.float32)[photo] / np.float32(255),
+            gamma=params.gamma,
+            bit_depth=bit_depth,
+            masks=[("cup", cup)],
+        )
+        for name in STACKED:
+            assert np.array_equal(getattr(stack, name), getattr(expected, name)), name
+        assert np.abs(stack.thumbnail - expected.thumbnail).max() <= 1e-6
+        assert [layer.name for layer in stack.layers()][0] == "cup"
+
+
+def test_a_small_picture_in_bands_is_its_own_thumbnail():
+    drawing = np.random.default_rng(3).uniform(0, 1, (40, 50, 3)).astype(np.float32)
+    stack = LayerStack(drawing, gamma=1.0)
+    grey = np.zeros((8, 50), np.float32)
+    for y0 in range(0, 40, 8):
+        rows = drawing[y0 : y0 + 8]
+        stack.put(y0, dict(drawing=rows, tone=rows, outline=rows, outline_strength=grey, rho=grey))
+    assert np.array_equal(stack.thumbnail, drawing)

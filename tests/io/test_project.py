@@ -213,13 +213,16 @@ def test_reopened_project_renders_the_same_drawing_bit_for_bit(tmp_path, orienta
 
     path = tmp_path / "coffee.pencil"
     save_project(path, original)
-    reopened = render_project(load_project(path))
+    project = load_project(path)
+    sources = engine.project_sources(project)
+    reopened = engine.render(sources, project.params)
     for name in LAYERS:
-        assert np.array_equal(getattr(reopened, name), expected[name]), name
-    assert np.array_equal(reopened.photo, load_image(photo_path))
+        assert np.array_equal(reopened[name], expected[name]), name
+    assert np.array_equal(sources.image, load_image(photo_path))
     # the visible objects, as the editor exports them ("spoon" is hidden)
-    assert [name for name, _ in reopened.masks] == ["saucer", "tasse à café ☕"]
-    np.testing.assert_array_equal(reopened.masks[1][1], things[1].mask)
+    masks = render_project(project).masks
+    assert [name for name, _ in masks] == ["saucer", "tasse à café ☕"]
+    np.testing.assert_array_equal(masks[1][1], things[1].mask)
 
 
 def render_project(project):
