@@ -65,7 +65,7 @@ class Files(QObject):
     document, undo, store, jobs, renderer
         What it reads and changes: the document and its undo stack, the settings
         (recent files, the folder of each kind of file), the job runner, the
-        renderer (whose full-size pipeline exports borrow).
+        renderer (whose full-size pipeline a project's save borrows for its drawing).
     window : QWidget
         The parent of its dialogs.
     max_pixels : int
@@ -383,36 +383,31 @@ class Files(QObject):
         self._choose("exports", title, LAYERS_FILTER, self.export_layers, save=True, name=name)
 
     def export_drawing(self, path) -> None:
-        """Render at full resolution and save (PNG, JPEG or TIFF by extension)."""
-        from pencilstudio.io.images import save_image
-
+        """Render at full resolution, in bands into the file's pixels (as the command
+        line does), and save (PNG, JPEG or TIFF by extension)."""
         self.document.settle()
         state = self.document.snapshot()
 
         def export(report):
-            drawing = self._render(state, ("drawing",), report)["drawing"]
+            pixels = engine.drawing_pixels(path, state.sources, state.params, progress=report)
             report("writing", 0, 0)
-            save_image(path, drawing)
+            pixels.save()
 
         self._export(path, export, "The drawing could not be exported")
 
     def export_layers(self, path) -> None:
-        """Render at full resolution and write a layered file (ORA, PSD, TIFF), with
-        the visible objects' masks as hidden layers."""
+        """Render at full resolution, in bands into the layers' integers (as the
+        command line does), and write a layered file (ORA, PSD, TIFF), with the
+        visible objects' masks as hidden layers."""
         from pencilstudio.io.layers import write_layers
 
         self.document.settle()
         state = self.document.snapshot()
 
         def export(report):
-            with self.renderer.full_pipeline() as pipeline:
-                stack = engine.layer_stack(
-                    state.sources,
-                    state.params,
-                    objects=state.objects,
-                    pipeline=pipeline,
-                    progress=report,
-                )
+            stack = engine.layer_stack(
+                state.sources, state.params, objects=state.objects, progress=report
+            )
             write_layers(path, stack, progress=lambda done, total: report("layers", done, total))
 
         self._export(path, export, "The layers could not be exported")

@@ -144,6 +144,33 @@ def test_export_layers_writes_a_layered_file(opened, qtbot, tmp_path):
     assert target.stat().st_size > 1000
 
 
+@pytest.mark.parametrize("name", ["drawing.png", "drawing.tif", "drawing.psd", "drawing.ora"])
+def test_exports_render_in_bands_as_the_command_line_does(
+    opened, qtbot, tmp_path, monkeypatch, name
+):
+    """An export renders its own bands, not the full-size cache's whole photo (a
+    48 MP photo's float layers): the file is the engine's of the document's state."""
+    from pencilstudio import engine
+    from pencilstudio.io.layers import write_layers
+
+    def borrowed():
+        raise AssertionError("an export borrowed the full-size pipeline")
+
+    monkeypatch.setattr(opened.renderer, "full_pipeline", borrowed)
+    monkeypatch.setattr(engine, "WHOLE_PIXELS", 0)  # in bands, even this photo
+    state = opened.document.snapshot()
+    target, expected = tmp_path / name, tmp_path / f"engine-{name}"
+    layered = name.endswith((".psd", ".ora"))
+    with qtbot.waitSignal(opened.files.exported, timeout=30000):
+        (opened.files.export_layers if layered else opened.files.export_drawing)(target)
+    if layered:
+        stack = engine.layer_stack(state.sources, state.params, objects=state.objects)
+        write_layers(expected, stack)
+    else:
+        engine.save_drawing(expected, state.sources, state.params)
+    assert target.read_bytes() == expected.read_bytes()
+
+
 def test_export_failure_is_reported(opened, qtbot, tmp_path):
     target = tmp_path / "missing-folder" / "drawing.png"
     opened.files.export_drawing(target)
@@ -345,12 +372,14 @@ def test_at_1280_x_820_the_mask_and_outline_panels_fit_without_scrolling(
 
 
 @pytest.mark.parametrize("name", ["drawing.psd", "drawing.ora", "drawing.png"])
-def test_exports_show_their_progress(opened, qtbot, tmp_path, name):
+def test_exports_show_their_progress(opened, qtbot, tmp_path, ui, name):
     bar, seen = opened.status.progress, []
+    # an edit, rendered before the export (which renders on its own, beside the
+    # full-size render: that one's progress would take the bar after the export's)
+    ui.wait_frames(qtbot, opened, lambda: opened.tone.kappa.setValue(0.3))
     opened.files.progressed.connect(  # (on the GUI thread, after the status bar took it)
         lambda *step: seen.append((*step, bar.isVisible())), Qt.ConnectionType.QueuedConnection
     )
-    opened.tone.kappa.setValue(0.3)  # something to render at full size first
     with qtbot.waitSignal(opened.files.exported, timeout=30000):
         if name.endswith(".png"):
             opened.files.export_drawing(tmp_path / name)
