@@ -171,7 +171,7 @@ class LayerStack:
         self.outline_multiply = np.empty(rgb, self.dtype)
         self.outline = np.empty(rgb, self.dtype) if plain_outline else None
         self.outline_strength = np.empty(hw, self.dtype)
-        self.rho = np.empty(hw, self.dtype)
+        self.rho = _ones(hw, self.dtype)  # (made a plane by the first band with a rho)
         self._photo = photo
         self._thumbnail = _Thumbnail(hw)
 
@@ -235,10 +235,13 @@ class LayerStack:
             (self.outline_multiply, multiply),  # None: C^0 = 1
             (self.outline, outline),
             (self.outline_strength, layers["outline_strength"]),
-            (self.rho, layers["rho"]),  # None: 1 everywhere
         ]:
             if out is not None:
                 self._put(out[rows], value)
+        if layers["rho"] is not None:  # (None: 1 everywhere)
+            if not self.rho.flags.writeable:
+                self.rho = self.rho.copy()
+            self._put(self.rho[rows], layers["rho"])
         self._thumbnail.put(y0, layers["drawing"])
 
     def _put(self, out: np.ndarray, value: np.ndarray | None) -> None:
@@ -379,7 +382,7 @@ def encode_png(image: np.ndarray, bit_depth: int = 8) -> bytes:
 
 def _png(layer: Layer, bit_depth: int) -> list:
     """A layer's PNG, as the parts of ``io.images.encode_tagged``."""
-    pixels, options = layer.array(), _PNG_OPTIONS
+    pixels, options = np.ascontiguousarray(layer.array()), _PNG_OPTIONS
     if pixels.dtype == np.bool_:
         pixels = pixels.view(np.uint8) * np.uint8(255)
         options = [*_PNG_OPTIONS, cv2.IMWRITE_PNG_BILEVEL, 1]
@@ -429,9 +432,9 @@ def _planes(layer: Layer, bit_depth: int) -> list[np.ndarray]:
     return [pixels[..., c] for c in (2, 1, 0)]
 
 
-def _opaque(stack: LayerStack) -> np.ndarray:
-    """A layer's transparency channel: opaque everywhere (a read-only view of one value)."""
-    return np.broadcast_to(stack.dtype.type(np.iinfo(stack.dtype).max), stack.shape)
+def _ones(shape: tuple[int, int], dtype: np.dtype) -> np.ndarray:
+    """A plane of the depth's 1 everywhere: a read-only view of one value."""
+    return np.broadcast_to(dtype.type(np.iinfo(dtype).max), shape)
 
 
 def _row_chunks(plane: np.ndarray, big_endian: bool = True) -> Iterator[np.ndarray]:
@@ -658,7 +661,7 @@ def _write_psd(f: IO[bytes], stack: LayerStack, step) -> None:
                 record.flags.visible = layer.visible
                 records.append(f.tell())
                 record.write(f, "macroman", version)
-            opaque = _opaque(stack)
+            opaque = _ones(stack.shape, stack.dtype)
             info = 2 + struct.calcsize(size)  # a channel's id and length in its record
             for layer, at in zip(layers, records, strict=True):
                 for k, plane in enumerate([opaque, *_planes(layer, stack.bit_depth)]):
@@ -814,7 +817,7 @@ def _write_image_source(f: IO[bytes], stack: LayerStack, step) -> int:
     h, w = stack.shape
     fmt = PsdFormat.LE32BIT
     key = PsdKey.LAYER if stack.bit_depth == 8 else PsdKey.LAYER_16
-    opaque = _opaque(stack)
+    opaque = _ones(stack.shape, stack.dtype)
     start = f.tell()
     f.write(TiffImageSourceData.SIGNATURE)
     layers = list(reversed(stack.layers()))  # Photoshop lists the bottom layer first
