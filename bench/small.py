@@ -1,18 +1,27 @@
 """Small photos: `pencilstudio render` against cv2.pencilSketch, one photo and a batch.
 
-    python bench/small.py [--megapixels 0.3] [--count 20] [--repeat 5]
+    python bench/small.py [--megapixels 0.3] [--count 20] [--repeat 7]
 
 The same photos (scikit-image's, scaled to the size, with film grain, as JPEGs)
 drawn by a fresh ``pencilstudio render`` process and by a fresh Python process
 looping cv2.pencilSketch over them (read, sketch, write PNG): one photo, then
 ``--count`` photos in one process each. The two are timed in turn, ``--repeat``
 times; medians and their ratio are printed, with the load the machine had.
+
+Then where one photo's time goes: the same pairing for a Python that does
+nothing and one that imports numpy and OpenCV (the floor of both processes), and
+the command line's imports (``python -X importtime``, medians over the runs, of
+Python's start, numpy, OpenCV, Pillow and PencilStudio, each with the standard
+library modules it imports; PencilStudio's modules compiled first, as installing
+the wheel compiles them).
 """
 
 from __future__ import annotations
 
 import argparse
+import compileall
 import os
+import shutil
 import statistics
 import subprocess
 import sys
@@ -71,40 +80,104 @@ def pair(ours: list[str], peer: list[str], repeat: int) -> tuple[float, float]:
     return statistics.median(mine), statistics.median(theirs)
 
 
+#: the floors of a Python process: starting, and importing what both sides need
+FLOORS = {"python": "pass", "python + numpy + OpenCV": "import numpy, cv2"}
+
+
+#: who pays for an import: the package that asked for it (the standard library's
+#: modules count for the package that imported them)
+PACKAGES = {"numpy": "numpy", "cv2": "OpenCV", "PIL": "Pillow", "pencilstudio": "PencilStudio"}
+#: what Python imports before the command runs
+STARTUP = {"_frozen_importlib_external", "zipimport", "encodings", "_signal", "io", "site", "runpy"}
+
+
+def imports(cmd: list[str], repeat: int) -> dict[str, float]:
+    """Median seconds ``cmd`` (a Python command) spends importing, per package:
+    each module's own time (``-X importtime``) goes to the nearest of it and the
+    modules that imported it that is numpy, OpenCV, Pillow or PencilStudio; the
+    rest is Python's start (site, runpy) or the standard library's modules a
+    function imported as it ran."""
+    runs = []
+    for _ in range(repeat):
+        done = subprocess.run(
+            [cmd[0], "-X", "importtime", *cmd[1:]], capture_output=True, text=True, check=True
+        )
+        rows = []  # (depth, module, own seconds), children before their importer
+        for line in done.stderr.splitlines():
+            if line.startswith("import time:") and "cumulative" not in line:
+                own, _, name = line.split(":", 1)[1].split("|")
+                depth = (len(name) - len(name.lstrip())) // 2
+                rows.append((depth, name.strip(), int(own) / 1e6))
+        groups: dict[str, float] = {}
+        for i, (depth, name, own) in enumerate(rows):
+            chain = [name]
+            for later_depth, later, _ in rows[i + 1 :]:
+                if later_depth < depth:
+                    chain.append(later)
+                    depth = later_depth
+            owners = [PACKAGES[m.split(".")[0]] for m in chain if m.split(".")[0] in PACKAGES]
+            if owners:
+                group = owners[0]
+            elif chain[-1].split(".")[0] in STARTUP:
+                group = "Python's start"
+            else:  # imported by a function as it ran, not by a module
+                group = "the standard library, at run time"
+            groups[group] = groups.get(group, 0.0) + own
+        runs.append(groups)
+    return {k: statistics.median(run.get(k, 0.0) for run in runs) for k in runs[0]}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--megapixels", type=float, default=0.3)
     parser.add_argument("--count", type=int, default=20)
-    parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--repeat", type=int, default=7)
     args = parser.parse_args()
     folder = Path(tempfile.mkdtemp(prefix="pencilstudio-small-"))
+    try:
+        measure(args, folder)
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def measure(args: argparse.Namespace, folder: Path) -> None:
+    """Write the photos into ``folder``, time, print the tables."""
     out = folder / "out"
     out.mkdir()
     paths = photos(folder, args.megapixels, args.count)
-    env_python = [sys.executable]
-    cli = [*env_python, "-m", "pencilstudio", "render", "-q"]
-    peer = [*env_python, "-c", PEER]
+    cli = [sys.executable, "-m", "pencilstudio", "render", "-q"]
+    peer = [sys.executable, "-c", PEER]
     os.chdir(ROOT)  # `-m pencilstudio` is this checkout
-    rows = []
-    one = paths[:1]
-    ours, theirs = pair(
-        [*cli, str(one[0]), "-o", str(out / "one.png")],
-        [*peer, str(one[0]), str(out / "one_peer.png")],
-        args.repeat,
-    )
-    rows.append(("one photo", ours, theirs))
-    ours, theirs = pair(
-        [*cli, *map(str, paths), "--out-dir", str(out)],
-        [*peer, *(x for p in paths for x in (str(p), str(out / f"{p.stem}_peer.png")))],
-        args.repeat,
-    )
-    rows.append((f"{args.count} photos", ours, theirs))
+    # its modules compiled, as installing the wheel compiles them (a Python run with
+    # PYTHONDONTWRITEBYTECODE would otherwise compile them in every process)
+    compileall.compile_dir(ROOT / "pencilstudio", quiet=1)
+    one = [*cli, str(paths[0]), "-o", str(out / "one.png")]
+    one_peer = [*peer, str(paths[0]), str(out / "one_peer.png")]
+    rows = [("one photo", *pair(one, one_peer, args.repeat))]
+    batch = [*cli, *map(str, paths), "--out-dir", str(out)]
+    batch_peer = [*peer, *(x for p in paths for x in (str(p), str(out / f"{p.stem}_peer.png")))]
+    rows.append((f"{args.count} photos", *pair(batch, batch_peer, args.repeat)))
+    floors = [
+        (name, *pair([sys.executable, "-c", code], one_peer, args.repeat))
+        for name, code in FLOORS.items()
+    ]
+    groups = imports(one, args.repeat)
+
     h, w = cv2.imread(str(paths[0])).shape[:2]
     print(f"\n{w}x{h} ({w * h / 1e6:.2f} MP) JPEGs; load average {os.getloadavg()[0]:.1f}\n")
     print("| run | `pencilstudio render` s | cv2.pencilSketch loop s | ratio |")
     print("|---|---|---|---|")
     for name, a, b in rows:
         print(f"| {name} | {a:.3f} | {b:.3f} | {a / b:.2f} |")
+    print("\n| a process that does only this | s | one photo's cv2.pencilSketch s | ratio |")
+    print("|---|---|---|---|")
+    for name, a, b in floors:
+        print(f"| {name} | {a:.3f} | {b:.3f} | {a / b:.2f} |")
+    print("\n| one photo's `pencilstudio render`, importing | s |")
+    print("|---|---|")
+    for name, seconds in sorted(groups.items(), key=lambda item: -item[1]):
+        print(f"| {name} | {seconds:.3f} |")
+    print(f"| all its imports | {sum(groups.values()):.3f} |")
 
 
 if __name__ == "__main__":

@@ -29,7 +29,6 @@ import argparse
 import contextlib
 import os
 import re
-import secrets
 import signal
 import sys
 import tempfile
@@ -320,7 +319,7 @@ class Job:
     max_pixels: int | None = None  # None: the loaders' own limit
     layers_folder: bool = False  # the layers are a folder of PNGs
     #: names the staging folders of this job's files (see _Staged); unique per run
-    token: str = field(default_factory=lambda: secrets.token_hex(6))
+    token: str = field(default_factory=lambda: os.urandom(6).hex())
 
     def staging(self) -> list[Path]:
         """The folders where this job's files are written before they are put in place."""
@@ -420,7 +419,7 @@ def _wrap_angle(degrees: float) -> float:
 def _plan(args: argparse.Namespace) -> Plan:
     """Check the whole command line and every file it names before any rendering, and
     make one Job per input."""
-    from pencilstudio.io.project import PROJECT_SUFFIX
+    from pencilstudio.io import PROJECT_SUFFIX
 
     inputs = [Path(p) for p in args.inputs]
     several = len(inputs) > 1
@@ -613,7 +612,7 @@ def _written(job: Job) -> list[_File]:
 
 
 def _read(job: Job) -> list[_File]:
-    from pencilstudio.io.project import PROJECT_SUFFIX
+    from pencilstudio.io import PROJECT_SUFFIX
 
     kind = "project" if job.input.suffix.lower() == PROJECT_SUFFIX else "photo"
     files = [_File(job.input, f"the {kind}")]
@@ -879,9 +878,11 @@ def _inputs(job: Job, facts: dict):
 
     from pencilstudio import engine
     from pencilstudio.core.params import Params
-    from pencilstudio.io.project import PROJECT_SUFFIX, load_project
+    from pencilstudio.io import PROJECT_SUFFIX
 
     if job.input.suffix.lower() == PROJECT_SUFFIX:
+        from pencilstudio.io.project import load_project
+
         project = load_project(job.input)
         project = replace(project, params=project.params.replace(**job.params))
         sources = engine.project_sources(project)

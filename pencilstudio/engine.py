@@ -19,12 +19,12 @@ drawing is made the same way whichever face asked for it::
 
 from __future__ import annotations
 
-import uuid
+import os
 from collections.abc import Callable, Hashable, Iterator, Mapping, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pencilstudio.core.objects import SceneObject, labels_from_masks
 from pencilstudio.core.params import Params
 from pencilstudio.core.pipeline import (
     LAYERS,
@@ -34,12 +34,15 @@ from pencilstudio.core.pipeline import (
     Sources,
     reach,
 )
-from pencilstudio.core.tiles import Tiles
 from pencilstudio.errors import PencilError
 from pencilstudio.io.images import Pixels
-from pencilstudio.io.layers import LayerStack, object_masks
-from pencilstudio.io.project import Project, decode_photo
 from pencilstudio.io.textures import load_texture
+
+if TYPE_CHECKING:  # (imported where used: a plain render of a photo needs none of them)
+    from pencilstudio.core.objects import SceneObject
+    from pencilstudio.core.tiles import Tiles
+    from pencilstudio.io.layers import LayerStack
+    from pencilstudio.io.project import Project
 
 
 def _plane(a, shape: tuple[int, int], what: str) -> np.ndarray:
@@ -100,6 +103,8 @@ def sources_from(
     if foreground is not None:
         labels = (_plane(foreground, hw, "foreground mask") > 0.5).astype(np.uint8)
     elif objects is not None:
+        from pencilstudio.core.objects import labels_from_masks
+
         labels = labels_from_masks([o.mask for o in objects], [o.visible for o in objects])
     elif labels is not None and labels.shape != hw:
         raise PencilError(
@@ -108,7 +113,7 @@ def sources_from(
     if isinstance(texture, str):
         texture = load_texture(texture)
     if keys is None:
-        keys = {name: uuid.uuid4().hex for name in SOURCES}
+        keys = {name: os.urandom(16).hex() for name in SOURCES}
     return Sources(image, texture, labels, paint, keys=keys)
 
 
@@ -323,6 +328,8 @@ def stack_masks(
     name (``io.layers.object_masks``), or, with no objects, one mask per label of a
     label image ("Object 1" for label 1, ...)."""
     if objects is not None:
+        from pencilstudio.io.layers import object_masks
+
         return object_masks(objects)
     if labels is None:
         return []
@@ -354,6 +361,8 @@ def layer_stack(
     PencilError
         For a bit depth other than 8 or 16, before anything is rendered.
     """
+    from pencilstudio.io.layers import LayerStack
+
     stack = LayerStack(
         sources.image,
         gamma=params.gamma,
@@ -372,6 +381,8 @@ def project_sources(project: Project) -> Sources:
     """What a project renders from: its photo as ``load_image`` reads the original
     file, its texture, its objects and its rho paint (an editor holding the same
     document renders the same drawing, bit for bit)."""
+    from pencilstudio.io.project import decode_photo
+
     return sources_from(
         decode_photo(project),
         project.params.texture,
@@ -390,6 +401,9 @@ def project_from(
     """The project a document is saved as (the layers as arrays, or as the editor's
     tiles); a paint layer with nothing painted on it is left out (the file then
     holds no rho layer at all)."""
+    from pencilstudio.core.tiles import Tiles
+    from pencilstudio.io.project import Project
+
     tiles = paint.table.values() if isinstance(paint, Tiles) else [paint]
     if paint is not None and not any(t[..., 1].any() for t in tiles):
         paint = None

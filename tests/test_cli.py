@@ -52,6 +52,13 @@ def run(*args) -> int:
     return main([str(a) for a in args])
 
 
+def fresh_python(code: str, *args) -> subprocess.CompletedProcess:
+    """``python -c code args`` in a new process that imports this checkout."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    command = [sys.executable, "-c", code, *map(str, args)]
+    return subprocess.run(command, capture_output=True, text=True, env=env)
+
+
 def stderr_lines(capsys) -> list[str]:
     return capsys.readouterr().err.splitlines()
 
@@ -559,13 +566,7 @@ def test_worker_processes_share_the_cores(tmp_path):
         "names = [t.name.rsplit('_', 1)[0] for t in threading.enumerate()]\n"
         "print(names.count('pencilstudio-strip'), names.count('pencilstudio-texture'))\n"
     )
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    done = subprocess.run(
-        [sys.executable, "-c", code, photo, tmp_path / "d.png"],
-        capture_output=True,
-        text=True,
-        env=env,
-    )
+    done = fresh_python(code, photo, tmp_path / "d.png")
     # (one thread each at most: with a budget of one, the solve runs on the calling thread)
     strips, solves = (int(n) for n in done.stdout.split())
     assert strips <= 1 and solves <= 1, done.stderr
@@ -1181,10 +1182,35 @@ def test_cli_module_imports_little():
     """`pencilstudio --help` must not pay for numpy, OpenCV or Qt."""
     heavy = "{'numpy', 'cv2', 'PySide6'}"
     code = f"import sys, pencilstudio.cli; print(sorted({heavy} & set(sys.modules)))"
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    out = fresh_python(code)
     assert out.stdout.strip() == "[]", out.stderr
     assert cli.PROG == "pencilstudio"
+
+
+def test_a_plain_render_imports_only_what_it_uses(tmp_path):
+    """A photo drawn to a PNG pays for no project, layered file, object or brush
+    code (a render starts in a fresh process: its imports are most of a small
+    photo's time)."""
+    photo = tmp_path / "in.jpg"
+    photo.write_bytes((ROOT / "resources" / "sample.jpg").read_bytes())
+    unused = [
+        "pencilstudio.io.project",
+        "pencilstudio.io.layers",
+        "pencilstudio.core.objects",
+        "pencilstudio.core.brush",
+        "zipfile",
+        "secrets",
+        "uuid",
+    ]
+    code = (
+        "import sys\n"
+        "from pencilstudio import cli\n"
+        "assert cli.main(['render', sys.argv[1], '-o', sys.argv[2], '-q']) == 0\n"
+        f"print(sorted(set({unused!r}) & set(sys.modules)))\n"
+    )
+    out = fresh_python(code, photo, tmp_path / "d.png")
+    assert out.stdout.strip() == "[]", out.stderr
+    assert (tmp_path / "d.png").stat().st_size > 0
 
 
 @pytest.mark.parametrize("mask", [[], ["--auto-mask"]], ids=["paper-rho", "auto-mask"])

@@ -42,6 +42,7 @@ from pencilstudio.core.params import Params
 from pencilstudio.core.texture import TEXTURES
 from pencilstudio.core.tiles import Tiles
 from pencilstudio.errors import PencilError
+from pencilstudio.io import PROJECT_SUFFIX
 from pencilstudio.io.images import MAX_PIXELS
 from pencilstudio.io.layers import atomic_file, encode_png, thumbnail, zip_entry
 
@@ -57,7 +58,6 @@ __all__ = [
 
 FORMAT = "pencilstudio-project"
 FORMAT_VERSION = 1
-PROJECT_SUFFIX = ".pencil"
 MAX_OBJECTS = 65535  # labels are uint16
 MANIFEST = "manifest.json"
 RHO_ENTRY = "rho_paint.npy"
