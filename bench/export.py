@@ -3,9 +3,10 @@
     python bench/export.py [--megapixels 12] [--repeat 3] [--depths 8 16]
 
 Renders one real photograph (scikit-image's coffee, scaled, with film grain)
-into the layers of each bit depth, then times each layered format, and a project save and load, printing
-medians and file sizes. The peer is a flat PNG of the drawing alone written by
-cv2.imwrite in the same process, so the ratios hold on a noisy machine.
+into the layers of each bit depth, then times each layered format, and a project
+save and load, printing medians and file sizes. The peer is a flat PNG of the
+drawing alone written by cv2.imwrite in the same process, so the ratios hold on a
+noisy machine.
 """
 
 from __future__ import annotations

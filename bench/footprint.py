@@ -6,14 +6,15 @@ editor opening a photo, each in a fresh process.
 
 The photos are scikit-image's coffee scaled to each size, with film grain, as JPEG
 (bench/engine.py's). ``render`` is the command line with the default parameters, to
-a PNG (with ``--layers``, also each layered format: ``--layers d.psd`` and so
-on, a folder of PNGs for ``folder``); the editor is the real window (1280 x 820, offscreen) from its start until the
-full-size drawing of the photo is on its canvas, and, for scale, the same window
-with no photo. Each figure is the process's peak resident set (ru_maxrss, VmHWM) in
-MB; "per MP" is the peak over the photo's megapixels once the size of the process
-with no photo (Python with numpy and OpenCV loaded; the window with no photo) is
-taken off. The defaults reach the limits: 100 MP for the command line, just under 40 MP
-for the editor. Prints a table, and the machine it ran on.
+a PNG (with ``--layers``, also to each layered format: ``--layers d.psd`` and so
+on, a folder of PNGs for ``folder``); the editor is the real window (1280 x 820,
+offscreen) from its start until the full-size drawing of the photo is on its
+canvas, and, for scale, the same window with no photo. Each figure is the
+process's peak resident set (ru_maxrss, VmHWM) in MB; "per MP" is the peak over
+the photo's megapixels once the size of the process with no photo (Python with
+numpy and OpenCV loaded; the window with no photo) is taken off. The defaults
+reach the limits: 100 MP for the command line, just under 40 MP for the editor.
+Prints a table, and the machine it ran on.
 """
 
 from __future__ import annotations
