@@ -88,7 +88,7 @@ from PySide6.QtWidgets import (  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from pencilstudio import engine  # noqa: E402
-from pencilstudio.gui.memory import release_freed  # noqa: E402
+from pencilstudio.allocator import release_freed  # noqa: E402
 from pencilstudio.gui.worker import to_bgrx  # noqa: E402
 
 LEFT, MIDDLE, NONE = Qt.MouseButton.LeftButton, Qt.MouseButton.MiddleButton, Qt.MouseButton.NoButton

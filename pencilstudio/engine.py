@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from pencilstudio.allocator import release_freed
 from pencilstudio.core.params import Params
 from pencilstudio.core.pipeline import (
     LAYERS,
@@ -355,6 +356,8 @@ def layer_stack(
     band's floats rounded into the stack and freed: the same numbers as rounding
     the whole render's layers (a 100 MP drawing's stack is 1.1 GB at 8 bits, its
     float layers 5 GB; the photo's layer is made from the photo when written).
+    The memory of the bands goes back to the system at the end (glibc would keep
+    about 280 MB of a 100 MP drawing's in its heap: ``allocator.release_freed``).
 
     Raises
     ------
@@ -374,6 +377,7 @@ def layer_stack(
         LAYERS, rows=_band_rows(stack.shape), cancelled=cancelled, progress=progress
     ):
         stack.put(y0, band)
+    release_freed()  # the bands' arrays, before the files' encoders take their own
     return stack
 
 

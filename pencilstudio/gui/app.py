@@ -11,8 +11,9 @@ from PySide6.QtCore import QTimer
 from PySide6.QtGui import QIcon
 from PySide6.QtWidgets import QApplication
 
+from pencilstudio.allocator import limit_arenas, map_large_arrays
 from pencilstudio.gui.main_window import MainWindow
-from pencilstudio.gui.memory import limit_arenas, map_large_arrays
+from pencilstudio.gui.memory import ARENAS, MMAP_BYTES
 
 ORGANIZATION = "PencilStudio"
 APPLICATION = "PencilStudio"
@@ -37,8 +38,8 @@ def start_process() -> None:
     already keep both cores busy), and the allocator keeps few arenas and maps
     large arrays on their own (:mod:`pencilstudio.gui.memory`)."""
     cv2.setNumThreads(1)
-    limit_arenas()
-    map_large_arrays()
+    limit_arenas(ARENAS)
+    map_large_arrays(MMAP_BYTES)
 
 
 def freeze_startup_objects() -> None:

@@ -32,13 +32,14 @@ import cv2
 import numpy as np
 from PySide6.QtCore import QThread, Signal
 
+from pencilstudio.allocator import release_freed
 from pencilstudio.core.brush import Box, union
 from pencilstudio.core.params import Params
 from pencilstudio.core.pipeline import LAYERS, Cancelled, Pipeline, Sources
 from pencilstudio.gui.feed import ALL as _ALL  # a dirty region covering everything
 from pencilstudio.gui.feed import Feed
 from pencilstudio.gui.jobs import background_priority, describe
-from pencilstudio.gui.memory import IDLE_TRIM_S, KEEP_FREED, release_freed
+from pencilstudio.gui.memory import IDLE_TRIM_S, KEEP_FREED
 
 #: Overlay colours of the rho mask: toward 0 (the minimal operator) and toward 1.
 OVERLAY_RGB = (255, 96, 32)

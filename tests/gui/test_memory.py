@@ -50,19 +50,6 @@ def test_physical_memory_is_the_machines(monkeypatch):
     assert memory.physical_memory() == memory.DEFAULT_RAM
 
 
-def test_release_freed_trims_what_is_free_beyond_what_it_may_keep():
-    if memory._TRIM is None:  # not glibc: nothing to do, and it says so
-        assert memory.release_freed() is False
-        return
-    blocks = [np.ones(1 << 17) for _ in range(64)]  # 1 MiB each, on the heap
-    del blocks[::2]
-    free = memory.freed_bytes()
-    assert free is None or free > 0
-    if free is not None:
-        assert memory.release_freed(keep=free + (1 << 30)) is False
-    assert memory.release_freed() is True
-
-
 def test_the_caches_are_budgeted_for_the_photo_and_emptied_for_the_next(
     window, qtbot, ui, photo, small_photo
 ):
@@ -104,10 +91,6 @@ def test_a_rebudget_waits_for_the_running_render(qtbot):
     assert thread.pipeline.cache_bytes == 123 and not thread.pipeline._cache
 
 
-def test_the_arenas_are_limited_where_glibc_allocates():
-    assert memory.limit_arenas() is (memory._MALLOPT is not None)
-
-
 def test_a_worker_returns_freed_memory_once_renders_pause(qtbot, monkeypatch):
     from pencilstudio.gui import worker
 
@@ -127,43 +110,6 @@ def test_a_worker_returns_freed_memory_once_renders_pause(qtbot, monkeypatch):
         assert trims == [memory.KEEP_FREED]  # once per pause
     finally:
         thread.stop()
-
-
-_FREED_LAYER = """
-import numpy as np
-from pencilstudio.gui import memory
-def rss():
-    with open("/proc/self/statm") as f:
-        return int(f.read().split()[1]) * memory.os.sysconf("SC_PAGE_SIZE")
-mapped = memory.map_large_arrays(2_000_000) if {mapped} else False
-np.ones(12 << 20, np.uint8)  # (glibc's own threshold is 12 MB from now on)
-before = rss()
-layer = np.ones(8 << 20, np.uint8)
-during = rss() - before
-del layer
-print(mapped, during >> 20, (rss() - before) >> 20)
-"""
-
-
-def test_large_arrays_go_back_to_the_system_when_freed():
-    # in a fresh process: glibc serves a large array from free heap blocks (of
-    # earlier tests) before it maps one
-    import subprocess
-    import sys
-
-    def run(mapped):
-        code = _FREED_LAYER.format(mapped=mapped)
-        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
-        assert out.returncode == 0, out.stderr
-        took, during, after = out.stdout.split()
-        return took == "True", int(during), int(after)
-
-    took, during, after = run(True)
-    if not took:  # not glibc: nothing to do, and it says so
-        assert memory._MALLOPT is None
-        return
-    assert during >= 7 and after == 0  # mapped, and unmapped when freed
-    assert run(False)[2] >= 7  # glibc's own rule: in the heap, kept resident
 
 
 def test_the_threshold_keeps_tiles_and_strips_in_the_heap_and_maps_layers():
