@@ -68,8 +68,8 @@ def test_run_makes_the_process_settings_once_before_the_window(qapp, tmp_path, m
     import cv2
 
     made = []
-    monkeypatch.setattr(app_module, "limit_arenas", lambda: made.append("arenas"))
-    monkeypatch.setattr(app_module, "map_large_arrays", lambda: made.append("mmap"))
+    monkeypatch.setattr(app_module, "limit_arenas", lambda *args: made.append("arenas"))
+    monkeypatch.setattr(app_module, "map_large_arrays", lambda *args: made.append("mmap"))
     init = MainWindow.__init__
     monkeypatch.setattr(
         MainWindow, "__init__", lambda *a, **k: (made.append("window"), init(*a, **k))[1]
