@@ -640,6 +640,11 @@ class Pipeline:
         self._lent: set[str] = set()  # keys of cached results a caller may still hold
         self.last_computed: list[str] = []
 
+    @property
+    def cached_bytes(self) -> int:
+        """Bytes the cache holds now (at most :attr:`cache_bytes`)."""
+        return self._cached_bytes
+
     # keys -------------------------------------------------------------------
     @staticmethod
     def stage_keys(sources: Sources, params: Params) -> dict[str, str]:

@@ -151,9 +151,10 @@ def test_region_update_equals_full_render(image, texture, evicted):
     before = Sources(image, texture, rho_paint=paint)
     held = pipe.run(before, Params(), hold=evicted)
     if evicted:
-        pipe.cache_bytes = pipe._cached_bytes + 1  # (full: each copy evicts)
-        # the previous drawing the least recently used (a render of another view came between)
-        pipe._cache.move_to_end(Pipeline.stage_keys(before, Params())["drawing"], last=False)
+        # a kappa edit came between, then was undone: it used the stages it shares,
+        # so the previous drawing is the least recently used, and goes first
+        pipe.run(before, Params(kappa=0.3), hold=False)
+        pipe.cache_bytes = pipe.cached_bytes + 1  # (full: each copy evicts)
     else:
         del held  # (patched in place)
     paint2 = paint.copy()
@@ -298,7 +299,7 @@ def test_a_cache_that_fits_one_state_keeps_it_whole_through_edits(image, texture
     sources = Sources(image, texture, rho_paint=paint.copy())
     probe = Pipeline(cache_bytes=1 << 30)
     probe.run(sources, Params())
-    pipe = Pipeline(cache_bytes=probe._cached_bytes + H * W * 12)  # a state + one layer
+    pipe = Pipeline(cache_bytes=probe.cached_bytes + H * W * 12)  # a state + one layer
     pipe.run(sources, Params())
     for k, kappa in enumerate([0.2, 0.25, 0.3, 0.12]):
         assert run(pipe, sources, Params(kappa=kappa)) == [*TONE, "drawing"]
