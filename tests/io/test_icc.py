@@ -1,5 +1,6 @@
 """The profiles we embed: valid ICC that LittleCMS reads as sRGB, and PNG tagging."""
 
+import hashlib
 import io
 import struct
 
@@ -36,8 +37,12 @@ def test_profiles_are_valid_icc_v2(profile, space, name):
     assert ImageCms.getProfileDescription(littlecms(profile)).startswith(name)
 
 
-def test_profiles_are_the_same_bytes_every_time():
-    assert icc._build_profiles() == (icc.SRGB_PROFILE, icc.GREY_PROFILE)
+def test_profiles_are_the_same_bytes_every_run():
+    """Every PNG, JPEG and TIFF we write embeds one of them: no date of the run, no
+    order that varies, or the same drawing would be other bytes each time. (Pinned:
+    a change to a profile changes every file written, and must be meant.)"""
+    digests = [hashlib.sha256(p).hexdigest()[:16] for p in (icc.SRGB_PROFILE, icc.GREY_PROFILE)]
+    assert digests == ["fdcee35553e2f34f", "3af14cea68edbd33"]
 
 
 def test_littlecms_finds_our_srgb_is_its_srgb():
