@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import collections
 import io
 import os
 import signal
@@ -18,6 +19,7 @@ from PIL import Image
 from pencilstudio import cli
 from pencilstudio.cli import main
 from pencilstudio.core.params import Params
+from pencilstudio.core.threads import cores
 from pencilstudio.io.images import load_image, save_image
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -553,23 +555,32 @@ def test_a_worker_that_dies_fails_its_own_input_only(tmp_path):
 
 
 def test_worker_processes_share_the_cores(tmp_path):
-    """A --jobs worker's pools (the strips, the texture solve) take its share of the
-    cores, as OpenCV does, not every core each."""
-    (photo,) = photo_files(tmp_path, 1)
-    code = (
-        "import sys, threading\n"
-        "from pathlib import Path\n"
-        "from pencilstudio import cli\n"
-        "cli._worker_init(1)\n"
-        "outcome = cli.render_job(cli.Job(Path(sys.argv[1]), Path(sys.argv[2]), None))\n"
-        "assert outcome.error is None, outcome.error\n"
-        "names = [t.name.rsplit('_', 1)[0] for t in threading.enumerate()]\n"
-        "print(names.count('pencilstudio-strip'), names.count('pencilstudio-texture'))\n"
+    """Each of the --jobs workers' pools (the strips, the texture solve) takes the
+    worker's share of the cores, as OpenCV does, not every core each."""
+    photos_ = photo_files(tmp_path, 2)
+    log = tmp_path / "threads.log"
+    faults = (  # every process notes the threads it starts
+        "import os, threading\n"
+        "start = threading.Thread.start\n"
+        "def noted(thread):\n"
+        f"    with open({str(log)!r}, 'a') as f:\n"
+        "        f.write(f'{os.getpid()} {thread.name}\\n')\n"
+        "    start(thread)\n"
+        "threading.Thread.start = noted\n"
     )
-    done = fresh_python(code, photo, tmp_path / "d.png")
-    # (one thread each at most: with a budget of one, the solve runs on the calling thread)
-    strips, solves = (int(n) for n in done.stdout.split())
-    assert strips <= 1 and solves <= 1, done.stderr
+    process = cli_process(
+        [*photos_, "--out-dir", tmp_path / "o", "--jobs", "2", "-q"], tmp_path, faults=faults
+    )
+    err = process.communicate(timeout=120)[1]
+    assert process.returncode == 0, err
+    assert sorted(p.name for p in (tmp_path / "o").iterdir()) == ["p00.png", "p01.png"]
+    started = collections.defaultdict(set)  # (process, pool) -> its threads' names
+    for line in log.read_text().splitlines():
+        pid, name = line.split(" ", 1)
+        if name.startswith("pencilstudio-"):
+            started[pid, name.rsplit("_", 1)[0]].add(name)
+    share = max(1, cores() // 2)
+    assert started and max(map(len, started.values())) <= share, started
 
 
 # ---------------------------------------------------------------------------
