@@ -112,27 +112,27 @@ def test_round_trip_keeps_everything_exactly(saved, project):
         assert got.mask.dtype == bool and np.array_equal(got.mask, want.mask)
 
 
-def test_a_project_of_tiles_saves_the_same_bytes_as_of_arrays(tmp_path, project, monkeypatch):
-    """The editor saves its layers' tiles: the paint written a band of rows at a
-    time (here 7 rows, crossing tiles), the masks one at a time: the same file."""
+def test_a_project_of_tiles_saves_the_same_bytes_as_of_arrays(tmp_path):
+    """The editor saves its layers' tiles: the paint is written a band of rows at a
+    time, never put together whole (here bands that cross rows of tiles, of a photo
+    taller than one band), the masks one at a time: the same file."""
     import dataclasses
 
     from pencilstudio.core.tiles import Tiles
 
+    shape = (1100, 24)  # (bands of 512 rows; tiles of 96)
+    photo = io.BytesIO()
+    Image.fromarray(np.full((*shape, 3), 128, np.uint8)).save(photo, "JPEG")
+    project = Project(photo.getvalue(), "tall.jpg", PARAMS, paint(shape), objects(shape))
     tiled = dataclasses.replace(
         project,
-        rho_paint=Tiles.from_array(project.rho_paint, 32),
+        rho_paint=Tiles.from_array(project.rho_paint, 96),
         objects=tuple(
-            dataclasses.replace(o, mask=Tiles.from_array(o.mask, 32)) for o in project.objects
+            dataclasses.replace(o, mask=Tiles.from_array(o.mask, 96)) for o in project.objects
         ),
-    )
-    save, rows = project_module._save_npy, []
-    monkeypatch.setattr(
-        project_module, "_save_npy", lambda out, a: rows.append(1) or save(out, a, rows=7)
     )
     save_project(tmp_path / "arrays.pencil", project)
     save_project(tmp_path / "tiles.pencil", tiled)
-    assert len(rows) == 2
     assert (tmp_path / "tiles.pencil").read_bytes() == (tmp_path / "arrays.pencil").read_bytes()
 
 
@@ -173,13 +173,17 @@ def test_thumbnail_comes_from_the_drawing_when_given(tmp_path, project):
     assert np.all(thumb[..., 0] == 255) and np.all(thumb[..., 1:] == 0)  # BGR
 
 
-def test_saving_one_photo_again_decodes_it_once(tmp_path, project, monkeypatch):
+def test_saving_one_photo_again_decodes_it_once(tmp_path, monkeypatch):
     """An autosave every few seconds shows the same photo's thumbnail: it is decoded
     at the first save only (a 4 MP PNG costs 24-36 MB and a tenth of a second)."""
+    photo = io.BytesIO()  # (a photo no other test saved: not yet decoded)
+    Image.fromarray(np.random.default_rng(7).integers(0, 256, (H, W, 3), np.uint8)).save(
+        photo, "JPEG"
+    )
+    project = Project(photo.getvalue(), "new.jpg", PARAMS, paint(), objects())
     opened = []
     real_open = project_module.Image.open
     monkeypatch.setattr(project_module.Image, "open", lambda f: opened.append(1) or real_open(f))
-    project_module._photo_thumbnail.cache_clear()
     for i in range(3):
         save_project(tmp_path / f"auto{i}.pencil", project)
     thumbs = []
