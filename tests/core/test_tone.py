@@ -6,8 +6,6 @@ import pytest
 
 from pencilstudio.core.params import KAPPA_MAX
 from pencilstudio.core.tone import (
-    _b_for_kappa,
-    _gain,
     curve_coefficients,
     lightness_curve,
     map_lightness,
@@ -36,12 +34,22 @@ def test_curve_properties(kappa):
 
 @pytest.mark.parametrize("kappa", [0.05, 0.15, 0.3])
 def test_coefficients_maximise_gain(kappa):
-    a, b = curve_coefficients(kappa)
-    best = _gain(np.array([a]), np.array([b]))[0]
-    grid = np.linspace(0.001, 1, 400)
-    bs = _b_for_kappa(grid, kappa)
-    ok = np.isfinite(bs)
-    assert best >= _gain(grid[ok], bs[ok]).max() - 1e-6
+    """Eq. 3: no other curve of slope kappa at white lifts any lightness more. Each
+    a of a grid gets its b from a root finder of its own (scipy's), each curve's
+    gain is measured on its samples."""
+    from scipy.optimize import brentq
+
+    def gain(a, b):
+        return float(np.max(lightness_curve(L, a, b) - L))
+
+    def b_for(a):  # (f'(1) increases with b: one root, where there is one)
+        return brentq(lambda b: slope_at_white(a, b) - kappa, 1e-9, 1.0, xtol=1e-14)
+
+    grid = [a for a in np.linspace(0.001, 1, 400) if slope_at_white(a, 1.0) >= kappa]
+    with np.errstate(over="ignore"):  # (a tiny a + b: the slope underflows to 0)
+        others = max(gain(a, b_for(a)) for a in grid)
+    assert len(grid) > 50
+    assert gain(*curve_coefficients(kappa)) >= others - 1e-6
 
 
 def test_slope_increases_with_b():
