@@ -69,18 +69,33 @@ def test_autosave_writes_a_loadable_project_after_an_edit_not_when_clean(
     assert autosaves(folder) == [window.autosave.path]
 
 
-def test_an_autosave_waits_for_the_running_one(edited, qtbot):
+def test_an_autosave_waits_for_the_running_one(edited, qtbot, monkeypatch):
+    """A tick while an autosave is being written starts no second one: the next
+    tick writes the edits made meanwhile."""
+    import threading
+
+    from pencilstudio.io import project
+
     window = edited()  # the timer is a minute: the test ticks it
     autosave = window.autosave
-    written = []
+    written, writes = [], []
     autosave.saved.connect(written.append)
+    entered, gate, save = threading.Event(), threading.Event(), project.save_project
+
+    def held(*args, **kwargs):
+        writes.append(1)
+        entered.set()
+        assert gate.wait(20)
+        return save(*args, **kwargs)
+
+    monkeypatch.setattr(project, "save_project", held)
     autosave.tick()
-    writer = autosave._job
-    assert writer is not None and autosave.busy
+    assert entered.wait(20) and autosave.busy  # the first is being written
     window.tone.kappa.setValue(0.35)
-    autosave.tick()  # the first is still running (its end is queued to this thread)
-    assert autosave._job is writer
-    qtbot.waitUntil(lambda: len(written) == 1 and not autosave.busy, timeout=10000)
+    autosave.tick()  # (it would start its own job now, or never)
+    gate.set()
+    qtbot.waitUntil(lambda: not window.jobs.busy and not autosave.busy, timeout=10000)
+    assert len(writes) == 1 and len(written) == 1
     assert load_project(written[0]).params.kappa == 0.3
     autosave.tick()
     qtbot.waitUntil(lambda: len(written) == 2, timeout=10000)
@@ -161,15 +176,16 @@ def test_the_lock_is_taken_off_the_gui_thread(edited, qtbot, monkeypatch):
     # (taking it writes the lock file and syncs it to disk: a stall on a slow disk)
     import threading
 
-    from pencilstudio.gui import autosave
+    from PySide6.QtCore import QLockFile
 
     threads = []
+    try_lock = QLockFile.tryLock
 
-    def take(folder, session, take=autosave._take_lock):
+    def noted(lock, *args):
         threads.append(threading.current_thread())
-        return take(folder, session)
+        return try_lock(lock, *args)
 
-    monkeypatch.setattr(autosave, "_take_lock", take)
+    monkeypatch.setattr(QLockFile, "tryLock", noted)
     window = edited(autosave_ms=FAST)
     path = wait_autosaved(qtbot, window)
     assert path.with_suffix(".lock").exists()
