@@ -59,11 +59,18 @@ def test_a_cancelled_run_leaves_its_region_to_the_next(worker):
     worker.step()
     paint[10:20, 10:20] = (0.0, 1.0)
     worker.submit(request(2, paint, 2, (10, 20, 10, 20)))
-    checks = iter([False, True])  # a newer request arrives after the first stage
-    worker._cancelled = lambda: next(checks, False)
+    stages = []
+
+    def cancel_after_the_first(progress):  # (a newer request is coming)
+        stages.append(progress[2])
+        if len(stages) == 1:
+            worker.cancel()
+
+    worker.progressed.connect(cancel_after_the_first)
     worker.step()
+    worker.progressed.disconnect(cancel_after_the_first)
+    assert len(stages) == 1  # it stopped at the next stage boundary
     assert [f.generation for f in worker.frames] == [1]  # generation 2 was dropped
-    del worker._cancelled
     paint[40:50, 60:70] = (0.0, 1.0)
     worker.submit(request(3, paint, 3, (40, 50, 60, 70)))
     worker.step()
