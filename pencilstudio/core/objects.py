@@ -9,9 +9,9 @@ Each object keeps its own mask whole, as a layer does: masks may overlap, and
 where they do the nearest visible object wins the pixel (:func:`labels_from_masks`),
 so hiding, removing or moving the front object gives its area back to the ones
 behind it. An edit of an object changes its own mask only, in place:
-:class:`ObjectStroke` (the object brush) and :func:`set_mask` (a cut-out); each
-returns a :class:`~pencilstudio.core.brush.Patch` of the touched tiles that undoes
-and redoes it.
+:class:`ObjectStroke` (the object brush) and :func:`set_mask` (a cut-out; a job
+works one out ahead with :func:`cut_out_change`); each returns a
+:class:`~pencilstudio.core.brush.Patch` of the touched tiles that undoes and redoes it.
 """
 
 from __future__ import annotations
@@ -170,6 +170,62 @@ def mask_change(mask: Tiles, new: np.ndarray) -> tuple[Box, dict[Key, np.ndarray
             tiles[key] = part.copy() if part.any() else None
             box = union(box, _offset(bounding_box(now != part), y0, x0))
     return None if box is None else (box, tiles)
+
+
+@dataclass
+class CutOut:
+    """A cut-out worked out against a list of objects, not yet made.
+
+    Attributes
+    ----------
+    index : int
+        The object it goes into; -1: a new one, whose mask is ``mask``.
+    patch : Patch or None
+        The new tiles (:meth:`Patch.swap` makes the change, and then undoes it);
+        None: nothing changes.
+    mask : Layer or None
+        The new object's (empty) mask, that the patch fills.
+    """
+
+    index: int
+    patch: Patch | None
+    mask: Layer | None = None
+
+
+def cut_out_change(
+    objects: Sequence[SceneObject], frozen: Sequence[Tiles], new: np.ndarray, target
+) -> CutOut | None:
+    """What a cut-out of ``new`` into the object whose mask is ``target`` changes
+    (into a new object if none is), worked out without writing a mask (a job may
+    do it while the user edits): only that object's mask changes.
+
+    Parameters
+    ----------
+    objects : sequence of SceneObject
+        The objects as they were when ``frozen`` was taken.
+    frozen : sequence of Tiles
+        Their masks' snapshots (:meth:`Layer.snapshot`), read only.
+    new : (H, W) bool ndarray
+        The cut-out.
+    target : Layer or None
+        The mask of the object it goes into, by identity.
+
+    Returns
+    -------
+    CutOut or None
+        None if it would make a new object of an empty cut-out.
+    """
+    index = next((i for i, o in enumerate(objects) if o.mask is target), -1)
+    if index >= 0:
+        layer, tiles, made = objects[index].mask, frozen[index], None
+    else:
+        if not new.any():
+            return None
+        layer = made = Layer(new.shape, bool)
+        tiles = layer.snapshot()
+    change = mask_change(tiles, new)
+    patch = None if change is None else Patch(change[0], [(layer, change[1])])
+    return CutOut(index, patch, made)
 
 
 def _offset(box: Box | None, y: int, x: int) -> Box | None:

@@ -13,7 +13,8 @@ mask (``core.objects``), never another's: masks may overlap, the nearest
 visible object winning each pixel, so hiding, removing or moving an object
 gives its area back to those behind it. An edit keeps the tiles it replaced,
 naming the mask by identity, so undo still finds it after a reorder. A cut-out is worked out in a
-job against a snapshot of the masks (:func:`_cut`) and made on the GUI thread by
+job against a snapshot of the masks
+(:func:`~pencilstudio.core.objects.cut_out_change`) and made on the GUI thread by
 one patch swap.
 """
 
@@ -27,9 +28,9 @@ from PySide6.QtCore import QObject, QPointF, Signal
 from PySide6.QtGui import QUndoStack
 
 from pencilstudio.core.brush import Patch
-from pencilstudio.core.objects import ObjectStroke, SceneObject, mask_change
+from pencilstudio.core.objects import CutOut, ObjectStroke, SceneObject, cut_out_change
 from pencilstudio.core.selection import scribble_map
-from pencilstudio.core.tiles import Layer, Tiles
+from pencilstudio.core.tiles import Layer
 from pencilstudio.gui.commands import EditQueue, ObjectsEdit, PatchEdit
 from pencilstudio.gui.document import Document
 from pencilstudio.gui.jobs import Jobs
@@ -344,21 +345,24 @@ class Objects(QObject):
             self._work_out()
 
     def _work_out(self, tries: int = 2) -> None:
-        """A job works the first cut-out out (:func:`_cut`: 25-45 ms at 12 MP) against
-        the objects as they are now; if they are edited before it lands, again (up
-        to ``tries`` times, then on landing)."""
+        """A job works the first cut-out out against the objects as they are now
+        (:func:`~pencilstudio.core.objects.cut_out_change`: 25-45 ms at 12 MP); if
+        they are edited before it lands, again (up to ``tries`` times, then on
+        landing)."""
         doc, (mask, target, name) = self.document, self._cuts[0]
         objects, revision = doc.objects, doc.revision["labels"]
         frozen = [o.mask.snapshot() for o in objects]
 
-        def land(cut: _Cut | None) -> None:
+        def land(cut: CutOut | None) -> None:
             if not self._cuts or self._cuts[0][0] is not mask:  # (another photo came)
                 return
             if doc.objects is not objects or doc.revision["labels"] != revision:
                 if tries:
                     self._work_out(tries - 1)
                     return
-                cut = _cut(doc.objects, [o.mask.snapshot() for o in doc.objects], mask, target)
+                cut = cut_out_change(
+                    doc.objects, [o.mask.snapshot() for o in doc.objects], mask, target
+                )
             self._cuts.pop(0)
             self._apply(cut, name)
             if self._cuts:
@@ -372,12 +376,12 @@ class Objects(QObject):
                 self._work_out()
 
         self.jobs.run(
-            lambda: _cut(objects, frozen, mask, target),
+            lambda: cut_out_change(objects, frozen, mask, target),
             lambda cut: self.edits.apply(lambda: land(cut)),  # (after a stroke still open)
             failed,
         )
 
-    def _apply(self, cut: _Cut | None, name: str | None) -> None:
+    def _apply(self, cut: CutOut | None, name: str | None) -> None:
         if cut is None:
             self.message.emit("Nothing was found to cut out", 5000)
             return
@@ -392,29 +396,3 @@ class Objects(QObject):
                 into = self.document.objects[cut.index].name
                 self._push_pixels(f"Cut out “{into}”", cut.patch)
         self.cutDone.emit()
-
-
-@dataclasses.dataclass
-class _Cut:
-    """A cut-out worked out against a list of objects, not yet made."""
-
-    index: int  # the object it goes into; -1: a new one, whose mask is ``mask``
-    patch: Patch | None  # the new tiles (Patch.swap makes the change); None: no change
-    mask: Layer | None = None
-
-
-def _cut(objects, frozen: list[Tiles], mask: np.ndarray, target) -> _Cut | None:
-    """The cut-out of ``mask`` into the object holding ``target``, else a new one
-    (None if it would be empty), from ``frozen``, the objects' masks as tiles:
-    reads them, writes none. Only that object's mask changes."""
-    index = next((i for i, o in enumerate(objects) if o.mask is target), -1)
-    if index >= 0:
-        layer, tiles, new = objects[index].mask, frozen[index], None
-    else:
-        if not mask.any():
-            return None
-        layer = new = Layer(mask.shape, bool)
-        tiles = layer.snapshot()
-    change = mask_change(tiles, mask)
-    patch = None if change is None else Patch(change[0], [(layer, change[1])])
-    return _Cut(index, patch, new)

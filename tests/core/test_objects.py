@@ -7,6 +7,7 @@ from pencilstudio.core.objects import (
     ObjectStroke,
     SceneObject,
     contour_coherence,
+    cut_out_change,
     labels_from_masks,
     set_mask,
     tiled_labels,
@@ -190,6 +191,48 @@ def test_set_mask_keeps_the_tiles_it_does_not_change(seed):
     assert patch.box == (y, y + 30, x, x + 35) and (0, 0) not in patch.tiles[0][1]
     patch.swap()
     np.testing.assert_array_equal(np.asarray(mask), old)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_a_cut_out_worked_out_ahead_is_set_mask(seed):
+    """What a job works out for a cut-out from snapshots of the masks, once made,
+    is what set_mask does, and its patch undoes it (objects it overlaps, a hidden
+    one, a new object); it writes no mask, and changes no other object's."""
+    shape = (240, 320)
+    rng = np.random.default_rng(seed)
+
+    def blob():
+        return disc(shape, rng.uniform(40, 280), rng.uniform(40, 200), rng.uniform(15, 80))
+
+    objects = tuple(
+        SceneObject(f"o{i}", (9, 9, 9), bool(rng.random() > 0.2), Layer.from_array(blob()))
+        for i in range(4)
+    )
+    new = blob()
+    into = int(rng.integers(-1, len(objects)))  # (-1: a new object)
+    target = objects[into].mask if into >= 0 else None
+    masks = [Layer.from_array(np.asarray(o.mask)) for o in objects]
+    masks += [] if into >= 0 else [Layer(shape, bool)]
+    expected = set_mask(masks[into], new)
+
+    before = arrays(o.mask for o in objects)
+    cut = cut_out_change(objects, [o.mask.snapshot() for o in objects], new, target)
+    for o, b in zip(objects, before, strict=True):
+        np.testing.assert_array_equal(np.asarray(o.mask), b)  # nothing written yet
+    assert cut.index == into and cut.patch.box == expected.box
+    cut.patch.swap()
+    after = [o.mask for o in objects] + ([] if into >= 0 else [cut.mask])
+    for got, want in zip(after, masks, strict=True):
+        np.testing.assert_array_equal(np.asarray(got), np.asarray(want))
+    cut.patch.swap()  # undo
+    for got, b in zip(after, [*before, np.zeros(shape, bool)], strict=False):
+        np.testing.assert_array_equal(np.asarray(got), b)
+
+
+def test_an_empty_cut_out_makes_no_object():
+    objects = (SceneObject("o", (9, 9, 9), True, Layer((40, 50), bool)),)
+    empty = np.zeros((40, 50), bool)
+    assert cut_out_change(objects, [objects[0].mask.snapshot()], empty, None) is None
 
 
 # -- an object stroke paints each segment's front, tile by tile, in slices -------------

@@ -74,6 +74,39 @@ def dab(window, qtbot, ui, centre, radius, tool="object"):
     return ui.wait_frames(qtbot, window, lambda: ui.drag(window.canvas, [point]))
 
 
+def grabcut_gives(monkeypatch, masks):
+    """GrabCut gives these masks, one a selection, in turn."""
+    from pencilstudio.core import selection
+
+    given = iter(masks)
+    monkeypatch.setattr(selection, "grabcut_select", lambda image, **kwargs: next(given))
+
+
+def select(objects, qtbot):
+    """Draw a selection rectangle, and wait for GrabCut's mask to come (its cut-out
+    is then worked out, and lands once no stroke is open)."""
+    with qtbot.waitSignal(
+        objects.busy, check_params_cb=lambda message: message == "", timeout=20000
+    ):
+        objects.select_from_canvas("rect", [QPointF(10, 10), QPointF(300, 220)])
+
+
+def work_outs(monkeypatch) -> list:
+    """The threads that cut-outs are worked out on, each time one is."""
+    import threading
+
+    from pencilstudio.gui import objects as gui_objects
+
+    threads, real = [], gui_objects.cut_out_change
+
+    def noted(*args):
+        threads.append(threading.current_thread())
+        return real(*args)
+
+    monkeypatch.setattr(gui_objects, "cut_out_change", noted)
+    return threads
+
+
 def test_add_rename_reorder_hide_remove_each_undo(doc_window, qtbot):
     w, objects, panel = doc_window, doc_window.objects, doc_window.objects_panel
     objects.add()
@@ -417,58 +450,12 @@ def test_a_cut_out_into_a_new_object_relabels_its_tiles_only_and_exactly(qapp):
     assert made.check().tiles.array().max() == 3
 
 
-@pytest.mark.parametrize("seed", range(12))
-def test_a_cut_out_worked_out_ahead_is_set_mask(seed):
-    """What a job works out for a cut-out (gui.objects._cut), from snapshots of
-    the masks, once made is what set_mask does on the GUI thread, and its patch
-    undoes it (objects it overlaps, a hidden one, a new object), and changes no
-    other object's mask."""
-    from pencilstudio.core.objects import SceneObject, set_mask
-    from pencilstudio.core.tiles import Layer
-    from pencilstudio.gui.objects import _cut
-
-    rng = np.random.default_rng(seed)
-
-    def blob():
-        return disc(rng.uniform(40, W - 40), rng.uniform(40, H - 40), rng.uniform(15, 80))
-
-    objects = tuple(
-        SceneObject(f"o{i}", (9, 9, 9), bool(rng.random() > 0.2), Layer.from_array(blob()))
-        for i in range(4)
-    )
-    new = blob()
-    into = int(rng.integers(-1, len(objects)))  # (-1: a new object)
-    target = objects[into].mask if into >= 0 else None
-    masks = [Layer.from_array(px(o.mask)) for o in objects]
-    masks += [] if into >= 0 else [Layer((H, W), bool)]
-    expected = set_mask(masks[into], new)
-
-    before = [px(o.mask) for o in objects]
-    cut = _cut(objects, [o.mask.snapshot() for o in objects], new, target)
-    for o, b in zip(objects, before, strict=True):
-        np.testing.assert_array_equal(px(o.mask), b)  # nothing written yet
-    assert cut.index == into and cut.patch.box == expected.box
-    cut.patch.swap()
-    after = [o.mask for o in objects] + ([] if into >= 0 else [cut.mask])
-    for got, want in zip(after, masks, strict=True):
-        np.testing.assert_array_equal(px(got), px(want))
-    cut.patch.swap()  # undo
-    for got, b in zip(after, before + [np.zeros((H, W), bool)], strict=False):
-        np.testing.assert_array_equal(px(got), b)
-
-
 def test_a_cut_out_is_worked_out_in_a_job_unless_edited_meanwhile(
     window, qtbot, ui, ellipse_photo, monkeypatch
 ):
     import threading
 
-    from pencilstudio.gui import objects as gui_objects
-
-    threads = []
-    real = gui_objects._cut
-    monkeypatch.setattr(
-        gui_objects, "_cut", lambda *a: threads.append(threading.current_thread()) or real(*a)
-    )
+    threads = work_outs(monkeypatch)
     ui.wait_frames(qtbot, window, lambda: window.open_photo(ellipse_photo))
     window.set_tool("select")
     corners = [window.canvas.to_widget(QPointF(*p)) for p in ((80, 45), (170, 100), (262, 186))]
@@ -496,28 +483,34 @@ def test_adding_an_empty_object_works_out_no_label_tile(doc_window, qtbot, ui):
 def test_cut_outs_worked_out_again_in_a_job_still_land_in_the_order_they_came(
     doc_window, qtbot, ui, monkeypatch
 ):
+    """Two cut-outs come while a stroke of the object brush is open: the first was
+    worked out before the stroke edited the object, so it is worked out again (in a
+    job) once the stroke is pushed; then they land, in the order they came."""
     import threading
 
-    from pencilstudio.gui import objects as gui_objects
+    from PySide6.QtCore import QEvent
 
-    threads = []
-    real = gui_objects._cut
-    monkeypatch.setattr(
-        gui_objects, "_cut", lambda *a: threads.append(threading.current_thread()) or real(*a)
-    )
+    threads = work_outs(monkeypatch)
     w = doc_window
     w.objects.add()
     target = w.document.objects[0].mask
     first, second = disc(110, 120, 60), disc(190, 120, 50)
+    grabcut_gives(monkeypatch, [first, second])
     landed = []
     w.objects.cutDone.connect(lambda: landed.append(target.array()))
-    w.objects._land(first, target)  # (as GrabCut's masks come)
-    w.objects._land(second, target)
-    dab(w, qtbot, ui, (40, 40), 10)  # the object edited before the first lands
+    w.brush.update(size=20, hardness=1.0)
+    w.set_tool("object")
+    at = [w.canvas.to_widget(QPointF(*p)) for p in ((40, 40), (60, 44))]
+    left, none = Qt.MouseButton.LeftButton, Qt.MouseButton.NoButton
+    ui.send_mouse(w.canvas, QEvent.Type.MouseButtonPress, at[0], left, left)
+    select(w.objects, qtbot)
+    select(w.objects, qtbot)
+    ui.send_mouse(w.canvas, QEvent.Type.MouseMove, at[1], none, left)  # edits the object
+    ui.send_mouse(w.canvas, QEvent.Type.MouseButtonRelease, at[1], left, none)
     qtbot.waitUntil(lambda: len(landed) == 2, timeout=20000)
     np.testing.assert_array_equal(landed[0], first)
     np.testing.assert_array_equal(px(target), second)  # the last to come, the last to land
-    assert threading.main_thread() not in threads and len(threads) >= 3  # (one again)
+    assert threading.main_thread() not in threads and len(threads) == 3  # (the first twice)
     texts = [w.undo.text(i) for i in range(w.undo.count())]
     assert texts == ["Add object “Object 1”", "Paint “Object 1”", *["Cut out “Object 1”"] * 2]
     w.undo.undo()
@@ -600,7 +593,7 @@ def cup_photo(tmp_path_factory):
 
 
 def test_an_object_cut_from_inside_another_leaves_it_whole_so_hiding_removing_or_sending_it_back_gives_the_area_back(  # noqa: E501
-    qapp, qtbot
+    qapp, qtbot, monkeypatch
 ):
     """The document and its undo steps, without a window: the spoon's cut-out
     leaves the cup's mask as it was; hiding, removing or moving the spoon behind
@@ -621,12 +614,13 @@ def test_an_object_cut_from_inside_another_leaves_it_whole_so_hiding_removing_or
     objects = Objects(doc, undo, BrushSettings(), jobs, EditQueue())
     made = Labels(doc)
     cup, spoon = ellipse(*CUP), ellipse(*SPOON)
+    grabcut_gives(monkeypatch, [cup, spoon])
     try:
         with qtbot.waitSignal(objects.cutDone, timeout=20000):
-            objects._land(cup, None)  # (as GrabCut's mask comes: into a new object)
+            select(objects, qtbot)  # (no object selected: into a new one)
         objects.add("Spoon")
         with qtbot.waitSignal(objects.cutDone, timeout=20000):
-            objects._land(spoon, doc.objects[1].mask)
+            select(objects, qtbot)  # (into the spoon)
     finally:
         jobs.shutdown()
     assert [undo.text(i) for i in range(undo.count())] == [
