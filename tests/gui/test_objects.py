@@ -195,9 +195,12 @@ def test_the_arrows_and_the_context_menu_edit_the_selected_object(doc_window, qt
     assert rows(w) == ["Tree", "Clouds", "Cat"]
 
 
-def test_painting_an_object_changes_rho_and_the_drawing_along_its_boundary(doc_window, qtbot, ui):
-    w = doc_window
-    before = w.canvas._after["preview"].array.copy()
+def test_painting_an_object_changes_rho_and_the_drawing_along_its_boundary(
+    window, qtbot, ui, discs_photo
+):
+    w = window
+    before = ui.wait_frames(qtbot, w, lambda: w.open_photo(discs_photo))["preview"].image.copy()
+    assert w.renderer.preview_is_full
     assert labels(w.document) is None
     shown = dab(w, qtbot, ui, BRIGHT[:2], BRIGHT[2])  # no object yet: the brush adds one
     assert names(w) == ["Object 1"]
