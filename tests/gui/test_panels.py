@@ -38,10 +38,12 @@ def test_the_texture_strip_shows_every_name_whole_at_1280_by_820(make_window, qt
     assert strip.gridSize().height() >= THUMB + 8 + 2 * metrics.height()
 
 
-def test_the_plain_paper_thumbnail_is_framed():
-    from pencilstudio.gui.panels.tone import THUMB, _thumbnail
+def test_the_plain_paper_thumbnail_is_framed(make_window):
+    from pencilstudio.gui.panels.tone import THUMB
 
-    image = _thumbnail(None).pixmap(THUMB, THUMB).toImage()
+    strip = make_window().tone.textures
+    (plain,) = [strip.item(i) for i in range(strip.count()) if strip.item(i).text() == "None"]
+    image = plain.icon().pixmap(THUMB, THUMB).toImage()
     assert image.pixelColor(0, THUMB // 2).lightness() < 200  # a frame, not white on white
     assert image.pixelColor(THUMB // 2, THUMB // 2).lightness() == 255
 
