@@ -1,13 +1,11 @@
 """A render that fails: one plain sentence, once; the progress cleared, the canvas
 marked, export saying the same, the details in the error log."""
 
-import dataclasses
-
 import cv2
 import pytest
 from PySide6.QtWidgets import QMessageBox
 
-from pencilstudio.core import pipeline
+from pencilstudio.core import tone
 from pencilstudio.paths import data_dir
 
 
@@ -20,19 +18,16 @@ RAW = "OpenCV(5.1.0) arithm_expr.cpp:1214: error: (-215:Assertion failed) broadc
 
 
 def break_lightness(monkeypatch, when):
-    """Have the lightness stage (run again after every kappa edit) raise cv2.error
-    on the lightness ``l`` for which ``when(l)``."""
-    stage = pipeline._BY_NAME["lightness"]
+    """Have the lightness curve (run again by the render after every kappa edit)
+    raise cv2.error on the lightness ``l`` for which ``when(l)``."""
+    curve = tone.lightness_curve
 
-    def broken(l, **params):
+    def broken(l, a, b):
         if when(l):
             raise cv2.error(RAW)
-        return stage.func(l, **params)
+        return curve(l, a, b)
 
-    patched = dataclasses.replace(stage, func=broken)
-    stages = tuple(patched if s is stage else s for s in pipeline.STAGES)
-    monkeypatch.setattr(pipeline, "STAGES", stages)
-    monkeypatch.setattr(pipeline, "_BY_NAME", {**pipeline._BY_NAME, "lightness": patched})
+    monkeypatch.setattr(tone, "lightness_curve", broken)
 
 
 @pytest.fixture
