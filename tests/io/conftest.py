@@ -269,6 +269,7 @@ def tiff_declaring(tiff: bytes, width: int, height: int) -> bytes:
 def helpers() -> SimpleNamespace:
     """The builders above, for tests (conftest modules are not importable)."""
     return SimpleNamespace(
+        lut_profile=lut_profile,
         png_bomb=png_bomb,
         with_png_chunk=with_png_chunk,
         jpeg_declaring=jpeg_declaring,

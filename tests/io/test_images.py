@@ -13,7 +13,7 @@ import tifffile
 from PIL import Image, ImageCms, ImageOps
 
 from pencilstudio.errors import PencilError
-from pencilstudio.io import icc, images
+from pencilstudio.io import images
 from pencilstudio.io.images import decode_image, load_image, load_labels, load_mask, save_image
 
 # linear RGB -> XYZ (D65) of Adobe RGB (1998) and sRGB, for expectations computed
@@ -323,12 +323,12 @@ def test_16bit_float_path_keeps_16_bits(tmp_path, adobe_icc, noise16):
 
 
 @pytest.mark.parametrize("depth", [8, 16])
-def test_other_profiles_go_through_littlecms(tmp_path, adobe_icc, monkeypatch, depth):
-    """Profiles our float code cannot apply (LUT-based ones) are converted by
-    LittleCMS at 8 bits; simulated by declining the Adobe-like profile."""
-    monkeypatch.setattr(icc, "_matrix_shaper", lambda profile: None)
+def test_other_profiles_go_through_littlecms(tmp_path, helpers, depth):
+    """Profiles our float code cannot apply (LUT-based ones, here Adobe RGB as a
+    33-point lattice) are converted by LittleCMS at 8 bits."""
+    adobe_lut = helpers.lut_profile("Adobe-like RGB (a LUT)", b"RGB ", 3, 33, adobe_to_srgb)
     values = PATCHES.astype(np.uint16) * 257 if depth == 16 else PATCHES
-    tifffile.imwrite(tmp_path / "a.tif", values, iccprofile=adobe_icc)
+    tifffile.imwrite(tmp_path / "a.tif", values, iccprofile=adobe_lut)
     img = load_image(tmp_path / "a.tif")
     assert np.abs(img - adobe_to_srgb(PATCHES / 255.0)).max() <= 2.5 / 255
 
@@ -445,8 +445,10 @@ def test_small_file_declaring_a_huge_image_is_refused_at_once(
     def no_decoding(*args, **kwargs):
         raise AssertionError("pixels decoded before the size was checked")
 
-    for decoder in ("_decode_cv2", "_decode_pillow", "_tiff_pixels"):
-        monkeypatch.setattr(images, decoder, no_decoding)
+    # (what decodes pixels: OpenCV, Pillow, tifffile; their headers may be read)
+    monkeypatch.setattr(cv2, "imdecode", no_decoding)
+    monkeypatch.setattr(Image.Image, "load", no_decoding)
+    monkeypatch.setattr(tifffile.TiffPage, "asarray", no_decoding)
     with pytest.raises(
         PencilError, match=r"30000 x 30000 = 900,000,000 pixels, over the limit of 100,000,000$"
     ):
