@@ -423,14 +423,15 @@ def test_another_photo_drops_the_strokes_still_draining(
     assert w.document.params.kappa == pytest.approx(0.3)
     assert not w.painter.busy and w.painter.queued == 0
     assert not w.edits.stroke_open and w.edits.waiting == 0
-    work.release()
-    qtbot.wait(50)  # (events run: nothing is left to paint or push)
-    assert w.undo.count() == 0 and not px(old_paint).any() and not waited
     assert w.document.paint is None
-    mouse(ui, w, Press, (100, 100))  # the next stroke paints the new photo
-    mouse(ui, w, Release, (100, 100))
-    qtbot.waitUntil(lambda: not w.painter.busy, timeout=20000)
+    work.release()
+    # the next stroke paints the new photo: had the old one still been queued, it
+    # would be painted and pushed first (strokes drain oldest first)
+    with qtbot.waitSignal(w.painter.strokeFinished, timeout=20000):
+        mouse(ui, w, Press, (100, 100))
+        mouse(ui, w, Release, (100, 100))
     assert w.undo.count() == 1 and px(w.document.paint)[100, 100, 1] == 1.0
+    assert not px(old_paint).any() and not waited
 
 
 def test_an_object_stroke_is_painted_in_slices_and_pushed_once_drained(
