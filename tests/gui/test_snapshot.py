@@ -3,6 +3,7 @@ tile tables: taken without copying a pixel, and never changed by the edits that
 follow."""
 
 import dataclasses
+import zipfile
 
 import numpy as np
 import pytest
@@ -12,6 +13,7 @@ from pencilstudio.core.brush import Brush, Stroke
 from pencilstudio.core.objects import ObjectStroke, SceneObject
 from pencilstudio.core.tiles import Layer
 from pencilstudio.gui.document import Document
+from pencilstudio.io.images import load_image
 
 
 @pytest.fixture
@@ -139,14 +141,29 @@ def test_a_save_or_export_right_after_undoing_an_invert_writes_that_state(
     files = w.files
     path = tmp_path / {"project": "a.pencil", "drawing": "a.png", "layers": "a.ora"}[kind]
     signal = files.saved if kind == "project" else files.exported
+    write = {
+        "project": files.write_project,
+        "drawing": files.export_drawing,
+        "layers": files.export_layers,
+    }[kind]
     with qtbot.waitSignal(signal, timeout=30000):
-        if kind == "project":
-            files.write_project(path)
-        elif kind == "drawing":
-            files.export_drawing(path)
-        else:
-            files.export_layers(path)
+        write(path)
         ui.drag(canvas, [canvas.to_widget(QPointF(x, 500)) for x in (100, 400)])  # meanwhile
-    assert path.exists()
     if kind == "project":
         np.testing.assert_array_equal(load_project(path).rho_paint, painted)
+        return
+    # the file is the one written of that state when nothing follows
+    w.undo.undo()  # (the stroke made meanwhile)
+    np.testing.assert_array_equal(doc.paint.array(), painted)
+    again = path.with_stem("again")
+    with qtbot.waitSignal(signal, timeout=30000):
+        write(again)
+    assert contents(again) == contents(path)
+
+
+def contents(path):
+    """A drawing's pixels, or each entry of a layered file (not the zip's dates)."""
+    if path.suffix == ".png":
+        return load_image(path).tobytes()
+    with zipfile.ZipFile(path) as z:
+        return {name: z.read(name) for name in z.namelist()}
