@@ -229,8 +229,9 @@ def _conjugate_gradients(apply, precondition, x, r, stop, max_iter, z, p, q) -> 
 # --------------------------------------------------------------------------- the canvas
 
 
-class Canvas(NamedTuple):
-    """A texture laid over the texture grid, ready for the solve.
+class GridTexture(NamedTuple):
+    """A pencil texture laid over the texture grid along the strokes, ready for the
+    solve (what :func:`pencil_canvas` makes).
 
     log_h : (gh, gw) float32
         ln H, the tile rotated along the stroke field and blended.
@@ -386,7 +387,7 @@ def _rotations(base: float, own: float, shape: tuple[int, int], tile: tuple[int,
 
 def pencil_canvas(
     field: StrokeField, texture: np.ndarray | None, *, smoothness: float, scale: float = 1.0
-) -> Canvas | None:
+) -> GridTexture | None:
     r"""Lay a texture tile over the texture grid along the stroke field.
 
     Parameters
@@ -407,7 +408,7 @@ def pencil_canvas(
 
     Returns
     -------
-    Canvas or None
+    GridTexture or None
 
     Notes
     -----
@@ -479,7 +480,7 @@ def pencil_canvas(
         total /= norm
         total += np.float32(level)
     log_h = np.minimum(out[0], 0.0, out=out[0])
-    return Canvas(log_h, out[1], corrector.radius, corrector.coupling, tile.smoothness)
+    return GridTexture(log_h, out[1], corrector.radius, corrector.coupling, tile.smoothness)
 
 
 # --------------------------------------------------------------------------- the solve
@@ -489,7 +490,7 @@ def _solve(
     target: np.ndarray,
     log_h: np.ndarray,
     gamma: np.ndarray | None,
-    canvas: Canvas,
+    canvas: GridTexture,
     rtol: float,
     max_iter: int,
 ) -> tuple[np.ndarray, int]:
@@ -623,7 +624,7 @@ def blank_paper(log_j: np.ndarray, log_h: float, smoothness: float) -> np.ndarra
 
 
 def solve_exponent(
-    target: np.ndarray, canvas: Canvas, *, rtol: float = RTOL, max_iter: int = MAX_ITER
+    target: np.ndarray, canvas: GridTexture, *, rtol: float = RTOL, max_iter: int = MAX_ITER
 ) -> tuple[np.ndarray, list[int]]:
     r"""Lu et al.'s exponent map beta for a target on the canvas' grid.
 
@@ -631,7 +632,7 @@ def solve_exponent(
     ----------
     target : (gh, gw) float32 ndarray
         The lightness J in [0, 1] on the canvas' grid (clamped to [TARGET_FLOOR, 1]).
-    canvas : Canvas
+    canvas : GridTexture
     rtol : float
         The conjugate gradients stop when ``||r||_2 <= rtol ||ln H ln J||_2``
         (per block).
@@ -707,7 +708,7 @@ def solve_exponent(
 
 def texture_exponent(
     small: np.ndarray,
-    canvas: Canvas | None,
+    canvas: GridTexture | None,
     field: StrokeField,
     *,
     texture_strength: float = 1.0,
@@ -725,7 +726,7 @@ def texture_exponent(
     small : (gh, gw) float32 ndarray
         The lightness J to reproduce, in [0, 1], on the canvas' grid (the picture's
         J area-averaged onto it: :class:`~pencilstudio.core.grid.Shrink`).
-    canvas : Canvas or None
+    canvas : GridTexture or None
         The texture laid over the grid (:func:`pencil_canvas`); None: no texture.
     field : StrokeField
         The same grid's stroke field; its ``calm`` map softens the texture where
@@ -877,7 +878,7 @@ def textured_box(target: np.ndarray, exponent: np.ndarray | None, region: Region
 
 def textured_lightness(
     target: np.ndarray,
-    canvas: Canvas | None,
+    canvas: GridTexture | None,
     field: StrokeField,
     *,
     texture_strength: float = 1.0,
@@ -891,7 +892,7 @@ def textured_lightness(
     ----------
     target : (H, W) float32 ndarray
         The lightness J to reproduce, in [0, 1].
-    canvas : Canvas or None
+    canvas : GridTexture or None
         The texture laid over the picture's texture grid; None returns ``target``.
     field : StrokeField
         The same grid's stroke field.

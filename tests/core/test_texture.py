@@ -12,7 +12,7 @@ from pencilstudio.core.grid import resample, texture_grid, tile_scale
 from pencilstudio.core.orientation import StrokeField, stroke_field
 from pencilstudio.core.texture import (
     TEXTURE_KINDS,
-    Canvas,
+    GridTexture,
     pencil_canvas,
     solve_exponent,
     textured_lightness,
@@ -445,7 +445,7 @@ def test_concurrent_calls_agree(generate_texture):
 
 def test_empty_target(bundled):
     field = fixed_field((0, 5), 45.0)
-    canvas = Canvas(np.zeros((0, 5), np.float32), None, 0.0, 1.0, LAMBDA)
+    canvas = GridTexture(np.zeros((0, 5), np.float32), None, 0.0, 1.0, LAMBDA)
     result = textured_lightness(np.zeros((0, 5), np.float32), canvas, field)
     assert result.shape == (0, 5) and result.dtype == np.float32
 
