@@ -2,6 +2,7 @@
 
 import sys
 import threading
+import time
 
 import pytest
 from PySide6.QtCore import QTimer
@@ -100,17 +101,17 @@ def test_result_keeps_the_event_loop_running_and_raises_what_the_work_raised(job
 
 
 def test_shutdown_waits_for_running_work_and_delivers_nothing(jobs):
-    started, release = threading.Event(), threading.Event()
+    started = threading.Event()
     finished, seen = [], []
 
-    def work():
+    def work():  # it ends only once the shutdown has begun (no outcome is to come)
         started.set()
-        release.wait(10)
+        while jobs.busy:
+            time.sleep(0.001)
         finished.append(1)
 
     jobs.run(work, seen.append)
     assert started.wait(10)
-    threading.Timer(0.05, release.set).start()
     jobs.shutdown()
     assert finished == [1]  # it ran to its end
     QApplication.processEvents()
