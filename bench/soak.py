@@ -13,15 +13,20 @@ removed, reordered, hidden, shown and renamed, invert and clear rho, saliency
 (rho and an object), before/after, window resizes and autosaves, with 0-50 ms
 of event processing between edits so that edits land on running renders.
 
-At the end, once the renders have settled:
+What the window shows is checked against a fresh ``pencilstudio.engine.render``
+of the document's state (params, rho paint, objects), within 1/255, when the
+photo has opened (``open``), at pauses (``pauses``: whatever the view is then),
+and at the end, once the renders have settled:
 
-(a) ``final``: the full-size drawing the canvas holds against a fresh
-    ``pencilstudio.engine.render`` of the document's state (params, rho paint,
-    objects) -- within 1/255;
-(b) ``undo``: everything undone -- the drawing against the first one (and the
-    document back to no paint, no objects, the first parameters);
+(a) ``final``: at Fit, the preview against a fresh render of the document shrunk
+    to the preview's size; at 100 %, the tiles the canvas draws against the same
+    boxes of the fresh whole-photo drawing, over the four corners, the middle of
+    each border, the centre and two seeded places;
+(b) ``undo``: everything undone -- the same checks, and the document back to no
+    paint, no objects, the first parameters;
 (c) ``redo``: everything redone (up to the step the edits ended on: an undo burst
-    may have left steps to redo) -- the drawing against the final one.
+    may have left steps to redo) -- the same checks, and the document as it was
+    at the end of the edits.
 
 It records exceptions (``sys.excepthook``, logging, the window's error boxes),
 Qt warnings (``qInstallMessageHandler``), resident memory (VmRSS after 25, 50,
@@ -89,7 +94,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from pencilstudio import engine  # noqa: E402
 from pencilstudio.allocator import release_freed  # noqa: E402
-from pencilstudio.gui.worker import to_bgrx  # noqa: E402
+from pencilstudio.gui.worker import shrunk, to_bgrx  # noqa: E402
 
 LEFT, MIDDLE, NONE = Qt.MouseButton.LeftButton, Qt.MouseButton.MiddleButton, Qt.MouseButton.NoButton
 Press, Move, Release = (
@@ -650,11 +655,49 @@ def fresh_drawing(document) -> np.ndarray:
     return to_bgrx(engine.render(sources, document.params, ("drawing",))["drawing"])
 
 
+def fresh_preview(document, shape: tuple[int, int]) -> np.ndarray:
+    """The document's drawing at the preview's ``shape`` rendered from scratch: its
+    photo, paint and labels shrunk as the preview's feed shrinks them, with the
+    preview's parameters, as BGRX."""
+    from pencilstudio.core.objects import labels_from_masks
+    from pencilstudio.gui import preview
+
+    w = document.shape[1]
+    paint = None if document.paint is None else preview.downscale(document.paint.array(), shape)
+    masks = [o.mask.array() for o in document.objects if o.visible]
+    labels = None
+    if masks:
+        labels = preview.nearest(labels_from_masks(masks, [True] * len(masks)), shape)
+    sources = engine.sources_from(
+        preview.downscale(document.image, shape),
+        document.params.texture,
+        paint=paint,
+        labels=labels,
+    )
+    params = preview.preview_params(document.params, shape[1] / w)
+    return to_bgrx(engine.render(sources, params, ("drawing",))["drawing"])
+
+
 def state_of(document) -> dict:
-    """A copy of what a drawing depends on: params, paint, objects."""
-    paint = None if document.paint is None else document.paint.array()
-    objects = [(o.name, o.visible, o.colour, o.mask.array()) for o in document.objects]
-    return {"params": document.params, "paint": paint, "objects": objects}
+    """What a drawing depends on: params, and the paint and objects as tile tables
+    (a snapshot: nothing is copied, and nothing changes it)."""
+    state = document.snapshot()
+    objects = [(o.name, o.visible, o.colour, o.mask) for o in state.scene]
+    return {"params": state.params, "paint": state.paint, "objects": objects}
+
+
+def _tiles_differ(a, b) -> int:
+    """Pixels that differ between two layers of tiles (None: an empty layer)."""
+    if a is None and b is None:
+        return 0
+    layer = a if a is not None else b
+    found = 0
+    for key in set(() if a is None else a.keys()) | set(() if b is None else b.keys()):
+        ta = a.tile(key) if a is not None else np.zeros_like(layer.tile(key))
+        tb = b.tile(key) if b is not None else np.zeros_like(layer.tile(key))
+        if not np.array_equal(ta, tb):
+            found += int((ta != tb).reshape(ta.shape[0], ta.shape[1], -1).any(-1).sum())
+    return found
 
 
 def state_diff(state: dict, document) -> list[str]:
@@ -663,11 +706,9 @@ def state_diff(state: dict, document) -> list[str]:
     found = []
     if now["params"] != state["params"]:
         found.append(f"params {now['params']} instead of {state['params']}")
-    a, b = now["paint"], state["paint"]
-    if a is None or b is None:  # no layer is an empty one
-        a, b = (np.zeros_like(b) if a is None else a), (np.zeros_like(a) if b is None else b)
-    if a is not None and not np.array_equal(a, b):
-        found.append(f"paint differs ({int((a != b).any(-1).sum())} px)")
+    painted = _tiles_differ(now["paint"], state["paint"])
+    if painted:
+        found.append(f"paint differs ({painted} px)")
     if len(now["objects"]) != len(state["objects"]):
         found.append(f"{len(now['objects'])} objects instead of {len(state['objects'])}")
     else:
@@ -675,8 +716,8 @@ def state_diff(state: dict, document) -> list[str]:
         for (n0, v0, c0, m0), (n1, v1, c1, m1) in pairs:
             if (n0, v0, c0) != (n1, v1, c1):
                 found.append(f"object {n0!r} {v0} {c0} instead of {n1!r} {v1} {c1}")
-            elif not np.array_equal(m0, m1):
-                found.append(f"object {n0!r}: mask differs ({int((m0 != m1).sum())} px)")
+            elif _tiles_differ(m0, m1):
+                found.append(f"object {n0!r}: mask differs ({_tiles_differ(m0, m1)} px)")
     return found
 
 
@@ -700,7 +741,8 @@ class Driver:
         self.kinds: dict[str, int] = {}
         self.problems: list[str] = []
         self.renames = 0
-        self.diffs: dict[str, int] = {}  # the checks at pauses
+        self.diffs: dict[str, int] = {}  # check -> the largest difference found
+        self.tiles_checked = 0
 
     # -- waiting ---------------------------------------------------------------------------
     def wait(self, ms: float) -> None:
@@ -719,22 +761,21 @@ class Driver:
         w, r = self.w, self.w.renderer
         if w.jobs.busy or w.edits.stroke_open or w.edits.waiting or w.objects._pending:
             return False
-        if r._full_timer.isActive() or r._preview_held:
-            return False
-        channels = ("preview",) if r.preview_is_full else ("preview", "full")
-        shown = w.canvas._after
-        return all(c in shown and shown[c].generation == r.generation for c in channels)
+        preview = w.canvas.preview
+        return preview is not None and r.shows(r.generation, preview.generation)
 
     def state(self) -> str:
         """What the settling waits for (for the report when it never comes)."""
         w, r = self.w, self.w.renderer
-        shown = {c: item.generation for c, item in w.canvas._after.items()}
+        preview = w.canvas.preview
+        wanted = r.wanted()
         return (
             f"jobs busy {w.jobs.busy}, stroke open {w.edits.stroke_open}, "
             f"edits waiting {w.edits.waiting}, cut-outs {w.objects._pending}, "
-            f"full timer {r._full_timer.isActive()}, preview held {r._preview_held}, "
-            f"generation {r.generation}, latest {r.latest}, shown {shown}, "
-            f"preview is full {r.preview_is_full}"
+            f"generation {r.generation}, latest {r.latest}, "
+            f"preview shown {None if preview is None else preview.generation}, "
+            f"tiles wanted {len(wanted)}, current "
+            f"{sum(r.board.current(k, r.generation) for k in wanted)}"
         )
 
     def settle(self) -> bool:
@@ -748,11 +789,63 @@ class Driver:
             calm = calm + 1 if self.settled() else 0
         return True
 
-    def shown_drawing(self) -> np.ndarray | None:
-        """The full-size drawing on the canvas (BGRX)."""
-        level = "preview" if self.w.renderer.preview_is_full else "full"
-        item = self.w.canvas._after.get(level)
-        return None if item is None else item.array
+    def view_diff(self, fresh: np.ndarray, small: np.ndarray | None = None) -> int:
+        """The largest difference between what the canvas shows and the drawing
+        ``fresh`` (the whole photo's, BGRX): each tile drawn against the same box of
+        it (shrunk as the tile is, for a tile of a coarser level), and the preview
+        against ``small`` (the drawing rendered afresh at the preview's size), if
+        given. Counts the tiles compared in :attr:`tiles_checked`."""
+        canvas = self.w.canvas
+        diff = 0 if small is None else max_diff(canvas.preview.array, small)
+        for tile in canvas.shown_tiles():
+            y0, y1, x0, x1 = tile.box
+            expected = shrunk(np.ascontiguousarray(fresh[y0:y1, x0:x1]), tile.key[0])
+            diff = max(diff, max_diff(tile.image, expected))
+            self.tiles_checked += 1
+        return diff
+
+    def places(self) -> list[tuple[float, float]]:
+        """Where the 100 % checks look: the corners, the middle of each border, the
+        centre, and two seeded places (photo pixels)."""
+        w, h = self.w.canvas.image_size
+        edges = [(x, y) for x in (0, w / 2, w) for y in (0, h / 2, h)]
+        return edges + [(self.rng.uniform(0, w), self.rng.uniform(0, h)) for _ in range(2)]
+
+    def check(self, name: str) -> None:
+        """What the window shows at Fit and at 100 % over :meth:`places`, against a
+        fresh render of the document (the largest difference, in ``diffs[name]``);
+        the view is left as it was."""
+        canvas, doc = self.w.canvas, self.w.document
+        zoom, centre, fitted = canvas.zoom, canvas.to_image(self._middle()), canvas._fit
+        with self.peak.left_out():  # (the fresh renders are the soak's, not the editor's)
+            fresh = fresh_drawing(doc)
+            small = fresh_preview(doc, self.w.renderer.shape)
+        canvas.fit()
+        diff = self.view_diff(fresh, small) if self.settle() else 255
+        checked = self.tiles_checked
+        for place in self.places():
+            canvas.actual_size()
+            self.look_at(place)
+            diff = max(diff, self.view_diff(fresh) if self.settle() else 255)
+        if not self.w.renderer.preview_is_full and self.tiles_checked == checked:
+            self.problems.append(f"{name}: no tile shown at 100 %")
+        del fresh, small
+        if fitted:
+            canvas.fit()
+        else:
+            canvas.set_zoom(zoom)
+            self.look_at((centre.x(), centre.y()))
+        self.diffs[name] = max(self.diffs.get(name, 0), diff)
+
+    def _middle(self) -> QPointF:
+        canvas = self.w.canvas
+        return QPointF(canvas.width() / 2, canvas.height() / 2)
+
+    def look_at(self, point) -> None:
+        """Pan so that the photo point (x, y) is in the middle of the canvas."""
+        canvas = self.w.canvas
+        here = canvas.to_image(self._middle())
+        canvas.pan((here.x() - point[0]) * canvas.zoom, (here.y() - point[1]) * canvas.zoom)
 
     # -- input ------------------------------------------------------------------------------
     @staticmethod
@@ -1146,11 +1239,13 @@ class Driver:
         if not self.settle():
             return
         self.meter.stop()  # (the fresh render is the soak's work, not the editor's)
-        shown = self.shown_drawing()
         if self.w.renderer.view == "drawing":
+            renderer, doc = self.w.renderer, self.w.document
             with self.peak.left_out():
-                diff = max_diff(shown, fresh_drawing(self.w.document))
-            self.diffs["pauses"] = max(self.diffs.get("pauses", 0), diff)
+                fresh = fresh_drawing(doc)
+                small = fresh_preview(doc, renderer.shape)
+            self.diffs["pauses"] = max(self.diffs.get("pauses", 0), self.view_diff(fresh, small))
+            del fresh, small
         self.meter.start()
 
 
@@ -1216,10 +1311,8 @@ def run(
             driver.settle()
             document = window.document
             first_params = document.params
-            with driver.peak.left_out():
-                first = fresh_drawing(document)
             diffs = driver.diffs
-            diffs["open"] = max_diff(driver.shown_drawing(), first)
+            driver.check("open")
 
             names, weights = list(KINDS), list(KINDS.values())
             kinds = random.Random(seed)  # the sequence of edit kinds
@@ -1253,8 +1346,7 @@ def run(
             if status_mb("VmHWM") > hwm:
                 peak_kind = "settling after the edits"
             peak = driver.peak.mb()
-            final = fresh_drawing(document)
-            diffs["final"] = max_diff(driver.shown_drawing(), final)
+            driver.check("final")
             final_state = state_of(document)
             undo_mb = window.history.held / 2**20
             final_index = window.undo.index()  # (steps after it, undone by the edits, stay so)
@@ -1268,10 +1360,9 @@ def run(
                 window.undo_action.trigger()
             driver.settle()
             dropped = window.history.floor
-            if dropped:  # (the oldest steps went: what is left to undo ends above them)
-                diffs["undo"] = max_diff(driver.shown_drawing(), fresh_drawing(document))
-            else:
-                diffs["undo"] = max_diff(driver.shown_drawing(), first)
+            # (the oldest steps went: what is left to undo ends above them, and the
+            # checks are of the document there)
+            driver.check("undo")
             if not dropped and document.params != first_params:
                 driver.problems.append("undo all: the parameters are not the first ones")
             if not dropped and document.objects:
@@ -1282,10 +1373,8 @@ def run(
             while window.undo.index() < final_index:
                 window.redo_action.trigger()
             driver.settle()
-            diffs["redo"] = max_diff(driver.shown_drawing(), final)
+            driver.check("redo")
             driver.problems += [f"redo all: {d}" for d in state_diff(final_state, document)]
-            if diffs["redo"] > 1:  # the document's state, or what the canvas shows?
-                diffs["redo fresh"] = max_diff(driver.shown_drawing(), fresh_drawing(document))
         finally:
             meter.stop()
             if sampler is not None and sampler._thread.is_alive():

@@ -322,6 +322,36 @@ def save_drawing(path, sources: Sources, params: Params, **settings) -> None:
     drawing_pixels(path, sources, params, **settings).save()
 
 
+def drawing_thumbnail(
+    sources: Sources,
+    params: Params,
+    size: int | None = None,
+    *,
+    cancelled: Callable[[], bool] | None = None,
+    progress: Callable[[str, int, int], None] | None = None,
+) -> np.ndarray:
+    """The drawing shrunk to at most ``size`` pixels on its longer side (by default
+    a project's thumbnail's): the bits of ``io.layers.thumbnail(render(...)["drawing"],
+    size)``, from the drawing rendered in bands (each band area-averaged onto the
+    thumbnail as it comes, :class:`~pencilstudio.core.grid.Shrink`), never whole."""
+    from pencilstudio.core.grid import Shrink
+
+    if size is None:
+        from pencilstudio.io.layers import THUMBNAIL_SIZE as size
+    h, w = sources.image.shape[:2]
+    scale = size / max(h, w)
+    if scale >= 1:
+        return render(sources, params, ("drawing",), cancelled=cancelled, progress=progress)[
+            "drawing"
+        ]
+    shrink = Shrink((h, w), (max(1, round(h * scale)), max(1, round(w * scale))), area=True)
+    for _, _, band in Drawing(sources, params).bands(
+        ("drawing",), cancelled=cancelled, progress=progress
+    ):
+        shrink.add(band["drawing"])
+    return shrink.result()
+
+
 def stack_masks(
     labels: np.ndarray | None, objects: Sequence[SceneObject] | None = None
 ) -> list[tuple[str, np.ndarray]]:

@@ -57,6 +57,7 @@ from pencilstudio.core import color, fusion, lanes, mask, noise, orientation, ou
 from pencilstudio.core.grid import Region, Shrink, texture_grid, tile_scale
 from pencilstudio.core.params import Params
 from pencilstudio.core.threads import budget as thread_budget
+from pencilstudio.core.tiles import Tiles
 
 LAYERS = ("drawing", "tone", "outline", "outline_strength", "rho")
 #: outputs that are numbers, not layers: the gray map's estimated noise (sigma in [0, 1])
@@ -370,10 +371,12 @@ class Sources:
         ``value / 65535``.
     texture : (h, w) float32 ndarray or None
         A pencil texture tile; None renders without texture.
-    labels : (H, W) uint8/uint16 ndarray or None
+    labels : (H, W) uint8/uint16 ndarray, Tiles or None
         Foreground (0/1) or depth-ordered object labels.
-    rho_paint : (H, W, 2) float32 ndarray or None
-        Hand-painted rho value and coverage.
+    rho_paint : (H, W, 2) float32 ndarray, Tiles or None
+        Hand-painted rho value and coverage. A layer of tiles
+        (:class:`~pencilstudio.core.tiles.Tiles`, the editor's) is read box by
+        box: a region's render never puts the whole layer together.
     keys : mapping
         Optional cache key per source name; a source without one is hashed once.
     """
@@ -421,6 +424,8 @@ def _freeze(value):
 
 
 def _crop(value, box):
+    if isinstance(value, Tiles):  # (a layer of tiles: its box, put together)
+        return value.read(box)
     if not isinstance(value, np.ndarray):
         return value
     y0, y1, x0, x1 = box

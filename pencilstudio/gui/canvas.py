@@ -1,13 +1,14 @@
 """The central canvas: shows frames, zooms, pans, compares, and reports strokes.
 
-The canvas owns no document data: it shows images it is given (the render at
-preview and at full resolution, the photo, the rho overlay) and turns mouse
-input into view changes or stroke signals in full-resolution image
+The canvas owns no document data: it shows images it is given (the preview, the
+photo at the preview's size, the rho overlay, the objects' tint) and the tiles of
+a :class:`~pencilstudio.gui.board.Board` (the drawing at full resolution), and
+turns mouse input into view changes or stroke signals in full-resolution image
 coordinates.
 
-While zoomed out it draws from the preview-sized copy; the full-resolution
-frame is drawn only when zoomed in past the preview's scale and only while it
-is as new as the preview.
+It draws the preview under everything; zoomed in past the preview's scale, the
+board's tiles of the view's level over it, each only while it is as new as the
+preview.
 """
 
 from __future__ import annotations
@@ -15,9 +16,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from PySide6.QtCore import QPointF, QRectF, QSize, Qt, Signal
-from PySide6.QtGui import QColor, QImage, QPainter, QPen
+from PySide6.QtCore import QPointF, QRect, QRectF, QSize, Qt, Signal
+from PySide6.QtGui import QColor, QImage, QPainter, QPen, QRegion
 from PySide6.QtWidgets import QSizePolicy, QWidget
+
+from pencilstudio.gui.board import Board
 
 ZOOM_MIN, ZOOM_MAX = 0.01, 32.0
 ZOOM_STEP = math.sqrt(2.0)
@@ -32,7 +35,7 @@ def qimage(array: np.ndarray, fmt: QImage.Format) -> QImage:
 
 
 class _Level:
-    """One displayable image of the full picture at some scale."""
+    """One displayable image of the whole picture at some scale."""
 
     def __init__(self, array: np.ndarray, fmt: QImage.Format, generation: int = 0) -> None:
         self.array = np.ascontiguousarray(array)
@@ -43,20 +46,27 @@ class _Level:
 
 class Canvas(QWidget):
     """Signals: zoomChanged(float), viewResized(int, int) in device pixels,
-    strokeStarted(QPointF), strokeMoved(QPointF), strokeFinished(), in image
-    pixels of the full-resolution photo; with the "select" tool
-    selectionMade(kind, points): a drag's rectangle ("rect", its two corners),
-    or a Shift-drag ("fg") or Ctrl-drag ("bg") scribble, in image pixels."""
+    viewChanged(scale, box): device pixels per photo pixel and the photo pixels
+    (y0, y1, x0, x1) in view, strokeStarted(QPointF), strokeMoved(QPointF),
+    strokeFinished(), in image pixels of the full-resolution photo; with the
+    "select" tool selectionMade(kind, points): a drag's rectangle ("rect", its
+    two corners), or a Shift-drag ("fg") or Ctrl-drag ("bg") scribble, in image
+    pixels.
+
+    ``board``: the tiles to draw past the preview's scale (none by default)."""
 
     zoomChanged = Signal(float)
     viewResized = Signal(int, int)
+    viewChanged = Signal(float, object)
     strokeStarted = Signal(QPointF)
     strokeMoved = Signal(QPointF)
     strokeFinished = Signal()
     selectionMade = Signal(str, object)
 
-    def __init__(self, parent=None) -> None:
+    def __init__(self, board: Board | None = None, parent=None) -> None:
         super().__init__(parent)
+        self.board = board if board is not None else Board(parent=self)
+        self.board.changed.connect(self._on_board)
         self.setObjectName("canvas")
         self.setMouseTracking(True)
         self.setFocusPolicy(Qt.FocusPolicy.StrongFocus)
@@ -64,12 +74,11 @@ class Canvas(QWidget):
         self.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Expanding)
         self.setMinimumSize(200, 150)
         self.image_size: tuple[int, int] | None = None  # (W, H) of the photo
-        self._after: dict[str, _Level] = {}
-        self._overlay: dict[str, _Level] = {}
+        self.preview: _Level | None = None  # the drawing (or the view) at the preview's size
+        self._overlay: _Level | None = None  # its rho overlay
         self._tint: _Level | None = None  # the objects' colours (preview size)
-        self._tint_full: _Level | None = None  # ... at full size, when zoomed in
         self.marks: list = []  # scribbles of the selection under way, image coords
-        self._before: dict[str, _Level] = {}
+        self._before: _Level | None = None  # the photo at the preview's size
         self.zoom = 1.0
         self._center = QPointF()
         self._fit = True
@@ -91,51 +100,31 @@ class Canvas(QWidget):
     def set_image_size(self, width: int, height: int) -> None:
         """A new photo: forget all images, fit it to the window."""
         self.image_size = (width, height)
-        self._after.clear()
-        self._overlay.clear()
-        self._before.clear()
-        self._tint = self._tint_full = None
+        self.preview = self._overlay = self._before = self._tint = None
         self.marks = []
         self.fit()
 
-    def set_before(self, level: str, bgrx: np.ndarray) -> None:
-        """The photograph at ``level`` ("preview" or "full"), BGRX uint8."""
-        self._before[level] = _Level(bgrx, QImage.Format.Format_RGB32)
+    def set_before(self, bgrx: np.ndarray) -> None:
+        """The photograph at the preview's size, BGRX uint8."""
+        self._before = _Level(bgrx, QImage.Format.Format_RGB32)
         self.update()
 
-    def set_frame(
-        self,
-        level: str,
-        generation: int,
-        bgrx: np.ndarray,
-        overlay: np.ndarray,
-        box=None,
-        halves=None,
-    ):
-        """A rendered view (BGRX) and its rho overlay (premultiplied BGRA).
+    def set_preview(self, generation: int, bgrx: np.ndarray, overlay: np.ndarray, box=None):
+        """The preview's view (BGRX) and its rho overlay (premultiplied BGRA).
 
-        ``box`` (y0, y1, x0, x1) in the frame's pixels: the only part that differs
-        from the previous frame of this level; only it is repainted then.
-        ``halves``: (view, overlay) at half size, shown as level "half".
+        ``box`` (y0, y1, x0, x1) in the preview's pixels: the only part that differs
+        from the previous preview; only it is repainted then (tiles of an older
+        generation than this one are not drawn any more: all is repainted then).
         """
-        before = self.shown_level() if self.image_size else None
-        self._set_level(level, generation, bgrx, overlay)
-        if halves is not None:
-            self._set_level("half", generation, *halves)
-        if box is None or before != level or self.shown_level() != level:
+        old = self.preview
+        self.preview = _Level(bgrx, QImage.Format.Format_RGB32, generation)
+        self._overlay = _Level(overlay, QImage.Format.Format_ARGB32_Premultiplied, generation)
+        if box is None or old is None or self.board.tiles:
             self.update()
             return
         scale = self.image_size[0] / bgrx.shape[1]
         y0, y1, x0, x1 = box
-        corner = self.to_widget(QPointF(x0 * scale, y0 * scale))
-        far = self.to_widget(QPointF(x1 * scale, y1 * scale))
-        self.update(QRectF(corner, far).adjusted(-2, -2, 2, 2).toAlignedRect())
-
-    def _set_level(self, level: str, generation: int, bgrx, overlay) -> None:
-        self._after[level] = _Level(bgrx, QImage.Format.Format_RGB32, generation)
-        self._overlay[level] = _Level(
-            overlay, QImage.Format.Format_ARGB32_Premultiplied, generation
-        )
+        self.update(self._widget_rect((y0 * scale, y1 * scale, x0 * scale, x1 * scale), 2))
 
     def set_tint(self, bgra: np.ndarray | None) -> None:
         """The object masks in their colours (premultiplied BGRA), any size."""
@@ -152,33 +141,38 @@ class Canvas(QWidget):
             self.notice = text
             self.update()
 
-    def set_full_tint(self, bgra: np.ndarray | None) -> None:
-        """The object masks in their colours at full size (drawn when zoomed past
-        the preview's scale; changed in place, so it is wrapped again each time)."""
-        self._tint_full = (
-            None if bgra is None else _Level(bgra, QImage.Format.Format_ARGB32_Premultiplied)
-        )
-        if self.overlay_visible:
-            self.update()
-
     def set_marks(self, marks: list) -> None:
         """Scribbles to show: (kind, [QPointF, ...]) in image pixels."""
         self.marks = list(marks)
         self.update()
 
-    def shown_level(self) -> str | None:
-        """Which copy of the render is drawn now: the smallest current one that
-        is at least as large as the zoom asks (the largest when zoomed in)."""
-        small = self._after.get("preview")
-        levels = sorted(
-            (item.width, name)
-            for name, item in self._after.items()
-            if small is None or item.generation >= small.generation
-        )
-        if not levels:
+    def shown_tiles(self) -> list:
+        """The board's tiles drawn now (over the preview), in the photo pixels in view."""
+        box = self.view_box()
+        if self.preview is None or box is None:
+            return []
+        return self.board.shown(self.preview.generation, box)
+
+    def view_box(self) -> tuple[int, int, int, int] | None:
+        """The photo pixels (y0, y1, x0, x1) in view, within the photo."""
+        if self.image_size is None:
             return None
-        wanted = self.zoom * self.image_size[0] * 0.98
-        return next((name for width, name in levels if width >= wanted), levels[-1][1])
+        w, h = self.image_size
+        a, b = self.to_image(QPointF(0, 0)), self.to_image(QPointF(self.width(), self.height()))
+        x0, y0 = max(0, math.floor(a.x())), max(0, math.floor(a.y()))
+        x1, y1 = min(w, math.ceil(b.x())), min(h, math.ceil(b.y()))
+        return y0, max(y0, y1), x0, max(x0, x1)
+
+    def _on_board(self, box) -> None:
+        if box is None:
+            self.update()
+        elif self.image_size is not None:
+            self.update(self._widget_rect(box, 1))
+
+    def _emit_view(self) -> None:
+        box = self.view_box()
+        if box is not None:
+            self.viewChanged.emit(self.zoom * self.devicePixelRatioF(), box)
 
     # -- view ------------------------------------------------------------------------
     def fit(self) -> None:
@@ -221,6 +215,7 @@ class Canvas(QWidget):
         self.update()
         if changed:
             self.zoomChanged.emit(zoom)
+        self._emit_view()
 
     def pan(self, dx: float, dy: float) -> None:
         """Move the picture by (dx, dy) widget pixels."""
@@ -241,6 +236,15 @@ class Canvas(QWidget):
         w, h = self.image_size
         return QRectF(self.to_widget(QPointF(0, 0)), self.to_widget(QPointF(w, h)))
 
+    def _widget_rect(self, box, grow: int = 0) -> QRect:
+        """The widget pixels of the photo box (y0, y1, x0, x1), its edges rounded:
+        boxes that touch give rectangles that touch, neither overlapping nor apart."""
+        y0, y1, x0, x1 = box
+        a, b = self.to_widget(QPointF(x0, y0)), self.to_widget(QPointF(x1, y1))
+        left, top = math.floor(a.x() + 0.5), math.floor(a.y() + 0.5)
+        right, bottom = math.floor(b.x() + 0.5), math.floor(b.y() + 0.5)
+        return QRect(left - grow, top - grow, right - left + 2 * grow, bottom - top + 2 * grow)
+
     # -- painting --------------------------------------------------------------------------
     def paintEvent(self, event) -> None:
         p = QPainter(self)
@@ -253,28 +257,25 @@ class Canvas(QWidget):
         p.fillRect(rect, BACKGROUND)
         if self.image_size is None:
             return
-        level = self.shown_level()
-        if level is None:
-            level = "preview" if "preview" in self._before else None
         region = self.image_rect().intersected(QRectF(rect))
-        if level is not None and not region.isEmpty():
-            if self.compare:
-                x = self.split * self.width()
-                left = region.intersected(QRectF(0, 0, x, self.height()))
-                right = region.intersected(QRectF(x, 0, self.width() - x, self.height()))
-                self._draw(p, self._before_for(level), left)
-                self._draw(p, self._after.get(level), right)
-            else:
-                self._draw(p, self._after.get(level), region)
-            tint = self._tint_full if level != "preview" and self._tint_full else self._tint
-            if self.overlay_visible and tint is not None:
-                p.setOpacity(self.overlay_opacity)
-                self._draw(p, tint, region)
-                p.setOpacity(1.0)
-            if self.overlay_visible and level in self._overlay:
-                p.setOpacity(self.overlay_opacity)
-                self._draw(p, self._overlay[level], region)
-                p.setOpacity(1.0)
+        if not region.isEmpty() and (self.preview is not None or self._before is not None):
+            tiles = [(self._widget_rect(t.box), t) for t in self.shown_tiles()]
+            under = QRegion(region.toAlignedRect())
+            for place, _ in tiles:
+                under -= QRegion(place)
+            p.save()
+            p.setClipRegion(under)  # the preview where no tile covers it
+            self._draw_picture(p, region, self._before, self.preview, self._tint, self._overlay)
+            p.restore()
+            for place, tile in tiles:
+                p.save()
+                p.setClipRect(place)
+                images = tile.images
+                target = QRectF(place)
+                self._draw_picture(
+                    p, target, images["before"], images["image"], images["tint"], images["overlay"]
+                )
+                p.restore()
         if self.tool == "select":
             self._draw_selection(p)
         if self.compare:
@@ -284,20 +285,46 @@ class Canvas(QWidget):
         if self.notice:
             _draw_label(p, self.notice, QPointF(10, self.height() - 10), Qt.AlignmentFlag.AlignLeft)
 
-    def _before_for(self, level: str) -> _Level | None:
-        return self._before.get(level) or self._before.get("preview")
+    def _draw_picture(self, p: QPainter, target: QRectF, before, after, tint, overlay) -> None:
+        """The photo left of the split (comparing) and the view right of it, then
+        the overlays, over ``target``: of the whole picture (_Level) or of a tile
+        (QImages filling ``target``)."""
+        if self.compare:
+            x = self.split * self.width()
+            left = target.intersected(QRectF(0, 0, x, self.height()))
+            right = target.intersected(QRectF(x, 0, self.width() - x, self.height()))
+            self._draw(p, before, left, target)
+            self._draw(p, after, right, target)
+        else:
+            self._draw(p, after, target, target)
+        if self.overlay_visible:
+            p.setOpacity(self.overlay_opacity)
+            self._draw(p, tint, target, target)
+            self._draw(p, overlay, target, target)
+            p.setOpacity(1.0)
 
-    def _draw(self, p: QPainter, item: _Level | None, target: QRectF) -> None:
-        if item is None or target.isEmpty():
+    def _draw(self, p: QPainter, item, part: QRectF, whole: QRectF) -> None:
+        """Draw ``part`` of ``item``: a _Level of the whole picture, or a tile's
+        QImage filling ``whole``."""
+        if item is None or part.isEmpty():
             return
-        scale = item.width / self.image_size[0]
-        top_left = self.to_image(target.topLeft()) * scale
-        bottom_right = self.to_image(target.bottomRight()) * scale
-        source = QRectF(top_left, bottom_right)
+        if isinstance(item, _Level):
+            image, scale = item.image, item.width / self.image_size[0]
+            top_left = self.to_image(part.topLeft()) * scale
+            bottom_right = self.to_image(part.bottomRight()) * scale
+            source, magnified = QRectF(top_left, bottom_right), self.zoom / scale
+        else:
+            image, sx, sy = item, item.width() / whole.width(), item.height() / whole.height()
+            source = QRectF(
+                (part.left() - whole.left()) * sx,
+                (part.top() - whole.top()) * sy,
+                part.width() * sx,
+                part.height() * sy,
+            )
+            magnified = 1 / sx
         # smooth unless magnified enough to show single pixels
-        smooth = self.zoom / scale < 2.0
-        p.setRenderHint(QPainter.RenderHint.SmoothPixmapTransform, smooth)
-        p.drawImage(target, item.image, source)
+        p.setRenderHint(QPainter.RenderHint.SmoothPixmapTransform, magnified < 2.0)
+        p.drawImage(part, image, source)
 
     def _draw_split(self, p: QPainter) -> None:
         x = round(self.split * self.width())
@@ -355,6 +382,7 @@ class Canvas(QWidget):
             self._apply_fit()
         ratio = self.devicePixelRatioF()
         self.viewResized.emit(round(self.width() * ratio), round(self.height() * ratio))
+        self._emit_view()
 
     def _near_split(self, pos: QPointF) -> bool:
         return self.compare and abs(pos.x() - self.split * self.width()) <= SPLIT_GRAB

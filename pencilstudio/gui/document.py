@@ -67,6 +67,19 @@ class Snapshot:
         )
 
     @functools.cached_property
+    def tile_sources(self) -> Sources:
+        """The full-resolution sources with the layers as tiles: a render in bands
+        or by regions reads a box of them at a time (nothing whole is made)."""
+        labels = tiled_labels(self.shown)
+        return sources_from(
+            self.image,
+            self.texture,
+            labels=None if labels is None else labels.tiles,
+            paint=self.paint,
+            keys=self.keys,
+        )
+
+    @functools.cached_property
     def objects(self) -> tuple[SceneObject, ...]:
         """The objects with their masks as arrays."""
         return tuple(dataclasses.replace(o, mask=o.mask.array()) for o in self.scene)

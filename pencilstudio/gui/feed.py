@@ -1,14 +1,14 @@
-"""What a render worker renders from: the document's snapshots made into arrays,
+"""What a render worker renders from: the document's snapshots made into sources,
 at full size or the preview's, on the worker's thread.
 
-A :class:`Feed` keeps its arrays between requests and brings them up to date
+A :class:`Feed` keeps what it made between requests and brings it up to date
 where the snapshot's tiles changed since the last one (by identity, see
-:func:`pencilstudio.core.tiles.changed`): a stroke costs its tiles, an Invert or
-its undo all of them, but never on the GUI thread. It says which region changed
-(the box a render may update alone), works out the object labels tile by tile
-from the masks (:func:`~pencilstudio.core.objects.tiled_labels`), and, at the
-preview's size, the photo, the paint and the labels shrunk, and the objects'
-tint for the canvas.
+:func:`pencilstudio.core.tiles.changed`), never on the GUI thread. It says which
+region changed (the box a render may update alone) and works out the object
+labels tile by tile from the masks (:func:`~pencilstudio.core.objects.tiled_labels`).
+At full size the layers stay tiles (the pipeline reads a box of them at a time);
+at the preview's size the photo, the paint and the labels are shrunk, and the
+objects' tint for the canvas made.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from PySide6.QtCore import QObject, Signal
 from pencilstudio.core.brush import Box, union
 from pencilstudio.core.objects import tiled_labels
 from pencilstudio.core.pipeline import Sources
-from pencilstudio.core.tiles import Assembly, Tiles, box_of
+from pencilstudio.core.tiles import Tiles, box_of
 from pencilstudio.gui import preview
 
 ALL = "all"  # everything changed
@@ -35,30 +35,25 @@ class Feed(QObject):
                     photo or size
     tinted(tuple)   (generation, premultiplied BGRA or None): the visible objects
                     in their colours at this size, once they changed
-    tintedFull(tuple)  the same at full size, while this size is smaller (for the
-                    zooms past it); an object stroke edits it in place
     """
 
     shrunk = Signal(object)
     tinted = Signal(object)
-    tintedFull = Signal(object)
 
     def __init__(self, parent=None, *, tint: bool = True) -> None:
         super().__init__(parent)
-        self.tint = tint  # (the full size's is never shown)
+        self.tint = tint  # (the tile worker tints its tiles itself)
         self._image = self._shape = self._small = None
         self._reset()
 
     def _reset(self) -> None:
         self._keys: dict = {}  # the last state's cache keys: a revision unchanged, nothing to do
-        self._paint: Assembly | Tiles | None = None  # Tiles: those the shrunk paint is of
+        self._paint: Tiles | None = None  # the paint (at a smaller size: what it is shrunk from)
         self._small_paint: np.ndarray | None = None
         self._derived = None  # the labels, as tiles (core.objects.tiled_labels)
-        self._labels: Assembly | np.ndarray | None = None
+        self._labels: Tiles | np.ndarray | None = None  # (the tiles at full size)
         self._colours = None
         self._tint: np.ndarray | None = None
-        self._full_labels: Assembly | None = None  # (for the full-size tint)
-        self._full_tint: np.ndarray | None = None
 
     def sources(self, state, shape=None, generation: int = 0) -> tuple[Sources, Box | str | None]:
         """The sources of ``state`` (a :class:`~pencilstudio.gui.document.Snapshot`)
@@ -86,9 +81,8 @@ class Feed(QObject):
             name: (key if key is None or not scaled else (*key, shape))
             for name, key in state.keys.items()
         }
-        paint = self._paint.array if isinstance(self._paint, Assembly) else self._small_paint
-        labels = self._labels.array if isinstance(self._labels, Assembly) else self._labels
-        sources = Sources(self._small, state.texture, labels, paint, keys=keys)
+        paint = self._small_paint if scaled else self._paint
+        sources = Sources(self._small, state.texture, self._labels, paint, keys=keys)
         return sources, changed
 
     # -- the paint ------------------------------------------------------------------------
@@ -99,11 +93,10 @@ class Feed(QObject):
             self._paint = self._small_paint = None
             return None if before is None else ALL
         if shape == tiles.shape[:2]:
-            if not isinstance(before, Assembly):
-                before = self._paint = Assembly()
-            keys = before.update(tiles)
-            return ALL if keys is None else box_of(tiles.shape, keys, tiles.tile_size)
-        if not isinstance(before, Tiles):  # (none before: all zeros, as none paints)
+            self._paint = tiles
+            keys = set(tiles.keys()) if before is None else tiles.changed(before)
+            return box_of(tiles.shape, keys, tiles.tile_size)
+        if before is None:  # (none before: all zeros, as none paints)
             keys = set(tiles.keys())
             self._small_paint = np.zeros((*shape, 2), np.float32)
         else:
@@ -124,9 +117,6 @@ class Feed(QObject):
             self._derived = self._labels = self._tint = self._colours = None
             if was and self.tint:
                 self.tinted.emit((generation, None))
-            if self._full_tint is not None:
-                self._full_labels = self._full_tint = None
-                self.tintedFull.emit((generation, None))
             return was
         colours = [o.colour for o in state.scene if o.visible]
         derived = tiled_labels(shown, self._derived)
@@ -134,10 +124,8 @@ class Feed(QObject):
         keys, full = derived.changed, derived.shape
         box = box_of(full, keys, derived.tile_size)
         if shape == full:
-            if new or not isinstance(self._labels, Assembly):
-                self._labels = Assembly()
-            self._labels.update(derived.tiles)
-            labels, region = self._labels.array, box
+            self._labels, region = derived.tiles, box
+            labels = derived.tiles.array() if self.tint else None  # (a small photo's)
         elif new or self._labels is None:
             labels = self._labels = _nearest(derived.tiles, shape, (0, shape[0], 0, shape[1]))
             region = None
@@ -148,8 +136,6 @@ class Feed(QObject):
                 self._labels[y0:y1, x0:x1] = _nearest(derived.tiles, shape, region)
             labels = self._labels
         changed = new or bool(keys)
-        if self.tint and shape != full:
-            self._tint_full(derived, new or colours != self._colours, colours, generation)
         if self.tint:
             if colours != self._colours or self._tint is None or new:
                 self._tint = preview.object_tint(labels, colours)
@@ -160,23 +146,6 @@ class Feed(QObject):
             self.tinted.emit((generation, self._tint))
         self._colours = colours
         return changed
-
-    def _tint_full(self, derived, anew: bool, colours, generation: int) -> None:
-        """The tint at full size: made whole when the list changed (50-60 ms at
-        12 MP), else redone in place where the labels changed (the canvas may be
-        drawing it meanwhile: at worst a box shows half its new colours once)."""
-        if anew or self._full_labels is None:
-            self._full_labels = Assembly()
-        self._full_labels.update(derived.tiles)
-        labels = self._full_labels.array
-        box = box_of(derived.shape, derived.changed, derived.tile_size)
-        if anew or self._full_tint is None:
-            self._full_tint = preview.object_tint(labels, colours)
-        elif box is not None:
-            preview.object_tint(labels, colours, box, into=self._full_tint, in_place=True)
-        else:
-            return
-        self.tintedFull.emit((generation, self._full_tint))
 
 
 def _fold(changed, box):

@@ -39,20 +39,27 @@ LAYERS_FILTER = "OpenRaster (*.ora);;Photoshop (*.psd);;Layered TIFF (*.tif *.ti
 
 def too_large(path: Path, width: int, height: int, limit: int) -> str:
     """Why the editor does not open a photo of ``width`` x ``height``: whose limit
-    ``limit`` is, and the way out (the command line's limit, which is larger)."""
+    ``limit`` is, and the way out (the command line, which takes up to its own
+    limit, and more with ``--max-pixels``)."""
     from pencilstudio.io.images import MAX_PIXELS
 
     def mp(pixels: int) -> str:
         return f"{pixels / 1e6:.3g} MP"
 
-    way = "make it smaller in another program"
-    if limit < MAX_PIXELS:
+    pixels = width * height
+    way = "make it smaller in another program, or draw it from the command line"
+    if pixels <= MAX_PIXELS:
         way += (
-            f", or draw it from the command line, which takes up to {mp(MAX_PIXELS)} "
-            f"(more with --max-pixels): pencilstudio render {path.name} -o drawing.png"
+            f", which takes up to {mp(MAX_PIXELS)} (more with --max-pixels): "
+            f"pencilstudio render {path.name} -o drawing.png"
+        )
+    else:
+        way += (
+            f" with a larger limit: pencilstudio render {path.name} --max-pixels {pixels} "
+            "-o drawing.png"
         )
     return (
-        f"{path.name} is {width} x {height} pixels ({mp(width * height)}), more than the "
+        f"{path.name} is {width} x {height} pixels ({mp(pixels)}), more than the "
         f"editor opens ({mp(limit)}): {way}"
     )
 
@@ -343,10 +350,10 @@ class Files(QObject):
         clean_at = self.undo.index()
         state = self.document.snapshot()
 
-        def write(report):
-            drawing = self._render(state, ("drawing",), report)["drawing"]
+        def write(report):  # (the thumbnail from the drawing in bands, never whole)
+            thumb = engine.drawing_thumbnail(state.tile_sources, state.params, progress=report)
             report("writing", 0, 0)
-            save_project(path, state.project(), drawing=drawing)
+            save_project(path, state.project(), drawing=thumb)
 
         def done(_):
             self.document.project_path = path

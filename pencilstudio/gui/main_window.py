@@ -43,10 +43,13 @@ from pencilstudio.gui.renderer import Renderer
 from pencilstudio.gui.settings import Store, default_settings
 from pencilstudio.gui.status import StatusBar
 from pencilstudio.gui.welcome import WelcomePage
+from pencilstudio.io.images import MAX_PIXELS
 
 TEXTURE_FILTER = "Images (*.png *.jpg *.jpeg *.tif *.tiff *.bmp)"
-#: Largest photo the editor opens (its caches hold several copies of it).
-EDITOR_MAX_PIXELS = 40_000_000
+#: Largest photo the editor opens: the command line's default (the editor renders
+#: what the screen shows, so its memory follows the photo only for the photo itself
+#: and what is painted on it).
+EDITOR_MAX_PIXELS = MAX_PIXELS
 PANEL_WIDTH = 330
 #: said at the first ρ → 1 stroke where ρ is still 1 everywhere
 RHO_ONE_HINT = (
@@ -139,7 +142,7 @@ class MainWindow(QMainWindow):
             doc, undo, self.jobs, self.files, self, folder=autosave_dir, interval_ms=autosave_ms
         )
 
-        self.canvas = Canvas()
+        self.canvas = Canvas(self.renderer.board)
         self.welcome = WelcomePage()
         self.pages = QStackedWidget()
         self.pages.addWidget(self.welcome)
@@ -381,6 +384,7 @@ class MainWindow(QMainWindow):
             )
         )
         canvas.viewResized.connect(r.set_view_size)
+        canvas.viewChanged.connect(r.set_view_box)
         canvas.zoomChanged.connect(self.status.set_zoom)
         canvas.strokeStarted.connect(r.begin_gesture)
         canvas.strokeStarted.connect(self._hint_rho_one)  # (before the stroke paints)
@@ -388,7 +392,6 @@ class MainWindow(QMainWindow):
         canvas.strokeMoved.connect(self.painter.extend)
         canvas.strokeFinished.connect(self.painter.finish)
         self.painter.drained.connect(r.end_gesture)  # (a released stroke may still paint)
-        self.painter.strokeFinished.connect(r.render_full_now)
 
         self.tone.kappaChanged.connect(lambda v: self._edit("kappa", "Change κ", kappa=v))
         self.tone.textureChosen.connect(self._set_texture)
@@ -463,7 +466,6 @@ class MainWindow(QMainWindow):
         canvas.selectionMade.connect(objects.select_from_canvas)
         objects.marksChanged.connect(canvas.set_marks)
         r.tintReady.connect(canvas.set_tint)
-        r.fullTintReady.connect(canvas.set_full_tint)
         self.mask.toolChosen.connect(lambda tool: objects.clear_marks())
         objects.busy.connect(lambda m: status.showMessage(m) if m else status.clearMessage())
         objects.message.connect(status.showMessage)
@@ -657,9 +659,8 @@ class MainWindow(QMainWindow):
 
         def full_rho():  # and the paint layer it inverts to, as tiles ready to swap in
             state = held.pop()
-            sources = state.sources  # (its layers are put together here)
-            with self.renderer.full_pipeline() as pipeline:
-                rho = engine.render(sources, state.params, ("rho",), pipeline=pipeline)["rho"]
+            sources = state.tile_sources  # (read a box at a time; large photos in bands)
+            rho = engine.render(sources, state.params, ("rho",))["rho"]
             return inverted(rho, sources.image.shape)
 
         self.jobs.run(full_rho, self.painter.apply_inverted)  # (once no stroke is open)
@@ -703,9 +704,8 @@ class MainWindow(QMainWindow):
         self.canvas.update()
 
     def _on_frame(self, frame) -> None:
-        self.canvas.set_frame(
-            frame.channel, frame.generation, frame.image, frame.overlay, frame.box, frame.halves
-        )
+        if frame.key is None:  # (the tiles are on the renderer's board)
+            self.canvas.set_preview(frame.generation, frame.image, frame.overlay, frame.box)
         self.status.show_frame(frame)
         self._sync_notice()
 

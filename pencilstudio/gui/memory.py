@@ -1,10 +1,9 @@
 """How much memory the render caches may hold, and what the editor asks of the allocator.
 
-The caches are budgeted by the photo, not by a constant: a number of full-size
-colour layers (float32, three channels) of the photo being rendered, capped at
-a share of the machine's physical memory. A 4 MP photo gets a cache of a few
-hundred megabytes, a 12 MP one about a gigabyte, and a laptop with little
-memory never more than its share.
+The caches are budgeted by what they render, not by a constant: a number of
+colour layers (float32, three channels) of the preview, or of the view (the
+tiles rendered at full resolution follow the screen, not the photo), capped at
+a share of the machine's physical memory.
 
 The editor tells the allocator (:mod:`pencilstudio.allocator`) to keep its arenas
 few (:data:`ARENAS`) and to map every array of :data:`MMAP_BYTES` or more, once at
@@ -19,17 +18,15 @@ import os
 
 #: bytes per pixel of one colour layer (float32 RGB)
 LAYER_BYTES = 3 * 4
-#: full-size colour layers the full-resolution cache holds: one state's stages
-#: (6.2-6.9 layers' worth: 74-82 bytes a pixel with objects, paint, denoising and
-#: strokes that follow the photo) and a layer or so of the previous state's, which
-#: go first (the pipeline evicts other states' stages first)
-FULL_LAYERS = 8
 #: preview-size layers the preview cache holds: one state and what a slider drag
 #: recomputes (kappa: 2.7 layers), so each new value reuses everything upstream
 PREVIEW_LAYERS = 10
+#: view-size layers the tile cache holds: the stages of the tiles of one view (the
+#: tiles reach past it, and a box's stages read margins: about 13 layers) and
+#: what a slider drag recomputes of them
+TILE_LAYERS = 24
 #: the largest share of physical memory each cache may take
-FULL_SHARE = 0.25
-PREVIEW_SHARE = 0.05
+SHARE = 0.05
 #: assumed when the system does not say (an 8 GB laptop)
 DEFAULT_RAM = 8 << 30
 #: free memory the allocator may keep for the next render to reuse (returned, a
@@ -92,11 +89,13 @@ def cache_budget(
     return int(min(layers * h * w * LAYER_BYTES, share * ram))
 
 
-def full_budget(shape: tuple[int, ...], ram: int | None = None) -> int:
-    """The full-resolution cache's budget for a photo of ``shape``."""
-    return cache_budget(shape, layers=FULL_LAYERS, share=FULL_SHARE, ram=ram)
-
-
 def preview_budget(shape: tuple[int, ...], ram: int | None = None) -> int:
     """The preview cache's budget for a preview of ``shape``."""
-    return cache_budget(shape, layers=PREVIEW_LAYERS, share=PREVIEW_SHARE, ram=ram)
+    return cache_budget(shape, layers=PREVIEW_LAYERS, share=SHARE, ram=ram)
+
+
+def tile_budget(view: tuple[int, int], photo: tuple[int, ...], ram: int | None = None) -> int:
+    """The tile cache's budget for a view of ``view`` (h, w) device pixels on a
+    photo of ``photo`` (a smaller photo: its own size)."""
+    pixels = min(view[0] * view[1], photo[0] * photo[1])
+    return cache_budget((pixels, 1), layers=TILE_LAYERS, share=SHARE, ram=ram)

@@ -177,6 +177,18 @@ def object_tint(
     return out
 
 
+def tint_box(labels: Tiles, colours, box: Box) -> np.ndarray:
+    """:func:`object_tint` of the whole ``labels`` (a layer of tiles) over ``box``
+    only, from the labels one pixel around it (what its outline test reads)."""
+    h, w = labels.shape[:2]
+    y0, y1, x0, x1 = box
+    around = max(y0 - 1, 0), min(y1 + 1, h), max(x0 - 1, 0), min(x1 + 1, w)
+    part = _tint(labels.read(around), colours)
+    return np.ascontiguousarray(
+        part[y0 - around[0] : y1 - around[0], x0 - around[2] : x1 - around[2]]
+    )
+
+
 def _tint(labels: np.ndarray, colours) -> np.ndarray:
     colour = np.zeros((len(colours) + 1, 4), np.float32)
     for k, (r, g, b) in enumerate(colours, start=1):

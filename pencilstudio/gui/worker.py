@@ -14,9 +14,15 @@ sources and that box itself.) The worker folds those boxes together from the
 last run it completed, and passes them to ``Pipeline.run(update_from=...,
 box=...)`` so the pointwise stages are recomputed only there.
 
-A one-off job that needs this pipeline (an export, the full-size rho)
-borrows it with :meth:`RenderThread.borrow` from its own thread: it waits for
-the running render and goes before any render not yet started.
+A :class:`TileThread` renders the tiles of the view at full resolution
+(:mod:`pencilstudio.gui.board`), one frame each, from regions of one drawing
+per state (:class:`pencilstudio.engine.Drawing`): their global stages once,
+their local ones cached by box, so the same tile of the next state recomputes
+only what the edit changed.
+
+A one-off job that needs a worker's pipeline borrows it with
+:meth:`RenderThread.borrow` from its own thread: it waits for the running render
+and goes before any render not yet started.
 """
 
 from __future__ import annotations
@@ -35,7 +41,11 @@ from PySide6.QtCore import QThread, Signal
 from pencilstudio.allocator import release_freed
 from pencilstudio.core.brush import Box, union
 from pencilstudio.core.params import Params
-from pencilstudio.core.pipeline import LAYERS, Cancelled, Pipeline, Sources
+from pencilstudio.core.pipeline import LAYERS, Cancelled, Pipeline, Sources, image_box
+from pencilstudio.core.tiles import Tiles
+from pencilstudio.engine import Drawing
+from pencilstudio.gui import preview
+from pencilstudio.gui.board import tile_box
 from pencilstudio.gui.feed import ALL as _ALL  # a dirty region covering everything
 from pencilstudio.gui.feed import Feed
 from pencilstudio.gui.jobs import background_priority, describe
@@ -57,10 +67,9 @@ class RenderRequest:
     box : region (y0, y1, x0, x1) where ``sources`` differ from the previous
         request of this worker, or None if anything may differ (with ``state``:
         the feed says).
-    half : also make half-size copies of the frame, for zooms between the
-        preview's scale and 1/2, where drawing the full size would alias.
     state : the document's snapshot to render (instead of ``sources``).
     shape : the size to render ``state`` at (None: full size).
+    tiles : the keys of the tiles to render, in order (a :class:`TileThread`'s).
     """
 
     generation: int
@@ -68,9 +77,9 @@ class RenderRequest:
     params: Params
     view: str = "drawing"
     box: Box | None = None
-    half: bool = False  # also make half-size copies of the frame (for mid zooms)
     state: object = None
     shape: tuple[int, int] | None = None
+    tiles: tuple = ()
 
 
 @dataclass(frozen=True)
@@ -80,7 +89,11 @@ class Frame:
     image : (h, w, 4) uint8, BGRX (QImage.Format_RGB32) of the viewed layer.
     overlay : (h, w, 4) uint8, premultiplied BGRA of the rho overlay.
     layers : the pipeline's read-only float32 outputs.
-    halves : (image, overlay) at half size, if the request asked for them.
+    box : the part that differs from the worker's previous frame (None: all of it);
+        of a tile, the photo pixels it covers.
+    key : the tile's (level, row, column); None for a whole frame.
+    tint, before : of a tile, the objects' tint (premultiplied BGRA, None without
+        objects) and the photo (BGRX), at its level as ``image``.
     """
 
     channel: str
@@ -92,27 +105,26 @@ class Frame:
     seconds: float = 0.0
     computed: tuple[str, ...] = ()
     box: Box | None = None
-    halves: tuple[np.ndarray, np.ndarray] | None = None
+    key: tuple | None = None
+    tint: np.ndarray | None = None
+    before: np.ndarray | None = None
 
 
-def half_size(image: np.ndarray, box: Box | None = None, into: np.ndarray | None = None):
-    """``image`` averaged over 2 x 2 blocks (an odd last row or column dropped).
+def _part(layer, box: Box) -> np.ndarray:
+    """The box of a layer: an array's, or a layer of tiles' put together."""
+    if isinstance(layer, Tiles):
+        return layer.read(box)
+    y0, y1, x0, x1 = box
+    return layer[y0:y1, x0:x1]
 
-    With ``box`` and ``into`` (the previous half-size image), only the blocks
-    the box touches are recomputed, into a copy of ``into``.
-    """
-    h, w = image.shape[0] // 2, image.shape[1] // 2
-    if box is None or into is None:
-        return cv2.resize(image[: 2 * h, : 2 * w], (w, h), interpolation=cv2.INTER_AREA)
-    y0, y1, x0, x1 = box[0] // 2, min((box[1] + 1) // 2, h), box[2] // 2, min((box[3] + 1) // 2, w)
-    out = into.copy()
-    if y1 > y0 and x1 > x0:
-        out[y0:y1, x0:x1] = cv2.resize(
-            image[2 * y0 : 2 * y1, 2 * x0 : 2 * x1],
-            (x1 - x0, y1 - y0),
-            interpolation=cv2.INTER_AREA,
-        )
-    return out
+
+def shrunk(image: np.ndarray | None, level: int) -> np.ndarray | None:
+    """``image`` area-averaged ``2**level`` times smaller (a last part cell kept)."""
+    if image is None or level == 0:
+        return image
+    h, w = image.shape[:2]
+    size = (-(-w >> level), -(-h >> level))
+    return cv2.resize(image, size, interpolation=cv2.INTER_AREA)
 
 
 def to_bgrx(layer: np.ndarray) -> np.ndarray:
@@ -198,7 +210,8 @@ class RenderThread(QThread):
         self._dirty: Box | str | None = None
         self._last_frame: Frame | None = None  # the base's, to patch box updates into
         self._rho_key: str | None = None  # the cache key of its rho
-        self._budget: int | None = None  # a new cache budget, set when the pipeline is free
+        # a new cache budget, and whether to empty the cache, set when the pipeline is free
+        self._budget: tuple[int, bool] | None = None
         self._trimmed = True  # nothing rendered since the freed memory was returned
         self.running_generation: int | None = None
 
@@ -255,11 +268,13 @@ class RenderThread(QThread):
             self._last_frame = None
             self._dirty = _ALL
 
-    def rebudget(self, cache_bytes: int) -> None:
-        """Empty the cache and give it a new budget (another photo, or none): at
-        once if the pipeline is idle, else as soon as its render or job ends."""
+    def rebudget(self, cache_bytes: int, *, keep: bool = False) -> None:
+        """Empty the cache and give it a new budget (another photo, or none; with
+        ``keep``, the same photo: what it holds stays, the oldest going first past
+        the budget): at once if the pipeline is idle, else as soon as its render or
+        job ends."""
         with self._cond:
-            self._budget = cache_bytes
+            self._budget = (cache_bytes, keep and (self._budget is None or self._budget[1]))
             if not self._rendering and not self._lent:
                 self._apply_budget()
 
@@ -267,10 +282,11 @@ class RenderThread(QThread):
         """(with ``_cond`` held, the pipeline unused)"""
         if self._budget is None:
             return
-        self.pipeline.cache_bytes, self._budget = self._budget, None
-        self.pipeline.clear()
-        self._rho_key = None
-        release_freed()
+        (self.pipeline.cache_bytes, keep), self._budget = self._budget, None
+        if not keep:
+            self.pipeline.clear()
+            self._rho_key = None
+            release_freed()
 
     # -- worker thread --------------------------------------------------------
     def _cancelled(self) -> bool:
@@ -324,24 +340,17 @@ class RenderThread(QThread):
         same_rho, self._rho_key = rho_key == self._rho_key and last is not None, rho_key
         if box is None or last is None or last.view != request.view:
             # the same rho (and so the same paint) as the last frame's: its overlay
-            overlay = last.overlay if same_rho else rho_overlay(layers["rho"], paint, shape)
-            return view_image(request.view, layers, shape), overlay
+            if not same_rho:
+                whole = None if paint is None else _part(paint, (0, shape[0], 0, shape[1]))
+                overlay = rho_overlay(layers["rho"], whole, shape)
+            return view_image(request.view, layers, shape), last.overlay if same_rho else overlay
         y0, y1, x0, x1 = box
         crop = {k: None if v is None else v[y0:y1, x0:x1] for k, v in layers.items()}
         image, overlay = last.image.copy(), last.overlay.copy()
         image[y0:y1, x0:x1] = view_image(request.view, crop, (y1 - y0, x1 - x0))
-        painted = None if paint is None else paint[y0:y1, x0:x1]
+        painted = None if paint is None else _part(paint, box)
         overlay[y0:y1, x0:x1] = rho_overlay(crop["rho"], painted, (y1 - y0, x1 - x0))
         return image, overlay
-
-    def _halves(self, request: RenderRequest, image, overlay, box):
-        if not request.half:
-            return None
-        last = self._last_frame
-        old = last.halves if box is not None and last is not None else None
-        if old is None:
-            return half_size(image), half_size(overlay)
-        return half_size(image, box, old[0]), half_size(overlay, box, old[1])
 
     @staticmethod
     def _update(request: RenderRequest, base: RenderRequest | None, dirty):
@@ -383,7 +392,6 @@ class RenderThread(QThread):
                 hold=False,  # (the next box update may write them: frames hold images)
             )
             image, overlay = self._display(request, layers, box)
-            halves = self._halves(request, image, overlay, box)
         except Cancelled:
             with self._cond:  # the next run must still cover this run's region
                 if dirty == _ALL or self._dirty == _ALL:
@@ -394,13 +402,7 @@ class RenderThread(QThread):
         except Exception as error:
             with self._cond:
                 self._dirty = _ALL
-            h, w = (request.state or request.sources).image.shape[:2]
-            context = {
-                "making": "the full-size drawing" if self.channel == "full" else "the preview",
-                "photo": f"{w} x {h} px at this size",
-                "settings": repr(request.params),
-            }
-            self.failed.emit((self.channel, request.generation, describe(error, context)))
+            self._report(request, error)
             return
         finally:
             self.running_generation = None
@@ -418,8 +420,112 @@ class RenderThread(QThread):
             seconds=time.perf_counter() - start,
             computed=tuple(self.pipeline.last_computed),
             box=box,
-            halves=halves,
         )
         # what the next box update patches; not the layers, which the cache may drop
         self._last_frame = dataclasses.replace(frame, layers={})
         self.frameReady.emit(frame)
+
+    def _report(self, request: RenderRequest, error: Exception) -> None:
+        """A failed render: one plain line to the GUI, the details to the log."""
+        h, w = (request.state or request.sources).image.shape[:2]
+        context = {
+            "making": "the full-size drawing" if self.channel == "full" else "the preview",
+            "photo": f"{w} x {h} px at this size",
+            "settings": repr(request.params),
+        }
+        self.failed.emit((self.channel, request.generation, describe(error, context)))
+
+
+class TileThread(RenderThread):
+    """A worker rendering tiles of the drawing at full resolution, in the order a
+    request lists them (:attr:`RenderRequest.tiles`), a frame each.
+
+    A request of another generation, view or level cancels the running one at its
+    next stage boundary; one of the same (the view panned) takes over after the
+    tile being rendered. The drawing of one state (:class:`~pencilstudio.engine.Drawing`)
+    serves all its tiles: their global stages are computed once.
+    """
+
+    def __init__(self, channel: str, *, cache_bytes: int, parent=None) -> None:
+        super().__init__(channel, cache_bytes=cache_bytes, feed=Feed(tint=False), parent=parent)
+        self._drawing: Drawing | None = None
+        self._running: tuple | None = None  # what the running request draws
+
+    @staticmethod
+    def _draws(request: RenderRequest) -> tuple:
+        return request.generation, request.view, request.tiles[:1] and request.tiles[0][0]
+
+    def _cancelled(self) -> bool:
+        pending = self._pending
+        return (
+            self._stopping
+            or self._cancel
+            or (pending is not None and self._draws(pending) != self._running)
+        )
+
+    def _apply_budget(self) -> None:
+        if self._budget is not None and not self._budget[1]:
+            self._drawing = None  # (another photo: its shared stages go too)
+        super()._apply_budget()
+
+    def _drawing_of(self, request: RenderRequest) -> Drawing:
+        sources, _ = self.feed.sources(request.state, None, request.generation)
+        old = self._drawing
+        if (
+            old is None
+            or old.params != request.params
+            or old.sources.image is not sources.image
+            or dict(old.sources.keys) != dict(sources.keys)
+        ):
+            self._drawing = Drawing(sources, request.params, pipeline=self.pipeline)
+        return self._drawing
+
+    def _render(self, request: RenderRequest, base, dirty) -> None:
+        if not request.tiles:
+            return
+        self.running_generation, self._running = request.generation, self._draws(request)
+        start = time.perf_counter()
+        try:
+            drawing = self._drawing_of(request)
+            shape = drawing.shape
+            colours = [o.colour for o in request.state.scene if o.visible]
+            for done, key in enumerate(request.tiles, start=1):
+                if self._pending is not None:
+                    return  # (a newer list: the tiles not yet made are in it if still wanted)
+                box = tile_box(shape, key)
+                layers = drawing.region(box, LAYERS, cancelled=self._cancelled)
+                frame = self._tile(request, drawing, key, box, layers, colours)
+                self.frameReady.emit(
+                    dataclasses.replace(frame, seconds=time.perf_counter() - start)
+                )
+                self.progressed.emit(
+                    (self.channel, request.generation, "tiles", done, len(request.tiles))
+                )
+        except Cancelled:
+            return
+        except Exception as error:
+            self._report(request, error)
+            return
+        finally:
+            self.running_generation = self._running = None
+
+    def _tile(self, request, drawing, key, box, layers, colours) -> Frame:
+        y0, y1, x0, x1 = box
+        shape = (y1 - y0, x1 - x0)
+        sources, level = drawing.sources, key[0]
+        paint = None if sources.rho_paint is None else _part(sources.rho_paint, box)
+        labels = sources.labels
+        tint = None if labels is None else preview.tint_box(labels, colours, box)
+        return Frame(
+            channel=self.channel,
+            generation=request.generation,
+            view=request.view,
+            image=shrunk(view_image(request.view, layers, shape), level),
+            overlay=shrunk(rho_overlay(layers["rho"], paint, shape), level),
+            layers=layers,
+            computed=tuple(self.pipeline.last_computed),
+            box=box,
+            key=key,
+            tint=shrunk(tint, level),
+            before=shrunk(to_bgrx(image_box(sources.image, box)), level),
+        )

@@ -121,28 +121,83 @@ def opened(window, qtbot, photo):
     return window
 
 
-def wait_frames(qtbot, window, action, channels=("preview", "full"), timeout=20000):
-    """Do ``action`` and wait until each channel shows a frame of the newest generation."""
+def wait_frames(qtbot, window, action, timeout=20000, *, edit=True):
+    """Do ``action`` and wait until the window shows the newest generation: the
+    preview on the canvas is of it and, zoomed in past the preview's scale, so is
+    every tile of the view. With ``edit`` (an action that changes the drawing, maybe
+    in a job), a preview of the newest generation must have come after the action.
+    Returns the last frame of each channel ("full": a tile)."""
     shown = {}
 
     def on_frame(frame):
         shown[frame.channel] = frame
 
+    def done():
+        if edit and shown.get("preview", None) is None:
+            return False
+        if edit and shown["preview"].generation != window.renderer.generation:
+            return False
+        return showing_newest(window)
+
     window.renderer.frameReady.connect(on_frame)
     try:
         action()
-        if window.renderer.preview_is_full:
-            channels = ("preview",)
-
-        def done():
-            return all(
-                c in shown and shown[c].generation == window.renderer.generation for c in channels
-            )
-
         qtbot.waitUntil(done, timeout=timeout)
     finally:
         window.renderer.frameReady.disconnect(on_frame)
     return shown
+
+
+def showing_newest(window) -> bool:
+    """Whether the canvas shows the newest generation throughout (see wait_frames)."""
+    r, preview = window.renderer, window.canvas.preview
+    return preview is not None and r.shows(r.generation, preview.generation)
+
+
+def shown_tiles(window) -> dict:
+    """The tiles the canvas draws now, by their box (photo pixels)."""
+    return {t.box: t for t in window.canvas.shown_tiles()}
+
+
+def look_at(qtbot, window, x: float, y: float, zoom: float = 1.0):
+    """Zoom to ``zoom`` with the photo pixel (x, y) in the middle of the canvas, and
+    wait until the view shows the newest generation; returns the tile drawn over
+    that pixel (None if none)."""
+    canvas = window.canvas
+
+    def look():
+        canvas.set_zoom(zoom)
+        here = canvas.to_image(QPointF(canvas.width() / 2, canvas.height() / 2))
+        canvas.pan((here.x() - x) * canvas.zoom, (here.y() - y) * canvas.zoom)
+
+    wait_frames(qtbot, window, look, edit=False)
+    return next(
+        (t for t in canvas.shown_tiles() if t.box[0] <= y < t.box[1] and t.box[2] <= x < t.box[3]),
+        None,
+    )
+
+
+def fresh_drawing(document) -> np.ndarray:
+    """The document's drawing rendered whole by the engine from its sources, BGRX."""
+    from pencilstudio import engine
+    from pencilstudio.gui.worker import to_bgrx
+
+    state = document.snapshot()
+    return to_bgrx(engine.render(state.sources, state.params, ("drawing",))["drawing"])
+
+
+def assert_tiles_are_the_drawing(window, fresh=None) -> int:
+    """Every tile the canvas draws (of level 0) holds the bits of the same box of
+    the whole drawing (``fresh``, BGRX; rendered now by default). Returns how many."""
+    fresh = fresh_drawing(window.document) if fresh is None else fresh
+    tiles = window.canvas.shown_tiles()
+    for tile in tiles:
+        assert tile.key[0] == 0
+        y0, y1, x0, x1 = tile.box
+        np.testing.assert_array_equal(
+            tile.image[..., :3], fresh[y0:y1, x0:x1, :3], err_msg=str(tile.box)
+        )
+    return len(tiles)
 
 
 def screenshot(widget, name: str) -> None:
@@ -238,6 +293,11 @@ def ui():
     return types.SimpleNamespace(
         ellipse_truth=ellipse_truth,
         wait_frames=wait_frames,
+        showing_newest=showing_newest,
+        look_at=look_at,
+        shown_tiles=shown_tiles,
+        fresh_drawing=fresh_drawing,
+        assert_tiles_are_the_drawing=assert_tiles_are_the_drawing,
         screenshot=screenshot,
         drag=drag,
         wheel=wheel,

@@ -48,7 +48,7 @@ def _run_until(qapp, path, tmp_path, done):
 
 def test_run_opens_the_photo_and_returns_zero_when_closed(qapp, tmp_path, small_photo, data_dir):
     def rendered(window):
-        return window.document.path == small_photo and window.canvas.shown_level() is not None
+        return window.document.path == small_photo and window.canvas.preview is not None
 
     code, seen = _run_until(qapp, small_photo, tmp_path, rendered)
     window = seen["window"]

@@ -1,4 +1,4 @@
-"""The canvas: zoom, pan, before/after, which copy it paints from."""
+"""The canvas: zoom, pan, before/after, what it paints from (the preview, the tiles)."""
 
 import cv2
 import numpy as np
@@ -62,16 +62,23 @@ def test_middle_drag_and_space_drag_pan(opened, qtbot, ui):
     assert opened.document.paint is None  # nothing was painted
 
 
-def test_zoomed_out_it_paints_from_the_downscaled_copy(opened):
-    canvas = opened.canvas
-    small = canvas._after["preview"]
-    assert small.width < opened.document.image.shape[1]
-    assert canvas.shown_level() == "preview"
-    canvas.set_zoom(1.0)
-    assert canvas.shown_level() == "full"
-    # an edit makes the full frame stale until it is re-rendered: show the preview
-    canvas._after["preview"].generation += 1
-    assert canvas.shown_level() == "preview"
+def test_zoomed_out_it_paints_the_preview_and_zoomed_in_the_tiles_of_the_view(opened, qtbot, ui):
+    canvas, r = opened.canvas, opened.renderer
+    assert canvas.preview.width < opened.document.image.shape[1]
+    assert canvas.shown_tiles() == [] and r.wanted() == []  # at Fit, nothing at full size
+    ui.wait_frames(qtbot, opened, lambda: canvas.set_zoom(1.0), edit=False)
+    tiles = canvas.shown_tiles()
+    y0, y1, x0, x1 = canvas.view_box()
+    covered = np.zeros((y1 - y0, x1 - x0), bool)
+    for tile in tiles:  # the view, covered by tiles of level 0
+        a0, a1, b0, b1 = tile.box
+        assert tile.key[0] == 0 and tile.image.shape[:2] == (a1 - a0, b1 - b0)
+        covered[max(a0, y0) - y0 : min(a1, y1) - y0, max(b0, x0) - x0 : min(b1, x1) - x0] = True
+    assert covered.all() and len(tiles) == len(r.wanted())
+    assert ui.assert_tiles_are_the_drawing(opened) == len(tiles)
+    # an edit makes the tiles stale until they are rendered again: the preview shows
+    canvas.preview.generation += 1
+    assert canvas.shown_tiles() == []
 
 
 def test_before_after_split_line_is_draggable(opened, ui):
@@ -83,7 +90,7 @@ def test_before_after_split_line_is_draggable(opened, ui):
     y = canvas.height() // 2 + 40
     left = shot.pixelColor(x - 60, y)
     # left of the line is the photo, right the drawing: the drawing is lighter
-    photo = canvas._before["preview"].image.pixelColor(*_image_pixel(canvas, x - 60, y))
+    photo = canvas._before.image.pixelColor(*_image_pixel(canvas, x - 60, y))
     assert abs(left.red() - photo.red()) <= 3
     ui.drag(canvas, [QPointF(x, y), QPointF(x - 200, y)])
     assert canvas.split == pytest.approx((x - 200) / canvas.width(), abs=0.01)
@@ -94,7 +101,7 @@ def test_before_after_split_line_is_draggable(opened, ui):
 
 def _image_pixel(canvas, x, y):
     p = canvas.to_image(QPointF(x, y))
-    scale = canvas._before["preview"].width / canvas.image_size[0]
+    scale = canvas._before.width / canvas.image_size[0]
     return int(p.x() * scale), int(p.y() * scale)
 
 
@@ -135,44 +142,68 @@ def test_overlay_tints_where_rho_is_zero(opened, qtbot, ui):
     assert with_overlay.pixelColor(far) == without.pixelColor(far)
 
 
-def test_resizing_the_window_re_renders_the_preview_only(opened, qtbot):
+def test_at_100_percent_the_split_shows_the_photo_at_full_resolution(opened, qtbot, ui):
+    canvas = opened.canvas
+    ui.wait_frames(qtbot, opened, lambda: canvas.set_zoom(1.0), edit=False)
+    opened.compare_action.trigger()
+    canvas.split = 0.75
+    opened.mask.overlay_action.setChecked(False)
+    shot = canvas.grab().toImage()
+    image = opened.document.image
+    for wx, wy in ((40, 60), (canvas.width() * 0.5, canvas.height() * 0.4)):
+        p = canvas.to_image(QPointF(wx, wy))
+        colour = shot.pixelColor(round(wx), round(wy))
+        expected = image[int(p.y()), int(p.x())] * 255
+        assert abs(colour.red() - expected[0]) <= 1 and abs(colour.blue() - expected[2]) <= 1
+    ui.screenshot(opened, "compare_100")
+
+
+def test_resizing_the_window_re_renders_the_preview_only(opened, qtbot, ui):
     r = opened.renderer
-    generation = r.generation
-    full = opened.canvas._after["full"]
+    ui.wait_frames(qtbot, opened, lambda: opened.canvas.set_zoom(1.0), edit=False)
+    generation, tiles = r.generation, dict(r.board.tiles)
     old = r.shape
     opened.resize(1300, 900)
     qtbot.waitUntil(lambda: r.shape != old, timeout=5000)
-    qtbot.waitUntil(
-        lambda: opened.canvas._after["preview"].array.shape[:2] == r.shape, timeout=10000
-    )
+    qtbot.waitUntil(lambda: opened.canvas.preview.array.shape[:2] == r.shape, timeout=10000)
     assert r.generation == generation  # nothing changed but the size
-    assert opened.canvas._after["full"] is full
-    opened.canvas.set_zoom(1.0)
-    assert opened.canvas.shown_level() == "full"
+    assert all(r.board.tiles.get(k) is t for k, t in tiles.items())  # the tiles stay
+    ui.wait_frames(qtbot, opened, lambda: None, edit=False)  # (those the larger view shows besides)
+    assert len(opened.canvas.shown_tiles()) > len(tiles)
 
 
-def test_mid_zooms_paint_from_a_half_size_copy(make_window, qtbot, ui, photo):
+def test_mid_zooms_paint_from_tiles_of_a_coarser_level(make_window, qtbot, ui, photo):
+    """Between the preview's scale and 1/2, tiles are drawn shrunk by 2: each the
+    area average of the same box of the full-size drawing; a stroke redoes those
+    it touches."""
+    from pencilstudio.gui.worker import shrunk
+
     window = make_window(size=(700, 500))
-    shown = ui.wait_frames(qtbot, window, lambda: window.open_photo(photo))
+    ui.wait_frames(qtbot, window, lambda: window.open_photo(photo))
     canvas = window.canvas
-    preview_width = canvas._after["preview"].width
-    assert preview_width < 600  # so a 600-wide half lies between it and the full 1200
-    half = shown["full"].halves[0]
-    assert half.shape[:2] == (450, 600)
-    full = shown["full"].image.astype(np.float32)
-    np.testing.assert_allclose(half[10, 10], full[20:22, 20:22].mean(axis=(0, 1)), atol=1)
-    for zoom, level in ((preview_width / 1200, "preview"), (0.45, "half"), (0.8, "full")):
-        canvas.set_zoom(zoom)
-        assert canvas.shown_level() == level, zoom
-    # a stroke patches the half-size copy too
+    assert canvas.preview.width / 1200 < 0.45 * 0.98  # so that 0.45 lies past the preview
+    ui.wait_frames(qtbot, window, lambda: canvas.set_zoom(0.45), edit=False)
+    tiles = canvas.shown_tiles()
+    assert tiles and {t.key[0] for t in tiles} == {1}
+    fresh = ui.fresh_drawing(window.document)
+    for tile in tiles:
+        y0, y1, x0, x1 = tile.box
+        assert y1 - y0 <= 512 and tile.image.shape[0] == -(-(y1 - y0) // 2)
+        np.testing.assert_array_equal(tile.image, shrunk(fresh[y0:y1, x0:x1].copy(), 1))
     window.brush.update(size=60, hardness=1.0)
     window.set_tool("min")
-    canvas.set_zoom(0.45)
     point = canvas.to_widget(QPointF(600, 450))
-    shown = ui.wait_frames(qtbot, window, lambda: ui.drag(canvas, [point]))
-    patched = shown["full"].halves[1]
-    assert patched[225, 300, 3] == 255  # overlay alpha: rho is 0 there
-    assert patched[20, 20, 3] == 0
+    ui.wait_frames(qtbot, window, lambda: ui.drag(canvas, [point]))
+    touched = next(
+        t for t in canvas.shown_tiles() if t.box[0] <= 450 < t.box[1] and t.box[2] <= 600 < t.box[3]
+    )
+    y, x = (450 - touched.box[0]) // 2, (600 - touched.box[2]) // 2
+    assert touched.overlay[y, x, 3] == 255  # overlay alpha: rho is 0 there
+    assert all(t.overlay[..., 3].max() == 0 for t in canvas.shown_tiles() if t.box[1] < 400)
+
+
+def tile_at(window, qtbot, ui, x: float, y: float):
+    return ui.look_at(qtbot, window, x, y)
 
 
 def test_painted_rho_shows_distinctly_from_the_automatic_value(opened, qtbot, ui):
@@ -180,24 +211,29 @@ def test_painted_rho_shows_distinctly_from_the_automatic_value(opened, qtbot, ui
     blue toward 1, orange toward 0; the automatic zeros (saliency) lighter."""
     canvas = opened.canvas
     opened.brush.update(size=100, hardness=1.0, opacity=1.0)
-    shown = ui.wait_frames(qtbot, opened, opened.mask.auto_action.trigger)
-    auto = shown["full"].overlay[..., 3]
-    assert 0 < auto.max() <= 130  # the salient contour band, at half strength
-    for tool, (x, y) in (("max", (250, 250)), ("min", (950, 650))):
+    ui.wait_frames(qtbot, opened, opened.mask.auto_action.trigger)
+    places = {"max": (250, 250), "min": (950, 650)}
+    auto = {tool: tile_at(opened, qtbot, ui, *p) for tool, p in places.items()}
+    assert 0 < max(t.overlay[..., 3].max() for t in auto.values()) <= 130  # at half strength
+    for tool, (x, y) in places.items():
         opened.set_tool(tool)
-        shown = ui.wait_frames(
-            qtbot, opened, lambda p=(x, y): ui.drag(canvas, [canvas.to_widget(QPointF(*p))])
-        )
+        tile_at(opened, qtbot, ui, x, y)
+        point = [canvas.to_widget(QPointF(x, y))]
+        ui.wait_frames(qtbot, opened, lambda p=point: ui.drag(canvas, p))
     ui.screenshot(opened, "rho_paint_overlay")
-    overlay = shown["full"].overlay.astype(int)  # premultiplied BGRA, full size
-    b, g, r, a = overlay[250, 250]
-    assert a == 255 and b > 200 and r < 60  # painted toward 1: blue, in full
-    b, g, r, a = overlay[650, 950]
-    assert a == 255 and r == 255 and b < 60  # painted toward 0: orange, in full
-    untouched = np.ones(overlay.shape[:2], bool)
-    untouched[150:350, 150:350] = untouched[550:750, 850:1050] = False
-    assert overlay[..., 3][untouched].max() <= 130  # nothing else at full strength
-    assert np.array_equal(overlay[..., 3][untouched], auto[untouched])
+    for tool, (x, y) in places.items():
+        tile = tile_at(opened, qtbot, ui, x, y)
+        overlay = tile.overlay.astype(int)  # premultiplied BGRA, full size
+        b, g, r, a = overlay[y - tile.box[0], x - tile.box[2]]
+        if tool == "max":
+            assert a == 255 and b > 200 and r < 60  # painted toward 1: blue, in full
+        else:
+            assert a == 255 and r == 255 and b < 60  # painted toward 0: orange, in full
+        yy, xx = np.mgrid[tile.box[0] : tile.box[1], tile.box[2] : tile.box[3]]
+        untouched = (abs(yy - y) > 100) | (abs(xx - x) > 100)
+        before = auto[tool].overlay[..., 3]
+        assert overlay[..., 3][untouched].max() <= 130  # nothing else at full strength
+        assert np.array_equal(overlay[..., 3][untouched], before[untouched])
 
 
 def test_shrinking_a_window_that_showed_the_whole_photo_brings_the_full_size_drawing(
@@ -210,18 +246,12 @@ def test_shrinking_a_window_that_showed_the_whole_photo_brings_the_full_size_dra
     window = make_window(size=(1700, 1100))
     ui.wait_frames(qtbot, window, lambda: window.open_photo(path))
     r = window.renderer
-    assert r.preview_is_full and "full" not in window.canvas._after
-    generation = r.generation
+    ui.wait_frames(qtbot, window, lambda: window.canvas.set_zoom(1.0), edit=False)
+    assert r.preview_is_full and r.wanted() == [] and not r.board.tiles
     window.resize(800, 600)
     qtbot.waitUntil(lambda: not r.preview_is_full, timeout=5000)
-    qtbot.waitUntil(
-        lambda: (
-            "full" in window.canvas._after and window.canvas._after["full"].generation == generation
-        ),
-        timeout=20000,
-    )
-    window.canvas.set_zoom(1.0)
-    assert window.canvas.shown_level() == "full"
+    ui.wait_frames(qtbot, window, lambda: None, edit=False)
+    assert window.canvas.shown_tiles() and ui.assert_tiles_are_the_drawing(window)
 
 
 def grey(widget) -> np.ndarray:
@@ -242,8 +272,8 @@ def test_the_split_views_labels_read_on_a_light_drawing(qtbot):
     canvas.resize(400, 300)
     canvas.set_image_size(400, 300)
     white = np.full((300, 400, 4), 255, np.uint8)
-    canvas.set_before("preview", white)
-    canvas.set_frame("preview", 1, white, np.zeros((300, 400, 4), np.uint8))
+    canvas.set_before(white)
+    canvas.set_preview(1, white, np.zeros((300, 400, 4), np.uint8))
     canvas.fit()
     canvas.compare = True
     pixels = grey(canvas)

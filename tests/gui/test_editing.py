@@ -7,7 +7,7 @@ from PySide6.QtGui import QKeySequence
 
 from pencilstudio.core.noise import estimate_noise
 from pencilstudio.core.outline import gray
-from pencilstudio.core.tiles import box_of, tiles_of
+from pencilstudio.gui.board import meets
 from pencilstudio.gui.panels.outline import noise_text
 from pencilstudio.io.images import load_image
 
@@ -24,25 +24,22 @@ def test_kappa_drag_moves_the_curve_and_the_preview_as_one_undo_step(opened, qtb
     r = opened.renderer
     plot = opened.tone.plot
     curve_before = plot.curve.copy()
-    light_before = opened.canvas._after["preview"].array.mean()
+    light_before = opened.canvas.preview.array.mean()
     ui.wait_frames(
-        qtbot,
-        opened,
-        lambda: drag_slider(opened.tone.kappa, [0.2, 0.25, 0.3, 0.35, 0.4]),
-        channels=("preview",),
+        qtbot, opened, lambda: drag_slider(opened.tone.kappa, [0.2, 0.25, 0.3, 0.35, 0.4])
     )
     assert opened.document.params.kappa == pytest.approx(0.4)
     qtbot.waitUntil(lambda: plot.curve_kappa == pytest.approx(0.4), timeout=5000)
     assert (plot.curve[1:-1] < curve_before[1:-1]).all()  # a larger kappa is darker
     assert plot.hist_out is not None and plot.hist_in is not None
-    assert opened.canvas._after["preview"].array.mean() < light_before
+    assert opened.canvas.preview.array.mean() < light_before
     assert r.latest["preview"] == r.generation
     ui.screenshot(opened, "kappa_drag")
     assert opened.undo.count() == 1
-    ui.wait_frames(qtbot, opened, opened.undo.undo, channels=("preview",))
+    ui.wait_frames(qtbot, opened, opened.undo.undo)
     assert opened.document.params.kappa == pytest.approx(0.15)
     assert opened.tone.kappa.value() == pytest.approx(0.15)
-    assert opened.canvas._after["preview"].array.mean() == pytest.approx(light_before, abs=0.5)
+    assert opened.canvas.preview.array.mean() == pytest.approx(light_before, abs=0.5)
     opened.undo.redo()
     assert opened.document.params.kappa == pytest.approx(0.4)
 
@@ -137,34 +134,49 @@ def paint_stroke(window, qtbot, ui, points, tool="min"):
     return ui.wait_frames(qtbot, window, lambda: ui.drag(canvas, widget_points))
 
 
+def tile_frames(window) -> list:
+    """The tile frames the renderer passes on from now (a list that fills)."""
+    frames = []
+    window.renderer.frameReady.connect(lambda f: f.key is not None and frames.append(f))
+    return frames
+
+
+def rho_at(frames, y: int, x: int) -> float:
+    """rho at the photo pixel (y, x), from the last of ``frames`` (tiles) over it."""
+    frame = next(f for f in reversed(frames) if meets(f.box, (y, y + 1, x, x + 1)))
+    rho = frame.layers["rho"]
+    return 1.0 if rho is None else float(rho[y - frame.box[0], x - frame.box[2]])
+
+
 def test_a_stroke_changes_rho_and_the_drawing_only_near_it(opened, qtbot, ui):
+    """At 100 %: the tiles the stroke touched are rendered again, from their stages
+    after rho; the others stay as they were; undo brings the drawing back."""
     opened.brush.update(size=40, hardness=1.0, opacity=1.0)
-    full_before = opened.canvas._after["full"].array.copy()
+    ui.look_at(qtbot, opened, 500, 310)
+    board = opened.renderer.board
+    before = dict(board.tiles)
+    images = {k: t.image.copy() for k, t in before.items()}
+    frames = tile_frames(opened)
     shown = paint_stroke(opened, qtbot, ui, [(300, 300), (500, 320), (700, 300)])
-    full = shown["full"]
-    # the full render redid only the pointwise stages, inside the tiles the stroke
-    # painted (its box grown to whole tiles)
-    assert set(full.computed) <= {"rho", "strength", "outline", "drawing"}
-    y0, y1, x0, x1 = full.box
-    tiles = box_of(opened.document.shape, tiles_of((300 - 21, 321 + 21, 300 - 21, 700 + 21)))
-    assert tiles[0] <= y0 < y1 <= tiles[1] and tiles[2] <= x0 < x1 <= tiles[3]
-    rho = full.layers["rho"]
-    assert rho[310, 500] == 0.0
-    assert (rho[:250] == 1).all() and (rho[400:] == 1).all()
-    changed = np.argwhere((full.image != full_before).any(axis=2))
-    assert changed.size
-    assert changed[:, 0].min() >= y0 and changed[:, 0].max() < y1
+    stroke = (300 - 21, 321 + 21, 300 - 21, 700 + 21)
+    assert frames and all(meets(f.box, stroke) for f in frames)
+    assert all(set(f.computed) <= {"rho", "strength", "outline", "drawing"} for f in frames)
+    for key, tile in before.items():
+        assert (board.tiles[key] is tile) != meets(tile.box, stroke)  # only those redone
+    assert rho_at(frames, 310, 500) == 0.0 and rho_at(frames, 265, 500) == 1.0
+    ui.assert_tiles_are_the_drawing(opened)
     assert opened.undo.count() == 1 and opened.undo.text(0).startswith("Paint")
     preview = shown["preview"]
     assert set(preview.computed) <= {"rho", "strength", "outline", "drawing"}
     ui.screenshot(opened, "stroke")
 
-    shown = ui.wait_frames(qtbot, opened, opened.undo.undo)
+    ui.wait_frames(qtbot, opened, opened.undo.undo)
     assert (opened.document.paint.array()[..., 1] == 0).all()
-    assert shown["full"].layers["rho"] is None or (shown["full"].layers["rho"] == 1).all()
-    np.testing.assert_array_equal(shown["full"].image, full_before)
-    shown = ui.wait_frames(qtbot, opened, opened.undo.redo)
-    assert shown["full"].layers["rho"][310, 500] == 0.0
+    for key, image in images.items():
+        np.testing.assert_array_equal(board.tiles[key].image, image)
+    ui.wait_frames(qtbot, opened, opened.undo.redo)
+    assert rho_at(frames, 310, 500) == 0.0
+    ui.assert_tiles_are_the_drawing(opened)
 
 
 def test_eraser_clear_and_invert(opened, qtbot, ui):
@@ -173,11 +185,13 @@ def test_eraser_clear_and_invert(opened, qtbot, ui):
     paint_stroke(opened, qtbot, ui, [(300, 200)], tool="erase")
     paint = opened.document.paint.array()
     assert paint[200, 300, 1] == 0.0 and paint[200, 220, 1] == 1.0
-    shown = ui.wait_frames(qtbot, opened, opened.mask.clear_action.trigger)
+    ui.wait_frames(qtbot, opened, opened.mask.clear_action.trigger)
     assert (opened.document.paint.array()[..., 1] == 0).all()
-    shown = ui.wait_frames(qtbot, opened, opened.mask.invert_action.trigger)
-    rho = shown["full"].layers["rho"]
-    assert (rho == 0).all()
+    ui.look_at(qtbot, opened, 600, 450)
+    frames = tile_frames(opened)
+    ui.wait_frames(qtbot, opened, opened.mask.invert_action.trigger)
+    assert frames and all((f.layers["rho"] == 0).all() for f in frames)
+    ui.assert_tiles_are_the_drawing(opened)
     assert opened.undo.count() == 4
     opened.undo.undo()
     assert (opened.document.paint.array()[..., 1] == 0).all()
@@ -198,31 +212,42 @@ def test_invert_is_a_step_of_tiles_and_undo_and_redo_stay_exact(opened, qtbot, u
     match."""
     w = opened
     w.brush.update(size=50, hardness=0.5, opacity=0.7)
-    drawing = paint_stroke(w, qtbot, ui, [(200, 200), (420, 260)])["full"].image.copy()
+    ui.look_at(qtbot, w, 420, 300)  # (at 100 %: the strokes below are in view)
+
+    def drawn():
+        return {box: t.image.copy() for box, t in ui.shown_tiles(w).items()}
+
+    paint_stroke(w, qtbot, ui, [(200, 200), (420, 260)])
+    drawing = drawn()
     layer = w.document.paint
     painted, before = layer.array(), tiles(layer)
-    shown = ui.wait_frames(qtbot, w, w.mask.invert_action.trigger)
+    frames = tile_frames(w)
+    ui.wait_frames(qtbot, w, w.mask.invert_action.trigger)
     inverted = layer.array()
     assert w.document.paint is layer and (inverted[..., 1] == 1).all()
     assert w.undo.text(w.undo.index() - 1) == "Invert ρ"
     # painted toward 0 at opacity 0.7 (rho 0.3): 0.7 now
     assert inverted[230, 310, 0] == pytest.approx(0.7, abs=1e-5)
-    assert shown["full"].layers["rho"][230, 310] == pytest.approx(0.7, abs=1e-5)
-    last = paint_stroke(w, qtbot, ui, [(600, 400), (650, 420)], tool="max")["full"].image.copy()
-    after = layer.array()
+    assert rho_at(frames, 230, 310) == pytest.approx(0.7, abs=1e-5)
+    paint_stroke(w, qtbot, ui, [(600, 400), (650, 420)], tool="max")
+    last, after = drawn(), layer.array()
 
     ui.wait_frames(qtbot, w, w.undo.undo)  # the second stroke, in the inverted layer
-    shown = ui.wait_frames(qtbot, w, w.undo.undo)  # the invert
+    ui.wait_frames(qtbot, w, w.undo.undo)  # the invert
     assert same(tiles(layer), before)
     np.testing.assert_array_equal(layer.array(), painted)
-    np.testing.assert_array_equal(shown["full"].image, drawing)
+    assert drawn().keys() == drawing.keys()
+    for box, image in drawn().items():
+        np.testing.assert_array_equal(image, drawing[box])
     w.undo.undo()
     assert not layer.array().any()
     w.undo.redo()
     ui.wait_frames(qtbot, w, w.undo.redo)
-    shown = ui.wait_frames(qtbot, w, w.undo.redo)
+    ui.wait_frames(qtbot, w, w.undo.redo)
     np.testing.assert_array_equal(layer.array(), after)
-    np.testing.assert_array_equal(shown["full"].image, last)
+    for box, image in drawn().items():
+        np.testing.assert_array_equal(image, last[box])
+    ui.assert_tiles_are_the_drawing(w)
 
 
 def test_brush_size_keys_and_overlay_key(opened, qtbot):
@@ -274,9 +299,14 @@ def test_m_and_the_toolbar_toggle_agree_whatever_tool_is_chosen(
 
 
 def test_estimate_from_saliency_is_an_undoable_parameter(opened, qtbot, ui):
+    ui.look_at(qtbot, opened, 600, 450)
+    frames = tile_frames(opened)
     shown = ui.wait_frames(qtbot, opened, opened.mask.auto_action.trigger)
     assert opened.document.params.auto_mask
-    assert "saliency" in shown["full"].computed
+    assert "saliency" in shown["preview"].computed
+    assert "saliency_map" in frames[0].computed  # (once, by the first tile of the state)
+    assert all("saliency_map" not in f.computed for f in frames[1:])
+    ui.assert_tiles_are_the_drawing(opened)
     ui.screenshot(opened, "saliency")
     opened.undo.undo()
     assert not opened.document.params.auto_mask
@@ -320,11 +350,11 @@ def test_a_stale_render_is_dropped(opened, qtbot):
 
 @pytest.mark.parametrize("view", ["tone", "outline", "outline_strength", "rho"])
 def test_view_switch_shows_each_layer(opened, qtbot, ui, view):
-    drawing = opened.canvas._after["preview"].array.copy()
+    drawing = opened.canvas.preview.array.copy()
     shown = ui.wait_frames(qtbot, opened, lambda: opened.view_actions[view].trigger())
     assert shown["preview"].view == view
     assert opened.outline.view.currentData() == view
-    assert not np.array_equal(opened.canvas._after["preview"].array, drawing)
+    assert not np.array_equal(opened.canvas.preview.array, drawing)
     ui.screenshot(opened, f"view_{view}")
 
 
@@ -341,14 +371,14 @@ def test_texture_choice(opened, qtbot, ui):
 
 
 def test_texture_strength_drag_is_one_undo_step_and_keeps_the_strokes(opened, qtbot, ui):
-    drawing = opened.canvas._after["preview"].array.copy()
+    drawing = opened.canvas.preview.array.copy()
     shown = ui.wait_frames(
-        qtbot, opened, lambda: drag_slider(opened.tone.strength, [0.8, 0.5, 0.2]), ("preview",)
+        qtbot, opened, lambda: drag_slider(opened.tone.strength, [0.8, 0.5, 0.2])
     )
     assert opened.document.params.texture_strength == pytest.approx(0.2)
     computed = shown["preview"].computed
     assert "texture" in computed and "strokes" not in computed and "canvas" not in computed
-    assert not np.array_equal(opened.canvas._after["preview"].array, drawing)
+    assert not np.array_equal(opened.canvas.preview.array, drawing)
     assert opened.undo.count() == 1
     opened.undo.undo()
     assert opened.document.params.texture_strength == 1.0
@@ -498,22 +528,19 @@ def test_an_own_texture_is_chosen_in_a_dialog_that_remembers_its_folder(
     assert opened.document.params.texture == str(own) and opened.undo.count() == 1
 
 
-def test_the_full_size_drawing_starts_as_an_edit_ends(opened, qtbot):
+def test_at_100_percent_a_gamma_drag_redraws_the_tiles_from_their_fusion(opened, qtbot, ui):
+    """No pause before the full resolution: each value's tiles are asked for at
+    once (paced to the renders while the hand moves), and each tile of a new gamma
+    recomputes the fusion alone."""
     r = opened.renderer
-    old_overlay = opened.canvas._overlay["full"].array
-    shown = {}
-    r.frameReady.connect(lambda frame: shown.setdefault(frame.channel, frame))
+    ui.look_at(qtbot, opened, 600, 450)
+    frames = tile_frames(opened)
     gamma = opened.outline.gamma
-    gamma.sliderPressed.emit()
-    for value in (2.2, 2.4, 2.6):
-        gamma.setValue(value)
-    assert r._full_timer.isActive()  # while the hand moves, the full size waits
-    gamma.sliderReleased.emit()
-    assert not r._full_timer.isActive() and r.latest["full"] == r.generation  # no pause
-    qtbot.waitUntil(lambda: "full" in shown, timeout=20000)
-    frame = shown["full"]
-    assert frame.computed == ("drawing",) and frame.generation == r.generation
-    assert frame.overlay is old_overlay  # the same rho: its overlay is not made again
+    ui.wait_frames(qtbot, opened, lambda: drag_slider(gamma, [2.2, 2.4, 2.6]))
+    assert r.latest["full"] == r.generation
+    assert frames and all(f.computed == ("drawing",) for f in frames)
+    assert {f.key for f in frames if f.generation == r.generation} == set(r.wanted())
+    ui.assert_tiles_are_the_drawing(opened)
 
 
 def test_clear_empties_the_layer_and_undo_brings_its_tiles_back(opened, qtbot, ui):
@@ -526,9 +553,11 @@ def test_clear_empties_the_layer_and_undo_brings_its_tiles_back(opened, qtbot, u
     layer = w.document.paint
     ui.wait_frames(qtbot, w, w.mask.invert_action.trigger)
     kept, inverted = layer.array(), tiles(layer)
-    shown = ui.wait_frames(qtbot, w, w.mask.clear_action.trigger)
+    ui.look_at(qtbot, w, 300, 230)
+    frames = tile_frames(w)
+    ui.wait_frames(qtbot, w, w.mask.clear_action.trigger)
     assert len(layer) == 0 and w.undo.text(w.undo.index() - 1) == "Clear ρ paint"
-    assert shown["full"].layers["rho"] is None or (shown["full"].layers["rho"] == 1).all()
+    assert frames and all(f.layers["rho"] is None or (f.layers["rho"] == 1).all() for f in frames)
     assert not w.document.snapshot().sources.rho_paint.any()
     w.undo.undo()
     assert same(tiles(layer), inverted)

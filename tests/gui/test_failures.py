@@ -6,6 +6,7 @@ import pytest
 from PySide6.QtWidgets import QMessageBox
 
 from pencilstudio.core import tone
+from pencilstudio.gui.panels.presets import THUMB
 from pencilstudio.paths import data_dir
 
 
@@ -31,11 +32,16 @@ def break_lightness(monkeypatch, when):
 
 
 @pytest.fixture
-def failing(monkeypatch):
-    """The full-size render (1200 px wide) fails while ``failing["on"]``; the
-    preview works."""
+def failing(monkeypatch, window):
+    """Every full-resolution render (the view's tiles, an export in bands) fails
+    while ``failing["on"]``; the preview and the presets' thumbnails work."""
     state = {"on": True}
-    break_lightness(monkeypatch, lambda l: state["on"] and l.shape[1] >= 1200)
+    r = window.renderer  # (the preview's stages, in strips too, are as wide as it)
+
+    def full(l):
+        return r.shape is not None and l.shape[1] != r.shape[1] and l.shape[1] > THUMB[0]
+
+    break_lightness(monkeypatch, lambda l: state["on"] and full(l))
     return state
 
 
@@ -55,8 +61,9 @@ def full_fails(qtbot, window):
 def test_a_failed_full_render_is_one_plain_sentence_shown_once(
     window, failing, qtbot, ui, photo, tmp_path
 ):
+    ui.wait_frames(qtbot, window, lambda: window.open_photo(photo))
     with full_fails(qtbot, window):
-        ui.wait_frames(qtbot, window, lambda: window.open_photo(photo), channels=("preview",))
+        window.canvas.actual_size()  # (the view's tiles at full resolution)
     qtbot.waitUntil(lambda: bool(error_boxes(window)))
     box = window.last_error
     assert box.text().startswith("The full-size drawing could not be made: ")
@@ -80,7 +87,7 @@ def test_a_failed_full_render_is_one_plain_sentence_shown_once(
         with full_fails(qtbot, window):
             window.tone.kappa.setValue(kappa)
     assert error_boxes(window) == [box]
-    assert window.status.progress.isHidden()
+    qtbot.waitUntil(window.status.progress.isHidden)  # (once the preview is in, too)
     assert log_path().read_text().count("Traceback") == 1  # and once in the log
 
     # export fails with the same plain sentence, and writes nothing
@@ -108,8 +115,9 @@ def test_a_failed_full_render_is_one_plain_sentence_shown_once(
 def test_a_new_photo_clears_the_mark_of_a_failed_render(
     window, failing, qtbot, ui, photo, small_photo
 ):
+    ui.wait_frames(qtbot, window, lambda: window.open_photo(photo))
     with full_fails(qtbot, window):
-        window.open_photo(photo)
+        window.canvas.actual_size()
     qtbot.waitUntil(lambda: window.canvas.notice != "")
     ui.wait_frames(qtbot, window, lambda: window.open_photo(small_photo))
     assert window.canvas.notice == ""
@@ -121,6 +129,7 @@ def test_when_the_preview_fails_too_it_is_one_box_and_the_canvas_says_so(
     break_lightness(monkeypatch, lambda l: True)
     with qtbot.waitSignal(window.renderer.failed, check_params_cb=lambda c, m, n: c == "preview"):
         window.open_photo(photo)
+    window.canvas.actual_size()
     qtbot.waitUntil(lambda: set(window.renderer.failures) == {"preview", "full"}, timeout=20000)
     assert len(error_boxes(window)) == 1
     assert window.canvas.notice.startswith("Not up to date")

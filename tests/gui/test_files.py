@@ -123,16 +123,17 @@ def test_a_typed_folder_keeps_the_file_types_in_view(opened, qtbot, ui, tmp_path
 
 
 def test_the_window_goes_on_rendering_behind_a_file_dialog(window, qtbot, ui, photo):
+    ui.wait_frames(qtbot, window, lambda: window.open_photo(photo))
+    ui.look_at(qtbot, window, 600, 450)  # (at 100 %: tiles at full resolution)
+    zoom, box = window.canvas.zoom, window.canvas.view_box()
     shown = []
     window.renderer.frameReady.connect(lambda frame: shown.append(frame.channel))
-    window.open_photo(photo)
-    qtbot.waitUntil(lambda: "preview" in shown, timeout=20000)
-    fitted = window.canvas.grab().toImage()
     window.files.choose_export()  # returns at once: the dialog is window-modal
     dialog = ui.file_dialog(qtbot)
     assert dialog.windowModality() == Qt.WindowModality.WindowModal
-    qtbot.waitUntil(lambda: "full" in shown, timeout=20000)  # rendered meanwhile
-    assert window.canvas.grab().toImage() == fitted  # drawn as it was, at its zoom
+    ui.wait_frames(qtbot, window, lambda: window.tone.kappa.setValue(0.3))
+    assert "full" in shown  # the tiles were rendered meanwhile
+    assert (window.canvas.zoom, window.canvas.view_box()) == (zoom, box)  # at its zoom
     assert window.status.zoom.text() == f"{window.canvas.zoom * 100:.0f}%"
     dialog.reject()
 
@@ -177,9 +178,10 @@ def test_a_project_opens_as_tiles_saves_again_byte_for_byte_and_renders_the_same
     project = Project(photo.read_bytes(), photo.name, Params(kappa=0.2), paint, objects)
     first = tmp_path / "first.pencil"
     save_project(first, project)
-    shown = ui.wait_frames(qtbot, window, lambda: window.open_photo(first))
+    ui.wait_frames(qtbot, window, lambda: window.open_photo(first))
     fresh = engine.render(engine.project_sources(load_project(first)), project.params)
-    np.testing.assert_array_equal(shown["full"].image, to_bgrx(fresh["drawing"]))
+    ui.wait_frames(qtbot, window, window.canvas.actual_size, edit=False)
+    assert ui.assert_tiles_are_the_drawing(window, to_bgrx(fresh["drawing"])) > 0
     np.testing.assert_array_equal(window.document.paint.array(), paint)
     again = tmp_path / "again.pencil"
     with qtbot.waitSignal(window.files.saved, timeout=20000):

@@ -1,11 +1,12 @@
-"""The render caches' budgets follow the photo and the machine, and are
-emptied when another photo opens."""
+"""The render caches' budgets follow what they render (the preview, the view) and
+the machine, and are emptied when another photo opens."""
 
 import numpy as np
 import pytest
+from PySide6.QtCore import QPointF
 
 from pencilstudio.gui import memory
-from pencilstudio.gui.memory import cache_budget, full_budget, preview_budget
+from pencilstudio.gui.memory import cache_budget, preview_budget, tile_budget
 
 GB = 1 << 30
 
@@ -19,14 +20,21 @@ def test_the_budget_is_a_number_of_colour_layers_of_the_photo():
         (3000, 2000), layers=8, share=1, ram=64 * GB
     )
     assert cache_budget(four, layers=3, share=1, ram=64 * GB) == 3 * 1728 * 2304 * 12
-    assert full_budget((3000, 4000, 3), ram=64 * GB) == memory.FULL_LAYERS * 12_000_000 * 12
+
+
+def test_the_tile_budget_follows_the_view_not_the_photo():
+    view = (1000, 1600)
+    layers = memory.TILE_LAYERS * 1000 * 1600 * 12
+    assert tile_budget(view, (3000, 4000), ram=64 * GB) == layers
+    assert tile_budget(view, (8000, 12_000, 3), ram=64 * GB) == layers  # 96 MP: the same
+    assert tile_budget(view, (600, 800), ram=64 * GB) == memory.TILE_LAYERS * 600 * 800 * 12
 
 
 def test_the_budget_never_takes_more_than_its_share_of_the_memory():
     huge = (20_000, 20_000)
     assert cache_budget(huge, layers=8, share=0.25, ram=8 * GB) == 2 * GB
-    assert full_budget(huge, ram=4 * GB) == int(memory.FULL_SHARE * 4 * GB)
-    assert preview_budget(huge, ram=4 * GB) == int(memory.PREVIEW_SHARE * 4 * GB)
+    assert tile_budget(huge, huge, ram=4 * GB) == int(memory.SHARE * 4 * GB)
+    assert preview_budget(huge, ram=4 * GB) == int(memory.SHARE * 4 * GB)
     # the machine's own memory when none is given
     assert cache_budget(huge, layers=8, share=0.5) == memory.physical_memory() // 2
 
@@ -50,64 +58,94 @@ def test_physical_memory_is_the_machines(monkeypatch):
     assert memory.physical_memory() == memory.DEFAULT_RAM
 
 
+def held_within_budgets(window) -> bool:
+    """Whether both render caches and the board of tiles hold no more than their
+    budgets (and hold something: they are in use)."""
+    r = window.renderer
+    pipelines = [r.threads[c].pipeline for c in ("preview", "full")]
+    return all(0 < p.cached_bytes <= p.cache_bytes for p in pipelines) and (
+        r.board.nbytes <= r.board.budget
+    )
+
+
 def test_the_caches_are_budgeted_for_the_photo_and_emptied_for_the_next(
     window, qtbot, ui, photo, small_photo
 ):
     ui.wait_frames(qtbot, window, lambda: window.open_photo(photo))
+    ui.wait_frames(qtbot, window, window.canvas.actual_size, edit=False)  # (tiles)
     r = window.renderer
     full, preview = r.threads["full"].pipeline, r.threads["preview"].pipeline
-    assert full.cache_bytes == full_budget(window.document.image.shape)
+    view = (window.canvas.height(), window.canvas.width())
+    assert full.cache_bytes == tile_budget(view, window.document.image.shape)
     assert preview.cache_bytes == preview_budget(r.shape)
-    assert full._cache and preview._cache
-    old_keys = set(full._cache) | set(preview._cache)
+    assert held_within_budgets(window)
 
     ui.wait_frames(qtbot, window, lambda: window.open_photo(small_photo))
     assert r.preview_is_full
-    assert full.cache_bytes == full_budget((240, 240)) < 240 * 240 * 12 * 20
+    assert full.cache_bytes == tile_budget(view, (240, 240)) < 240 * 240 * 12 * 30
     assert preview.cache_bytes == preview_budget((240, 240))
-    # nothing of the first photo is left in either cache
-    assert not old_keys & (set(full._cache) | set(preview._cache))
-    assert preview._cached_bytes <= preview.cache_bytes
-    assert sum(memory_of(v) for v in preview._cache.values()) == preview._cached_bytes
+    # what the caches hold fits the small photo's budgets: less than one colour layer of
+    # the first photo's preview, so nothing of it is left
+    assert preview.cached_bytes <= preview.cache_bytes < r.board.budget
+    assert full.cached_bytes <= full.cache_bytes
 
 
-def memory_of(value):
-    if isinstance(value, tuple):
-        return sum(memory_of(v) for v in value)
-    return value.nbytes if isinstance(value, np.ndarray) else 0
+def test_memory_stays_within_the_budgets_through_edits_zoomed_in(opened, qtbot, ui):
+    """At 100 %, slider edits, strokes and pans: after each, the caches and the
+    board of tiles hold no more than their budgets, and the view is whole."""
+    w, canvas = opened, opened.canvas
+    ui.look_at(qtbot, w, 300, 250)
+    w.brush.update(size=80, hardness=0.5, opacity=0.6)
+    w.set_tool("min")
+    edits = [
+        lambda: w.tone.kappa.setValue(0.3),
+        lambda: ui.drag(canvas, [canvas.to_widget(QPointF(x, 260)) for x in (200, 320, 420)]),
+        lambda: w.outline.gamma.setValue(1.4),
+        lambda: canvas.pan(-500, -400),  # (tiles not seen yet)
+        lambda: w.tone.kappa.setValue(0.1),
+        lambda: canvas.pan(500, 400),  # (back)
+    ]
+    for edit in edits:
+        ui.wait_frames(qtbot, w, edit, edit=False)
+        assert held_within_budgets(w)
+        assert canvas.shown_tiles()  # (at 100 %, the drawing from the tiles)
 
 
-def test_a_rebudget_waits_for_the_running_render(qtbot):
+def test_a_rebudget_waits_for_the_job_holding_the_pipeline(qtbot):
+    from pencilstudio import engine
     from pencilstudio.gui.worker import RenderThread
 
-    thread = RenderThread("test", cache_bytes=1 << 20)
-    thread.pipeline._cache["stale"] = np.zeros(10)
-    thread._rendering = True  # (as the worker has it during a render)
-    thread.rebudget(123)
-    assert thread.pipeline.cache_bytes == 1 << 20 and "stale" in thread.pipeline._cache
-    with thread._cond:  # the render ends
-        thread._rendering = False
-        thread._apply_budget()
-    assert thread.pipeline.cache_bytes == 123 and not thread.pipeline._cache
+    thread = RenderThread("test", cache_bytes=1 << 24)
+    thread.start()
+    try:
+        sources = engine.sources_from(np.full((64, 64, 3), 0.5, np.float32), "hatching")
+        with thread.borrow() as pipeline:  # (as a job has it)
+            pipeline.run(sources, engine.Params(), ("drawing",))
+            held = pipeline.cached_bytes
+            thread.rebudget(123)
+            assert pipeline.cache_bytes == 1 << 24 and pipeline.cached_bytes == held > 0
+        assert thread.pipeline.cache_bytes == 123 and thread.pipeline.cached_bytes == 0
+    finally:
+        thread.stop()
 
 
-def test_a_worker_returns_freed_memory_once_renders_pause(qtbot, monkeypatch):
+def test_a_worker_returns_freed_memory_once_each_time_renders_pause(qtbot, monkeypatch):
+    from pencilstudio import engine
     from pencilstudio.gui import worker
 
     trims = []
     monkeypatch.setattr(worker, "IDLE_TRIM_S", 0.01)
     monkeypatch.setattr(worker, "release_freed", lambda keep: trims.append(keep))
     thread = worker.RenderThread("test", cache_bytes=0)
+    sources = engine.sources_from(np.full((64, 64, 3), 0.5, np.float32), "hatching")
     thread.start()
     try:
-        qtbot.wait(100)
-        assert trims == []  # nothing was rendered: nothing to return
-        thread._trimmed = False  # (as after a render)
-        with thread._cond:
-            thread._cond.notify_all()
-        qtbot.waitUntil(lambda: trims == [memory.KEEP_FREED])
-        qtbot.wait(100)
-        assert trims == [memory.KEEP_FREED]  # once per pause
+        for n in (1, 2):
+            with qtbot.waitSignal(thread.settled, timeout=20000):
+                thread.submit(worker.RenderRequest(n, sources, engine.Params()))
+            qtbot.waitUntil(lambda n=n: len(trims) >= n, timeout=20000)
+            # once per pause: none before the first render, none more while idle
+            assert trims == [memory.KEEP_FREED] * n
     finally:
         thread.stop()
 
@@ -121,17 +159,10 @@ def test_the_threshold_keeps_tiles_and_strips_in_the_heap_and_maps_layers():
     assert 1000 * 1000 * 4 * 3 > memory.MMAP_BYTES  # a colour layer of 1 MP
 
 
-@pytest.mark.parametrize("budget", [full_budget, preview_budget])
-def test_a_cache_holds_the_whole_state_with_everything_on_through_edits(budget):
-    """Strokes update the pointwise stages in their box, and sliders recompute from
-    the stages upstream: both need the current state's stages still cached after
-    each edit, with objects, paint, denoising and strokes that follow the photo.
-    (At a megapixel or more: the texture's canvas has a part whose size does not
-    follow the photo's, which takes a larger share of a small photo's budget.)"""
+def _cache_test_sources():
     import cv2
 
     from pencilstudio import engine
-    from pencilstudio.core.pipeline import STAGES, Pipeline
 
     rng = np.random.default_rng(3)
     image = cv2.resize(rng.random((250, 333, 3), dtype=np.float32), (1333, 1000))
@@ -140,10 +171,25 @@ def test_a_cache_holds_the_whole_state_with_everything_on_through_edits(budget):
     labels[300:600, 500:800] = 2
     paint = np.zeros((1000, 1333, 2), np.float32)
     paint[60:300, 60:600] = (0.0, 1.0)
-    sources = engine.sources_from(image, "hatching", labels=labels, paint=paint)
-    pipeline = Pipeline(budget(image.shape))
+    return image, engine.sources_from(image, "hatching", labels=labels, paint=paint)
+
+
+EDITS = ({}, {"kappa": 0.2}, {"gamma": 1.4}, {"kappa": 0.05}, {"neighborhood": 9})
+
+
+def test_the_preview_cache_holds_the_whole_state_with_everything_on_through_edits():
+    """Strokes update the pointwise stages in their box, and sliders recompute from
+    the stages upstream: both need the current state's stages still cached after
+    each edit, with objects, paint, denoising and strokes that follow the photo.
+    (At a megapixel or more: the texture's canvas has a part whose size does not
+    follow the photo's, which takes a larger share of a small photo's budget.)"""
+    from pencilstudio import engine
+    from pencilstudio.core.pipeline import STAGES, Pipeline
+
+    image, sources = _cache_test_sources()
+    pipeline = Pipeline(preview_budget(image.shape))
     params = engine.Params(texture_direction="follow", denoise=0.05)
-    for edit in ({}, {"kappa": 0.2}, {"gamma": 1.4}, {"kappa": 0.05}, {"neighborhood": 9}):
+    for edit in EDITS:
         params = engine.Params(**{**params.__dict__, **edit})
         pipeline.run(sources, params)
         keys = pipeline.stage_keys(sources, params)
@@ -152,3 +198,26 @@ def test_a_cache_holds_the_whole_state_with_everything_on_through_edits(budget):
         kept = [s.name for s in STAGES if s.name in fresh.last_computed and s.kind != "reduce"]
         assert len(kept) >= len(STAGES) - 6
         assert all(keys[name] in pipeline._cache for name in kept), edit
+
+
+def test_the_tile_cache_holds_the_views_tiles_with_everything_on_through_edits():
+    """The same for the tiles of a view at 100 %: after each edit, every stage of
+    every tile of the view is still cached, so the next edit recomputes only what
+    it changes (a gamma drag the fusion, a stroke its tiles' stages after rho)."""
+    from pencilstudio import engine
+    from pencilstudio.core.pipeline import Pipeline
+    from pencilstudio.gui.board import keys_in, tile_box
+
+    image, sources = _cache_test_sources()
+    view = (700, 900)  # (a view smaller than the photo: its tiles reach past it)
+    pipeline = Pipeline(tile_budget(view, image.shape))
+    boxes = [tile_box(image.shape, k) for k in keys_in(image.shape, (150, 850, 200, 1100), 0)]
+    params = engine.Params(texture_direction="follow", denoise=0.05)
+    for edit in EDITS:
+        params = engine.Params(**{**params.__dict__, **edit})
+        drawing = engine.Drawing(sources, params, pipeline=pipeline)
+        for box in boxes:
+            drawing.region(box, engine.LAYERS)
+        for box in boxes:
+            drawing.region(box, engine.LAYERS)
+            assert pipeline.last_computed == [], (edit, box)  # all of it from the cache

@@ -6,6 +6,7 @@ import pytest
 from PySide6.QtCore import QPointF
 from skimage import data
 
+from pencilstudio import engine
 from pencilstudio.core.params import Params
 from pencilstudio.core.pipeline import Pipeline, Sources
 from pencilstudio.gui import preview
@@ -106,10 +107,11 @@ def test_the_editor_at_fit_shows_the_texture_of_the_full_size_drawing(
     cv2.imwrite(str(path), (np.dstack([grey] * 3) * 255 + 0.5).astype(np.uint8))
     window = make_window((1000, 700))
     shown = ui.wait_frames(qtbot, window, lambda: window.open_photo(path), timeout=60000)
-    assert window.canvas.shown_level() == "preview" and window.renderer.preview_scale < 0.4
+    assert window.canvas.shown_tiles() == [] and window.renderer.preview_scale < 0.4
     seen = shown["preview"].image[..., 2::-1]
     h, w = seen.shape[:2]
-    full = cv2.resize(shown["full"].image[..., 2::-1], (w, h), interpolation=cv2.INTER_AREA)
+    drawing = ui.fresh_drawing(window.document)[..., 2::-1]  # (the engine's, full size)
+    full = cv2.resize(drawing, (w, h), interpolation=cv2.INTER_AREA)
     expected = local_std(full)
     assert expected > 3  # levels: the texture shows at this size
     assert local_std(seen) == pytest.approx(expected, rel=0.2)
@@ -152,7 +154,8 @@ def test_strokes_and_whole_layer_edits_reach_the_preview_shrunk_off_the_gui_thre
     assert rho_at(shown, 500, 300) == pytest.approx(0.3, abs=1e-5)
     shown = ui.wait_frames(qtbot, window, window.mask.invert_action.trigger)
     assert rho_at(shown, 500, 300) == pytest.approx(0.7, abs=1e-5)
-    full = shown["full"].layers["rho"]
+    state = window.document.snapshot()
+    full = engine.render(state.sources, state.params, ("rho",))["rho"]
     small = shown["preview"].layers["rho"]
     np.testing.assert_allclose(small, preview.downscale(full, small.shape), atol=1e-6)
     shown = ui.wait_frames(qtbot, window, window.undo.undo)

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from pencilstudio import engine
+from pencilstudio.gui.worker import to_bgrx
 
 
 def write_photo(path, shape):
@@ -18,7 +19,7 @@ def write_photo(path, shape):
 
 
 @pytest.mark.parametrize("shape", [(1, 1), (4, 1), (100, 8), (1080, 1920), (50, 4000)], ids=str)
-def test_the_editor_renders_the_drawing_at_full_size(make_window, qtbot, tmp_path, shape):
+def test_the_editor_renders_the_drawing_at_full_size(make_window, qtbot, ui, tmp_path, shape):
     window = make_window()
     renderer = window.renderer
     frames, failures = {}, []
@@ -26,17 +27,23 @@ def test_the_editor_renders_the_drawing_at_full_size(make_window, qtbot, tmp_pat
     renderer.failed.connect(failures.append)
     path = write_photo(tmp_path / "photo.png", shape)
     assert window.open_photo(path)
-    channel = "preview" if renderer.preview_is_full else "full"
+    params = window.document.params
+    sources = engine.sources_from(window.document.image, params.texture)
+    fresh = engine.render(sources, params, ("drawing",))["drawing"]
 
     def done():
-        frame = frames.get(channel)
+        frame = frames.get("preview")
         return bool(failures) or (frame is not None and frame.generation == renderer.generation)
 
     qtbot.waitUntil(done, timeout=30000)
     assert not failures
-    drawing = frames[channel].layers["drawing"]
-    assert drawing.shape == (*shape, 3)
-    # the editor's full-size drawing is the engine's, bit for bit
-    params = window.document.params
-    sources = engine.sources_from(window.document.image, params.texture)
-    assert np.array_equal(drawing, engine.render(sources, params, ("drawing",))["drawing"])
+    if renderer.preview_is_full:  # the preview is the full-size drawing
+        drawing = frames["preview"].layers["drawing"]
+        assert drawing.shape == (*shape, 3)
+        assert np.array_equal(drawing, fresh)  # the engine's, bit for bit
+        return
+    # zoomed in, the tiles on screen are the engine's drawing, bit for bit
+    window.canvas.actual_size()
+    qtbot.waitUntil(lambda: bool(failures) or ui.showing_newest(window), timeout=30000)
+    assert not failures
+    assert ui.assert_tiles_are_the_drawing(window, to_bgrx(fresh)) > 0

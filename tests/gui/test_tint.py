@@ -92,30 +92,37 @@ def test_object_strokes_keep_the_preview_tint_as_a_rebuild_makes_it(window, qtbo
     assert len(tints) > 4  # (made again for each stroke, in its box)
 
 
-def test_zoomed_in_the_tint_is_drawn_from_a_full_size_one_kept_as_a_rebuild_makes_it(
+def test_zoomed_in_each_tile_draws_the_tint_at_full_size_and_strokes_redo_it(
     window, qtbot, ui, photo
 ):
     """The preview's tint, magnified at 100 %, draws every border in steps of its
-    pixels (4-8 px on a 12 MP photo): zoomed in, the canvas draws the full-size
-    tint, which the preview worker makes and object strokes redo in their box."""
+    pixels (4-8 px on a 12 MP photo): zoomed in, each tile on screen carries the
+    tint of the full-size labels over its box, made again where a stroke paints."""
     ui.wait_frames(qtbot, window, lambda: window.open_photo(photo))
-    r, canvas = window.renderer, window.canvas
-    full = []
-    r.fullTintReady.connect(full.append)
+    canvas = window.canvas
+    ui.look_at(qtbot, window, 500, 400)
     window.objects.add()
     window.brush.update(size=90, hardness=1.0)
     window.set_tool("object")
-    for k, (x, y) in enumerate([(300, 300), (700, 420)]):
+
+    def tints_are_the_labels():
+        labels = window.document.snapshot().sources.labels
+        colours = [o.colour for o in window.document.objects if o.visible]
+        whole = object_tint(labels, colours)
+        tiles = canvas.shown_tiles()
+        for tile in tiles:
+            y0, y1, x0, x1 = tile.box
+            np.testing.assert_array_equal(tile.tint, whole[y0:y1, x0:x1], err_msg=str(tile.box))
+        return labels, len(tiles)
+
+    for k, (x, y) in enumerate([(400, 350), (560, 420)]):
         points = [canvas.to_widget(QPointF(x + 25 * j, y + 9 * j)) for j in range(4)]
         ui.wait_frames(qtbot, window, lambda p=points: ui.drag(canvas, p))
         if k == 0:
             window.objects.add()
-    labels = window.document.snapshot().sources.labels
-    colours = [o.colour for o in window.document.objects if o.visible]
-    assert full[-1].shape[:2] == labels.shape == (900, 1200)
-    np.testing.assert_array_equal(full[-1], object_tint(labels, colours))
-    canvas.actual_size()
-    assert canvas.shown_level() == "full" and canvas._tint_full.array is full[-1]
+    labels, shown = tints_are_the_labels()
+    assert shown > 0 and (labels == 1).any() and (labels == 2).any()
     window.objects.remove(0)
     window.objects.remove(0)  # no objects: no tint
-    qtbot.waitUntil(lambda: full[-1] is None)
+    ui.wait_frames(qtbot, window, lambda: None, edit=False)
+    assert canvas.shown_tiles() and all(t.tint is None for t in canvas.shown_tiles())

@@ -16,7 +16,7 @@ def test_without_a_photo_it_offers_open_recent_and_the_sample(window, qtbot, ui,
     ui.wait_frames(qtbot, window, lambda: qtbot.mouseClick(sample, Qt.MouseButton.LeftButton))
     assert window.pages.currentWidget() is window.canvas
     assert window.document.path.name == "sample.jpg"
-    assert window.canvas.shown_level() is not None
+    assert window.canvas.preview is not None
     ui.screenshot(window, "sample")
     # the sample is not a recent file of the user's; an opened photo is
     assert window.store.recent() == []
@@ -35,15 +35,16 @@ def test_recent_files_are_offered_on_the_next_start(make_window, qtbot, ui, smal
     assert second.document.path == small_photo
 
 
-def test_open_renders_a_preview_then_the_full_size(opened, qtbot, photo):
+def test_open_renders_a_preview_and_100_percent_the_view_at_full_size(opened, qtbot, ui):
     r = opened.renderer
     assert not r.preview_is_full
     h, w = opened.document.image.shape[:2]
     assert (w, h) == (1200, 900)
     assert r.shape[1] < w
-    assert opened.canvas.shown_level() == "preview"  # fitted: drawn from the small copy
-    opened.canvas.actual_size()
-    assert opened.canvas.shown_level() == "full"
+    assert opened.canvas.shown_tiles() == []  # fitted: drawn from the preview alone
+    assert not r.board.tiles and r.latest["full"] == 0  # nothing asked at full size
+    ui.wait_frames(qtbot, opened, opened.canvas.actual_size, edit=False)
+    assert opened.canvas.shown_tiles()
     assert "1200 × 900" in opened.status.size.text()
     assert "full size" in opened.status.timing.text()
 
@@ -125,7 +126,7 @@ def test_panel_values_and_layout_persist(make_window, settings, qtbot):
     assert settings.fileName().endswith("settings.ini")
 
 
-def test_export_writes_the_full_size_drawing(opened, qtbot, tmp_path):
+def test_export_writes_the_full_size_drawing(opened, qtbot, ui, tmp_path):
     from pencilstudio.io.images import load_image
 
     target = tmp_path / "drawing.png"
@@ -133,8 +134,8 @@ def test_export_writes_the_full_size_drawing(opened, qtbot, tmp_path):
         opened.files.export_drawing(target)
     saved = load_image(target)
     assert saved.shape == opened.document.image.shape
-    full = opened.canvas._after["full"].array[..., 2::-1].astype(np.float32) / 255
-    assert np.abs(saved - full).mean() < 2 / 255
+    full = ui.fresh_drawing(opened.document)[..., 2::-1].astype(np.float32) / 255
+    assert np.abs(saved - full).max() <= 1 / 255 + 1e-6
 
 
 def test_export_layers_writes_a_layered_file(opened, qtbot, tmp_path):
@@ -182,6 +183,7 @@ def test_export_failure_is_reported(opened, qtbot, tmp_path):
 def test_closing_during_a_render_leaves_no_thread(make_window, qtbot, photo):
     window = make_window()
     window.open_photo(photo)
+    window.canvas.actual_size()
     full = window.renderer.threads["full"]
     qtbot.waitUntil(lambda: full.running_generation is not None, timeout=10000)
     window.close()
@@ -212,7 +214,13 @@ def test_a_saved_project_reopens_as_it_was(opened, make_window, qtbot, ui, tmp_p
     assert again.document.params == opened.document.params
     assert again.tone.kappa.value() == 0.3
     np.testing.assert_array_equal(again.document.paint, opened.document.paint)
-    np.testing.assert_array_equal(reopened["full"].image, shown["full"].image)
+    np.testing.assert_array_equal(reopened["preview"].image, shown["preview"].image)
+    for window in (opened, again):  # the same tiles at 100 %
+        ui.look_at(qtbot, window, 550, 410)
+    mine, theirs = ui.shown_tiles(opened), ui.shown_tiles(again)
+    assert mine.keys() == theirs.keys()
+    for box, tile in mine.items():
+        np.testing.assert_array_equal(tile.image, theirs[box].image)
     assert again.document.project_path == target
     assert again.store.recent()[0] == str(target.resolve())
 
