@@ -82,6 +82,30 @@ def test_oversized_photo_says_whose_limit_and_the_way_out_and_keeps_the_document
     opened.last_error.close()
 
 
+def test_the_editor_opens_what_the_command_line_draws(opened):
+    from pencilstudio.io.images import MAX_PIXELS
+
+    assert opened.files.max_pixels == MAX_PIXELS == 100_000_000
+
+
+def test_a_photo_past_both_limits_says_the_command_line_takes_it_with_a_larger_one(
+    opened, small_photo, monkeypatch
+):
+    from pencilstudio.io import images
+
+    monkeypatch.setattr(images, "MAX_PIXELS", 50_000)  # (as a 115 MP photo is to 100 MP)
+    opened.files.max_pixels = 50_000
+    before = opened.document.image
+    assert not opened.open_photo(small_photo)
+    assert opened.last_error.text() == (
+        "astronaut.png is 240 x 240 pixels (0.0576 MP), more than the editor opens (0.05 MP): "
+        "make it smaller in another program, or draw it from the command line with a larger "
+        "limit: pencilstudio render astronaut.png --max-pixels 57600 -o drawing.png"
+    )
+    assert opened.document.image is before
+    opened.last_error.close()
+
+
 def test_an_oversized_project_says_whose_limit_too(opened, qtbot, small_photo, tmp_path):
     project = tmp_path / "big.pencil"
     with qtbot.waitSignal(opened.files.saved, timeout=10000):
