@@ -127,27 +127,25 @@ class Bench:
         return frame is not None and frame.generation >= generation
 
     def idle(self) -> None:
-        """Wait until no stroke is being painted, both renders are of the newest
-        generation, and nothing runs."""
+        """Wait until no stroke is being painted, the view shows the newest
+        generation (the preview and, zoomed in, every tile in view), and nothing
+        runs."""
         r = self.w.renderer
 
         def done():
-            if (
-                self.w.painter.busy
-                or r._full_timer.isActive()
-                or any(
-                    t.running_generation is not None or t._pending is not None
-                    for t in r.threads.values()
-                )
+            if self.w.painter.busy or any(
+                t.running_generation is not None or t._pending is not None
+                for t in r.threads.values()
             ):
                 return False
-            channels = ("preview",) if r.preview_is_full else ("preview", "full")
-            return all(
-                self.shown.get(c) is not None and self.shown[c].generation == r.generation
-                for c in channels
-            )
+            return self.showing(r.generation)
 
         self.spin(done, timeout=300)
+
+    def showing(self, generation: int) -> bool:
+        """Whether the view shows ``generation`` (or newer) throughout."""
+        preview = self.w.canvas.preview
+        return preview is not None and self.w.renderer.shows(generation, preview.generation)
 
     def timed(self, action) -> float:
         """Milliseconds from ``action`` (an input) to the canvas having painted the
@@ -159,21 +157,13 @@ class Bench:
         return (self.painted - start) * 1000
 
     def full_after(self, end) -> float:
-        """Milliseconds from ``end()`` (the input that ends an edit) to the canvas having
-        painted the full-size frame of the edit's generation."""
+        """Milliseconds from ``end()`` (the input that ends an edit, or a pan) to the
+        canvas having painted the view of the newest generation (at 100 %: every
+        tile in view at full resolution)."""
         start = time.perf_counter()
         end()
         generation = self.w.renderer.generation
-
-        def shown() -> bool:
-            frame = self.shown.get("full")
-            return (
-                frame is not None
-                and frame.generation >= generation
-                and self.painted > self.arrived_at["full"]
-            )
-
-        self.spin(shown)
+        self.spin(lambda: self.showing(generation) and self.painted > self.arrived)
         return (self.painted - start) * 1000
 
     def slider_drag(self, slider, target: float) -> float:
