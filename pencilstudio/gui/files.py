@@ -24,7 +24,6 @@ from pencilstudio.errors import PencilError, TooLarge
 from pencilstudio.gui.dialogs import choose_file
 from pencilstudio.gui.document import Document
 from pencilstudio.gui.jobs import Jobs
-from pencilstudio.gui.renderer import Renderer
 from pencilstudio.gui.settings import Store
 from pencilstudio.io.project import PROJECT_SUFFIX
 
@@ -69,10 +68,9 @@ class Files(QObject):
 
     Parameters
     ----------
-    document, undo, store, jobs, renderer
+    document, undo, store, jobs
         What it reads and changes: the document and its undo stack, the settings
-        (recent files, the folder of each kind of file), the job runner, the
-        renderer (whose full-size pipeline a project's save borrows for its drawing).
+        (recent files, the folder of each kind of file), the job runner.
     window : QWidget
         The parent of its dialogs.
     max_pixels : int
@@ -107,7 +105,6 @@ class Files(QObject):
         undo: QUndoStack,
         store: Store,
         jobs: Jobs,
-        renderer: Renderer,
         window: QWidget,
         *,
         max_pixels: int,
@@ -118,7 +115,6 @@ class Files(QObject):
         self.undo = undo
         self.store = store
         self.jobs = jobs
-        self.renderer = renderer
         self.window = window
         self.max_pixels = max_pixels
         self.start_params = start_params
@@ -369,13 +365,6 @@ class Files(QObject):
             write, f"Saving {path.name}…", done, "Saving failed", "The project could not be saved"
         )
 
-    def _render(self, state, outputs, report):
-        """The snapshot's layers at full size, in a job (the full-size cache helps)."""
-        with self.renderer.full_pipeline() as pipeline:
-            return engine.render(
-                state.sources, state.params, outputs, pipeline=pipeline, progress=report
-            )
-
     # -- exporting ------------------------------------------------------------------------
     def choose_export(self) -> None:
         if self.document.image is None:
@@ -396,7 +385,8 @@ class Files(QObject):
         state = self.document.snapshot()
 
         def export(report):
-            pixels = engine.drawing_pixels(path, state.sources, state.params, progress=report)
+            sources = state.tile_sources  # (the layers read a band at a time)
+            pixels = engine.drawing_pixels(path, sources, state.params, progress=report)
             report("writing", 0, 0)
             pixels.save()
 
@@ -413,7 +403,7 @@ class Files(QObject):
 
         def export(report):
             stack = engine.layer_stack(
-                state.sources, state.params, objects=state.objects, progress=report
+                state.tile_sources, state.params, objects=state.objects, progress=report
             )
             write_layers(path, stack, progress=lambda done, total: report("layers", done, total))
 

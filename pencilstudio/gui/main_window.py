@@ -131,7 +131,6 @@ class MainWindow(QMainWindow):
             undo,
             self.store,
             self.jobs,
-            self.renderer,
             self,
             max_pixels=EDITOR_MAX_PIXELS,
             start_params=self.presets.new_photo_params,
