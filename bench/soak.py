@@ -655,6 +655,19 @@ def fresh_drawing(document) -> np.ndarray:
     return to_bgrx(engine.render(sources, document.params, ("drawing",))["drawing"])
 
 
+def mapped(array: np.ndarray) -> np.ndarray:
+    """``array`` written to a temporary file and mapped back read-only: a fresh
+    drawing the checks keep while the editor renders (at 100 %, over several
+    places), whose pages count in resident memory only where a check reads them,
+    so that the editor's peak does not include it."""
+    with tempfile.NamedTemporaryFile(suffix=".npy", delete=False) as f:
+        np.save(f, array)
+    try:
+        return np.load(f.name, mmap_mode="r")
+    finally:
+        os.unlink(f.name)  # (the mapping stays until it is let go of)
+
+
 def fresh_preview(document, shape: tuple[int, int]) -> np.ndarray:
     """The document's drawing at the preview's ``shape`` rendered from scratch: its
     photo, paint and labels shrunk as the preview's feed shrinks them, with the
@@ -818,7 +831,7 @@ class Driver:
         canvas, doc = self.w.canvas, self.w.document
         zoom, centre, fitted = canvas.zoom, canvas.to_image(self._middle()), canvas._fit
         with self.peak.left_out():  # (the fresh renders are the soak's, not the editor's)
-            fresh = fresh_drawing(doc)
+            fresh = mapped(fresh_drawing(doc))
             small = fresh_preview(doc, self.w.renderer.shape)
         canvas.fit()
         diff = self.view_diff(fresh, small) if self.settle() else 255
@@ -1244,8 +1257,9 @@ class Driver:
             with self.peak.left_out():
                 fresh = fresh_drawing(doc)
                 small = fresh_preview(doc, renderer.shape)
-            self.diffs["pauses"] = max(self.diffs.get("pauses", 0), self.view_diff(fresh, small))
-            del fresh, small
+                diff = self.view_diff(fresh, small)
+                del fresh, small
+            self.diffs["pauses"] = max(self.diffs.get("pauses", 0), diff)
         self.meter.start()
 
 
