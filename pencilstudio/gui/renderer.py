@@ -16,7 +16,8 @@ its darkroom's region of interest):
 
 During a gesture (a slider drag, a brush stroke) requests are paced instead:
 the newest waits until the running render has finished, so that renders finish
-and the picture follows the hand.
+and the picture follows the hand. Zoomed in, the preview of an edit waits for
+its tiles: they cover the view, and the cores go to what is seen first.
 
 Each request carries a snapshot of the document (tile tables, taken in
 microseconds); each worker's :class:`~pencilstudio.gui.feed.Feed` makes its
@@ -138,6 +139,7 @@ class Renderer(QObject):
         of the view are asked for (those it has not got)."""
         self._scale, self._box = scale, box
         self._send_tiles()
+        self._flush()  # (zoomed out: a preview held for the tiles goes)
 
     def set_view(self, view: str) -> None:
         self.view = view
@@ -173,12 +175,13 @@ class Renderer(QObject):
         return keys_in(self.document.shape, self._box, level)
 
     def shows(self, generation: int, shown_preview: int) -> bool:
-        """Whether the view shows ``generation`` throughout: the preview on screen
-        (of generation ``shown_preview``) is of it, and so is every tile the view
-        wants."""
-        return shown_preview >= generation and all(
-            self.board.current(k, generation) for k in self.wanted()
-        )
+        """Whether the view shows ``generation`` throughout: zoomed in, every tile
+        the view wants is of it (they cover the view); else the preview on screen
+        (of generation ``shown_preview``) is."""
+        wanted = self.wanted()
+        if wanted:
+            return all(self.board.current(k, generation) for k in wanted)
+        return shown_preview >= generation
 
     def shutdown(self) -> None:
         """Stop both workers; returns once no thread is left running."""
@@ -253,11 +256,8 @@ class Renderer(QObject):
         self.generation += 1
         self._changes.append((self.generation, region))
         self.board.advance(self.generation, region)
-        for channel in ("preview", "full"):
-            if self._gesture and self._busy[channel]:
-                self._held[channel] = True  # sent when the running render settles
-            else:
-                self._send(channel)
+        self._held["preview"] = self._held["full"] = True
+        self._flush(now=True)
 
     # -- requests -------------------------------------------------------------------
     def begin_gesture(self) -> None:
@@ -268,15 +268,26 @@ class Renderer(QObject):
         """It ended: edits cancel running renders again; what is held back goes
         when the running render settles (or now, if none runs)."""
         self._gesture = False
-        for channel in ("preview", "full"):
-            if self._held[channel] and not self._busy[channel]:
-                self._send(channel)
+        self._flush()
 
     def _on_settled(self, channel: str, generation: int) -> None:
         if generation == self.latest[channel]:
             self._busy[channel] = False
-            if self._held[channel]:
-                self._send(channel)
+            self._flush()
+
+    def _flush(self, *, now: bool = False) -> None:
+        """Send what is held back and may go: to a busy worker only ``now`` (an
+        edit, whose request cancels the running one) and outside a gesture; zoomed
+        in, the preview once the tiles are in (it lies under them: the cores go to
+        what is seen first)."""
+        for channel in ("full", "preview"):
+            if not self._held[channel]:
+                continue
+            if self._busy[channel] and (self._gesture or not now):
+                continue
+            if channel == "preview" and self.level is not None and self._busy["full"]:
+                continue
+            self._send(channel)
 
     def _send(self, channel: str) -> None:
         (self._send_preview if channel == "preview" else self._send_tiles)()

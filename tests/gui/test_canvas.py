@@ -81,6 +81,24 @@ def test_zoomed_out_it_paints_the_preview_and_zoomed_in_the_tiles_of_the_view(op
     assert canvas.shown_tiles() == []
 
 
+def test_zoomed_in_an_edit_renders_the_tiles_in_view_before_the_preview_under_them(
+    opened, qtbot, ui
+):
+    """The tiles cover the view: the preview of the same edit waits for them, so that
+    the cores go to what is seen first (and at Fit, the preview goes at once)."""
+    ui.look_at(qtbot, opened, 600, 450)
+    r, order = opened.renderer, []
+    r.frameReady.connect(lambda frame: order.append((frame.channel, frame.generation)))
+    ui.wait_frames(qtbot, opened, lambda: opened.tone.kappa.setValue(0.3))
+    channels = [c for c, g in order if g == r.generation]
+    assert channels == ["full"] * len(r.wanted()) + ["preview"]
+    assert ui.assert_tiles_are_the_drawing(opened) == len(r.wanted())
+    opened.canvas.fit()
+    order.clear()
+    ui.wait_frames(qtbot, opened, lambda: opened.tone.kappa.setValue(0.2))
+    assert [c for c, g in order if g == r.generation] == ["preview"]
+
+
 def test_before_after_split_line_is_draggable(opened, ui):
     canvas = opened.canvas
     opened.compare_action.trigger()
