@@ -55,7 +55,8 @@ def opened_at_100(window, bench, photo) -> float:
 
 
 def stroke(window, bench, i: int) -> float:
-    """A brush stroke in the view; ms from its release to its tiles on screen."""
+    """A brush stroke in the view; ms from its release to its tiles on screen (the
+    tiles it reached are rendered as it paints: at the release they may be there)."""
     canvas = window.canvas
     window.set_tool("max" if i % 2 else "min")
     start = QPointF(canvas.width() / 2 - 200 + 25 * i, canvas.height() / 2 - 80)
@@ -65,9 +66,14 @@ def stroke(window, bench, i: int) -> float:
         bench.mouse(QEvent.Type.MouseMove, point, Qt.MouseButton.LeftButton)
         bench.pause(0.016)
     end = start + QPointF(240, 64)
-    ms = bench.full_after(
-        lambda: bench.mouse(QEvent.Type.MouseButtonRelease, end, Qt.MouseButton.NoButton)
-    )
+    steps = window.undo.count()
+    t0 = time.perf_counter()
+    bench.mouse(QEvent.Type.MouseButtonRelease, end, Qt.MouseButton.NoButton)
+    # (a released stroke may still be painting: its generation comes with its undo step)
+    bench.spin(lambda: window.undo.count() > steps and not window.painter.busy)
+    generation = window.renderer.generation
+    bench.spin(lambda: bench.showing(generation) and bench.painted > bench.arrived)
+    ms = max(bench.painted - t0, 0.0) * 1000  # (0: its tiles were on screen at the release)
     window.set_tool("navigate")
     return ms
 
