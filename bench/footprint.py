@@ -1,19 +1,19 @@
 """The memory a photo needs: peak resident memory of ``pencilstudio render`` and of the
 editor opening a photo, each in a fresh process.
 
-    python bench/footprint.py [--sizes 1 12 48 100] [--editor 12 39.9]
+    python bench/footprint.py [--sizes 1 12 48 100] [--editor 12 48 100]
     python bench/footprint.py --layers ora psd tif folder [--bit-depth 16] [--editor]
 
 The photos are scikit-image's coffee scaled to each size, with film grain, as JPEG
 (bench/engine.py's). ``render`` is the command line with the default parameters, to
 a PNG (with ``--layers``, also to each layered format: ``--layers d.psd`` and so
 on, a folder of PNGs for ``folder``); the editor is the real window (1280 x 820,
-offscreen) from its start until the full-size drawing of the photo is on its
-canvas, and, for scale, the same window with no photo. Each figure is the
+offscreen) from its start until the photo is on its canvas at 100 % (the tiles of
+the view at full resolution), and, for scale, the same window with no photo. Each figure is the
 process's peak resident set (ru_maxrss, VmHWM) in MB; "per MP" is the peak over
 the photo's megapixels once the size of the process with no photo (Python with
 numpy and OpenCV loaded; the window with no photo) is taken off. The defaults
-reach the limits: 100 MP for the command line, just under 40 MP for the editor.
+reach the limits: 100 MP for the command line and for the editor.
 Prints a table, and the machine it ran on.
 """
 
@@ -51,8 +51,9 @@ def peak(cmd: list[str]) -> tuple[float, float]:
 
 
 def editor_peak(path: Path | None) -> float:
-    """In this process: the editor window on ``path`` (None: no photo) until its
-    full-size drawing is shown; the peak resident MB."""
+    """In this process: the editor window on ``path`` (None: no photo) until it
+    shows the photo at 100 % (the view's tiles at full resolution); the peak
+    resident MB."""
     os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
     from interactive import start_editor
     from soak import status_mb
@@ -61,6 +62,7 @@ def editor_peak(path: Path | None) -> float:
     if path is not None:
         if not window.open_photo(path):
             raise SystemExit(f"the editor did not open {path} (over its limit?)")
+        window.canvas.actual_size()
         bench.idle()
     else:
         bench.pause(1.0)
@@ -92,7 +94,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=float, nargs="+", default=[1, 12, 48, 100])
     parser.add_argument(
-        "--editor", type=float, nargs="*", default=[12, 39.9], help="MP; none: skip"
+        "--editor", type=float, nargs="*", default=[12, 48, 100], help="MP; none: skip"
     )
     parser.add_argument(
         "--layers",
@@ -163,7 +165,7 @@ def measure(args: argparse.Namespace, folder: Path) -> int:
             seconds, mb = child(str(photos[mp]))
             rows.append(
                 (
-                    f"the editor, {mp:g} MP photo, full-size drawing shown",
+                    f"the editor, {mp:g} MP photo, shown at 100 %",
                     "",
                     f"{seconds:.1f}",
                     f"{mb:.0f}",
