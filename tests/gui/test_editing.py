@@ -250,6 +250,31 @@ def test_invert_is_a_step_of_tiles_and_undo_and_redo_stay_exact(opened, qtbot, u
     ui.assert_tiles_are_the_drawing(w)
 
 
+def test_tiles_at_the_corners_and_borders_are_the_whole_drawing_with_paint_and_objects(
+    opened, qtbot, ui
+):
+    """With rho paint and two overlapping objects reaching the photo's borders, the
+    tiles on screen at 100 % over each corner, the middle of each border and the
+    centre hold the bits of the same boxes of the drawing rendered whole."""
+    w = opened
+    h, wd = w.document.shape[:2]
+    ui.look_at(qtbot, w, 150, 150)
+    w.brush.update(size=160, hardness=0.5, opacity=0.7)
+    paint_stroke(w, qtbot, ui, [(0, 40), (200, 120), (420, 60)])
+    w.objects.add()
+    paint_stroke(w, qtbot, ui, [(20, 0), (160, 200), (300, 420)], tool="object")
+    w.objects.add()
+    paint_stroke(w, qtbot, ui, [(240, 60), (120, 260), (0, 300)], tool="object")
+    assert len(w.document.objects) == 2 and w.document.paint is not None
+    fresh = ui.fresh_drawing(w.document)
+    checked = 0
+    for x in (0, wd / 2, wd):
+        for y in (0, h / 2, h):
+            ui.look_at(qtbot, w, x, y)
+            checked += ui.assert_tiles_are_the_drawing(w, fresh)
+    assert checked >= 9
+
+
 def test_brush_size_keys_and_overlay_key(opened, qtbot):
     opened.brush.update(size=40)
     opened.mask.grow_action.trigger()
