@@ -977,7 +977,7 @@ class Driver:
         getattr(self, "do_" + kind.replace(" ", "_").replace("/", "_"))()
 
     def do_kappa(self) -> None:
-        from pencilstudio.gui.panels.tone import KAPPA_RANGE
+        from pencilstudio.gui.panels.tone_panel import KAPPA_RANGE
 
         self.raise_dock("tone")
         values = [self.rng.uniform(*KAPPA_RANGE) for _ in range(self.rng.randint(1, 8))]

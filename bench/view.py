@@ -101,7 +101,8 @@ def measure(megapixels: float, repeats: int, size: tuple[int, int]) -> dict:
         # a part of the photo not seen yet: its middle moved to the view's middle
         x, y = rng.uniform(0.1, 0.9) * w, rng.uniform(0.1, 0.9) * h
         here = canvas.to_image(QPointF(canvas.width() / 2, canvas.height() / 2))
-        times["pan"].append(bench.full_after(lambda: canvas.pan(here.x() - x, here.y() - y)))
+        dx, dy = here.x() - x, here.y() - y
+        times["pan"].append(bench.full_after(lambda: canvas.pan(dx, dy)))  # noqa: B023 (called at once)
         bench.idle()
     image8 = (window.document.image * 255).astype(np.uint8)
     t = time.perf_counter()
@@ -124,15 +125,21 @@ def main() -> int:
         print(f"\nphoto {w} x {h} ({w * h / 1e6:.1f} MP), window {args.size[0]} x {args.size[1]}")
         print(f"cv2.pencilSketch on it (peer): {result['sketch']:.2f} s")
         print("| measure | median | worst | target |\n|---|---|---|---|")
-        print(f"| open at Fit, settled | {statistics.median(times['fit']):.2f} s | "
-              f"{max(times['fit']):.2f} s | 0.6-0.7 s (12 MP) |")
-        print(f"| open, 100 % at once: full resolution on screen | "
-              f"{statistics.median(times['100']):.2f} s | {max(times['100']):.2f} s | "
-              f"{1.0 if mp <= 12 else 2.0:.1f} s |")
+        print(
+            f"| open at Fit, settled | {statistics.median(times['fit']):.2f} s | "
+            f"{max(times['fit']):.2f} s | 0.6-0.7 s (12 MP) |"
+        )
+        print(
+            f"| open, 100 % at once: full resolution on screen | "
+            f"{statistics.median(times['100']):.2f} s | {max(times['100']):.2f} s | "
+            f"{1.0 if mp <= 12 else 2.0:.1f} s |"
+        )
         for name, target in TARGET_MS.items():
             values = times[name]
-            print(f"| 100 %: full resolution after {name} | {statistics.median(values):.0f} ms | "
-                  f"{max(values):.0f} ms | {target} ms |")
+            print(
+                f"| 100 %: full resolution after {name} | {statistics.median(values):.0f} ms | "
+                f"{max(values):.0f} ms | {target} ms |"
+            )
     return 0
 
 

@@ -31,14 +31,14 @@ from pencilstudio.gui.files import Files
 from pencilstudio.gui.focus import KeyGuard
 from pencilstudio.gui.history import History, default_limit
 from pencilstudio.gui.jobs import Jobs
-from pencilstudio.gui.objects import Objects
+from pencilstudio.gui.object_edits import Objects
 from pencilstudio.gui.painting import TARGETS, BrushSettings, Painter
-from pencilstudio.gui.panels.mask import MaskPanel
-from pencilstudio.gui.panels.objects import ObjectsPanel
-from pencilstudio.gui.panels.outline import VIEWS, OutlinePanel
-from pencilstudio.gui.panels.tone import TonePanel
+from pencilstudio.gui.panels.mask_panel import MaskPanel
+from pencilstudio.gui.panels.objects_panel import ObjectsPanel
+from pencilstudio.gui.panels.outline_panel import VIEWS, OutlinePanel
+from pencilstudio.gui.panels.tone_panel import TonePanel
 from pencilstudio.gui.preferences import UNDO_LIMIT_KEY, PreferencesDialog, autosave_minutes
-from pencilstudio.gui.presets import Presets
+from pencilstudio.gui.preset_manager import Presets
 from pencilstudio.gui.renderer import Renderer
 from pencilstudio.gui.settings import Store, default_settings
 from pencilstudio.gui.status import StatusBar

@@ -109,7 +109,7 @@ class Painter(QObject):
     """Applies strokes, clear and invert to the document's paint layer.
 
     In an object mode (:data:`OBJECT_MODES`) strokes go to ``objects``
-    (:class:`pencilstudio.gui.objects.Objects`), which makes object strokes and
+    (:class:`pencilstudio.gui.object_edits.Objects`), which makes object strokes and
     pushes them.
 
     A stroke's moves queue work by tile (:class:`~pencilstudio.core.brush.TiledStroke`);

@@ -32,7 +32,7 @@ def autosave_minutes(store) -> int:
 
 
 class PreferencesDialog(QDialog):
-    """Edits :class:`~pencilstudio.gui.presets.Presets`' new-photo settings and the
+    """Edits :class:`~pencilstudio.gui.preset_manager.Presets`' new-photo settings and the
     :class:`~pencilstudio.gui.autosave.Autosave` interval and the
     :class:`~pencilstudio.gui.history.History`'s memory limit (kept in ``store``)
     on OK."""

@@ -8,7 +8,7 @@ from PySide6.QtGui import QKeySequence
 from pencilstudio.core.noise import estimate_noise
 from pencilstudio.core.outline import gray
 from pencilstudio.gui.board import meets
-from pencilstudio.gui.panels.outline import noise_text
+from pencilstudio.gui.panels.outline_panel import noise_text
 from pencilstudio.io.images import load_image
 
 

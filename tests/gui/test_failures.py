@@ -6,7 +6,7 @@ import pytest
 from PySide6.QtWidgets import QMessageBox
 
 from pencilstudio.core import tone
-from pencilstudio.gui.panels.presets import THUMB
+from pencilstudio.gui.panels.presets_panel import THUMB
 from pencilstudio.paths import data_dir
 
 

@@ -12,7 +12,7 @@ def grey(widget) -> np.ndarray:
 
 
 def test_the_texture_strip_shows_every_name_whole_at_1280_by_820(make_window, qtbot, ui, tmp_path):
-    from pencilstudio.gui.panels.tone import THUMB
+    from pencilstudio.gui.panels.tone_panel import THUMB
 
     paper = tmp_path / "my-paper.png"
     cv2.imwrite(str(paper), np.full((64, 64), 200, np.uint8))
@@ -39,7 +39,7 @@ def test_the_texture_strip_shows_every_name_whole_at_1280_by_820(make_window, qt
 
 
 def test_the_plain_paper_thumbnail_is_framed(make_window):
-    from pencilstudio.gui.panels.tone import THUMB
+    from pencilstudio.gui.panels.tone_panel import THUMB
 
     strip = make_window().tone.textures
     (plain,) = [strip.item(i) for i in range(strip.count()) if strip.item(i).text() == "None"]

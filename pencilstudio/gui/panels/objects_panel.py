@@ -44,7 +44,7 @@ def swatch(colour) -> QIcon:
 
 
 class ObjectsPanel(QWidget):
-    """Binds to an :class:`pencilstudio.gui.objects.Objects` controller."""
+    """Binds to an :class:`pencilstudio.gui.object_edits.Objects` controller."""
 
     def __init__(self, objects, tool_actions: dict, parent=None) -> None:
         super().__init__(parent)

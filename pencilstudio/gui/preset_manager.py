@@ -23,7 +23,7 @@ from pencilstudio.gui.commands import SetParams, seal
 from pencilstudio.gui.dialogs import choose_file
 from pencilstudio.gui.document import Document
 from pencilstudio.gui.jobs import Jobs, Latest
-from pencilstudio.gui.panels.presets import THUMB, PresetsPanel
+from pencilstudio.gui.panels.presets_panel import THUMB, PresetsPanel
 from pencilstudio.gui.settings import Store
 from pencilstudio.io import presets as files
 from pencilstudio.io.presets import Preset

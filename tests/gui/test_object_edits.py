@@ -95,15 +95,15 @@ def work_outs(monkeypatch) -> list:
     """The threads that cut-outs are worked out on, each time one is."""
     import threading
 
-    from pencilstudio.gui import objects as gui_objects
+    from pencilstudio.gui import object_edits as object_edits
 
-    threads, real = [], gui_objects.cut_out_change
+    threads, real = [], object_edits.cut_out_change
 
     def noted(*args):
         threads.append(threading.current_thread())
         return real(*args)
 
-    monkeypatch.setattr(gui_objects, "cut_out_change", noted)
+    monkeypatch.setattr(object_edits, "cut_out_change", noted)
     return threads
 
 
@@ -608,7 +608,7 @@ def test_an_object_cut_from_inside_another_leaves_it_whole_so_hiding_removing_or
     from pencilstudio.gui.commands import EditQueue
     from pencilstudio.gui.document import Document
     from pencilstudio.gui.jobs import Jobs
-    from pencilstudio.gui.objects import Objects
+    from pencilstudio.gui.object_edits import Objects
     from pencilstudio.gui.painting import BrushSettings
 
     doc = Document()
@@ -776,7 +776,7 @@ def objects_of_a_document(qapp):
 
     from pencilstudio.gui.commands import EditQueue
     from pencilstudio.gui.document import Document
-    from pencilstudio.gui.objects import Objects
+    from pencilstudio.gui.object_edits import Objects
     from pencilstudio.gui.painting import BrushSettings
 
     doc = Document()

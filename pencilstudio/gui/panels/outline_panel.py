@@ -20,7 +20,7 @@ from superqt.utils import qthrottled, signals_blocked
 
 from pencilstudio.core.noise import CLEAN_NOISE
 from pencilstudio.core.params import Params
-from pencilstudio.gui.panels.tone import THROTTLE_MS
+from pencilstudio.gui.panels.tone_panel import THROTTLE_MS
 
 #: (pipeline layer, menu text)
 VIEWS = (
