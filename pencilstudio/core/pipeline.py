@@ -650,6 +650,10 @@ class Pipeline:
         """Bytes the cache holds now (at most :attr:`cache_bytes`)."""
         return self._cached_bytes
 
+    def __contains__(self, key: str) -> bool:
+        """Whether the stage result of cache key ``key`` (:meth:`stage_keys`) is cached."""
+        return key in self._cache
+
     # keys -------------------------------------------------------------------
     @staticmethod
     def stage_keys(sources: Sources, params: Params) -> dict[str, str]:

@@ -104,6 +104,11 @@ class Canvas(QWidget):
         self.marks = []
         self.fit()
 
+    @property
+    def before_image(self) -> QImage | None:
+        """The photo the before/after view compares against, at the preview's size."""
+        return None if self._before is None else self._before.image
+
     def set_before(self, bgrx: np.ndarray) -> None:
         """The photograph at the preview's size, BGRX uint8."""
         self._before = _Level(bgrx, QImage.Format.Format_RGB32)

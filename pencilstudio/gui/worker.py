@@ -215,6 +215,17 @@ class RenderThread(QThread):
         self._trimmed = True  # nothing rendered since the freed memory was returned
         self.running_generation: int | None = None
 
+    @property
+    def pending_generation(self) -> int | None:
+        """The generation of the request waiting to start (None: none waits)."""
+        pending = self._pending
+        return None if pending is None else pending.generation
+
+    @property
+    def waiting_jobs(self) -> int:
+        """How many jobs wait to borrow the pipeline (:meth:`borrow`)."""
+        return self._borrowers
+
     # -- GUI thread -----------------------------------------------------------
     def submit(self, request: RenderRequest) -> None:
         """Queue a render; it replaces any request not yet started."""

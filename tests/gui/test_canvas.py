@@ -108,7 +108,7 @@ def test_before_after_split_line_is_draggable(opened, ui):
     y = canvas.height() // 2 + 40
     left = shot.pixelColor(x - 60, y)
     # left of the line is the photo, right the drawing: the drawing is lighter
-    photo = canvas._before.image.pixelColor(*_image_pixel(canvas, x - 60, y))
+    photo = canvas.before_image.pixelColor(*_image_pixel(canvas, x - 60, y))
     assert abs(left.red() - photo.red()) <= 3
     ui.drag(canvas, [QPointF(x, y), QPointF(x - 200, y)])
     assert canvas.split == pytest.approx((x - 200) / canvas.width(), abs=0.01)
@@ -119,7 +119,7 @@ def test_before_after_split_line_is_draggable(opened, ui):
 
 def _image_pixel(canvas, x, y):
     p = canvas.to_image(QPointF(x, y))
-    scale = canvas._before.width / canvas.image_size[0]
+    scale = canvas.before_image.width() / canvas.image_size[0]
     return int(p.x() * scale), int(p.y() * scale)
 
 

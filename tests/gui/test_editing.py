@@ -361,7 +361,9 @@ def test_a_stale_render_is_dropped(opened, qtbot):
         qtbot.waitUntil(lambda: thread.running_generation == stale, timeout=5000)
         opened.tone.kappa.setValue(0.35)  # while the kappa 0.3 render runs
         qtbot.waitUntil(lambda: opened.document.params.kappa == 0.35, timeout=5000)
-        qtbot.waitUntil(thread._cancelled, timeout=5000)  # the newer request is waiting
+        qtbot.waitUntil(
+            lambda: thread.pending_generation == r.generation, timeout=5000
+        )  # the newer request waits
     finally:
         gate.set()
     newest = r.generation

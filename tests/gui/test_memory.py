@@ -197,7 +197,7 @@ def test_the_preview_cache_holds_the_whole_state_with_everything_on_through_edit
         fresh.run(sources, params)  # the stages this state needs (no auto mask: no saliency)
         kept = [s.name for s in STAGES if s.name in fresh.last_computed and s.kind != "reduce"]
         assert len(kept) >= len(STAGES) - 6
-        assert all(keys[name] in pipeline._cache for name in kept), edit
+        assert all(keys[name] in pipeline for name in kept), edit
 
 
 def test_the_tile_cache_holds_the_views_tiles_with_everything_on_through_edits():

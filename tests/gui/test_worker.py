@@ -130,7 +130,7 @@ def test_a_borrowed_pipeline_waits_for_the_running_render_and_goes_first(worker,
         worker.submit(request(1, None, None, None))
         assert rendering.wait(10)
         other.start()
-        qtbot.waitUntil(lambda: worker._borrowers == 1)  # it waits for the render
+        qtbot.waitUntil(lambda: worker.waiting_jobs == 1)  # it waits for the render
         worker.submit(request(2, None, None, None))  # and this one waits for it
         release_render.set()
         assert borrowed.wait(10)
