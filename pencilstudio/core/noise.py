@@ -17,8 +17,6 @@ always use the photo as it is.
 
 from __future__ import annotations
 
-from functools import cache
-
 import cv2
 import numpy as np
 
@@ -241,10 +239,15 @@ def _gradient(g: np.ndarray, region: Region) -> tuple[np.ndarray, np.ndarray, tu
     )
 
 
-@cache
-def _gradient_noise() -> float:
-    """Standard deviation of one component of :func:`_gradient` for white noise of
-    deviation 1, measured on seeded noise."""
+#: Standard deviation of one component of :func:`_gradient` for white noise of
+#: deviation 1: :func:`measure_gradient_noise`, kept here rather than measured on
+#: a megapixel of noise in every process (38 ms of a small photo's render); a test
+#: measures it again.
+GRADIENT_NOISE = 0.071434937749765
+
+
+def measure_gradient_noise() -> float:
+    """:data:`GRADIENT_NOISE`, measured on seeded white noise of deviation 1."""
     white = np.random.default_rng(0).standard_normal((1024, 1024), dtype=np.float32)
     gx, gy, _ = _gradient(white, Region.whole(white.shape))
     inner = (slice(16, -16), slice(16, -16))
@@ -292,7 +295,7 @@ def contour_gate(
     gx, gy, (hy0, _, hx0, _) = _gradient(g, region)
     # |grad| by numpy: cv2.magnitude rounds differently with the arrays' alignment
     z = np.sqrt(np.multiply(gx, gx, out=gx) + np.multiply(gy, gy, out=gy), out=gx)
-    unit = level * _gradient_noise()
+    unit = level * GRADIENT_NOISE
     z -= GATE_LOW * unit
     z *= 1.0 / ((GATE_HIGH - GATE_LOW) * unit)
     np.clip(z, 0.0, 1.0, out=z)

@@ -118,6 +118,12 @@ def test_gate_opens_on_edges_only():
     assert noise.contour_gate(g, None, neighborhood=5) is None
 
 
+def test_the_gate_unit_is_the_measured_gradient_noise():
+    # the constant the gate scales by is what measuring it gives, bit for bit
+    # (a drawing made with the constant is the one made with the measurement)
+    assert noise.GRADIENT_NOISE == noise.measure_gradient_noise()
+
+
 def test_without_a_gate_strength_is_equation_10():
     rng = np.random.default_rng(2)
     dmax, dmin, rho = (rng.random((20, 30), dtype=np.float32) for _ in range(3))
