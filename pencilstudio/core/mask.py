@@ -14,6 +14,7 @@ import numpy as np
 
 from pencilstudio.core.grid import Region, linear_box
 from pencilstudio.core.selection import grabcut
+from pencilstudio.core.stats import quantile
 
 #: Long side of the photo's copy the saliency works on, px.
 SALIENCY_SIZE = 200
@@ -115,8 +116,8 @@ def saliency_map(small: np.ndarray) -> np.ndarray | None:
     yy, xx = np.mgrid[:sh, :sw]
     sal *= np.exp(-(((yy - sh / 2) / (0.45 * sh)) ** 2 + ((xx - sw / 2) / (0.45 * sw)) ** 2))
     seeds = np.full((sh, sw), cv2.GC_PR_BGD, np.uint8)
-    seeds[sal > np.quantile(sal, 0.7)] = cv2.GC_PR_FGD
-    seeds[sal > np.quantile(sal, 0.95)] = cv2.GC_FGD
+    seeds[sal > quantile(sal, 0.7)] = cv2.GC_PR_FGD
+    seeds[sal > quantile(sal, 0.95)] = cv2.GC_FGD
     b = max(2, min(sh, sw) // 40)
     seeds[:b], seeds[-b:], seeds[:, :b], seeds[:, -b:] = (cv2.GC_BGD,) * 4
     fg = grabcut(u8, seeds, 4).astype(np.uint8)

@@ -20,6 +20,7 @@ import cv2
 import numpy as np
 
 from pencilstudio.core.grid import resample
+from pencilstudio.core.stats import quantile
 
 #: Side of the grid the structure tensor is computed on (long side, px).
 COARSE = 256
@@ -95,7 +96,7 @@ def _calm(lightness: np.ndarray) -> np.ndarray:
     std = np.sqrt(np.maximum(square - mean * mean, 0.0))
     step = max(1, window // 2)  # work at the window's scale from here on
     std = std[::step, ::step]
-    structured = float(np.quantile(std, 0.9))  # the picture's structured parts
+    structured = quantile(std, 0.9)  # the picture's structured parts
     if structured < CALM_STD:  # flat all over: nothing stands out as calm
         return np.zeros(lightness.shape, np.float32)
     # "large": calm only where the whole neighbourhood is (the largest std nearby)

@@ -41,6 +41,7 @@ import cv2
 import numpy as np
 
 from pencilstudio.core.grid import Region, cubic_box, resample
+from pencilstudio.core.stats import quantile
 from pencilstudio.core.threads import budget as thread_budget
 
 if TYPE_CHECKING:
@@ -578,7 +579,7 @@ def _halo(log_h: np.ndarray, smoothness: float) -> int:
     measured, a halo of 7 ell leaves < 0.01 of an 8-bit level at the seams. Beyond
     BLOCK / 4, one block (a global solve) is cheaper than the overlap."""
     step = max(1, int(np.sqrt(log_h.size / 65536)))  # a sample is enough
-    low = float(np.quantile(np.square(log_h[::step, ::step]), 0.2))
+    low = quantile(np.square(log_h[::step, ::step]), 0.2)
     reach = np.sqrt(smoothness / low) if low > 0 else np.inf
     return max(32, int(np.ceil(7.0 * reach))) if reach < BLOCK else BLOCK
 

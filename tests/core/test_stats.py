@@ -1,0 +1,59 @@
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from pencilstudio.core.stats import quantile
+
+QS = (0, 0.0, 0.05, 0.2, 0.5, 0.7, 0.9, 0.95, 1, 1.0)
+
+
+def _arrays():
+    rng = np.random.default_rng(3)
+    for size in (*range(1, 24), 101, 1000, 4097):
+        yield rng.random(size, dtype=np.float32)  # distinct values
+        yield rng.integers(0, 4, size).astype(np.float32)  # ties
+        yield rng.normal(0, 1e3, size)  # float64
+        yield rng.integers(0, 256, size).astype(np.uint8)
+        if size > 3:
+            spiky = rng.normal(0, 1, size).astype(np.float32)
+            spiky[:2] = np.inf, -np.inf
+            yield spiky
+            holed = rng.random(size)
+            holed[2] = np.nan
+            yield holed
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # inf - inf in numpy's lerp
+def test_quantile_is_numpys_to_the_bit():
+    rng = np.random.default_rng(4)
+    for a in _arrays():
+        for q in (*QS, float(rng.random())):
+            want = float(np.quantile(a, q))
+            got = quantile(a, q)
+            assert got == want or (math.isnan(got) and math.isnan(want)), (a.dtype, a.size, q)
+
+
+def test_quantile_reads_any_shape_and_leaves_it_alone():
+    a = np.random.default_rng(5).random((40, 30), dtype=np.float32)
+    before = a.copy()
+    assert quantile(a[::3, ::2], 0.9) == float(np.quantile(a[::3, ::2], 0.9))
+    np.testing.assert_array_equal(a, before)
+
+
+def test_quantile_refuses_what_has_none():
+    with pytest.raises(ValueError, match="empty"):
+        quantile(np.zeros(0, np.float32), 0.5)
+    with pytest.raises(ValueError, match=r"in \[0, 1\]"):
+        quantile(np.zeros(3, np.float32), 1.5)
+
+
+def test_quantile_does_not_import_numpy_ma():
+    code = (
+        "import sys, numpy as np; from pencilstudio.core.stats import quantile; "
+        "quantile(np.arange(10.0), 0.9); print('numpy.ma' in sys.modules)"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert done.stdout.strip() == "False"
