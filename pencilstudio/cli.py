@@ -31,7 +31,6 @@ import os
 import re
 import signal
 import sys
-import tempfile
 import threading
 import time
 from dataclasses import dataclass, field
@@ -720,8 +719,10 @@ def _prepare_folders(jobs: list[Job]) -> None:
             raise UsageError(f"cannot create the folder {folder}: a file has that name") from None
         except OSError as e:
             raise UsageError(f"cannot create the folder {folder}: {e.strerror or e}") from None
-        try:  # permissions, a read-only disk, an immutable folder: what a write meets
-            fd, probe = tempfile.mkstemp(prefix=".pencilstudio-", suffix=".probe", dir=folder)
+        # permissions, a read-only disk, an immutable folder: what a write meets
+        probe = folder / f".pencilstudio-{os.urandom(6).hex()}.probe"
+        try:
+            fd = os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
         except OSError as e:
             raise UsageError(f"cannot write to the folder {folder}: {e.strerror or e}") from None
         os.close(fd)

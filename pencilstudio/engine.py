@@ -25,7 +25,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pencilstudio.allocator import release_freed
 from pencilstudio.core.params import Params
 from pencilstudio.core.pipeline import (
     LAYERS,
@@ -394,6 +393,7 @@ def layer_stack(
     PencilError
         For a bit depth other than 8 or 16, before anything is rendered.
     """
+    from pencilstudio.allocator import release_freed  # (ctypes: 15-30 ms to import)
     from pencilstudio.io.layers import LayerStack
 
     stack = LayerStack(

@@ -1212,6 +1212,10 @@ def test_a_plain_render_imports_only_what_it_uses(tmp_path):
         "zipfile",
         "secrets",
         "uuid",
+        "tempfile",  # (the folder's write probe is os.open)
+        "ctypes.util",  # (the allocator: only layered files trim the heap)
+        "numpy.ma",  # (np.quantile's np.unique imports it)
+        "numpy.random",  # (the noise gate's unit is a constant)
     ]
     code = (
         "import sys\n"
