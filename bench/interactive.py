@@ -134,7 +134,7 @@ class Bench:
 
         def done():
             if self.w.painter.busy or any(
-                t.running_generation is not None or t._pending is not None
+                t.running_generation is not None or t.pending_generation is not None
                 for t in r.threads.values()
             ):
                 return False
@@ -154,7 +154,7 @@ class Bench:
         action()
         generation = self.w.renderer.generation
         self.spin(lambda: self.preview_at(generation) and self.painted > self.arrived)
-        return (self.painted - start) * 1000
+        return max(0.0, self.painted - start) * 1000  # (0: on screen before the input)
 
     def full_after(self, end) -> float:
         """Milliseconds from ``end()`` (the input that ends an edit, or a pan) to the
@@ -164,7 +164,8 @@ class Bench:
         end()
         generation = self.w.renderer.generation
         self.spin(lambda: self.showing(generation) and self.painted > self.arrived)
-        return (self.painted - start) * 1000
+        # 0: on screen before the input ended (a stroke's tiles, painted while it was drawn)
+        return max(0.0, self.painted - start) * 1000
 
     def slider_drag(self, slider, target: float) -> float:
         """Drag ``slider`` to ``target`` over a quarter of a second; the full-size
