@@ -151,18 +151,28 @@ class Bench:
         """Milliseconds from ``action`` (an input) to the canvas having painted the
         preview of its generation, through the ordinary event loop."""
         start = time.perf_counter()
-        action()
-        generation = self.w.renderer.generation
+        generation = self._edited(action)
         self.spin(lambda: self.preview_at(generation) and self.painted > self.arrived)
         return max(0.0, self.painted - start) * 1000  # (0: on screen before the input)
 
-    def full_after(self, end) -> float:
+    def _edited(self, action, wait: float = 1.0) -> int:
+        """Run ``action`` and return the generation of the edit it makes: a slider's
+        edit comes after its pace (THROTTLE_MS), so wait up to ``wait`` seconds for it
+        (an input that makes none, a stroke's release, leaves the generation as it was)."""
+        renderer = self.w.renderer
+        before = renderer.generation
+        action()
+        end = time.perf_counter() + wait
+        self.spin(lambda: renderer.generation > before or time.perf_counter() > end)
+        return renderer.generation
+
+    def full_after(self, end, *, edit: bool = True) -> float:
         """Milliseconds from ``end()`` (the input that ends an edit, or a pan) to the
         canvas having painted the view of the newest generation (at 100 %: every
-        tile in view at full resolution)."""
+        tile in view at full resolution). ``edit``: ``end`` makes an edit (wait for
+        its generation), not only a pan."""
         start = time.perf_counter()
-        end()
-        generation = self.w.renderer.generation
+        generation = self._edited(end, wait=1.0 if edit else 0.0)
         self.spin(lambda: self.showing(generation) and self.painted > self.arrived)
         # 0: on screen before the input ended (a stroke's tiles, painted while it was drawn)
         return max(0.0, self.painted - start) * 1000
@@ -335,7 +345,8 @@ def main() -> int:
             bench.full_after(
                 lambda p=end: bench.mouse(
                     QEvent.Type.MouseButtonRelease, p, Qt.MouseButton.NoButton
-                )
+                ),
+                edit=False,
             )
         )
         bench.idle()

@@ -102,7 +102,7 @@ def measure(megapixels: float, repeats: int, size: tuple[int, int]) -> dict:
         x, y = rng.uniform(0.1, 0.9) * w, rng.uniform(0.1, 0.9) * h
         here = canvas.to_image(QPointF(canvas.width() / 2, canvas.height() / 2))
         dx, dy = here.x() - x, here.y() - y
-        times["pan"].append(bench.full_after(lambda: canvas.pan(dx, dy)))  # noqa: B023 (called at once)
+        times["pan"].append(bench.full_after(lambda: canvas.pan(dx, dy), edit=False))  # noqa: B023
         bench.idle()
     image8 = (window.document.image * 255).astype(np.uint8)
     t = time.perf_counter()
