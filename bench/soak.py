@@ -807,15 +807,36 @@ class Driver:
         ``fresh`` (the whole photo's, BGRX): each tile drawn against the same box of
         it (shrunk as the tile is, for a tile of a coarser level), and the preview
         against ``small`` (the drawing rendered afresh at the preview's size), if
-        given. Counts the tiles compared in :attr:`tiles_checked`."""
+        given and the preview is what the view shows. Counts the tiles compared in
+        :attr:`tiles_checked`."""
         canvas = self.w.canvas
-        diff = 0 if small is None else max_diff(canvas.preview.array, small)
+        # (zoomed in, the view's tiles cover it: the preview under them is not seen, and
+        # may be of an older edit until the view zooms out)
+        seen = small is not None and not self.w.renderer.wanted()
+        diff = max_diff(canvas.preview.array, small) if seen else 0
         for tile in canvas.shown_tiles():
             y0, y1, x0, x1 = tile.box
             expected = shrunk(np.ascontiguousarray(fresh[y0:y1, x0:x1]), tile.key[0])
             diff = max(diff, max_diff(tile.image, expected))
             self.tiles_checked += 1
         return diff
+
+    def where_off(self, fresh: np.ndarray, small: np.ndarray, diff: int) -> str:
+        """What a pause found off (the preview, or which tiles), after which edits."""
+        canvas, r = self.w.canvas, self.w.renderer
+        parts = [] if r.wanted() else [f"preview {max_diff(canvas.preview.array, small)}"]
+        for tile in canvas.shown_tiles():
+            y0, y1, x0, x1 = tile.box
+            off = max_diff(
+                tile.image, shrunk(np.ascontiguousarray(fresh[y0:y1, x0:x1]), tile.key[0])
+            )
+            if off:
+                parts.append(f"tile {tile.key} gen {tile.generation} off {off}")
+        return (
+            f"pause off by {diff} (generation {r.generation}, zoom {canvas.zoom:.3f}): "
+            + ", ".join(parts)
+            + f"; after {getattr(self, 'recent', [])}"
+        )
 
     def places(self) -> list[tuple[float, float]]:
         """Where the 100 % checks look: the corners, the middle of each border, the
@@ -974,6 +995,7 @@ class Driver:
     # -- the edits ------------------------------------------------------------------------------
     def edit(self, kind: str) -> None:
         self.kinds[kind] = self.kinds.get(kind, 0) + 1
+        self.recent = (getattr(self, "recent", []) + [kind])[-6:]
         getattr(self, "do_" + kind.replace(" ", "_").replace("/", "_"))()
 
     def do_kappa(self) -> None:
@@ -1258,6 +1280,8 @@ class Driver:
                 fresh = fresh_drawing(doc)
                 small = fresh_preview(doc, renderer.shape)
                 diff = self.view_diff(fresh, small)
+                if diff:
+                    self.problems.append(self.where_off(fresh, small, diff))
                 del fresh, small
             self.diffs["pauses"] = max(self.diffs.get("pauses", 0), diff)
         self.meter.start()
