@@ -1,10 +1,11 @@
 """Resident memory while editing: the real window, offscreen, seeded random edits.
 
-    python bench/memory.py [--megapixels 4] [--edits 400] [--seed 0]
+    python bench/memory.py [--megapixels 4] [--edits 400] [--seed 0] [--actual-size]
 
 Kappa, gamma, texture strength and texture drags, brush strokes of random sizes,
-with 0-50 ms between edits (so that edits overlap renders), and a pause for the
-full-size render every 25 edits. Prints the resident set (VmRSS) every 50 edits,
+with 0-50 ms between edits (so that edits overlap renders), and a pause until the
+view is rendered every 25 edits; at Fit, or with ``--actual-size`` at 100 % (the view's
+tiles at full resolution). Prints the resident set (VmRSS) every 50 edits,
 then the peak (VmHWM) and the growth over the second half.
 """
 
@@ -35,12 +36,15 @@ def main() -> int:
     parser.add_argument("--megapixels", type=float, default=4.0)
     parser.add_argument("--edits", type=int, default=400)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--actual-size", action="store_true", help="edit at 100 %%")
     args = parser.parse_args()
 
     window, bench, photo = start_editor(
         args.megapixels, "pencilstudio-memory-", autosave_dir="autosave", autosave_ms=5000
     )
     window.open_photo(photo)
+    if args.actual_size:
+        window.canvas.actual_size()
     bench.idle()
     print(f"opened {args.megapixels:g} MP: RSS {status_mb('VmRSS'):.0f} MB", flush=True)
     rng = np.random.default_rng(args.seed)
