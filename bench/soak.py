@@ -94,6 +94,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from pencilstudio import engine  # noqa: E402
 from pencilstudio.allocator import release_freed  # noqa: E402
+from pencilstudio.core.grid import shrink_image  # noqa: E402
 from pencilstudio.gui.worker import shrunk, to_bgrx  # noqa: E402
 
 LEFT, MIDDLE, NONE = Qt.MouseButton.LeftButton, Qt.MouseButton.MiddleButton, Qt.MouseButton.NoButton
@@ -682,7 +683,7 @@ def fresh_preview(document, shape: tuple[int, int]) -> np.ndarray:
     if masks:
         labels = preview.nearest(labels_from_masks(masks, [True] * len(masks)), shape)
     sources = engine.sources_from(
-        preview.downscale(document.image, shape),
+        shrink_image(document.image, shape),
         document.params.texture,
         paint=paint,
         labels=labels,

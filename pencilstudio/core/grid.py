@@ -433,3 +433,52 @@ def cubic_box(
         for k in (1, 2, 3):
             part += yw[k, a:b, None] * across[yi[k, a]]
     return out
+
+
+_EIGHT_BITS = np.arange(256, dtype=np.float32) / np.float32(255)
+
+
+def image_box(image: np.ndarray, box: tuple[int, int, int, int]) -> np.ndarray:
+    """A box of the photograph as float32 in [0, 1] (an integer photo converted
+    here, at the edge: a 100 MP photo is 300 MB as decoded, 1.2 GB in floats)."""
+    y0, y1, x0, x1 = box
+    crop = image[y0:y1, x0:x1]
+    if image.dtype == np.uint8:  # (a table of the 256 quotients: the same numbers, faster)
+        return cv2.LUT(crop, _EIGHT_BITS)
+    if image.dtype == np.uint16:
+        return np.divide(crop, np.float32(65535), dtype=np.float32)
+    return crop
+
+
+def shrink_image(image: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """The photograph area-averaged to ``shape`` (h, w), float32: for an integer
+    photo the same numbers as ``cv2.resize(INTER_AREA)`` of its floats
+    (:func:`image_box`), converted a band at a time where the two grids' pixel
+    edges meet often enough (whole bands of an axis; else all at once).
+    """
+    h, w = image.shape[:2]
+    sh, sw = shape
+    if image.dtype == np.float32 or (sh, sw) == (h, w):
+        whole = image_box(image, (0, h, 0, w))
+        return (
+            whole
+            if (sh, sw) == (h, w)
+            else cv2.resize(whole, (sw, sh), interpolation=cv2.INTER_AREA)
+        )
+    # the axis whose edges meet most often is cut: every m / gcd(n, m) small pixels
+    rows = math.gcd(h, sh) >= math.gcd(w, sw)
+    n, m = (h, sh) if rows else (w, sw)
+    step = m // math.gcd(n, m)
+    per = step * max(1, (m // 8) // step)  # (about an eighth of the small axis a band)
+    out = np.empty((sh, sw, *image.shape[2:]), np.float32)
+    for p0 in range(0, m, per):
+        p1 = min(m, p0 + per)
+        f0, f1 = p0 * n // m, p1 * n // m  # (grid-aligned: exact quotients)
+        box = (f0, f1, 0, w) if rows else (0, h, f0, f1)
+        size = (sw, p1 - p0) if rows else (p1 - p0, sh)
+        part = cv2.resize(image_box(image, box), size, interpolation=cv2.INTER_AREA)
+        if rows:
+            out[p0:p1] = part
+        else:
+            out[:, p0:p1] = part
+    return out

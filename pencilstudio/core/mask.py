@@ -12,7 +12,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from pencilstudio.core.grid import Region, linear_box
+from pencilstudio.core.grid import Region, linear_box, shrink_image
 from pencilstudio.core.selection import grabcut
 from pencilstudio.core.stats import quantile
 
@@ -166,7 +166,7 @@ def foreground_from_saliency(image: np.ndarray, *, work_size: int = SALIENCY_SIZ
     """
     h, w = image.shape[:2]
     sh, sw = saliency_size(image.shape, work_size)
-    small = cv2.resize(image, (sw, sh), interpolation=cv2.INTER_AREA)
+    small = shrink_image(image, (sh, sw))
     return foreground_box(saliency_map(small), Region.whole((h, w)))
 
 

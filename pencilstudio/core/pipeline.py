@@ -54,7 +54,7 @@ import cv2
 import numpy as np
 
 from pencilstudio.core import color, fusion, lanes, mask, noise, orientation, outline, texture, tone
-from pencilstudio.core.grid import Region, Shrink, texture_grid, tile_scale
+from pencilstudio.core.grid import Region, Shrink, image_box, texture_grid, tile_scale
 from pencilstudio.core.params import Params
 from pencilstudio.core.threads import budget as thread_budget
 from pencilstudio.core.tiles import Tiles
@@ -127,21 +127,6 @@ class Stage:
 
 
 # --------------------------------------------------------------------------- the stages
-
-
-_EIGHT_BITS = np.arange(256, dtype=np.float32) / np.float32(255)
-
-
-def image_box(image: np.ndarray, box: Box) -> np.ndarray:
-    """A box of the photograph as float32 in [0, 1] (an integer photo converted
-    here, at the edge: a 100 MP photo is 300 MB as decoded, 1.2 GB in floats)."""
-    y0, y1, x0, x1 = box
-    crop = image[y0:y1, x0:x1]
-    if image.dtype == np.uint8:  # (a table of the 256 quotients: the same numbers, faster)
-        return cv2.LUT(crop, _EIGHT_BITS)
-    if image.dtype == np.uint16:
-        return np.divide(crop, np.float32(65535), dtype=np.float32)
-    return crop
 
 
 class _Shrink:

@@ -7,6 +7,8 @@ import math
 import cv2
 import numpy as np
 
+from pencilstudio.core.grid import image_box, shrink_image
+
 #: scribble values
 UNKNOWN, BACKGROUND, FOREGROUND = -1, 0, 1
 
@@ -91,7 +93,7 @@ def grabcut_select(
     scale = min(1.0, work_size / max(h, w))
     size = (max(8, round(w * scale)), max(8, round(h * scale)))
     sx, sy = size[0] / w, size[1] / h
-    small = cv2.resize(image, size, interpolation=cv2.INTER_AREA)
+    small = shrink_image(image, size[::-1])
     u8 = (small * 255 + 0.5).astype(np.uint8)
     seeds = np.full(small.shape[:2], cv2.GC_PR_BGD, np.uint8)
     if rect is not None:
@@ -111,7 +113,7 @@ def grabcut_select(
     # refine along the photograph's edges at up to 4x the working size
     rscale = min(1.0, 4 * work_size / max(h, w))
     rsize = (max(8, round(w * rscale)), max(8, round(h * rscale)))
-    guide = cv2.resize(image, rsize, interpolation=cv2.INTER_AREA)
+    guide = shrink_image(image, rsize[::-1])
     soft = cv2.resize(fg, rsize, interpolation=cv2.INTER_LINEAR)
     radius = max(2, round(2 * rsize[0] / size[0]))
     soft = cv2.ximgproc.guidedFilter(guide, soft, radius, 1e-3)
@@ -209,7 +211,7 @@ def refine_border(
     fg = cv2.distanceTransform(part, cv2.DIST_L2, 3) > band
     bg = cv2.distanceTransform(1 - part, cv2.DIST_L2, 3) > band
     unknown = ~(fg | bg)
-    photo, prior, result = image[y0:y1, x0:x1], soft[y0:y1, x0:x1], out[y0:y1, x0:x1]
+    prior, result = soft[y0:y1, x0:x1], out[y0:y1, x0:x1]
     decided = np.zeros(part.shape, bool)  # where the colours had their say
     height, width = part.shape
     pad = window + 2 + math.ceil(3 * _SHARE_SIGMA)  # (sums and smoothing whole inside)
@@ -221,7 +223,7 @@ def refine_border(
             py0, px0 = max(0, ty - pad), max(0, tx - pad)
             py1, px1 = min(height, ty + _TILE + pad), min(width, tx + _TILE + pad)
             share, trusted = _colour_share(
-                photo[py0:py1, px0:px1],
+                image_box(image, (y0 + py0, y0 + py1, x0 + px0, x0 + px1)),  # (floats here)
                 prior[py0:py1, px0:px1],
                 fg[py0:py1, px0:px1],
                 bg[py0:py1, px0:px1],

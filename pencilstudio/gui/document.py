@@ -171,7 +171,8 @@ class Document(QObject):
         objects: tuple = (),
         project_path: Path | None = None,
     ) -> None:
-        """Start over on a photograph (float32 (H, W, 3) in [0, 1]), or on a
+        """Start over on a photograph ((H, W, 3) float32 in [0, 1], or uint8 /
+        uint16 as ``io.images.load_photo`` decodes it), or on a
         project's photo with its parameters, paint and objects (masks as arrays or
         :class:`~pencilstudio.core.tiles.Tiles`)."""
         old = self.params

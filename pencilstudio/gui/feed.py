@@ -17,6 +17,7 @@ import numpy as np
 from PySide6.QtCore import QObject, Signal
 
 from pencilstudio.core.brush import Box, union
+from pencilstudio.core.grid import shrink_image
 from pencilstudio.core.objects import tiled_labels
 from pencilstudio.core.pipeline import Sources
 from pencilstudio.core.tiles import Tiles, box_of
@@ -65,7 +66,8 @@ class Feed(QObject):
         changed = None
         if image is not self._image or shape != self._shape:
             self._image, self._shape, changed = image, shape, ALL
-            self._small = preview.downscale(image, shape)
+            # (at full size the photo as it is: the engine converts it box by box)
+            self._small = image if shape == full else shrink_image(image, shape)
             self._reset()
             if shape != full:
                 self.shrunk.emit((generation, self._small))

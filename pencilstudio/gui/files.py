@@ -172,11 +172,11 @@ class Files(QObject):
         self.recentChanged.emit()
 
     def _open_photo(self, path: Path) -> None:
-        from pencilstudio.io.images import load_image
+        from pencilstudio.io.images import load_photo
 
         def read():
-            try:
-                image = load_image(path, max_pixels=self.max_pixels)
+            try:  # (as decoded where it can: a 100 MP photo 300 MB, not 1.2 GB of floats)
+                image = load_photo(path, max_pixels=self.max_pixels)
             except TooLarge as error:
                 raise PencilError(too_large(path, error.width, error.height, error.limit)) from None
             try:

@@ -42,7 +42,8 @@ def thumbnails(request) -> list[np.ndarray | None]:
     the picture at any size).
     """
     from pencilstudio import engine
-    from pencilstudio.gui.preview import downscale, preview_params
+    from pencilstudio.core.grid import shrink_image
+    from pencilstudio.gui.preview import preview_params
     from pencilstudio.io.textures import load_texture
 
     photo, styles = request
@@ -53,7 +54,7 @@ def thumbnails(request) -> list[np.ndarray | None]:
         photo = load_image(resources_dir() / "sample.jpg")
     h, w = photo.shape[:2]
     scale = min(THUMB[0] / w, THUMB[1] / h, 1.0)
-    small = downscale(photo, (max(1, round(h * scale)), max(1, round(w * scale))))
+    small = shrink_image(photo, (max(1, round(h * scale)), max(1, round(w * scale))))
     out = []
     for params in styles:
         try:

@@ -35,6 +35,7 @@ import numpy as np
 from PySide6.QtCore import QObject, Signal
 
 from pencilstudio.core.color import lightness
+from pencilstudio.core.grid import shrink_image
 from pencilstudio.core.pipeline import Pipeline, Sources, reach
 from pencilstudio.engine import Drawing
 from pencilstudio.gui import preview
@@ -130,7 +131,7 @@ class Renderer(QObject):
         self.threads["preview"].rebudget(preview_budget(shape))
         self._send_preview()
         if self.preview_is_full:
-            self._on_shrunk((self.generation, doc.image))
+            self._on_shrunk((self.generation, shrink_image(doc.image, doc.shape)))
         self._send_tiles()
 
     def set_view_box(self, scale: float, box: tuple[int, int, int, int]) -> None:
@@ -217,7 +218,7 @@ class Renderer(QObject):
         self.threads["preview"].rebudget(preview_budget(self.shape))
         self._budget_tiles(keep=False)
         if self.preview_is_full:
-            self._on_shrunk((self._photo, image))
+            self._on_shrunk((self._photo, shrink_image(image, image.shape[:2])))
         state = self.document.snapshot()
         sources = Sources(image, state.texture, keys=state.keys)  # (the photo's noise only)
 

@@ -109,3 +109,17 @@ def test_refine_border_keeps_the_mask_where_the_colours_do_not_differ():
     soft[20:40, 20:40] = 1.0
     assert np.array_equal(refine_border(img, soft, band=4), soft > 0.5)
     assert not refine_border(img, np.zeros_like(soft), band=4).any()
+
+
+def test_an_8_bit_photo_cuts_out_as_its_floats_do():
+    # the editor keeps a photo as decoded: the cut-out is the one of its floats
+    from skimage.data import astronaut
+
+    u8 = astronaut()[:301, :457]  # (sizes whose working copies meet no grid edge)
+    floats = u8.astype(np.float32) / np.float32(255)
+    rect = (100, 20, 250, 260)
+    marks = np.full(u8.shape[:2], UNKNOWN, np.int8)
+    marks[150:160, 200:260] = FOREGROUND
+    for kwargs in ({"rect": rect}, {"scribbles": marks}):
+        expected = grabcut_select(floats, work_size=160, **kwargs)
+        assert np.array_equal(grabcut_select(u8, work_size=160, **kwargs), expected)

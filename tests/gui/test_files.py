@@ -23,7 +23,7 @@ def held_loader(monkeypatch, result, release: threading.Event):
             raise result
         return result
 
-    monkeypatch.setattr(images, "load_image", load)
+    monkeypatch.setattr(images, "load_photo", load)
     return calls
 
 
@@ -189,3 +189,21 @@ def test_a_project_opens_as_tiles_saves_again_byte_for_byte_and_renders_the_same
     first_bytes = first.read_bytes()  # (with the photo's thumbnail: no drawing given)
     save_project(first, project, drawing=fresh["drawing"])  # as the editor saves it
     assert again.read_bytes() == first.read_bytes() != first_bytes
+
+
+def test_an_8_bit_photo_is_kept_as_decoded_and_shows_its_floats(window, qtbot, photo):
+    """A plain 8-bit file stays in its bytes (a third of the floats' memory: 1.2 GB
+    -> 300 MB at 100 MP); the before view is the floats shrunk, as it always was."""
+    import cv2
+
+    from pencilstudio.gui.worker import to_bgrx
+
+    with qtbot.waitSignal(window.renderer.beforeReady, timeout=20000) as before:
+        assert window.open_photo(photo)
+    image = window.document.image
+    floats = images.load_image(photo)
+    assert image.dtype == np.uint8
+    assert np.array_equal(image.astype(np.float32) / np.float32(255), floats)
+    h, w = before.args[0].shape[:2]  # (the preview's size then)
+    expected = to_bgrx(cv2.resize(floats, (w, h), interpolation=cv2.INTER_AREA))
+    assert np.array_equal(before.args[0], expected)

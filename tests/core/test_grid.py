@@ -1,0 +1,38 @@
+import cv2
+import numpy as np
+import pytest
+
+from pencilstudio.core.grid import image_box, shrink_image
+
+
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16])
+@pytest.mark.parametrize(
+    ("shape", "small"),
+    [
+        ((600, 800), (192, 256)),  # the rows' pixel edges meet every 8 small rows
+        ((283, 424), (97, 133)),  # ... the columns' nowhere, the rows' nowhere: at once
+        ((283, 800), (97, 256)),  # ... the columns' every 8
+        ((480, 640), (480, 640)),  # the same size: the floats
+    ],
+)
+def test_an_integer_photo_shrinks_to_the_numbers_of_its_floats(dtype, shape, small):
+    top = np.iinfo(dtype).max
+    photo = np.random.default_rng(0).integers(0, top + 1, (*shape, 3), dtype=dtype)
+    floats = photo.astype(np.float32) / np.float32(top)
+    expected = cv2.resize(floats, small[::-1], interpolation=cv2.INTER_AREA)
+    got = shrink_image(photo, small)
+    assert got.dtype == np.float32 and got.shape == (*small, 3)
+    assert np.array_equal(got, expected)
+
+
+def test_a_float_photo_shrinks_as_opencv_shrinks_it():
+    photo = np.random.default_rng(1).random((300, 400, 3), dtype=np.float32)
+    expected = cv2.resize(photo, (133, 100), interpolation=cv2.INTER_AREA)
+    assert np.array_equal(shrink_image(photo, (100, 133)), expected)
+
+
+def test_a_box_of_an_integer_photo_is_its_floats():
+    photo = np.arange(4 * 5 * 3, dtype=np.uint8).reshape(4, 5, 3) * 4
+    box = image_box(photo, (1, 3, 2, 5))
+    assert box.dtype == np.float32
+    assert np.array_equal(box, photo[1:3, 2:5].astype(np.float32) / np.float32(255))
