@@ -171,14 +171,19 @@ class PeakMeter:
     def __init__(self) -> None:
         self.kept = 0.0
         self.resets = True
+        self.leaving_out = False  # (during a check: RssByKind skips its samples)
+        self.after_checks = 0.0  # the highest VmRSS a check left behind
 
     @contextlib.contextmanager
     def left_out(self):
         self.kept = max(self.kept, status_mb("VmHWM"))
+        self.leaving_out = True
         try:
             yield
         finally:
             release_freed()
+            self.after_checks = max(self.after_checks, status_mb("VmRSS"))
+            self.leaving_out = False
             try:
                 with open("/proc/self/clear_refs", "w") as f:
                     f.write("5")  # reset VmHWM to the current VmRSS
@@ -222,6 +227,68 @@ class StallMeter(QObject):
             self.longest, self.longest_kind = late, self.kind
         if late > 50 and (len(self.stalls) < 5 or late > self.stalls[-1][0]):
             self.stalls = sorted([*self.stalls, (late, self.kind)], reverse=True)[:5]
+
+
+class RssByKind:
+    """The highest resident memory seen during each edit kind (``--rss-by-kind``):
+    a daemon thread reads VmRSS every ``period_s`` and keeps, per the kind the
+    :class:`StallMeter` says is running, the largest value and how many times it
+    was the process's highest so far (the kinds that make the peaks); not during
+    the soak's checks (:meth:`PeakMeter.left_out`)."""
+
+    def __init__(self, meter: StallMeter, peak: PeakMeter, period_s: float = 0.005) -> None:
+        import threading
+
+        self.meter, self.peak, self.period_s = meter, peak, period_s
+        self.highest: dict[str, float] = {}
+        self.raised: collections.Counter = collections.Counter()
+        self.peaks: list = []  # (MB, kind, the heap then) at each new peak
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, name="rss-by-kind", daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join()
+
+    def _loop(self) -> None:
+        page = os.sysconf("SC_PAGE_SIZE") / 2**20
+        top = 0.0
+        with open("/proc/self/statm") as f:
+            while not self._stop.wait(self.period_s):
+                f.seek(0)
+                mb = int(f.read().split()[1]) * page
+                if self.peak.leaving_out:
+                    continue
+                kind = self.meter.kind
+                if mb > self.highest.get(kind, 0.0):
+                    self.highest[kind] = mb
+                if mb > top + 10:  # (a new peak by more than 10 MB)
+                    top = mb
+                    self.raised[kind] += 1
+                    self.peaks.append((mb, kind, heap()))
+
+    def report(self, out) -> None:
+        ranked = sorted(self.highest.items(), key=lambda item: -item[1])
+        print("highest RSS by edit kind (MB, times it raised the peak):", file=out)
+        for kind, mb in ranked:
+            print(f"  {mb:6.0f}  {self.raised[kind]:3d}  {kind}", file=out)
+        print("the last peaks (MB; heap in use / free / mapped arrays):", file=out)
+        for mb, kind, (used, free, mapped) in self.peaks[-6:]:
+            print(f"  {mb:6.0f}  {used:5.0f} / {free:5.0f} / {mapped:5.0f}  {kind}", file=out)
+
+
+def heap() -> tuple[float, float, float]:
+    """The C heap in MB: in use, free (kept by the allocator), mapped arrays
+    (glibc ``mallinfo2``; NaNs elsewhere)."""
+    from pencilstudio.allocator import _INFO
+
+    if _INFO is None:
+        return (math.nan,) * 3
+    info = _INFO()
+    return info.uordblks / 2**20, info.fordblks / 2**20, info.hblkhd / 2**20
 
 
 class StallSampler:
@@ -1301,6 +1368,7 @@ def run(
     verbose: bool = False,
     sample_stalls: bool = False,
     undo_limit_mb: int | None = None,
+    rss_by_kind: bool = False,
 ) -> Summary:
     """One soak of ``edits`` seeded random edits on a photo of ``megapixels``.
 
@@ -1308,6 +1376,8 @@ def run(
     by default); ``window_size`` is the first size of the window, ``sizes`` the
     ranges of its resizes ((w min, w max), (h min, h max)); ``settle_s`` how long
     to wait for the renders to settle before the checks (a problem if they do not);
+    ``rss_by_kind`` prints the highest resident memory per edit kind
+    (:class:`RssByKind`; a pause's includes its check's fresh render);
     ``sample_stalls`` keeps what the GUI thread did during stalls over 80 ms
     (:class:`StallSampler`, in the summary's ``sampler``); ``undo_limit_mb`` is the
     undo history's memory limit (Preferences; the default by physical memory if
@@ -1340,6 +1410,7 @@ def run(
         sampler = StallSampler() if sample_stalls else None
         meter = StallMeter(sampler)
         driver = Driver(app, window, seed, meter, sizes=sizes)
+        by_kind = RssByKind(meter, driver.peak) if rss_by_kind else None
         driver.settle_s = settle_s
         try:
             window.resize(*window_size)
@@ -1360,6 +1431,8 @@ def run(
             if sampler is not None:
                 sampler.start()
             meter.start()
+            if by_kind is not None:
+                by_kind.start()
             hwm = status_mb("VmHWM")
             for n in range(1, edits + 1):
                 kind = kinds.choices(names, weights)[0]
@@ -1382,6 +1455,13 @@ def run(
             window.set_view("drawing")  # what the checks compare
             driver.settle()
             meter.stop()
+            if by_kind is not None:
+                by_kind.stop()
+                by_kind.report(sys.stderr)
+                print(
+                    f"  VmRSS after a check, highest: {driver.peak.after_checks:.0f} MB",
+                    file=sys.stderr,
+                )
             if status_mb("VmHWM") > hwm:
                 peak_kind = "settling after the edits"
             peak = driver.peak.mb()
@@ -1462,6 +1542,11 @@ def main(argv=None) -> int:
         help="sample the GUI thread's stack every 5 ms; print what it did in stalls over 80 ms",
     )
     parser.add_argument("--undo-limit-mb", type=int, help="the undo history's memory limit")
+    parser.add_argument(
+        "--rss-by-kind",
+        action="store_true",
+        help="sample VmRSS every 5 ms; print the highest per edit kind",
+    )
     args = parser.parse_args(argv)
     edits, megapixels = (40, 0.3) if args.quick else (args.edits, args.megapixels)
     summary = run(
@@ -1471,6 +1556,7 @@ def main(argv=None) -> int:
         verbose=args.verbose,
         sample_stalls=args.sample_stalls,
         undo_limit_mb=args.undo_limit_mb,
+        rss_by_kind=args.rss_by_kind,
     )
     if args.max_rss_mb is not None and summary.peak_rss_mb > args.max_rss_mb:
         summary.limits_exceeded.append(f"peak RSS {summary.peak_rss_mb:.0f} > {args.max_rss_mb:g}")
