@@ -152,11 +152,12 @@ class Jobs(QObject):
         if job not in self._running:  # delivered already by wait(), or shut down
             return
         self._running.discard(job)
+        result, job.result = job.result, None  # (a handle kept keeps no mask or layer)
         if job.epoch is not _UNBOUND and job.epoch != self._epoch():
             return  # another photo was opened meanwhile
         if job.error is None:
             if job.done is not None:
-                job.done(job.result)
+                job.done(result)
         elif job.failed is not None:
             job.failed(job.error)
         else:

@@ -32,6 +32,18 @@ def test_work_runs_on_a_job_thread_and_its_result_comes_back_on_the_gui_thread(j
     assert not jobs.busy
 
 
+def test_a_delivered_result_is_not_kept_by_its_job(jobs, qtbot):
+    # (a cut-out's full-size mask, 46 MB at 48 MP, went on living in its job)
+    import weakref
+
+    import numpy as np
+
+    seen = []
+    job = jobs.run(lambda: np.zeros((64, 64), bool), lambda mask: seen.append(weakref.ref(mask)))
+    qtbot.waitUntil(lambda: bool(seen))
+    assert job.future.done() and seen[0]() is None
+
+
 def test_a_failure_is_one_line_and_a_bug_goes_to_the_log(jobs, qtbot, caplog, data_dir):
     mine, unhandled = [], []
     jobs.failed.connect(unhandled.append)
