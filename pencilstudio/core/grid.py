@@ -465,20 +465,31 @@ def shrink_image(image: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
             if (sh, sw) == (h, w)
             else cv2.resize(whole, (sw, sh), interpolation=cv2.INTER_AREA)
         )
-    # the axis whose edges meet most often is cut: every m / gcd(n, m) small pixels
-    rows = math.gcd(h, sh) >= math.gcd(w, sw)
-    n, m = (h, sh) if rows else (w, sw)
-    step = m // math.gcd(n, m)
-    per = step * max(1, (m // 8) // step)  # (about an eighth of the small axis a band)
     out = np.empty((sh, sw, *image.shape[2:]), np.float32)
-    for p0 in range(0, m, per):
-        p1 = min(m, p0 + per)
-        f0, f1 = p0 * n // m, p1 * n // m  # (grid-aligned: exact quotients)
-        box = (f0, f1, 0, w) if rows else (0, h, f0, f1)
-        size = (sw, p1 - p0) if rows else (p1 - p0, sh)
-        part = cv2.resize(image_box(image, box), size, interpolation=cv2.INTER_AREA)
-        if rows:
-            out[p0:p1] = part
-        else:
-            out[:, p0:p1] = part
+    for (p0, p1, q0, q1), box in area_bands((h, w), (sh, sw), (0, sh, 0, sw)):
+        part = image_box(image, box)
+        out[p0:p1, q0:q1] = cv2.resize(part, (q1 - q0, p1 - p0), interpolation=cv2.INTER_AREA)
     return out
+
+
+def area_bands(full: tuple[int, int], small: tuple[int, int], box: tuple[int, int, int, int]):
+    """Bands of ``box`` of a ``full`` (h, w) picture's area-average to ``small``,
+    each as (small box, full box), that ``cv2.resize(INTER_AREA)`` shrinks to the
+    same numbers as the whole: cut along the axis whose pixel edges meet most often
+    (every ``m / gcd(n, m)`` small pixels), about an eighth of it a band. ``box``
+    (in small pixels) must start and end where the edges meet on both axes (the
+    picture's end counts); one band where they meet nowhere inside it.
+    """
+    (h, w), (sh, sw) = full, small
+    p0, p1, q0, q1 = box
+    rows = math.gcd(h, sh) >= math.gcd(w, sw)
+    n, m, a, b = (h, sh, p0, p1) if rows else (w, sw, q0, q1)
+    step = m // math.gcd(n, m)
+    per = step * max(1, (m // 8) // step)
+    for c0 in range(a, b, per):
+        c1 = min(b, c0 + per)
+        f0, f1 = c0 * n // m, c1 * n // m  # (where the edges meet: exact quotients)
+        if rows:
+            yield (c0, c1, q0, q1), (f0, f1, q0 * w // sw, q1 * w // sw)
+        else:
+            yield (p0, p1, c0, c1), (p0 * h // sh, p1 * h // sh, f0, f1)

@@ -16,6 +16,7 @@ import cv2
 import numpy as np
 
 from pencilstudio.core.brush import Box
+from pencilstudio.core.grid import area_bands
 from pencilstudio.core.params import Params
 from pencilstudio.core.tiles import Tiles
 
@@ -95,14 +96,15 @@ def sync_region(full: np.ndarray | Tiles, small: np.ndarray, box: Box) -> Box:
     """
     (h, w), (sh, sw) = full.shape[:2], small.shape[:2]
     py0, py1, px0, px1 = scale_box(box, sh / h, sw / w, (sh, sw))
-    py0, py1, fy0, fy1 = _aligned(h, sh, py0, py1)
-    px0, px1, fx0, fx1 = _aligned(w, sw, px0, px1)
-    if py0 < py1 and px0 < px1:
-        region = (fy0, fy1, fx0, fx1)
-        part = full.read(region) if isinstance(full, Tiles) else full[fy0:fy1, fx0:fx1]
-        small[py0:py1, px0:px1] = cv2.resize(
-            part, (px1 - px0, py1 - py0), interpolation=cv2.INTER_AREA
-        )
+    py0, py1, _, _ = _aligned(h, sh, py0, py1)
+    px0, px1, _, _ = _aligned(w, sw, px0, px1)
+    if py0 < py1 and px0 < px1:  # (in bands: a whole paint layer is 8 bytes a pixel)
+        for (y0, y1, x0, x1), (fy0, fy1, fx0, fx1) in area_bands(
+            (h, w), (sh, sw), (py0, py1, px0, px1)
+        ):
+            region = (fy0, fy1, fx0, fx1)
+            part = full.read(region) if isinstance(full, Tiles) else full[fy0:fy1, fx0:fx1]
+            small[y0:y1, x0:x1] = cv2.resize(part, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA)
     return (py0, py1, px0, px1)
 
 

@@ -1,5 +1,7 @@
 """The preview looks like the full-resolution render, downscaled."""
 
+import math
+
 import cv2
 import numpy as np
 import pytest
@@ -52,6 +54,33 @@ def test_sync_region_matches_a_whole_downscale(full, small):
     y0, y1, x0, x1 = region  # (the box, grown to where the pixel edges meet)
     assert y0 <= box[0] * small[0] / full[0] and y1 >= box[1] * small[0] / full[0]
     assert x0 <= box[2] * small[1] / full[1] and x1 >= box[3] * small[1] / full[1]
+
+
+@pytest.mark.parametrize(
+    "full, small",
+    [((1200, 1600), (768, 1024)), ((853, 2000), (283, 768)), ((901, 1333), (283, 419))],
+)
+def test_a_whole_layer_is_shrunk_into_the_preview_in_bands(full, small, monkeypatch):
+    # (a whole paint layer read at once is 8 bytes a pixel: 800 MB at 100 MP)
+    from pencilstudio.core.tiles import Tiles
+
+    rng = np.random.default_rng(1)
+    layer = rng.random((*full, 2), dtype=np.float32)
+    tiles = Tiles.from_array(layer)
+    reads = []
+    read = Tiles.read
+    monkeypatch.setattr(Tiles, "read", lambda t, box: reads.append(box) or read(t, box))
+    shrunk = np.zeros((*small, 2), np.float32)
+    assert preview.sync_region(tiles, shrunk, (0, full[0], 0, full[1])) == (
+        0,
+        small[0],
+        0,
+        small[1],
+    )
+    np.testing.assert_array_equal(shrunk, preview.downscale(layer, small))
+    largest = max((y1 - y0) * (x1 - x0) for y0, y1, x0, x1 in reads)
+    aligned = math.gcd(*full[:1], small[0]) > 1 or math.gcd(full[1], small[1]) > 1
+    assert largest <= full[0] * full[1] / (4 if aligned else 1)
 
 
 def local_std(image, n=9):
