@@ -466,10 +466,34 @@ def shrink_image(image: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
             else cv2.resize(whole, (sw, sh), interpolation=cv2.INTER_AREA)
         )
     out = np.empty((sh, sw, *image.shape[2:]), np.float32)
-    for (p0, p1, q0, q1), box in area_bands((h, w), (sh, sw), (0, sh, 0, sw)):
-        part = image_box(image, box)
-        out[p0:p1, q0:q1] = cv2.resize(part, (q1 - q0, p1 - p0), interpolation=cv2.INTER_AREA)
+    shrink_into(out, (0, sh, 0, sw), (h, w), lambda box: image_box(image, box))
     return out
+
+
+#: rows of the strips a channel is gathered from (:func:`shrink_into`)
+_STRIP = 256
+
+
+def shrink_into(out: np.ndarray, box, full: tuple[int, int], read) -> None:
+    """Write into ``out[box]`` (small pixels, ending where the grids' edges meet:
+    :func:`area_bands`) the area-average of a ``full`` (h, w) picture, whose float
+    pixels ``read(full box)`` gives: band by band, or where the edges meet nowhere
+    inside (one band), a channel at a time gathered from strips of rows. The same
+    numbers as ``cv2.resize(INTER_AREA)`` of the whole (the channels' sums are
+    independent)."""
+    bands = list(area_bands(full, out.shape[:2], box))
+    for (p0, p1, q0, q1), (y0, y1, x0, x1) in bands:
+        size = (q1 - q0, p1 - p0)
+        if len(bands) > 1 or out.ndim == 2:
+            part = read((y0, y1, x0, x1))
+            out[p0:p1, q0:q1] = cv2.resize(part, size, interpolation=cv2.INTER_AREA)
+            continue
+        for c in range(out.shape[2]):
+            plane = np.empty((y1 - y0, x1 - x0), np.float32)
+            for r in range(y0, y1, _STRIP):
+                rows = slice(r - y0, min(r + _STRIP, y1) - y0)
+                plane[rows] = read((r, min(r + _STRIP, y1), x0, x1))[..., c]
+            out[p0:p1, q0:q1, c] = cv2.resize(plane, size, interpolation=cv2.INTER_AREA)
 
 
 def area_bands(full: tuple[int, int], small: tuple[int, int], box: tuple[int, int, int, int]):

@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 
 from pencilstudio.core.brush import Box
-from pencilstudio.core.grid import area_bands
+from pencilstudio.core.grid import shrink_into
 from pencilstudio.core.params import Params
 from pencilstudio.core.tiles import Tiles
 
@@ -99,12 +99,12 @@ def sync_region(full: np.ndarray | Tiles, small: np.ndarray, box: Box) -> Box:
     py0, py1, _, _ = _aligned(h, sh, py0, py1)
     px0, px1, _, _ = _aligned(w, sw, px0, px1)
     if py0 < py1 and px0 < px1:  # (in bands: a whole paint layer is 8 bytes a pixel)
-        for (y0, y1, x0, x1), (fy0, fy1, fx0, fx1) in area_bands(
-            (h, w), (sh, sw), (py0, py1, px0, px1)
-        ):
-            region = (fy0, fy1, fx0, fx1)
-            part = full.read(region) if isinstance(full, Tiles) else full[fy0:fy1, fx0:fx1]
-            small[y0:y1, x0:x1] = cv2.resize(part, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA)
+
+        def read(region):
+            y0, y1, x0, x1 = region
+            return full.read(region) if isinstance(full, Tiles) else full[y0:y1, x0:x1]
+
+        shrink_into(small, (py0, py1, px0, px1), (h, w), read)
     return (py0, py1, px0, px1)
 
 

@@ -171,7 +171,7 @@ def test_at_100_percent_the_split_shows_the_photo_at_full_resolution(opened, qtb
     for wx, wy in ((40, 60), (canvas.width() * 0.5, canvas.height() * 0.4)):
         p = canvas.to_image(QPointF(wx, wy))
         colour = shot.pixelColor(round(wx), round(wy))
-        expected = image[int(p.y()), int(p.x())] * 255
+        expected = image[int(p.y()), int(p.x())].astype(int)  # (as decoded: 8 bits)
         assert abs(colour.red() - expected[0]) <= 1 and abs(colour.blue() - expected[2]) <= 1
     ui.screenshot(opened, "compare_100")
 

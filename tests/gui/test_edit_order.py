@@ -215,7 +215,7 @@ def test_paint_edited_while_the_preview_is_shrunk_for_a_resize_reaches_it(
 ):
     """A resize has the preview worker shrink the photo and the paint (from a
     snapshot); a stroke painted meanwhile is in the new preview all the same."""
-    from pencilstudio.gui import preview
+    from pencilstudio.gui import feed
 
     window, r = opened, opened.renderer
     window.brush.update(size=80, hardness=1.0)
@@ -223,18 +223,18 @@ def test_paint_edited_while_the_preview_is_shrunk_for_a_resize_reaches_it(
     ui.drag(window.canvas, [window.canvas.to_widget(QPointF(300, 300))])  # a layer to shrink
     old_shape = r.shape
     shrunk, gate = threading.Event(), threading.Event()
-    downscale = preview.downscale
+    shrink = feed.shrink_image
 
     def held_after(array, shape):
-        out = downscale(array, shape)
-        if threading.current_thread() is not threading.main_thread() and array.ndim == 3:
+        out = shrink(array, shape)
+        if threading.current_thread() is not threading.main_thread():
             shrunk.set()  # the worker shrinks the photo for the new size
             assert gate.wait(20)
         return out
 
     frames = []
     r.frameReady.connect(frames.append)
-    monkeypatch.setattr(preview, "downscale", held_after)
+    monkeypatch.setattr(feed, "shrink_image", held_after)
     window.resize(1300, 900)
     assert shrunk.wait(20) and r.shape != old_shape
     ui.drag(window.canvas, [window.canvas.to_widget(QPointF(800, 500))])

@@ -1,7 +1,5 @@
 """The preview looks like the full-resolution render, downscaled."""
 
-import math
-
 import cv2
 import numpy as np
 import pytest
@@ -58,7 +56,7 @@ def test_sync_region_matches_a_whole_downscale(full, small):
 
 @pytest.mark.parametrize(
     "full, small",
-    [((1200, 1600), (768, 1024)), ((853, 2000), (283, 768)), ((901, 1333), (283, 419))],
+    [((1200, 1600), (768, 1024)), ((853, 2000), (283, 768)), ((1201, 1333), (283, 419))],
 )
 def test_a_whole_layer_is_shrunk_into_the_preview_in_bands(full, small, monkeypatch):
     # (a whole paint layer read at once is 8 bytes a pixel: 800 MB at 100 MP)
@@ -79,8 +77,7 @@ def test_a_whole_layer_is_shrunk_into_the_preview_in_bands(full, small, monkeypa
     )
     np.testing.assert_array_equal(shrunk, preview.downscale(layer, small))
     largest = max((y1 - y0) * (x1 - x0) for y0, y1, x0, x1 in reads)
-    aligned = math.gcd(*full[:1], small[0]) > 1 or math.gcd(full[1], small[1]) > 1
-    assert largest <= full[0] * full[1] / (4 if aligned else 1)
+    assert largest <= full[0] * full[1] / 4  # (where no edges meet: strips of a channel)
 
 
 def local_std(image, n=9):
