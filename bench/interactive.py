@@ -362,7 +362,9 @@ def main() -> int:
     t = time.perf_counter()
     engine.render(sources, Params(), ("drawing",))
     full_render = time.perf_counter() - t
-    image8 = (window.document.image * 255).astype(np.uint8)
+    image8 = window.document.image  # (the editor keeps an 8-bit photo as decoded)
+    if image8.dtype != np.uint8:
+        image8 = (image8 * 255).astype(np.uint8)
     t = time.perf_counter()
     cv2.pencilSketch(cv2.cvtColor(image8, cv2.COLOR_RGB2BGR))
     sketch = time.perf_counter() - t

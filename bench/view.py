@@ -104,7 +104,9 @@ def measure(megapixels: float, repeats: int, size: tuple[int, int]) -> dict:
         dx, dy = here.x() - x, here.y() - y
         times["pan"].append(bench.full_after(lambda: canvas.pan(dx, dy), edit=False))  # noqa: B023
         bench.idle()
-    image8 = (window.document.image * 255).astype(np.uint8)
+    image8 = window.document.image  # (the editor keeps an 8-bit photo as decoded)
+    if image8.dtype != np.uint8:
+        image8 = (image8 * 255).astype(np.uint8)
     t = time.perf_counter()
     cv2.pencilSketch(cv2.cvtColor(image8, cv2.COLOR_RGB2BGR))
     sketch = time.perf_counter() - t
