@@ -100,6 +100,7 @@ class Objects(QObject):
         self.marks: list[tuple[str, list[QPointF]]] = []  # this selection's scribbles
         self.rect: tuple[int, int, int, int] | None = None  # and its rectangle
         self._pending = 0  # cut-outs under way
+        self._waiting: list = []  # selection jobs not started: one runs at a time
         self._cuts: list = []  # GrabCut's masks come, in order: the first is being landed
         self._added: dict[ObjectStroke, ObjectsEdit] = {}  # strokes that added their object
         document.objectsChanged.connect(self._on_objects)
@@ -131,6 +132,10 @@ class Objects(QObject):
 
     def _on_photo(self) -> None:
         self._cuts.clear()  # (their jobs' results are dropped)
+        self._waiting.clear()  # (and those not started never start)
+        if self._pending:
+            self._pending = 0
+            self.busy.emit("")
         self._added.clear()
         self.clear_marks()
         self.current = len(self.document.objects) - 1
@@ -318,11 +323,17 @@ class Objects(QObject):
         )
 
     def _run(self, work, message: str, done, failure: str) -> None:
+        """``work`` (a GrabCut or a saliency) in a job, one at a time in the order
+        asked: each holds arrays of the photo's size (400-450 MB at 48 MP), so
+        selections drawn in quick succession wait for each other rather than
+        stack up."""
         self._pending += 1
         self.busy.emit(message)
 
         def ended() -> None:
             self._pending -= 1
+            if self._waiting:
+                self.jobs.run(*self._waiting.pop(0))
             if self._pending == 0:
                 self.busy.emit("")
 
@@ -334,7 +345,10 @@ class Objects(QObject):
             ended()
             self.failed.emit("Selection failed", f"{failure}: {reason}.")
 
-        self.jobs.run(work, finished, failed)
+        if self._pending > 1:
+            self._waiting.append((work, finished, failed))
+        else:
+            self.jobs.run(work, finished, failed)
 
     def _land(self, mask: np.ndarray, target: np.ndarray | None, name: str | None = None):
         """Put a cut-out into the object holding ``target`` (if it still exists),

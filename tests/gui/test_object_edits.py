@@ -843,3 +843,69 @@ def test_a_step_between_the_object_the_brush_added_and_its_stroke_keeps_them_apa
     for _ in range(3):
         undo.redo()
     assert names_of(doc) == ["Cup"] and px(doc.objects[0].mask)[120, 100]
+
+
+def test_selections_drawn_in_quick_succession_run_one_at_a_time_and_land_in_order(
+    doc_window, qtbot, monkeypatch
+):
+    """Each GrabCut holds arrays of the photo's size: a second selection drawn while
+    the first is being cut out waits for it (it would start at once on another pool
+    thread), then both land, in the order they were drawn."""
+    import threading
+
+    from pencilstudio.core import selection
+
+    w = doc_window
+    masks = [disc(110, 120, 60), disc(190, 120, 50)]
+    started, release, second = [], threading.Event(), threading.Event()
+
+    def grabcut(image, **kwargs):
+        index = len(started)
+        started.append(index)
+        if index == 0:
+            assert release.wait(20)
+        else:
+            second.set()
+        return masks[index]
+
+    monkeypatch.setattr(selection, "grabcut_select", grabcut)
+    landed = []
+    w.objects.cutDone.connect(lambda: landed.append([px(o.mask) for o in w.document.objects]))
+    w.objects.select_from_canvas("rect", [QPointF(10, 10), QPointF(300, 220)])
+    w.objects.clear_marks()
+    w.objects.select_from_canvas("rect", [QPointF(20, 20), QPointF(290, 210)])
+    qtbot.waitUntil(lambda: started == [0], timeout=10000)
+    assert not second.wait(1.0)  # (the pool has idle threads: it would have started)
+    release.set()
+    qtbot.waitUntil(lambda: len(landed) == 2, timeout=20000)
+    assert started == [0, 1]
+    np.testing.assert_array_equal(landed[0][0], masks[0])
+    np.testing.assert_array_equal(landed[1][-1], masks[1])
+
+
+def test_a_selection_under_way_when_another_photo_opens_lets_the_next_one_run(
+    doc_window, qtbot, monkeypatch, discs_photo
+):
+    """The cut-out of the photo before is dropped (its job's outcome never comes):
+    a selection on the new photo still runs and lands, and the busy note ends."""
+    import threading
+
+    from pencilstudio.core import selection
+
+    w = doc_window
+    release, calls = threading.Event(), []
+
+    def grabcut(image, **kwargs):
+        calls.append(1)
+        if len(calls) == 1:
+            assert release.wait(20)
+        return disc(150, 120, 40)
+
+    monkeypatch.setattr(selection, "grabcut_select", grabcut)
+    w.objects.select_from_canvas("rect", [QPointF(10, 10), QPointF(300, 220)])
+    qtbot.waitUntil(lambda: calls == [1], timeout=10000)
+    w.open_photo(discs_photo)  # (the same file again: another photo for the document)
+    with qtbot.waitSignal(w.objects.cutDone, timeout=20000):
+        w.objects.select_from_canvas("rect", [QPointF(10, 10), QPointF(300, 220)])
+    release.set()
+    assert names(w) == ["Object 1"] and px(w.document.objects[0].mask).any()
