@@ -362,12 +362,7 @@ def main() -> int:
     t = time.perf_counter()
     engine.render(sources, Params(), ("drawing",))
     full_render = time.perf_counter() - t
-    image8 = window.document.image  # (the editor keeps an 8-bit photo as decoded)
-    if image8.dtype != np.uint8:
-        image8 = (image8 * 255).astype(np.uint8)
-    t = time.perf_counter()
-    cv2.pencilSketch(cv2.cvtColor(image8, cv2.COLOR_RGB2BGR))
-    sketch = time.perf_counter() - t
+    sketch = sketch_seconds(window.document.image)
     window.undo.setClean()  # the bench's edits need no "save changes?" question
     window.close()
 
@@ -437,6 +432,18 @@ def ms(value: float) -> str:
 
 def table_row(label: str, median: str = "", worst: str = "", budget: str = "") -> None:
     print(f"| {label:<40} | {median:>11} | {worst:>11} | {budget:>8} |")
+
+
+def sketch_seconds(image: np.ndarray) -> float:
+    """The peer: cv2.pencilSketch's time on the editor's photo (kept as decoded, 8 or
+    16 bits, or as floats), given to it in 8 bits."""
+    if image.dtype == np.uint16:
+        image = (image >> 8).astype(np.uint8)
+    elif image.dtype != np.uint8:
+        image = np.clip(image * 255 + 0.5, 0, 255).astype(np.uint8)
+    t = time.perf_counter()
+    cv2.pencilSketch(cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+    return time.perf_counter() - t
 
 
 def bench_set(window: MainWindow, name: str, value) -> None:

@@ -23,14 +23,13 @@ import sys
 import time
 from pathlib import Path
 
-import cv2
 import numpy as np
 from PySide6.QtCore import QEvent, QPointF, Qt
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from interactive import bench_set, start_editor  # noqa: E402
+from interactive import bench_set, sketch_seconds, start_editor  # noqa: E402
 
 TARGET_MS = {"gamma": 100, "kappa": 250, "stroke": 100, "pan": 300}
 
@@ -104,12 +103,7 @@ def measure(megapixels: float, repeats: int, size: tuple[int, int]) -> dict:
         dx, dy = here.x() - x, here.y() - y
         times["pan"].append(bench.full_after(lambda: canvas.pan(dx, dy), edit=False))  # noqa: B023
         bench.idle()
-    image8 = window.document.image  # (the editor keeps an 8-bit photo as decoded)
-    if image8.dtype != np.uint8:
-        image8 = (image8 * 255).astype(np.uint8)
-    t = time.perf_counter()
-    cv2.pencilSketch(cv2.cvtColor(image8, cv2.COLOR_RGB2BGR))
-    sketch = time.perf_counter() - t
+    sketch = sketch_seconds(window.document.image)
     window.undo.setClean()
     window.close()
     return {"shape": (h, w), "times": times, "sketch": sketch}
