@@ -34,15 +34,19 @@ from pencilstudio.core.pipeline import (
     Sources,
     reach,
 )
+from pencilstudio.core.texture import keep_tiles
 from pencilstudio.errors import PencilError
 from pencilstudio.io.images import Pixels
-from pencilstudio.io.textures import load_texture
+from pencilstudio.io.textures import TileCache, load_texture
 
 if TYPE_CHECKING:  # (imported where used: a plain render of a photo needs none of them)
     from pencilstudio.core.objects import SceneObject
     from pencilstudio.core.tiles import Tiles
     from pencilstudio.io.layers import LayerStack
     from pencilstudio.io.project import Project
+
+# a texture tile's preparation is kept between runs, in the user's cache folder
+keep_tiles(TileCache())
 
 
 def _plane(a, shape: tuple[int, int], what: str) -> np.ndarray:

@@ -35,3 +35,22 @@ def data_dir() -> Path:
     else:
         base = Path(os.environ.get("XDG_DATA_HOME") or Path.home() / ".local" / "share")
     return base / "PencilStudio" / "PencilStudio"
+
+
+def cache_dir() -> Path:
+    """The user's cache folder for PencilStudio (what can be made again: prepared
+    texture tiles).
+
+    ``PENCILSTUDIO_CACHE_DIR`` when set; otherwise ``$XDG_CACHE_HOME/PencilStudio``
+    (``~/.cache/PencilStudio``) on Linux, ``~/Library/Caches/PencilStudio`` on
+    macOS, ``%LOCALAPPDATA%\\PencilStudio\\cache`` on Windows.
+    """
+    own = os.environ.get("PENCILSTUDIO_CACHE_DIR")
+    if own:
+        return Path(own)
+    if sys.platform == "win32":
+        base = Path(os.environ.get("LOCALAPPDATA") or Path.home() / "AppData" / "Local")
+        return base / "PencilStudio" / "cache"
+    if sys.platform == "darwin":
+        return Path.home() / "Library" / "Caches" / "PencilStudio"
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "PencilStudio"

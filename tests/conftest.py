@@ -31,3 +31,11 @@ def data_dir(tmp_path, monkeypatch):
     folder = tmp_path / "data"
     monkeypatch.setenv("PENCILSTUDIO_DATA_DIR", str(folder))
     return folder
+
+
+@pytest.fixture(autouse=True)
+def cache_dir(tmp_path, monkeypatch):
+    """The user's cache folder (prepared texture tiles): a temporary one, never the user's."""
+    folder = tmp_path / "cache"
+    monkeypatch.setenv("PENCILSTUDIO_CACHE_DIR", str(folder))
+    return folder

@@ -1228,6 +1228,41 @@ def test_a_plain_render_imports_only_what_it_uses(tmp_path):
     assert (tmp_path / "d.png").stat().st_size > 0
 
 
+def test_a_fresh_process_takes_the_tiles_preparation_from_the_cache(tmp_path, cache_dir):
+    """The first render of a photo size keeps the texture tile's preparation in the
+    user's cache folder; the next process reads it and draws the same bytes, and
+    one that finds the file damaged prepares the tile again and rewrites it."""
+    photo = tmp_path / "in.jpg"
+    photo.write_bytes((ROOT / "resources" / "sample.jpg").read_bytes())
+    code = (
+        "import sys\n"
+        "from pencilstudio import cli\n"
+        "from pencilstudio.core import texture\n"
+        "prepared = []\n"
+        "def counted(*args, _prepared=texture._prepared):\n"
+        "    prepared.append(args[1:])\n"
+        "    return _prepared(*args)\n"
+        "texture._prepared = counted\n"
+        "assert cli.main(['render', sys.argv[1], '-o', sys.argv[2], '-q']) == 0\n"
+        "print(len(prepared))\n"
+    )
+    drawings, counts = [], []
+    for k in range(3):
+        if k == 2:  # damaged: a bit flipped in the middle
+            (tile,) = (cache_dir / "tiles").glob("*.tile")
+            data = bytearray(tile.read_bytes())
+            data[len(data) // 2] ^= 1
+            tile.write_bytes(bytes(data))
+        out = fresh_python(code, photo, tmp_path / f"d{k}.png")
+        assert out.returncode == 0, out.stderr
+        counts.append(int(out.stdout))
+        drawings.append((tmp_path / f"d{k}.png").read_bytes())
+    assert counts == [1, 0, 1]
+    assert drawings[0] == drawings[1] == drawings[2]
+    assert len(list((cache_dir / "tiles").glob("*.tile"))) == 1
+    assert fresh_python(code, photo, tmp_path / "d3.png").stdout.strip() == "0"  # rewritten
+
+
 @pytest.mark.parametrize("mask", [[], ["--auto-mask"]], ids=["paper-rho", "auto-mask"])
 def test_same_photo_same_drawing_in_one_process_and_across_processes(tmp_path, mask):
     """Every stage is a pure function of its inputs (GrabCut and k-means included)."""

@@ -32,10 +32,11 @@ from __future__ import annotations
 import functools
 import hashlib
 import itertools
+import struct
 import threading
 from collections import OrderedDict
 from concurrent.futures import ThreadPoolExecutor
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING, NamedTuple, Protocol
 
 import cv2
 import numpy as np
@@ -108,9 +109,25 @@ SOLVE_BLOCKS = 2
 #: their calibrated contrast at 0.25 MP (within 6 %, bench/texture_look.py).
 SHRUNK_LAMBDA = 1.75
 
+#: Generation of a tile's preparation (:func:`_shrunk`, :func:`_corrector`,
+#: :func:`tile_angle`): a prepared tile kept between runs is taken only from the
+#: same generation (and the same OpenCV and numpy). Raise it when they change.
+PREPARATION = 1
+
+
+class TileStore(Protocol):
+    """Where prepared tiles are kept between runs (:func:`keep_tiles`): bytes by key.
+    ``get`` returns the bytes ``put`` stored under the key, intact, or None."""
+
+    def get(self, key: str) -> bytes | None: ...
+
+    def put(self, key: str, data: bytes) -> None: ...
+
+
 _LOCK = threading.Lock()  # guards the caches and _POOL: renders may run on several threads
 _POOL: ThreadPoolExecutor | None = None
 _TILES: OrderedDict[tuple, _Tile] = OrderedDict()
+_STORE: TileStore | None = None
 
 
 def _pool() -> ThreadPoolExecutor:
@@ -329,10 +346,22 @@ def _shrunk(texture: np.ndarray, scale: float) -> np.ndarray:
     return np.ascontiguousarray(copies[size[0] : 2 * size[0], size[1] : 2 * size[1]])
 
 
+def keep_tiles(store: TileStore | None) -> None:
+    """Keep prepared tiles in ``store`` between runs (None: only in this process).
+
+    A tile's preparation (its shrinking for a small picture, its corrector, its
+    direction) depends on the texture and lambda alone, but costs more than the
+    rest of a small photo's texture; a fresh process takes it from the store.
+    """
+    global _STORE
+    _STORE = store
+
+
 def _tile(texture: np.ndarray, smoothness: float, scale: float = 1.0) -> _Tile:
     """ln h, its corrector and its direction, at ``scale`` of the tile's size (its
     lambda scaled with it, ``lambda scale^SHRUNK_LAMBDA``), cached per texture
-    content, lambda and scale."""
+    content, lambda and scale: in this process, and in the store of
+    :func:`keep_tiles` (a stored tile that does not read back is prepared again)."""
     key = (
         hashlib.blake2b(texture.tobytes(), digest_size=16).digest(),
         texture.shape,
@@ -343,17 +372,78 @@ def _tile(texture: np.ndarray, smoothness: float, scale: float = 1.0) -> _Tile:
         if key in _TILES:
             _TILES.move_to_end(key)
             return _TILES[key]
-    if scale < 1.0:
-        shrunk = _shrunk(texture, scale)
-        smoothness *= (shrunk.size / texture.size) ** (SHRUNK_LAMBDA / 2)
-        texture = shrunk
-    log_tile = np.log(np.clip(texture, TEXTURE_FLOOR, 1.0, dtype=np.float32))
-    tile = _Tile(log_tile, _corrector(log_tile, smoothness), tile_angle(log_tile), smoothness)
+    store, name = _STORE, _stored_name(key)
+    data = None if store is None else store.get(name)
+    tile = None if data is None else _unpacked(data)
+    if tile is None:
+        tile = _prepared(texture, smoothness, scale)
+        if store is not None:
+            store.put(name, _packed(tile))
     with _LOCK:
         _TILES[key] = tile
         while len(_TILES) > 8:
             _TILES.popitem(last=False)
     return tile
+
+
+def _prepared(texture: np.ndarray, smoothness: float, scale: float) -> _Tile:
+    """What :func:`_tile` keeps, computed."""
+    if scale < 1.0:
+        shrunk = _shrunk(texture, scale)
+        smoothness *= (shrunk.size / texture.size) ** (SHRUNK_LAMBDA / 2)
+        texture = shrunk
+    log_tile = np.log(np.clip(texture, TEXTURE_FLOOR, 1.0, dtype=np.float32))
+    return _Tile(log_tile, _corrector(log_tile, smoothness), tile_angle(log_tile), smoothness)
+
+
+def _stored_name(key: tuple) -> str:
+    """A tile's name in a store: its cache key, the preparation's generation and the
+    versions of the libraries whose arithmetic it holds."""
+    digest, shape, smoothness, scale = key
+    text = f"{PREPARATION} {shape} {smoothness!r} {scale!r} {cv2.__version__} {np.__version__}"
+    return hashlib.blake2b(digest + text.encode(), digest_size=16).hexdigest()
+
+
+#: a stored tile: (h, w), whether it has a corrector, angle, smoothness, radius,
+#: coupling, padded to 64 bytes; then ln h and gamma, float32, in the machine's
+#: byte order
+_HEADER = struct.Struct("=8sqq?dddd7x")
+_MAGIC = b"PSTILE1\n"
+
+
+def _packed(tile: _Tile) -> bytes:
+    h, w = tile.log_tile.shape
+    corrector = tile.corrector or _Corrector(None, 0.0, 0.0)
+    header = _HEADER.pack(
+        _MAGIC,
+        h,
+        w,
+        tile.corrector is not None,
+        tile.angle,
+        tile.smoothness,
+        corrector.radius,
+        corrector.coupling,
+    )
+    arrays = [tile.log_tile] if tile.corrector is None else [tile.log_tile, corrector.gamma]
+    return b"".join([header, *(np.ascontiguousarray(a, np.float32).tobytes() for a in arrays)])
+
+
+def _unpacked(data: bytes) -> _Tile | None:
+    """The tile :func:`_packed` made these bytes of, or None if they are not one."""
+    if len(data) < _HEADER.size:
+        return None
+    magic, h, w, has_corrector, angle, smoothness, radius, coupling = _HEADER.unpack_from(data)
+    plane = 4 * h * w
+    if magic != _MAGIC or h < 1 or w < 1 or len(data) != _HEADER.size + plane * (1 + has_corrector):
+        return None
+    # each copied out of the bytes into an array of its own, as numpy allocates
+    # one: its sums (np.mean's) take other steps over memory it did not align,
+    # and give other bits
+    planes = [
+        p.copy() for p in np.frombuffer(data, np.float32, offset=_HEADER.size).reshape(-1, h, w)
+    ]
+    corrector = _Corrector(planes[1], radius, coupling) if has_corrector else None
+    return _Tile(planes[0], corrector, angle, smoothness)
 
 
 def _wrapped(v: np.ndarray, period: int) -> np.ndarray:

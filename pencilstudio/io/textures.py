@@ -9,8 +9,11 @@ images are reduced to their luma (Rec. 601). Values are clamped to at least
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import hashlib
 import os
+import time
 from pathlib import Path
 
 import cv2
@@ -19,11 +22,17 @@ import numpy as np
 from pencilstudio.core.texture import TEXTURE_FLOOR
 from pencilstudio.errors import PencilError
 from pencilstudio.io.images import load_image
-from pencilstudio.paths import resources_dir
+from pencilstudio.paths import cache_dir, resources_dir
 
 #: A texture is tiled, never scaled: anything larger is a mistake (its solve for
 #: the texture's coupling, once per texture, takes 4 s and 1 GB at this size).
 MAX_TEXTURE_PIXELS = 4096 * 4096
+#: Prepared tiles a TileCache keeps, the most recently used (one per texture,
+#: lambda and small picture size; 0.7 MB for a photo under 0.35 MP, 2 MB from 1 MP)
+CACHED_TILES = 64
+#: Age in seconds after which a temporary file of a killed write is removed.
+STALE = 3600.0
+_DIGEST = 16
 
 
 def bundled_textures() -> dict[str, Path]:
@@ -87,3 +96,75 @@ def _read(path: str, mtime_ns: int, size: int) -> np.ndarray:
     np.clip(grey, TEXTURE_FLOOR, 1.0, out=grey)
     grey.flags.writeable = False
     return grey
+
+
+class TileCache:
+    """Prepared texture tiles (:func:`pencilstudio.core.texture.keep_tiles`) kept as
+    files between runs, ``KEY.tile`` in ``folder`` (by default ``tiles`` in the
+    user's cache folder, :func:`pencilstudio.paths.cache_dir`, looked up at each use).
+
+    Each file ends in a digest of its key and its bytes: a damaged, cut short or
+    renamed file reads as missing, and the tile is prepared again and rewritten.
+    A file is written under a temporary name and renamed into place, so processes
+    that share the folder (``render --jobs``) read a whole file or none. Only the
+    CACHED_TILES most recently used are kept. A folder that cannot be read or
+    written costs the preparation, nothing else.
+    """
+
+    def __init__(self, folder: str | os.PathLike | None = None) -> None:
+        self._folder = None if folder is None else Path(folder)
+
+    @property
+    def folder(self) -> Path:
+        return cache_dir() / "tiles" if self._folder is None else self._folder
+
+    def get(self, key: str) -> bytes | None:
+        path = self.folder / f"{key}.tile"
+        try:
+            data = path.read_bytes()
+        except OSError:
+            return None
+        body, digest = data[:-_DIGEST], data[-_DIGEST:]
+        if len(data) <= _DIGEST or _digest(key, body) != digest:
+            return None
+        with contextlib.suppress(OSError):
+            os.utime(path)  # used: the pruning keeps it
+        return body
+
+    def put(self, key: str, data: bytes) -> None:
+        folder = self.folder
+        tmp = folder / f".{key}.{os.urandom(4).hex()}.tmp"
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            with open(tmp, "xb") as f:
+                f.write(data)
+                f.write(_digest(key, data))
+            os.replace(tmp, folder / f"{key}.tile")
+        except OSError:
+            with contextlib.suppress(OSError):
+                tmp.unlink()
+            return
+        self._prune(folder)
+
+    @staticmethod
+    def _prune(folder: Path) -> None:
+        """Remove all but the CACHED_TILES most recently used tiles, and the
+        temporary files of writes killed over STALE seconds ago."""
+        tiles, now = [], time.time()
+        with contextlib.suppress(OSError):
+            for path in folder.iterdir():
+                with contextlib.suppress(OSError):
+                    used = path.stat().st_mtime
+                    if path.suffix == ".tile":
+                        tiles.append((used, path.name))
+                    elif path.suffix == ".tmp" and now - used > STALE:
+                        path.unlink()
+        for _, name in sorted(tiles)[:-CACHED_TILES]:
+            with contextlib.suppress(OSError):
+                (folder / name).unlink()
+
+
+def _digest(key: str, data: bytes) -> bytes:
+    h = hashlib.blake2b(key.encode(), digest_size=_DIGEST)
+    h.update(data)
+    return h.digest()

@@ -153,6 +153,116 @@ def test_a_small_pictures_tile_is_shrunk_to_the_same_fraction_of_it(bundled):
     assert canvas.smoothness < LAMBDA  # lambda follows the tile's scale
 
 
+class DictStore:
+    """A TileStore in memory, counting what is asked of it."""
+
+    def __init__(self):
+        self.data, self.gets, self.puts = {}, 0, 0
+
+    def get(self, key):
+        self.gets += 1
+        return self.data.get(key)
+
+    def put(self, key, data):
+        self.puts += 1
+        self.data[key] = data
+
+
+def same_tile(a, b):
+    assert np.array_equal(a.log_tile, b.log_tile)
+    assert a.log_tile.dtype == b.log_tile.dtype == np.float32
+    assert (a.angle, a.smoothness) == (b.angle, b.smoothness)
+    assert (a.corrector is None) == (b.corrector is None)
+    if a.corrector is not None:
+        assert np.array_equal(a.corrector.gamma, b.corrector.gamma)
+        assert (a.corrector.radius, a.corrector.coupling) == (
+            b.corrector.radius,
+            b.corrector.coupling,
+        )
+
+
+@pytest.mark.parametrize(
+    ("kind", "scale"), [("crosshatch", 1.0), ("crosshatch", 0.75), ("hatching", 600 / 1024)]
+)
+def test_a_stored_tile_is_the_tile_prepared_again(monkeypatch, bundled, kind, scale):
+    """A fresh process takes a tile's preparation from the store: the same numbers,
+    so the same canvas, as preparing it (its arrays aligned as numpy aligns them:
+    the hatching's mean over a misaligned ln h was another float)."""
+    store = DictStore()
+    monkeypatch.setattr(texture, "_STORE", store)
+    monkeypatch.setattr(texture, "_TILES", texture.OrderedDict())
+    tile = bundled[kind]
+    prepared = texture._tile(tile, LAMBDA, scale)
+    assert (store.gets, store.puts) == (1, 1)
+    texture._TILES.clear()  # a new process
+    stored = texture._tile(tile, LAMBDA, scale)
+    assert (store.gets, store.puts) == (2, 1)
+    same_tile(stored, prepared)
+    same_tile(stored, texture._prepared(tile, LAMBDA, scale))
+    field = stroke_field(
+        on_grid(astronaut_lightness()), texture_direction="follow", texture_angle=45.0
+    )
+    canvas = pencil_canvas(field, tile, smoothness=LAMBDA, scale=scale)
+    monkeypatch.setattr(texture, "_STORE", None)
+    texture._TILES.clear()
+    fresh = pencil_canvas(field, tile, smoothness=LAMBDA, scale=scale)
+    for got, want in zip(canvas, fresh, strict=True):
+        assert np.array_equal(got, want)
+
+
+def test_a_white_tile_is_stored_as_blank_paper(monkeypatch):
+    white = np.ones((16, 16), np.float32)
+    store = DictStore()
+    monkeypatch.setattr(texture, "_STORE", store)
+    monkeypatch.setattr(texture, "_TILES", texture.OrderedDict())
+    assert texture._tile(white, LAMBDA).corrector is None
+    texture._TILES.clear()
+    same_tile(texture._tile(white, LAMBDA), texture._prepared(white, LAMBDA, 1.0))
+    assert store.puts == 1
+
+
+@pytest.mark.parametrize(
+    "damage",
+    [
+        lambda b: b[:-1],
+        lambda b: b[:10],
+        lambda b: b"",
+        lambda b: b"PSTILE2" + b[7:],
+        lambda b: b + b"\0\0\0\0",
+    ],
+    ids=["short", "header-only", "empty", "other-format", "long"],
+)
+def test_stored_bytes_that_are_not_a_tile_are_prepared_again(monkeypatch, bundled, damage):
+    store = DictStore()
+    monkeypatch.setattr(texture, "_STORE", store)
+    monkeypatch.setattr(texture, "_TILES", texture.OrderedDict())
+    tile = bundled["hatching"]
+    prepared = texture._tile(tile, LAMBDA, 0.58)
+    (key,) = store.data
+    store.data[key] = damage(store.data[key])
+    texture._TILES.clear()
+    same_tile(texture._tile(tile, LAMBDA, 0.58), prepared)
+    assert store.puts == 2  # and stored again
+
+
+def test_a_stored_tile_is_one_of_this_texture_lambda_and_scale(monkeypatch, bundled):
+    store = DictStore()
+    monkeypatch.setattr(texture, "_STORE", store)
+    monkeypatch.setattr(texture, "_TILES", texture.OrderedDict())
+    for tile, smoothness, scale in [
+        (bundled["hatching"], LAMBDA, 0.58),
+        (bundled["hatching"], LAMBDA, 0.6),
+        (bundled["hatching"], 0.3, 0.58),
+        (bundled["grain"], LAMBDA, 0.58),
+    ]:
+        texture._tile(tile, smoothness, scale)
+    assert len(store.data) == 4
+    monkeypatch.setattr(texture, "PREPARATION", texture.PREPARATION + 1)
+    texture._TILES.clear()
+    texture._tile(bundled["grain"], LAMBDA, 0.58)
+    assert len(store.data) == 5  # another generation of the preparation: made again
+
+
 def test_resample_averages_when_shrinking_and_interpolates_when_growing():
     image = np.arange(16, dtype=np.float32).reshape(4, 4)
     assert resample(image, (4, 4)) is image

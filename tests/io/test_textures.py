@@ -1,4 +1,5 @@
 import os
+import threading
 
 import numpy as np
 import pytest
@@ -6,7 +7,8 @@ from PIL import Image
 
 from pencilstudio.core.texture import TEXTURE_FLOOR, TEXTURE_KINDS
 from pencilstudio.errors import PencilError
-from pencilstudio.io.textures import bundled_textures, load_texture
+from pencilstudio.io import textures
+from pencilstudio.io.textures import TileCache, bundled_textures, load_texture
 
 
 def test_every_kind_is_bundled():
@@ -91,3 +93,109 @@ def test_unreadable_file_is_refused(tmp_path):
     path.write_bytes(b"this is not a PNG")
     with pytest.raises(PencilError, match="broken.png"):
         load_texture(str(path))
+
+
+# ------------------------------------------------------------------ prepared tiles kept on disk
+
+
+def test_the_tile_cache_gives_back_what_it_was_given(tmp_path):
+    cache = TileCache(tmp_path / "tiles")
+    assert cache.get("a" * 32) is None  # no folder yet
+    cache.put("a" * 32, b"tile bytes")
+    assert cache.get("a" * 32) == b"tile bytes"
+    assert cache.get("b" * 32) is None
+    assert [p.name for p in (tmp_path / "tiles").iterdir()] == ["a" * 32 + ".tile"]
+
+
+def test_the_tile_cache_is_in_the_users_cache_folder(cache_dir):
+    TileCache().put("k", b"x")
+    assert (cache_dir / "tiles" / "k.tile").is_file()
+
+
+@pytest.mark.parametrize(
+    "damage",
+    [
+        lambda b: b[:-1],
+        lambda b: b[:3],
+        lambda b: b"",
+        lambda b: b[:5] + bytes([b[5] ^ 1]) + b[6:],
+        lambda b: b + b"!",
+    ],
+    ids=["short", "cut", "empty", "one-bit", "long"],
+)
+def test_a_damaged_cache_file_reads_as_missing(tmp_path, damage):
+    cache = TileCache(tmp_path)
+    cache.put("key", b"0123456789" * 10)
+    path = tmp_path / "key.tile"
+    path.write_bytes(damage(path.read_bytes()))
+    assert cache.get("key") is None
+    cache.put("key", b"0123456789" * 10)  # made again
+    assert cache.get("key") == b"0123456789" * 10
+
+
+def test_a_cache_file_under_another_name_reads_as_missing(tmp_path):
+    cache = TileCache(tmp_path)
+    cache.put("one", b"the tile of one")
+    os.replace(tmp_path / "one.tile", tmp_path / "two.tile")
+    assert cache.get("two") is None
+
+
+def test_a_cache_folder_that_cannot_be_written_costs_nothing_but_the_tile(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_bytes(b"")
+    cache = TileCache(blocker / "tiles")  # a file where the folder would be
+    cache.put("key", b"data")
+    assert cache.get("key") is None
+    (tmp_path / "tiles" / "key.tile").mkdir(parents=True)  # a folder where the file would be
+    cache = TileCache(tmp_path / "tiles")
+    cache.put("key", b"data")
+    assert cache.get("key") is None
+    assert [p.name for p in (tmp_path / "tiles").iterdir()] == ["key.tile"]  # no temporary left
+
+
+def test_the_cache_keeps_the_most_recently_used_tiles(tmp_path, monkeypatch):
+    monkeypatch.setattr(textures, "CACHED_TILES", 3)
+    cache = TileCache(tmp_path)
+    for i, key in enumerate("abcd"):
+        cache.put(key, key.encode())
+        os.utime(tmp_path / f"{key}.tile", (1000 + i, 1000 + i))
+    cache.put("e", b"e")  # over the limit: the two used longest ago go
+    assert sorted(p.stem for p in tmp_path.glob("*.tile")) == ["c", "d", "e"]
+    os.utime(tmp_path / "c.tile", (1000, 1000))
+    assert cache.get("c") == b"c"  # reading it makes it recent
+    cache.put("f", b"f")
+    assert sorted(p.stem for p in tmp_path.glob("*.tile")) == ["c", "e", "f"]
+
+
+def test_the_cache_removes_what_killed_writes_left_long_ago(tmp_path):
+    old, new = tmp_path / ".k.0000.tmp", tmp_path / ".k.1111.tmp"
+    old.write_bytes(b"half")
+    new.write_bytes(b"half")
+    os.utime(old, (1000, 1000))
+    TileCache(tmp_path).put("k", b"whole")
+    assert not old.exists() and new.exists()  # (that one may be another process's write)
+
+
+def test_processes_sharing_the_cache_read_whole_tiles_or_none(tmp_path):
+    """Writers of the same tile (render --jobs workers) replace it whole: a reader
+    never sees part of one."""
+    data = bytes(range(256)) * 4096  # 1 MB
+    seen, errors = [], []
+
+    def work(n):
+        cache = TileCache(tmp_path)
+        try:
+            for _ in range(15):
+                cache.put("shared", data)
+                seen.append(cache.get("shared"))
+        except Exception as e:
+            errors.append(e)
+
+    threads = [threading.Thread(target=work, args=(n,)) for n in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert not errors
+    assert len(seen) == 60 and all(got == data for got in seen)
+    assert [p.name for p in tmp_path.iterdir()] == ["shared.tile"]
