@@ -99,6 +99,19 @@ def load_image(path: str | os.PathLike, *, max_pixels: int = MAX_PIXELS) -> np.n
     return _photo(_decode(Path(path), max_pixels))
 
 
+def load_resource(path: str | os.PathLike) -> np.ndarray:
+    """:func:`load_image` of a PNG PencilStudio ships (a bundled texture): 8-bit
+    grey or colour, opaque, untagged, so OpenCV alone decodes it to the same
+    floats, without Pillow's reading of its header (and the imports of Pillow's
+    PNG reader: 5-10 % of a small photo's fresh process). Anything else is read
+    by :func:`load_image`.
+    """
+    px = cv2.imread(os.fspath(path), cv2.IMREAD_UNCHANGED)
+    if px is None or px.dtype != np.uint8 or (px.ndim == 3 and px.shape[2] != 3):
+        return load_image(path)
+    return _photo(_from_cv2(px, "PNG"))
+
+
 def load_photo(path: str | os.PathLike, *, max_pixels: int = MAX_PIXELS) -> np.ndarray:
     """:func:`load_image`'s photograph, in the integers it was stored in where they
     need nothing but scaling to be it.
@@ -391,7 +404,7 @@ def _decode(path: Path, max_pixels: int, *, palette_indices: bool = False) -> _R
         raise PencilError(f"{path}: is a folder, not an image file")
     try:
         with open(path, "rb") as f:
-            return _decode_stream(f, path, max_pixels, palette_indices)
+            return _decode_stream(f, path, max_pixels, palette_indices, named=True)
     except FileNotFoundError:
         raise PencilError(f"{path}: no such file") from None
     except PermissionError:
@@ -400,13 +413,16 @@ def _decode(path: Path, max_pixels: int, *, palette_indices: bool = False) -> _R
         raise PencilError(f"{path}: cannot read it ({e.strerror or e})") from None
 
 
-def _decode_stream(f: BinaryIO, name: str | Path, max_pixels: int, palette_indices: bool) -> _Raw:
+def _decode_stream(
+    f: BinaryIO, name: str | Path, max_pixels: int, palette_indices: bool, *, named: bool = False
+) -> _Raw:
+    """``named``: ``f`` is the file at the path ``name``."""
     if f.read(4) in _TIFF_MAGIC:
         raw, orientation = _decode_tiff(f, name, max_pixels, palette_indices)
         if raw is not None:
             return _orient(raw, orientation)
     f.seek(0)
-    raw, orientation = _decode_common(f, name, max_pixels, palette_indices)
+    raw, orientation = _decode_common(f, name, max_pixels, palette_indices, named=named)
     return _orient(raw, orientation)
 
 
@@ -453,12 +469,15 @@ def _pillow_quiet():
 
 
 def _decode_common(
-    f: BinaryIO, path: Path, max_pixels: int, palette_indices: bool
+    f: BinaryIO, path: Path, max_pixels: int, palette_indices: bool, *, named: bool = False
 ) -> tuple[_Raw, int]:
-    """JPEG, PNG, WebP, BMP and the TIFFs tifffile cannot read."""
+    """JPEG, PNG, WebP, BMP and the TIFFs tifffile cannot read. ``named``: ``f`` is
+    the file at ``path``, which Pillow then opens by its name: it imports the reader
+    its extension names first (or others if that one declines), not the five it
+    imports for a stream (10-15 ms of a small photo's fresh process)."""
     with _pillow_quiet():
         try:
-            im = Image.open(f)
+            im = Image.open(path if named else f)
         except UnidentifiedImageError:
             if f.seek(0, io.SEEK_END) == 0:
                 raise PencilError(f"{path}: the file is empty") from None

@@ -21,7 +21,7 @@ import numpy as np
 
 from pencilstudio.core.texture import TEXTURE_FLOOR
 from pencilstudio.errors import PencilError
-from pencilstudio.io.images import load_image
+from pencilstudio.io.images import load_image, load_resource
 from pencilstudio.paths import cache_dir, resources_dir
 
 #: A texture is tiled, never scaled: anything larger is a mistake (its solve for
@@ -85,13 +85,14 @@ def load_texture(spec: str | os.PathLike) -> np.ndarray | None:
         if path.is_dir():
             raise PencilError(f"texture {text!r} is a folder, not an image file")
     stat = path.stat()
-    return _read(str(path.resolve()), stat.st_mtime_ns, stat.st_size)
+    return _read(str(path.resolve()), stat.st_mtime_ns, stat.st_size, path in bundled.values())
 
 
 @functools.lru_cache(maxsize=16)
-def _read(path: str, mtime_ns: int, size: int) -> np.ndarray:
-    """Decode once per (path, modification time, size): an edited file is re-read."""
-    rgb = load_image(path, max_pixels=MAX_TEXTURE_PIXELS)
+def _read(path: str, mtime_ns: int, size: int, ours: bool) -> np.ndarray:
+    """Decode once per (path, modification time, size): an edited file is re-read.
+    ``ours``: a bundled texture (a PNG we ship, :func:`load_resource`)."""
+    rgb = load_resource(path) if ours else load_image(path, max_pixels=MAX_TEXTURE_PIXELS)
     grey = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
     np.clip(grey, TEXTURE_FLOOR, 1.0, out=grey)
     grey.flags.writeable = False

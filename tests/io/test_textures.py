@@ -8,6 +8,7 @@ from PIL import Image
 from pencilstudio.core.texture import TEXTURE_FLOOR, TEXTURE_KINDS
 from pencilstudio.errors import PencilError
 from pencilstudio.io import textures
+from pencilstudio.io.images import load_image, load_resource
 from pencilstudio.io.textures import TileCache, bundled_textures, load_texture
 
 
@@ -93,6 +94,27 @@ def test_unreadable_file_is_refused(tmp_path):
     path.write_bytes(b"this is not a PNG")
     with pytest.raises(PencilError, match="broken.png"):
         load_texture(str(path))
+
+
+@pytest.mark.parametrize("kind", TEXTURE_KINDS)
+def test_a_bundled_texture_reads_as_any_image_file_does(kind):
+    """OpenCV alone decodes the PNGs we ship to load_image's floats (were one
+    tagged with a profile, or 16-bit, this would fail)."""
+    path = bundled_textures()[kind]
+    fast, full = load_resource(path), load_image(path)
+    assert fast.dtype == full.dtype == np.float32
+    assert np.array_equal(fast, full)
+
+
+@pytest.mark.parametrize("depth", [16, "rgba"])
+def test_a_resource_that_is_not_a_plain_png_is_read_as_any_image(tmp_path, depth):
+    rng = np.random.default_rng(3)
+    if depth == 16:
+        pixels = rng.integers(0, 65535, (6, 5), np.uint16)
+        Image.fromarray(pixels).save(tmp_path / "t.png")
+    else:
+        Image.fromarray(rng.integers(0, 255, (6, 5, 4), np.uint8)).save(tmp_path / "t.png")
+    assert np.array_equal(load_resource(tmp_path / "t.png"), load_image(tmp_path / "t.png"))
 
 
 # ------------------------------------------------------------------ prepared tiles kept on disk
