@@ -20,7 +20,7 @@ import cv2
 import numpy as np
 
 from pencilstudio.core.grid import resample
-from pencilstudio.core.stats import quantile
+from pencilstudio.core.stats import quantile, wrap
 
 #: Side of the grid the structure tensor is computed on (long side, px).
 COARSE = 256
@@ -82,7 +82,7 @@ def _stroke_angle(lightness: np.ndarray, base: float) -> np.ndarray:
     jyy = tensor[2] * weight + energy * ny * ny
     gradient = 0.5 * np.arctan2(2.0 * jxy, jxx - jyy)  # the dominant gradient, image axes
     # strokes run across it: image angle gradient + 90 degrees, then y up
-    return np.mod(-np.degrees(gradient) - 90.0, 180.0).astype(np.float32)
+    return wrap(-np.degrees(gradient) - 90.0, 180.0).astype(np.float32)
 
 
 def _calm(lightness: np.ndarray) -> np.ndarray:
@@ -164,5 +164,5 @@ def stroke_field(small: np.ndarray, *, texture_direction: str, texture_angle: fl
         s = resample(np.sin(doubled).astype(np.float32), grid) * pull
         c += calm * np.float32(np.cos(np.radians(2.0 * base)))
         s += calm * np.float32(np.sin(np.radians(2.0 * base)))
-        angle = np.mod(np.degrees(np.arctan2(s, c)) / 2.0, 180.0).astype(np.float32)
+        angle = wrap(np.degrees(np.arctan2(s, c)) / 2.0, 180.0).astype(np.float32)
     return StrokeField(angle, calm, base)

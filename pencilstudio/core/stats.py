@@ -1,8 +1,10 @@
-"""Statistics of arrays, as numpy computes them, without what numpy imports for them.
+"""Statistics of arrays, as numpy computes them, without what numpy imports for them
+(or spends on them).
 
 ``np.quantile`` finds the order statistics it interpolates between with
 ``np.unique``, whose first call imports ``numpy.ma`` (20 ms, a tenth of a small
-photo's render).
+photo's render). ``np.mod`` of floats divides beside each remainder it takes
+(8-14 ms over a 0.3 MP grid, against 0.6-3 ms for :func:`wrap`).
 """
 
 from __future__ import annotations
@@ -56,3 +58,26 @@ def quantile(a: np.ndarray, q: float) -> float:
     step = above - below
     # numpy's lerp: from the nearer end, in the values' type
     return float(below + step * t if t < 0.5 else above - step * (1 - t))
+
+
+def wrap(a: np.ndarray, period: float) -> np.ndarray:
+    """``np.mod(a, period)`` of a float array, the same bits: C's exact ``fmod``,
+    then ``period`` added where that is negative (rounded once, in ``a``'s type),
+    and a zero made +0, as numpy's remainder does.
+
+    Parameters
+    ----------
+    a : float ndarray
+    period : float
+        Positive.
+
+    Examples
+    --------
+    >>> a = np.array([-190.0, -0.0, 0.5, 180.0, 365.0], np.float32)
+    >>> bool(np.array_equal(wrap(a, 180.0).view(np.uint32), np.mod(a, 180.0).view(np.uint32)))
+    True
+    """
+    p = a.dtype.type(period)
+    out = np.fmod(a, p)
+    out += np.where(out < 0, p, a.dtype.type(0.0))  # (-0 + 0 is +0)
+    return out

@@ -42,7 +42,7 @@ import cv2
 import numpy as np
 
 from pencilstudio.core.grid import Region, cubic_box, resample
-from pencilstudio.core.stats import quantile
+from pencilstudio.core.stats import quantile, wrap
 from pencilstudio.core.threads import budget as thread_budget
 
 if TYPE_CHECKING:
@@ -525,7 +525,7 @@ def pencil_canvas(
         return None
     shape = field.angle.shape
     lut = _rotations(field.base, tile.angle, shape, tile.log_tile.shape)
-    offset = np.mod(field.angle - np.float32(field.base), 180.0) * np.float32(DIRECTIONS / 180)
+    offset = wrap(field.angle - np.float32(field.base), 180.0) * np.float32(DIRECTIONS / 180)
     lower = np.minimum(offset.astype(np.int32), DIRECTIONS - 1)
     # the two copies meet only around the midpoint: regular lines at two angles
     # blended over the whole step would beat into moire
@@ -556,7 +556,7 @@ def pencil_canvas(
     lower = lower.astype(np.uint8)
     sides = [(lower, np.float32(1.0) - upper_weight)]
     if upper_weight.any():
-        sides.append(((lower + 1) % DIRECTIONS, upper_weight))
+        sides.append((np.where(lower == DIRECTIONS - 1, np.uint8(0), lower + 1), upper_weight))
     out = [np.zeros(shape, np.float32) for _ in layers]
     norm = np.zeros(shape, np.float32)
     for k, weight in sides:

@@ -5,7 +5,7 @@ import sys
 import numpy as np
 import pytest
 
-from pencilstudio.core.stats import quantile
+from pencilstudio.core.stats import quantile, wrap
 
 QS = (0, 0.0, 0.05, 0.2, 0.5, 0.7, 0.9, 0.95, 1, 1.0)
 
@@ -57,3 +57,32 @@ def test_quantile_does_not_import_numpy_ma():
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert done.stdout.strip() == "False"
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("period", [180.0, 512.0, 297.0, 16.0, 7.0])
+def test_wrap_is_np_mod_bit_for_bit(dtype, period):
+    """The stroke angles and texel coordinates are wrapped by it: any other bit
+    would change a drawing."""
+    rng = np.random.default_rng(int(period))
+    ends = np.array([0.0, -0.0, 1e-9, -1e-9, 1e-30, -1e-30, 1e-45, -1e-45, 1e38, -1e38])
+    multiples = period * np.arange(-50, 51)
+    with np.errstate(over="ignore"):  # (1e38 period is infinite in float32)
+        a = np.concatenate(
+            [
+                rng.uniform(-5000, 5000, 200_000),
+                rng.normal(0, 1, 20_000),
+                ends,
+                ends * period,
+                multiples,
+                np.nextafter(multiples, 0),
+                np.nextafter(multiples, np.inf),
+                [np.inf, -np.inf, np.nan],
+            ]
+        ).astype(dtype)
+    with np.errstate(invalid="ignore"):
+        got, want = wrap(a, period), np.mod(a, period)
+    assert got.dtype == want.dtype == dtype
+    bits = np.uint32 if dtype == np.float32 else np.uint64
+    assert np.array_equal(got.view(bits), want.view(bits))
+    assert not np.shares_memory(got, a)
