@@ -7,6 +7,10 @@ drawn by a fresh ``pencilstudio render`` process and by a fresh Python process
 looping cv2.pencilSketch over them (read, sketch, write PNG): one photo, then
 ``--count`` photos in one process each. The two are timed in turn, ``--repeat``
 times; medians and their ratio are printed, with the load the machine had.
+PencilStudio's cache folder is a temporary one, filled by an untimed first run
+(as any run after the first on a machine finds it: the texture tile's
+preparation kept there); one photo is also timed with it empty each time (the
+first run after installing).
 
 Then where one photo's time goes: the same pairing for a Python that does
 nothing and one that imports numpy and OpenCV (the floor of both processes), and
@@ -65,17 +69,24 @@ def photos(folder: Path, megapixels: float, count: int) -> list[Path]:
     return paths
 
 
-def seconds(cmd: list[str]) -> float:
+def seconds(cmd: list[str], cache: Path | None = None) -> float:
+    """Seconds of a run of ``cmd``; ``cache``: PencilStudio's cache folder, emptied first."""
+    env = None
+    if cache is not None:
+        shutil.rmtree(cache, ignore_errors=True)
+        env = {**os.environ, "PENCILSTUDIO_CACHE_DIR": str(cache)}
     start = time.perf_counter()
-    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
     return time.perf_counter() - start
 
 
-def pair(ours: list[str], peer: list[str], repeat: int) -> tuple[float, float]:
-    """Median seconds of the two commands, run in turn."""
+def pair(
+    ours: list[str], peer: list[str], repeat: int, cache: Path | None = None
+) -> tuple[float, float]:
+    """Median seconds of the two commands, run in turn (``cache``: as :func:`seconds`)."""
     mine, theirs = [], []
     for _ in range(repeat):
-        mine.append(seconds(ours))
+        mine.append(seconds(ours, cache))
         theirs.append(seconds(peer))
     return statistics.median(mine), statistics.median(theirs)
 
@@ -148,12 +159,16 @@ def measure(args: argparse.Namespace, folder: Path) -> None:
     cli = [sys.executable, "-m", "pencilstudio", "render", "-q"]
     peer = [sys.executable, "-c", PEER]
     os.chdir(ROOT)  # `-m pencilstudio` is this checkout
+    os.environ["PENCILSTUDIO_CACHE_DIR"] = str(folder / "cache")  # not the user's
     # its modules compiled, as installing the wheel compiles them (a Python run with
     # PYTHONDONTWRITEBYTECODE would otherwise compile them in every process)
     compileall.compile_dir(ROOT / "pencilstudio", quiet=1)
     one = [*cli, str(paths[0]), "-o", str(out / "one.png")]
     one_peer = [*peer, str(paths[0]), str(out / "one_peer.png")]
+    subprocess.run(one, check=True)  # fills the cache
     rows = [("one photo", *pair(one, one_peer, args.repeat))]
+    empty = folder / "empty-cache"
+    rows.append(("one photo, empty cache", *pair(one, one_peer, args.repeat, empty)))
     batch = [*cli, *map(str, paths), "--out-dir", str(out)]
     batch_peer = [*peer, *(x for p in paths for x in (str(p), str(out / f"{p.stem}_peer.png")))]
     rows.append((f"{args.count} photos", *pair(batch, batch_peer, args.repeat)))
