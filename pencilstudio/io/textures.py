@@ -28,8 +28,10 @@ from pencilstudio.paths import cache_dir, resources_dir
 #: the texture's coupling, once per texture, takes 4 s and 1 GB at this size).
 MAX_TEXTURE_PIXELS = 4096 * 4096
 #: Prepared tiles a TileCache keeps, the most recently used (one per texture,
-#: lambda and small picture size; 0.7 MB for a photo under 0.35 MP, 2 MB from 1 MP)
+#: lambda and small picture size; 0.7 MB for a photo under 0.35 MP, 2 MB from 1 MP,
+#: 128 MB for a user's texture of 4096 px), and the bytes they may take together
 CACHED_TILES = 64
+CACHED_BYTES = 256 << 20
 #: Age in seconds after which a temporary file of a killed write is removed.
 STALE = 3600.0
 _DIGEST = 16
@@ -108,8 +110,8 @@ class TileCache:
     renamed file reads as missing, and the tile is prepared again and rewritten.
     A file is written under a temporary name and renamed into place, so processes
     that share the folder (``render --jobs``) read a whole file or none. Only the
-    CACHED_TILES most recently used are kept. A folder that cannot be read or
-    written costs the preparation, nothing else.
+    most recently used are kept (CACHED_TILES, CACHED_BYTES). A folder that cannot
+    be read or written costs the preparation, nothing else.
     """
 
     def __init__(self, folder: str | os.PathLike | None = None) -> None:
@@ -149,20 +151,24 @@ class TileCache:
 
     @staticmethod
     def _prune(folder: Path) -> None:
-        """Remove all but the CACHED_TILES most recently used tiles, and the
-        temporary files of writes killed over STALE seconds ago."""
+        """Keep the most recently used tiles, at most CACHED_TILES of them and
+        CACHED_BYTES together; remove the temporary files of writes killed over
+        STALE seconds ago."""
         tiles, now = [], time.time()
         with contextlib.suppress(OSError):
             for path in folder.iterdir():
                 with contextlib.suppress(OSError):
-                    used = path.stat().st_mtime
+                    stat = path.stat()
                     if path.suffix == ".tile":
-                        tiles.append((used, path.name))
-                    elif path.suffix == ".tmp" and now - used > STALE:
+                        tiles.append((stat.st_mtime, stat.st_size, path.name))
+                    elif path.suffix == ".tmp" and now - stat.st_mtime > STALE:
                         path.unlink()
-        for _, name in sorted(tiles)[:-CACHED_TILES]:
-            with contextlib.suppress(OSError):
-                (folder / name).unlink()
+        kept = total = 0
+        for _, size, name in sorted(tiles, reverse=True):
+            kept, total = kept + 1, total + size
+            if kept > CACHED_TILES or total > CACHED_BYTES:
+                with contextlib.suppress(OSError):
+                    (folder / name).unlink()
 
 
 def _digest(key: str, data: bytes) -> bytes:

@@ -189,6 +189,18 @@ def test_the_cache_keeps_the_most_recently_used_tiles(tmp_path, monkeypatch):
     assert sorted(p.stem for p in tmp_path.glob("*.tile")) == ["c", "e", "f"]
 
 
+def test_the_cache_keeps_to_its_bytes(tmp_path, monkeypatch):
+    monkeypatch.setattr(textures, "CACHED_BYTES", 2500)
+    cache = TileCache(tmp_path)
+    for i, key in enumerate("abc"):
+        cache.put(key, bytes(1000))  # (and a digest of 16)
+        os.utime(tmp_path / f"{key}.tile", (1000 + i, 1000 + i))
+    cache.put("d", bytes(3000))  # alone over the limit: nothing else fits beside it
+    assert [p.stem for p in tmp_path.glob("*.tile")] == []
+    cache.put("e", bytes(1000))
+    assert [p.stem for p in tmp_path.glob("*.tile")] == ["e"]
+
+
 def test_the_cache_removes_what_killed_writes_left_long_ago(tmp_path):
     old, new = tmp_path / ".k.0000.tmp", tmp_path / ".k.1111.tmp"
     old.write_bytes(b"half")
