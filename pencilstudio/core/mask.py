@@ -18,6 +18,8 @@ from pencilstudio.core.stats import quantile
 
 #: Long side of the photo's copy the saliency works on, px.
 SALIENCY_SIZE = 200
+#: rows of the bands the foreground is brought to full size in
+_ROWS = 256
 
 
 def rho_from_labels(gray: np.ndarray, labels: np.ndarray, neighborhood: int) -> np.ndarray:
@@ -155,19 +157,25 @@ def foreground_from_saliency(image: np.ndarray, *, work_size: int = SALIENCY_SIZ
 
     Parameters
     ----------
-    image : (H, W, 3) float32 ndarray
+    image : (H, W, 3) uint8, uint16 or float32 ndarray
+        The photo as decoded (floats in [0, 1]).
     work_size : int
         Long side of the working copy.
 
     Returns
     -------
     (H, W) uint8 ndarray
-        1 for foreground, 0 for background.
+        1 for foreground, 0 for background: brought to full size in bands of
+        rows (:func:`foreground_box`), nothing else of the photo's size is made.
     """
     h, w = image.shape[:2]
     sh, sw = saliency_size(image.shape, work_size)
-    small = shrink_image(image, (sh, sw))
-    return foreground_box(saliency_map(small), Region.whole((h, w)))
+    soft = saliency_map(shrink_image(image, (sh, sw)))
+    out = np.empty((h, w), np.uint8)
+    for y0 in range(0, h, _ROWS):
+        y1 = min(h, y0 + _ROWS)
+        out[y0:y1] = foreground_box(soft, Region(y0, y1, 0, w, h, w))
+    return out
 
 
 def compose_rho(auto: np.ndarray | None, paint: np.ndarray | None) -> np.ndarray | None:

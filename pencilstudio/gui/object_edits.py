@@ -316,7 +316,7 @@ class Objects(QObject):
 
         image = self.document.image
         self._run(
-            lambda: foreground_from_saliency(image).astype(bool),
+            lambda: foreground_from_saliency(image).view(bool),  # (0 or 1: no copy)
             "Finding the salient object…",
             lambda mask: self._land(mask, None, SALIENT_NAME),
             "The salient object could not be found",
@@ -324,7 +324,7 @@ class Objects(QObject):
 
     def _run(self, work, message: str, done, failure: str) -> None:
         """``work`` (a GrabCut or a saliency) in a job, one at a time in the order
-        asked: each holds arrays of the photo's size (400-450 MB at 48 MP), so
+        asked: each holds arrays of the photo's size (140-200 MB at 48 MP), so
         selections drawn in quick succession wait for each other rather than
         stack up."""
         self._pending += 1

@@ -94,3 +94,20 @@ def test_saliency_of_a_flat_photo_finds_no_foreground(shape):
     """Nothing stands out, so GrabCut has no foreground seed (it raised an assertion)."""
     fg = foreground_from_saliency(np.full((*shape, 3), 0.5, np.float32))
     assert fg.shape == shape and not fg.any()
+
+
+def test_the_salient_foreground_in_bands_is_the_whole_one_brought_up():
+    # brought to full size a band of rows at a time: the numbers of one bilinear
+    # resize of the whole soft mask (no array of the photo's size in floats)
+    import cv2
+    from skimage.data import coffee
+
+    from pencilstudio.core.grid import shrink_image
+    from pencilstudio.core.mask import saliency_map, saliency_size
+
+    img = cv2.resize(coffee(), (450, 700), interpolation=cv2.INTER_AREA)  # (3 bands)
+    soft = saliency_map(shrink_image(img, saliency_size(img.shape)))
+    whole = cv2.resize(soft, (450, 700), interpolation=cv2.INTER_LINEAR) > 0.5
+    fg = foreground_from_saliency(img)
+    assert fg.dtype == np.uint8 and 0.05 < fg.mean() < 0.9
+    assert np.array_equal(fg, whole)
