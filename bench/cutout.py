@@ -2,6 +2,7 @@
 the photo's edge, before and after the full-size refinement, and what it costs.
 
     python bench/cutout.py [--mp 12] [--repeat 3] [--out DIR]
+    python bench/cutout.py --memory 12 48 [--against DIR]
 
 Real photographs (scikit-image's chelsea, coffee, astronaut, scaled up to 12 MP
 with bicubic interpolation) with a rectangle round an object, as a user draws it:
@@ -14,6 +15,17 @@ green) has a known border: the distance from it. "before" is the cut as it was
 size (``core.selection.refine_border``). Times are medians of ``--repeat`` runs,
 the two methods in turn in the same process; the ratio is after / before.
 With ``--out``, crops of the borders at 100 % (and 4x) are written there.
+
+``--memory``: what one selection costs in memory, each in a fresh process on
+coffee scaled to each size at a camera's 4:3 (8000 x 6000 at 48 MP), held as the
+editor holds it (8 bits, as decoded): a
+rectangle round the saucer, scribbles on it (``scribble_map`` and GrabCut), and
+the salient object (``core.mask.foreground_from_saliency``). The figures are the
+process's peak resident memory during the selection over what it held before
+(the photo loaded, a first small selection made: the peak is reset through
+``/proc/self/clear_refs``), and the peak of the arrays traced by ``tracemalloc``
+(NumPy's, and OpenCV's results; not OpenCV's scratch). ``--against DIR`` measures
+the package of another checkout (``git worktree add DIR main``) the same way.
 """
 
 from __future__ import annotations
@@ -32,7 +44,6 @@ from skimage import data
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from pencilstudio.core import selection  # noqa: E402
 
 #: name -> (photo, rectangle (x, y, w, h) in the photo's own pixels)
 CASES = {
@@ -102,11 +113,19 @@ def edge_offsets(mask: np.ndarray, grad: np.ndarray, strong: float) -> np.ndarra
 
 def before(image, rect):
     """The cut as it was: the border scaled up from the refinement size."""
-    with mock.patch.object(selection, "refine_border", lambda image, soft, band: soft > 0.5):
+    from pencilstudio.core import selection
+
+    def scaled_up(image, soft, band):
+        h, w = image.shape[:2]
+        return cv2.resize(soft, (w, h), interpolation=cv2.INTER_LINEAR) > 0.5
+
+    with mock.patch.object(selection, "refine_border", scaled_up):
         return selection.grabcut_select(image, rect=rect)
 
 
 def after(image, rect):
+    from pencilstudio.core import selection
+
     return selection.grabcut_select(image, rect=rect)
 
 
@@ -136,12 +155,104 @@ def crop(image, masks, centre, half, path: Path) -> None:
     cv2.imwrite(str(path), cv2.cvtColor(np.hstack(tiles), cv2.COLOR_RGB2BGR))
 
 
+def status_mb(field: str) -> float:
+    with open("/proc/self/status") as f:
+        return next(int(line.split()[1]) / 1024 for line in f if line.startswith(field + ":"))
+
+
+def one_selection(root: Path, kind: str, mp: float) -> dict:
+    """In this (fresh) process, with ``root``'s package: one selection's memory."""
+    import tracemalloc
+
+    sys.path.insert(0, str(root))
+    from pencilstudio.core import mask, selection
+
+    cv2.setNumThreads(1)
+    image = data.coffee()
+    h, w = image.shape[:2]
+    width, height = round((mp * 1e6 * 4 / 3) ** 0.5), round((mp * 1e6 * 3 / 4) ** 0.5)
+    sx, sy = width / w, height / h  # (a camera's 4:3: 4000 x 3000, 8000 x 6000)
+    x, y, rw, rh = round(70 * sx), round(55 * sy), round(415 * sx), round(335 * sy)
+    strokes = [
+        ("fg", [(x + rw * 0.3, y + rh * 0.5), (x + rw * 0.7, y + rh * 0.55)]),
+        ("bg", [(10.0, 10.0), (width - 10.0, 12.0)]),
+    ]
+
+    def cut(image, scale):
+        if kind == "saliency":
+            return mask.foreground_from_saliency(image)
+        if kind == "rectangle":
+            rect = tuple(round(v * scale) for v in (x, y, rw, rh))
+            return selection.grabcut_select(image, rect=rect)
+        marks = [(k, [(a * scale, b * scale) for a, b in points]) for k, points in strokes]
+        drawn = selection.scribble_map(image.shape[:2], marks, max(2, round(10 * scale)))
+        return selection.grabcut_select(image, scribbles=drawn)
+
+    cut(cv2.resize(image, None, fx=2 / sx, fy=2 / sy), 2 / sx)  # (what a first one loads)
+    image = cv2.resize(image, (width, height), interpolation=cv2.INTER_CUBIC)
+    with open("/proc/self/clear_refs", "w") as f:
+        f.write("5")  # (the peak from here)
+    before = status_mb("VmRSS")
+    tracemalloc.start()
+    start = time.perf_counter()
+    result = cut(image, 1.0)
+    seconds = time.perf_counter() - start
+    return {
+        "rss": status_mb("VmHWM") - before,
+        "traced": tracemalloc.get_traced_memory()[1] / 2**20,
+        "seconds": seconds,
+        "pixels": int(np.count_nonzero(result)),
+        "size": f"{width} x {height}",
+    }
+
+
+def measured(root: Path, kind: str, mp: float) -> dict:
+    """:func:`one_selection` in a fresh process."""
+    import json
+    import subprocess
+
+    cmd = [sys.executable, __file__, "--one", str(root), kind, str(mp)]
+    run = subprocess.run(cmd, capture_output=True, text=True, check=True)
+    return json.loads(run.stdout.splitlines()[-1])
+
+
+def memory(sizes: list[float], against: Path | None) -> None:
+    roots = {"this tree": ROOT} if against is None else {"against": against, "this tree": ROOT}
+    print("\n## One selection's memory: peak resident and traced over the photo held, MB\n")
+    names = " | ".join(f"{k}: RSS / traced / s" for k in roots)
+    print(f"| selection | photo | {names} |" + (" RSS ratio | same mask |" if against else ""))
+    print("|---|---|" + "---|" * len(roots) + ("---|---|" if against else ""))
+    for mp in sizes:
+        for kind in ("rectangle", "scribbles", "saliency"):
+            got = {k: measured(root, kind, mp) for k, root in roots.items()}
+            cells = " | ".join(
+                f"{g['rss']:.0f} / {g['traced']:.0f} / {g['seconds']:.2f}" for g in got.values()
+            )
+            line = f"| {kind} | {mp:g} MP, {got['this tree']['size']} | {cells} |"
+            if against:
+                a, b = got["against"], got["this tree"]
+                same = "yes" if a["pixels"] == b["pixels"] else "no (pixel counts differ)"
+                line += f" {b['rss'] / max(a['rss'], 1):.2f} | {same} |"
+            print(line, flush=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--mp", type=float, default=12.0)
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--out", type=Path)
+    parser.add_argument("--memory", type=float, nargs="+", metavar="MP")
+    parser.add_argument("--against", type=Path, metavar="DIR")
+    parser.add_argument("--one", nargs=3, help=argparse.SUPPRESS)  # (root, kind, MP)
     args = parser.parse_args()
+    if args.one:
+        import json
+
+        print(json.dumps(one_selection(Path(args.one[0]), args.one[1], float(args.one[2]))))
+        return
+    if args.memory:
+        memory(args.memory, args.against)
+        return
     cv2.setNumThreads(1)  # as in the editor
     if args.out:
         args.out.mkdir(parents=True, exist_ok=True)
