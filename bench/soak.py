@@ -159,6 +159,17 @@ def status_mb(field: str) -> float:
     return float("nan")
 
 
+def reset_peak() -> bool:
+    """Reset this process's peak resident memory (VmHWM) to its resident memory
+    now (``/proc/self/clear_refs``); False where that is not allowed."""
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")
+    except OSError:
+        return False
+    return True
+
+
 class PeakMeter:
     """The editor's peak resident memory, without the soak's own checks.
 
@@ -184,10 +195,7 @@ class PeakMeter:
             release_freed()
             self.after_checks = max(self.after_checks, status_mb("VmRSS"))
             self.leaving_out = False
-            try:
-                with open("/proc/self/clear_refs", "w") as f:
-                    f.write("5")  # reset VmHWM to the current VmRSS
-            except OSError:
+            if not reset_peak():
                 self.resets = False
 
     def mb(self) -> float:
@@ -1397,6 +1405,8 @@ def run(
             folder = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="soak-")))
         folder = Path(folder)
         photo = make_photo(folder / f"soak-{seed}.png", megapixels, seed)
+        release_freed()  # (making the photo is not the editor's: 2.3 GB at 48 MP)
+        reset_peak()
         recorder = stack.enter_context(Recorder().installed(MainWindow))
         settings = QSettings(str(folder / "settings.ini"), QSettings.Format.IniFormat)
         if undo_limit_mb is not None:
