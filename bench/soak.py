@@ -1,6 +1,7 @@
 """Issue 14's soak: the real editor window, seeded random edits of every kind.
 
     python bench/soak.py [--seed 1] [--edits 400] [--megapixels 4] [--quick] [--sample-stalls]
+        [--stall-threshold-ms 80]
 
 Drives :class:`pencilstudio.gui.main_window.MainWindow` offscreen with real
 mouse and keyboard events (sliders dragged by their handles, strokes pressed,
@@ -409,15 +410,19 @@ class StallSampler:
             if now - last_tasks > 0.5:
                 self._tasks()
                 last_tasks = now
+            # (let go of the frames before a read lets go of the GIL, and of the GUI
+            # thread's first: a frame kept alive keeps its locals, and a painter
+            # outliving its paint event is a Qt warning; at a 1 ms switch interval the
+            # GUI thread may take the GIL back while the others' frames are read)
             frames = sys._current_frames()
-            gui = self._stack(frames.get(self.gui_ident))
+            gui_frame = frames.pop(self.gui_ident, None)
+            gui = self._stack(gui_frame)
+            del gui_frame
             others = {
                 ident: self._stack(frame, 60)
                 for ident, frame in frames.items()
-                if ident not in (self.gui_ident, threading.get_ident())
+                if ident != threading.get_ident()
             }
-            # (let go of the frames before a read lets go of the GIL: a frame kept alive
-            # keeps its locals, and a painter outliving its paint event is a Qt warning)
             del frames
             sleep = os.pread(wchan, 64, 0).decode() or "0"
             # every thread's times every 4th sample only: each read lets go of the
@@ -1375,6 +1380,7 @@ def run(
     settle_s: float = 900.0,
     verbose: bool = False,
     sample_stalls: bool = False,
+    stall_threshold_ms: float = 80.0,
     undo_limit_mb: int | None = None,
     rss_by_kind: bool = False,
 ) -> Summary:
@@ -1386,11 +1392,12 @@ def run(
     to wait for the renders to settle before the checks (a problem if they do not);
     ``rss_by_kind`` prints the highest resident memory per edit kind
     (:class:`RssByKind`; a pause's includes its check's fresh render);
-    ``sample_stalls`` keeps what the GUI thread did during stalls over 80 ms
-    (:class:`StallSampler`, in the summary's ``sampler``); ``undo_limit_mb`` is the
-    undo history's memory limit (Preferences; the default by physical memory if
-    None). Past it the oldest steps go: undo-all then ends at the oldest step kept,
-    and is checked against a fresh render of the document there.
+    ``sample_stalls`` keeps what the GUI thread did during stalls over
+    ``stall_threshold_ms`` (:class:`StallSampler`, in the summary's ``sampler``);
+    ``undo_limit_mb`` is the undo history's memory limit (Preferences; the default
+    by physical memory if None). Past it the oldest steps go: undo-all then ends at
+    the oldest step kept, and is checked against a fresh render of the document
+    there.
     """
     from pencilstudio.gui.app import freeze_startup_objects, start_process
     from pencilstudio.gui.main_window import MainWindow
@@ -1417,7 +1424,7 @@ def run(
             settings, autosave_dir=folder / "autosave", presets_dir=folder / "presets"
         )
         freeze_startup_objects()  # (as the editor's start does)
-        sampler = StallSampler() if sample_stalls else None
+        sampler = StallSampler(threshold_ms=stall_threshold_ms) if sample_stalls else None
         meter = StallMeter(sampler)
         driver = Driver(app, window, seed, meter, sizes=sizes)
         by_kind = RssByKind(meter, driver.peak) if rss_by_kind else None
@@ -1549,7 +1556,14 @@ def main(argv=None) -> int:
     parser.add_argument(
         "--sample-stalls",
         action="store_true",
-        help="sample the GUI thread's stack every 5 ms; print what it did in stalls over 80 ms",
+        help="sample the GUI thread's stack every 5 ms; print what it did in stalls over "
+        "--stall-threshold-ms",
+    )
+    parser.add_argument(
+        "--stall-threshold-ms",
+        type=float,
+        default=80.0,
+        help="the stalls --sample-stalls keeps: those longer than this (80 ms)",
     )
     parser.add_argument("--undo-limit-mb", type=int, help="the undo history's memory limit")
     parser.add_argument(
@@ -1565,6 +1579,7 @@ def main(argv=None) -> int:
         megapixels,
         verbose=args.verbose,
         sample_stalls=args.sample_stalls,
+        stall_threshold_ms=args.stall_threshold_ms,
         undo_limit_mb=args.undo_limit_mb,
         rss_by_kind=args.rss_by_kind,
     )
