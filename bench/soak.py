@@ -147,6 +147,9 @@ KINDS = {
 }
 #: Qt messages that say nothing about the editor: the offscreen platform's own
 IGNORED_QT = ("This plugin does not support",)
+#: and the stall sampler's own (``--sample-stalls``): a GUI frame it reads while the GUI
+#: thread takes the GIL back keeps that frame's painter past its paint event
+SAMPLER_QT = ("QBackingStore::endPaint() called with active painter",)
 TICK_MS = 10
 
 
@@ -600,11 +603,13 @@ class StallSampler:
 
 
 class Recorder:
-    """Collects exceptions (excepthook, logging, error boxes) and Qt warnings."""
+    """Collects exceptions (excepthook, logging, error boxes) and Qt warnings, but
+    those that start with one of ``ignore`` (counted in ``ignored``)."""
 
-    def __init__(self) -> None:
+    def __init__(self, ignore: tuple[str, ...] = IGNORED_QT) -> None:
         self.exceptions: list[str] = []
         self.warnings: list[str] = []
+        self.ignore = ignore
         self.ignored = 0
 
     @contextlib.contextmanager
@@ -626,7 +631,7 @@ class Recorder:
         def on_message(kind, context, message):
             if kind in (QtMsgType.QtDebugMsg, QtMsgType.QtInfoMsg):
                 return
-            if any(message.startswith(text) for text in IGNORED_QT):
+            if any(message.startswith(text) for text in recorder.ignore):
                 recorder.ignored += 1
                 return
             recorder.warnings.append(f"{kind.name}: {message}")
@@ -677,6 +682,7 @@ class Summary:
     sampler: StallSampler | None = None  # with ``sample_stalls``
     dropped: int = 0  # undo steps the memory limit let go
     undo_mb: float = 0.0  # what the undo steps kept at the end of the edits
+    qt_ignored: int = 0  # Qt messages left out (Recorder.ignore)
 
     @property
     def exact(self) -> bool:
@@ -1414,7 +1420,8 @@ def run(
         photo = make_photo(folder / f"soak-{seed}.png", megapixels, seed)
         release_freed()  # (making the photo is not the editor's: 2.3 GB at 48 MP)
         reset_peak()
-        recorder = stack.enter_context(Recorder().installed(MainWindow))
+        ignore = IGNORED_QT + (SAMPLER_QT if sample_stalls else ())
+        recorder = stack.enter_context(Recorder(ignore).installed(MainWindow))
         settings = QSettings(str(folder / "settings.ini"), QSettings.Format.IniFormat)
         if undo_limit_mb is not None:
             from pencilstudio.gui.preferences import UNDO_LIMIT_KEY
@@ -1540,6 +1547,7 @@ def run(
         seconds=time.perf_counter() - started,
         sampler=sampler,
         dropped=dropped,
+        qt_ignored=recorder.ignored,
         undo_mb=undo_mb,
     )
 
@@ -1593,6 +1601,10 @@ def main(argv=None) -> int:
     print(f"longest stalls: {stalls or 'none over 50 ms'}", file=sys.stderr)
     if summary.sampler is not None:
         summary.sampler.report(sys.stderr)
+        print(
+            f"Qt messages left out (the platform's, the sampler's): {summary.qt_ignored}",
+            file=sys.stderr,
+        )
     print(summary.line())
     return 0 if summary.ok else 1
 
