@@ -28,7 +28,6 @@ plain float32 sums: within 5e-7 of IPP's on values near 1.
 from __future__ import annotations
 
 import functools
-import itertools
 import math
 from typing import NamedTuple
 
@@ -396,6 +395,10 @@ def _cubic_taps(start: int, stop: int, dsize: int, size: int):
     return index, _cubic_weights(t)
 
 
+#: output rows of a step of :func:`cubic_box`'s pass down (its temporaries' height)
+_CUBIC_ROWS = 64
+
+
 def cubic_box(
     image: np.ndarray, shape: tuple[int, int], box: tuple[int, int, int, int]
 ) -> np.ndarray:
@@ -425,13 +428,14 @@ def cubic_box(
         across += np.take(rows, xi[k], axis=1) * xw[k]
     yi = yi - first
     out = np.empty((y1 - y0, x1 - x0), np.float32)
-    # down, over each run of rows that read the same four rows across
-    runs = np.flatnonzero(np.any(np.diff(yi, axis=1) != 0, axis=0)) + 1
-    for a, b in itertools.pairwise([0, *runs.tolist(), y1 - y0]):
+    # down, _CUBIC_ROWS rows at a time: a few whole-array calls, which let go of the
+    # GIL (a call per run of rows held it, and so the GUI thread, most of the time)
+    for a in range(0, y1 - y0, _CUBIC_ROWS):
+        b = min(a + _CUBIC_ROWS, y1 - y0)
         part = out[a:b]
-        np.multiply(yw[0, a:b, None], across[yi[0, a]], out=part)
+        np.multiply(yw[0, a:b, None], across[yi[0, a:b]], out=part)
         for k in (1, 2, 3):
-            part += yw[k, a:b, None] * across[yi[k, a]]
+            part += yw[k, a:b, None] * across[yi[k, a:b]]
     return out
 
 
