@@ -269,7 +269,9 @@ def save_project(
 
 def _save_npy(out, array: np.ndarray | Tiles, rows: int = 512) -> None:
     """``np.save(out, array)``, byte for byte; a layer's tiles are written a band of
-    ``rows`` rows at a time, never put together whole."""
+    ``rows`` rows at a time, never put together whole, each from its own buffer: a
+    bytes copy of each band (16 MB at 12 MP) held the GIL, and so every thread,
+    5.6 s over a 150-edit 12 MP soak's autosaves."""
     if isinstance(array, np.ndarray):
         np.save(out, np.ascontiguousarray(array), allow_pickle=False)
         return
@@ -281,7 +283,7 @@ def _save_npy(out, array: np.ndarray | Tiles, rows: int = 512) -> None:
     np.lib.format.write_array_header_1_0(out, header)
     h, w = array.shape[:2]
     for y in range(0, h, rows):
-        out.write(array.read((y, min(y + rows, h), 0, w)).tobytes())
+        out.write(array.read((y, min(y + rows, h), 0, w)).data)  # (read: a new C array)
 
 
 # --- opening --------------------------------------------------------------------------------
