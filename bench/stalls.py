@@ -11,8 +11,13 @@ stroke across the photo, the undo and redo of that stroke and of an invert made
 after it, undoing an invert three steps back, then rectangle cut-outs into a new
 object in front of the ones before (the longest the loop was held from the
 rectangle to the renders after it landed, :class:`interactive.Lateness`), their
-undo and redo, and hiding the new object. Prints the median and the largest of
-each, in milliseconds.
+undo and redo, and hiding the new object; then how long the loop was held
+from a gamma edit to its drawing on screen, alone and beside a job running a
+loop over tiles in Python (the check of a new object mask over the photo's
+tiles, ``core.objects.mask_change``), with Python's default switch interval and
+with the editor's (:data:`pencilstudio.gui.app.SWITCH_INTERVAL_S`), and what a
+pass of that loop took meanwhile. Prints the median and the largest of each, in
+milliseconds.
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -35,12 +41,70 @@ from interactive import Lateness, print_times, start_editor  # noqa: E402
 
 from pencilstudio.core import selection  # noqa: E402
 from pencilstudio.core.brush import inverted  # noqa: E402
+from pencilstudio.core.objects import mask_change  # noqa: E402
+from pencilstudio.core.tiles import Layer  # noqa: E402
+from pencilstudio.gui.app import SWITCH_INTERVAL_S  # noqa: E402
+from pencilstudio.gui.jobs import background_priority  # noqa: E402
 
 
 def timed(action) -> float:
     start = time.perf_counter()
     action()
     return (time.perf_counter() - start) * 1000
+
+
+def beside_a_tile_loop(window, bench, rng, repeats: int) -> dict:
+    """The loop held from a gamma edit to its drawing on screen (the renders, the
+    frames landing, the paints), alone and beside a job's loop over tiles in
+    Python, at Python's 5 ms switch interval and at the editor's; and a pass of
+    that loop meanwhile."""
+    h, w = window.document.image.shape[:2]
+    mask = Layer.from_array(np.zeros((h, w), bool))
+    new = np.zeros((h, w), bool)
+    new[h // 4 : 3 * h // 4, w // 4 : 3 * w // 4] = True
+    lateness, rows = Lateness(tick_ms=1), {}
+
+    def loop(stop, passes):
+        background_priority()  # (as a job's thread)
+        while not stop.is_set():
+            start = time.perf_counter()
+            mask_change(mask.snapshot(), new)
+            passes.append((time.perf_counter() - start) * 1000)
+
+    def edit():
+        lateness.start()
+        window._edit("gamma", "gamma", gamma=float(rng.uniform(1.5, 2.5)))
+        bench.idle()
+        return lateness.stop()
+
+    intervals = {
+        "5 ms": 0.005,
+        f"{SWITCH_INTERVAL_S * 1000:g} ms (the editor's)": SWITCH_INTERVAL_S,
+    }
+    for label in intervals:
+        for row in (
+            "gamma edit to screen (loop held)",
+            "  beside a tile loop in a job",
+            "  a pass",
+        ):
+            rows[f"{row}, switch {label}"] = []
+    before = sys.getswitchinterval()
+    try:
+        for _ in range(repeats):  # (the two intervals in turn: the machine's load drifts)
+            for label, interval in intervals.items():
+                sys.setswitchinterval(interval)
+                rows[f"gamma edit to screen (loop held), switch {label}"].append(edit())
+                stop = threading.Event()
+                passes = rows[f"  a pass, switch {label}"]
+                thread = threading.Thread(target=loop, args=(stop, passes))
+                thread.start()
+                rows[f"  beside a tile loop in a job, switch {label}"].append(edit())
+                stop.set()
+                thread.join()
+                bench.idle()
+    finally:
+        sys.setswitchinterval(before)
+    return rows
 
 
 def main() -> int:
@@ -245,6 +309,7 @@ def main() -> int:
     rows["undo cut-out"] = cut_undos
     rows["redo cut-out"] = cut_redos
     rows["hide object"] = hides
+    rows.update(beside_a_tile_loop(window, bench, rng, args.repeats))
     print(f"\n{args.megapixels:g} MP ({w} x {h}), milliseconds on the GUI thread")
     print_times(rows)
     window.undo.setClean()

@@ -17,6 +17,8 @@ from pencilstudio.gui.memory import ARENAS, MMAP_BYTES
 
 ORGANIZATION = "PencilStudio"
 APPLICATION = "PencilStudio"
+#: how long a thread running Python keeps the GIL from one that asks for it (s)
+SWITCH_INTERVAL_S = 0.001
 
 
 def _icon() -> QIcon:
@@ -36,10 +38,18 @@ def start_process() -> None:
     kept the GUI thread's priority and ran the renders' filters above the
     background priority, 10 s of CPU in a 400-edit 12 MP soak, while the renders
     already keep both cores busy), and the allocator keeps few arenas and maps
-    large arrays on their own (:mod:`pencilstudio.gui.memory`)."""
+    large arrays on their own (:mod:`pencilstudio.gui.memory`).
+
+    The GIL goes to a thread that asks for it after :data:`SWITCH_INTERVAL_S` of
+    Python in another (Python's default is 5 ms): the GUI thread lets go of it in
+    Qt's event loop and takes it back for each Python handler, paint event and
+    slot, and while a worker runs Python (a loop over tiles, many small numpy
+    calls) each of those waits up to the interval: 7 ms a time here at 5 ms,
+    1.6 ms at 1 ms."""
     cv2.setNumThreads(1)
     limit_arenas(ARENAS)
     map_large_arrays(MMAP_BYTES)
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
 
 
 def freeze_startup_objects() -> None:

@@ -1,6 +1,7 @@
 """``pencilstudio.gui.app.run``: the editor's entry point."""
 
 import gc
+import sys
 
 import pytest
 from PySide6.QtCore import QSettings, QTimer
@@ -63,8 +64,11 @@ def test_run_opens_the_photo_and_returns_zero_when_closed(qapp, tmp_path, small_
 def test_run_makes_the_process_settings_once_before_the_window(qapp, tmp_path, monkeypatch):
     """OpenCV runs each call on the thread that makes it (its pool threads keep the
     priority of their first caller, the GUI thread: they would run the renders'
-    filters above the background priority), and the allocator keeps few arenas and
-    maps large arrays, all set before the window and its render threads exist."""
+    filters above the background priority), the allocator keeps few arenas and
+    maps large arrays, and the GIL goes to a thread that asks for it after 1 ms of
+    Python in another (the GUI thread asks again for every handler and paint
+    event: Python's 5 ms made each wait that long behind a busy worker), all set
+    before the window and its render threads exist."""
     import cv2
 
     made = []
@@ -72,12 +76,18 @@ def test_run_makes_the_process_settings_once_before_the_window(qapp, tmp_path, m
     monkeypatch.setattr(app_module, "map_large_arrays", lambda *args: made.append("mmap"))
     init = MainWindow.__init__
     monkeypatch.setattr(
-        MainWindow, "__init__", lambda *a, **k: (made.append("window"), init(*a, **k))[1]
+        MainWindow,
+        "__init__",
+        lambda *a, **k: (made.append(("window", sys.getswitchinterval())), init(*a, **k))[1],
     )
     cv2.setNumThreads(2)
-    _run_until(qapp, None, tmp_path, lambda window: True)
+    interval = sys.getswitchinterval()
+    try:
+        _run_until(qapp, None, tmp_path, lambda window: True)
+    finally:
+        sys.setswitchinterval(interval)
     assert cv2.getNumThreads() == 1
-    assert made == ["arenas", "mmap", "window"]
+    assert made == ["arenas", "mmap", ("window", pytest.approx(0.001))]
 
 
 def test_run_on_a_missing_photo_says_why(qapp, tmp_path):
