@@ -29,6 +29,11 @@ _OKLAB_LAB32 = OKLAB_LAB.astype(np.float32)
 _KNEE = 0.04045  # where the sRGB curve's straight toe meets its power law
 
 
+#: v / 255 / 2 for v = 0 .. 255: (max + min) * 0.5 of an 8-bit photo's quotients is
+#: max / 255 / 2 + min / 255 / 2 (halving is exact, so the sum rounds alike)
+_HALF_EIGHTHS = np.arange(256, dtype=np.float32) / np.float32(255) * np.float32(0.5)
+
+
 def _check_rgb(rgb: np.ndarray) -> None:
     if rgb.dtype != np.float32 or rgb.ndim != 3 or rgb.shape[2] != 3:
         raise ValueError(f"expected a float32 (H, W, 3) image, got {rgb.dtype} {rgb.shape}")
@@ -49,9 +54,14 @@ def lightness(rgb: np.ndarray) -> np.ndarray:
     (H, W) float32 ndarray
     """
     if rgb.dtype in (np.uint8, np.uint16) and rgb.ndim == 3 and rgb.shape[2] == 3:
-        top = np.float32(np.iinfo(rgb.dtype).max)
-        high = np.maximum(np.maximum(rgb[..., 0], rgb[..., 1]), rgb[..., 2])
-        low = np.minimum(np.minimum(rgb[..., 0], rgb[..., 1]), rgb[..., 2])
+        if rgb.size == 0:
+            return np.empty(rgb.shape[:2], np.float32)
+        # (OpenCV's planes: numpy's strided extremes take three times as long)
+        r, g, b = cv2.split(rgb)
+        high, low = cv2.max(cv2.max(r, g), b), cv2.min(cv2.min(r, g), b)
+        if rgb.dtype == np.uint8:  # halves of the 256 quotients: the same numbers
+            return cv2.add(cv2.LUT(high, _HALF_EIGHTHS), cv2.LUT(low, _HALF_EIGHTHS))
+        top = np.float32(65535)
         out = np.divide(high, top, dtype=np.float32)
         out += np.divide(low, top, dtype=np.float32)
         out *= np.float32(0.5)  # (max + min) * 0.5, as OpenCV's float conversion has it

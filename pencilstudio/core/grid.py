@@ -266,27 +266,48 @@ class Shrink:
         self._pending: np.ndarray | None = None  # rows of a cell row not yet complete
         self._next = 0
 
+    @property
+    def unit(self) -> int:
+        """Rows :meth:`across` takes at a time (a multiple of it, from a multiple of
+        it): the height of a cell where cells are averaged whole, else 1."""
+        return self._cell[0] if self._cells else 1
+
+    def across(self, rows: np.ndarray) -> np.ndarray:
+        """What :meth:`add` keeps of full-width rows (a multiple of :attr:`unit`):
+        each row, or row of cells, on its own, so rows may be taken apart and on
+        any thread, then given to :meth:`add_across` in order."""
+        if rows.shape[1] != self.source[1]:
+            raise ValueError(f"rows of width {rows.shape[1]}, not {self.source[1]}")
+        if self._whole:
+            return np.array(rows, np.float32)
+        if self._cells:
+            size = (self.grid[1], rows.shape[0] // self._cell[0])
+            return cv2.resize(rows, size, interpolation=cv2.INTER_AREA)
+        if self._by_opencv:
+            return cv2.resize(rows, (self.grid[1], rows.shape[0]), interpolation=cv2.INTER_AREA)
+        xi, xw = _area_taps(self.source[1], self.grid[1])
+        return _area_columns(rows, xi, xw)
+
+    def add_across(self, count: int, part: np.ndarray) -> None:
+        """The next ``count`` rows of the picture, as :meth:`across` gave them."""
+        if self._pending is not None:
+            raise ValueError("rows of a cell are pending")
+        self._next += count
+        self._parts.append(part)
+
     def add(self, rows: np.ndarray) -> None:
         """The next full-width rows of the picture (in order, top to bottom)."""
         if rows.shape[1] != self.source[1]:
             raise ValueError(f"rows of width {rows.shape[1]}, not {self.source[1]}")
         self._next += rows.shape[0]
-        if self._whole:
-            self._parts.append(np.array(rows, np.float32))
-        elif self._cells:
+        if self._cells:
             if self._pending is not None:
                 rows = np.concatenate([self._pending, rows])
             whole = rows.shape[0] // self._cell[0] * self._cell[0]
             self._pending = rows[whole:].copy() if whole < rows.shape[0] else None
-            if whole:
-                size = (self.grid[1], whole // self._cell[0])
-                self._parts.append(cv2.resize(rows[:whole], size, interpolation=cv2.INTER_AREA))
-        elif self._by_opencv:
-            size = (self.grid[1], rows.shape[0])
-            self._parts.append(cv2.resize(rows, size, interpolation=cv2.INTER_AREA))
-        else:
-            xi, xw = _area_taps(self.source[1], self.grid[1])
-            self._parts.append(_area_columns(rows, xi, xw))
+            rows = rows[:whole]
+        if rows.shape[0]:
+            self._parts.append(self.across(rows))
 
     def result(self) -> np.ndarray:
         """The grid; every row must have been added."""

@@ -21,7 +21,10 @@ lightness, the stroke field, the canvas and the texture's exponent solve, the
 noise estimate, the saliency. The global stages that read the whole picture
 (``=>``, the *reductions*) read it in bands of rows, so they need no full-size
 array: area averages onto a grid (:class:`~pencilstudio.core.grid.Shrink`), the
-noise estimate's sampled rows.
+noise estimate's sampled rows. Those of every row over pointwise stages (the
+texture grid's lightness and target) read strips of rows on all cores, each
+strip's stages and its average across in one go (at 48 MP, the target after a
+kappa edit is most of what a tile waits for).
 
 ``run(..., region=box)`` computes the requested layers over any box of the
 picture, at full resolution, each of its pixels with the bits of the same pixel
@@ -42,6 +45,7 @@ one state's global stages for all its boxes, whatever the cache keeps.
 from __future__ import annotations
 
 import hashlib
+import math
 import threading
 from collections import OrderedDict
 from collections.abc import Callable, Hashable, Iterable, Mapping
@@ -140,6 +144,17 @@ class _Shrink:
 
     def add(self, y0: int, rows: np.ndarray) -> None:
         self._shrink.add(rows)
+
+    # rows taken apart (see Shrink.across): strips of them on any thread, kept in order
+    @property
+    def unit(self) -> int:
+        return self._shrink.unit
+
+    def across(self, rows: np.ndarray) -> np.ndarray:
+        return self._shrink.across(rows)
+
+    def add_across(self, count: int, part: np.ndarray) -> None:
+        self._shrink.add_across(count, part)
 
     def result(self) -> np.ndarray:
         return self._shrink.result()
@@ -444,6 +459,10 @@ def _union(a: Box | None, b: Box) -> Box:
 #: pixels per strip of a pointwise stage: its temporaries (of up to three channels)
 #: stay in the cores' caches (64 rows of a 12 MP photo were 4x this, and 2x slower)
 STRIP_PIXELS = 1 << 16
+#: pixels per strip of a reduction read in strips (its stages and its average
+#: across in one go): at 48 MP, 32 rows took 0.55x the time of bands of 512 rows,
+#: and 8 rows 0.6x (OpenCV's calls cost more per row)
+REDUCE_STRIP_PIXELS = 1 << 18
 _STRIPS: ThreadPoolExecutor | None = None
 _STRIPS_LOCK = threading.Lock()  # renders run on several threads
 
@@ -547,8 +566,11 @@ def _plan(
     return boxes
 
 
-def _local(stage: Stage, values: dict, boxes: Mapping[str, Box], reads, params, sources) -> object:
-    """A local stage over its box, from its inputs over the box grown by its margin."""
+def _local(
+    stage: Stage, values: dict, boxes: Mapping[str, Box], reads, params, sources, strips=True
+) -> object:
+    """A local stage over its box, from its inputs over the box grown by its margin
+    (a pointwise one in strips on all cores, unless ``strips`` is False)."""
     shape = sources.image.shape[:2]
     box = boxes[stage.name]
     margin = stage.margin(params, shape) if stage.margin is not None else 0
@@ -569,7 +591,7 @@ def _local(stage: Stage, values: dict, boxes: Mapping[str, Box], reads, params, 
     kwargs = dict(params.pick(stage.params))
     if stage.region:
         result = stage.func(*args, region=Region(*grown, *shape), **kwargs)
-    elif stage.pointwise:
+    elif stage.pointwise and strips:
         result = _in_strips(stage.func, args, kwargs)
     else:
         result = stage.func(*args, **kwargs)
@@ -871,8 +893,8 @@ class Pipeline:
 
     def _reduce(self, stage, order, values, boxes, reads, params, sources, cancelled):
         """A reduction's result: from its input over the whole picture when this run
-        computed it so, else from bands of rows read for it (with the other
-        reductions of the run that read every row, in one pass)."""
+        computed it so, else from bands (or strips) of rows read for it (with the
+        other reductions of the run that read every row, in one pass)."""
         shape = sources.image.shape[:2]
         full = (0, shape[0], 0, shape[1])
         if not reads[stage.name]:
@@ -908,22 +930,56 @@ class Pipeline:
         group = [s for s in group if s.name in reducers]
         inputs = {s.inputs[0] for s in group}
         sub = _ancestors(inputs, reads)
-        for y0, y1 in reducer.bands() or _bands(shape):
-            if cancelled is not None and cancelled():
-                raise Cancelled(stage.name)
-            band = (y0, y1, 0, shape[1])
-            band_values = {  # the sources and global stages (the photo's floats per band)
-                k: v
-                for k, v in values.items()
-                if k != "image" and not (k in _BY_NAME and _BY_NAME[k].kind == "local")
-            }
-            band_boxes = _plan(sub, {n: band for n in inputs}, reads, params, shape)
-            if "image" in band_boxes:  # (the photo, in floats, over what the band reads)
-                band_values["image"] = image_box(sources.image, band_boxes["image"])
+        fixed = {  # the sources and global stages (the photo's floats per box)
+            k: v
+            for k, v in values.items()
+            if k != "image" and not (k in _BY_NAME and _BY_NAME[k].kind == "local")
+        }
+
+        def rows_of(box: Box, strips: bool = True) -> dict:
+            """The reductions' inputs over a box of full rows."""
+            box_values = dict(fixed)
+            box_boxes = _plan(sub, {n: box for n in inputs}, reads, params, shape)
+            if "image" in box_boxes:
+                box_values["image"] = image_box(sources.image, box_boxes["image"])
             for s in sub:
-                band_values[s.name] = _local(s, band_values, band_boxes, reads, params, sources)
-            for s in group:
-                reducers[s.name].add(y0, band_values[s.inputs[0]])
+                box_values[s.name] = _local(
+                    s, box_values, box_boxes, reads, params, sources, strips=strips
+                )
+            return box_values
+
+        if reducer.bands() is None and all(s.pointwise for s in sub):
+            self._reduce_in_strips(group, reducers, rows_of, shape, cancelled)
+        else:
+            for y0, y1 in reducer.bands() or _bands(shape):
+                if cancelled is not None and cancelled():
+                    raise Cancelled(stage.name)
+                band_values = rows_of((y0, y1, 0, shape[1]))
+                for s in group:
+                    reducers[s.name].add(y0, band_values[s.inputs[0]])
         for s in group[1:]:
             values[s.name] = reducers[s.name].result()
         return reducer.result()
+
+    @staticmethod
+    def _reduce_in_strips(group, reducers, rows_of, shape, cancelled) -> None:
+        """Reductions of every row whose inputs are pointwise: each strip of rows
+        computed and averaged across (``across``) in one go, its temporaries in the
+        cores' caches, on all cores; then handed on in order."""
+        h, w = shape
+        unit = math.lcm(*(reducers[s.name].unit for s in group))
+        rows = max(unit, REDUCE_STRIP_PIXELS // max(1, w) // unit * unit)
+
+        def strip(y0: int) -> list[np.ndarray]:
+            strip_values = rows_of((y0, min(y0 + rows, h), 0, w), strips=False)
+            return [reducers[s.name].across(strip_values[s.inputs[0]]) for s in group]
+
+        starts = list(range(0, h, rows))
+        batch = max(1, BAND_PIXELS // (rows * max(1, w)))
+        for i in range(0, len(starts), batch):
+            if cancelled is not None and cancelled():
+                raise Cancelled(group[0].name)
+            some = starts[i : i + batch]
+            for y0, parts in zip(some, _strip_pool().map(strip, some), strict=True):
+                for s, part in zip(group, parts, strict=True):
+                    reducers[s.name].add_across(min(rows, h - y0), part)

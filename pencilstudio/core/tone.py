@@ -46,10 +46,10 @@ def lightness_curve(l, a: float, b: float):
     if isinstance(l, np.ndarray):
         dtype = l.dtype if l.dtype == np.float32 else np.float64
         x = np.asarray(l, dtype)
-        out = x * np.asarray(a, dtype)
-        out += np.asarray(b, dtype)
+        # -l / (a l + b) as l / (-a l - b): negating is exact, so the same numbers
+        out = x * np.asarray(-a, dtype)
+        out -= np.asarray(b, dtype)
         np.divide(x, out, out=out)
-        np.negative(out, out=out)
         np.exp(out, out=out)
         np.subtract(1.0, out, out=out)
         out *= np.asarray(1.0 / norm, dtype)

@@ -24,6 +24,21 @@ def test_an_integer_photos_lightness_is_its_floats(dtype):
     assert np.array_equal(lightness(photo), lightness(floats))
 
 
+def test_every_8_bit_pair_of_extremes_has_the_lightness_of_its_floats():
+    """All 256 x 256 pairs (max, min), in any order of the channels and in boxes of
+    any size (a single pixel, a column)."""
+    v = np.arange(256, dtype=np.uint8)
+    high, low = np.meshgrid(v, v, indexing="ij")
+    pairs = np.stack([high, low, np.minimum(high, low)], axis=-1)
+    for photo in (pairs, pairs[:, ::-1, ::-1], pairs[5:6, 7:8], pairs[:4, 9:10]):
+        photo = np.ascontiguousarray(photo)
+        expect = np.divide(photo, np.float32(255), dtype=np.float32)
+        got = lightness(photo)
+        assert got.dtype == np.float32 and got.shape == photo.shape[:2]
+        assert np.array_equal(got, lightness(expect))
+    assert lightness(pairs[:0]).shape == (0, 256)
+
+
 def test_srgb_to_linear_is_the_srgb_curve():
     from pencilstudio.core.color import srgb_to_linear
 

@@ -263,6 +263,43 @@ def test_shrink_in_bands_is_opencvs_area_average(source, size):
         assert np.array_equal(grid.shrink(image, size, band=band), expected)
 
 
+@pytest.mark.parametrize(
+    ("source", "size"),
+    [
+        ((400, 600), (200, 300)),
+        ((1000, 3000), (333, 1000)),
+        ((577, 801), (171, 250)),
+        ((3, 2000), (5, 1024)),
+    ],
+)
+def test_shrink_of_strips_on_threads_handed_on_in_order_is_opencvs_area_average(source, size):
+    """How a reduction reads the picture: strips of rows averaged across on several
+    threads, in whatever order they finish, then handed on in order."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    image = np.random.default_rng(1).random(source, dtype=np.float32)
+    expected = grid.shrink(image, size, band=source[0])
+    assert np.array_equal(expected, grid.resample(image, size))
+    shrink = grid.Shrink(source, size)
+    rows = 3 * shrink.unit
+    starts = list(range(0, source[0], rows))
+    with ThreadPoolExecutor(4) as pool:
+        parts = list(pool.map(lambda y: shrink.across(image[y : y + rows]), starts[::-1]))
+    for y, part in zip(starts, parts[::-1], strict=True):
+        shrink.add_across(min(rows, source[0] - y), part)
+    assert np.array_equal(shrink.result(), expected)
+
+
+def test_a_region_of_a_photo_its_texture_grid_divides_is_its_crop():
+    """2048 x 600 onto a 1024 x 300 grid: the reductions average whole cells, in
+    strips of whole cell rows."""
+    params = Params(texture="crosshatch", auto_mask=True)
+    image = (photo((2048, 600)) * 255).round().astype(np.uint8)
+    assert grid.texture_grid(image.shape) == (300, 1024)
+    sources = engine.sources_from(image, params.texture)
+    assert_regions_are_crops(sources, params, np.random.default_rng(11), n=2)
+
+
 def test_linear_box_is_opencvs_bilinear_resize():
     rng = np.random.default_rng(4)
     small = rng.random((37, 53), dtype=np.float32)
