@@ -43,6 +43,10 @@ REFERENCE = 1024
 #: least this fraction of their drawn width in pixels.
 MIN_SCALE = 0.58
 
+#: Boxes of up to this many pixels :func:`cubic_box` grows down from four rows
+#: gathered at once (the same sums); larger ones run by run of rows reading the
+#: same four (the gathered copies of a band's rows cost more than the calls)
+CUBIC_GATHER_PIXELS = 1 << 17
 #: OpenCV's bicubic kernel parameter (Keys' a)
 _CUBIC_A = -0.75
 
@@ -448,6 +452,11 @@ def cubic_box(
     for k in (1, 2, 3):
         across += np.take(rows, xi[k], axis=1) * xw[k]
     yi = yi - first
+    if (y1 - y0) * (x1 - x0) <= CUBIC_GATHER_PIXELS:  # (a tile: 2.5x faster so)
+        out = yw[0, :, None] * across[yi[0]]
+        for k in (1, 2, 3):
+            out += yw[k, :, None] * across[yi[k]]
+        return out
     out = np.empty((y1 - y0, x1 - x0), np.float32)
     # down, _CUBIC_ROWS rows at a time: a few whole-array calls, which let go of the
     # GIL (a call per run of rows held it, and so the GUI thread, most of the time)

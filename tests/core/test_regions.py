@@ -320,3 +320,9 @@ def test_cubic_box_is_any_crop_of_the_whole_and_near_opencvs():
     assert np.array_equal(grid.cubic_box(small, (283, 424), (17, 18, 400, 424)), whole[17:18, 400:])
     opencv = cv2.resize(small, (424, 283), interpolation=cv2.INTER_CUBIC)
     assert np.abs(whole - opencv).max() < 1e-6
+    # a large box (run by run of rows) and the tiles of it (gathered at once)
+    assert 600 * 424 > grid.CUBIC_GATHER_PIXELS
+    large = grid.cubic_box(small, (600, 424), (0, 600, 0, 424))
+    for y0, y1, x0, x1 in [(0, 256, 0, 256), (256, 512, 168, 424), (599, 600, 0, 424)]:
+        tile = grid.cubic_box(small, (600, 424), (y0, y1, x0, x1))
+        assert np.array_equal(tile, large[y0:y1, x0:x1])
