@@ -11,13 +11,16 @@ generation:
 * at 100 %: a gamma change, a kappa change (values not seen before), a brush
   stroke (from its release), a pan to a part not seen yet.
 
-For scale, the same process times cv2.pencilSketch on the same photo. Prints a
-table of medians per photo size.
+For scale, the same process times cv2.pencilSketch on the same photo (the peer:
+each median is also given as a fraction of its time), and the load average is
+printed before and after (the machine may be shared). Prints a table of medians
+per photo size.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import time
@@ -116,25 +119,29 @@ def main() -> int:
     parser.add_argument("--size", type=int, nargs=2, default=(1600, 1000))
     args = parser.parse_args()
     for mp in args.megapixels:
+        before = os.getloadavg()[0]
         result = measure(mp, args.repeats, tuple(args.size))
-        (h, w), times = result["shape"], result["times"]
+        (h, w), times, sketch = result["shape"], result["times"], result["sketch"]
         print(f"\nphoto {w} x {h} ({w * h / 1e6:.1f} MP), window {args.size[0]} x {args.size[1]}")
-        print(f"cv2.pencilSketch on it (peer): {result['sketch']:.2f} s")
-        print("| measure | median | worst | target |\n|---|---|---|---|")
+        print(f"load average {before:.1f} before, {os.getloadavg()[0]:.1f} after")
+        print(f"cv2.pencilSketch on it (peer): {sketch:.2f} s")
+        print("| measure | median | worst | median / peer | target |\n|---|---|---|---|---|")
         print(
             f"| open at Fit, settled | {statistics.median(times['fit']):.2f} s | "
-            f"{max(times['fit']):.2f} s | 0.6-0.7 s (12 MP) |"
+            f"{max(times['fit']):.2f} s | {statistics.median(times['fit']) / sketch:.3f} | "
+            "0.6-0.7 s (12 MP) |"
         )
         print(
             f"| open, 100 % at once: full resolution on screen | "
             f"{statistics.median(times['100']):.2f} s | {max(times['100']):.2f} s | "
-            f"{1.0 if mp <= 12 else 2.0:.1f} s |"
+            f"{statistics.median(times['100']) / sketch:.3f} | {1.0 if mp <= 12 else 2.0:.1f} s |"
         )
         for name, target in TARGET_MS.items():
             values = times[name]
             print(
                 f"| 100 %: full resolution after {name} | {statistics.median(values):.0f} ms | "
-                f"{max(values):.0f} ms | {target} ms |"
+                f"{max(values):.0f} ms | {statistics.median(values) / 1000 / sketch:.4f} | "
+                f"{target} ms |"
             )
     return 0
 
