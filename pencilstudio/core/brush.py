@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -255,22 +255,37 @@ class Patch:
         return unique_bytes(t for _, tiles in self.tiles for t in tiles.values())
 
 
-def inverted(rho: np.ndarray | None, shape: tuple[int, ...]) -> Tiles:
+def inverted(bands: Iterable[tuple[int, int, np.ndarray | None]], shape: tuple[int, ...]) -> Tiles:
     """The paint layer that makes the composed mask ``1 - rho`` everywhere: value
     ``1 - rho`` (0 where ``rho`` is None, i.e. 1 everywhere) at full coverage.
+
+    Parameters
+    ----------
+    bands : iterable of (y0, y1, rho)
+        The composed mask in bands of rows (``engine.Drawing.bands``): rows ``y0``
+        to ``y1`` of it, (y1 - y0, W) float32, or None where it is 1 throughout.
+        Bands start at multiples of :data:`TILE`; each is made into its tiles as
+        it comes, so the mask is never whole.
+    shape : tuple
+        (H, W, ...) of the layer.
 
     Returns
     -------
     Tiles of an (H, W, 2) float32 layer
     """
 
-    def pixels(y0, y1, x0, x1):
-        tile = np.empty((y1 - y0, x1 - x0, 2), np.float32)
-        tile[..., 0] = 0.0 if rho is None else 1.0 - rho[y0:y1, x0:x1]
-        tile[..., 1] = 1.0
-        return tile
+    def parts():
+        for y0, y1, rho in bands:
+            if y0 % TILE or (y1 % TILE and y1 != shape[0]):
+                raise ValueError(f"the band of rows {y0}-{y1} does not lie on tile rows")
+            for key in tiles_of((y0, y1, 0, shape[1])):
+                ty0, ty1, tx0, tx1 = tile_box(shape, key)
+                tile = np.empty((ty1 - ty0, tx1 - tx0, 2), np.float32)
+                tile[..., 0] = 0.0 if rho is None else 1.0 - rho[ty0 - y0 : ty1 - y0, tx0:tx1]
+                tile[..., 1] = 1.0
+                yield key, tile
 
-    return Tiles.made((*shape[:2], 2), np.float32, pixels)
+    return Tiles.assembled((*shape[:2], 2), np.float32, parts())
 
 
 #: Queued tile work of a stroke: the part of the tile a segment may touch, the

@@ -192,9 +192,24 @@ class Tiles(_Reading):
         """The layer whose tile of box ``(y0, y1, x0, x1)`` is ``pixels(y0, y1, x0,
         x1)`` (copied). All-zero tiles are left empty, and tiles of one value
         throughout share one array (a constant layer holds a tile or two)."""
+        parts = ((key, pixels(*tile_box(shape, key, tile))) for key in all_tiles(shape, tile))
+        return cls.assembled(shape, dtype, parts, tile)
+
+    @classmethod
+    def assembled(
+        cls,
+        shape: tuple[int, ...],
+        dtype,
+        parts: Iterable[tuple[Key, np.ndarray]],
+        tile: int = TILE,
+    ) -> Tiles:
+        """The layer of the tiles ``parts`` gives, (position, its pixels) in any
+        order, each taken as :meth:`made` takes them (copied, all-zero ones left
+        empty, those of one value throughout sharing one array); positions not
+        given are empty. A layer made a band at a time never has its pixels whole."""
         table, uniform = {}, {}
-        for key in all_tiles(shape, tile):
-            part = np.asarray(pixels(*tile_box(shape, key, tile)), dtype)
+        for key, part in parts:
+            part = np.asarray(part, dtype)
             first = part[0, 0]
             if not (part == first).all():
                 table[key] = part.copy()

@@ -18,7 +18,7 @@ from PySide6.QtWidgets import (
 )
 
 from pencilstudio import engine
-from pencilstudio.core.brush import inverted
+from pencilstudio.core.brush import TILE, inverted
 from pencilstudio.core.params import Params
 from pencilstudio.errors import PencilError
 from pencilstudio.gui.about_dialog import AboutDialog
@@ -656,11 +656,14 @@ class MainWindow(QMainWindow):
         self.document.settle()
         held = [self.document.snapshot()]
 
-        def full_rho():  # and the paint layer it inverts to, as tiles ready to swap in
+        def full_rho():  # the paint layer it inverts to, as tiles ready to swap in
             state = held.pop()
-            sources = state.tile_sources  # (read a box at a time; large photos in bands)
-            rho = engine.render(sources, state.params, ("rho",))["rho"]
-            return inverted(rho, sources.image.shape)
+            sources = state.tile_sources  # (read a box at a time)
+            drawing = engine.Drawing(sources, state.params)
+            h, w = drawing.shape  # (rho in bands of whole tile rows, each made into tiles)
+            rows = max(1, engine.BAND_PIXELS // (w * TILE)) * TILE
+            bands = ((y0, y1, band["rho"]) for y0, y1, band in drawing.bands(("rho",), rows=rows))
+            return inverted(bands, (h, w))
 
         self.jobs.run(full_rho, self.painter.apply_inverted)  # (once no stroke is open)
 

@@ -135,14 +135,31 @@ def test_stroke_outside_the_layer_changes_nothing():
 def test_an_inverted_layer_is_1_minus_rho_at_full_cover_and_shares_its_uniform_tiles():
     rho = np.ones((300, 400), np.float32)
     rho[100:150, 50:90] = 0.25
-    tiles = inverted(rho, rho.shape)
+    tiles = inverted([(0, 300, rho)], rho.shape)
     layer = tiles.array()
     np.testing.assert_array_equal(layer[..., 0], 1.0 - rho)
     assert (layer[..., 1] == 1.0).all()
     # the two tiles the square touches, and those of rho = 1, (0, 1) throughout,
     # one array for each tile shape (the edges' are smaller)
     assert len(tiles) == 12 and len({id(t) for t in tiles.table.values()}) == 2 + 4
-    assert (inverted(None, rho.shape).array() == (0.0, 1.0)).all()
+    assert (inverted([(0, 300, None)], rho.shape).array() == (0.0, 1.0)).all()
+
+
+def test_an_inverted_layer_made_in_bands_is_the_one_made_whole():
+    """Bands of tile rows (rho None where it is 1 throughout) give the same tiles,
+    the uniform ones shared across bands; a band off the tile rows is refused."""
+    rng = np.random.default_rng(3)
+    rho = np.ones((300, 400), np.float32)
+    rho[140:290, 30:350] = rng.random((150, 320), np.float32)
+    whole = inverted([(0, 300, rho)], rho.shape)
+    bands = [(0, 128, None), (128, 256, rho[128:256]), (256, 300, rho[256:])]
+    banded = inverted(bands, rho.shape)
+    assert banded.keys() == whole.keys()
+    for key in whole.keys():
+        np.testing.assert_array_equal(banded.tile(key), whole.tile(key))
+    assert len({id(t) for t in banded.table.values()}) == len({id(t) for t in whole.table.values()})
+    with pytest.raises(ValueError, match="tile rows"):
+        inverted([(0, 100, rho[:100]), (100, 300, rho[100:])], rho.shape)
 
 
 @pytest.mark.parametrize(

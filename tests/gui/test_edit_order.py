@@ -94,9 +94,9 @@ def redo_all(window):
 
 
 def hold_rho(monkeypatch) -> Held:
-    """The invert job's rho render, held until released."""
-    held = Held(engine.render, when=lambda sources, params, outputs, **kw: outputs == ("rho",))
-    monkeypatch.setattr(engine, "render", held)
+    """The invert job's rho render (in bands), held until released."""
+    held = Held(engine.Drawing.bands, when=lambda drawing, outputs, **kw: outputs == ("rho",))
+    monkeypatch.setattr(engine.Drawing, "bands", lambda self, *a, **k: held(self, *a, **k))
     return held
 
 

@@ -275,6 +275,33 @@ def test_tiles_at_the_corners_and_borders_are_the_whole_drawing_with_paint_and_o
     assert checked >= 9
 
 
+def test_invert_with_paint_and_objects_is_1_minus_the_whole_rho(opened, qtbot, ui, monkeypatch):
+    """Invert, its rho made in bands of tile rows (four here) straight into tiles,
+    gives the layer of the whole rho rendered at once and inverted: value 1 - rho
+    at full coverage, over rho paint and two overlapping objects reaching the
+    borders; the tiles on screen are then the drawing rendered whole."""
+    from pencilstudio import engine
+
+    w = opened
+    monkeypatch.setattr(engine, "BAND_PIXELS", 2 * 128 * w.document.shape[1])
+    w.brush.update(size=160, hardness=0.5, opacity=0.7)
+    ui.look_at(qtbot, w, 150, 150)
+    paint_stroke(w, qtbot, ui, [(0, 40), (200, 120), (420, 60)])
+    w.objects.add()
+    paint_stroke(w, qtbot, ui, [(20, 0), (160, 200), (300, 420)], tool="object")
+    w.objects.add()
+    paint_stroke(w, qtbot, ui, [(240, 60), (120, 260), (0, 300)], tool="object")
+    state = w.document.snapshot()
+    rho = engine.render(state.sources, state.params, ("rho",))["rho"]
+    assert rho is not None and rho.min() == 0 and ((0 < rho) & (rho < 1)).any()  # (both shape it)
+    ui.wait_frames(qtbot, w, w.mask.invert_action.trigger)
+    layer = w.document.paint.array()
+    np.testing.assert_array_equal(layer[..., 0], 1.0 - rho)
+    assert (layer[..., 1] == 1.0).all()
+    ui.look_at(qtbot, w, 150, 150)
+    assert ui.assert_tiles_are_the_drawing(w) > 0
+
+
 def test_brush_size_keys_and_overlay_key(opened, qtbot):
     opened.brush.update(size=40)
     opened.mask.grow_action.trigger()
