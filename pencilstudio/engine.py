@@ -416,9 +416,9 @@ def layer_stack(
 
 
 def project_sources(project: Project) -> Sources:
-    """What a project renders from: its photo as ``load_image`` reads the original
-    file, its texture, its objects and its rho paint (an editor holding the same
-    document renders the same drawing, bit for bit)."""
+    """What a project renders from: its photo as ``load_photo`` reads the original
+    file (as decoded where it can be), its texture, its objects and its rho paint
+    (an editor holding the same document renders the same drawing, bit for bit)."""
     from pencilstudio.io.project import decode_photo
 
     return sources_from(

@@ -136,7 +136,23 @@ def load_photo(path: str | os.PathLike, *, max_pixels: int = MAX_PIXELS) -> np.n
     PencilError
         As :func:`load_image`.
     """
-    raw = _decode(Path(path), max_pixels)
+    return _as_decoded(_decode(Path(path), max_pixels))
+
+
+def decode_photo(data: bytes, name: str, *, max_pixels: int = MAX_PIXELS) -> np.ndarray:
+    """:func:`load_photo` for a file's bytes already in memory (a project's photo):
+    as decoded where the floats are only a scaling of it.
+
+    Returns
+    -------
+    (H, W, 3) uint8, uint16 or float32 ndarray
+    """
+    return _as_decoded(_decode_bytes(data, name, max_pixels))
+
+
+def _as_decoded(raw: _Raw) -> np.ndarray:
+    """The photo of ``raw`` in its integers where they need only scaling, else as
+    :func:`load_image` gives it."""
     plain = raw.alpha is None and raw.mode in ("L", "RGB") and raw.colour.dtype.kind == "u"
     if plain and raw.icc:  # a profile that converts (to_srgb of a pixel says so)
         plain = icc.to_srgb(raw.colour[:1, :1], raw.mode, raw.icc) is None
@@ -162,9 +178,13 @@ def decode_image(data: bytes, name: str, *, max_pixels: int = MAX_PIXELS) -> np.
     -------
     (H, W, 3) float32 ndarray
     """
+    return _photo(_decode_bytes(data, name, max_pixels))
+
+
+def _decode_bytes(data: bytes, name: str, max_pixels: int) -> _Raw:
     if not data:
         raise PencilError(f"{name}: the file is empty")
-    return _photo(_decode_stream(io.BytesIO(data), name, max_pixels, False))
+    return _decode_stream(io.BytesIO(data), name, max_pixels, False)
 
 
 def _photo(raw: _Raw) -> np.ndarray:
@@ -554,7 +574,7 @@ def _from_cv2(px: np.ndarray, fmt: str) -> _Raw:
         return _Raw(px[..., None], "L", fmt)
     if px.shape[2] == 4:
         return _Raw(cv2.cvtColor(px, cv2.COLOR_BGRA2RGB), "RGB", fmt, alpha=px[..., 3])
-    return _Raw(cv2.cvtColor(px, cv2.COLOR_BGR2RGB), "RGB", fmt)
+    return _Raw(cv2.cvtColor(px, cv2.COLOR_BGR2RGB, dst=px), "RGB", fmt)  # (in place)
 
 
 def _decode_pillow(im: Image.Image, path: Path, palette_indices: bool) -> _Raw:

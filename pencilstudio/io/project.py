@@ -530,11 +530,12 @@ def load_project(path: str | os.PathLike) -> Project:
 
 
 def decode_photo(project: Project) -> np.ndarray:
-    """The project's photograph as (H, W, 3) float32, decoded from its bytes exactly as
-    ``load_image`` reads the original file."""
-    from pencilstudio.io.images import decode_image
+    """The project's photograph decoded from its bytes exactly as ``load_photo``
+    reads the original file: (H, W, 3) uint8 or uint16 as decoded where its floats
+    are only a scaling of it (a 100 MP photo 300 MB, not 1.2 GB), else float32."""
+    from pencilstudio.io import images
 
-    image = decode_image(project.photo, project.photo_name)
+    image = images.decode_photo(project.photo, project.photo_name)
     shape = project.shape
     if shape is not None and image.shape[:2] != shape:
         raise PencilError(

@@ -682,6 +682,9 @@ def test_load_photo_keeps_the_decoded_integers(tmp_path, photo, noise16, ext, de
     assert kept.dtype == (np.uint8 if depth == 8 else np.uint16)
     assert kept.shape == (*pixels.shape[:2], 3) and kept.flags.c_contiguous
     assert np.array_equal(as_float(kept), load_image(path))  # the same floats, number for number
+    # a project's photo, from its bytes: the same integers (not the floats)
+    decoded = images.decode_photo(path.read_bytes(), path.name)
+    assert decoded.dtype == kept.dtype and np.array_equal(decoded, kept)
 
 
 def test_load_photo_of_a_grey_file_is_rgb(tmp_path, photo):

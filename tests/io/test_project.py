@@ -16,11 +16,13 @@ from PIL import Image
 from skimage.data import coffee
 
 from pencilstudio import engine
+from pencilstudio.core.grid import image_box
 from pencilstudio.core.objects import SceneObject, labels_from_masks
 from pencilstudio.core.params import Params
 from pencilstudio.core.pipeline import LAYERS, Pipeline, Sources
 from pencilstudio.core.texture import TEXTURES
 from pencilstudio.errors import PencilError
+from pencilstudio.io import images
 from pencilstudio.io import project as project_module
 from pencilstudio.io.images import load_image
 from pencilstudio.io.layers import write_layers
@@ -222,7 +224,11 @@ def test_reopened_project_renders_the_same_drawing_bit_for_bit(tmp_path, orienta
     reopened = engine.render(sources, project.params)
     for name in LAYERS:
         assert np.array_equal(reopened[name], expected[name]), name
-    assert np.array_equal(sources.image, load_image(photo_path))
+    # the photo as decoded, as the editor opens the original (not 4 bytes a sample)
+    assert sources.image.dtype == np.uint8
+    assert np.array_equal(sources.image, images.load_photo(photo_path))
+    whole = image_box(sources.image, (0, shape[0], 0, shape[1]))
+    assert np.array_equal(whole, load_image(photo_path))
     # the visible objects, as the editor exports them ("spoon" is hidden)
     masks = render_project(project).masks
     assert [name for name, _ in masks] == ["saucer", "tasse à café ☕"]
