@@ -245,7 +245,9 @@ class RssByKind:
     """The highest resident memory seen during each edit kind (``--rss-by-kind``):
     a daemon thread reads VmRSS every ``period_s`` and keeps, per the kind the
     :class:`StallMeter` says is running, the largest value and how many times it
-    was the process's highest so far (the kinds that make the peaks); not during
+    was the process's highest so far (the kinds that make the peaks), and at each
+    new peak where each thread was in the editor's code (the innermost frames of
+    ``pencilstudio``, :func:`where`); from the opening of the photo on, not during
     the soak's checks (:meth:`PeakMeter.left_out`)."""
 
     def __init__(self, meter: StallMeter, peak: PeakMeter, period_s: float = 0.005) -> None:
@@ -254,7 +256,7 @@ class RssByKind:
         self.meter, self.peak, self.period_s = meter, peak, period_s
         self.highest: dict[str, float] = {}
         self.raised: collections.Counter = collections.Counter()
-        self.peaks: list = []  # (MB, kind, the heap then) at each new peak
+        self.peaks: list = []  # (MB, kind, the heap then, where the threads were)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, name="rss-by-kind", daemon=True)
 
@@ -280,7 +282,7 @@ class RssByKind:
                 if mb > top + 10:  # (a new peak by more than 10 MB)
                     top = mb
                     self.raised[kind] += 1
-                    self.peaks.append((mb, kind, heap()))
+                    self.peaks.append((mb, kind, heap(), where(self._thread.ident)))
 
     def report(self, out) -> None:
         ranked = sorted(self.highest.items(), key=lambda item: -item[1])
@@ -288,8 +290,30 @@ class RssByKind:
         for kind, mb in ranked:
             print(f"  {mb:6.0f}  {self.raised[kind]:3d}  {kind}", file=out)
         print("the last peaks (MB; heap in use / free / mapped arrays):", file=out)
-        for mb, kind, (used, free, mapped) in self.peaks[-6:]:
+        for mb, kind, (used, free, mapped), threads in self.peaks[-6:]:
             print(f"  {mb:6.0f}  {used:5.0f} / {free:5.0f} / {mapped:5.0f}  {kind}", file=out)
+            for name, frames in threads:
+                print(f"          {name}: {' < '.join(frames)}", file=out)
+
+
+def where(skip: int | None, depth: int = 3) -> list[tuple[str, list[str]]]:
+    """Each thread's innermost ``depth`` frames in the editor's code (``module:line
+    function``), but thread ``skip``'s and those not in it now."""
+    import threading
+
+    names = {t.ident: t.name for t in threading.enumerate()}
+    found = []
+    for ident, frame in sys._current_frames().items():
+        frames = []
+        while frame is not None and len(frames) < depth:
+            code = frame.f_code
+            if "pencilstudio" in code.co_filename and ident != skip:
+                module = Path(code.co_filename).stem
+                frames.append(f"{module}:{frame.f_lineno} {code.co_name}")
+            frame = frame.f_back
+        if frames:
+            found.append((names.get(ident, str(ident)), frames))
+    return found
 
 
 def heap() -> tuple[float, float, float]:
@@ -1441,6 +1465,9 @@ def run(
             window.show()
             QTest.qWaitForWindowExposed(window)
             window.activateWindow()
+            if by_kind is not None:
+                meter.kind = "opening"
+                by_kind.start()
             window.open_photo(photo)
             driver.settle()
             document = window.document
@@ -1455,8 +1482,6 @@ def run(
             if sampler is not None:
                 sampler.start()
             meter.start()
-            if by_kind is not None:
-                by_kind.start()
             hwm = status_mb("VmHWM")
             for n in range(1, edits + 1):
                 kind = kinds.choices(names, weights)[0]
