@@ -88,7 +88,8 @@ class Frame:
 
     image : (h, w, 4) uint8, BGRX (QImage.Format_RGB32) of the viewed layer.
     overlay : (h, w, 4) uint8, premultiplied BGRA of the rho overlay.
-    layers : the pipeline's read-only float32 outputs.
+    layers : the pipeline's read-only float32 outputs (of a tile rendered in parts,
+        :func:`parts`: none).
     box : the part that differs from the worker's previous frame (None: all of it);
         of a tile, the photo pixels it covers.
     key : the tile's (level, row, column); None for a whole frame.
@@ -125,6 +126,39 @@ def shrunk(image: np.ndarray | None, level: int) -> np.ndarray | None:
     h, w = image.shape[:2]
     size = (-(-w >> level), -(-h >> level))
     return cv2.resize(image, size, interpolation=cv2.INTER_AREA)
+
+
+#: Photo pixels on a side of the parts a tile of a coarse level is rendered in: a
+#: tile of level 2 covers 1024 x 1024 photo pixels, one of level 3 2048 x 2048, and
+#: the stages of one box at full resolution are some twenty float planes of it
+PART = 512
+
+
+def parts(box: Box, level: int) -> list[Box]:
+    """The boxes the tile of ``level`` over ``box`` (photo pixels) is rendered in,
+    whose images shrunk ``2**level`` times and put side by side are the tile's
+    shrunk whole, bit for bit: its rows and its columns cut every :data:`PART`
+    from its corner. An area average by a whole factor makes each pixel from its
+    own block, and the cuts lie on blocks; a side that is no multiple of
+    ``2**level`` (at the photo's edge: its last block is cut short, and the
+    average is taken over the whole side) is left uncut.
+
+    Examples
+    --------
+    >>> parts((0, 1024, 0, 1024), 2)
+    [(0, 512, 0, 512), (0, 512, 512, 1024), (512, 1024, 0, 512), (512, 1024, 512, 1024)]
+    >>> parts((0, 1024, 2048, 2651), 2)  # (603 columns: cut across only)
+    [(0, 512, 2048, 2651), (512, 1024, 2048, 2651)]
+    """
+    y0, y1, x0, x1 = box
+    block = 1 << level
+
+    def cuts(a: int, b: int) -> list[tuple[int, int]]:
+        if (b - a) % block:
+            return [(a, b)]
+        return [(c, min(c + PART, b)) for c in range(a, b, PART)]
+
+    return [(a, b, c, d) for a, b in cuts(y0, y1) for c, d in cuts(x0, x1)]
 
 
 def to_bgrx(layer: np.ndarray) -> np.ndarray:
@@ -503,9 +537,7 @@ class TileThread(RenderThread):
             for done, key in enumerate(request.tiles, start=1):
                 if self._pending is not None:
                     return  # (a newer list: the tiles not yet made are in it if still wanted)
-                box = tile_box(shape, key)
-                layers = drawing.region(box, LAYERS, cancelled=self._cancelled)
-                frame = self._tile(request, drawing, key, box, layers, colours)
+                frame = self._tile(request, drawing, key, tile_box(shape, key), colours)
                 self.frameReady.emit(
                     dataclasses.replace(frame, seconds=time.perf_counter() - start)
                 )
@@ -520,23 +552,55 @@ class TileThread(RenderThread):
         finally:
             self.running_generation = self._running = None
 
-    def _tile(self, request, drawing, key, box, layers, colours) -> Frame:
-        y0, y1, x0, x1 = box
-        shape = (y1 - y0, x1 - x0)
-        sources, level = drawing.sources, key[0]
-        paint = None if sources.rho_paint is None else _part(sources.rho_paint, box)
-        labels = sources.labels
-        tint = None if labels is None else preview.tint_box(labels, colours, box)
+    def _tile(self, request, drawing, key, box, colours) -> Frame:
+        """The tile ``key`` over ``box``, its parts (:func:`parts`) rendered one at a
+        time and shrunk into its images: a coarse tile's stages are a part's."""
+        level, (y0, y1, x0, x1) = key[0], box
+        boxes = parts(box, level)
+        images: dict[str, np.ndarray | None] = {}
+        computed: list[str] = []
+        for part in boxes:
+            layers = drawing.region(part, LAYERS, cancelled=self._cancelled)
+            computed += [name for name in self.pipeline.last_computed if name not in computed]
+            made = _part_images(request.view, drawing.sources, part, layers, colours, level)
+            if len(boxes) == 1:
+                images = made
+                break
+            py0, px0 = (part[0] - y0) >> level, (part[2] - x0) >> level
+            for name, image in made.items():
+                if image is None:
+                    images[name] = None
+                    continue
+                if name not in images:
+                    size = (-(-(y1 - y0) >> level), -(-(x1 - x0) >> level))
+                    images[name] = np.empty((*size, *image.shape[2:]), image.dtype)
+                images[name][py0 : py0 + image.shape[0], px0 : px0 + image.shape[1]] = image
         return Frame(
             channel=self.channel,
             generation=request.generation,
             view=request.view,
-            image=shrunk(view_image(request.view, layers, shape), level),
-            overlay=shrunk(rho_overlay(layers["rho"], paint, shape), level),
-            layers=layers,
-            computed=tuple(self.pipeline.last_computed),
+            image=images["image"],
+            overlay=images["overlay"],
+            layers=layers if len(boxes) == 1 else {},
+            computed=tuple(computed),
             box=box,
             key=key,
-            tint=shrunk(tint, level),
-            before=shrunk(to_bgrx(image_box(sources.image, box)), level),
+            tint=images["tint"],
+            before=images["before"],
         )
+
+
+def _part_images(view: str, sources: Sources, box: Box, layers, colours, level: int) -> dict:
+    """The images of the tile box ``box`` at ``level`` from its ``layers``: the view,
+    the rho overlay, the objects' tint (None without objects) and the photo."""
+    y0, y1, x0, x1 = box
+    shape = (y1 - y0, x1 - x0)
+    paint = None if sources.rho_paint is None else _part(sources.rho_paint, box)
+    labels = sources.labels
+    tint = None if labels is None else preview.tint_box(labels, colours, box)
+    return {
+        "image": shrunk(view_image(view, layers, shape), level),
+        "overlay": shrunk(rho_overlay(layers["rho"], paint, shape), level),
+        "tint": shrunk(tint, level),
+        "before": shrunk(to_bgrx(image_box(sources.image, box)), level),
+    }

@@ -264,3 +264,67 @@ def test_cancel_stops_the_running_render_and_keeps_its_region(worker):
     worker.submit(request(3, paint, 3, (30, 31, 30, 31)))
     worker.step()
     assert worker.frames[-1].generation == 3 and worker.frames[-1].box == (10, 31, 10, 31)
+
+
+def test_coarse_tiles_are_rendered_in_parts_to_the_bits_of_the_whole_drawing_shrunk(
+    qapp, monkeypatch
+):
+    """A tile of level 2 (1024 px a side) is rendered in boxes of 512 px, shrunk
+    into its images: with rho paint and an object, the view, the overlay, the tint
+    and the photo are those of the whole drawing shrunk 4 times, also where a side
+    at the photo's edge is no multiple of 4 (that side is left uncut)."""
+    import cv2
+    from skimage import data
+
+    from pencilstudio import engine
+    from pencilstudio.core.brush import Brush, Stroke
+    from pencilstudio.core.objects import SceneObject
+    from pencilstudio.core.pipeline import LAYERS
+    from pencilstudio.core.tiles import Layer
+    from pencilstudio.gui import preview
+    from pencilstudio.gui.board import keys_in, tile_box
+    from pencilstudio.gui.document import Document
+    from pencilstudio.gui.worker import PART, TileThread, parts, shrunk
+
+    h, w = 1624, 2651  # (the last row and column of tiles: 600 and 603 px)
+    image = cv2.resize(data.coffee(), (w, h), interpolation=cv2.INTER_CUBIC)
+    doc = Document(Params())
+    doc.set_photo(image)
+    doc.paint_edited(Stroke(doc.ensure_paint(), Brush(radius=300, target=0.0)).to((1000, 600)))
+    mask = Layer((h, w), bool)
+    mask.write((200, 1250, 700, 1900), np.ones((1050, 1200), bool))
+    colour = (200, 30, 30)
+    doc.set_objects([SceneObject("a", colour, True, mask)])
+    keys = tuple(keys_in((h, w), (0, h, 0, w), 2))
+    assert sorted(len(parts(tile_box((h, w), k), 2)) for k in keys) == [2, 2, 4, 4, 4, 4]
+
+    asked = []
+    region = engine.Drawing.region
+    monkeypatch.setattr(
+        engine.Drawing,
+        "region",
+        lambda self, box, *a, **k: asked.append(box) or region(self, box, *a, **k),
+    )
+    thread = TileThread("test", cache_bytes=256 << 20)
+    frames = []
+    thread.frameReady.connect(frames.append)
+    thread.submit(RenderRequest(1, None, doc.params, state=doc.snapshot(), tiles=keys))
+    thread.step()
+    assert [f.key for f in frames] == list(keys)
+    assert max(b[1] - b[0] for b in asked) == PART and max(b[3] - b[2] for b in asked) == 603
+    state = doc.snapshot()
+    fresh = engine.render(state.sources, state.params, LAYERS)
+    drawing, paint = to_bgrx(fresh["drawing"]), state.sources.rho_paint
+    labels = state.tile_sources.labels
+    for frame in frames:
+        y0, y1, x0, x1 = box = frame.box
+        crop = (slice(y0, y1), slice(x0, x1))
+        want = {
+            "image": drawing[crop],
+            "overlay": rho_overlay(fresh["rho"][crop], paint[crop], (y1 - y0, x1 - x0)),
+            "tint": preview.tint_box(labels, [colour], box),
+            "before": to_bgrx(image[crop] / np.float32(255)),
+        }
+        for name, full in want.items():
+            expected = shrunk(np.ascontiguousarray(full), 2)
+            np.testing.assert_array_equal(getattr(frame, name), expected, err_msg=f"{box} {name}")
