@@ -185,7 +185,10 @@ def _photo_thumbnail(photo: bytes) -> np.ndarray | None:
             warnings.simplefilter("ignore", Image.DecompressionBombWarning)
             with Image.open(io.BytesIO(photo)) as im:
                 im.draft("RGB", (512, 512))
-                small = ImageOps.exif_transpose(im).convert("RGB")
+                # (in place: a copy of a 100 MP photo is 400 MB in Pillow, and a PNG
+                # is decoded whole)
+                ImageOps.exif_transpose(im, in_place=True)
+                small = im if im.mode == "RGB" else im.convert("RGB")
                 small.thumbnail((256, 256))
                 thumb = np.asarray(small)
                 thumb.flags.writeable = False
