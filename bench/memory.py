@@ -26,7 +26,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from interactive import start_editor  # noqa: E402
-from soak import status_mb  # noqa: E402
+from soak import reset_peak, status_mb  # noqa: E402
+
+from pencilstudio.allocator import release_freed  # noqa: E402
 
 TEXTURES = ("hatching", "crosshatch", "grain", "tooth", "none")
 
@@ -42,6 +44,8 @@ def main() -> int:
     window, bench, photo = start_editor(
         args.megapixels, "pencilstudio-memory-", autosave_dir="autosave", autosave_ms=5000
     )
+    release_freed()  # (the test photo was made here: the peak is the editor's from now)
+    reset_peak()
     window.open_photo(photo)
     if args.actual_size:
         window.canvas.actual_size()
