@@ -490,9 +490,22 @@ def ours(tmp_path) -> list[int]:
 def test_ctrl_c_stops_a_batch_of_processes(tmp_path, to):
     photos_ = photo_files(tmp_path, 12)
     out = tmp_path / "out"
+    # from the fourth photo on each takes a minute to read (as a huge one would), so
+    # the batch is still under way however fast the machine renders the first three
+    slow = (
+        "import time\n"
+        "from pencilstudio.io import images\n"
+        "load = images.load_photo\n"
+        "def slow(path, **kw):\n"
+        "    if int(str(path)[-6:-4]) >= 3:\n"
+        "        time.sleep(60)\n"
+        "    return load(path, **kw)\n"
+        "images.load_photo = slow\n"
+    )
     process = cli_process(
         [*photos_, "--out-dir", out, "--jobs", "2", "--layers", f"{tmp_path}/L/"],
         tmp_path,
+        faults=slow,
         start_new_session=True,
     )
     first = process.stderr.readline()  # the first photo is done: the others are under way
