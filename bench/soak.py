@@ -883,7 +883,7 @@ class Driver:
 
     def settled(self) -> bool:
         w, r = self.w, self.w.renderer
-        if w.jobs.busy or w.edits.stroke_open or w.edits.waiting or w.objects._pending:
+        if w.jobs.busy or w.edits.stroke_open or w.edits.waiting or w.objects.pending:
             return False
         preview = w.canvas.preview
         return preview is not None and r.shows(r.generation, preview.generation)
@@ -895,7 +895,7 @@ class Driver:
         wanted = r.wanted()
         return (
             f"jobs busy {w.jobs.busy}, stroke open {w.edits.stroke_open}, "
-            f"edits waiting {w.edits.waiting}, cut-outs {w.objects._pending}, "
+            f"edits waiting {w.edits.waiting}, cut-outs {w.objects.pending}, "
             f"generation {r.generation}, latest {r.latest}, "
             f"preview shown {None if preview is None else preview.generation}, "
             f"tiles wanted {len(wanted)}, current "

@@ -6,7 +6,8 @@ newest-wins worker (:mod:`pencilstudio.gui.worker`); everything else that must
 not hold up the GUI thread is a job: decoding a photo, exports, saves and
 autosaves, GrabCut, saliency, the tone curve's solve. A job that needs the
 full-size pipeline borrows it (``Renderer.full_pipeline``). :class:`Latest` runs
-jobs for a value that keeps changing (a slider's), for the newest value only.
+jobs for a value that keeps changing (a slider's), for the newest value only;
+:class:`InTurn` runs tasks one at a time, in the order asked.
 
 :func:`describe` is the one place that turns a worker's exception into the line
 the user reads.
@@ -223,3 +224,39 @@ class Latest:
             self._start()  # a newer value came meanwhile
         elif not failed:
             self.done(value, result)
+
+
+class InTurn:
+    """Tasks one at a time, in the order asked: ``add(start)`` calls
+    ``start(ended)`` once the tasks before it have called their ``ended()`` (at
+    once if none is under way). A task ends when its outcome is in (a selection's
+    job, an Invert landed), so each holds its memory alone and may start from
+    what the one before left. :meth:`clear` drops them all (another photo):
+    those not started never start, and an ``ended()`` that comes late does
+    nothing."""
+
+    def __init__(self) -> None:
+        self._tasks: list[list] = []  # [start]: the first is under way
+
+    def __len__(self) -> int:
+        """How many tasks are under way or waiting."""
+        return len(self._tasks)
+
+    def add(self, start: Callable[[Callable[[], None]], None]) -> None:
+        self._tasks.append([start])
+        if len(self._tasks) == 1:
+            self._start()
+
+    def _start(self) -> None:
+        task = self._tasks[0]
+
+        def ended() -> None:
+            if self._tasks and self._tasks[0] is task:
+                self._tasks.pop(0)
+                if self._tasks:
+                    self._start()
+
+        task[0](ended)
+
+    def clear(self) -> None:
+        self._tasks.clear()

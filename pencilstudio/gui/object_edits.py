@@ -33,7 +33,7 @@ from pencilstudio.core.selection import scribble_map
 from pencilstudio.core.tiles import Layer
 from pencilstudio.gui.commands import EditQueue, ObjectsEdit, PatchEdit
 from pencilstudio.gui.document import Document
-from pencilstudio.gui.jobs import Jobs
+from pencilstudio.gui.jobs import InTurn, Jobs
 from pencilstudio.gui.painting import BrushSettings
 
 #: Swatch colours given to new objects, in turn (no orange: the rho overlay's).
@@ -99,14 +99,18 @@ class Objects(QObject):
         self.current = -1
         self.marks: list[tuple[str, list[QPointF]]] = []  # this selection's scribbles
         self.rect: tuple[int, int, int, int] | None = None  # and its rectangle
-        self._pending = 0  # cut-outs under way
-        self._waiting: list = []  # selection jobs not started: one runs at a time
+        self._selections = InTurn()  # selection jobs under way: one runs at a time
         self._cuts: list = []  # GrabCut's masks come, in order: the first is being landed
         self._added: dict[ObjectStroke, ObjectsEdit] = {}  # strokes that added their object
         document.objectsChanged.connect(self._on_objects)
         document.photoChanged.connect(self._on_photo)
 
     # -- queries ----------------------------------------------------------------------
+    @property
+    def pending(self) -> int:
+        """How many selections (GrabCut, saliency) are under way or wait their turn."""
+        return len(self._selections)
+
     def _push(self, text: str, new, patch: Patch | None = None) -> ObjectsEdit:
         """A list edit (``new`` objects), perhaps with a patch of their pixels."""
         old = self.document.objects
@@ -132,9 +136,8 @@ class Objects(QObject):
 
     def _on_photo(self) -> None:
         self._cuts.clear()  # (their jobs' results are dropped)
-        self._waiting.clear()  # (and those not started never start)
-        if self._pending:
-            self._pending = 0
+        if self._selections:
+            self._selections.clear()  # (and those not started never start)
             self.busy.emit("")
         self._added.clear()
         self.clear_marks()
@@ -327,28 +330,25 @@ class Objects(QObject):
         asked: each holds arrays of the photo's size (140-200 MB at 48 MP), so
         selections drawn in quick succession wait for each other rather than
         stack up."""
-        self._pending += 1
         self.busy.emit(message)
 
-        def ended() -> None:
-            self._pending -= 1
-            if self._waiting:
-                self.jobs.run(*self._waiting.pop(0))
-            if self._pending == 0:
-                self.busy.emit("")
+        def start(ended) -> None:
+            def end() -> None:
+                ended()
+                if not self._selections:
+                    self.busy.emit("")
 
-        def finished(result):
-            ended()
-            done(result)
+            def finished(result):
+                end()
+                done(result)
 
-        def failed(reason):
-            ended()
-            self.failed.emit("Selection failed", f"{failure}: {reason}.")
+            def failed(reason):
+                end()
+                self.failed.emit("Selection failed", f"{failure}: {reason}.")
 
-        if self._pending > 1:
-            self._waiting.append((work, finished, failed))
-        else:
             self.jobs.run(work, finished, failed)
+
+        self._selections.add(start)
 
     def _land(self, mask: np.ndarray, target: np.ndarray | None, name: str | None = None):
         """Put a cut-out into the object holding ``target`` (if it still exists),

@@ -9,7 +9,7 @@ from PySide6.QtCore import QTimer
 from PySide6.QtWidgets import QApplication
 
 from pencilstudio.errors import PencilError
-from pencilstudio.gui.jobs import Jobs
+from pencilstudio.gui.jobs import InTurn, Jobs
 
 
 @pytest.fixture
@@ -148,3 +148,26 @@ def test_jobs_run_below_the_gui_threads_priority(jobs, qtbot):
     qtbot.waitUntil(lambda: bool(seen))
     assert seen == [gui + BACKGROUND_NICE]
     assert _nice() == gui  # (the GUI thread's own is left alone)
+
+
+def test_in_turn_starts_each_task_once_the_one_before_ended_and_clear_drops_them():
+    turns, started, ends = InTurn(), [], {}
+
+    def task(name):
+        def start(ended):
+            started.append(name)
+            ends[name] = ended
+
+        return start
+
+    for name in "abc":
+        turns.add(task(name))
+    assert started == ["a"] and len(turns) == 3
+    ends["a"]()
+    ends["a"]()  # (twice: the next is not ended with it)
+    assert started == ["a", "b"] and len(turns) == 2
+    turns.clear()
+    ends["b"]()  # late, after a clear: "c" never starts
+    assert started == ["a", "b"] and not turns
+    turns.add(task("d"))  # a new task after a clear starts at once
+    assert started == ["a", "b", "d"]
