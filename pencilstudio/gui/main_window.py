@@ -30,7 +30,7 @@ from pencilstudio.gui.document import Document
 from pencilstudio.gui.files import Files
 from pencilstudio.gui.focus import KeyGuard
 from pencilstudio.gui.history import History, default_limit
-from pencilstudio.gui.jobs import Jobs
+from pencilstudio.gui.jobs import InTurn, Jobs
 from pencilstudio.gui.object_edits import Objects
 from pencilstudio.gui.painting import TARGETS, BrushSettings, Painter
 from pencilstudio.gui.panels.mask_panel import MaskPanel
@@ -125,6 +125,8 @@ class MainWindow(QMainWindow):
         self.edits = EditQueue()
         self.objects = Objects(doc, undo, self.brush, self.jobs, self.edits, self)
         self.painter = Painter(doc, undo, self.brush, self.objects, self.edits, self)
+        self._inverts = InTurn()  # Invert ρ asked and not landed yet
+        doc.photoChanged.connect(self._inverts.clear)  # (their results are dropped)
         self.presets = Presets(doc, undo, self.store, self, folder=presets_dir)
         self.files = Files(
             doc,
@@ -649,12 +651,21 @@ class MainWindow(QMainWindow):
         self.status.showMessage(RHO_ONE_HINT, 20000)
 
     def invert_rho(self) -> None:
-        """Swap rho = 1 and 0 (needs the full-resolution rho first, of the strokes
-        whole)."""
-        if self.document.image is None:
-            return
-        self.document.settle()
-        held = [self.document.snapshot()]
+        """Swap rho = 1 and 0. Inverts run one at a time in the order asked, each
+        from what the one before left (twice gives the rho back)."""
+        if self.document.image is not None:
+            self._inverts.add(self._invert)
+
+    def _invert(self, ended) -> None:
+        """A job makes the inverted paint layer from the full-resolution rho of the
+        document as it is now (of the strokes whole); it lands once no stroke is
+        open, if the document is still as it was: else (a stroke, an undo, a
+        setting came meanwhile) it is made again from the document as it is then,
+        so that the step inverts what the steps before it left."""
+        doc = self.document
+        doc.settle()
+        held = [doc.snapshot()]
+        taken = (held[0].keys, held[0].params)
 
         def full_rho():  # the paint layer it inverts to, as tiles ready to swap in
             state = held.pop()
@@ -665,7 +676,19 @@ class MainWindow(QMainWindow):
             bands = ((y0, y1, band["rho"]) for y0, y1, band in drawing.bands(("rho",), rows=rows))
             return inverted(bands, (h, w))
 
-        self.jobs.run(full_rho, self.painter.apply_inverted)  # (once no stroke is open)
+        def land(tiles) -> None:
+            now = doc.snapshot()
+            if (now.keys, now.params) != taken:
+                self._invert(ended)
+                return
+            self.painter.apply_inverted(tiles)
+            ended()
+
+        def failed(reason: str) -> None:
+            ended()
+            self.report_error("Invert failed", f"ρ could not be inverted: {reason}.")
+
+        self.jobs.run(full_rho, lambda tiles: self.edits.apply(lambda: land(tiles)), failed)
 
     # -- view ------------------------------------------------------------------------------
     def set_view(self, view: str) -> None:

@@ -31,9 +31,11 @@ class Held:
     def __init__(self, func, when=lambda *args, **kwargs: True):
         self.func, self.when = func, when
         self.entered, self.gate = threading.Event(), threading.Event()
+        self.calls = 0  # on other threads
 
     def __call__(self, *args, **kwargs):
         if threading.current_thread() is not threading.main_thread() and self.when(*args, **kwargs):
+            self.calls += 1
             self.entered.set()
             assert self.gate.wait(20)
         return self.func(*args, **kwargs)
@@ -100,7 +102,95 @@ def hold_rho(monkeypatch) -> Held:
     return held
 
 
-def test_invert_arriving_during_a_rho_stroke_waits_and_undo_never_lies(
+def rho_of(snapshot) -> np.ndarray:
+    """The full-resolution rho of a document's snapshot."""
+    drawing = engine.Drawing(snapshot.sources, snapshot.params)
+    w = drawing.shape[1]
+    return np.concatenate(
+        [
+            np.ones((y1 - y0, w), np.float32) if band["rho"] is None else band["rho"]
+            for y0, y1, band in drawing.bands(("rho",))
+        ]
+    )
+
+
+def assert_inverts(window, before):
+    """The paint layer is 1 - rho of ``before`` (the state the step before left)
+    at full coverage."""
+    final = window.document.paint.array()
+    assert (final[..., 1] == 1).all()
+    np.testing.assert_array_equal(final[..., 0], 1 - rho_of(before))
+
+
+def test_two_inverts_asked_in_quick_succession_run_in_turn_and_give_the_rho_back(
+    opened, qtbot, ui, monkeypatch
+):
+    """The second Invert starts from what the first left, once it has landed: the
+    rho comes back (bit for bit: 1 - (1 - r) in float32), and only one job holds a
+    layer's worth of rho at a time."""
+    w = opened
+    w.brush.update(size=300, hardness=0.3, opacity=0.7)
+    w.set_tool("min")
+    ui.drag(w.canvas, [w.canvas.to_widget(QPointF(*p)) for p in ((300, 300), (700, 500))])
+    start = w.document.snapshot()
+    rho = rho_of(start)
+    assert 0 < rho.min() < 0.5 < rho.max()  # (a soft stroke: values in between)
+    held = hold_rho(monkeypatch)
+    w.mask.invert_action.trigger()
+    w.mask.invert_action.trigger()  # before the first has landed
+    assert held.entered.wait(20)
+    assert held.calls == 1  # the second waits its turn
+    held.release()
+    qtbot.waitUntil(lambda: w.undo.count() == 3 and not w.jobs.busy, timeout=20000)
+    assert held.calls == 2
+    assert [w.undo.text(i) for i in range(w.undo.count())][1:] == ["Invert ρ", "Invert ρ"]
+    np.testing.assert_array_equal(rho_of(w.document.snapshot()), 1 - (1 - rho))
+    np.testing.assert_allclose(rho_of(w.document.snapshot()), rho, rtol=0, atol=6e-8)
+    w.undo.undo()  # the second
+    assert_inverts(w, start)
+
+
+def test_an_undo_while_an_invert_is_under_way_is_what_it_inverts(opened, qtbot, ui, monkeypatch):
+    """An undo that lands before the Invert's result: the Invert inverts the state
+    the undo left (the stroke undone does not come back inverted)."""
+    w = opened
+    w.brush.update(size=200, hardness=0.5)
+    w.set_tool("min")
+    ui.drag(w.canvas, [w.canvas.to_widget(QPointF(*p)) for p in ((300, 300), (500, 400))])
+    held = hold_rho(monkeypatch)
+    w.mask.invert_action.trigger()
+    assert held.entered.wait(20)  # it holds the rho of the state with the stroke
+    w.undo.undo()  # the stroke
+    held.release()
+    qtbot.waitUntil(lambda: w.undo.count() == 1 and not w.jobs.busy, timeout=20000)
+    assert w.undo.text(0) == "Invert ρ"
+    final = w.document.paint.array()
+    assert (final[..., 1] == 1).all() and not final[..., 0].any()  # 1 - 1: no stroke in it
+    w.undo.undo()
+    assert not px(w.document.paint).any()
+    w.undo.redo()
+    np.testing.assert_array_equal(w.document.paint, final)
+
+
+def test_an_invert_under_way_when_another_photo_opens_never_lands_on_it(
+    opened, qtbot, ui, monkeypatch, ellipse_photo
+):
+    w = opened
+    held = hold_rho(monkeypatch)
+    w.mask.invert_action.trigger()
+    w.mask.invert_action.trigger()  # and one waiting its turn
+    assert held.entered.wait(20)
+    ui.wait_frames(qtbot, w, lambda: w.open_photo(ellipse_photo))
+    held.release()
+    qtbot.waitUntil(lambda: not w.jobs.busy, timeout=20000)
+    assert w.undo.count() == 0 and w.document.paint is None and held.calls == 1
+    before = w.document.snapshot()
+    w.mask.invert_action.trigger()  # the queue was reset: an Invert on this photo runs
+    qtbot.waitUntil(lambda: w.undo.count() == 1, timeout=20000)
+    assert_inverts(w, before)
+
+
+def test_invert_arriving_during_a_rho_stroke_waits_inverts_the_stroke_and_undo_never_lies(
     opened, qtbot, ui, monkeypatch
 ):
     held = hold_rho(monkeypatch)
@@ -121,6 +211,8 @@ def test_invert_arriving_during_a_rho_stroke_waits_and_undo_never_lies(
     mouse(ui, w, Release, (600, 360))
     qtbot.waitUntil(lambda: not w.painter.busy, timeout=20000)  # painted and pushed
     assert w.edits.waiting == 0
+    qtbot.waitUntil(lambda: w.undo.count() == 2 and not w.jobs.busy, timeout=20000)
+    assert held.calls == 2  # the invert was made again, of the stroke too
     assert [w.undo.text(i) for i in range(w.undo.count())] == ["Paint ρ → 0", "Invert ρ"]
     final = w.document.paint.array()
     assert (final[..., 1] == 1).all()  # inverted everywhere, after the stroke
@@ -133,6 +225,8 @@ def test_invert_arriving_during_a_rho_stroke_waits_and_undo_never_lies(
     w.undo.undo()
     assert w.document.paint is paint
     np.testing.assert_array_equal(px(paint), px(alone))
+    # what the invert inverted: the stroke with it (painted after it was asked)
+    np.testing.assert_array_equal(final[..., 0], 1 - rho_of(w.document.snapshot()))
     w.undo.undo()
     assert not px(paint).any()  # everything undone: nothing painted, at any opacity
     redo_all(w)
@@ -343,7 +437,10 @@ def test_a_job_result_arriving_while_a_stroke_drains_waits_and_lands_after_it(
     assert w.painter.busy and w.undo.count() == 0
     assert not px(paint)[..., 1].any()  # neither the stroke nor the invert yet
     work.release()
-    qtbot.waitUntil(lambda: w.edits.waiting == 0 and not w.painter.busy, timeout=20000)
+    qtbot.waitUntil(
+        lambda: w.undo.count() == 2 and not w.painter.busy and not w.jobs.busy, timeout=20000
+    )
+    assert w.edits.waiting == 0 and held.calls == 2  # made again, of the stroke too
     assert [w.undo.text(i) for i in range(w.undo.count())] == ["Paint ρ → 0", "Invert ρ"]
     final = w.document.paint.array()
     assert (final[..., 1] == 1).all()
@@ -355,6 +452,7 @@ def test_a_job_result_arriving_while_a_stroke_drains_waits_and_lands_after_it(
     w.undo.undo()  # the invert
     assert w.document.paint is paint
     np.testing.assert_array_equal(px(paint), px(alone))
+    np.testing.assert_array_equal(final[..., 0], 1 - rho_of(w.document.snapshot()))
     w.undo.undo()  # the stroke
     assert not px(paint).any()
     redo_all(w)
