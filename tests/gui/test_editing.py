@@ -512,7 +512,9 @@ def test_during_a_drag_previews_are_paced_to_the_renders(opened, qtbot):
     slider.sliderPressed.emit()
     try:
         slider.setValue(0.2)
-        assert running.wait(10)
+        # (served events: the request may wait for the settling of the render before,
+        # which only this thread can take in)
+        qtbot.waitUntil(running.is_set, timeout=10000)
         for value in (0.21, 0.22, 0.23, 0.24, 0.25):  # while it renders
             slider.setValue(value)
         assert len(sent) == 1  # held back, not sent to cancel the running render
