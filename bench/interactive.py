@@ -99,6 +99,11 @@ class Bench:
         def timed_paint(event):  # when the canvas really painted
             paint(event)
             self.painted = time.perf_counter()
+            if self.watch is not None and self.full is None and self.showing(self.watch):
+                self.full = self.painted
+
+        self.watch: int | None = None  # a generation whose first full paint to note
+        self.full: float | None = None  # when the canvas first painted it throughout
 
         canvas.paintEvent = timed_paint
 
@@ -143,9 +148,13 @@ class Bench:
         self.spin(done, timeout=300)
 
     def showing(self, generation: int) -> bool:
-        """Whether the view shows ``generation`` (or newer) throughout."""
-        preview = self.w.canvas.preview
-        return preview is not None and self.w.renderer.shows(generation, preview.generation)
+        """Whether the canvas draws ``generation`` (or newer) throughout: zoomed in,
+        every tile the view wants among the tiles it draws; else the preview."""
+        canvas, wanted = self.w.canvas, self.w.renderer.wanted()
+        if wanted:
+            drawn = {t.key for t in canvas.shown_tiles() if t.generation >= generation}
+            return drawn.issuperset(wanted)
+        return canvas.preview is not None and canvas.preview.generation >= generation
 
     def timed(self, action) -> float:
         """Milliseconds from ``action`` (an input) to the canvas having painted the

@@ -52,8 +52,11 @@ def opened_at_100(window, bench, photo) -> float:
     t0 = time.perf_counter()
     window.open_photo(photo)
     window.canvas.actual_size()
-    bench.idle()
-    return bench.painted - t0
+    bench.watch, bench.full = window.renderer.generation, None
+    bench.idle()  # (the preview may land after the tiles, and repaint what they leave)
+    bench.spin(lambda: bench.full is not None)  # (idle: shown, maybe not yet painted)
+    bench.watch = None
+    return bench.full - t0
 
 
 def stroke(window, bench, i: int) -> float:
