@@ -8,7 +8,8 @@ coordinates.
 
 It draws the preview under everything; zoomed in past the preview's scale, the
 board's tiles of the view's level over it, each only while it is as new as the
-preview.
+preview, and as soon as they land when there is no preview yet (a photo just
+opened: what they do not cover stays blank until the preview comes).
 """
 
 from __future__ import annotations
@@ -152,11 +153,12 @@ class Canvas(QWidget):
         self.update()
 
     def shown_tiles(self) -> list:
-        """The board's tiles drawn now (over the preview), in the photo pixels in view."""
+        """The board's tiles drawn now (over the preview), in the photo pixels in view:
+        those as new as the preview, or all of them before there is a preview."""
         box = self.view_box()
-        if self.preview is None or box is None:
+        if box is None:
             return []
-        return self.board.shown(self.preview.generation, box)
+        return self.board.shown(0 if self.preview is None else self.preview.generation, box)
 
     def view_box(self) -> tuple[int, int, int, int] | None:
         """The photo pixels (y0, y1, x0, x1) in view, within the photo."""
@@ -263,7 +265,7 @@ class Canvas(QWidget):
         if self.image_size is None:
             return
         region = self.image_rect().intersected(QRectF(rect))
-        if not region.isEmpty() and (self.preview is not None or self._before is not None):
+        if not region.isEmpty():
             tiles = [(self._widget_rect(t.box), t) for t in self.shown_tiles()]
             under = QRegion(region.toAlignedRect())
             for place, _ in tiles:

@@ -1,5 +1,7 @@
 """The canvas: zoom, pan, before/after, what it paints from (the preview, the tiles)."""
 
+import contextlib
+
 import cv2
 import numpy as np
 import pytest
@@ -7,6 +9,8 @@ from PySide6.QtCore import QEvent, QPointF, Qt
 from PySide6.QtGui import QKeySequence
 from PySide6.QtTest import QTest
 from skimage import data
+
+from pencilstudio.gui.canvas import BACKGROUND
 
 
 def test_fit_and_actual_size(opened):
@@ -79,6 +83,33 @@ def test_zoomed_out_it_paints_the_preview_and_zoomed_in_the_tiles_of_the_view(op
     # an edit makes the tiles stale until they are rendered again: the preview shows
     canvas.preview.generation += 1
     assert canvas.shown_tiles() == []
+
+
+def test_zoomed_in_at_once_the_tiles_show_as_they_land_before_any_preview(window, qtbot, photo, ui):
+    """100 % pressed as the photo opens: the tiles of the view reach the screen as
+    they land, though no preview is made yet (its worker lent to the test here), and
+    the window once the preview follows shows the same pixels over them."""
+    canvas, r = window.canvas, window.renderer
+    held = contextlib.ExitStack()
+    held.enter_context(r.threads["preview"].borrow())  # no preview render starts meanwhile
+    try:
+        window.open_photo(photo)
+        canvas.actual_size()
+        qtbot.waitUntil(
+            lambda: r.wanted() and all(r.board.current(k, r.generation) for k in r.wanted()),
+            timeout=20000,
+        )
+        assert canvas.preview is None
+        assert {t.key for t in canvas.shown_tiles()} == set(r.wanted())
+        early = canvas.grab().toImage()
+    except BaseException:
+        held.close()
+        raise
+    ui.wait_frames(qtbot, window, held.close)
+    assert canvas.preview is not None
+    assert ui.assert_tiles_are_the_drawing(window) == len(r.wanted())
+    assert canvas.grab().toImage() == early  # the tiles were the drawing, painted
+    assert early.pixelColor(canvas.width() // 2, canvas.height() // 2) != BACKGROUND
 
 
 def test_zoomed_in_an_edit_renders_the_tiles_in_view_before_the_preview_under_them(
