@@ -17,7 +17,9 @@ its darkroom's region of interest):
 During a gesture (a slider drag, a brush stroke) requests are paced instead:
 the newest waits until the running render has finished, so that renders finish
 and the picture follows the hand. Zoomed in, the preview of an edit waits for
-its tiles: they cover the view, and the cores go to what is seen first.
+its tiles: they cover the view, and the cores go to what is seen first. So does
+a photo's first preview when the view zooms in before it is made (100 % pressed
+as the photo opens): it stops at its next stage and follows the tiles.
 
 Each request carries a snapshot of the document (tile tables, taken in
 microseconds); each worker's :class:`~pencilstudio.gui.feed.Feed` makes its
@@ -89,6 +91,7 @@ class Renderer(QObject):
         self._changes: deque = deque(maxlen=CHANGES_KEPT)  # (generation, region)
         self._asked: tuple | None = None  # the last tile request: (generation, view, keys)
         self._photo = 0  # the first generation of the photo open
+        self._previewed = 0  # the generation of the last preview passed on
         self._gesture = False  # a drag or stroke under way
         self._busy = {"preview": False, "full": False}
         self._held = {"preview": False, "full": False}
@@ -139,6 +142,10 @@ class Renderer(QObject):
         photo pixels ``box`` (y0, y1, x0, x1). Past the preview's scale, the tiles
         of the view are asked for (those it has not got)."""
         self._scale, self._box = scale, box
+        if self.level is not None and self._busy["preview"] and self._previewed < self._photo:
+            # no preview of this photo yet: the tiles go first, the preview after them
+            self.threads["preview"].cancel()
+            self._held["preview"] = True
         self._send_tiles()
         self._flush()  # (zoomed out: a preview held for the tiles goes)
 
@@ -340,6 +347,7 @@ class Renderer(QObject):
         if frame.generation != self.latest[frame.channel]:
             return  # stale: a newer request is on its way
         self.failures.pop(frame.channel, None)
+        self._previewed = frame.generation
         self.frameReady.emit(frame)
         self.board.drop_before(frame.generation)  # (tiles older than it are never drawn)
 

@@ -271,6 +271,7 @@ class RenderThread(QThread):
             else:
                 self._dirty = union(self._dirty, request.box)
             self._pending = request
+            self._cancel = False  # (a cancel stops what was asked before it)
             self._cond.notify_all()
 
     @contextmanager
@@ -301,8 +302,8 @@ class RenderThread(QThread):
         self.wait()
 
     def cancel(self) -> None:
-        """Stop the running render at its next stage boundary (a newer one will
-        follow); its region stays due."""
+        """Stop the running render at its next stage boundary, or the one waiting
+        to start at its first (a newer one will follow); its region stays due."""
         with self._cond:
             self._cancel = True
 
@@ -362,7 +363,6 @@ class RenderThread(QThread):
             request, self._pending = self._pending, None
             dirty, self._dirty = self._dirty, None
             base = self._base
-            self._cancel = False
             self._apply_budget()
             self._rendering = True
         try:

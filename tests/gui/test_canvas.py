@@ -112,6 +112,24 @@ def test_zoomed_in_at_once_the_tiles_show_as_they_land_before_any_preview(window
     assert early.pixelColor(canvas.width() // 2, canvas.height() // 2) != BACKGROUND
 
 
+def test_zoomed_in_before_the_first_preview_the_tiles_go_first(window, qtbot, photo, ui):
+    """100 % pressed before the photo's first preview is made: the preview stops (here
+    before it starts, its worker lent to the test) and follows the tiles of the view,
+    which lie over it (they wait for the test here until the preview has settled)."""
+    canvas, r = window.canvas, window.renderer
+    order = []
+    r.frameReady.connect(lambda frame: order.append(frame.channel))
+    with r.threads["full"].borrow():
+        with qtbot.waitSignal(r.threads["preview"].settled, timeout=20000):
+            with r.threads["preview"].borrow():
+                window.open_photo(photo)
+                canvas.actual_size()
+        assert order == []  # no preview while the tiles wait
+    ui.wait_frames(qtbot, window, lambda: None)
+    assert order == ["full"] * len(r.wanted()) + ["preview"]
+    assert ui.assert_tiles_are_the_drawing(window) == len(r.wanted())
+
+
 def test_zoomed_in_an_edit_renders_the_tiles_in_view_before_the_preview_under_them(
     opened, qtbot, ui
 ):

@@ -245,6 +245,17 @@ def test_display_conversions():
     assert painted[0, 1, :3].tolist() == [32, 96, 255] == painted[0, 2, :3].tolist()  # orange
 
 
+def test_cancel_stops_a_render_not_yet_started_and_not_the_next_one_asked(worker):
+    paint = np.zeros((64, 80, 2), np.float32)
+    worker.submit(request(1, paint, 1, None))
+    worker.cancel()  # (before the worker took it up)
+    assert worker.step()
+    assert worker.frames == [] and worker.failures == []
+    worker.submit(request(2, paint, 1, None))
+    worker.step()
+    assert [f.generation for f in worker.frames] == [2]
+
+
 def test_cancel_stops_the_running_render_and_keeps_its_region(worker):
     paint = np.zeros((64, 80, 2), np.float32)
     worker.submit(request(1, paint, 1, None))
