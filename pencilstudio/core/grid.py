@@ -339,7 +339,7 @@ def shrink(image: np.ndarray, grid: tuple[int, int], *, band: int = 256) -> np.n
 # --------------------------------------------------------------------------- growing
 
 
-def _lerp_taps(start: int, stop: int, dsize: int, size: int):
+def lerp_taps(start: int, stop: int, dsize: int, size: int):
     """IPP's bilinear taps along one axis: output ``d`` in [start, stop) of
     ``dsize`` reads ``in[i0]`` and ``in[i1]`` with weight ``t`` (float32) on the
     second; coordinates in double, the border replicated."""
@@ -386,8 +386,8 @@ def linear_box(
     """
     y0, y1, x0, x1 = box
     oy, ox = origin
-    i0, i1, tx = _lerp_taps(x0, x1, shape[1], source[1])
-    j0, j1, ty = _lerp_taps(y0, y1, shape[0], source[0])
+    i0, i1, tx = lerp_taps(x0, x1, shape[1], source[1])
+    j0, j1, ty = lerp_taps(y0, y1, shape[0], source[0])
     h, w = crop.shape[:2]
     i0, i1 = np.clip(i0 - ox, 0, w - 1), np.clip(i1 - ox, 0, w - 1)
     j0, j1 = np.clip(j0 - oy, 0, h - 1), np.clip(j1 - oy, 0, h - 1)

@@ -8,7 +8,7 @@ import math
 import cv2
 import numpy as np
 
-from pencilstudio.core.grid import _lerp_taps, image_box, linear_box, shrink_image
+from pencilstudio.core.grid import image_box, lerp_taps, linear_box, shrink_image
 
 #: scribble values
 UNKNOWN, BACKGROUND, FOREGROUND = -1, 0, 1
@@ -297,7 +297,7 @@ def _inside(soft: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     sure_in = cv2.erode((soft > 0.5 + _MARGIN).astype(np.uint8), _SQUARE).astype(bool)
     sure_out = cv2.erode((soft < 0.5 - _MARGIN).astype(np.uint8), _SQUARE).astype(bool)
     unsure = ~(sure_in | sure_out)
-    rows, cols = _lerp_taps(0, h, h, soft.shape[0])[0], _lerp_taps(0, w, w, soft.shape[1])[0]
+    rows, cols = lerp_taps(0, h, h, soft.shape[0])[0], lerp_taps(0, w, w, soft.shape[1])[0]
     out = np.empty(shape, bool)
     for y0 in range(0, h, _ROWS):
         y1 = min(h, y0 + _ROWS)
