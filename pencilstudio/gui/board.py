@@ -184,10 +184,12 @@ class Board(QObject):
             total -= self.tiles.pop(key).nbytes
 
     def advance(self, generation: int, region: Box | None) -> None:
-        """An edit made ``generation``, changing the drawing within ``region`` (None:
-        anywhere): the tiles it leaves alone are current for it too."""
+        """An edit made ``generation`` (the one after the last), changing the drawing
+        within ``region`` (None: anywhere): the tiles current until now that it
+        leaves alone are current for it too. A tile an earlier edit made stale
+        stays stale, whatever this edit touches."""
         for tile in self.tiles.values():
-            if not meets(tile.box, region):
+            if tile.generation >= generation - 1 and not meets(tile.box, region):
                 tile.generation = generation
 
     def drop_before(self, generation: int) -> None:

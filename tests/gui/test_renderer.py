@@ -11,6 +11,7 @@ import threading
 from PySide6.QtCore import QObject, QThread, Slot
 
 from pencilstudio import engine
+from pencilstudio.core.brush import Brush, Stroke
 
 
 class TileGate:
@@ -80,4 +81,30 @@ def test_a_tile_of_the_state_before_a_saliency_toggle_never_counts_as_current(
     second.set()
     ui.wait_frames(qtbot, w, lambda: None, edit=False)
     assert r.board.current(key, r.generation)
+    assert ui.assert_tiles_are_the_drawing(w) >= 4
+
+
+def test_a_stroke_elsewhere_leaves_the_tiles_a_slider_made_stale_stale(
+    opened, qtbot, ui, monkeypatch
+):
+    """At 100 %, a gamma edit makes every tile of the view stale; a stroke of rho
+    paint outside the view lands before the tiles of the new state do (a loaded
+    machine's worker is slow): the tiles stay stale (they showed the drawing of
+    the old gamma as current), and once made again they are the whole drawing."""
+    w, r, doc = opened, opened.renderer, opened.document
+    ui.look_at(qtbot, w, 300, 225)
+    wanted = r.wanted()
+    assert wanted and all(r.board.current(k, r.generation) for k in wanted)
+    gate = TileGate(monkeypatch)
+    gate.armed = True
+    w._edit("gamma", "Change γ", gamma=doc.params.gamma + 0.3)
+    first = gate.next()  # the worker holds after its first box of the gamma edit
+    assert not any(r.board.current(k, r.generation) for k in wanted)
+    far = (doc.shape[1] - 20, doc.shape[0] - 20)  # the photo's far corner, out of view
+    doc.paint_edited(Stroke(doc.ensure_paint(), Brush(radius=6, target=0.0)).to(far))
+    assert not any(r.board.current(k, r.generation) for k in wanted)
+    gate.armed = False
+    first.set()
+    ui.wait_frames(qtbot, w, lambda: None, edit=False)
+    assert all(r.board.current(k, r.generation) for k in wanted)
     assert ui.assert_tiles_are_the_drawing(w) >= 4
