@@ -25,7 +25,7 @@ from PySide6.QtCore import QObject, Signal
 from pencilstudio.core.brush import Box
 from pencilstudio.core.objects import SceneObject, tiled_labels
 from pencilstudio.core.params import Params
-from pencilstudio.core.pipeline import Sources
+from pencilstudio.core.pipeline import Pipeline, Sources
 from pencilstudio.core.tiles import Layer, Tiles
 from pencilstudio.engine import project_from, sources_from
 from pencilstudio.io.project import Project
@@ -83,6 +83,12 @@ class Snapshot:
     def objects(self) -> tuple[SceneObject, ...]:
         """The objects with their masks as arrays."""
         return tuple(dataclasses.replace(o, mask=o.mask.array()) for o in self.scene)
+
+    def stage_key(self, name: str) -> str:
+        """The cache key of the stage ``name`` of this state (microseconds, from the
+        keys): equal for two states whose ``name`` layer is the same, as a kappa
+        edit leaves rho."""
+        return Pipeline.stage_keys(Sources(self.image, keys=self.keys), self.params)[name]
 
     def project(self) -> Project:
         """The project this state saves as (its layers' tiles, written as they are)."""

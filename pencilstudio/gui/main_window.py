@@ -661,11 +661,12 @@ class MainWindow(QMainWindow):
         document as it is now (of the strokes whole); it lands once no stroke is
         open, if the document is still as it was: else (a stroke, an undo, a
         setting came meanwhile) it is made again from the document as it is then,
-        so that the step inverts what the steps before it left."""
+        so that the step inverts what the steps before it left. A setting rho is
+        not made from (kappa, gamma) lets it land."""
         doc = self.document
         doc.settle()
         held = [doc.snapshot()]
-        taken = (held[0].keys, held[0].params)
+        taken = held[0].stage_key("rho")
 
         def full_rho():  # the paint layer it inverts to, as tiles ready to swap in
             state = held.pop()
@@ -677,8 +678,7 @@ class MainWindow(QMainWindow):
             return inverted(bands, (h, w))
 
         def land(tiles) -> None:
-            now = doc.snapshot()
-            if (now.keys, now.params) != taken:
+            if doc.snapshot().stage_key("rho") != taken:
                 self._invert(ended)
                 return
             self.painter.apply_inverted(tiles)

@@ -150,6 +150,41 @@ def test_two_inverts_asked_in_quick_succession_run_in_turn_and_give_the_rho_back
     assert_inverts(w, start)
 
 
+def test_an_invert_under_way_lands_through_a_tone_edit_and_is_made_again_after_an_outline_one(
+    opened, qtbot, ui, monkeypatch
+):
+    """Kappa and gamma leave rho as it was: an Invert under way when they change
+    lands as made. A new outline window changes the rho from the saliency, so the
+    Invert made before it is made again from the new one."""
+    w = opened
+    w.brush.update(size=200, hardness=0.5)
+    w.set_tool("min")
+    ui.drag(w.canvas, [w.canvas.to_widget(QPointF(*p)) for p in ((300, 300), (500, 400))])
+    w.mask.auto_action.trigger()  # (rho from the saliency: the outline window shapes it)
+    start = w.document.snapshot()
+    held = hold_rho(monkeypatch)
+    w.mask.invert_action.trigger()
+    assert held.entered.wait(20)
+    params = w.document.params
+    w._edit("kappa", "Change κ", kappa=params.kappa * 1.5)
+    w._edit("gamma", "Change γ", gamma=params.gamma + 0.5)
+    held.release()
+    qtbot.waitUntil(lambda: not w.jobs.busy and w.undo.text(w.undo.index() - 1) == "Invert ρ")
+    assert held.calls == 1
+    assert_inverts(w, start)
+
+    w.undo.undo()
+    held = hold_rho(monkeypatch)
+    w.mask.invert_action.trigger()
+    assert held.entered.wait(20)
+    w._edit("neighborhood", "Change n", neighborhood=params.neighborhood + 4)
+    after = w.document.snapshot()
+    held.release()
+    qtbot.waitUntil(lambda: not w.jobs.busy and w.undo.text(w.undo.index() - 1) == "Invert ρ")
+    assert held.calls == 2
+    assert_inverts(w, after)
+
+
 def test_an_undo_while_an_invert_is_under_way_is_what_it_inverts(opened, qtbot, ui, monkeypatch):
     """An undo that lands before the Invert's result: the Invert inverts the state
     the undo left (the stroke undone does not come back inverted)."""
