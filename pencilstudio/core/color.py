@@ -56,9 +56,7 @@ def lightness(rgb: np.ndarray) -> np.ndarray:
     if rgb.dtype in (np.uint8, np.uint16) and rgb.ndim == 3 and rgb.shape[2] == 3:
         if rgb.size == 0:
             return np.empty(rgb.shape[:2], np.float32)
-        # (OpenCV's planes: numpy's strided extremes take three times as long)
-        r, g, b = cv2.split(rgb)
-        high, low = cv2.max(cv2.max(r, g), b), cv2.min(cv2.min(r, g), b)
+        high, low = extremes(rgb)
         if rgb.dtype == np.uint8:  # halves of the 256 quotients: the same numbers
             return cv2.add(cv2.LUT(high, _HALF_EIGHTHS), cv2.LUT(low, _HALF_EIGHTHS))
         top = np.float32(65535)
@@ -71,6 +69,16 @@ def lightness(rgb: np.ndarray) -> np.ndarray:
     out = np.empty(rgb.shape[:2], np.float32)
     cv2.extractChannel(hls, 1, out)
     return out
+
+
+def extremes(rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """max(R, G, B) and min(R, G, B) of a non-empty (H, W, 3) image, each (H, W) of
+    its type (from OpenCV's planes: numpy's strided extremes take three times as
+    long)."""
+    r, g, b = cv2.split(rgb)
+    high = cv2.max(r, g)
+    low = cv2.min(r, g, dst=r)
+    return cv2.max(high, b, dst=high), cv2.min(low, b, dst=low)
 
 
 def srgb_to_linear(rgb: np.ndarray) -> np.ndarray:

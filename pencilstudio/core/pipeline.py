@@ -23,8 +23,9 @@ noise estimate, the saliency. The global stages that read the whole picture
 array: area averages onto a grid (:class:`~pencilstudio.core.grid.Shrink`), the
 noise estimate's sampled rows. Those of every row over pointwise stages (the
 texture grid's lightness and target) read strips of rows on all cores, each
-strip's stages and its average across in one go (at 48 MP, the target after a
-kappa edit is most of what a tile waits for).
+strip's stages and its average across in one go; a stage read alone of its chain
+(the target after a kappa edit, at 48 MP most of what a tile waits for) straight
+from the photo where it has a way to (:attr:`Stage.from_photo`).
 
 ``run(..., region=box)`` computes the requested layers over any box of the
 picture, at full resolution, each of its pixels with the bits of the same pixel
@@ -116,6 +117,10 @@ class Stage:
         ``needs(params, sources)``: the inputs a run reads (the others are None).
     presence : tuple of str
         Inputs read only for whether they are None (their content changes nothing).
+    from_photo : callable, optional
+        ``from_photo(photo_box, **params)``: a pointwise stage's values straight from
+        the photo (as decoded), the same numbers, in one pass: what a reduction
+        reading this stage alone of its chain computes its strips with.
     """
 
     name: str
@@ -128,6 +133,7 @@ class Stage:
     region: bool = False
     needs: Callable[[Params, Sources], tuple[str, ...]] | None = None
     presence: tuple[str, ...] = ()
+    from_photo: Callable | None = None
 
 
 # --------------------------------------------------------------------------- the stages
@@ -245,7 +251,14 @@ def _reach(params: Params, shape) -> int:
 _WINDOW = ("neighborhood", "neighborhood_shape")
 STAGES: tuple[Stage, ...] = (
     Stage("photo_lightness", color.lightness, ("source:image",), pointwise=True),
-    Stage("lightness", tone.map_lightness, ("photo_lightness",), ("kappa",), pointwise=True),
+    Stage(
+        "lightness",
+        tone.map_lightness,
+        ("photo_lightness",),
+        ("kappa",),
+        pointwise=True,
+        from_photo=tone.map_photo_lightness,
+    ),
     Stage("lightness_grid", _on_grid, ("photo_lightness",), kind="reduce"),
     Stage(
         "strokes",
@@ -930,6 +943,12 @@ class Pipeline:
         group = [s for s in group if s.name in reducers]
         inputs = {s.inputs[0] for s in group}
         sub = _ancestors(inputs, reads)
+        # one stage read alone of its chain (a kappa edit's target): straight from the photo
+        direct = _BY_NAME.get(next(iter(inputs))) if len(inputs) == 1 else None
+        if direct is not None and direct.from_photo is not None:
+            sub = [direct]
+        else:
+            direct = None
         fixed = {  # the sources and global stages (the photo's floats per box)
             k: v
             for k, v in values.items()
@@ -939,6 +958,10 @@ class Pipeline:
         def rows_of(box: Box, strips: bool = True) -> dict:
             """The reductions' inputs over a box of full rows."""
             box_values = dict(fixed)
+            if direct is not None:
+                kwargs = dict(params.pick(direct.params))
+                box_values[direct.name] = direct.from_photo(_crop(sources.image, box), **kwargs)
+                return box_values
             box_boxes = _plan(sub, {n: box for n in inputs}, reads, params, shape)
             if "image" in box_boxes:
                 box_values["image"] = image_box(sources.image, box_boxes["image"])

@@ -158,6 +158,49 @@ def map_lightness(l: np.ndarray, kappa: float) -> np.ndarray:
     return np.clip(out, 0.0, 1.0, out=out)
 
 
+def _pair_codes(high: np.ndarray, low: np.ndarray) -> np.ndarray:
+    """One uint16 per pixel for a pair of 8-bit planes (their bytes side by side)."""
+    return cv2.merge([low, high]).view(np.uint16)[..., 0]
+
+
+@functools.lru_cache(maxsize=8)
+def _eight_bit_curve(kappa: float) -> np.ndarray:
+    """:func:`map_lightness` of the lightness of every pair of 8-bit extremes
+    (high, low), by :func:`_pair_codes` (pairs with high < low are never read)."""
+    high, low = (a.astype(np.uint8) for a in np.indices((256, 256)))
+    table = np.empty(1 << 16, np.float32)
+    pairs = cv2.merge([high, low, low])  # max = high, min = low where high >= low
+    table[_pair_codes(high, low)] = map_lightness(color.lightness(pairs), kappa)
+    table.flags.writeable = False
+    return table
+
+
+def map_photo_lightness(rgb: np.ndarray, kappa: float) -> np.ndarray:
+    """T_L* = f(I_L) of Eq. 7 straight from the photo:
+    ``map_lightness(color.lightness(rgb), kappa)``, the same numbers.
+
+    An 8-bit photo's I_L is set by the pair of its channels' extremes, so its T_L*
+    is one look-up in a table of the 32,896 pairs (638 distinct lightnesses; the
+    curve, elementwise, gives a value the same bits wherever it lies): one pass
+    over the pixels instead of the lightness's three and the curve's seven.
+
+    Parameters
+    ----------
+    rgb : (H, W, 3) float32, uint8 or uint16 ndarray
+        The photograph, as :func:`pencilstudio.core.color.lightness` takes it.
+    kappa : float
+        Slope at white.
+
+    Returns
+    -------
+    (H, W) float32 ndarray
+    """
+    if rgb.dtype != np.uint8 or rgb.size == 0:
+        return map_lightness(color.lightness(rgb), kappa)
+    # (mode "wrap": a code is always within the table, and numpy checks none then)
+    return np.take(_eight_bit_curve(kappa), _pair_codes(*color.extremes(rgb)), mode="wrap")
+
+
 def _channel_max(x: np.ndarray) -> np.ndarray:
     """max over the three channels (np.max(axis=2) is 30x slower)."""
     out = np.maximum(x[..., 0], x[..., 1])

@@ -170,6 +170,29 @@ def test_a_cached_region_of_a_new_state_recomputes_only_what_changed():
     assert "dmax" in pipeline.last_computed and not set(pipeline.last_computed) & GLOBAL
 
 
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.float32])
+def test_a_kappa_edit_of_a_cached_region_is_the_crop_of_the_whole_drawing(dtype):
+    """After a kappa edit the texture's target is averaged from the photo alone
+    (its lightness on the grid is kept): straight from an 8-bit photo's channels
+    through a table, the same bits as the whole render's."""
+    image = photo((1700, 1013))
+    if dtype != np.float32:
+        top = np.iinfo(dtype).max
+        image = (image * top).round().astype(dtype)
+    sources = engine.sources_from(image, "hatching")
+    pipeline = Pipeline()
+    box = (380, 636, 640, 1152)
+    engine.Drawing(sources, Params(), pipeline=pipeline).region(box)
+    for kappa in (0.1, 0.31):
+        params = Params(kappa=kappa)
+        tile = engine.Drawing(sources, params, pipeline=pipeline).region(box, LAYERS)
+        assert "target_grid" in pipeline.last_computed
+        assert "lightness_grid" not in pipeline.last_computed
+        whole = Pipeline(cache_bytes=0).run(sources, params)
+        for name in ("drawing", "tone"):
+            assert np.array_equal(tile[name], whole[name][380:636, 640:1152]), (kappa, name)
+
+
 def test_a_region_is_cancelled_between_stages():
     sources = engine.sources_from(photo((640, 480)), "hatching")
     calls = []

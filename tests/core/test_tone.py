@@ -9,6 +9,7 @@ from pencilstudio.core.tone import (
     curve_coefficients,
     lightness_curve,
     map_lightness,
+    map_photo_lightness,
     slope_at_white,
 )
 from pencilstudio.errors import PencilError
@@ -80,6 +81,28 @@ def test_map_lightness_float32_and_bounds():
     out = map_lightness(l, 0.15)
     assert out.dtype == np.float32
     assert np.all(out >= l - 1e-6) and out.max() <= 1
+
+
+@pytest.mark.parametrize("kappa", [*KAPPAS, 0.1113, KAPPA_MAX * 0.999])
+def test_the_mapped_lightness_of_a_photo_is_its_lightness_mapped(kappa):
+    """Straight from an 8-bit photo (a table of every pair of its channels'
+    extremes, in any order of the channels, in boxes of any size), a 16-bit and a
+    float one: the bits of the curve over the photo's lightness."""
+    from pencilstudio.core.color import lightness
+
+    v = np.arange(256, dtype=np.uint8)
+    high, low = np.meshgrid(v, v, indexing="ij")
+    pairs = np.stack([low, high, np.minimum(high, low)], axis=-1)  # max in any channel
+    rng = np.random.default_rng(4)
+    photos = [pairs, pairs[:, ::-1, ::-1], pairs[5:6, 7:8], pairs[:4, 9:10], pairs[:0]]
+    photos += [rng.integers(0, 65536, (37, 91, 3), dtype=np.uint16)]
+    photos += [rng.random((37, 91, 3), dtype=np.float32)]
+    for photo in photos:
+        photo = np.ascontiguousarray(photo)
+        expect = map_lightness(lightness(photo), kappa)
+        got = map_photo_lightness(photo, kappa)
+        assert got.dtype == np.float32 and got.shape == photo.shape[:2]
+        assert np.array_equal(got.view(np.uint32), expect.view(np.uint32))
 
 
 def test_saturation_mapping_eq6(reference):
