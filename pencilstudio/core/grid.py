@@ -47,6 +47,8 @@ MIN_SCALE = 0.58
 #: gathered at once (the same sums); larger ones run by run of rows reading the
 #: same four (the gathered copies of a band's rows cost more than the calls)
 CUBIC_GATHER_PIXELS = 1 << 17
+#: Grid rows :class:`Shrink` averages down at a time as the picture's rows come
+FOLD_ROWS = 64
 #: OpenCV's bicubic kernel parameter (Keys' a)
 _CUBIC_A = -0.75
 
@@ -173,6 +175,15 @@ def _area_taps(size: int, dsize: int) -> tuple[np.ndarray, np.ndarray]:
     return index, weight
 
 
+@functools.lru_cache(maxsize=32)
+def _last_taps(size: int, dsize: int) -> np.ndarray:
+    """Per output of :func:`_area_taps` (``size`` -> ``dsize``), the last input it
+    reads (non-decreasing)."""
+    last = _area_taps(size, dsize)[0].max(axis=0)
+    last.flags.writeable = False
+    return last
+
+
 def _area_rows(
     image: np.ndarray, index: np.ndarray, weight: np.ndarray, offset: int = 0
 ) -> np.ndarray:
@@ -248,9 +259,10 @@ class Shrink:
     fast path): whole rows of cells are resized as they come. Otherwise each
     band's rows are averaged across (OpenCV itself when the across-scale is not
     a whole number, this module's copy of it when it is), and the rows are
-    averaged down at the end, at the grid's width. A picture the grid does not
-    shrink (it grows it on a side) is kept whole and resized at the end; such
-    pictures are smaller than a grid.
+    averaged down at the grid's width as the rows each grid row reads have come
+    (the rows no later one reads let go). A picture the grid does not shrink (it
+    grows it on a side) is kept whole and resized at the end; such pictures are
+    smaller than a grid.
     """
 
     def __init__(
@@ -269,6 +281,9 @@ class Shrink:
         self._parts: list[np.ndarray] = []
         self._pending: np.ndarray | None = None  # rows of a cell row not yet complete
         self._next = 0
+        self._down: np.ndarray | None = None  # the grid, its first _done rows averaged down
+        self._done = 0
+        self._first = 0  # the picture row of the first row _parts hold
 
     @property
     def unit(self) -> int:
@@ -298,6 +313,7 @@ class Shrink:
             raise ValueError("rows of a cell are pending")
         self._next += count
         self._parts.append(part)
+        self._fold()
 
     def add(self, rows: np.ndarray) -> None:
         """The next full-width rows of the picture (in order, top to bottom)."""
@@ -312,20 +328,41 @@ class Shrink:
             rows = rows[:whole]
         if rows.shape[0]:
             self._parts.append(self.across(rows))
+            self._fold()
+
+    def _fold(self, *, last: bool = False) -> None:
+        """Average down the grid rows all of whose picture rows have come, once
+        there are FOLD_ROWS of them (or ``last``), and let go of the rows no later
+        grid row reads (the same sums as averaging down the whole at the end)."""
+        if self._whole or self._cells:
+            return
+        yi, yw = _area_taps(self.source[0], self.grid[0])
+        ready = int(np.searchsorted(_last_taps(self.source[0], self.grid[0]), self._next))
+        if ready - self._done < (1 if last else FOLD_ROWS):
+            return
+        held = np.concatenate(self._parts) if len(self._parts) > 1 else self._parts[0]
+        if self._down is None:
+            self._down = np.empty((self.grid[0], *held.shape[1:]), np.float32)
+        d0, d1 = self._done, ready
+        self._down[d0:d1] = _area_rows(held, yi[:, d0:d1], yw[:, d0:d1], self._first)
+        keep = int(yi[0, d1]) if d1 < self.grid[0] else self._next  # (where row d1 starts)
+        rest = held[keep - self._first :]
+        self._parts = [rest] if len(rest) else []
+        self._first, self._done = keep, d1
 
     def result(self) -> np.ndarray:
         """The grid; every row must have been added."""
         if self._next != self.source[0]:
             raise ValueError(f"{self._next} rows of {self.source[0]} were added")
+        if not (self._whole or self._cells):
+            self._fold(last=True)
+            return self._down
         parts = np.concatenate(self._parts) if len(self._parts) > 1 else self._parts[0]
         if self._whole:
             if self._area:
                 return cv2.resize(parts, self.grid[::-1], interpolation=cv2.INTER_AREA)
             return resample(parts, self.grid)
-        if self._cells:
-            return parts
-        yi, yw = _area_taps(self.source[0], self.grid[0])
-        return _area_rows(parts, yi, yw)
+        return parts
 
 
 def shrink(image: np.ndarray, grid: tuple[int, int], *, band: int = 256) -> np.ndarray:

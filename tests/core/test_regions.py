@@ -313,6 +313,32 @@ def test_shrink_of_strips_on_threads_handed_on_in_order_is_opencvs_area_average(
     assert np.array_equal(shrink.result(), expected)
 
 
+def test_shrink_in_bands_holds_a_few_bands_not_the_picture():
+    """The rows averaged across are averaged down as the rows of each grid row have
+    come: shrinking a tall picture band by band holds a few bands, however tall it
+    is (a 48 MP photo's rows across its texture grid are 24 MB, held whole and then
+    copied once more before)."""
+    import tracemalloc
+
+    source, size = (12032, 1999), (1536, 256)
+    band = np.random.default_rng(2).random((32, source[1]), dtype=np.float32)
+    picture = np.tile(band, (source[0] // 32, 1))
+    expected = cv2.resize(picture, size[::-1], interpolation=cv2.INTER_AREA)
+    del picture
+    shrink = grid.Shrink(source, size)
+    tracemalloc.start()
+    try:
+        for _ in range(source[0] // 32):
+            shrink.add(band)
+        result = shrink.result()
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert np.array_equal(result, expected)
+    across = source[0] * size[1] * 4  # every row averaged across
+    assert peak < across / 2, peak  # (before: twice it)
+
+
 def test_a_region_of_a_photo_its_texture_grid_divides_is_its_crop():
     """2048 x 600 onto a 1024 x 300 grid: the reductions average whole cells, in
     strips of whole cell rows."""
