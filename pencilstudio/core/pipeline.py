@@ -579,6 +579,12 @@ def _plan(
     return boxes
 
 
+def _read_box(stage: Stage, boxes: Mapping[str, Box], params: Params, shape) -> Box:
+    """The box a local stage reads its local inputs over: its own grown by its margin."""
+    margin = stage.margin(params, shape) if stage.margin is not None else 0
+    return _grow(boxes[stage.name], margin, shape) if margin else boxes[stage.name]
+
+
 def _local(
     stage: Stage, values: dict, boxes: Mapping[str, Box], reads, params, sources, strips=True
 ) -> object:
@@ -586,8 +592,7 @@ def _local(
     (a pointwise one in strips on all cores, unless ``strips`` is False)."""
     shape = sources.image.shape[:2]
     box = boxes[stage.name]
-    margin = stage.margin(params, shape) if stage.margin is not None else 0
-    grown = _grow(box, margin, shape) if margin else box
+    grown = _read_box(stage, boxes, params, shape)
     read = reads[stage.name]
     if "image" in read and "image" not in values:  # the photo, in floats, over its box
         values["image"] = image_box(sources.image, boxes["image"])
@@ -838,6 +843,14 @@ class Pipeline:
             if stage.kind != "reduce" or whole:  # (a region's reductions read bands)
                 stack.extend(reads[name])
         order = [s for s in STAGES if s.name in todo]
+        if not whole and "image" in boxes:
+            # the photo's floats over what the stages computed read (a kappa edit's tone
+            # reads its box; the outline's stages, cached, would read margins more)
+            reading = None
+            for s in order:
+                if s.kind == "local" and "image" in reads[s.name]:
+                    reading = _union(reading, _read_box(s, boxes, params, shape))
+            boxes["image"] = reading or boxes["image"]
         last_use = {}
         for i, stage in enumerate(order):
             for inp in reads[stage.name]:

@@ -193,6 +193,28 @@ def test_a_kappa_edit_of_a_cached_region_is_the_crop_of_the_whole_drawing(dtype)
             assert np.array_equal(tile[name], whole[name][380:636, 640:1152]), (kappa, name)
 
 
+def test_a_kappa_edit_converts_the_photo_over_the_tile_alone(monkeypatch):
+    """A cached tile's kappa edit recomputes the tone, the one stage it computes
+    that reads the photo's floats: they are converted over its box, not over the
+    margins the cached outline stages read (2-3 times a 256 px tile)."""
+    from pencilstudio.core import pipeline as pipe
+
+    image = (photo((1700, 1013)) * 255).round().astype(np.uint8)
+    sources = engine.sources_from(image, "hatching")
+    cache = Pipeline()
+    box = (380, 636, 640, 896)
+    first = engine.Drawing(sources, Params(), pipeline=cache).region(box, LAYERS)
+    converted = []
+    real = pipe.image_box
+    monkeypatch.setattr(pipe, "image_box", lambda a, b: converted.append(b) or real(a, b))
+    params = Params(kappa=0.2)
+    tile = engine.Drawing(sources, params, pipeline=cache).region(box, LAYERS)
+    assert converted == [box]
+    assert not np.array_equal(tile["tone"], first["tone"])
+    whole = Pipeline(cache_bytes=0).run(sources, params)
+    assert np.array_equal(tile["drawing"], whole["drawing"][380:636, 640:896])
+
+
 def test_a_region_is_cancelled_between_stages():
     sources = engine.sources_from(photo((640, 480)), "hatching")
     calls = []
