@@ -446,15 +446,19 @@ def _cubic_weights(t: np.ndarray) -> np.ndarray:
     return np.where(d < 1, near, far).astype(np.float32)
 
 
+@functools.lru_cache(maxsize=64)
 def _cubic_taps(start: int, stop: int, dsize: int, size: int):
     """Bicubic taps along one axis: indices (4, n) (border replicated) and
-    float32 weights (4, n) of outputs [start, stop) of ``dsize``."""
+    float32 weights (4, n) of outputs [start, stop) of ``dsize`` (read-only: the
+    tiles of a view ask for the same ones after every edit)."""
     x = (np.arange(start, stop, dtype=np.float64) + 0.5) * (size / dsize) - 0.5
     x0 = np.floor(x)
     t = (x - x0).astype(np.float32)
     x0 = x0.astype(np.intp)
     index = np.clip(x0[None, :] + np.arange(-1, 3)[:, None], 0, size - 1)
-    return index, _cubic_weights(t)
+    weights = _cubic_weights(t)
+    index.flags.writeable = weights.flags.writeable = False
+    return index, weights
 
 
 #: output rows of a step of :func:`cubic_box`'s pass down (its temporaries' height)
