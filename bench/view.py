@@ -13,8 +13,9 @@ generation:
 
 For scale, the same process times cv2.pencilSketch on the same photo (the peer:
 each median is also given as a fraction of its time), and the load average is
-printed before and after (the machine may be shared). Prints a table of medians
-per photo size.
+printed before and after (the machine may be shared). Beside each latency, the
+CPU time the process spent meanwhile (all its threads): what a busy machine
+delays, not what it costs. Prints a table of medians per photo size.
 """
 
 from __future__ import annotations
@@ -88,6 +89,13 @@ def measure(megapixels: float, repeats: int, size: tuple[int, int]) -> dict:
     window.resize(*size)
     bench.pause(0.2)
     times: dict[str, list[float]] = {k: [] for k in ("fit", "100", *TARGET_MS)}
+    cpu: dict[str, list[float]] = {k: [] for k in TARGET_MS}
+
+    def timed(name: str, measure) -> None:  # (ms, and the process's CPU ms meanwhile)
+        start = time.process_time()
+        times[name].append(measure())
+        cpu[name].append((time.process_time() - start) * 1000)
+
     for _ in range(2):  # (a second open: the file read from the system's cache, as the first)
         times["fit"].append(opened_at_fit(window, bench, photo))
         times["100"].append(opened_at_100(window, bench, photo))
@@ -97,22 +105,22 @@ def measure(megapixels: float, repeats: int, size: tuple[int, int]) -> dict:
     rng = np.random.default_rng(0)
     for i in range(repeats):
         gamma, kappa = 1.3 + 0.11 * i, 0.11 + 0.013 * i  # (values not seen before)
-        times["gamma"].append(bench.full_after(lambda v=gamma: bench_set(window, "gamma", v)))
+        timed("gamma", lambda v=gamma: bench.full_after(lambda: bench_set(window, "gamma", v)))
         bench.idle()
-        times["kappa"].append(bench.full_after(lambda v=kappa: bench_set(window, "kappa", v)))
+        timed("kappa", lambda v=kappa: bench.full_after(lambda: bench_set(window, "kappa", v)))
         bench.idle()
-        times["stroke"].append(stroke(window, bench, i))
+        timed("stroke", lambda i=i: stroke(window, bench, i))
         bench.idle()
         # a part of the photo not seen yet: its middle moved to the view's middle
         x, y = rng.uniform(0.1, 0.9) * w, rng.uniform(0.1, 0.9) * h
         here = canvas.to_image(QPointF(canvas.width() / 2, canvas.height() / 2))
         dx, dy = here.x() - x, here.y() - y
-        times["pan"].append(bench.full_after(lambda: canvas.pan(dx, dy), edit=False))  # noqa: B023
+        timed("pan", lambda: bench.full_after(lambda: canvas.pan(dx, dy), edit=False))  # noqa: B023
         bench.idle()
     sketch = sketch_seconds(window.document.image)
     window.undo.setClean()
     window.close()
-    return {"shape": (h, w), "times": times, "sketch": sketch}
+    return {"shape": (h, w), "times": times, "cpu": cpu, "sketch": sketch}
 
 
 def main() -> int:
@@ -124,27 +132,32 @@ def main() -> int:
     for mp in args.megapixels:
         before = os.getloadavg()[0]
         result = measure(mp, args.repeats, tuple(args.size))
-        (h, w), times, sketch = result["shape"], result["times"], result["sketch"]
+        (h, w), times, cpu = result["shape"], result["times"], result["cpu"]
+        sketch = result["sketch"]
         print(f"\nphoto {w} x {h} ({w * h / 1e6:.1f} MP), window {args.size[0]} x {args.size[1]}")
         print(f"load average {before:.1f} before, {os.getloadavg()[0]:.1f} after")
         print(f"cv2.pencilSketch on it (peer): {sketch:.2f} s")
-        print("| measure | median | worst | median / peer | target |\n|---|---|---|---|---|")
+        print(
+            "| measure | median | worst | median / peer | CPU meanwhile | target |\n"
+            "|---|---|---|---|---|---|"
+        )
         print(
             f"| open at Fit, settled | {statistics.median(times['fit']):.2f} s | "
-            f"{max(times['fit']):.2f} s | {statistics.median(times['fit']) / sketch:.3f} | "
+            f"{max(times['fit']):.2f} s | {statistics.median(times['fit']) / sketch:.3f} | | "
             "0.6-0.7 s (12 MP) |"
         )
         print(
             f"| open, 100 % at once: full resolution on screen | "
             f"{statistics.median(times['100']):.2f} s | {max(times['100']):.2f} s | "
-            f"{statistics.median(times['100']) / sketch:.3f} | {1.0 if mp <= 12 else 2.0:.1f} s |"
+            f"{statistics.median(times['100']) / sketch:.3f} | | "
+            f"{1.0 if mp <= 12 else 2.0:.1f} s |"
         )
         for name, target in TARGET_MS.items():
             values = times[name]
             print(
                 f"| 100 %: full resolution after {name} | {statistics.median(values):.0f} ms | "
                 f"{max(values):.0f} ms | {statistics.median(values) / 1000 / sketch:.4f} | "
-                f"{target} ms |"
+                f"{statistics.median(cpu[name]):.0f} ms | {target} ms |"
             )
     return 0
 
