@@ -652,6 +652,10 @@ def _bands(shape: tuple[int, int]) -> list[tuple[int, int]]:
     return [(y, min(y + rows, h)) for y in range(0, h, rows)]
 
 
+#: what joins a region's local stage's key and its box in the cache
+_BOXED = "@"
+
+
 class Pipeline:
     """Runs the stage graph with an LRU cache bounded in bytes: a run marks every
     cached stage of its state used, so that other states' stages go first.
@@ -668,6 +672,7 @@ class Pipeline:
         self._cache: OrderedDict[str, object] = OrderedDict()
         self._cached_bytes = 0
         self._lent: set[str] = set()  # keys of cached results a caller may still hold
+        self._boxes = True  # whether a region's local stages are cached
         self.last_computed: list[str] = []
 
     @property
@@ -694,9 +699,26 @@ class Pipeline:
         self._cached_bytes = 0
         self._lent.clear()
 
+    def cache_boxes(self, keep: bool) -> None:
+        """Whether the local stages of regions are cached (by their box) from now on.
+
+        False lets go of those cached, and from then on each run first lets go of
+        the stages of other states: the cache keeps what serves the next region of
+        the state (its global stages) and the next state (those it leaves alone).
+        (The editor's tiles past 100 %: a view of many more photo pixels than the
+        cache holds overflows it before the next edit could reuse a box.)"""
+        self._boxes = keep
+        if not keep:
+            self._drop(lambda key: _BOXED in key)
+
+    def _drop(self, gone: Callable[[str], bool]) -> None:
+        for key in [k for k in self._cache if gone(k)]:
+            self._cached_bytes -= _nbytes(self._cache.pop(key))
+            self._lent.discard(key)
+
     def _remember(self, key: str, value) -> None:
         size = _nbytes(value)
-        if self.cache_bytes <= 0 or size > self.cache_bytes:
+        if self.cache_bytes <= 0 or size > self.cache_bytes or (_BOXED in key and not self._boxes):
             return
         self._cache[key] = value
         self._cached_bytes += size
@@ -782,6 +804,9 @@ class Pipeline:
         whole = target == full
         shared = {} if shared is None else shared
         keys = self.stage_keys(sources, params)
+        if not self._boxes:
+            state = set(keys.values())
+            self._drop(lambda key: key not in state)
         old_keys = None
         if update_from is not None and box is not None and whole:
             old_keys = self.stage_keys(update_from, params)
@@ -807,7 +832,7 @@ class Pipeline:
             """A stage's key in the cache: a region's local stages by their box too."""
             if whole or _BY_NAME[name].kind != "local":
                 return keys[name]
-            return f"{keys[name]}@{boxes[name]}"
+            return f"{keys[name]}{_BOXED}{boxes[name]}"
 
         def known(name: str) -> bool:
             """Whether ``name``'s value is cached (or shared) for this state."""

@@ -21,9 +21,11 @@ LAYER_BYTES = 3 * 4
 #: preview-size layers the preview cache holds: one state and what a slider drag
 #: recomputes (kappa: 2.7 layers), so each new value reuses everything upstream
 PREVIEW_LAYERS = 10
-#: view-size layers the tile cache holds: the stages of the tiles of one view (the
-#: tiles reach past it, and a box's stages read margins: about 13 layers) and
-#: what a slider drag recomputes of them
+#: view-size layers the tile cache holds at 100 % and closer: the stages of the
+#: tiles of one view (the tiles reach past it, and a box's stages read margins:
+#: about 13 layers) and what a slider drag recomputes of them (zoomed out further,
+#: a view covers 4 or more times its pixels: the cache keeps the global stages of
+#: the drawing shown only, see Pipeline.cache_boxes)
 TILE_LAYERS = 24
 #: the largest share of physical memory each cache may take
 SHARE = 0.05

@@ -12,7 +12,9 @@ its darkroom's region of interest):
   (:mod:`pencilstudio.gui.board`), nearest the centre first; panning asks for the
   tiles it exposes. An edit restamps the tiles it leaves alone (a stroke's box,
   grown by how far the drawing changes around it: ``pipeline.reach``) and asks
-  for the others again. Nothing renders the whole photo at full resolution.
+  for the others again. Nothing renders the whole photo at full resolution. Its
+  cache keeps the tiles' stages at 100 % and closer only: a view of a coarser
+  level covers 4**level times its pixels, more than the cache holds.
 
 During a gesture (a slider drag, a brush stroke) requests are paced instead:
 the newest waits until the running render has finished, so that renders finish
@@ -321,7 +323,11 @@ class Renderer(QObject):
         self._held["full"] = False
         if self.shape is None or self.document.image is None:
             return
-        self.board.set_level(self.level)
+        if self.board.level != self.level:
+            # a view of level k covers 4**k times its pixels: past level 0 one state's
+            # stages overflow the tile cache before the next state could reuse them
+            self.threads["full"].cache_boxes(self.level == 0)
+            self.board.set_level(self.level)
         keys = tuple(k for k in self.wanted() if not self.board.current(k, self.generation))
         asked = (self.generation, self.view, keys)
         if asked == self._asked or (not keys and not self._busy["full"]):

@@ -495,6 +495,7 @@ class TileThread(RenderThread):
         super().__init__(channel, cache_bytes=cache_bytes, feed=Feed(tint=False), parent=parent)
         self._drawing: Drawing | None = None
         self._running: tuple | None = None  # what the running request draws
+        self._boxes: bool | None = None  # whether to cache boxes, set when the pipeline is free
 
     @staticmethod
     def _draws(request: RenderRequest) -> tuple:
@@ -508,9 +509,21 @@ class TileThread(RenderThread):
             or (pending is not None and self._draws(pending) != self._running)
         )
 
+    def cache_boxes(self, keep: bool) -> None:
+        """Whether the pipeline keeps the local stages of the boxes it renders
+        (:meth:`Pipeline.cache_boxes`; False: those kept go): at once if it is idle,
+        else as soon as its render or job ends."""
+        with self._cond:
+            self._boxes = keep
+            if not self._rendering and not self._lent:
+                self._apply_budget()
+
     def _apply_budget(self) -> None:
         if self._budget is not None and not self._budget[1]:
             self._drawing = None  # (another photo: its shared stages go too)
+        if self._boxes is not None:
+            self.pipeline.cache_boxes(self._boxes)
+            self._boxes = None
         super()._apply_budget()
 
     def _drawing_of(self, request: RenderRequest) -> Drawing:

@@ -215,6 +215,37 @@ def test_a_kappa_edit_converts_the_photo_over_the_tile_alone(monkeypatch):
     assert np.array_equal(tile["drawing"], whole["drawing"][380:636, 640:896])
 
 
+def test_a_pipeline_that_caches_no_boxes_keeps_the_global_stages_only():
+    """The editor's tile cache past 100 % (a view of many more photo pixels than it
+    can hold): no region's local stages are kept, and those kept go; the global
+    stages serve the next state, those of other states go (without the boxes'
+    turnover they would stay until the budget), and whole renders are cached."""
+    sources = engine.sources_from(photo((900, 600)), "hatching")
+    pipeline = Pipeline()
+    box = (100, 356, 128, 640)
+    tile = engine.Drawing(sources, Params(), pipeline=pipeline).region(box)
+    boxed = pipeline.cached_bytes
+    pipeline.cache_boxes(False)
+    globals_only = pipeline.cached_bytes
+    assert 0 < globals_only < boxed
+    again = engine.Drawing(sources, Params(), pipeline=pipeline).region(box)
+    assert np.array_equal(again["drawing"], tile["drawing"])
+    assert "dmax" in pipeline.last_computed and not set(pipeline.last_computed) & GLOBAL
+    assert pipeline.cached_bytes == globals_only  # (its local stages not kept)
+    engine.Drawing(sources, Params(gamma=1.5), pipeline=pipeline).region(box)
+    assert not set(pipeline.last_computed) & GLOBAL
+    exponent = pipeline.stage_keys(sources, Params())["exponent"]
+    engine.Drawing(sources, Params(kappa=0.3), pipeline=pipeline).region(box)
+    assert "exponent" in pipeline.last_computed and "canvas" not in pipeline.last_computed
+    assert exponent not in pipeline and pipeline.cached_bytes == globals_only
+    pipeline.run(sources, Params())
+    assert pipeline.cached_bytes > globals_only  # (a whole render's stages)
+    pipeline.cache_boxes(True)
+    engine.Drawing(sources, Params(gamma=1.5), pipeline=pipeline).region(box)
+    engine.Drawing(sources, Params(gamma=1.5), pipeline=pipeline).region(box)
+    assert pipeline.last_computed == []
+
+
 def test_a_region_is_cancelled_between_stages():
     sources = engine.sources_from(photo((640, 480)), "hatching")
     calls = []

@@ -111,6 +111,37 @@ def test_memory_stays_within_the_budgets_through_edits_zoomed_in(opened, qtbot, 
         assert canvas.shown_tiles()  # (at 100 %, the drawing from the tiles)
 
 
+def test_past_100_percent_and_at_fit_the_tile_cache_keeps_no_tiles_stages(
+    make_window, qtbot, ui, photo
+):
+    """A view of level 1 covers four times its pixels at full resolution: its tiles'
+    stages would overflow the tile cache before the next edit could reuse them, so
+    from 100 % to Fit the cache lets go of them and keeps the global stages of the
+    drawing shown only (an edit there replaces them); back at 100 % it keeps the
+    tiles' stages again."""
+    window = make_window(size=(700, 500))
+    ui.wait_frames(qtbot, window, lambda: window.open_photo(photo))
+    canvas, full = window.canvas, window.renderer.threads["full"].pipeline
+    gamma = window.outline.gamma
+    ui.look_at(qtbot, window, 600, 450)
+    ui.wait_frames(qtbot, window, lambda: gamma.setValue(1.4))
+    at_100 = full.cached_bytes
+    ui.wait_frames(qtbot, window, canvas.fit, edit=False)
+    qtbot.waitUntil(lambda: full.cached_bytes < at_100)  # (once the worker is free)
+    globals_only = full.cached_bytes
+    ui.wait_frames(qtbot, window, lambda: canvas.set_zoom(0.45), edit=False)
+    assert {t.key[0] for t in canvas.shown_tiles()} == {1}
+    ui.wait_frames(qtbot, window, lambda: gamma.setValue(1.6))
+    assert {t.key[0] for t in canvas.shown_tiles()} == {1}
+    assert full.cached_bytes == globals_only  # (gamma changes no global stage)
+    ui.wait_frames(qtbot, window, lambda: window.tone.kappa.setValue(0.3))
+    assert full.cached_bytes == globals_only  # (the exponent of kappa 0.3, not both)
+    ui.look_at(qtbot, window, 600, 450)
+    ui.wait_frames(qtbot, window, lambda: gamma.setValue(1.8))
+    assert full.cached_bytes - globals_only > (at_100 - globals_only) / 2
+    assert held_within_budgets(window)
+
+
 def test_a_rebudget_waits_for_the_job_holding_the_pipeline(qtbot):
     from pencilstudio import engine
     from pencilstudio.gui.worker import RenderThread
