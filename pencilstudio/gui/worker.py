@@ -162,8 +162,9 @@ def parts(box: Box, level: int) -> list[Box]:
 
 
 def to_bgrx(layer: np.ndarray) -> np.ndarray:
-    """A float [0, 1] layer, (h, w) or (h, w, 3) RGB, as uint8 BGRX."""
-    u8 = cv2.convertScaleAbs(layer, alpha=255.0)
+    """A float [0, 1] layer, (h, w) or (h, w, 3) RGB, as uint8 BGRX (an 8-bit
+    layer as it is: the same bytes as through its floats)."""
+    u8 = layer if layer.dtype == np.uint8 else cv2.convertScaleAbs(layer, alpha=255.0)
     code = cv2.COLOR_GRAY2BGRA if u8.ndim == 2 else cv2.COLOR_RGB2BGRA
     return cv2.cvtColor(u8, code)
 
@@ -611,9 +612,11 @@ def _part_images(view: str, sources: Sources, box: Box, layers, colours, level: 
     paint = None if sources.rho_paint is None else _part(sources.rho_paint, box)
     labels = sources.labels
     tint = None if labels is None else preview.tint_box(labels, colours, box)
+    photo = sources.image  # (an 8-bit photo straight to BGRX, not through floats)
+    crop = photo[y0:y1, x0:x1] if photo.dtype == np.uint8 else image_box(photo, box)
     return {
         "image": shrunk(view_image(view, layers, shape), level),
         "overlay": shrunk(rho_overlay(layers["rho"], paint, shape), level),
         "tint": shrunk(tint, level),
-        "before": shrunk(to_bgrx(image_box(sources.image, box)), level),
+        "before": shrunk(to_bgrx(crop), level),
     }
