@@ -152,10 +152,11 @@ class Canvas(QWidget):
         self.marks = list(marks)
         self.update()
 
-    def shown_tiles(self) -> list:
-        """The board's tiles drawn now (over the preview), in the photo pixels in view:
-        those as new as the preview, or all of them before there is a preview."""
-        box = self.view_box()
+    def shown_tiles(self, rect: QRectF | None = None) -> list:
+        """The board's tiles drawn now (over the preview), in the photo pixels in view
+        (or under ``rect``, widget pixels, and a pixel around it): those as new as the
+        preview, or all of them before there is a preview."""
+        box = self.view_box() if rect is None else self._photo_box(rect)
         if box is None:
             return []
         return self.board.shown(0 if self.preview is None else self.preview.generation, box)
@@ -169,6 +170,13 @@ class Canvas(QWidget):
         x0, y0 = max(0, math.floor(a.x())), max(0, math.floor(a.y()))
         x1, y1 = min(w, math.ceil(b.x())), min(h, math.ceil(b.y()))
         return y0, max(y0, y1), x0, max(x0, x1)
+
+    def _photo_box(self, rect: QRectF) -> tuple[int, int, int, int]:
+        """The photo pixels (y0, y1, x0, x1) under the widget ``rect``, grown by a
+        widget pixel (what the rounding of :meth:`_widget_rect` may move)."""
+        a = self.to_image(rect.topLeft() - QPointF(1, 1))
+        b = self.to_image(rect.bottomRight() + QPointF(1, 1))
+        return math.floor(a.y()), math.ceil(b.y()), math.floor(a.x()), math.ceil(b.x())
 
     def _on_board(self, box) -> None:
         if box is None:
@@ -266,7 +274,8 @@ class Canvas(QWidget):
             return
         region = self.image_rect().intersected(QRectF(rect))
         if not region.isEmpty():
-            tiles = [(self._widget_rect(t.box), t) for t in self.shown_tiles()]
+            # (only the tiles that meet the rect: a tile landing repaints its own)
+            tiles = [(self._widget_rect(t.box), t) for t in self.shown_tiles(region)]
             under = QRegion(region.toAlignedRect())
             for place, _ in tiles:
                 under -= QRegion(place)
