@@ -71,10 +71,11 @@ def main(argv: list[str] | None = None) -> int:
     argv : list of str, optional
         The arguments after the program name; ``sys.argv[1:]`` by default.
     """
+    program = argv is None  # this process's own command line, not a caller's list
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
         if argv and argv[0] == "render":
-            return _render_command(argv[1:])
+            return _render_command(argv[1:], program=program)
         if argv and argv[0] == "presets":
             return _presets_command(argv[1:])
         args = _editor_parser().parse_args(argv)
@@ -344,16 +345,20 @@ class Plan:
     notes: list[str] = field(default_factory=list)
 
 
-def _render_command(argv: list[str]) -> int:
+def _render_command(argv: list[str], *, program: bool = False) -> int:
+    """``program``: the process is this command (see :func:`_imports_kept`)."""
     from pencilstudio.errors import PencilError
 
     args = render_parser().parse_args(argv)
     _quiet_libraries()
-    try:
-        plan = _plan(args)
-    except (UsageError, PencilError) as e:  # kappa 0.9, an unknown texture, ...
-        print(f"{PROG} render: error: {_one_line(str(e))}", file=sys.stderr)
-        return 2
+    with _imports_kept(program):
+        try:
+            plan = _plan(args)  # (it imports numpy, OpenCV and the image readers)
+        except (UsageError, PencilError) as e:  # kappa 0.9, an unknown texture, ...
+            print(f"{PROG} render: error: {_one_line(str(e))}", file=sys.stderr)
+            return 2
+        if program:
+            from pencilstudio import engine  # noqa: F401 (and what a render imports)
     for note in plan.notes:
         print(f"{PROG} render: note: {note}", file=sys.stderr)
     if not args.quiet:
@@ -371,6 +376,29 @@ def _render_command(argv: list[str]) -> int:
         print(f"{PROG} render: interrupted", file=sys.stderr)
         return 130
     return report.summary(outcomes)
+
+
+@contextlib.contextmanager
+def _imports_kept(program: bool = True):
+    """In a process that is a render (``program``), the garbage collector is off
+    while the block imports numpy, OpenCV and the engine, and what they made is
+    then left out of its passes (``gc.freeze``), the pass at exit too.
+
+    Imports make some 45,000 objects to keep and no garbage; the collector's
+    passes over them, and the one over all of them at exit, took 60 million
+    instructions of a 0.3 MP photo's 1,400 million.
+    """
+    if not program:
+        yield
+        return
+    import gc
+
+    gc.disable()
+    try:
+        yield
+    finally:
+        gc.freeze()
+        gc.enable()
 
 
 def _quiet_libraries() -> None:
@@ -1090,7 +1118,9 @@ def _worker(conn, budget: int) -> None:
     """A worker process: render the jobs the connection brings until None."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _interrupt)
-    _worker_init(budget)
+    with _imports_kept():
+        _worker_init(budget)
+        from pencilstudio import engine  # noqa: F401 (and what a render imports)
     try:
         while (item := conn.recv()) is not None:
             i, job = item

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import collections
+import gc
 import io
 import os
 import signal
@@ -1246,6 +1247,27 @@ def test_a_plain_render_imports_only_what_it_uses(tmp_path):
     out = fresh_python(code, photo, tmp_path / "d.png")
     assert out.stdout.strip() == "[]", out.stderr
     assert (tmp_path / "d.png").stat().st_size > 0
+
+
+def test_a_render_as_the_program_leaves_its_imports_out_of_the_collector(tmp_path):
+    """`pencilstudio render` run as the program imports with the garbage collector
+    off and freezes what it imported, and leaves the collector on; a caller's
+    main([...]) leaves the caller's collector as it was."""
+    photo = tmp_path / "in.jpg"
+    photo.write_bytes((ROOT / "resources" / "sample.jpg").read_bytes())
+    frozen = gc.get_freeze_count()
+    assert cli.main(["render", str(photo), "-o", str(tmp_path / "a.png"), "-q"]) == 0
+    assert gc.isenabled() and gc.get_freeze_count() == frozen
+    code = (
+        "import gc, sys\n"
+        "from pencilstudio import cli\n"
+        "sys.argv = ['pencilstudio', 'render', sys.argv[1], '-o', sys.argv[2], '-q']\n"
+        "assert cli.main() == 0\n"
+        "print(gc.isenabled(), gc.get_freeze_count() > 10000)\n"
+    )
+    out = fresh_python(code, photo, tmp_path / "b.png")
+    assert out.stdout.split() == ["True", "True"], out.stderr
+    assert (tmp_path / "a.png").read_bytes() == (tmp_path / "b.png").read_bytes()
 
 
 def test_a_fresh_process_takes_the_tiles_preparation_from_the_cache(tmp_path, cache_dir):
