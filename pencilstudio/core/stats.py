@@ -4,7 +4,7 @@
 ``np.quantile`` finds the order statistics it interpolates between with
 ``np.unique``, whose first call imports ``numpy.ma`` (20 ms, a tenth of a small
 photo's render). ``np.mod`` of floats divides beside each remainder it takes
-(8-14 ms over a 0.3 MP grid, against 0.6-3 ms for :func:`wrap`).
+(8-14 ms over a 0.3 MP grid, against 1 ms for :func:`wrap`).
 """
 
 from __future__ import annotations
@@ -61,9 +61,17 @@ def quantile(a: np.ndarray, q: float) -> float:
 
 
 def wrap(a: np.ndarray, period: float) -> np.ndarray:
-    """``np.mod(a, period)`` of a float array, the same bits: C's exact ``fmod``,
-    then ``period`` added where that is negative (rounded once, in ``a``'s type),
-    and a zero made +0, as numpy's remainder does.
+    """``np.mod(a, period)`` of a float array, the same bits: the exact remainder
+    in ``[0, period)``, rounded once to ``a``'s type (numpy takes C's exact
+    ``fmod``, then adds ``period`` where that is negative, and makes a zero +0).
+
+    For a whole ``period`` and values under ``2^(mantissa bits - 1)`` (angles,
+    texel coordinates) the remainder is ``a - floor(a / period) period``: the
+    product is a whole number, exact, and so is the difference unless it is
+    rounded once; a quotient rounded up to the next whole number leaves a
+    difference just below 0, exact, which ``period`` then brings into place,
+    rounded once. Vectorised, this is 3-5x faster than ``fmod``'s loop (over a
+    0.3 MP grid, 1 ms against 4 ms). Anything else takes ``fmod``.
 
     Parameters
     ----------
@@ -73,11 +81,19 @@ def wrap(a: np.ndarray, period: float) -> np.ndarray:
 
     Examples
     --------
-    >>> a = np.array([-190.0, -0.0, 0.5, 180.0, 365.0], np.float32)
+    >>> a = np.array([-190.0, -0.0, -1e-20, 0.5, 180.0, 365.0], np.float32)
     >>> bool(np.array_equal(wrap(a, 180.0).view(np.uint32), np.mod(a, 180.0).view(np.uint32)))
     True
     """
     p = a.dtype.type(period)
+    limit = 2.0 ** (np.finfo(a.dtype).nmant - 1)
+    if a.size and float(period).is_integer() and 0 < period < limit:
+        if -limit < a.min() and a.max() < limit:  # (False for a NaN)
+            q = np.floor(np.divide(a, p))
+            q *= p
+            out = np.subtract(a, q, out=q)
+            out += np.multiply(out < 0, p)  # (-0 + 0 is +0)
+            return out
     out = np.fmod(a, p)
     out += np.where(out < 0, p, a.dtype.type(0.0))  # (-0 + 0 is +0)
     return out

@@ -80,9 +80,26 @@ def test_wrap_is_np_mod_bit_for_bit(dtype, period):
                 [np.inf, -np.inf, np.nan],
             ]
         ).astype(dtype)
-    with np.errstate(invalid="ignore"):
-        got, want = wrap(a, period), np.mod(a, period)
-    assert got.dtype == want.dtype == dtype
     bits = np.uint32 if dtype == np.float32 else np.uint64
-    assert np.array_equal(got.view(bits), want.view(bits))
-    assert not np.shares_memory(got, a)
+    # all of them (by fmod: infinite, NaN and huge values), and the finite ones
+    # under 2^20 (by floor: any quotient rounded up to a whole number among them)
+    for values in (a, a[np.abs(a) < 2**20]):
+        with np.errstate(invalid="ignore"):
+            got, want = wrap(values, period), np.mod(values, period)
+        assert got.dtype == want.dtype == dtype
+        assert np.array_equal(got.view(bits), want.view(bits))
+        assert not np.shares_memory(got, values)
+
+
+def test_wrap_of_every_float32_near_the_period_is_np_mod():
+    """Every float32 within 2^16 steps of each multiple of 180 up to 20 turns, and
+    all of them up to 2 (the whole range was checked once, for 180 and 297)."""
+    p = np.float32(180.0)
+    steps = np.arange(-(1 << 16), 1 << 16, dtype=np.int64)
+    near = (p * np.arange(-20, 21, dtype=np.float32)).view(np.int32).astype(np.int64)
+    signed = near[:, None] + steps[None, :]
+    small = np.arange(0, np.float32(2.0).view(np.int32), 97, dtype=np.int64)
+    values = np.concatenate([signed.ravel(), small, small | (1 << 31)]).astype(np.uint32)
+    a = values.view(np.float32)
+    a = a[np.isfinite(a)]
+    assert np.array_equal(wrap(a, 180.0).view(np.uint32), np.mod(a, p).view(np.uint32))

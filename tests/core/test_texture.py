@@ -274,6 +274,41 @@ def test_resample_averages_when_shrinking_and_interpolates_when_growing():
 # ------------------------------------------------------------------ the canvas
 
 
+def _wrapped_in_double(v, period):
+    """The texel coordinates' wrapping as the canvas always took it."""
+    w = v.astype(np.float64)
+    w -= np.floor(w / period) * period
+    np.add(w, period, out=w, where=w < 0)
+    np.subtract(w, period, out=w, where=w >= period)
+    return w.astype(np.float32)
+
+
+@pytest.mark.parametrize("period", [297, 1024, 256, 61])
+def test_texel_coordinates_wrap_as_they_did_in_double(period):
+    """Float32 wrapping gives the double arithmetic's bits, its remainders rounded
+    to the period (just below 0: the period in float32, 0 in double) too; every
+    float32 from 2^-149 to 2^22 was checked once for 297, 301 and 1024."""
+    rng = np.random.default_rng(period)
+    multiples = period * np.arange(-40, 41, dtype=np.float32)
+    tiny = np.float32(2.0) ** -np.arange(1, 150, dtype=np.float32)
+    v = np.concatenate(
+        [
+            rng.uniform(-3000, 3000, 100_000).astype(np.float32),
+            multiples,
+            np.nextafter(multiples, np.float32(-np.inf)),
+            np.nextafter(multiples, np.float32(np.inf)),
+            tiny,
+            -tiny,
+            np.nextafter(-tiny, np.float32(0)),
+            np.nextafter(-tiny, np.float32(-1)),
+            [0.0, -0.0],
+        ]
+    ).astype(np.float32)
+    got, want = texture._wrapped(v, period), _wrapped_in_double(v, period)
+    assert np.array_equal(got.view(np.uint32), want.view(np.uint32))
+    assert (got == 0).any() and (got == period).any()  # (both roundings are met)
+
+
 def test_tile_angle_reads_the_stroke_direction():
     yy, xx = np.mgrid[:64, :64]
     vertical = (0.8 + 0.1 * np.cos(2 * np.pi * xx / 8)).astype(np.float32)
