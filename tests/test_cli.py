@@ -1223,6 +1223,8 @@ def test_a_plain_render_imports_only_what_it_uses(tmp_path):
         "pencilstudio.io.layers",
         "pencilstudio.core.objects",
         "pencilstudio.core.brush",
+        "pencilstudio.core.selection",  # (GrabCut: the saliency's foreground)
+        "pencilstudio.core.tiles",  # (the editor's layers)
         "zipfile",
         "secrets",
         "uuid",

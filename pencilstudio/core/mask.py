@@ -13,7 +13,6 @@ import cv2
 import numpy as np
 
 from pencilstudio.core.grid import Region, linear_box, shrink_image
-from pencilstudio.core.selection import grabcut
 from pencilstudio.core.stats import quantile
 
 #: Long side of the photo's copy the saliency works on, px.
@@ -122,6 +121,8 @@ def saliency_map(small: np.ndarray) -> np.ndarray | None:
     seeds[sal > quantile(sal, 0.95)] = cv2.GC_FGD
     b = max(2, min(sh, sw) // 40)
     seeds[:b], seeds[-b:], seeds[:, :b], seeds[:, -b:] = (cv2.GC_BGD,) * 4
+    from pencilstudio.core.selection import grabcut  # (a render without saliency needs none)
+
     fg = grabcut(u8, seeds, 4).astype(np.uint8)
     count, comp, stats, _ = cv2.connectedComponentsWithStats(fg, connectivity=8)
     if count > 1:

@@ -62,7 +62,6 @@ from pencilstudio.core import color, fusion, lanes, mask, noise, orientation, ou
 from pencilstudio.core.grid import Region, Shrink, image_box, texture_grid, tile_scale
 from pencilstudio.core.params import Params
 from pencilstudio.core.threads import budget as thread_budget
-from pencilstudio.core.tiles import Tiles
 
 LAYERS = ("drawing", "tone", "outline", "outline_strength", "rho")
 #: outputs that are numbers, not layers: the gray map's estimated noise (sigma in [0, 1])
@@ -437,12 +436,15 @@ def _freeze(value):
 
 
 def _crop(value, box):
-    if isinstance(value, Tiles):  # (a layer of tiles: its box, put together)
-        return value.read(box)
-    if not isinstance(value, np.ndarray):
-        return value
-    y0, y1, x0, x1 = box
-    return value[y0:y1, x0:x1]
+    if isinstance(value, np.ndarray):
+        y0, y1, x0, x1 = box
+        return value[y0:y1, x0:x1]
+    if value is not None:  # (the editor's layers: a render from arrays imports no tiles)
+        from pencilstudio.core.tiles import Tiles
+
+        if isinstance(value, Tiles):  # (a layer of tiles: its box, put together)
+            return value.read(box)
+    return value
 
 
 def _within(value, outer: Box, inner: Box):
