@@ -107,8 +107,15 @@ def load_resource(path: str | os.PathLike) -> np.ndarray:
     by :func:`load_image`.
     """
     px = cv2.imread(os.fspath(path), cv2.IMREAD_UNCHANGED)
-    if px is None or px.dtype != np.uint8 or (px.ndim == 3 and px.shape[2] != 3):
-        return load_image(path)
+    image = None if px is None else opaque_image(px)
+    return load_image(path) if image is None else image
+
+
+def opaque_image(px: np.ndarray) -> np.ndarray | None:
+    """:func:`load_image`'s photograph of an opaque, untagged 8-bit grey or colour
+    PNG as OpenCV decodes it (``px``: B, G, R), or None for other pixels."""
+    if px.dtype != np.uint8 or not (px.ndim == 2 or (px.ndim == 3 and px.shape[2] == 3)):
+        return None
     return _photo(_from_cv2(px, "PNG"))
 
 

@@ -19,9 +19,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from pencilstudio.core.lanes import LANES
 from pencilstudio.core.texture import TEXTURE_FLOOR
 from pencilstudio.errors import PencilError
-from pencilstudio.io.images import load_image, load_resource
+from pencilstudio.io.images import load_image, load_resource, opaque_image
 from pencilstudio.paths import cache_dir, resources_dir
 
 #: A texture is tiled, never scaled: anything larger is a mistake (its solve for
@@ -94,11 +95,39 @@ def load_texture(spec: str | os.PathLike) -> np.ndarray | None:
 def _read(path: str, mtime_ns: int, size: int, ours: bool) -> np.ndarray:
     """Decode once per (path, modification time, size): an edited file is re-read.
     ``ours``: a bundled texture (a PNG we ship, :func:`load_resource`)."""
-    rgb = load_resource(path) if ours else load_image(path, max_pixels=MAX_TEXTURE_PIXELS)
-    grey = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
-    np.clip(grey, TEXTURE_FLOOR, 1.0, out=grey)
+    grey = _bundled(path) if ours else None
+    if grey is None:
+        rgb = load_resource(path) if ours else load_image(path, max_pixels=MAX_TEXTURE_PIXELS)
+        grey = _tile_values(rgb)
     grey.flags.writeable = False
     return grey
+
+
+def _tile_values(rgb: np.ndarray) -> np.ndarray:
+    """A texture image's values: its luma (Rec. 601), at least TEXTURE_FLOOR."""
+    grey = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+    return np.clip(grey, TEXTURE_FLOOR, 1.0, out=grey)
+
+
+def _bundled(path: str) -> np.ndarray | None:
+    """A bundled texture's values looked up by its 8-bit grey levels (:func:`_levels`):
+    the numbers of :func:`_tile_values` of its :func:`load_resource` image, without
+    the three channels of floats in between (4 MB for a 512 px tile: 3-5 ms of a
+    fresh process). None for other pixels, or rows that are not whole vectors
+    (OpenCV converts a row's last few pixels one by one, rounding them otherwise)."""
+    px = cv2.imread(path, cv2.IMREAD_UNCHANGED)
+    if px is None or px.dtype != np.uint8 or px.ndim != 2 or px.shape[1] % LANES:
+        return None
+    return cv2.LUT(px, _levels())
+
+
+@functools.cache
+def _levels() -> np.ndarray:
+    """The texture value of each 8-bit grey level, as :func:`_tile_values` of
+    :func:`~pencilstudio.io.images.opaque_image` makes it: in one row of the 256
+    levels, all in whole vectors, as in any row of them."""
+    levels = np.arange(256, dtype=np.uint8)[None, :]
+    return _tile_values(opaque_image(levels))[0]
 
 
 class TileCache:

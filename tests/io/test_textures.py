@@ -1,6 +1,7 @@
 import os
 import threading
 
+import cv2
 import numpy as np
 import pytest
 from PIL import Image
@@ -104,6 +105,29 @@ def test_a_bundled_texture_reads_as_any_image_file_does(kind):
     fast, full = load_resource(path), load_image(path)
     assert fast.dtype == full.dtype == np.float32
     assert np.array_equal(fast, full)
+
+
+@pytest.mark.parametrize("kind", TEXTURE_KINDS)
+def test_a_bundled_textures_levels_are_its_image_made_grey(kind):
+    """Looked up by its 8-bit levels, a bundled tile has the bits of its image made
+    grey (three channels of floats and back, as a user's texture file is read)."""
+    path = bundled_textures()[kind]
+    looked_up = textures._read.__wrapped__(str(path), 0, 0, True)
+    made = textures._tile_values(load_resource(path))
+    assert looked_up.dtype == np.float32 and not looked_up.flags.writeable
+    assert np.array_equal(looked_up.view(np.uint32), made.view(np.uint32))
+
+
+@pytest.mark.parametrize("width", [64, 320, 1024, 100, 7])
+def test_a_grey_png_of_any_width_reads_as_its_image_made_grey(tmp_path, width):
+    """Rows of whole vectors are looked up; others (OpenCV rounds a row's last few
+    pixels otherwise) are made grey as any image is."""
+    levels = np.random.default_rng(width).integers(0, 256, (37, width), np.uint8)
+    cv2.imwrite(str(tmp_path / "t.png"), levels)
+    looked_up = textures._read.__wrapped__(str(tmp_path / "t.png"), 0, 0, True)
+    made = textures._tile_values(load_resource(tmp_path / "t.png"))
+    assert np.array_equal(looked_up.view(np.uint32), made.view(np.uint32))
+    assert (textures._bundled(str(tmp_path / "t.png")) is None) == bool(width % 64)
 
 
 @pytest.mark.parametrize("depth", [16, "rgba"])
