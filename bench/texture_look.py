@@ -139,7 +139,7 @@ def stages(image: np.ndarray, params: Params, names=("drawing",), tile=None) -> 
     keys = pipe.stage_keys(sources, params)
     for name in names:
         if name not in out:
-            out[name] = pipe._cache[keys[name]]
+            out[name] = pipe.cached(keys[name])
     return out
 
 

@@ -686,6 +686,11 @@ class Pipeline:
         """Whether the stage result of cache key ``key`` (:meth:`stage_keys`) is cached."""
         return key in self._cache
 
+    def cached(self, key: str):
+        """The cached result of stage key ``key`` (:meth:`stage_keys`): read-only;
+        KeyError when it is not cached."""
+        return self._cache[key]
+
     # keys -------------------------------------------------------------------
     @staticmethod
     def stage_keys(sources: Sources, params: Params) -> dict[str, str]:

@@ -53,6 +53,18 @@ def test_same_inputs_compute_nothing(image, texture):
     assert run(pipe, Sources(image.copy(), texture.copy())) == []
 
 
+def test_a_cached_stage_is_read_by_its_key(image, texture):
+    pipe = Pipeline()
+    sources = Sources(image, texture)
+    drawing = pipe.run(sources, Params(), ("drawing",))["drawing"]
+    keys = pipe.stage_keys(sources, Params())
+    assert pipe.cached(keys["drawing"]) is drawing
+    lightness = pipe.cached(keys["lightness"])
+    assert lightness.shape == (H, W) and not lightness.flags.writeable
+    with pytest.raises(KeyError):
+        pipe.cached(pipe.stage_keys(sources, Params(gamma=1.0))["drawing"])
+
+
 def test_gamma_recomputes_only_fusion(image, texture):
     pipe = Pipeline()
     run(pipe, Sources(image, texture))
