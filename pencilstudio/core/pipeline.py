@@ -662,6 +662,9 @@ class Pipeline:
     """Runs the stage graph with an LRU cache bounded in bytes: a run marks every
     cached stage of its state used, so that other states' stages go first.
 
+    Runs of regions may go on several threads at once (the editor's tiles, two at
+    a time): the cache is theirs together, :attr:`last_computed` each thread's own.
+
     Parameters
     ----------
     cache_bytes : int
@@ -675,7 +678,17 @@ class Pipeline:
         self._cached_bytes = 0
         self._lent: set[str] = set()  # keys of cached results a caller may still hold
         self._boxes = True  # whether a region's local stages are cached
-        self.last_computed: list[str] = []
+        self._lock = threading.RLock()  # (the cache's bookkeeping: runs on several threads)
+        self._threads = threading.local()
+
+    @property
+    def last_computed(self) -> list[str]:
+        """The stages the calling thread's last run computed, in order."""
+        return getattr(self._threads, "computed", [])
+
+    @last_computed.setter
+    def last_computed(self, names: list[str]) -> None:
+        self._threads.computed = names
 
     @property
     def cached_bytes(self) -> int:
@@ -702,9 +715,10 @@ class Pipeline:
         return keys
 
     def clear(self) -> None:
-        self._cache.clear()
-        self._cached_bytes = 0
-        self._lent.clear()
+        with self._lock:
+            self._cache.clear()
+            self._cached_bytes = 0
+            self._lent.clear()
 
     def cache_boxes(self, keep: bool) -> None:
         """Whether the local stages of regions are cached (by their box) from now on.
@@ -719,20 +733,24 @@ class Pipeline:
             self._drop(lambda key: _BOXED in key)
 
     def _drop(self, gone: Callable[[str], bool]) -> None:
-        for key in [k for k in self._cache if gone(k)]:
-            self._cached_bytes -= _nbytes(self._cache.pop(key))
-            self._lent.discard(key)
+        with self._lock:
+            for key in [k for k in self._cache if gone(k)]:
+                self._cached_bytes -= _nbytes(self._cache.pop(key))
+                self._lent.discard(key)
 
     def _remember(self, key: str, value) -> None:
         size = _nbytes(value)
         if self.cache_bytes <= 0 or size > self.cache_bytes or (_BOXED in key and not self._boxes):
             return
-        self._cache[key] = value
-        self._cached_bytes += size
-        while self._cached_bytes > self.cache_bytes:
-            gone, old = self._cache.popitem(last=False)
-            self._cached_bytes -= _nbytes(old)
-            self._lent.discard(gone)
+        with self._lock:
+            if key in self._cache:  # (another thread's run of the same box made it too)
+                self._cached_bytes -= _nbytes(self._cache.pop(key))
+            self._cache[key] = value
+            self._cached_bytes += size
+            while self._cached_bytes > self.cache_bytes:
+                gone, old = self._cache.popitem(last=False)
+                self._cached_bytes -= _nbytes(old)
+                self._lent.discard(gone)
 
     def _base_for_patch(self, key: str, old: np.ndarray) -> np.ndarray:
         """What a box update of a pointwise stage writes its box into: the stage's
@@ -821,9 +839,10 @@ class Pipeline:
         # every cached stage of this state is in use, whether this run reads it or not
         # (a kappa edit stops at the cached outline, but the next stroke's update needs
         # what the outline came from): the least recently used are other states'
-        for stage in STAGES:
-            if keys[stage.name] in self._cache:
-                self._cache.move_to_end(keys[stage.name])
+        with self._lock:
+            for stage in STAGES:
+                if keys[stage.name] in self._cache:
+                    self._cache.move_to_end(keys[stage.name])
 
         values: dict[str, object] = {f"source:{n}": getattr(sources, n) for n in SOURCES}
         reads = {s.name: _reads(s, params, sources) for s in STAGES}
@@ -848,13 +867,14 @@ class Pipeline:
             if stage.kind != "local" and key in shared:
                 values[name] = shared[key]
                 return True
-            if key in self._cache:
+            with self._lock:
+                if key not in self._cache:
+                    return False
                 self._cache.move_to_end(key)
                 values[name] = self._cache[key]
-                if stage.kind != "local":
-                    shared[key] = values[name]
-                return True
-            return False
+            if stage.kind != "local":
+                shared[key] = values[name]
+            return True
 
         # which stages must be computed: walk back from the outputs, stop at cache hits
         # (a loop, not a recursive closure: that would be a reference cycle holding
@@ -926,7 +946,8 @@ class Pipeline:
                 progress(stage.name, i + 1, total)
         if hold:
             held = (cache_key(_LAYER_STAGE[o]) for o in outputs)
-            self._lent.update(k for k in held if k in self._cache)
+            with self._lock:
+                self._lent.update(k for k in held if k in self._cache)
         out = {}
         for o in outputs:
             name = _LAYER_STAGE[o]

@@ -31,6 +31,7 @@ import dataclasses
 import threading
 import time
 from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
@@ -42,6 +43,7 @@ from pencilstudio.allocator import release_freed
 from pencilstudio.core.brush import Box, union
 from pencilstudio.core.params import Params
 from pencilstudio.core.pipeline import LAYERS, Cancelled, Pipeline, Sources, image_box
+from pencilstudio.core.threads import budget as thread_budget
 from pencilstudio.core.tiles import Tiles
 from pencilstudio.engine import Drawing
 from pencilstudio.gui import preview
@@ -127,6 +129,10 @@ def shrunk(image: np.ndarray | None, level: int) -> np.ndarray | None:
     size = (-(-w >> level), -(-h >> level))
     return cv2.resize(image, size, interpolation=cv2.INTER_AREA)
 
+
+#: Threads rendering the tiles of a view at once, at most (after a state's global
+#: stages, which its first tile computes on every core)
+TILE_THREADS = 2
 
 #: Photo pixels on a side of the parts a tile of a coarse level is rendered in: a
 #: tile of level 2 covers 1024 x 1024 photo pixels, one of level 3 2048 x 2048, and
@@ -483,8 +489,8 @@ class RenderThread(QThread):
 
 
 class TileThread(RenderThread):
-    """A worker rendering tiles of the drawing at full resolution, in the order a
-    request lists them (:attr:`RenderRequest.tiles`), a frame each.
+    """A worker rendering tiles of the drawing at full resolution, a frame each in
+    the order a request lists them (:attr:`RenderRequest.tiles`), two at once.
 
     A request of another generation, view or level cancels the running one at its
     next stage boundary; one of the same (the view panned) takes over after the
@@ -497,6 +503,7 @@ class TileThread(RenderThread):
         self._drawing: Drawing | None = None
         self._running: tuple | None = None  # what the running request draws
         self._boxes: bool | None = None  # whether to cache boxes, set when the pipeline is free
+        self._helpers: ThreadPoolExecutor | None = None  # threads rendering tiles beside it
 
     @staticmethod
     def _draws(request: RenderRequest) -> tuple:
@@ -539,25 +546,17 @@ class TileThread(RenderThread):
             self._drawing = Drawing(sources, request.params, pipeline=self.pipeline)
         return self._drawing
 
+    def stop(self) -> None:
+        super().stop()
+        if self._helpers is not None:
+            self._helpers.shutdown()
+
     def _render(self, request: RenderRequest, base, dirty) -> None:
         if not request.tiles:
             return
         self.running_generation, self._running = request.generation, self._draws(request)
-        start = time.perf_counter()
         try:
-            drawing = self._drawing_of(request)
-            shape = drawing.shape
-            colours = [o.colour for o in request.state.scene if o.visible]
-            for done, key in enumerate(request.tiles, start=1):
-                if self._pending is not None:
-                    return  # (a newer list: the tiles not yet made are in it if still wanted)
-                frame = self._tile(request, drawing, key, tile_box(shape, key), colours)
-                self.frameReady.emit(
-                    dataclasses.replace(frame, seconds=time.perf_counter() - start)
-                )
-                self.progressed.emit(
-                    (self.channel, request.generation, "tiles", done, len(request.tiles))
-                )
+            self._render_tiles(request, self._drawing_of(request), time.perf_counter())
         except Cancelled:
             return
         except Exception as error:
@@ -565,6 +564,82 @@ class TileThread(RenderThread):
             return
         finally:
             self.running_generation = self._running = None
+
+    def _render_tiles(self, request: RenderRequest, drawing: Drawing, start: float) -> None:
+        """The request's tiles, :data:`TILE_THREADS` at once within the cores' budget
+        (a tile's stages keep one core busy): this thread and helpers take them in
+        turn, and this thread passes each on in the request's order once those
+        before it are. A state's first tile goes alone: its global stages use every
+        core. A newer request stops them between tiles, a cancel at a stage boundary."""
+        tiles, shape = request.tiles, drawing.shape
+        colours = [o.colour for o in request.state.scene if o.visible]
+        ready = threading.Condition()
+        made: dict[int, Frame] = {}
+        taken = shown = helping = 0
+        failed = False
+
+        def work(most: int, *, helper: bool = False) -> None:
+            nonlocal taken, helping, failed
+            try:
+                for _ in range(most):
+                    with ready:  # (a newer list: the tiles not made are in it if still wanted)
+                        if taken == len(tiles) or failed or self._pending is not None:
+                            return
+                        i, taken = taken, taken + 1
+                    key = tiles[i]
+                    frame = self._tile(request, drawing, key, tile_box(shape, key), colours)
+                    with ready:
+                        made[i] = frame
+                        ready.notify()
+                    if not helper:
+                        pass_on()
+            except BaseException:
+                failed = True  # (the others stop too)
+                raise
+            finally:
+                if helper:
+                    with ready:
+                        helping -= 1
+                        ready.notify()
+
+        def pass_on() -> None:
+            nonlocal shown
+            while True:
+                with ready:
+                    if shown not in made:
+                        return
+                    frame, shown = made.pop(shown), shown + 1
+                self.frameReady.emit(
+                    dataclasses.replace(frame, seconds=time.perf_counter() - start)
+                )
+                self.progressed.emit((self.channel, request.generation, "tiles", shown, len(tiles)))
+
+        if not drawing.shared:
+            work(1)
+        helping = thread_budget(TILE_THREADS) - 1 if taken < len(tiles) else 0
+        helpers = [
+            self._helper_pool().submit(work, len(tiles), helper=True) for _ in range(helping)
+        ]
+        try:
+            work(len(tiles))
+        finally:
+            while True:  # the helpers' last tiles
+                with ready:
+                    ready.wait_for(lambda: shown in made or not helping)
+                    last = not helping
+                pass_on()
+                if last:
+                    break
+        for done in helpers:
+            if done.exception() is not None:
+                raise done.exception()
+
+    def _helper_pool(self) -> ThreadPoolExecutor:
+        if self._helpers is None:
+            self._helpers = ThreadPoolExecutor(
+                TILE_THREADS - 1, f"{self.objectName()}-tile", background_priority
+            )
+        return self._helpers
 
     def _tile(self, request, drawing, key, box, colours) -> Frame:
         """The tile ``key`` over ``box``, its parts (:func:`parts`) rendered one at a

@@ -5,6 +5,8 @@ and whether the global stages were computed for it or shared: the editor shows
 boxes, the command line writes bands, and both must be the whole drawing's pixels.
 """
 
+import threading
+
 import cv2
 import numpy as np
 import pytest
@@ -168,6 +170,48 @@ def test_a_cached_region_of_a_new_state_recomputes_only_what_changed():
     # another box of the same state is computed, its globals not
     engine.Drawing(sources, gamma, pipeline=pipeline).region((0, 50, 0, 50))
     assert "dmax" in pipeline.last_computed and not set(pipeline.last_computed) & GLOBAL
+
+
+def test_regions_rendered_on_two_threads_at_once_are_the_crops_over_one_cache():
+    """The editor renders two tiles of a state at once over one pipeline: each is the
+    whole drawing's crop, the cache stays within its budget while both evict, and
+    each thread's last_computed is that of its own last run."""
+    sources = engine.sources_from(photo((900, 600)), "hatching")
+    whole = Pipeline(cache_bytes=0).run(sources, Params(), LAYERS)
+    pipeline = Pipeline(cache_bytes=12 << 20)  # (a few boxes' stages: evicted as they go)
+    drawing = engine.Drawing(sources, Params(), pipeline=pipeline)
+    drawing.region((0, 64, 0, 64))  # (the global stages, once)
+    here = list(pipeline.last_computed)
+    tiles = [
+        (y, min(y + 128, 600), x, min(x + 128, 900))
+        for y in range(0, 600, 128)
+        for x in range(0, 900, 128)
+    ]
+    parts, computed, errors = {}, {}, []
+    start = threading.Barrier(2)
+
+    def render(mine):
+        start.wait()
+        try:
+            for box in mine:
+                parts[box] = drawing.region(box, LAYERS)
+        except Exception as error:  # (a cache changed under the other thread's run)
+            errors.append(error)
+        computed[threading.current_thread().name] = list(pipeline.last_computed)
+
+    threads = [threading.Thread(target=render, args=(tiles[i::2],), name=f"t{i}") for i in (0, 1)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    assert not errors and len(parts) == len(tiles)
+    for (y0, y1, x0, x1), layers in parts.items():
+        for name in ("drawing", "tone", "outline", "outline_strength"):
+            expected = whole[name][y0:y1, x0:x1]
+            assert np.array_equal(layers[name], expected), ((y0, y1, x0, x1), name)
+    assert 0 < pipeline.cached_bytes <= pipeline.cache_bytes
+    assert "dmax" in computed["t0"] and "dmax" in computed["t1"]
+    assert pipeline.last_computed == here  # (this thread's run, not theirs)
 
 
 @pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.float32])

@@ -15,9 +15,9 @@ from pencilstudio.core.brush import Brush, Stroke
 
 
 class TileGate:
-    """While armed, holds the tile worker after each box it renders: each held box
-    puts an event in :attr:`held`, set to let it go on. (Only the tile worker's:
-    a job's box, the photo's noise, goes by.)"""
+    """While armed, holds the tile worker after each box it renders (on its thread
+    or its helper's): each held box puts an event in :attr:`held`, set to let it
+    go on. (Only the tile worker's: a job's box, the photo's noise, goes by.)"""
 
     def __init__(self, monkeypatch):
         self.armed = False
@@ -26,7 +26,10 @@ class TileGate:
 
         def held(drawing, box, *args, **kwargs):
             layers = region(drawing, box, *args, **kwargs)
-            if self.armed and QThread.currentThread().objectName() == "render-full":
+            if self.armed and (
+                QThread.currentThread().objectName() == "render-full"
+                or threading.current_thread().name.startswith("render-full-tile")
+            ):
                 go = threading.Event()
                 self.held.put(go)
                 assert go.wait(30)

@@ -339,3 +339,57 @@ def test_coarse_tiles_are_rendered_in_parts_to_the_bits_of_the_whole_drawing_shr
         for name, full in want.items():
             expected = shrunk(np.ascontiguousarray(full), 2)
             np.testing.assert_array_equal(getattr(frame, name), expected, err_msg=f"{box} {name}")
+
+
+def test_the_tiles_of_a_view_go_two_at_once_after_a_states_first(qapp, monkeypatch):
+    """A state's first tile is rendered alone (its global stages use every core),
+    then the others two at once, on the worker's thread and a helper; the worker's
+    thread passes the frames on in the request's order, each the whole drawing's."""
+    from skimage import data
+
+    from pencilstudio import engine
+    from pencilstudio.core.pipeline import LAYERS
+    from pencilstudio.gui import worker as worker_module
+    from pencilstudio.gui.board import keys_in
+    from pencilstudio.gui.document import Document
+    from pencilstudio.gui.worker import TileThread
+
+    monkeypatch.setattr(worker_module, "thread_budget", lambda cap: cap, raising=False)  # 2 cores
+    doc = Document(Params())
+    doc.set_photo(data.astronaut()[:600, :700])
+    keys = tuple(keys_in(doc.shape, (0, 600, 0, 700), 0))
+    lock, busy, began = threading.Lock(), set(), []
+    both = threading.Event()  # two boxes were in flight at once
+    region = engine.Drawing.region
+
+    def watched(drawing, box, *args, **kwargs):
+        with lock:
+            began.append((box, set(busy), threading.get_ident()))
+            busy.add(box)
+            if len(busy) == 2:
+                both.set()
+        try:
+            if len(began) > 1:
+                both.wait(10)  # (held until another box is in flight: none comes, before)
+            return region(drawing, box, *args, **kwargs)
+        finally:
+            with lock:
+                busy.discard(box)
+
+    monkeypatch.setattr(engine.Drawing, "region", watched)
+    thread = TileThread("test", cache_bytes=256 << 20)
+    frames = []
+    thread.frameReady.connect(lambda frame: frames.append((frame, threading.get_ident())))
+    thread.submit(RenderRequest(1, None, doc.params, state=doc.snapshot(), tiles=keys))
+    thread.step()
+    thread.stop()
+    assert both.is_set()
+    assert began[0][1] == set() and began[1][1] == set()  # the first alone, then the next
+    assert len({ident for _, _, ident in began}) == 2
+    assert [f.key for f, _ in frames] == list(keys)
+    assert {ident for _, ident in frames} == {threading.get_ident()}
+    state = doc.snapshot()
+    drawing = to_bgrx(engine.render(state.sources, state.params, LAYERS)["drawing"])
+    for frame, _ in frames:
+        y0, y1, x0, x1 = frame.box
+        np.testing.assert_array_equal(frame.image, drawing[y0:y1, x0:x1], err_msg=str(frame.box))
