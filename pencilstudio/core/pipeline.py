@@ -46,9 +46,10 @@ one state's global stages for all its boxes, whatever the cache keeps.
 from __future__ import annotations
 
 import hashlib
+import itertools
 import math
 import threading
-from collections import OrderedDict
+from collections import OrderedDict, deque
 from collections.abc import Callable, Hashable, Iterable, Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -1063,12 +1064,22 @@ class Pipeline:
             strip_values = rows_of((y0, min(y0 + rows, h), 0, w), strips=False)
             return [reducers[s.name].across(strip_values[s.inputs[0]]) for s in group]
 
-        starts = list(range(0, h, rows))
-        batch = max(1, BAND_PIXELS // (rows * max(1, w)))
-        for i in range(0, len(starts), batch):
-            if cancelled is not None and cancelled():
-                raise Cancelled(group[0].name)
-            some = starts[i : i + batch]
-            for y0, parts in zip(some, _strip_pool().map(strip, some), strict=True):
+        # a window of strips under way, one more asked as each is handed on (in
+        # batches, the cores waited at each batch's end for its last strip)
+        starts = iter(range(0, h, rows))
+        pool = _strip_pool()
+        window = max(1, BAND_PIXELS // (rows * max(1, w)))
+        running = deque((y0, pool.submit(strip, y0)) for y0 in itertools.islice(starts, window))
+        try:
+            while running:
+                if cancelled is not None and cancelled():
+                    raise Cancelled(group[0].name)
+                y0, future = running.popleft()
+                parts = future.result()
+                for y in itertools.islice(starts, 1):
+                    running.append((y, pool.submit(strip, y)))
                 for s, part in zip(group, parts, strict=True):
                     reducers[s.name].add_across(min(rows, h - y0), part)
+        finally:
+            for _, future in running:  # (cancelled, or failed: the strips not begun go)
+                future.cancel()
