@@ -46,6 +46,8 @@ from pencilstudio.core.stats import quantile, wrap
 from pencilstudio.core.threads import budget as thread_budget
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     from pencilstudio.core.orientation import StrokeField
 
 TEXTURE_KINDS = ("hatching", "crosshatch", "grain", "tooth")
@@ -776,6 +778,14 @@ def solve_exponent(
       less than 0.01 of an 8-bit level. Where the overlap would pass BLOCK / 4
       (large lambda, near-white textures) the grid is one block.
     """
+    return _start_solve(target, canvas, rtol, max_iter)()
+
+
+def _start_solve(
+    target: np.ndarray, canvas: GridTexture, rtol: float, max_iter: int
+) -> Callable[[], tuple[np.ndarray, list[int]]]:
+    """:func:`solve_exponent` under way: its blocks are given to the pool's threads
+    (the calling thread is free meanwhile); what it returns waits for them."""
     rows, cols = target.shape
     if canvas.log_h.shape != target.shape:
         raise ValueError(f"the target {target.shape} is not on the canvas {canvas.log_h.shape}")
@@ -794,8 +804,9 @@ def solve_exponent(
 
     blocks = [(0, rows, 0, cols)] if halo > BLOCK // 4 else _blocks(rows, cols)
     if len(blocks) == 1 or thread_budget(8) == 1:
-        return beta, [render(block) for block in blocks]
-    return beta, list(_pool().map(render, blocks))
+        return lambda: (beta, [render(block) for block in blocks])
+    solving = [_pool().submit(render, block) for block in blocks]
+    return lambda: (beta, [block.result() for block in solving])
 
 
 # --------------------------------------------------------------------------- the textured lightness
@@ -855,9 +866,16 @@ def texture_exponent(
     if canvas is None or texture_strength == 0:
         return None
     small = np.clip(small, TARGET_FLOOR, 1.0 - TARGET_FLOOR)
-    beta, _ = solve_exponent(small, canvas, rtol=rtol, max_iter=max_iter)
+    solved = _start_solve(small, canvas, rtol, max_iter)
+    # (what does not need beta, while the pool's threads solve)
     log_j = np.log(small)
     paper = blank_paper(log_j, min(float(np.mean(canvas.log_h)), -1e-3), canvas.smoothness)
+    steady = log_j * log_j
+    steady += np.float32(STEADY)
+    low, high = CALM_TONES
+    dark = np.clip((high - small) / (high - low), 0.0, 1.0)
+    contrast = np.float32(texture_strength) * (1.0 - CALM_CUT * field.calm * dark)
+    beta, _ = solved()
     # The texture's part of Lu et al.'s rendering: ln H^beta (normalised by the
     # coupling, so that a flat tone keeps its level) less ln of the same solve
     # on blank paper, whose smoothing of the tone across edges it shares. As an
@@ -866,12 +884,8 @@ def texture_exponent(
     exponent *= np.float32(1.0 / canvas.coupling)
     exponent -= paper
     exponent *= log_j
-    log_j *= log_j
-    log_j += np.float32(STEADY)
-    exponent /= log_j
-    low, high = CALM_TONES
-    dark = np.clip((high - small) / (high - low), 0.0, 1.0)
-    exponent *= np.float32(texture_strength) * (1.0 - CALM_CUT * field.calm * dark)
+    exponent /= steady
+    exponent *= contrast
     exponent += 1.0
     np.clip(exponent, 0.0, MAX_EXPONENT, out=exponent)
     return exponent
