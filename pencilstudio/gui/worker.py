@@ -15,10 +15,10 @@ last run it completed, and passes them to ``Pipeline.run(update_from=...,
 box=...)`` so the pointwise stages are recomputed only there.
 
 A :class:`TileThread` renders the tiles of the view at full resolution
-(:mod:`pencilstudio.gui.board`), one frame each, from regions of one drawing
-per state (:class:`pencilstudio.engine.Drawing`): their global stages once,
-their local ones cached by box, so the same tile of the next state recomputes
-only what the edit changed.
+(:mod:`pencilstudio.gui.board`), one frame each, two at once, from regions of
+one drawing per state (:class:`pencilstudio.engine.Drawing`): their global
+stages once, their local ones cached by box, so the same tile of the next state
+recomputes only what the edit changed.
 
 A one-off job that needs a worker's pipeline borrows it with
 :meth:`RenderThread.borrow` from its own thread: it waits for the running render
@@ -490,7 +490,8 @@ class RenderThread(QThread):
 
 class TileThread(RenderThread):
     """A worker rendering tiles of the drawing at full resolution, a frame each in
-    the order a request lists them (:attr:`RenderRequest.tiles`), two at once.
+    the order a request lists them (:attr:`RenderRequest.tiles`), two at once at
+    100 % and closer.
 
     A request of another generation, view or level cancels the running one at its
     next stage boundary; one of the same (the view panned) takes over after the
@@ -566,11 +567,12 @@ class TileThread(RenderThread):
             self.running_generation = self._running = None
 
     def _render_tiles(self, request: RenderRequest, drawing: Drawing, start: float) -> None:
-        """The request's tiles, :data:`TILE_THREADS` at once within the cores' budget
-        (a tile's stages keep one core busy): this thread and helpers take them in
-        turn, and this thread passes each on in the request's order once those
-        before it are. A state's first tile goes alone: its global stages use every
-        core. A newer request stops them between tiles, a cancel at a stage boundary."""
+        """The request's tiles, those of 100 % and closer :data:`TILE_THREADS` at once
+        within the cores' budget (a tile's stages keep one core busy): this thread
+        and helpers take them in turn, and this thread passes each on in the
+        request's order once those before it are. A state's first tile goes alone:
+        its global stages use every core. A newer request stops them between tiles,
+        a cancel at a stage boundary."""
         tiles, shape = request.tiles, drawing.shape
         colours = [o.colour for o in request.state.scene if o.visible]
         ready = threading.Condition()
@@ -616,7 +618,10 @@ class TileThread(RenderThread):
 
         if not drawing.shared:
             work(1)
-        helping = thread_budget(TILE_THREADS) - 1 if taken < len(tiles) else 0
+        # (a coarse tile's parts, 512 px a side, run their pointwise stages in strips
+        # on every core already; two at once would hold two parts' stages)
+        alone = taken == len(tiles) or tiles[0][0] > 0
+        helping = 0 if alone else thread_budget(TILE_THREADS) - 1
         helpers = [
             self._helper_pool().submit(work, len(tiles), helper=True) for _ in range(helping)
         ]

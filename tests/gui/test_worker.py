@@ -280,8 +280,8 @@ def test_cancel_stops_the_running_render_and_keeps_its_region(worker):
 def test_coarse_tiles_are_rendered_in_parts_to_the_bits_of_the_whole_drawing_shrunk(
     qapp, monkeypatch
 ):
-    """A tile of level 2 (1024 px a side) is rendered in boxes of 512 px, shrunk
-    into its images: with rho paint and an object, the view, the overlay, the tint
+    """A tile of level 2 (1024 px a side) is rendered in boxes of 512 px, one at a
+    time, shrunk into its images: with rho paint and an object, the view, the overlay, the tint
     and the photo are those of the whole drawing shrunk 4 times, also where a side
     at the photo's edge is no multiple of 4 (that side is left uncut)."""
     import cv2
@@ -293,6 +293,7 @@ def test_coarse_tiles_are_rendered_in_parts_to_the_bits_of_the_whole_drawing_shr
     from pencilstudio.core.pipeline import LAYERS
     from pencilstudio.core.tiles import Layer
     from pencilstudio.gui import preview
+    from pencilstudio.gui import worker as worker_module
     from pencilstudio.gui.board import keys_in, tile_box
     from pencilstudio.gui.document import Document
     from pencilstudio.gui.worker import PART, TileThread, parts, shrunk
@@ -309,13 +310,20 @@ def test_coarse_tiles_are_rendered_in_parts_to_the_bits_of_the_whole_drawing_shr
     keys = tuple(keys_in((h, w), (0, h, 0, w), 2))
     assert sorted(len(parts(tile_box((h, w), k), 2)) for k in keys) == [2, 2, 4, 4, 4, 4]
 
-    asked = []
+    asked, busy, most = [], [], []
     region = engine.Drawing.region
-    monkeypatch.setattr(
-        engine.Drawing,
-        "region",
-        lambda self, box, *a, **k: asked.append(box) or region(self, box, *a, **k),
-    )
+
+    def watched(self, box, *a, **k):  # (and how many parts are in flight at once)
+        asked.append(box)
+        busy.append(box)
+        most.append(len(busy))
+        try:
+            return region(self, box, *a, **k)
+        finally:
+            busy.remove(box)
+
+    monkeypatch.setattr(engine.Drawing, "region", watched)
+    monkeypatch.setattr(worker_module, "thread_budget", lambda cap: cap)  # (as on 2 cores)
     thread = TileThread("test", cache_bytes=256 << 20)
     frames = []
     thread.frameReady.connect(frames.append)
@@ -323,6 +331,7 @@ def test_coarse_tiles_are_rendered_in_parts_to_the_bits_of_the_whole_drawing_shr
     thread.step()
     assert [f.key for f in frames] == list(keys)
     assert max(b[1] - b[0] for b in asked) == PART and max(b[3] - b[2] for b in asked) == 603
+    assert max(most) == 1  # (one part at a time: its pointwise stages take every core)
     state = doc.snapshot()
     fresh = engine.render(state.sources, state.params, LAYERS)
     drawing, paint = to_bgrx(fresh["drawing"]), state.sources.rho_paint
