@@ -27,6 +27,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from pencilstudio.core import grid  # noqa: E402
+from pencilstudio.core.brush import inverted  # noqa: E402
 from pencilstudio.core.objects import mask_change  # noqa: E402
 from pencilstudio.core.tiles import Layer, Tiles  # noqa: E402
 from pencilstudio.gui.app import SWITCH_INTERVAL_S  # noqa: E402
@@ -83,6 +84,10 @@ def main() -> int:
     new = np.zeros((h, w), bool)
     new[h // 4 : 3 * h // 4, w // 4 : 3 * w // 4] = True
 
+    rho = np.ones((h, w), np.float32)  # (an invert's rho: soft paint over a third)
+    rho[h // 3 : 2 * h // 3] = np.linspace(0, 1, w, dtype=np.float32)
+    bands = [(y0, min(h, y0 + 512), rho[y0 : y0 + 512]) for y0 in range(0, h, 512)]
+
     def tiles_of_texture():
         for box in boxes:
             grid.cubic_box(exponent, (h, w), box)
@@ -97,6 +102,9 @@ def main() -> int:
         "the paint layer saved (io.project._save_npy)": save_paint,
         "an object mask checked (core.objects.mask_change)": lambda: mask_change(
             mask.snapshot(), new
+        ),
+        "rho's bands made the inverted paint layer (core.brush.inverted)": lambda: inverted(
+            bands, (h, w)
         ),
     }
     print(f"{args.megapixels:g} MP ({w} x {h}); medians of {args.repeats}")

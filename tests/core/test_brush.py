@@ -11,7 +11,7 @@ from pencilstudio.core.brush import (
     union,
 )
 from pencilstudio.core.mask import compose_rho
-from pencilstudio.core.tiles import TILE, Layer
+from pencilstudio.core.tiles import TILE, Layer, Tiles, tile_box, tiles_of
 
 
 def empty(h=64, w=80, tile=TILE):
@@ -160,6 +160,58 @@ def test_an_inverted_layer_made_in_bands_is_the_one_made_whole():
     assert len({id(t) for t in banded.table.values()}) == len({id(t) for t in whole.table.values()})
     with pytest.raises(ValueError, match="tile rows"):
         inverted([(0, 100, rho[:100]), (100, 300, rho[100:])], rho.shape)
+
+
+def inverted_tile_by_tile(bands, shape):
+    """The invert as it was first written: each tile made and checked on its own."""
+
+    def parts():
+        for y0, y1, rho in bands:
+            for key in tiles_of((y0, y1, 0, shape[1])):
+                ty0, ty1, tx0, tx1 = tile_box(shape, key)
+                tile = np.empty((ty1 - ty0, tx1 - tx0, 2), np.float32)
+                tile[..., 0] = 0.0 if rho is None else 1.0 - rho[ty0 - y0 : ty1 - y0, tx0:tx1]
+                tile[..., 1] = 1.0
+                yield key, tile
+
+    return Tiles.assembled((*shape[:2], 2), np.float32, parts())
+
+
+def sharing(tiles):
+    """Which positions share one array: position -> the first position of its array."""
+    first = {}
+    return {key: first.setdefault(id(t), key) for key, t in sorted(tiles.table.items())}
+
+
+@pytest.mark.parametrize("shape", [(300, 400), (256, 384), (100, 70), (129, 257), (640, 300)])
+def test_an_inverted_layer_made_a_row_of_tiles_at_a_time_is_the_one_made_tile_by_tile(shape):
+    """Edges of paint on the tile borders, one pixel off them and at the photo's
+    borders; values whose 1 - rho rounds to one value (a uniform tile); bands of
+    several tile rows, None bands: the same keys, bits, tile shapes and sharing."""
+    h, w = shape
+    rng = np.random.default_rng(h * w)
+    rho = np.ones(shape, np.float32)
+    rho[:, :TILE] = 0.25  # a whole column of tiles, edge on a tile border
+    rho[: min(h, TILE + 1), TILE - 1 : TILE + 1] = 0.5  # one pixel across it
+    rho[h - 3 :, :] = rng.random((3, w), np.float32)  # the bottom border
+    rho[:, w - 1] = 0.75  # the right border
+    rho[: min(h, 20), min(w - 1, 2 * TILE) :] = 1e-9  # rounds to 1 - rho = 1.0 ...
+    rho[0, w - 1] = 2e-9  # ... with a different rho in it
+    if h > 2 * TILE:
+        rho[TILE : 2 * TILE] = 0.0  # a row of tiles of one value
+    for bands in (
+        [(0, h, rho)],
+        [(y0, min(h, y0 + TILE), rho[y0 : y0 + TILE]) for y0 in range(0, h, TILE)],
+        [(0, min(h, 2 * TILE), None), *([(2 * TILE, h, rho[2 * TILE :])] if h > 2 * TILE else [])],
+    ):
+        old, new = inverted_tile_by_tile(bands, shape), inverted(bands, shape)
+        assert new.shape == old.shape and new.dtype == old.dtype
+        assert new.keys() == old.keys()
+        for key in old.keys():
+            a, b = old.tile(key), new.tile(key)
+            assert b.shape == a.shape and b.flags.c_contiguous
+            assert b.tobytes() == a.tobytes()
+        assert sharing(new) == sharing(old)
 
 
 @pytest.mark.parametrize(
