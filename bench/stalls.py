@@ -168,12 +168,10 @@ def main() -> int:
         asks.append(timed(window.invert_rho))
         bench.spin(lambda c=count: window.undo.count() > c)  # the job's result applied
         bench.idle()
-        rho = inverted(
-            window.renderer.threads["full"].pipeline.run(
-                window.document.sources(), window.document.params, ("rho",)
-            )["rho"],
-            (h, w),
-        )
+        rho = window.renderer.threads["full"].pipeline.run(
+            window.document.sources(), window.document.params, ("rho",)
+        )["rho"]
+        rho = inverted([(0, h, rho)], (h, w))  # (one band: the whole rho)
         applies.append(timed(lambda r=rho: window.painter._invert(r)))
         bench.idle()
         undos.append(timed(window.undo.undo))
