@@ -857,28 +857,31 @@ def test_selections_drawn_in_quick_succession_run_one_at_a_time_and_land_in_orde
 
     w = doc_window
     masks = [disc(110, 120, 60), disc(190, 120, 50)]
-    started, release, second = [], threading.Event(), threading.Event()
+    started, release, returned = [], threading.Event(), []
 
     def grabcut(image, **kwargs):
         index = len(started)
-        started.append(index)
+        started.append((index, len(returned)))  # (and how many had ended by then)
         if index == 0:
             assert release.wait(20)
-        else:
-            second.set()
+        returned.append(index)
         return masks[index]
 
     monkeypatch.setattr(selection, "grabcut_select", grabcut)
-    landed = []
+    landed, submitted, run = [], [], w.objects.jobs.run
+    monkeypatch.setattr(
+        w.objects.jobs, "run", lambda work, *a, **k: submitted.append(work) or run(work, *a, **k)
+    )
     w.objects.cutDone.connect(lambda: landed.append([px(o.mask) for o in w.document.objects]))
     w.objects.select_from_canvas("rect", [QPointF(10, 10), QPointF(300, 220)])
     w.objects.clear_marks()
     w.objects.select_from_canvas("rect", [QPointF(20, 20), QPointF(290, 210)])
-    qtbot.waitUntil(lambda: started == [0], timeout=10000)
-    assert not second.wait(1.0)  # (the pool has idle threads: it would have started)
+    # the second is not handed to the pool (its idle threads would start it at once)
+    assert len(submitted) == 1 and w.objects.pending == 2
+    qtbot.waitUntil(lambda: started == [(0, 0)], timeout=10000)
     release.set()
     qtbot.waitUntil(lambda: len(landed) == 2, timeout=20000)
-    assert started == [0, 1]
+    assert started == [(0, 0), (1, 1)]  # the second started once the first had ended
     np.testing.assert_array_equal(landed[0][0], masks[0])
     np.testing.assert_array_equal(landed[1][-1], masks[1])
 
