@@ -17,10 +17,11 @@ from __future__ import annotations
 
 import logging
 import os
+import queue
 import sys
 import threading
 from collections.abc import Callable
-from concurrent.futures import Future, ThreadPoolExecutor, wait
+from concurrent.futures import Future, wait
 from dataclasses import dataclass
 
 from PySide6.QtCore import QEventLoop, QObject, Qt, QTimer, Signal
@@ -111,7 +112,8 @@ class Jobs(QObject):
         self._threads = threads
         self._epoch = epoch or (lambda: None)
         self._context = context or dict
-        self._pool: ThreadPoolExecutor | None = None
+        self._tasks: queue.SimpleQueue | None = None  # (future, work) for the pool's threads
+        self._pool: list[threading.Thread] = []
         self._running: set[Job] = set()
         self._finished.connect(self._deliver, Qt.ConnectionType.QueuedConnection)
 
@@ -120,12 +122,25 @@ class Jobs(QObject):
         """Whether any job's outcome is still to come."""
         return bool(self._running)
 
-    def _executor(self) -> ThreadPoolExecutor:
-        if self._pool is None:
-            self._pool = ThreadPoolExecutor(
-                self._threads, "pencilstudio-job", initializer=background_priority
-            )
-        return self._pool
+    def _submit(self, work: Callable[[], object]) -> Future:
+        """``work()`` on a pool thread (started on first use), its Future. Handing
+        it over is one put on a queue, a C call under the GIL alone: a
+        ThreadPoolExecutor's submit takes a lock every executor of the process
+        shares (the core's strip pools submit all the time), and the GUI thread
+        waited there for a render thread holding it, niced and off its core."""
+        if self._tasks is None:
+            self._tasks = queue.SimpleQueue()
+            self._pool = [
+                threading.Thread(
+                    target=_serve, args=(self._tasks,), name=f"pencilstudio-job_{i}", daemon=True
+                )
+                for i in range(self._threads)
+            ]
+            for thread in self._pool:
+                thread.start()
+        future = Future()
+        self._tasks.put((future, work))
+        return future
 
     def run(
         self,
@@ -139,7 +154,7 @@ class Jobs(QObject):
         on this thread (``failed`` defaults to the :attr:`failed` signal)."""
         job = Job(work, done, failed, self._epoch() if bound else _UNBOUND)
         self._running.add(job)
-        job.future = self._executor().submit(self._work, job)
+        job.future = self._submit(lambda: self._work(job))
         return job
 
     def _work(self, job: Job) -> None:  # on a pool thread
@@ -174,7 +189,7 @@ class Jobs(QObject):
         held meanwhile, so nothing can start over what it prepares); returns what it
         returns, or raises what it raised. Work done within ``quick`` seconds never
         spins an event loop."""
-        future = self._executor().submit(work)
+        future = self._submit(work)
         if not wait([future], timeout=quick).done:
             loop = QEventLoop()
             poll = QTimer(interval=10)
@@ -191,9 +206,34 @@ class Jobs(QObject):
     def shutdown(self) -> None:
         """Wait for the jobs that run, drop those not started; no outcome is delivered."""
         self._running.clear()
-        if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
-            self._pool = None
+        if self._tasks is None:
+            return
+        tasks, self._tasks = self._tasks, None
+        while True:
+            try:
+                future, _ = tasks.get_nowait()
+            except queue.Empty:
+                break
+            future.cancel()
+        for _ in self._pool:
+            tasks.put(None)
+        for thread in self._pool:
+            thread.join()
+        self._pool = []
+
+
+def _serve(tasks: queue.SimpleQueue) -> None:
+    """A pool thread: runs what ``tasks`` hands it, until a None."""
+    background_priority()
+    while (task := tasks.get()) is not None:
+        future, work = task
+        del task
+        if future.set_running_or_notify_cancel():
+            try:
+                future.set_result(work())
+            except BaseException as error:
+                future.set_exception(error)
+        del future, work  # (what it made is not kept while the thread waits)
 
 
 class Latest:

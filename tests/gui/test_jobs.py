@@ -32,6 +32,32 @@ def test_work_runs_on_a_job_thread_and_its_result_comes_back_on_the_gui_thread(j
     assert not jobs.busy
 
 
+def test_handing_work_over_waits_for_no_lock_the_thread_pools_share(jobs, qtbot):
+    """A render thread submitting to the core's strip pools holds a lock that every
+    ThreadPoolExecutor of the process shares (it may be niced and off its core
+    meanwhile): a job asked on the GUI thread is handed over and runs all the same."""
+    from concurrent.futures import thread
+
+    held, release, locked, seen = threading.Event(), threading.Event(), [], []
+
+    def hold():
+        with thread._global_shutdown_lock:
+            held.set()
+            release.wait(10)
+
+    holder = threading.Thread(target=hold)
+    holder.start()
+    try:
+        assert held.wait(10)
+        jobs.run(lambda: locked.append(thread._global_shutdown_lock.locked()), seen.append)
+        assert thread._global_shutdown_lock.locked()  # (handed over while it is held)
+        qtbot.waitUntil(lambda: bool(seen), timeout=20000)
+        assert locked == [True]  # (and run)
+    finally:
+        release.set()
+        holder.join()
+
+
 def test_a_delivered_result_is_not_kept_by_its_job(jobs, qtbot):
     # (a cut-out's full-size mask, 46 MB at 48 MP, went on living in its job)
     import weakref
