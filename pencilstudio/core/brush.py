@@ -277,7 +277,8 @@ def inverted(bands: Iterable[tuple[int, int, np.ndarray | None]], shape: tuple[i
     table: dict[Key, np.ndarray] = {}
     shared: dict[tuple, np.ndarray] = {}  # (shape, value) -> the one tile of it
     scratch = np.empty((TILE, w, 2), np.float32)  # (one row of tiles, reused: no page
-    same = np.empty((TILE, w), bool)  # faults each row; each tile is copied out of it)
+    scratch[..., 1] = 1.0  # faults each row; each tile is copied out of it)
+    same = np.empty((TILE, w), bool)
     for y0, y1, rho in bands:
         if y0 % TILE or (y1 % TILE and y1 != h):
             raise ValueError(f"the band of rows {y0}-{y1} does not lie on tile rows")
@@ -288,7 +289,6 @@ def inverted(bands: Iterable[tuple[int, int, np.ndarray | None]], shape: tuple[i
                 row[..., 0] = 0.0
             else:
                 np.subtract(1.0, rho[r0 - y0 : r1 - y0], out=row[..., 0])
-            row[..., 1] = 1.0
             uniform = _uniform_tiles(row[..., 0], same[: r1 - r0])
             for tx, x0 in enumerate(range(0, w, TILE)):
                 part = row[:, x0 : x0 + TILE]
