@@ -364,8 +364,8 @@ def _tile(texture: np.ndarray, smoothness: float, scale: float = 1.0) -> _Tile:
     lambda scaled with it, ``lambda scale^SHRUNK_LAMBDA``), cached per texture
     content, lambda and scale: in this process, and in the store of
     :func:`keep_tiles` (a stored tile that does not read back is prepared again)."""
-    key = (
-        hashlib.blake2b(texture.tobytes(), digest_size=16).digest(),
+    key = (  # (the digest of its bytes in place: no copy of a C-ordered tile)
+        hashlib.blake2b(np.ascontiguousarray(texture), digest_size=16).digest(),
         texture.shape,
         smoothness,
         scale,

@@ -1,3 +1,4 @@
+import hashlib
 from concurrent.futures import ThreadPoolExecutor
 
 import cv2
@@ -261,6 +262,21 @@ def test_a_stored_tile_is_one_of_this_texture_lambda_and_scale(monkeypatch, bund
     texture._TILES.clear()
     texture._tile(bundled["grain"], LAMBDA, 0.58)
     assert len(store.data) == 5  # another generation of the preparation: made again
+
+
+def test_a_tile_is_kept_by_its_values_whatever_their_layout(monkeypatch, bundled):
+    """A tile's key is the digest of its values in C order (the bytes of
+    ``tobytes()``, which keys the tiles stored so far), whether its array is C
+    ordered, Fortran ordered or a strided view."""
+    dict_store = DictStore()
+    monkeypatch.setattr(texture, "_STORE", dict_store)
+    monkeypatch.setattr(texture, "_TILES", texture.OrderedDict())
+    tile = bundled["hatching"]
+    for layout in (tile, np.asfortranarray(tile), np.pad(tile, ((0, 0), (0, 1)))[:, :-1]):
+        texture._tile(layout, LAMBDA, 0.58)
+    assert dict_store.puts == 1 and len(texture._TILES) == 1
+    key = (hashlib.blake2b(tile.tobytes(), digest_size=16).digest(), tile.shape, LAMBDA, 0.58)
+    assert list(dict_store.data) == [texture._stored_name(key)]
 
 
 def test_resample_averages_when_shrinking_and_interpolates_when_growing():
