@@ -8,7 +8,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from skimage import data
 
-from pencilstudio.core import texture
+from pencilstudio.core import texture, threads
 from pencilstudio.core.grid import resample, texture_grid, tile_scale
 from pencilstudio.core.orientation import StrokeField, stroke_field
 from pencilstudio.core.texture import (
@@ -415,6 +415,20 @@ def test_blocks_agree_with_one_global_solve(monkeypatch, generate_texture):
     stiff = tiled_canvas(generate_texture("crosshatch", 96), target.shape, 5.0)
     _, iterations = solve_exponent(target, stiff, rtol=1e-5, max_iter=500)
     assert len(iterations) == 1
+
+
+@pytest.mark.parametrize("block", [160, texture.BLOCK], ids=["sixteen-blocks", "two-blocks"])
+def test_blocks_solved_on_several_threads_are_those_solved_on_one(monkeypatch, bundled, block):
+    """Blocks solved on the pool's threads (while the caller does the rest of the
+    exponent) have the bits and iterations of one thread solving them in turn."""
+    target = astronaut_lightness()
+    canvas = tiled_canvas(bundled["hatching"], target.shape)
+    monkeypatch.setattr(texture, "BLOCK", block)
+    beta, iterations = solve_exponent(target, canvas)
+    assert len(iterations) == len(texture._blocks(*target.shape)) > 1
+    monkeypatch.setattr(threads, "_budget", 1)  # one thread: the blocks in turn
+    alone, in_turn = solve_exponent(target, canvas)
+    assert np.array_equal(beta, alone) and iterations == in_turn
 
 
 def test_the_coarse_preconditioner_saves_iterations(bundled):
