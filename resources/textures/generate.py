@@ -1,8 +1,10 @@
 """The generator of the bundled pencil textures; ``python resources/textures/generate.py``
 regenerates them.
 
-Writes ``<kind>.png`` (8-bit grey, 512 x 512, seed 0) beside this script for every
-kind in ``pencilstudio.core.texture.TEXTURE_KINDS``. The generator is
+Writes ``<kind>.png`` (8-bit grey, 512 x 512, seed 0, uncompressed: OpenCV reads
+one with half the instructions of a deflated one, 2 ms not 3.4 ms of a fresh
+process, for 263 KB not 133 KB) beside this script for every kind in
+``pencilstudio.core.texture.TEXTURE_KINDS``. The generator is
 deterministic, so running this again reproduces the files byte for byte; the
 tests check that the shipped PNGs equal :func:`generate_texture` rounded to 8 bits.
 
@@ -216,7 +218,7 @@ def write(kind: str, folder: Path = HERE) -> Path:
     fd, temporary = tempfile.mkstemp(prefix=f".{kind}.", suffix=".png", dir=folder)
     try:
         with os.fdopen(fd, "wb") as handle:
-            Image.fromarray(pixels).save(handle, format="PNG", optimize=True)
+            Image.fromarray(pixels).save(handle, format="PNG", compress_level=0)
         os.chmod(temporary, 0o644)
         os.replace(temporary, target)
     except BaseException:
