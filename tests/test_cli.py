@@ -467,14 +467,14 @@ def cli_process(args, tmp_path, *, faults: str | None = None, **popen) -> subpro
         hooks.mkdir(exist_ok=True)
         (hooks / "sitecustomize.py").write_text(faults)
         path.insert(0, str(hooks))
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(path), "PENCILSTUDIO_TEST": tmp_path.name}
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(path), "PENCILSTUDIO_TEST": str(tmp_path)}
     cmd = [sys.executable, "-m", "pencilstudio", "render", *map(str, args)]
     return subprocess.Popen(cmd, env=env, stderr=subprocess.PIPE, text=True, **popen)
 
 
 def ours(tmp_path) -> list[int]:
     """Processes still running with this test's mark in their environment (Linux)."""
-    mark = f"PENCILSTUDIO_TEST={tmp_path.name}".encode()
+    mark = f"PENCILSTUDIO_TEST={tmp_path}".encode()  # (unique: other test runs may be alive)
     found = []
     for entry in os.scandir("/proc"):
         try:
