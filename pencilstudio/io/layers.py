@@ -383,8 +383,8 @@ def encode_png(image: np.ndarray, bit_depth: int = 8) -> bytes:
 def _png(layer: Layer, bit_depth: int) -> list:
     """A layer's PNG, as the parts of ``io.images.encode_tagged``."""
     pixels, options = np.ascontiguousarray(layer.array()), _PNG_OPTIONS
-    if pixels.dtype == np.bool_:
-        pixels = pixels.view(np.uint8) * np.uint8(255)
+    if pixels.dtype == np.bool_:  # (1-bit: any non-zero byte is white, so no 0/255 copy)
+        pixels = pixels.view(np.uint8)
         options = [*_PNG_OPTIONS, cv2.IMWRITE_PNG_BILEVEL, 1]
     elif pixels.dtype.kind == "f":
         pixels = quantize(pixels, bit_depth)

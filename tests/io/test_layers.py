@@ -491,6 +491,30 @@ def test_bool_masks_encode_as_one_bit_png():
     assert np.array_equal(decode(data)[..., 0] == 1, mask)
 
 
+def test_bool_mask_encodes_without_a_copy_of_its_size():
+    """A mask is encoded from its own bytes (the 1-bit encoder takes any non-zero
+    byte as white): a 0/255 copy was 48 MB more for each mask of a 48 MP project
+    an autosave writes. The same bytes as the 0/255 copy's PNG."""
+    import tracemalloc
+
+    rng = np.random.default_rng(3)
+    mask = rng.random((1000, 1200)) < 0.4
+    mask[100:400, 200:900] = True
+    data = encode_png(mask)
+    tracemalloc.start()
+    try:
+        tracemalloc.reset_peak()
+        encode_png(mask)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak < mask.nbytes // 2
+    assert np.array_equal(decode(data)[..., 0] == 1, mask)
+    options = [*layers_module._PNG_OPTIONS, cv2.IMWRITE_PNG_BILEVEL, 1]
+    ok, old = cv2.imencode(".png", mask.view(np.uint8) * np.uint8(255), options)
+    assert ok and data.endswith(old.tobytes()[64:])
+
+
 # --- end to end, with the engine ---------------------------------------------------------
 
 
