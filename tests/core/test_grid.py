@@ -36,3 +36,26 @@ def test_a_box_of_an_integer_photo_is_its_floats():
     box = image_box(photo, (1, 3, 2, 5))
     assert box.dtype == np.float32
     assert np.array_equal(box, photo[1:3, 2:5].astype(np.float32) / np.float32(255))
+
+
+def test_a_large_band_is_shrunk_a_channel_at_a_time_to_the_same_numbers(monkeypatch):
+    """A band of more than _BAND_BYTES in floats is gathered a channel at a time:
+    at 48 MP a fifth of the photo was 115 MB of floats at once (a selection's
+    working copies, a preview's paint)."""
+    import tracemalloc
+
+    from pencilstudio.core import grid
+
+    monkeypatch.setattr(grid, "_BAND_BYTES", 1 << 20)
+    photo = np.random.default_rng(2).integers(0, 256, (2048, 800, 3), dtype=np.uint8)
+    small = (97, 256)  # the columns' edges meet every 8 small columns: 8 bands
+    band = 2048 * 100 * 3 * 4  # one band's floats, 2.4 MB
+    expected = cv2.resize(photo.astype(np.float32) / 255, small[::-1], interpolation=cv2.INTER_AREA)
+    tracemalloc.start()
+    try:
+        got = shrink_image(photo, small)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert np.array_equal(got, expected)
+    assert peak < band  # (it was the band whole, and the result)
