@@ -13,7 +13,6 @@ Windows, musl).
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
 import sys
 
 
@@ -28,11 +27,15 @@ class _MallInfo2(ctypes.Structure):
 
 def _glibc():
     """glibc's ``malloc_trim``, ``mallinfo2`` (None if it lacks it) and ``mallopt``,
-    or Nones where glibc is not the C library (macOS, Windows, musl)."""
+    or Nones where glibc is not the C library (macOS, Windows, musl).
+
+    Looked up among the symbols the process has loaded (``dlopen(NULL)``: the C
+    library Python runs on), not found by name: ``ctypes.util.find_library``
+    runs ``ldconfig -p`` in a child process (30 ms of a fresh process)."""
     if not sys.platform.startswith("linux"):
         return None, None, None
     try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        libc = ctypes.CDLL(None)
         trim = libc.malloc_trim
         libc.mallopt.argtypes = [ctypes.c_int, ctypes.c_int]
     except (OSError, AttributeError):

@@ -397,7 +397,7 @@ def layer_stack(
     PencilError
         For a bit depth other than 8 or 16, before anything is rendered.
     """
-    from pencilstudio.allocator import release_freed  # (ctypes: 15-30 ms to import)
+    from pencilstudio.allocator import release_freed
     from pencilstudio.io.layers import LayerStack
 
     stack = LayerStack(

@@ -59,3 +59,25 @@ def test_large_arrays_go_back_to_the_system_when_freed():
         return
     assert during >= 7 and after == 0  # mapped, and unmapped when freed
     assert run(False)[2] >= 7  # glibc's own rule: in the heap, kept resident
+
+
+def test_the_allocator_is_found_without_a_child_process():
+    """Its functions come from the C library the process has loaded: finding one by
+    name (``ctypes.util.find_library``) runs ``ldconfig -p`` in a child process,
+    30 ms of every fresh render that asks the allocator anything."""
+    import platform
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "from pencilstudio import allocator\n"
+        "print('ctypes.util' in sys.modules, allocator._MALLOPT is not None,"
+        " allocator._TRIM is not None)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    searched, mallopt, trim = out.stdout.split()
+    assert searched == "False"
+    if platform.system() == "Linux" and platform.libc_ver()[0] == "glibc":
+        assert mallopt == trim == "True"
