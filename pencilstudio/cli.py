@@ -351,6 +351,8 @@ def _render_command(argv: list[str], *, program: bool = False) -> int:
 
     args = render_parser().parse_args(argv)
     _quiet_libraries()
+    if program:
+        _arrays_in_heap()
     with _imports_kept(program):
         try:
             plan = _plan(args)  # (it imports numpy, OpenCV and the image readers)
@@ -399,6 +401,26 @@ def _imports_kept(program: bool = True):
     finally:
         gc.freeze()
         gc.enable()
+
+
+#: arrays smaller than this a render process takes from the heap (glibc's largest
+#: threshold of its own)
+HEAP_ARRAYS = 32 << 20
+
+
+def _arrays_in_heap() -> None:
+    """A render process takes arrays under HEAP_ARRAYS from the heap, reusing
+    those freed, instead of mapping each afresh and faulting its pages in again.
+
+    glibc maps every block from 128 KB up until one of that size is freed, and
+    gives the heap's top back over twice that: a render's arrays, made and freed
+    stage after stage, were mapped or trimmed and faulted in over and over
+    (26,500 page faults for a 0.3 MP photo, 19,400 from the heap, the peer
+    cv2.pencilSketch's 18,600; at 12 MP 101,000 against 58,000, 20 % of its
+    time, for 5 % more resident memory)."""
+    from pencilstudio.allocator import map_large_arrays
+
+    map_large_arrays(HEAP_ARRAYS)
 
 
 def _quiet_libraries() -> None:
@@ -1139,6 +1161,7 @@ def _worker_init(threads: int) -> None:
     for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(name, str(threads))  # read when numpy is first imported
     _quiet_libraries()
+    _arrays_in_heap()
     import cv2
 
     from pencilstudio.core import threads as budget

@@ -1272,6 +1272,46 @@ def test_a_render_as_the_program_leaves_its_imports_out_of_the_collector(tmp_pat
     assert (tmp_path / "a.png").read_bytes() == (tmp_path / "b.png").read_bytes()
 
 
+def test_a_render_as_the_program_takes_its_arrays_from_the_heap(tmp_path):
+    """`pencilstudio render` run as the program reuses freed blocks of the heap for
+    arrays under cli.HEAP_ARRAYS (glibc would map each afresh, and fault its pages
+    in again): after the render, an array of 16 MB is no new mapping; larger
+    ones are. A caller's main([...]) leaves its allocator alone."""
+    photo = tmp_path / "in.jpg"
+    photo.write_bytes((ROOT / "resources" / "sample.jpg").read_bytes())
+    code = (
+        "import sys\n"
+        "import numpy as np\n"
+        "from pencilstudio import allocator, cli\n"
+        "program = sys.argv.pop(3) == 'program'\n"
+        "args = ['render', sys.argv[1], '-o', sys.argv[2], '-q']\n"
+        "if program:\n"
+        "    sys.argv = ['pencilstudio', *args]\n"
+        "assert (cli.main() if program else cli.main(args)) == 0\n"
+        "if allocator._INFO is None:\n"
+        "    print('unknown')\n"
+        "    sys.exit()\n"
+        "mapped = []\n"
+        "for size in (16 << 20, cli.HEAP_ARRAYS):\n"
+        "    before = allocator._INFO().hblks\n"
+        "    a = np.ones(size, np.uint8)\n"
+        "    mapped.append(allocator._INFO().hblks - before)\n"
+        "    del a\n"
+        "print(*mapped)\n"
+    )
+    runs = {
+        how: fresh_python(code, photo, tmp_path / f"{how}.png", how)
+        for how in ("program", "caller")
+    }
+    for out in runs.values():
+        assert out.returncode == 0, out.stderr
+    if runs["program"].stdout.strip() == "unknown":  # not glibc: nothing to ask it
+        return
+    assert runs["program"].stdout.split() == ["0", "1"]
+    assert runs["caller"].stdout.split() == ["1", "1"]  # (glibc's own rule)
+    assert (tmp_path / "program.png").read_bytes() == (tmp_path / "caller.png").read_bytes()
+
+
 def test_a_fresh_process_takes_the_tiles_preparation_from_the_cache(tmp_path, cache_dir):
     """The first render of a photo size keeps the texture tile's preparation in the
     user's cache folder; the next process reads it and draws the same bytes, and
