@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import functools
 import math
+import threading
 
 import cv2
 import numpy as np
@@ -87,7 +88,11 @@ def _gain(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.max(f - _L, axis=1)
 
 
-@functools.lru_cache(maxsize=256)
+#: a kappa edit's threads (the strips of the texture grid's target, the curve's
+#: plot) ask for its curve at once: one solves it, the others wait for it
+_SOLVING = threading.RLock()
+
+
 def curve_coefficients(kappa: float) -> tuple[float, float]:
     """Solve Eq. 3: the (a, b) of the lightness curve with f'(1) = kappa.
 
@@ -115,6 +120,12 @@ def curve_coefficients(kappa: float) -> tuple[float, float]:
     >>> round(float(slope_at_white(a, b)), 6)
     0.15
     """
+    with _SOLVING:
+        return _coefficients(kappa)
+
+
+@functools.lru_cache(maxsize=256)
+def _coefficients(kappa: float) -> tuple[float, float]:
     if not (0.0 < kappa < KAPPA_MAX):
         raise PencilError(
             f"kappa must lie strictly between 0 and {KAPPA_MAX:.3f}; "
@@ -163,10 +174,15 @@ def _pair_codes(high: np.ndarray, low: np.ndarray) -> np.ndarray:
     return cv2.merge([low, high]).view(np.uint16)[..., 0]
 
 
-@functools.lru_cache(maxsize=8)
 def _eight_bit_curve(kappa: float) -> np.ndarray:
     """:func:`map_lightness` of the lightness of every pair of 8-bit extremes
     (high, low), by :func:`_pair_codes` (pairs with high < low are never read)."""
+    with _SOLVING:
+        return _curve_table(kappa)
+
+
+@functools.lru_cache(maxsize=8)
+def _curve_table(kappa: float) -> np.ndarray:
     high, low = (a.astype(np.uint8) for a in np.indices((256, 256)))
     table = np.empty(1 << 16, np.float32)
     pairs = cv2.merge([high, low, low])  # max = high, min = low where high >= low

@@ -254,3 +254,52 @@ def test_perceptual_greys_stay_grey():
     img = np.repeat(levels[None, :, None], 3, axis=2)
     out, _, lm, _ = _perceptual(img)
     np.testing.assert_allclose(out, np.repeat(lm[..., None], 3, axis=2), atol=1e-6)
+
+
+def test_a_curve_asked_for_on_several_threads_at_once_is_solved_once(monkeypatch):
+    """A kappa edit's strips (and the curve's plot) ask for its curve at the same
+    moment: one thread solves Eq. 3, the others wait for its answer (the solve is
+    Python on 41-point arrays: solved on three threads at once it took three times
+    as long for each)."""
+    import sys
+    import threading
+    import time
+
+    from pencilstudio.core import tone
+
+    solve = tone._b_for_kappa
+    entered: list[int] = []
+    inside, release = threading.Event(), threading.Event()
+
+    def watched(a, kappa):
+        entered.append(threading.get_ident())
+        inside.set()
+        release.wait(30)
+        return solve(a, kappa)
+
+    monkeypatch.setattr(tone, "_b_for_kappa", watched)
+    kappa = 0.1234567  # (asked for by no other test)
+    answers = {}
+
+    def ask(name: str) -> None:
+        answers[name] = curve_coefficients(kappa)
+
+    first = threading.Thread(target=ask, args=("first",))
+    first.start()
+    assert inside.wait(30)
+    second = threading.Thread(target=ask, args=("second",))
+    second.start()
+
+    def waiting() -> bool:  # the second thread blocked in curve_coefficients, at its lock
+        frame = sys._current_frames().get(second.ident)
+        return frame is not None and frame.f_code is getattr(curve_coefficients, "__code__", None)
+
+    deadline = time.monotonic() + 30
+    while second.ident not in entered and not waiting():
+        assert time.monotonic() < deadline, "the second thread neither solved nor waited"
+        time.sleep(0.001)
+    release.set()
+    first.join()
+    second.join()
+    assert set(entered) == {first.ident}
+    assert answers["first"] == answers["second"] == tone._coefficients(kappa)
