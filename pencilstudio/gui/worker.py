@@ -254,6 +254,7 @@ class RenderThread(QThread):
         # a new cache budget, and whether to empty the cache, set when the pipeline is free
         self._budget: tuple[int, bool] | None = None
         self._trimmed = True  # nothing rendered since the freed memory was returned
+        self._release = False  # the emptied cache's memory is to go back (by this thread)
         self.running_generation: int | None = None
 
     @property
@@ -339,7 +340,11 @@ class RenderThread(QThread):
         if not keep:
             self.pipeline.clear()
             self._rho_key = None
-            release_freed()
+            if self.isRunning():  # (a trim takes 5-40 ms: never the GUI thread's)
+                self._release = True
+                self._cond.notify_all()
+            else:
+                release_freed()
 
     # -- worker thread --------------------------------------------------------
     def _cancelled(self) -> bool:
@@ -354,16 +359,18 @@ class RenderThread(QThread):
         """Wait for work and do one item (tests call it without starting the
         thread); False once the thread is stopping."""
         with self._cond:
-            while not self._stopping and (self._pending is None or self._borrowers or self._lent):
+            while True:
+                if self._release:  # an emptied cache's memory goes back to the system
+                    self._release, self._trimmed = False, True
+                    self._release_unlocked(0)
+                    continue
+                if self._stopping or not (self._pending is None or self._borrowers or self._lent):
+                    break
                 if not self._cond.wait(None if self._trimmed else IDLE_TRIM_S):
                     # renders paused: what they freed goes back to the system (while
                     # they go on, the next one reuses it without faulting pages in)
                     self._trimmed = True
-                    self._cond.release()  # (submit must not wait for it)
-                    try:
-                        release_freed(KEEP_FREED)
-                    finally:
-                        self._cond.acquire()
+                    self._release_unlocked(KEEP_FREED)
             self._trimmed = False
             if self._stopping:
                 return False
@@ -381,6 +388,15 @@ class RenderThread(QThread):
                 self._cond.notify_all()
         self.settled.emit(request.generation)
         return True
+
+    def _release_unlocked(self, keep: int) -> None:
+        """``release_freed(keep)`` with ``_cond`` let go meanwhile (submit must not
+        wait for it)."""
+        self._cond.release()
+        try:
+            release_freed(keep)
+        finally:
+            self._cond.acquire()
 
     def _display(self, request: RenderRequest, layers: dict, box: Box | None):
         """The frame's BGRX view and overlay: after a box update only the box is

@@ -181,6 +181,34 @@ def test_a_worker_returns_freed_memory_once_each_time_renders_pause(qtbot, monke
         thread.stop()
 
 
+def test_an_emptied_cache_is_trimmed_by_the_worker_not_the_gui_thread(qtbot, monkeypatch):
+    """Another photo or a resized window empties a cache from the GUI thread; the
+    trim that returns its memory (5-40 ms) runs on the worker's thread."""
+    import threading
+
+    from pencilstudio import engine
+    from pencilstudio.gui import worker
+
+    trims = []
+    monkeypatch.setattr(worker, "release_freed", lambda keep=0: trims.append(threading.get_ident()))
+    thread = worker.RenderThread("test", cache_bytes=1 << 24)
+    sources = engine.sources_from(np.full((64, 64, 3), 0.5, np.float32), "hatching")
+    thread.start()
+    try:
+        with qtbot.waitSignal(thread.settled, timeout=20000):
+            thread.submit(worker.RenderRequest(1, sources, engine.Params()))
+        qtbot.waitUntil(lambda: thread.pipeline.cached_bytes > 0 and not thread._rendering)
+        thread.rebudget(123)
+        assert thread.pipeline.cached_bytes == 0  # (emptied at once: the worker is idle)
+        qtbot.waitUntil(lambda: len(trims) >= 1, timeout=20000)
+        assert threading.get_ident() not in trims
+    finally:
+        thread.stop()
+    assert not thread.isRunning()
+    thread.rebudget(0)  # (a stopped worker: at once, on the calling thread)
+    assert trims[-1] == threading.get_ident()
+
+
 def test_the_threshold_keeps_tiles_and_strips_in_the_heap_and_maps_layers():
     from pencilstudio.core.pipeline import STRIP_PIXELS
     from pencilstudio.core.tiles import TILE
