@@ -274,49 +274,23 @@ def inverted(bands: Iterable[tuple[int, int, np.ndarray | None]], shape: tuple[i
     Tiles of an (H, W, 2) float32 layer
     """
     h, w = shape[:2]
-    table: dict[Key, np.ndarray] = {}
-    shared: dict[tuple, np.ndarray] = {}  # (shape, value) -> the one tile of it
     scratch = np.empty((TILE, w, 2), np.float32)  # (one row of tiles, reused: no page
-    scratch[..., 1] = 1.0  # faults each row; each tile is copied out of it)
-    same = np.empty((TILE, w), bool)
-    for y0, y1, rho in bands:
-        if y0 % TILE or (y1 % TILE and y1 != h):
-            raise ValueError(f"the band of rows {y0}-{y1} does not lie on tile rows")
-        for r0 in range(y0, y1, TILE):  # a row of tiles at a time, in whole-row calls
-            r1 = min(r0 + TILE, y1)
-            row = scratch[: r1 - r0]
-            if rho is None:
-                row[..., 0] = 0.0
-            else:
-                np.subtract(1.0, rho[r0 - y0 : r1 - y0], out=row[..., 0])
-            uniform = _uniform_tiles(row[..., 0], same[: r1 - r0])
-            for tx, x0 in enumerate(range(0, w, TILE)):
-                part = row[:, x0 : x0 + TILE]
-                if uniform[tx]:  # (as Tiles.assembled keeps them: one array a value;
-                    kind = (part.shape, part[0, 0].tobytes())  # never empty: alpha is 1)
-                    if kind not in shared:
-                        shared[kind] = part.copy()
-                    table[r0 // TILE, tx] = shared[kind]
+    scratch[..., 1] = 1.0  # faults each row; Tiles.from_rows copies each tile out of it)
+
+    def rows():
+        for y0, y1, rho in bands:
+            if y0 % TILE or (y1 % TILE and y1 != h):
+                raise ValueError(f"the band of rows {y0}-{y1} does not lie on tile rows")
+            for r0 in range(y0, y1, TILE):  # a row of tiles at a time, in whole-row calls
+                r1 = min(r0 + TILE, y1)
+                row = scratch[: r1 - r0]
+                if rho is None:
+                    row[..., 0] = 0.0
                 else:
-                    table[r0 // TILE, tx] = part.copy()
-    return Tiles((h, w, 2), np.float32, table)
+                    np.subtract(1.0, rho[r0 - y0 : r1 - y0], out=row[..., 0])
+                yield r0, row
 
-
-def _uniform_tiles(plane: np.ndarray, same: np.ndarray) -> np.ndarray:
-    """Whether each tile of a row of tiles ``plane`` (at most TILE rows) holds one
-    value throughout (each pixel ``==`` its first, as :meth:`Tiles.assembled` asks),
-    in whole-array calls for the full tiles, then the narrower last one; ``same``
-    (bool, the plane's shape) is scratch."""
-    h, w = plane.shape
-    full = w - w % TILE
-    out = np.empty(-(-w // TILE), bool)
-    for x0, x1, side in ((0, full, TILE), (full, w, w - full)):
-        if x0 < x1:
-            n = (x1 - x0) // side
-            block = plane[:, x0:x1].reshape(h, n, side)  # (views)
-            eq = np.equal(block, block[:1, :, :1], out=same[:, x0:x1].reshape(h, n, side))
-            out[x0 // TILE : x0 // TILE + n] = eq.all(axis=(0, 2))
-    return out
+    return Tiles.from_rows((h, w, 2), np.float32, rows())
 
 
 #: Queued tile work of a stroke: the part of the tile a segment may touch, the

@@ -78,6 +78,27 @@ def unique_bytes(tiles: Iterable[np.ndarray | None]) -> int:
     return sum({id(t): t.nbytes for t in tiles if t is not None}.values())
 
 
+def one_valued(row: np.ndarray, tile: int = TILE) -> np.ndarray:
+    """Whether each tile of a row of tiles holds one value throughout (each pixel,
+    every channel, ``==`` the tile's first), one bool a tile from the left.
+    ``row`` is at most ``tile`` rows of a layer, its whole width: the full tiles
+    are checked in whole-array calls, then the narrower last one (not a Python
+    loop over tiles, which holds the GIL between them)."""
+    h, w = row.shape[:2]
+    c = int(np.prod(row.shape[2:]))
+    full = w - w % tile
+    out = np.empty(-(-w // tile), bool)
+    for x0, x1, side in ((0, full, tile), (full, w, w - full)):
+        if x0 < x1:
+            n = (x1 - x0) // side
+            # each tile's rows as runs of side * c values (a view of a C-ordered
+            # row), against its first pixel repeated along the run
+            block = row[:, x0:x1].reshape(h, n, side * c)
+            first = np.tile(block[0, :, :c], (1, side))
+            out[x0 // tile : x0 // tile + n] = (block == first).all(axis=(0, 2))
+    return out
+
+
 def changed(a: Mapping[Key, np.ndarray], b: Mapping[Key, np.ndarray]) -> set[Key]:
     """The positions whose tiles differ between two tables: not the same object
     (the symmetric difference of their items)."""
@@ -182,42 +203,37 @@ class Tiles(_Reading):
 
     @classmethod
     def from_array(cls, array: np.ndarray, tile: int = TILE) -> Tiles:
-        """The tiles of ``array`` (see :meth:`made`)."""
-        return cls.made(array.shape, array.dtype, lambda y0, y1, x0, x1: array[y0:y1, x0:x1], tile)
+        """The tiles of ``array`` (see :meth:`from_rows`)."""
+        rows = ((y0, array[y0 : y0 + tile]) for y0 in range(0, array.shape[0], tile))
+        return cls.from_rows(array.shape, array.dtype, rows, tile)
 
     @classmethod
-    def made(
-        cls, shape: tuple[int, ...], dtype, pixels: Callable[..., np.ndarray], tile: int = TILE
-    ) -> Tiles:
-        """The layer whose tile of box ``(y0, y1, x0, x1)`` is ``pixels(y0, y1, x0,
-        x1)`` (copied). All-zero tiles are left empty, and tiles of one value
-        throughout share one array (a constant layer holds a tile or two)."""
-        parts = ((key, pixels(*tile_box(shape, key, tile))) for key in all_tiles(shape, tile))
-        return cls.assembled(shape, dtype, parts, tile)
-
-    @classmethod
-    def assembled(
+    def from_rows(
         cls,
         shape: tuple[int, ...],
         dtype,
-        parts: Iterable[tuple[Key, np.ndarray]],
+        rows: Iterable[tuple[int, np.ndarray]],
         tile: int = TILE,
     ) -> Tiles:
-        """The layer of the tiles ``parts`` gives, (position, its pixels) in any
-        order, each taken as :meth:`made` takes them (copied, all-zero ones left
-        empty, those of one value throughout sharing one array); positions not
-        given are empty. A layer made a band at a time never has its pixels whole."""
-        table, uniform = {}, {}
-        for key, part in parts:
-            part = np.asarray(part, dtype)
-            first = part[0, 0]
-            if not (part == first).all():
-                table[key] = part.copy()
-            elif first.any():
-                kind = (part.shape, np.asarray(first).tobytes())
-                if kind not in uniform:
-                    uniform[kind] = part.copy()
-                table[key] = uniform[kind]
+        """The layer of the rows of tiles ``rows`` gives, (y0, its pixels: the
+        layer's rows from ``y0``, a multiple of ``tile``, to the next or the
+        layer's end, its whole width), each tile copied (the row may be reused
+        once the next is asked for): all-zero tiles are left empty, and tiles of
+        one value throughout (:func:`one_valued`) share one array (a constant
+        layer holds a tile or two). Rows not given are empty; a layer made a row
+        at a time never has its pixels whole."""
+        table, shared = {}, {}
+        for y0, row in rows:
+            row = np.asarray(row, dtype)
+            for tx, uniform in enumerate(one_valued(row, tile)):
+                part = row[:, tx * tile : (tx + 1) * tile]
+                if not uniform:
+                    table[y0 // tile, tx] = part.copy()
+                elif (first := part[0, 0]).any():
+                    kind = (part.shape, np.asarray(first).tobytes())
+                    if kind not in shared:
+                        shared[kind] = part.copy()
+                    table[y0 // tile, tx] = shared[kind]
         return cls(shape, dtype, table, tile)
 
     @property

@@ -174,7 +174,15 @@ def inverted_tile_by_tile(bands, shape):
                 tile[..., 1] = 1.0
                 yield key, tile
 
-    return Tiles.assembled((*shape[:2], 2), np.float32, parts())
+    table, uniform = {}, {}  # (each tile checked as Tiles.assembled did, before rows)
+    for key, part in parts():
+        first = part[0, 0]
+        if not (part == first).all():
+            table[key] = part.copy()
+        elif first.any():
+            kind = (part.shape, np.asarray(first).tobytes())
+            table[key] = uniform.setdefault(kind, part.copy())
+    return Tiles((*shape[:2], 2), np.float32, table)
 
 
 def sharing(tiles):

@@ -11,6 +11,7 @@ from pencilstudio.core.tiles import (
     Tiles,
     box_of,
     changed,
+    one_valued,
     tile_box,
     tiles_of,
 )
@@ -92,17 +93,38 @@ def test_write_returns_what_undoes_it_and_leaves_cleared_tiles_empty():
     assert len(layer) == 0 and not layer.array().any()
 
 
-def test_made_tiles_of_one_value_share_one_array():
-    tiles = Tiles.made(
-        (300, 300, 2),
-        np.float32,
-        lambda y0, y1, x0, x1: np.full((y1 - y0, x1 - x0, 2), (0.5, 1.0)),
-        tile=100,
-    )
+def test_tiles_of_one_value_share_one_array():
+    tiles = Tiles.from_array(np.full((300, 300, 2), (0.5, 1.0), np.float32), tile=100)
     assert len(tiles) == 9 and len({id(t) for t in tiles.table.values()}) == 1
     assert (tiles.array() == (0.5, 1.0)).all()
-    zeros = Tiles.made((300, 300), bool, lambda y0, y1, x0, x1: np.zeros((y1 - y0, x1 - x0)), 100)
-    assert len(zeros) == 0
+    assert len(Tiles.from_array(np.zeros((300, 300), bool), 100)) == 0
+
+
+@pytest.mark.parametrize("shape", [(300, 400), (300, 400, 2), (100, 70, 3), (129, 257)])
+def test_one_valued_tiles_are_those_whose_pixels_all_equal_their_first(shape):
+    """Row-wise, as each tile checked alone: a pixel differing in one channel, in
+    the last pixel of a tile, in the narrower last tile; NaN is never one value."""
+    h, w = shape[:2]
+    array = np.full(shape, 0.5, np.float32)
+    array[: h // 2, : w // 3] = 0.25
+    array[5, min(127, w - 1)] = 0.5 + np.float32(1e-7)
+    array[min(127, h - 1), min(255, w - 1)] = 0.75
+    array[-1, -1, ...] = 0.0
+    array[256:, 256:384] = np.nan  # (a whole tile where the photo is that big)
+    if len(shape) == 3:
+        array[min(50, h - 1) :, w // 2, -1] = 1.0  # (one channel differs)
+    tiles = Tiles.from_array(array, tile=128)
+    for y0 in range(0, h, 128):
+        row = array[y0 : y0 + 128]
+        got = one_valued(row, 128)
+        for tx, x0 in enumerate(range(0, w, 128)):
+            part = row[:, x0 : x0 + 128]
+            assert got[tx] == bool((part == part[0, 0]).all()), (y0, x0)
+    np.testing.assert_array_equal(tiles.array(), array)
+    uniform = [k for k, t in tiles.table.items() if (t == t[0, 0]).all()]
+    assert len({id(tiles.table[k]) for k in uniform}) == len(
+        {(tiles.table[k].shape, tiles.table[k][0, 0].tobytes()) for k in uniform}
+    )
 
 
 @pytest.mark.parametrize("seed", range(4))
