@@ -119,18 +119,24 @@ class Canvas(QWidget):
         """The preview's view (BGRX) and its rho overlay (premultiplied BGRA).
 
         ``box`` (y0, y1, x0, x1) in the preview's pixels: the only part that differs
-        from the previous preview; only it is repainted then (tiles of an older
-        generation than this one are not drawn any more: all is repainted then).
+        from the previous preview; only it is repainted then, and the tiles its
+        generation hides or shows (drawn over one preview and not the other): a
+        stroke's previews zoomed in do not redraw every tile in view.
         """
         old = self.preview
         self.preview = _Level(bgrx, QImage.Format.Format_RGB32, generation)
         self._overlay = _Level(overlay, QImage.Format.Format_ARGB32_Premultiplied, generation)
-        if box is None or old is None or self.board.tiles:
+        if box is None or old is None:
             self.update()
             return
         scale = self.image_size[0] / bgrx.shape[1]
         y0, y1, x0, x1 = box
-        self.update(self._widget_rect((y0 * scale, y1 * scale, x0 * scale, x1 * scale), 2))
+        region = QRegion(self._widget_rect((y0 * scale, y1 * scale, x0 * scale, x1 * scale), 2))
+        lo, hi = sorted((old.generation, generation))
+        for key, tile in self.board.tiles.items():
+            if key[0] == self.board.level and lo <= tile.generation < hi:
+                region += self._widget_rect(tile.box, 1)
+        self.update(region)
 
     def set_tint(self, bgra: np.ndarray | None) -> None:
         """The object masks in their colours (premultiplied BGRA), any size."""

@@ -348,3 +348,39 @@ def test_the_split_views_labels_read_on_a_light_drawing(qtbot):
     for label in (pixels[8:26, x + 8 : x + 50], pixels[8:26, x - 58 : x - 8]):  # After, Before
         assert (label < 120).mean() > 0.4  # a dark plate under it
         assert (label > 200).any()  # and its white letters
+
+
+def test_a_preview_of_a_box_repaints_the_box_and_the_tiles_its_generation_hides(opened, qtbot, ui):
+    """Zoomed in, a stroke's preview (of its box) repaints that box and the tiles of
+    the view it now shows through (stale for it), not every tile in view."""
+    from PySide6.QtCore import QObject
+
+    canvas = opened.canvas
+    ui.wait_frames(qtbot, opened, lambda: canvas.set_zoom(1.0), edit=False)
+    tiles = sorted(canvas.shown_tiles(), key=lambda t: t.box)
+    assert len(tiles) >= 4
+    regions = []
+
+    class Paints(QObject):
+        def eventFilter(self, obj, event):
+            if obj is canvas and event.type() == QEvent.Type.Paint:
+                regions.append(event.region().boundingRect())
+            return False
+
+    paints = Paints()
+    canvas.installEventFilter(paints)
+    preview, overlay = canvas.preview, canvas._overlay
+    generation = preview.generation
+    scale = preview.width / canvas.image_size[0]
+    y0, _, x0, _ = tiles[0].box  # (the preview's pixels in the first tile)
+    box = (int(y0 * scale) + 2, int(y0 * scale) + 6, int(x0 * scale) + 2, int(x0 * scale) + 6)
+    for tile in tiles[1:]:
+        tile.generation = generation + 1  # (left alone by the edit: still current)
+    hidden, far = tiles[0], tiles[-1]
+    canvas.set_preview(generation + 1, preview.array, overlay.array, box)
+    qtbot.waitUntil(lambda: bool(regions))
+    painted = regions[-1]
+    assert painted.contains(canvas._widget_rect(hidden.box).intersected(canvas.rect()))
+    assert not painted.intersects(canvas._widget_rect(far.box, -2))  # (its 1 px border)
+    assert {t.key for t in canvas.shown_tiles()} == {t.key for t in tiles[1:]}
+    canvas.removeEventFilter(paints)
