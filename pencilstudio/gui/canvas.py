@@ -391,6 +391,13 @@ class Canvas(QWidget):
             else:
                 p.drawPolyline(widget)
 
+    def _selection_rect(self, points) -> QRect:
+        """The widget pixels a selection's pens (3 px, antialiased) may cover from
+        ``points[0]`` to ``points[-1]`` (image pixels): a rectangle's outline, or a
+        scribble's last point, within."""
+        rect = QRectF(self.to_widget(points[0]), self.to_widget(points[-1])).normalized()
+        return rect.adjusted(-4, -4, 4, 4).toAlignedRect()
+
     def _brush_rect(self, pos: QPointF | None) -> QRectF:
         if pos is None:
             return QRectF()
@@ -453,13 +460,15 @@ class Canvas(QWidget):
             self.update()
         elif drag is not None and drag[0] == "stroke":
             self.strokeMoved.emit(self.to_image(pos))
-        elif drag is not None and drag[0] == "select":
+        elif drag is not None and drag[0] == "select":  # (what its pens cover, not all)
             points = drag[2]
+            before = self._selection_rect(points if drag[1] == "rect" else points[-1:])
             if drag[1] == "rect":
                 points[-1] = self.to_image(pos)
             else:
                 points.append(self.to_image(pos))
-            self.update()
+            after = self._selection_rect(points if drag[1] == "rect" else points[-1:])
+            self.update(before.united(after))
         if self.tool == "brush":
             self.update(self._brush_rect(old).united(self._brush_rect(pos)).toAlignedRect())
         self._update_cursor(pos)

@@ -5,8 +5,8 @@ import contextlib
 import cv2
 import numpy as np
 import pytest
-from PySide6.QtCore import QEvent, QPointF, Qt
-from PySide6.QtGui import QKeySequence
+from PySide6.QtCore import QEvent, QPoint, QPointF, Qt
+from PySide6.QtGui import QKeySequence, QRegion
 from PySide6.QtTest import QTest
 from skimage import data
 
@@ -353,22 +353,11 @@ def test_the_split_views_labels_read_on_a_light_drawing(qtbot):
 def test_a_preview_of_a_box_repaints_the_box_and_the_tiles_its_generation_hides(opened, qtbot, ui):
     """Zoomed in, a stroke's preview (of its box) repaints that box and the tiles of
     the view it now shows through (stale for it), not every tile in view."""
-    from PySide6.QtCore import QObject
-
     canvas = opened.canvas
     ui.wait_frames(qtbot, opened, lambda: canvas.set_zoom(1.0), edit=False)
     tiles = sorted(canvas.shown_tiles(), key=lambda t: t.box)
     assert len(tiles) >= 4
-    regions = []
-
-    class Paints(QObject):
-        def eventFilter(self, obj, event):
-            if obj is canvas and event.type() == QEvent.Type.Paint:
-                regions.append(event.region().boundingRect())
-            return False
-
-    paints = Paints()
-    canvas.installEventFilter(paints)
+    regions = _paint_regions(qtbot, canvas)
     preview, overlay = canvas.preview, canvas._overlay
     generation = preview.generation
     scale = preview.width / canvas.image_size[0]
@@ -379,8 +368,64 @@ def test_a_preview_of_a_box_repaints_the_box_and_the_tiles_its_generation_hides(
     hidden, far = tiles[0], tiles[-1]
     canvas.set_preview(generation + 1, preview.array, overlay.array, box)
     qtbot.waitUntil(lambda: bool(regions))
-    painted = regions[-1]
+    painted = regions[-1].boundingRect()
     assert painted.contains(canvas._widget_rect(hidden.box).intersected(canvas.rect()))
     assert not painted.intersects(canvas._widget_rect(far.box, -2))  # (its 1 px border)
     assert {t.key for t in canvas.shown_tiles()} == {t.key for t in tiles[1:]}
-    canvas.removeEventFilter(paints)
+    drawn = _on_screen(canvas)  # (as the parts repainted left it)
+    canvas.repaint()
+    assert _on_screen(canvas) == drawn
+
+
+def _paint_regions(qtbot, canvas):
+    """The regions of the canvas's paint events from now on (a list that grows)."""
+    from PySide6.QtCore import QObject
+
+    regions = []
+
+    class Paints(QObject):
+        def eventFilter(self, obj, event):
+            if obj is canvas and event.type() == QEvent.Type.Paint:
+                regions.append(QRegion(event.region()))
+            return False
+
+    canvas._paints = Paints(canvas)  # (kept with it)
+    canvas.installEventFilter(canvas._paints)
+    return regions
+
+
+@pytest.mark.parametrize("kind", ["rect", "fg"])
+def test_a_selection_drag_repaints_what_its_pens_cover(opened, qtbot, ui, kind):
+    """Each move of a selection's drag repaints its rectangle, old and new (or a
+    scribble's new segment), not the canvas; the screen is what a whole repaint
+    draws."""
+    canvas = opened.canvas
+    ui.wait_frames(qtbot, opened, lambda: canvas.set_zoom(1.0), edit=False)
+    opened.set_tool("select")
+    regions = _paint_regions(qtbot, canvas)
+    mods = Qt.KeyboardModifier.ShiftModifier if kind == "fg" else Qt.KeyboardModifier(0)
+    QTest.mousePress(canvas, Qt.MouseButton.LeftButton, mods, QPoint(100, 100))
+    canvas.repaint()  # (what the tool's change asked for, now)
+    for x, y in ((300, 260), (340, 300)):
+        regions.clear()
+        QTest.mouseMove(canvas, QPoint(x, y))
+        qtbot.waitUntil(lambda: bool(regions))
+        painted = regions[-1]
+        assert painted.contains(QPoint(x, y)) and painted.contains(QPoint(x - 3, y + 3))
+        assert not painted.contains(QPoint(500, 450))  # (off the selection)
+    if kind == "fg":
+        assert not painted.contains(QPoint(200, 180))  # (on the segment before)
+    drawn = _on_screen(canvas)  # (the backing store: as the parts repainted left it)
+    canvas.repaint()
+    assert _on_screen(canvas) == drawn
+    QTest.mouseRelease(canvas, Qt.MouseButton.LeftButton, mods, QPoint(340, 300))
+
+
+def _on_screen(widget):
+    """What the window shows of ``widget`` now (no paint event: grab() repaints)."""
+    top = widget.mapTo(widget.window(), QPoint(0, 0))
+    screen = widget.window().screen()
+    grabbed = screen.grabWindow(
+        widget.window().winId(), top.x(), top.y(), widget.width(), widget.height()
+    )
+    return grabbed.toImage()
