@@ -62,8 +62,13 @@ class StatusBar(QStatusBar):
             self.progress.hide()
             return
         self.stage.setText(f"{what} ({done}/{total})" if total else what)
+        # (a progress bar repaints at once when its value moves, and that paints the
+        # whole window's pending updates then, the canvas's too: with its updates
+        # off meanwhile it is painted with them, when the loop gets to it)
+        self.progress.setUpdatesEnabled(False)
         self.progress.setRange(0, total)
         self.progress.setValue(done)
+        self.progress.setUpdatesEnabled(True)
         self.progress.show()
 
     def show_failed(self, channel: str) -> None:

@@ -28,3 +28,38 @@ def test_an_export_keeps_its_bar_while_a_preview_renders_and_lands(qtbot):
     assert status.progress.isVisible() and status.stage.text() == "Preview: tone (1/4)"
     status.show_frame(_frame())
     assert not status.progress.isVisible() and status.stage.text() == "Preview ready"
+
+
+def test_progress_paints_nothing_before_the_event_loop_gets_to_it(qtbot):
+    """A stage's progress leaves the window's painting to the loop: the bar's own
+    repaint painted every pending update of the window then, the canvas's with it,
+    for each stage and tile of every render."""
+    from PySide6.QtCore import QEvent, QObject
+    from PySide6.QtWidgets import QMainWindow, QWidget
+
+    window = QMainWindow()
+    qtbot.addWidget(window)
+    status, picture = StatusBar(), QWidget()
+    window.setStatusBar(status)
+    window.setCentralWidget(picture)
+    window.resize(640, 400)
+    window.show()
+    qtbot.waitExposed(window)
+    painted = []
+
+    class Paints(QObject):
+        def eventFilter(self, obj, event):
+            if event.type() == QEvent.Type.Paint:
+                painted.append(obj)
+            return False
+
+    paints = Paints()
+    for widget in (picture, status.progress):
+        widget.installEventFilter(paints)
+    for done in range(1, 6):
+        picture.update()  # (a tile landed)
+        status.show_progress("full", "tiles", done, 10)
+        assert painted == []
+        qtbot.waitUntil(lambda: picture in painted and status.progress in painted)
+        painted.clear()
+    assert status.progress.value() == 5 and status.progress.isVisible()
