@@ -126,6 +126,7 @@ class Document(QObject):
         self.paint: Layer | None = None
         self.objects: tuple[SceneObject, ...] = ()  # farthest first, masks as Layers
         self.revision = {"image": 0, "paint": 0, "labels": 0}
+        self._texture: tuple[str, np.ndarray | None] | None = None  # (spec, its tile)
 
     # -- queries ----------------------------------------------------------------
     @property
@@ -185,6 +186,7 @@ class Document(QObject):
         if params is not None:
             self.load_texture(params.texture)  # a bad texture fails before any change
             self.params = params
+        self._texture = None  # (read again for a new photo: the file may have changed)
         self.image = image
         self.path = Path(path) if path is not None else None
         self.project_path = project_path
@@ -210,8 +212,14 @@ class Document(QObject):
 
     @property
     def texture(self) -> np.ndarray | None:
-        """The tile named by ``params.texture``."""
-        return self.load_texture(self.params.texture)
+        """The tile named by ``params.texture``, read once for each setting (and
+        photo): every edit's snapshot takes it, and each read asks the file system
+        (the bundled folder listed, the path resolved) in a dozen calls that let go
+        of the GIL, which the GUI thread then waits to take back from a render."""
+        spec = self.params.texture
+        if self._texture is None or self._texture[0] != spec:
+            self._texture = (spec, self.load_texture(spec))
+        return self._texture[1]
 
     def set_params(self, params: Params) -> None:
         """Change the parameters (a bad texture file raises PencilError first)."""

@@ -167,3 +167,26 @@ def contents(path):
         return load_image(path).tobytes()
     with zipfile.ZipFile(path) as z:
         return {name: z.read(name) for name in z.namelist()}
+
+
+def test_a_snapshot_reads_the_texture_once_for_each_setting(doc, monkeypatch):
+    """Every edit's snapshot takes the texture; it is read (the file system asked)
+    once for each texture setting and photo, not for each snapshot."""
+    from pencilstudio.io import textures
+
+    reads = []
+    real = textures.load_texture
+    monkeypatch.setattr(textures, "load_texture", lambda spec: reads.append(spec) or real(spec))
+    first = doc.snapshot().texture
+    for gamma in (1.5, 1.7, 1.9):
+        doc.set_params(doc.params.replace(gamma=gamma))
+        assert doc.snapshot().texture is first
+    assert reads == [doc.params.texture]
+    other = "crosshatch" if doc.params.texture != "crosshatch" else "hatching"
+    doc.set_params(doc.params.replace(texture=other))  # (checked as it is set)
+    assert doc.snapshot().texture is real(other)
+    assert doc.snapshot().texture is real(other)
+    assert reads.count(other) == 2
+    doc.set_photo(doc.image)
+    doc.snapshot()
+    assert reads.count(other) == 3  # (another photo: read afresh)
