@@ -93,6 +93,11 @@ class Canvas(QWidget):
         self._space = False
         self._mouse: QPointF | None = None
         self.notice = ""  # what is wrong with the picture shown ("" when nothing)
+        # the picture (preview and tiles, at the view's scale) as last drawn, what of it
+        # is out of date, and what it was drawn for (:meth:`_picture_key`)
+        self._picture: QImage | None = None
+        self._stale = QRegion()
+        self._drawn_for: tuple | None = None
 
     def sizeHint(self) -> QSize:
         return QSize(900, 650)
@@ -113,7 +118,7 @@ class Canvas(QWidget):
     def set_before(self, bgrx: np.ndarray) -> None:
         """The photograph at the preview's size, BGRX uint8."""
         self._before = _Level(bgrx, QImage.Format.Format_RGB32)
-        self.update()
+        self._redraw()
 
     def set_preview(self, generation: int, bgrx: np.ndarray, overlay: np.ndarray, box=None):
         """The preview's view (BGRX) and its rho overlay (premultiplied BGRA).
@@ -127,7 +132,7 @@ class Canvas(QWidget):
         self.preview = _Level(bgrx, QImage.Format.Format_RGB32, generation)
         self._overlay = _Level(overlay, QImage.Format.Format_ARGB32_Premultiplied, generation)
         if box is None or old is None:
-            self.update()
+            self._redraw()
             return
         scale = self.image_size[0] / bgrx.shape[1]
         y0, y1, x0, x1 = box
@@ -136,7 +141,7 @@ class Canvas(QWidget):
         for key, tile in self.board.tiles.items():
             if key[0] == self.board.level and lo <= tile.generation < hi:
                 region += self._widget_rect(tile.box, 1)
-        self.update(region)
+        self._redraw(region)
 
     def set_tint(self, bgra: np.ndarray | None) -> None:
         """The object masks in their colours (premultiplied BGRA), any size."""
@@ -144,7 +149,7 @@ class Canvas(QWidget):
             None if bgra is None else _Level(bgra, QImage.Format.Format_ARGB32_Premultiplied)
         )
         if self.overlay_visible:
-            self.update()
+            self._redraw()
 
     def set_notice(self, text: str) -> None:
         """Say what is wrong with the picture shown, in its corner ("" when nothing:
@@ -186,9 +191,9 @@ class Canvas(QWidget):
 
     def _on_board(self, box) -> None:
         if box is None:
-            self.update()
+            self._redraw()
         elif self.image_size is not None:
-            self.update(self._widget_rect(box, 1))
+            self._redraw(self._widget_rect(box, 1))
 
     def _emit_view(self) -> None:
         box = self.view_box()
@@ -233,7 +238,7 @@ class Canvas(QWidget):
     def _set_view(self, zoom: float, center: QPointF) -> None:
         changed = zoom != self.zoom
         self.zoom, self._center = zoom, center
-        self.update()
+        self._redraw()
         if changed:
             self.zoomChanged.emit(zoom)
         self._emit_view()
@@ -275,29 +280,24 @@ class Canvas(QWidget):
             p.end()
 
     def _paint(self, p: QPainter, rect) -> None:
-        p.fillRect(rect, BACKGROUND)
-        if self.image_size is None:
-            return
-        region = self.image_rect().intersected(QRectF(rect))
-        if not region.isEmpty():
-            # (only the tiles that meet the rect: a tile landing repaints its own)
-            tiles = [(self._widget_rect(t.box), t) for t in self.shown_tiles(region)]
-            under = QRegion(region.toAlignedRect())
-            for place, _ in tiles:
-                under -= QRegion(place)
-            p.save()
-            p.setClipRegion(under)  # the preview where no tile covers it
-            self._draw_picture(p, region, self._before, self.preview, self._tint, self._overlay)
-            p.restore()
-            for place, tile in tiles:
-                p.save()
-                p.setClipRect(place)
-                images = tile.images
-                target = QRectF(place)
-                self._draw_picture(
-                    p, target, images["before"], images["image"], images["tint"], images["overlay"]
-                )
-                p.restore()
+        """The picture as last drawn, brought up to date in ``rect``, then what is
+        drawn over it (the selection, the split, the brush, the notice): a move of
+        those repaints from the picture, 1:1, not from the tiles scaled."""
+        picture = self._picture_now()
+        stale = self._stale.intersected(QRegion(rect))
+        if not stale.isEmpty():
+            q = QPainter(picture)
+            try:
+                q.setClipRegion(stale)
+                self._paint_picture(q, stale.boundingRect())
+            finally:
+                q.end()
+            self._stale -= stale
+        ratio = picture.devicePixelRatio()
+        source = QRectF(
+            rect.x() * ratio, rect.y() * ratio, rect.width() * ratio, rect.height() * ratio
+        )
+        p.drawImage(QRectF(rect), picture, source)
         if self.tool == "select":
             self._draw_selection(p)
         if self.compare:
@@ -306,6 +306,67 @@ class Canvas(QWidget):
             self._draw_brush(p)
         if self.notice:
             _draw_label(p, self.notice, QPointF(10, self.height() - 10), Qt.AlignmentFlag.AlignLeft)
+
+    def _picture_key(self) -> tuple:
+        """What the whole picture depends on besides the preview's pixels and the
+        tiles (which say where they change: :meth:`_redraw`)."""
+        ratio = self.devicePixelRatioF()
+        split = self.split if self.compare else None
+        images = tuple(id(level) for level in (self._before, self._tint))
+        view = (self.zoom, self._center.x(), self._center.y(), self.board.level)
+        shown = (self.compare, split, self.overlay_visible, self.overlay_opacity)
+        return (self.width(), self.height(), ratio, self.image_size, view, shown, images)
+
+    def _picture_now(self) -> QImage:
+        """The picture, all of it out of date when what it was drawn for changed."""
+        key = self._picture_key()
+        if key != self._drawn_for:
+            ratio = key[2]
+            size = QSize(round(self.width() * ratio), round(self.height() * ratio))
+            if self._picture is None or self._picture.size() != size:
+                self._picture = QImage(size, QImage.Format.Format_ARGB32_Premultiplied)
+                self._picture.setDevicePixelRatio(ratio)
+            self._stale = QRegion(self.rect())
+            self._drawn_for = key
+        return self._picture
+
+    def _redraw(self, rect=None) -> None:
+        """The picture changed in ``rect`` (widget pixels, a QRect or QRegion; None:
+        anywhere): it is drawn again there at the next paint."""
+        if rect is None:
+            self._drawn_for = None
+            self.update()
+        else:
+            self._stale += rect
+            self.update(rect)
+
+    def _paint_picture(self, p: QPainter, rect) -> None:
+        """The preview and the tiles over ``rect`` (clipped by the painter)."""
+        p.fillRect(rect, BACKGROUND)
+        if self.image_size is None:
+            return
+        region = self.image_rect().intersected(QRectF(rect))
+        if region.isEmpty():
+            return
+        # (only the tiles that meet the rect: a tile landing repaints its own)
+        intersect = Qt.ClipOperation.IntersectClip
+        tiles = [(self._widget_rect(t.box), t) for t in self.shown_tiles(region)]
+        under = QRegion(region.toAlignedRect())
+        for place, _ in tiles:
+            under -= QRegion(place)
+        p.save()
+        p.setClipRegion(under, intersect)  # the preview where no tile covers it
+        self._draw_picture(p, region, self._before, self.preview, self._tint, self._overlay)
+        p.restore()
+        for place, tile in tiles:
+            p.save()
+            p.setClipRect(place, intersect)
+            images = tile.images
+            target = QRectF(place)
+            self._draw_picture(
+                p, target, images["before"], images["image"], images["tint"], images["overlay"]
+            )
+            p.restore()
 
     def _draw_picture(self, p: QPainter, target: QRectF, before, after, tint, overlay) -> None:
         """The photo left of the split (comparing) and the view right of it, then

@@ -429,3 +429,32 @@ def _on_screen(widget):
         widget.window().winId(), top.x(), top.y(), widget.width(), widget.height()
     )
     return grabbed.toImage()
+
+
+def test_a_brush_cursor_move_repaints_from_the_picture_not_the_tiles(
+    opened, qtbot, ui, monkeypatch
+):
+    """Zoomed in with the brush, a mouse move repaints its cursor over the picture
+    as last drawn (1:1), drawing no tile or preview again; the screen is what a
+    whole repaint draws, and a tile that lands is drawn again where it lies."""
+    canvas = opened.canvas
+    ui.wait_frames(qtbot, opened, lambda: canvas.set_zoom(0.7), edit=False)
+    opened.set_tool("min")
+    opened.brush.update(size=300)
+    canvas.repaint()
+    drawn = []
+    draw = type(canvas)._draw_picture
+    monkeypatch.setattr(canvas, "_draw_picture", lambda *a: (drawn.append(a), draw(canvas, *a)))
+    regions = _paint_regions(qtbot, canvas)
+    for x, y in ((200, 200), (260, 240), (330, 300)):
+        regions.clear()
+        QTest.mouseMove(canvas, QPoint(x, y))
+        qtbot.waitUntil(lambda: bool(regions))
+    assert drawn == [] and _on_screen(canvas) == canvas.grab().toImage()
+    tile = canvas.shown_tiles()[0]
+    canvas.board.put(tile)  # (landed again)
+    qtbot.waitUntil(lambda: bool(drawn))
+    shown = _on_screen(canvas)
+    canvas._redraw()
+    canvas.repaint()
+    assert _on_screen(canvas) == shown
