@@ -337,7 +337,7 @@ class Canvas(QWidget):
             self._drawn_for = None
             self.update()
         else:
-            self._stale += rect
+            self._stale += QRegion(rect).intersected(self.rect())  # (none left off it)
             self.update(rect)
 
     def _paint_picture(self, p: QPainter, rect) -> None:
