@@ -18,7 +18,7 @@ from pencilstudio.gui.memory import ARENAS, MMAP_BYTES
 ORGANIZATION = "PencilStudio"
 APPLICATION = "PencilStudio"
 #: how long a thread running Python keeps the GIL from one that asks for it (s)
-SWITCH_INTERVAL_S = 0.001
+SWITCH_INTERVAL_S = 0.00025
 
 
 def _icon() -> QIcon:
@@ -45,7 +45,10 @@ def start_process() -> None:
     Qt's event loop and takes it back for each Python handler, paint event and
     slot, and while a worker runs Python (a loop over tiles, many small numpy
     calls) each of those waits up to the interval: 7 ms a time here at 5 ms,
-    1.6 ms at 1 ms."""
+    1.6 ms at 1 ms. So does every numpy call of more than a few hundred values
+    and every file-system call the GUI thread makes (they let go of the GIL):
+    100 such calls beside two niced threads running Python took 13-19 ms at
+    1 ms, 6-8 ms at 0.25 ms (0.2 ms alone); the workers lose nothing measurable."""
     cv2.setNumThreads(1)
     limit_arenas(ARENAS)
     map_large_arrays(MMAP_BYTES)

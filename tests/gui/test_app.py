@@ -65,7 +65,7 @@ def test_run_makes_the_process_settings_once_before_the_window(qapp, tmp_path, m
     """OpenCV runs each call on the thread that makes it (its pool threads keep the
     priority of their first caller, the GUI thread: they would run the renders'
     filters above the background priority), the allocator keeps few arenas and
-    maps large arrays, and the GIL goes to a thread that asks for it after 1 ms of
+    maps large arrays, and the GIL goes to a thread that asks for it after 0.25 ms of
     Python in another (the GUI thread asks again for every handler and paint
     event: Python's 5 ms made each wait that long behind a busy worker), all set
     before the window and its render threads exist."""
@@ -87,7 +87,7 @@ def test_run_makes_the_process_settings_once_before_the_window(qapp, tmp_path, m
     finally:
         sys.setswitchinterval(interval)
     assert cv2.getNumThreads() == 1
-    assert made == ["arenas", "mmap", ("window", pytest.approx(0.001))]
+    assert made == ["arenas", "mmap", ("window", pytest.approx(0.00025))]
 
 
 def test_run_on_a_missing_photo_says_why(qapp, tmp_path):
