@@ -67,6 +67,33 @@ def test_the_curves_labels_stay_readable_over_the_histograms(qtbot):
     plot.shutdown()
 
 
+def test_the_curve_plot_builds_its_line_once_per_curve_and_size(qtbot, monkeypatch):
+    from pencilstudio.gui.panels import curve_plot
+
+    plot = curve_plot.CurvePlot()
+    qtbot.addWidget(plot)
+    plot.resize(200, 200)
+    plot.set_kappa(0.15)
+    qtbot.waitUntil(lambda: plot.curve_kappa == 0.15)
+    built = []
+    real = curve_plot.QPolygonF
+    monkeypatch.setattr(curve_plot, "QPolygonF", lambda *a: built.append(1) or real(*a))
+    first = grey(plot)
+    for _ in range(3):  # (a render's histogram, the slider moved back and forth)
+        plot.set_histogram(np.ones(64))
+        grey(plot)
+    assert len(built) == 1
+    plot.set_histogram(None)
+    assert (grey(plot) == first).all()  # the same line as drawn at first
+    plot.set_kappa(0.3)
+    qtbot.waitUntil(lambda: plot.curve_kappa == 0.3)
+    grey(plot)
+    plot.resize(240, 240)
+    grey(plot)
+    assert len(built) == 3  # a new curve, a new size
+    plot.shutdown()
+
+
 def test_the_welcome_pages_recent_files_are_wide_enough_and_never_scroll_sideways(
     make_window, qtbot, ui, tmp_path
 ):

@@ -113,15 +113,7 @@ class CurvePlot(QWidget):
         p.setPen(QPen(QColor(140, 140, 150), 1, Qt.PenStyle.DashLine))
         p.drawLine(r.bottomLeft(), r.topRight())
         p.setPen(QPen(_CURVE, 2))
-        xs = np.linspace(0.0, 1.0, self.curve.size)
-        p.drawPolyline(
-            QPolygonF(
-                [
-                    QPointF(r.left() + x * r.width(), r.bottom() - y * r.height())
-                    for x, y in zip(xs, self.curve, strict=True)
-                ]
-            )
-        )
+        p.drawPolyline(self._curve_polygon(r))
         if self.kappa is not None:
             bottom_right = Qt.AlignmentFlag.AlignRight | Qt.AlignmentFlag.AlignBottom
             _text(p, r, bottom_right, f"f(l), κ = {self.kappa:.3f}")
@@ -129,6 +121,18 @@ class CurvePlot(QWidget):
         p.setPen(QPen(QColor(90, 90, 96), 1))
         p.setBrush(Qt.BrushStyle.NoBrush)
         p.drawRect(r)
+
+    def _curve_polygon(self, r: QRectF) -> QPolygonF:
+        """The curve's line in ``r`` (built once per curve: the plot repaints with
+        every render's histogram and every move of the slider)."""
+        cached = self._paths.get("curve")
+        if cached is not None and cached[0] is self.curve and cached[1] == r:
+            return cached[2]
+        xs = r.left() + np.linspace(0.0, 1.0, self.curve.size) * r.width()
+        ys = r.bottom() - self.curve * r.height()
+        polygon = QPolygonF([QPointF(x, y) for x, y in zip(xs.tolist(), ys.tolist(), strict=True)])
+        self._paths["curve"] = (self.curve, QRectF(r), polygon)
+        return polygon
 
     def _histogram_path(self, key: str, hist: np.ndarray, r: QRectF) -> QPainterPath:
         """The filled outline of a histogram in ``r`` (built once per histogram)."""
