@@ -308,14 +308,13 @@ class Canvas(QWidget):
             _draw_label(p, self.notice, QPointF(10, self.height() - 10), Qt.AlignmentFlag.AlignLeft)
 
     def _picture_key(self) -> tuple:
-        """What the whole picture depends on besides the preview's pixels and the
-        tiles (which say where they change: :meth:`_redraw`)."""
+        """What the whole picture depends on besides its images (the preview, the
+        tiles, the photo and the tint say where they change: :meth:`_redraw`)."""
         ratio = self.devicePixelRatioF()
         split = self.split if self.compare else None
-        images = tuple(id(level) for level in (self._before, self._tint))
         view = (self.zoom, self._center.x(), self._center.y(), self.board.level)
         shown = (self.compare, split, self.overlay_visible, self.overlay_opacity)
-        return (self.width(), self.height(), ratio, self.image_size, view, shown, images)
+        return (self.width(), self.height(), ratio, self.image_size, view, shown)
 
     def _picture_now(self) -> QImage:
         """The picture, all of it out of date when what it was drawn for changed."""
