@@ -541,49 +541,38 @@ def shrink_image(image: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
             else cv2.resize(whole, (sw, sh), interpolation=cv2.INTER_AREA)
         )
     out = np.empty((sh, sw, *image.shape[2:]), np.float32)
-    shrink_into(
-        out,
-        (0, sh, 0, sw),
-        (h, w),
-        lambda box: image_box(image, box),
-        channel=lambda box, c: image_box(image[..., c], box),
-    )
+    shrink_into(out, (0, sh, 0, sw), (h, w), lambda box: image_box(image, box))
     return out
 
 
-#: rows of the strips a channel is gathered from (:func:`shrink_into`)
+#: rows of the strips a large band is read in (:func:`shrink_into`)
 _STRIP = 256
-#: the largest band read whole (float bytes, all channels); past it, a channel at
-#: a time (a fifth of a 48 MP photo, where the edges meet every fifth of its
-#: width, is 115 MB in floats: 38 MB a channel)
+#: the largest band read whole (float bytes, all channels); past it, in strips of
+#: rows (where the edges meet nowhere inside, one band: a 100 MP photo is 1.2 GB
+#: in floats, 400 MB a channel)
 _BAND_BYTES = 32 << 20
 
 
-def shrink_into(out: np.ndarray, box, full: tuple[int, int], read, channel=None) -> None:
+def shrink_into(out: np.ndarray, box, full: tuple[int, int], read) -> None:
     """Write into ``out[box]`` (small pixels, ending where the grids' edges meet:
     :func:`area_bands`) the area-average of a ``full`` (h, w) picture, whose float
     pixels ``read(full box)`` gives: band by band, and a band of more than
-    :data:`_BAND_BYTES` (as where the edges meet nowhere inside: one band) a
-    channel at a time gathered from strips of rows. The same numbers as
-    ``cv2.resize(INTER_AREA)`` of the whole (the channels' sums are independent).
-    ``channel(full box, c)``, if given, reads channel ``c`` of a band alone (else
-    it is gathered from ``read``'s strips)."""
+    :data:`_BAND_BYTES`, or the one band where the edges meet nowhere inside, from
+    strips of :data:`_STRIP` rows (:class:`Shrink`). The same numbers
+    as ``cv2.resize(INTER_AREA)`` of the whole (the channels' sums are
+    independent)."""
     bands = list(area_bands(full, out.shape[:2], box))
     for (p0, p1, q0, q1), (y0, y1, x0, x1) in bands:
         size = (q1 - q0, p1 - p0)
         floats = (y1 - y0) * (x1 - x0) * out[:1, :1].size * 4
-        if out.ndim == 2 or (len(bands) > 1 and floats <= _BAND_BYTES):
+        if len(bands) > 1 and floats <= _BAND_BYTES:
             part = read((y0, y1, x0, x1))
             out[p0:p1, q0:q1] = cv2.resize(part, size, interpolation=cv2.INTER_AREA)
             continue
-        for c in range(out.shape[2]):
-            plane = None if channel is None else channel((y0, y1, x0, x1), c)
-            if plane is None:
-                plane = np.empty((y1 - y0, x1 - x0), np.float32)
-                for r in range(y0, y1, _STRIP):
-                    rows = slice(r - y0, min(r + _STRIP, y1) - y0)
-                    plane[rows] = read((r, min(r + _STRIP, y1), x0, x1))[..., c]
-            out[p0:p1, q0:q1, c] = cv2.resize(plane, size, interpolation=cv2.INTER_AREA)
+        shrink = Shrink((y1 - y0, x1 - x0), size[::-1], area=True)
+        for r in range(y0, y1, _STRIP):
+            shrink.add(read((r, min(r + _STRIP, y1), x0, x1)))
+        out[p0:p1, q0:q1] = shrink.result()
 
 
 def area_bands(full: tuple[int, int], small: tuple[int, int], box: tuple[int, int, int, int]):

@@ -1,3 +1,5 @@
+import tracemalloc
+
 import cv2
 import numpy as np
 import pytest
@@ -31,6 +33,16 @@ def test_a_float_photo_shrinks_as_opencv_shrinks_it():
     assert np.array_equal(shrink_image(photo, (100, 133)), expected)
 
 
+def shrink_with_peak(photo, small):
+    """shrink_image's result, and the most memory it held at once (bytes)."""
+    tracemalloc.start()
+    try:
+        got = shrink_image(photo, small)
+        return got, tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
 def test_a_box_of_an_integer_photo_is_its_floats():
     photo = np.arange(4 * 5 * 3, dtype=np.uint8).reshape(4, 5, 3) * 4
     box = image_box(photo, (1, 3, 2, 5))
@@ -38,12 +50,10 @@ def test_a_box_of_an_integer_photo_is_its_floats():
     assert np.array_equal(box, photo[1:3, 2:5].astype(np.float32) / np.float32(255))
 
 
-def test_a_large_band_is_shrunk_a_channel_at_a_time_to_the_same_numbers(monkeypatch):
-    """A band of more than _BAND_BYTES in floats is gathered a channel at a time:
+def test_a_large_band_is_shrunk_from_strips_of_rows_to_the_same_numbers(monkeypatch):
+    """A band of more than _BAND_BYTES in floats is read a strip of rows at a time:
     at 48 MP a fifth of the photo was 115 MB of floats at once (a selection's
     working copies, a preview's paint)."""
-    import tracemalloc
-
     from pencilstudio.core import grid
 
     monkeypatch.setattr(grid, "_BAND_BYTES", 1 << 20)
@@ -51,11 +61,20 @@ def test_a_large_band_is_shrunk_a_channel_at_a_time_to_the_same_numbers(monkeypa
     small = (97, 256)  # the columns' edges meet every 8 small columns: 8 bands
     band = 2048 * 100 * 3 * 4  # one band's floats, 2.4 MB
     expected = cv2.resize(photo.astype(np.float32) / 255, small[::-1], interpolation=cv2.INTER_AREA)
-    tracemalloc.start()
-    try:
-        got = shrink_image(photo, small)
-        _, peak = tracemalloc.get_traced_memory()
-    finally:
-        tracemalloc.stop()
+    got, peak = shrink_with_peak(photo, small)
     assert np.array_equal(got, expected)
     assert peak < band  # (it was the band whole, and the result)
+
+
+@pytest.mark.parametrize("channels", [(), (3,), (2,)])
+def test_a_photo_whose_pixel_edges_meet_nowhere_is_shrunk_from_strips_of_rows(channels):
+    """One band (the grids' edges meet nowhere inside) is read a strip of rows at a
+    time: a channel of a 100 MP photo in floats is 400 MB, and the editor's preview,
+    its selections and its presets each shrank one or two such at once."""
+    shape, small = (2048, 800), (283, 111)  # (gcd 1 both ways: one band)
+    photo = np.random.default_rng(3).integers(0, 256, (*shape, *channels), dtype=np.uint8)
+    expected = cv2.resize(photo.astype(np.float32) / 255, small[::-1], interpolation=cv2.INTER_AREA)
+    plane = shape[0] * shape[1] * 4  # one channel of it in floats: 6.5 MB
+    got, peak = shrink_with_peak(photo, small)
+    assert np.array_equal(got, expected)
+    assert peak < plane  # (it was two channels of it and a copy)
