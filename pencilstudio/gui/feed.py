@@ -104,10 +104,8 @@ class Feed(QObject):
         else:
             keys = tiles.changed(before)
         self._paint = tiles
-        box = None
-        for run in _runs(tiles, keys):  # (a row of tiles at a time: no full-size array)
-            box = union(box, preview.sync_region(tiles, self._small_paint, run))
-        return box
+        # (a row of tiles at a time: no full-size array)
+        return preview.sync_regions(tiles, self._small_paint, _runs(tiles, keys))
 
     # -- the labels and the tint ------------------------------------------------------------
     def _labels_of(self, state, shape, generation: int) -> bool:

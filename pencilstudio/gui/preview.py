@@ -15,7 +15,7 @@ import math
 import cv2
 import numpy as np
 
-from pencilstudio.core.brush import Box
+from pencilstudio.core.brush import Box, union
 from pencilstudio.core.grid import shrink_into
 from pencilstudio.core.params import Params
 from pencilstudio.core.tiles import Tiles
@@ -94,18 +94,64 @@ def sync_region(full: np.ndarray | Tiles, small: np.ndarray, box: Box) -> Box:
 
     Returns the preview box that was rewritten.
     """
-    (h, w), (sh, sw) = full.shape[:2], small.shape[:2]
+    region = _aligned_region(full.shape, small.shape, box)
+    _shrink(full, small, region)
+    return region
+
+
+def sync_regions(full: np.ndarray | Tiles, small: np.ndarray, boxes) -> Box | None:
+    """:func:`sync_region` of each of ``boxes``, with a preview pixel rewritten once
+    where their grown regions overlap, if shrinking the box around two costs no
+    more than shrinking both: where the grids' edges meet seldom (every preview
+    pixel of a side of prime length), the region of every box of a stroke grows to
+    the whole layer. Returns the box around the preview boxes rewritten (None:
+    none)."""
+    regions: list[Box] = []
+    for box in boxes:
+        region = _aligned_region(full.shape, small.shape, box)
+        if region[0] >= region[1] or region[2] >= region[3]:
+            continue
+        merged = True
+        while merged:  # (a merged region may now pay to merge with one before)
+            merged = False
+            for other in regions:
+                around = union(region, other)
+                if _area(around) <= _area(region) + _area(other):
+                    regions.remove(other)
+                    region, merged = around, True
+                    break
+        regions.append(region)
+    out = None
+    for region in regions:
+        _shrink(full, small, region)
+        out = union(out, region)
+    return out
+
+
+def _area(box: Box) -> int:
+    return max(0, box[1] - box[0]) * max(0, box[3] - box[2])
+
+
+def _aligned_region(full: tuple[int, ...], small: tuple[int, ...], box: Box) -> Box:
+    """The preview box :func:`sync_region` rewrites for the full-resolution ``box``."""
+    (h, w), (sh, sw) = full[:2], small[:2]
     py0, py1, px0, px1 = scale_box(box, sh / h, sw / w, (sh, sw))
     py0, py1, _, _ = _aligned(h, sh, py0, py1)
     px0, px1, _, _ = _aligned(w, sw, px0, px1)
+    return (py0, py1, px0, px1)
+
+
+def _shrink(full: np.ndarray | Tiles, small: np.ndarray, region: Box) -> None:
+    """Shrink the pixels of ``full`` under the preview box ``region`` (its edges where
+    the grids' meet) into it."""
+    py0, py1, px0, px1 = region
     if py0 < py1 and px0 < px1:  # (in bands: a whole paint layer is 8 bytes a pixel)
 
-        def read(region):
-            y0, y1, x0, x1 = region
-            return full.read(region) if isinstance(full, Tiles) else full[y0:y1, x0:x1]
+        def read(part):
+            y0, y1, x0, x1 = part
+            return full.read(part) if isinstance(full, Tiles) else full[y0:y1, x0:x1]
 
-        shrink_into(small, (py0, py1, px0, px1), (h, w), read)
-    return (py0, py1, px0, px1)
+        shrink_into(small, region, full.shape[:2], read)
 
 
 def _aligned(n: int, m: int, p0: int, p1: int) -> tuple[int, int, int, int]:

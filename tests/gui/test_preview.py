@@ -163,9 +163,9 @@ def test_strokes_and_whole_layer_edits_reach_the_preview_shrunk_off_the_gui_thre
 
     window, r = opened, opened.renderer
     assert not r.preview_is_full
-    threads, sync = [], preview.sync_region
+    threads, sync = [], preview.sync_regions
     monkeypatch.setattr(
-        preview, "sync_region", lambda *a: threads.append(threading.current_thread()) or sync(*a)
+        preview, "sync_regions", lambda *a: threads.append(threading.current_thread()) or sync(*a)
     )
     window.brush.update(size=120, hardness=1.0, opacity=0.7)
     window.set_tool("min")
