@@ -297,8 +297,8 @@ class RenderThread(QThread):
             yield self.pipeline
         finally:
             with self._cond:
-                self._lent = False
                 self._apply_budget()
+                self._lent = False
                 self._cond.notify_all()
 
     def stop(self) -> None:
@@ -325,25 +325,38 @@ class RenderThread(QThread):
     def rebudget(self, cache_bytes: int, *, keep: bool = False) -> None:
         """Empty the cache and give it a new budget (another photo, or none; with
         ``keep``, the same photo: what it holds stays, the oldest going first past
-        the budget): at once if the pipeline is idle, else as soon as its render or
-        job ends."""
+        the budget): before the next render or job, by :meth:`_apply_soon`."""
         with self._cond:
             self._budget = (cache_bytes, keep and (self._budget is None or self._budget[1]))
-            if not self._rendering and not self._lent:
-                self._apply_budget()
+            self._apply_soon()
+
+    def _apply_soon(self) -> None:
+        """(with ``_cond`` held) Apply the new settings of the pipeline: by the
+        worker's thread as soon as the pipeline is free, if it runs (emptying a
+        cache frees its arrays, a few ms: never the caller's, the GUI thread's,
+        work); else at once if the pipeline is unused."""
+        if self.isRunning():
+            self._cond.notify_all()
+        elif not self._rendering and not self._lent:
+            self._apply_budget()
+
+    def _due(self) -> bool:
+        """(with ``_cond`` held) Whether settings wait for :meth:`_apply_budget`."""
+        return self._budget is not None
 
     def _apply_budget(self) -> None:
-        """(with ``_cond`` held, the pipeline unused)"""
+        """(with ``_cond`` held, the pipeline this thread's: rendering or lent)"""
         if self._budget is None:
             return
         (self.pipeline.cache_bytes, keep), self._budget = self._budget, None
         if not keep:
-            self.pipeline.clear()
             self._rho_key = None
             if self.isRunning():  # (a trim takes 5-40 ms: never the GUI thread's)
+                self._unlocked(self.pipeline.clear)  # (submit must not wait for it)
                 self._release = True
                 self._cond.notify_all()
             else:
+                self.pipeline.clear()
                 release_freed()
 
     # -- worker thread --------------------------------------------------------
@@ -366,6 +379,14 @@ class RenderThread(QThread):
                     continue
                 if self._stopping or not (self._pending is None or self._borrowers or self._lent):
                     break
+                if self._due() and not self._lent:  # (the pipeline is this thread's meanwhile)
+                    self._rendering = True
+                    try:
+                        self._apply_budget()
+                    finally:
+                        self._rendering = False
+                        self._cond.notify_all()
+                    continue
                 if not self._cond.wait(None if self._trimmed else IDLE_TRIM_S):
                     # renders paused: what they freed goes back to the system (while
                     # they go on, the next one reuses it without faulting pages in)
@@ -377,14 +398,14 @@ class RenderThread(QThread):
             request, self._pending = self._pending, None
             dirty, self._dirty = self._dirty, None
             base = self._base
-            self._apply_budget()
             self._rendering = True
+            self._apply_budget()
         try:
             self._render(request, base, dirty)
         finally:
             with self._cond:
-                self._rendering = False
                 self._apply_budget()
+                self._rendering = False
                 self._cond.notify_all()
         self.settled.emit(request.generation)
         return True
@@ -392,9 +413,13 @@ class RenderThread(QThread):
     def _release_unlocked(self, keep: int) -> None:
         """``release_freed(keep)`` with ``_cond`` let go meanwhile (submit must not
         wait for it)."""
+        self._unlocked(release_freed, keep)
+
+    def _unlocked(self, func, *args) -> None:
+        """``func(*args)`` with ``_cond`` let go meanwhile."""
         self._cond.release()
         try:
-            release_freed(keep)
+            func(*args)
         finally:
             self._cond.acquire()
 
@@ -536,12 +561,14 @@ class TileThread(RenderThread):
 
     def cache_boxes(self, keep: bool) -> None:
         """Whether the pipeline keeps the local stages of the boxes it renders
-        (:meth:`Pipeline.cache_boxes`; False: those kept go): at once if it is idle,
-        else as soon as its render or job ends."""
+        (:meth:`Pipeline.cache_boxes`; False: those kept go): before the next render
+        or job (:meth:`_apply_soon`)."""
         with self._cond:
             self._boxes = keep
-            if not self._rendering and not self._lent:
-                self._apply_budget()
+            self._apply_soon()
+
+    def _due(self) -> bool:
+        return self._boxes is not None or super()._due()
 
     def _apply_budget(self) -> None:
         if self._budget is not None and not self._budget[1]:

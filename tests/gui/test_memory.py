@@ -199,7 +199,7 @@ def test_an_emptied_cache_is_trimmed_by_the_worker_not_the_gui_thread(qtbot, mon
             thread.submit(worker.RenderRequest(1, sources, engine.Params()))
         qtbot.waitUntil(lambda: thread.pipeline.cached_bytes > 0 and not thread._rendering)
         thread.rebudget(123)
-        assert thread.pipeline.cached_bytes == 0  # (emptied at once: the worker is idle)
+        qtbot.waitUntil(lambda: thread.pipeline.cached_bytes == 0, timeout=20000)
         qtbot.waitUntil(lambda: len(trims) >= 1, timeout=20000)
         assert threading.get_ident() not in trims
     finally:
@@ -207,6 +207,43 @@ def test_an_emptied_cache_is_trimmed_by_the_worker_not_the_gui_thread(qtbot, mon
     assert not thread.isRunning()
     thread.rebudget(0)  # (a stopped worker: at once, on the calling thread)
     assert trims[-1] == threading.get_ident()
+
+
+def test_a_cache_emptied_from_the_gui_thread_is_emptied_by_the_worker(qtbot, monkeypatch):
+    """A resized window or another photo empties a cache from the GUI thread: the
+    worker's thread frees its arrays (a few ms for a 12 MP preview's), before it
+    renders again, with the new budget; the GUI thread only says so."""
+    import threading
+
+    from pencilstudio import engine
+    from pencilstudio.gui import worker
+
+    monkeypatch.setattr(worker, "release_freed", lambda keep=0: None)
+    thread = worker.RenderThread("test", cache_bytes=1 << 24)
+    clears, clear = [], thread.pipeline.clear
+    monkeypatch.setattr(
+        thread.pipeline, "clear", lambda: clears.append(threading.get_ident()) or clear()
+    )
+    sources = engine.sources_from(np.full((64, 64, 3), 0.5, np.float32), "hatching")
+    budgets = []
+    run = thread.pipeline.run
+    monkeypatch.setattr(
+        thread.pipeline,
+        "run",
+        lambda *a, **k: budgets.append(thread.pipeline.cache_bytes) or run(*a, **k),
+    )
+    thread.start()
+    try:
+        with qtbot.waitSignal(thread.settled, timeout=20000):
+            thread.submit(worker.RenderRequest(1, sources, engine.Params()))
+        qtbot.waitUntil(lambda: thread.pipeline.cached_bytes > 0 and not thread._rendering)
+        with qtbot.waitSignal(thread.settled, timeout=20000):
+            thread.rebudget(1 << 23)
+            thread.submit(worker.RenderRequest(2, sources, engine.Params()))  # (at once)
+        assert len(clears) == 1 and threading.get_ident() not in clears
+        assert budgets[-1] == 1 << 23 and thread.pipeline.cached_bytes > 0  # (rendered anew)
+    finally:
+        thread.stop()
 
 
 def test_the_threshold_keeps_tiles_and_strips_in_the_heap_and_maps_layers():
