@@ -27,8 +27,9 @@ OBJECT_MODES = {"object": False, "object_erase": True}
 SIZE_RANGE = (1, 2000)
 SIZE_STEP = 1.25
 #: A slice of stroke work holds the GUI thread about this long (seconds; at least
-#: one tile of work is done).
-SLICE_SECONDS = 0.025
+#: one tile of work is done), the paint of what it changed coming after it: at
+#: 25 ms a big brush's slices were among the longest holds of the event loop.
+SLICE_SECONDS = 0.012
 
 
 class BrushSettings(QObject):

@@ -417,6 +417,45 @@ def one_tile_slices(monkeypatch):
     monkeypatch.setattr(painting, "SLICE_SECONDS", 0.0)
 
 
+def test_a_slice_of_stroke_work_holds_the_event_loop_a_dozen_milliseconds(
+    opened, qtbot, ui, monkeypatch
+):
+    """A big brush's work is done in slices of about 12 ms, the event loop running
+    between them (a timer, the paint of the slice before, the next move): here a
+    clock that moves 1 ms for each tile painted, and only then."""
+    import types
+
+    from pencilstudio.core import brush
+    from pencilstudio.gui import painting
+
+    clock = [0.0]
+    fake = types.SimpleNamespace(perf_counter=lambda: clock[0])
+    monkeypatch.setattr(brush, "time", fake)
+    monkeypatch.setattr(painting, "time", fake)
+    paint_tile, run_slice, slices = Stroke._paint_tile, painting.Painter._slice, []
+
+    def one_ms(stroke, key, work):
+        clock[0] += 0.001
+        return paint_tile(stroke, key, work)
+
+    def timed(painter):
+        start = clock[0]
+        run_slice(painter)
+        slices.append(round((clock[0] - start) * 1000))
+
+    monkeypatch.setattr(Stroke, "_paint_tile", one_ms)
+    monkeypatch.setattr(painting.Painter, "_slice", timed)
+    w = opened
+    w.brush.update(size=900, hardness=0.4, opacity=0.7)
+    w.set_tool("min")
+    mouse(ui, w, Press, (500, 400))
+    mouse(ui, w, Move, (700, 500))
+    mouse(ui, w, Release, (700, 500))
+    with qtbot.waitSignal(w.painter.strokeFinished, timeout=20000):
+        pass
+    assert sum(slices) > 60 and max(slices) <= 12  # (tiles, ms of work: many slices)
+
+
 def test_a_big_stroke_is_painted_in_slices_bit_for_bit_and_pushed_once_drained(
     opened, qtbot, ui, monkeypatch, one_tile_slices
 ):
