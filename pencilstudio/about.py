@@ -49,6 +49,7 @@ COMPONENTS = (
     Component("OpenCV", "Apache-2.0", "image processing"),
     Component("NumPy", "BSD-3-Clause", "arrays"),
     Component("Pillow", "MIT-CMU (HPND)", "image files"),
+    Component("simplejpeg", "MIT", "JPEG headers; ships libjpeg-turbo (IJG, BSD-3-Clause)"),
     Component("tifffile", "BSD-3-Clause", "TIFF files"),
     Component("imagecodecs", "BSD-3-Clause", "TIFF compressions"),
     Component("psd-tools", "MIT", "layered PSD export"),

@@ -1232,12 +1232,10 @@ def test_a_plain_render_imports_only_what_it_uses(tmp_path):
         "ctypes.util",  # (the allocator: only layered files trim the heap)
         "numpy.ma",  # (np.quantile's np.unique imports it)
         "numpy.random",  # (the noise gate's unit is a constant)
-        # Pillow reads a JPEG's header with its JPEG reader alone; the bundled
-        # texture's PNG is OpenCV's to decode
-        "PIL.PngImagePlugin",
-        "PIL.GifImagePlugin",
-        "PIL.BmpImagePlugin",
-        "PIL.PpmImagePlugin",
+        # a JPEG without metadata needs no Pillow (nor its JPEG reader's
+        # subprocess); the bundled texture's PNG is OpenCV's to decode
+        "PIL",
+        "subprocess",
         "fractions",
     ]
     code = (

@@ -24,7 +24,6 @@ from functools import lru_cache
 
 import cv2
 import numpy as np
-from PIL import Image
 
 __all__ = ["GREY_PROFILE", "SRGB_PROFILE", "tag_jpeg", "tag_png", "to_srgb"]
 
@@ -276,7 +275,7 @@ def _cms_transform(profile, mode: str):
 
 def _cms_to_srgb(colour: np.ndarray, mode: str, profile) -> np.ndarray:
     """8-bit colour through LittleCMS to 8-bit sRGB."""
-    from PIL import ImageCms
+    from PIL import Image, ImageCms
 
     im = Image.fromarray(colour[..., 0] if mode == "L" else colour, mode)
     try:

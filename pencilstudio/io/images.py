@@ -9,8 +9,10 @@ Decoding picks the fastest faithful reader: OpenCV for JPEG and PNG (it keeps
 16 bits where Pillow drops them), tifffile for TIFF (with imagecodecs for every
 compression: the values as stored, of any type, their orientation and alpha left
 to us; OpenCV's libtiff turns and premultiplies 8-bit ones itself), Pillow for
-the rest and as the fallback. Pillow always reads the header first, so the
-declared size is checked before a single pixel is decoded.
+the rest and as the fallback. The header is always read first (a JPEG's by
+libjpeg-turbo through simplejpeg, Pillow reading it too only when the file holds
+metadata; every other file's by Pillow), so the declared size is checked before
+a single pixel is decoded.
 
 :func:`save_image` writes PNG, JPEG or TIFF atomically: the encoded bytes go to a
 temporary file in the destination folder, which then replaces the target.
@@ -28,15 +30,17 @@ from collections.abc import Callable, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import BinaryIO
+from typing import TYPE_CHECKING, BinaryIO
 
 import cv2
 import numpy as np
-from PIL import Image, UnidentifiedImageError
 
 from pencilstudio.errors import PencilError, TooLarge
 from pencilstudio.io import icc
 from pencilstudio.io.atomic import atomic_file
+
+if TYPE_CHECKING:
+    from PIL import Image
 
 MAX_PIXELS = 100_000_000
 #: extension -> bit depths it can hold
@@ -485,6 +489,8 @@ def _pillow_quiet():
     errors or nothing. Both switches are global, so the lock serialises this
     module's Pillow calls.
     """
+    from PIL import Image
+
     with _PILLOW_LOCK, warnings.catch_warnings():
         warnings.simplefilter("ignore")
         saved = Image.MAX_IMAGE_PIXELS
@@ -501,7 +507,18 @@ def _decode_common(
     """JPEG, PNG, WebP, BMP and the TIFFs tifffile cannot read. ``named``: ``f`` is
     the file at ``path``, which Pillow then opens by its name: it imports the reader
     its extension names first (or others if that one declines), not the five it
-    imports for a stream (10-15 ms of a small photo's fresh process)."""
+    imports for a stream (10-15 ms of a small photo's fresh process). A JPEG
+    without metadata is read without Pillow (:func:`_plain_jpeg`)."""
+    data = decoded = None
+    if f.read(3) == b"\xff\xd8\xff":
+        f.seek(0)
+        data = f.read()
+        decoded, tagged = _plain_jpeg(data, path, max_pixels)
+        if decoded is not None and not tagged:
+            return decoded, 1
+    from PIL import Image, UnidentifiedImageError
+
+    f.seek(0)
     with _pillow_quiet():
         try:
             im = Image.open(path if named else f)
@@ -522,17 +539,20 @@ def _decode_common(
         orientation = _exif_orientation(im)
         icc = im.info.get("icc_profile") or None
         raw = None
-        if _cv2_is_faithful(im, palette_indices) and width * height <= _CV2_MAX_PIXELS:
-            f.seek(0)
-            data = f.read()
+        if decoded is not None and im.format == "JPEG" and im.mode == decoded.mode:
+            raw = decoded  # (the pixels _decode_cv2 would decode)
+        elif _cv2_is_faithful(im, palette_indices) and width * height <= _CV2_MAX_PIXELS:
+            if data is None:
+                f.seek(0)
+                data = f.read()
             # a PNG cut short makes libpng print to stderr: Pillow says "truncated"
             if im.format != "PNG" or _PNG_END in data[-1024:]:
                 raw = _decode_cv2(data, im.mode)
                 # Pillow would fill a whole PNG's missing rows with black
                 if raw is None and im.format == "PNG":
                     raise PencilError(f"{path}: the file is truncated or damaged")
-            if raw is not None and raw.colour.shape[:2] != (height, width):
-                raw = None
+        if raw is not None and raw.colour.shape[:2] != (height, width):
+            raw = None
         if raw is None:
             raw = _decode_pillow(im, path, palette_indices)
     return replace(raw, icc=icc), orientation
@@ -556,23 +576,63 @@ def _cv2_is_faithful(im: Image.Image, palette_indices: bool) -> bool:
     return False
 
 
+def _plain_jpeg(data: bytes, path: Path, max_pixels: int) -> tuple[_Raw | None, bool]:
+    """A grey or colour JPEG decoded as :func:`_decode_cv2` decodes it once Pillow
+    has read its header, without Pillow (whose imports are a tenth of a small
+    photo's fresh process): ``(raw, tagged)``, ``tagged`` when the file holds
+    metadata (EXIF, XMP, an ICC profile), whose orientation and profile Pillow
+    reads then. ``(None, False)`` leaves the file to Pillow: CMYK, a header
+    libjpeg-turbo reads only with a warning, a file of several pictures (MPO), a
+    decode that fails or disagrees with the header.
+
+    Raises
+    ------
+    TooLarge
+        When the header declares more than ``max_pixels``, before decoding.
+    """
+    import simplejpeg
+
+    if b"MPF\x00" in data:  # (Pillow reads a multi-picture file as MPO)
+        return None, False
+    try:
+        height, width, space, _ = simplejpeg.decode_jpeg_header(data)
+    except Exception:  # (ValueError, or what a damaged header makes it raise)
+        return None, False
+    _check_size(path, width, height, max_pixels)
+    if space not in ("Gray", "YCbCr", "RGB") or width * height > _CV2_MAX_PIXELS:
+        return None, False
+    mode = "L" if space == "Gray" else "RGB"
+    try:
+        px, kinds, _ = cv2.imdecodeWithMetadata(np.frombuffer(data, np.uint8), _jpeg_flags(mode))
+    except cv2.error:
+        return None, False
+    if px is None or px.shape[:2] != (height, width):
+        return None, False
+    return _jpeg_raw(px), len(kinds) > 0
+
+
+def _jpeg_flags(mode: str) -> int:
+    """OpenCV's flags for a JPEG of Pillow's ``mode``: straight to RGB (or grey);
+    the orientation is applied by _orient, for all formats."""
+    flags = cv2.IMREAD_GRAYSCALE if mode == "L" else cv2.IMREAD_COLOR_RGB
+    return flags | cv2.IMREAD_IGNORE_ORIENTATION
+
+
+def _jpeg_raw(px: np.ndarray) -> _Raw:
+    return _Raw(px[..., None], "L", "JPEG") if px.ndim == 2 else _Raw(px, "RGB", "JPEG")
+
+
 def _decode_cv2(data: bytes, mode: str) -> _Raw | None:
     """Decode a JPEG or PNG with OpenCV; None if it fails."""
     jpeg = data[:2] == b"\xff\xd8"
-    if jpeg:  # straight to RGB; the orientation is applied by _orient, for all formats
-        flags = cv2.IMREAD_GRAYSCALE if mode == "L" else cv2.IMREAD_COLOR_RGB
-        flags |= cv2.IMREAD_IGNORE_ORIENTATION
-    else:
-        flags = cv2.IMREAD_UNCHANGED
+    flags = _jpeg_flags(mode) if jpeg else cv2.IMREAD_UNCHANGED
     try:
         px = cv2.imdecode(np.frombuffer(data, np.uint8), flags)
     except cv2.error:
         return None
     if px is None:
         return None
-    if not jpeg:
-        return _from_cv2(px, "PNG")
-    return _Raw(px[..., None], "L", "JPEG") if px.ndim == 2 else _Raw(px, "RGB", "JPEG")
+    return _jpeg_raw(px) if jpeg else _from_cv2(px, "PNG")
 
 
 def _from_cv2(px: np.ndarray, fmt: str) -> _Raw:
@@ -633,6 +693,8 @@ def _fraction(a: np.ndarray) -> np.ndarray:
 
 
 def _exif_orientation(im: Image.Image) -> int:
+    from PIL import Image
+
     try:
         if im.format == "PNG":  # Pillow's PNG getexif() would decode the whole image
             data = im.info.get("exif")

@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import io
 import os
+import subprocess
+import sys
 import zlib
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -12,9 +15,16 @@ import pytest
 import tifffile
 from PIL import Image, ImageCms, ImageOps
 
-from pencilstudio.errors import PencilError
+from pencilstudio.errors import PencilError, TooLarge
 from pencilstudio.io import images
-from pencilstudio.io.images import decode_image, load_image, load_labels, load_mask, save_image
+from pencilstudio.io.images import (
+    decode_image,
+    load_image,
+    load_labels,
+    load_mask,
+    load_photo,
+    save_image,
+)
 
 # linear RGB -> XYZ (D65) of Adobe RGB (1998) and sRGB, for expectations computed
 # without LittleCMS
@@ -84,6 +94,78 @@ def test_jpeg_matches_pillow_decoder(tmp_path, photo):
     path = pil_save(tmp_path / "p.jpg", photo, quality=90)
     reference = as_float(np.asarray(Image.open(path).convert("RGB")))
     assert np.abs(load_image(path) - reference).max() <= 2 / 255
+
+
+def _jpegs(folder, photo, adobe_icc) -> dict:
+    """JPEGs of every kind the reader tells apart: plain ones (colour, grey, 4:4:4,
+    progressive, with restart markers, a comment), ones with metadata (EXIF and XMP
+    orientations, ICC profiles), CMYK and a multi-picture file."""
+    im, grey = Image.fromarray(photo), Image.fromarray(photo).convert("L")
+    xmp = b'<x:xmpmeta xmlns:x="adobe:ns:meta/"><rdf:Description tiff:Orientation="8"/>'
+    xmp += b"</x:xmpmeta>"
+    kinds = {
+        "plain": (im, {}),
+        "grey": (grey, {}),
+        "444": (im, {"subsampling": 0}),
+        "progressive": (im, {"progressive": True}),
+        "comment": (im, {"comment": b"a comment"}),
+        "exif6": (im, {"exif": _exif(6)}),
+        "grey-exif3": (grey, {"exif": _exif(3)}),
+        "xmp8": (im, {"xmp": xmp}),
+        "adobe-rgb": (im, {"icc_profile": adobe_icc}),
+        "cmyk": (im.convert("CMYK"), {}),
+        "mpo": (im, {"format": "MPO", "save_all": True, "append_images": [im.rotate(90)]}),
+    }
+    paths = {kind: pil_save(folder / f"{kind}.jpg", pic, **kw) for kind, (pic, kw) in kinds.items()}
+    ok, restart = cv2.imencode(".jpg", photo[..., ::-1], [cv2.IMWRITE_JPEG_RST_INTERVAL, 2])
+    paths["restart"] = folder / "restart.jpg"
+    paths["restart"].write_bytes(restart.tobytes())
+    return paths
+
+
+def test_jpegs_read_without_pillow_are_read_as_with_it(tmp_path, photo, adobe_icc, monkeypatch):
+    """A JPEG without metadata is decoded without Pillow, one with metadata by the
+    same call, Pillow reading its header; each has the numbers, orientation and
+    colours it had when Pillow read every JPEG's header first."""
+    paths = _jpegs(tmp_path, photo, adobe_icc)
+    ours = {kind: load_photo(path) for kind, path in paths.items()}
+    from_bytes = {kind: images.decode_photo(p.read_bytes(), p.name) for kind, p in paths.items()}
+    monkeypatch.setattr(images, "_plain_jpeg", lambda data, path, max_pixels: (None, False))
+    for kind, path in paths.items():
+        expected = load_photo(path)
+        assert ours[kind].dtype == expected.dtype and np.array_equal(ours[kind], expected), kind
+        assert np.array_equal(from_bytes[kind], expected), kind
+    assert ours["exif6"].shape == (64, 48, 3) and ours["grey-exif3"].shape == (48, 64, 3)
+    assert ours["adobe-rgb"].dtype == np.float32  # converted to sRGB
+
+
+def test_a_jpeg_without_metadata_is_read_without_pillow(tmp_path, photo, adobe_icc):
+    """Pillow's imports are a tenth of a small photo's fresh process: a JPEG that
+    holds no EXIF, XMP or profile needs none of it, one that does still has it read."""
+    paths = _jpegs(tmp_path, photo, adobe_icc)
+    code = (
+        "import sys\n"
+        "from pencilstudio.io.images import load_photo\n"
+        "for path in sys.argv[1:]:\n"
+        "    load_photo(path)\n"
+        "    print('PIL.Image' in sys.modules)\n"
+    )
+    kinds = ["plain", "grey", "progressive", "restart", "exif6"]
+    env = {**os.environ, "PYTHONPATH": str(Path(images.__file__).parents[2])}
+    out = subprocess.run(
+        [sys.executable, "-c", code, *(str(paths[kind]) for kind in kinds)],
+        capture_output=True,
+        text=True,
+        env=env,
+    )
+    assert out.stdout.split() == ["False"] * 4 + ["True"], out.stderr
+
+
+def test_a_huge_jpeg_is_refused_before_decoding(tmp_path, photo):
+    """The header's size is checked before any pixel is decoded, with or without Pillow."""
+    path = pil_save(tmp_path / "p.jpg", photo)
+    with pytest.raises(TooLarge, match=r"declares 64 x 48 = 3,072 pixels, over the limit"):
+        load_photo(path, max_pixels=3071)
 
 
 @pytest.mark.parametrize("writer", ["png-cv2", "tif-tifffile", "tif-planar", "tif-lzw-cv2"])
