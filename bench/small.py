@@ -6,7 +6,8 @@ The same photos (scikit-image's, scaled to the size, with film grain, as JPEGs)
 drawn by a fresh ``pencilstudio render`` process and by a fresh Python process
 looping cv2.pencilSketch over them (read, sketch, write PNG): one photo, then
 ``--count`` photos in one process each. The two are timed in turn, ``--repeat``
-times; medians and their ratio are printed, with the load the machine had.
+times; medians and their ratio are printed, and the median of the turns' ratios,
+with the load the machine had.
 PencilStudio's cache folder is a temporary one, filled by an untimed first run
 (as any run after the first on a machine finds it: the texture tile's
 preparation kept there); one photo is also timed with it empty each time (the
@@ -82,13 +83,16 @@ def seconds(cmd: list[str], cache: Path | None = None) -> float:
 
 def pair(
     ours: list[str], peer: list[str], repeat: int, cache: Path | None = None
-) -> tuple[float, float]:
-    """Median seconds of the two commands, run in turn (``cache``: as :func:`seconds`)."""
+) -> tuple[float, float, float]:
+    """Median seconds of the two commands, run in turn (``cache``: as :func:`seconds`),
+    and the median of each turn's ratio (which the machine's load, changing from
+    turn to turn, moves less than the ratio of the medians)."""
     mine, theirs = [], []
     for _ in range(repeat):
         mine.append(seconds(ours, cache))
         theirs.append(seconds(peer))
-    return statistics.median(mine), statistics.median(theirs)
+    ratios = [a / b for a, b in zip(mine, theirs, strict=True)]
+    return statistics.median(mine), statistics.median(theirs), statistics.median(ratios)
 
 
 #: the floors of a Python process: starting, and importing what both sides need
@@ -180,13 +184,13 @@ def measure(args: argparse.Namespace, folder: Path) -> None:
 
     h, w = cv2.imread(str(paths[0])).shape[:2]
     print(f"\n{w}x{h} ({w * h / 1e6:.2f} MP) JPEGs; load average {os.getloadavg()[0]:.1f}\n")
-    print("| run | `pencilstudio render` s | cv2.pencilSketch loop s | ratio |")
-    print("|---|---|---|---|")
-    for name, a, b in rows:
-        print(f"| {name} | {a:.3f} | {b:.3f} | {a / b:.2f} |")
+    print("| run | `pencilstudio render` s | cv2.pencilSketch loop s | ratio | of each turn |")
+    print("|---|---|---|---|---|")
+    for name, a, b, turns in rows:
+        print(f"| {name} | {a:.3f} | {b:.3f} | {a / b:.2f} | {turns:.2f} |")
     print("\n| a process that does only this | s | one photo's cv2.pencilSketch s | ratio |")
     print("|---|---|---|---|")
-    for name, a, b in floors:
+    for name, a, b, _ in floors:
         print(f"| {name} | {a:.3f} | {b:.3f} | {a / b:.2f} |")
     print("\n| one photo's `pencilstudio render`, importing | s |")
     print("|---|---|")
