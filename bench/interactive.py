@@ -85,6 +85,10 @@ def test_photo(path: Path, megapixels: float, noise: float = 0.0) -> Path:
     return path
 
 
+#: how often Bench.spin asks its condition when nothing was painted or arrived (s)
+ASK_S = 0.01
+
+
 class Bench:
     def __init__(self, app: QApplication, window: MainWindow) -> None:
         self.app = app
@@ -112,12 +116,26 @@ class Bench:
         self.shown[frame.channel] = dataclasses.replace(frame, layers={})
         self.arrived = self.arrived_at[frame.channel] = time.perf_counter()
 
-    def spin(self, until, timeout=120.0) -> float:
+    def spin(self, until, timeout=120.0, every: float | None = None) -> float:
         """Serve events until ``until()``; between turns the core is left to the
-        renders (a busy loop would take one of the two)."""
+        renders (a busy loop would take one of the two).
+
+        ``until`` is asked after each paint of the canvas and each frame, else every
+        ``every`` s (:data:`ASK_S`): asked at every turn, 2,000 times a second, the
+        view's tiles walked by :meth:`showing` (55 us a time at 48 MP, idle) took
+        40-60 ms of the GUI thread's CPU per kappa edit, beside the renders it times.
+        What is timed is taken in the paint itself (:attr:`painted`), so asking
+        later changes no figure."""
+        every = ASK_S if every is None else every
         start = time.perf_counter()
-        while not until():
-            if time.perf_counter() - start > timeout:
+        seen, asked = None, 0.0
+        while True:
+            now = time.perf_counter()
+            if (self.painted, self.arrived) != seen or now - asked >= every:
+                seen, asked = (self.painted, self.arrived), now
+                if until():
+                    break
+            if now - start > timeout:
                 raise TimeoutError("the editor did not answer in time")
             self.app.processEvents()
             time.sleep(0.0005)
@@ -125,7 +143,7 @@ class Bench:
 
     def pause(self, seconds: float) -> None:
         end = time.perf_counter() + seconds
-        self.spin(lambda: time.perf_counter() >= end)
+        self.spin(lambda: time.perf_counter() >= end, every=0.0)
 
     def preview_at(self, generation: int) -> bool:
         frame = self.shown.get("preview")
