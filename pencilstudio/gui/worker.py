@@ -134,6 +134,11 @@ def shrunk(image: np.ndarray | None, level: int) -> np.ndarray | None:
 #: stages, which its first tile computes on every core)
 TILE_THREADS = 2
 
+#: A request's tiles after its first are passed on together as this much time
+#: passes (s), and its last at once: each frame passed on alone cost the GUI thread
+#: a paint of the canvas, the 30 tiles of a 1600 x 1000 view coming 2-4 ms apart
+FRAME_PACE_S = 0.02
+
 #: Photo pixels on a side of the parts a tile of a coarse level is rendered in: a
 #: tile of level 2 covers 1024 x 1024 photo pixels, one of level 3 2048 x 2048, and
 #: the stages of one box at full resolution are some twenty float planes of it
@@ -612,16 +617,19 @@ class TileThread(RenderThread):
     def _render_tiles(self, request: RenderRequest, drawing: Drawing, start: float) -> None:
         """The request's tiles, those of 100 % and closer :data:`TILE_THREADS` at once
         within the cores' budget (a tile's stages keep one core busy): this thread
-        and helpers take them in turn, and this thread passes each on in the
-        request's order once those before it are. A state's first tile goes alone:
-        its global stages use every core. A newer request stops them between tiles,
-        a cancel at a stage boundary."""
+        and helpers take them in turn, and this thread passes them on in the
+        request's order once those before them are: the first at once, the others
+        together as :data:`FRAME_PACE_S` passes, the last at once. A state's first
+        tile goes alone: its global stages use every core. A newer request stops
+        them between tiles, a cancel at a stage boundary."""
         tiles, shape = request.tiles, drawing.shape
         colours = [o.colour for o in request.state.scene if o.visible]
         ready = threading.Condition()
         made: dict[int, Frame] = {}
         taken = shown = helping = 0
         failed = False
+        held: list[Frame] = []  # made, in order, not yet passed on
+        sent: float | None = None  # when frames were last passed on
 
         def work(most: int, *, helper: bool = False) -> None:
             nonlocal taken, helping, failed
@@ -647,17 +655,23 @@ class TileThread(RenderThread):
                         helping -= 1
                         ready.notify()
 
-        def pass_on() -> None:
-            nonlocal shown
-            while True:
-                with ready:
-                    if shown not in made:
-                        return
-                    frame, shown = made.pop(shown), shown + 1
-                self.frameReady.emit(
-                    dataclasses.replace(frame, seconds=time.perf_counter() - start)
-                )
-                self.progressed.emit((self.channel, request.generation, "tiles", shown, len(tiles)))
+        def pass_on(end: bool = False) -> None:
+            nonlocal shown, sent
+            with ready:
+                while shown in made:
+                    held.append(made.pop(shown))
+                    shown += 1
+            now = time.perf_counter()
+            if not held or not (
+                end or shown == len(tiles) or sent is None or now - sent >= FRAME_PACE_S
+            ):
+                return
+            sent = now
+            first = shown - len(held)
+            for k, frame in enumerate(held, first + 1):
+                self.frameReady.emit(dataclasses.replace(frame, seconds=now - start))
+                self.progressed.emit((self.channel, request.generation, "tiles", k, len(tiles)))
+            held.clear()
 
         if not drawing.shared:
             work(1)
@@ -675,7 +689,7 @@ class TileThread(RenderThread):
                 with ready:
                     ready.wait_for(lambda: shown in made or not helping)
                     last = not helping
-                pass_on()
+                pass_on(end=last)
                 if last:
                     break
         for done in helpers:

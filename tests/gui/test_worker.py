@@ -402,3 +402,49 @@ def test_the_tiles_of_a_view_go_two_at_once_after_a_states_first(qapp, monkeypat
     for frame, _ in frames:
         y0, y1, x0, x1 = frame.box
         np.testing.assert_array_equal(frame.image, drawing[y0:y1, x0:x1], err_msg=str(frame.box))
+
+
+@pytest.mark.parametrize("pace", [0.0, 3600.0])
+def test_a_views_tiles_after_its_first_are_passed_on_together_as_the_pace_passes(
+    qapp, monkeypatch, pace
+):
+    """Each frame passed on costs the GUI thread a paint: a view's first tile goes at
+    once, the others together once FRAME_PACE_S has passed since frames last went,
+    the last at once; in order, each with its progress. (A pace of 0: each as made.)"""
+    from skimage import data
+
+    from pencilstudio import engine
+    from pencilstudio.gui import worker as worker_module
+    from pencilstudio.gui.board import keys_in
+    from pencilstudio.gui.document import Document
+    from pencilstudio.gui.worker import TileThread
+
+    monkeypatch.setattr(worker_module, "FRAME_PACE_S", pace)
+    monkeypatch.setattr(worker_module, "thread_budget", lambda cap: 1)  # (one at a time)
+    doc = Document(Params())
+    doc.set_photo(data.astronaut()[:600, :700])
+    keys = tuple(keys_in(doc.shape, (0, 600, 0, 700), 0))
+    made = []
+    region = engine.Drawing.region
+
+    def counted(drawing, box, *args, **kwargs):
+        out = region(drawing, box, *args, **kwargs)
+        made.append(box)
+        return out
+
+    monkeypatch.setattr(engine.Drawing, "region", counted)
+    thread = TileThread("test", cache_bytes=256 << 20)
+    passed, progress = [], []
+    thread.frameReady.connect(lambda frame: passed.append((frame.key, len(made))))
+    thread.progressed.connect(lambda info: progress.append(info[3:]))
+    thread.submit(RenderRequest(1, None, doc.params, state=doc.snapshot(), tiles=keys))
+    thread.step()
+    thread.stop()
+    n = len(keys)
+    assert n >= 4
+    assert [key for key, _ in passed] == list(keys)
+    assert progress == [(k, n) for k in range(1, n + 1)]
+    if pace:  # the first as made, the rest with the last
+        assert [count for _, count in passed] == [1] + [n] * (n - 1)
+    else:
+        assert [count for _, count in passed] == list(range(1, n + 1))
