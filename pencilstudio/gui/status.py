@@ -90,7 +90,9 @@ class StatusBar(QStatusBar):
         self._failed.discard(frame.channel)
         parts = [f"{_CHANNEL[c].lower()} {_format(s)}" for c, s in self._times.items()]
         self.timing.setText("Render: " + " · ".join(parts))
-        if not self._work:
+        # (a tile's progress comes after it and keeps or ends the bar: hidden and
+        # shown again for each tile, the bar laid the status bar out twice a tile)
+        if not self._work and frame.key is None:
             failed = "".join(f" · {_CHANNEL[c].lower()} could not be made" for c in self._failed)
             self.stage.setText(f"{_CHANNEL[frame.channel]} ready{failed}")
             self.progress.hide()

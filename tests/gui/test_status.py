@@ -1,7 +1,23 @@
 import numpy as np
+from PySide6.QtCore import QEvent, QObject
 
 from pencilstudio.gui.status import StatusBar
 from pencilstudio.gui.worker import Frame
+
+
+class Seen(QObject):
+    """An event filter that lists the objects it sees an event of ``kind`` on."""
+
+    def __init__(self, kind, *widgets):
+        super().__init__()
+        self.kind, self.objects = kind, []
+        for widget in widgets:
+            widget.installEventFilter(self)
+
+    def eventFilter(self, obj, event):
+        if event.type() == self.kind:
+            self.objects.append(obj)
+        return False
 
 
 def _frame(channel="preview"):
@@ -34,7 +50,6 @@ def test_progress_paints_nothing_before_the_event_loop_gets_to_it(qtbot):
     """A stage's progress leaves the window's painting to the loop: the bar's own
     repaint painted every pending update of the window then, the canvas's with it,
     for each stage and tile of every render."""
-    from PySide6.QtCore import QEvent, QObject
     from PySide6.QtWidgets import QMainWindow, QWidget
 
     window = QMainWindow()
@@ -45,17 +60,8 @@ def test_progress_paints_nothing_before_the_event_loop_gets_to_it(qtbot):
     window.resize(640, 400)
     window.show()
     qtbot.waitExposed(window)
-    painted = []
-
-    class Paints(QObject):
-        def eventFilter(self, obj, event):
-            if event.type() == QEvent.Type.Paint:
-                painted.append(obj)
-            return False
-
-    paints = Paints()
-    for widget in (picture, status.progress):
-        widget.installEventFilter(paints)
+    paints = Seen(QEvent.Type.Paint, picture, status.progress)
+    painted = paints.objects
     for done in range(1, 6):
         picture.update()  # (a tile landed)
         status.show_progress("full", "tiles", done, 10)
@@ -63,3 +69,19 @@ def test_progress_paints_nothing_before_the_event_loop_gets_to_it(qtbot):
         qtbot.waitUntil(lambda: picture in painted and status.progress in painted)
         painted.clear()
     assert status.progress.value() == 5 and status.progress.isVisible()
+
+
+def test_the_bar_stays_up_while_a_view_s_tiles_land(qtbot):
+    """A tile's progress comes after it: the bar is not hidden and shown again for
+    each tile (each laid the status bar out twice), and goes with the last."""
+    status = StatusBar()
+    qtbot.addWidget(status)
+    status.show()
+    hides = Seen(QEvent.Type.Hide, status.progress)
+    image = np.zeros((2, 2, 4), np.uint8)
+    for k in range(1, 4):
+        status.show_frame(Frame("full", 1, "drawing", image, image, {}, key=(0, 0, k)))
+        status.show_progress("full", "tiles", k, 3)
+        assert status.progress.isVisible() == (k < 3)
+    assert "full size" in status.timing.text()
+    assert len(hides.objects) == 1  # (the last tile's)
