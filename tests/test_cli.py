@@ -508,14 +508,22 @@ def test_ctrl_c_stops_a_batch_of_processes(tmp_path, to):
         tmp_path,
         faults=slow,
         start_new_session=True,
+        # as a terminal starts it: a test run in the background (``&``) ignores
+        # Ctrl-C, and a program started so rightly ignores it too
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
-    first = process.stderr.readline()  # the first photo is done: the others are under way
-    assert first.startswith("[1/12] "), first
-    if to == "the command":
-        process.send_signal(signal.SIGINT)
-    else:  # what a terminal's Ctrl-C does
-        os.killpg(process.pid, signal.SIGINT)
-    rest = process.communicate(timeout=60)[1]
+    try:
+        first = process.stderr.readline()  # the first photo is done: the others are under way
+        assert first.startswith("[1/12] "), first
+        if to == "the command":
+            process.send_signal(signal.SIGINT)
+        else:  # what a terminal's Ctrl-C does
+            os.killpg(process.pid, signal.SIGINT)
+        rest = process.communicate(timeout=60)[1]
+    finally:
+        if process.poll() is None:  # (failed: leave no batch running for later tests)
+            os.killpg(process.pid, signal.SIGKILL)
+            process.communicate()
     assert process.returncode == 130
     assert rest.splitlines()[-1] == "pencilstudio render: interrupted"
     assert ours(tmp_path) == []  # no worker left running
