@@ -33,12 +33,23 @@ def test_at_the_previews_size_the_photo_is_its_floats_shrunk(qapp):
     assert shrunk[0][0] == 3 and shrunk[0][1] is sources.image
 
 
+def shrinks_seen(monkeypatch) -> list:
+    """The preview boxes the preview's paint is shrunk into, as they are shrunk."""
+    from pencilstudio.gui import preview
+
+    shrunk, shrink = [], preview.shrink_into
+    monkeypatch.setattr(
+        preview,
+        "shrink_into",
+        lambda out, box, *a, **k: shrunk.append(box) or shrink(out, box, *a, **k),
+    )
+    return shrunk
+
+
 def test_paint_changed_in_many_runs_is_shrunk_into_the_preview_once(qapp, monkeypatch):
     """Where the grids' pixel edges meet nowhere inside (283 rows into 97, 424 columns
     into 133), the region of every run of a stroke's tiles grows to the whole layer:
     a diagonal stroke's runs are shrunk once, not once a run, to the same pixels."""
-    from pencilstudio.gui import preview
-
     doc, feed, shape = photo_document(qapp), Feed(), (97, 133)
     feed.sources(doc.snapshot(), shape)
     layer, rng = doc.ensure_paint(), np.random.default_rng(2)
@@ -46,12 +57,7 @@ def test_paint_changed_in_many_runs_is_shrunk_into_the_preview_once(qapp, monkey
         box = (i * 128 + 10, i * 128 + 20, i * 128 + 10, i * 128 + 60)
         layer.write(box, rng.random((10, 50, 2), dtype=np.float32))
     doc.paint_edited((10, 276, 10, 316))
-    shrunk, shrink = [], preview.shrink_into
-    monkeypatch.setattr(
-        preview,
-        "shrink_into",
-        lambda out, box, *a, **k: shrunk.append(box) or shrink(out, box, *a, **k),
-    )
+    shrunk = shrinks_seen(monkeypatch)
     sources, changed = feed.sources(doc.snapshot(), shape)
     assert shrunk == [(0, 97, 0, 133)] and changed == (0, 97, 0, 133)
     expected = cv2.resize(layer.array(), (133, 97), interpolation=cv2.INTER_AREA)
@@ -61,8 +67,6 @@ def test_paint_changed_in_many_runs_is_shrunk_into_the_preview_once(qapp, monkey
 def test_paint_runs_far_apart_are_each_shrunk_alone(qapp, monkeypatch):
     """Where the edges meet often (300 x 400 into 150 x 200), runs far apart are
     shrunk each on its own, not the box around them."""
-    from pencilstudio.gui import preview
-
     doc, feed, shape = Document(), Feed(), (150, 200)
     doc.set_photo(np.zeros((300, 400, 3), np.uint8))
     feed.sources(doc.snapshot(), shape)
@@ -70,12 +74,7 @@ def test_paint_runs_far_apart_are_each_shrunk_alone(qapp, monkeypatch):
     layer.write((0, 10, 0, 10), np.ones((10, 10, 2), np.float32))
     layer.write((290, 300, 390, 400), np.ones((10, 10, 2), np.float32))
     doc.paint_edited((0, 300, 0, 400))
-    shrunk, shrink = [], preview.shrink_into
-    monkeypatch.setattr(
-        preview,
-        "shrink_into",
-        lambda out, box, *a, **k: shrunk.append(box) or shrink(out, box, *a, **k),
-    )
+    shrunk = shrinks_seen(monkeypatch)
     sources, _ = feed.sources(doc.snapshot(), shape)
     assert len(shrunk) == 2 and sum((b[1] - b[0]) * (b[3] - b[2]) for b in shrunk) < 150 * 200 / 4
     expected = cv2.resize(layer.array(), (200, 150), interpolation=cv2.INTER_AREA)
