@@ -353,6 +353,7 @@ def _render_command(argv: list[str], *, program: bool = False) -> int:
     _quiet_libraries()
     if program:
         _arrays_in_heap()
+        _blas_on_one_thread()
     with _imports_kept(program):
         try:
             plan = _plan(args)  # (it imports numpy, OpenCV and the image readers)
@@ -421,6 +422,23 @@ def _arrays_in_heap() -> None:
     from pencilstudio.allocator import map_large_arrays
 
     map_large_arrays(HEAP_ARRAYS)
+
+
+#: the variables numpy's BLAS (OpenBLAS, or MKL) reads its thread count from
+BLAS_THREADS = ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def _blas_on_one_thread() -> None:
+    """A render process's BLAS runs its calls on the calling thread (unless the
+    user's environment says otherwise).
+
+    The engine's BLAS calls are the texture solve's dot products and the noise
+    estimate's: OpenBLAS splits each over its threads, which then spin waiting
+    for more work, taking cores from the engine's own threads (a 0.3 MP photo's
+    process used 0.63 s of CPU, 0.44 s without them); the bits are the same.
+    """
+    for name in BLAS_THREADS:
+        os.environ.setdefault(name, "1")  # read when numpy is first imported
 
 
 def _quiet_libraries() -> None:
@@ -1158,7 +1176,7 @@ def _interrupt(signum, frame) -> None:
 def _worker_init(threads: int) -> None:
     """N processes share the cores: each pool of the engine, and OpenCV's, gets
     ``threads`` threads at most (before anything starts them)."""
-    for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    for name in ("OMP_NUM_THREADS", *BLAS_THREADS):
         os.environ.setdefault(name, str(threads))  # read when numpy is first imported
     _quiet_libraries()
     _arrays_in_heap()

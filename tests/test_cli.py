@@ -1278,22 +1278,38 @@ def test_a_render_as_the_program_leaves_its_imports_out_of_the_collector(tmp_pat
     assert (tmp_path / "a.png").read_bytes() == (tmp_path / "b.png").read_bytes()
 
 
-def test_a_render_as_the_program_takes_its_arrays_from_the_heap(tmp_path):
-    """`pencilstudio render` run as the program reuses freed blocks of the heap for
-    arrays under cli.HEAP_ARRAYS (glibc would map each afresh, and fault its pages
-    in again): after the render, an array of 16 MB is no new mapping; larger
-    ones are. A caller's main([...]) leaves its allocator alone."""
+def program_and_caller(tmp_path, before: str, after: str) -> dict:
+    """A plain render in a fresh process, ``"program"``: as `pencilstudio render`
+    (main() reading sys.argv), ``"caller"``: as a caller's main([...]); the code
+    ``before`` runs first (os and sys imported), ``after`` once it has rendered
+    (cli imported too). Each draws into tmp_path / f"{how}.png"."""
     photo = tmp_path / "in.jpg"
     photo.write_bytes((ROOT / "resources" / "sample.jpg").read_bytes())
     code = (
-        "import sys\n"
-        "import numpy as np\n"
-        "from pencilstudio import allocator, cli\n"
+        "import os, sys\n"
+        f"{before}"
+        "from pencilstudio import cli\n"
         "program = sys.argv.pop(3) == 'program'\n"
         "args = ['render', sys.argv[1], '-o', sys.argv[2], '-q']\n"
         "if program:\n"
         "    sys.argv = ['pencilstudio', *args]\n"
         "assert (cli.main() if program else cli.main(args)) == 0\n"
+        f"{after}"
+    )
+    return {
+        how: fresh_python(code, photo, tmp_path / f"{how}.png", how)
+        for how in ("program", "caller")
+    }
+
+
+def test_a_render_as_the_program_takes_its_arrays_from_the_heap(tmp_path):
+    """`pencilstudio render` run as the program reuses freed blocks of the heap for
+    arrays under cli.HEAP_ARRAYS (glibc would map each afresh, and fault its pages
+    in again): after the render, an array of 16 MB is no new mapping; larger
+    ones are. A caller's main([...]) leaves its allocator alone."""
+    after = (
+        "import numpy as np\n"
+        "from pencilstudio import allocator\n"
         "if allocator._INFO is None:\n"
         "    print('unknown')\n"
         "    sys.exit()\n"
@@ -1305,16 +1321,30 @@ def test_a_render_as_the_program_takes_its_arrays_from_the_heap(tmp_path):
         "    del a\n"
         "print(*mapped)\n"
     )
-    runs = {
-        how: fresh_python(code, photo, tmp_path / f"{how}.png", how)
-        for how in ("program", "caller")
-    }
+    runs = program_and_caller(tmp_path, "", after)
     for out in runs.values():
         assert out.returncode == 0, out.stderr
     if runs["program"].stdout.strip() == "unknown":  # not glibc: nothing to ask it
         return
     assert runs["program"].stdout.split() == ["0", "1"]
     assert runs["caller"].stdout.split() == ["1", "1"]  # (glibc's own rule)
+    assert (tmp_path / "program.png").read_bytes() == (tmp_path / "caller.png").read_bytes()
+
+
+def test_a_render_as_the_program_runs_blas_on_one_thread(tmp_path):
+    """`pencilstudio render` run as the program has numpy's BLAS run on the calling
+    thread (its threads only spun beside the engine's), unless the user's
+    environment sets a count; a caller's main([...]) leaves the environment alone.
+    The drawing's bytes are the same."""
+    before = (
+        "for name in ('OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):\n"
+        "    os.environ.pop(name, None)\n"
+        "os.environ['MKL_NUM_THREADS'] = '3'  # the user's own\n"
+    )
+    after = "print(os.environ.get('OPENBLAS_NUM_THREADS'), os.environ['MKL_NUM_THREADS'])\n"
+    runs = program_and_caller(tmp_path, before, after)
+    assert runs["program"].stdout.split() == ["1", "3"], runs["program"].stderr
+    assert runs["caller"].stdout.split() == ["None", "3"], runs["caller"].stderr
     assert (tmp_path / "program.png").read_bytes() == (tmp_path / "caller.png").read_bytes()
 
 
