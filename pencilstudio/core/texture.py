@@ -41,7 +41,7 @@ from typing import TYPE_CHECKING, NamedTuple, Protocol
 import cv2
 import numpy as np
 
-from pencilstudio.core.grid import Region, cubic_box, resample
+from pencilstudio.core.grid import Region, _integral, cubic_box, resample, shrink_box
 from pencilstudio.core.stats import quantile, wrap
 from pencilstudio.core.threads import budget as thread_budget
 
@@ -336,16 +336,27 @@ def _corrector(log_tile: np.ndarray, smoothness: float) -> _Corrector | None:
 
 
 def _shrunk(texture: np.ndarray, scale: float) -> np.ndarray:
-    """A periodic tile area-averaged to ``scale`` of its size, still periodic (the
-    tile is averaged among its own copies), its sides whole pixels."""
+    """A periodic tile area-averaged to ``scale`` of its size, still periodic, its
+    sides whole pixels: the middle copy of the tile tiled 3 x 3 and averaged with
+    ``cv2.resize``. Unless a side's scale is a whole number (where OpenCV
+    averages whole cells), that copy's bits come from one period and the two
+    pixels around it (:func:`~pencilstudio.core.grid.shrink_box`), not from nine
+    copies (9 MB of floats for a 512 px tile)."""
     h, w = texture.shape
     size = (max(2, round(h * scale)), max(2, round(w * scale)))
     if size == (h, w):
         return texture
-    copies = cv2.resize(
-        np.tile(texture, (3, 3)), (3 * size[1], 3 * size[0]), interpolation=cv2.INTER_AREA
+    sh, sw = size
+    if _integral(h / sh) or _integral(w / sw):
+        copies = cv2.resize(
+            np.tile(texture, (3, 3)), (3 * sw, 3 * sh), interpolation=cv2.INTER_AREA
+        )
+        return np.ascontiguousarray(copies[sh : 2 * sh, sw : 2 * sw])
+    rows, cols = np.arange(h - 2, 2 * h + 2) % h, np.arange(w - 2, 2 * w + 2) % w
+    crop = texture[rows[:, None], cols]
+    return shrink_box(
+        crop, (h - 2, w - 2), (3 * h, 3 * w), (3 * sh, 3 * sw), (sh, 2 * sh, sw, 2 * sw)
     )
-    return np.ascontiguousarray(copies[size[0] : 2 * size[0], size[1] : 2 * size[1]])
 
 
 def keep_tiles(store: TileStore | None) -> None:

@@ -154,6 +154,42 @@ def test_a_small_pictures_tile_is_shrunk_to_the_same_fraction_of_it(bundled):
     assert canvas.smoothness < LAMBDA  # lambda follows the tile's scale
 
 
+def nine_copies_shrunk(tile, scale):
+    """The tile shrunk for a small picture as the middle copy of it tiled 3 x 3 and
+    area-averaged by OpenCV (what texture._shrunk's bits are)."""
+    h, w = tile.shape
+    sh, sw = max(2, round(h * scale)), max(2, round(w * scale))
+    copies = cv2.resize(np.tile(tile, (3, 3)), (3 * sw, 3 * sh), interpolation=cv2.INTER_AREA)
+    return copies[sh : 2 * sh, sw : 2 * sw]
+
+
+def test_a_tile_is_shrunk_from_one_period_with_the_bits_of_nine(bundled):
+    """A small picture's tile has the bits of its 3 x 3 copies area-averaged, for
+    every bundled tile at scales over the range and random tiles of any size, but
+    is made without them: numpy's traced peak stays under three tiles' bytes (the
+    nine copies alone are nine)."""
+    import tracemalloc
+
+    rng = np.random.default_rng(23)
+    cases = [(tile, s) for tile in bundled.values() for s in np.linspace(0.58, 0.99, 9)]
+    cases += [
+        (rng.uniform(0.05, 1.0, tuple(rng.integers(2, 300, 2))).astype(np.float32), s)
+        for s in rng.uniform(0.58, 1.0, 60)
+    ]
+    for tile, s in cases:
+        shrunk = texture._shrunk(tile, float(s))
+        assert shrunk.dtype == np.float32
+        assert shrunk.tobytes() == nine_copies_shrunk(tile, s).tobytes(), (tile.shape, s)
+    tile = bundled["hatching"]
+    tracemalloc.start()
+    try:
+        texture._shrunk(tile, 0.58)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 3 * tile.nbytes
+
+
 class DictStore:
     """A TileStore in memory, counting what is asked of it."""
 
