@@ -693,8 +693,10 @@ class Pipeline:
 
     @property
     def cached_bytes(self) -> int:
-        """Bytes the cache holds now (at most :attr:`cache_bytes`)."""
-        return self._cached_bytes
+        """Bytes the cache holds now (at most :attr:`cache_bytes`): never a count
+        taken halfway through another thread's drop or eviction of several stages."""
+        with self._lock:
+            return self._cached_bytes
 
     def __contains__(self, key: str) -> bool:
         """Whether the stage result of cache key ``key`` (:meth:`stage_keys`) is cached."""

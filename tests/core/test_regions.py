@@ -290,6 +290,33 @@ def test_a_pipeline_that_caches_no_boxes_keeps_the_global_stages_only():
     assert pipeline.last_computed == []
 
 
+def test_the_cached_bytes_are_read_before_or_after_a_drop_never_during_it(monkeypatch):
+    """The editor's worker lets go of the boxes' stages one by one on its own
+    thread; a reader on another thread (the budget's checks, the tests) sees the
+    total before or after, not a count halfway through."""
+    from pencilstudio.core import pipeline as module
+
+    sources = engine.sources_from(photo((900, 600)), "hatching")
+    pipeline = Pipeline()
+    engine.Drawing(sources, Params(), pipeline=pipeline).region((100, 356, 128, 640))
+    before, seen, readers, calls = pipeline.cached_bytes, [], [], []
+    nbytes = module._nbytes
+
+    def read_in_the_middle(value):
+        calls.append(value)
+        if len(calls) == 2:  # (one stage let go of, the next going)
+            reader = threading.Thread(target=lambda: seen.append(pipeline.cached_bytes))
+            readers.append(reader)
+            reader.start()
+            reader.join(0.5)  # (a reader that need not wait is done by then)
+        return nbytes(value)
+
+    monkeypatch.setattr(module, "_nbytes", read_in_the_middle)
+    pipeline.cache_boxes(False)
+    readers[0].join()
+    assert len(calls) > 2 and seen == [pipeline.cached_bytes] and 0 < seen[0] < before
+
+
 def test_a_region_is_cancelled_between_stages():
     sources = engine.sources_from(photo((640, 480)), "hatching")
     calls = []
