@@ -360,15 +360,40 @@ class StallSampler:
         self.threads_cpu: collections.Counter = collections.Counter()
         self._thread = threading.Thread(target=self._loop, name="stall-sampler", daemon=True)
         self.sampler_tid = None
+        # the garbage collector's passes: (start, end, generation, thread), which hold
+        # the GIL throughout (no sample is taken meanwhile)
+        self._passes = collections.deque(maxlen=2000)
+        self._pass_start: dict[int, float] = {}
+        self.gc_totals: dict = {}  # (thread, generation) -> [passes, ms, longest ms]
+
+    def _on_gc(self, phase: str, info: dict) -> None:
+        import threading
+
+        now, tid = time.perf_counter(), threading.get_native_id()
+        if phase == "start":
+            self._pass_start[tid] = now
+        elif tid in self._pass_start:
+            start = self._pass_start.pop(tid)
+            name = self._names.get(tid, str(tid))
+            self._passes.append((start, now, info["generation"], name))
+            total = self.gc_totals.setdefault((name, info["generation"]), [0, 0.0, 0.0])
+            ms = (now - start) * 1000
+            total[0], total[1], total[2] = total[0] + 1, total[1] + ms, max(total[2], ms)
 
     def start(self) -> None:
         import faulthandler
+        import gc
 
         faulthandler.enable()  # (reading other threads' frames: say where, should it crash)
+        gc.callbacks.append(self._on_gc)
         self._thread.start()
         self._started.wait(5)  # (its first sample is taken)
 
     def stop(self) -> None:
+        import gc
+
+        if self._on_gc in gc.callbacks:
+            gc.callbacks.remove(self._on_gc)
         self._stop.set()
         self._thread.join()
         self._tasks()
@@ -407,7 +432,7 @@ class StallSampler:
     def _sched(self, every: bool) -> dict[int, tuple[int, int]]:
         """tid -> (ns on a core, ns waiting for one), of every thread or the GUI's."""
         out = {}
-        fds = self._fds.items() if every else [(self.gui_tid, self._fds.get(self.gui_tid))]
+        fds = list(self._fds.items()) if every else [(self.gui_tid, self._fds.get(self.gui_tid))]
         for tid, fd in fds:
             try:
                 run, wait, _ = os.pread(fd, 64, 0).split()
@@ -418,12 +443,23 @@ class StallSampler:
 
     @staticmethod
     def _stack(frame, depth: int = 40) -> tuple:
+        """A thread's frames, innermost first, each one string (strings are not the
+        garbage collector's: a tuple a frame, hundreds a sample, made the sampler run
+        a collection pass, holding the GIL, at almost every sample)."""
         stack = []
         while frame is not None and len(stack) < depth:
             code = frame.f_code
-            stack.append((code.co_filename, frame.f_lineno, code.co_name))
+            stack.append(f"{code.co_filename}\0{frame.f_lineno}\0{code.co_name}")
             frame = frame.f_back
-        return tuple(stack)  # innermost first
+        return tuple(stack)
+
+    @staticmethod
+    def _frames(stack: tuple) -> tuple:
+        """A :meth:`_stack` as (file, line, function) tuples."""
+        entries = (e.split("\0") for e in stack)
+        return tuple(
+            (path, int(line) if line.isdigit() else 0, name) for path, line, name in entries
+        )
 
     def _loop(self) -> None:
         import threading
@@ -469,7 +505,23 @@ class StallSampler:
             return
         with self._lock:
             samples = [s for s in self._ring if start - self.period_s <= s[0] <= end]
-        self.kept.append({"ms": ms, "kind": kind, "start": start, "end": end, "samples": samples})
+            before = next((s for s in reversed(self._ring) if s[0] < start and len(s[3]) > 1), None)
+        # every thread's times now, against the last sample before the stall that read
+        # them all: which threads ran (or waited for a core) through it, even when the
+        # sampler could take no sample in it
+        after = (time.perf_counter(), self._sched(True))
+        passes = [p for p in list(self._passes) if p[1] >= start and p[0] <= end]
+        self.kept.append(
+            {
+                "ms": ms,
+                "kind": kind,
+                "start": start,
+                "end": end,
+                "samples": samples,
+                "around": None if before is None else ((before[0], before[3]), after),
+                "gc": passes,
+            }
+        )
 
     # -- the report ------------------------------------------------------------------------------
     @staticmethod
@@ -503,8 +555,20 @@ class StallSampler:
 
     def summary(self, stall: dict) -> dict:
         """How one stall was spent (see the class docstring)."""
-        samples = stall["samples"]
-        out = {"ms": stall["ms"], "kind": stall["kind"], "n": len(samples)}
+        samples = [
+            (t, self._frames(gui), {k: self._frames(v) for k, v in others.items()}, sched, sleep)
+            for t, gui, others, sched, sleep in stall["samples"]
+        ]
+        out = {"ms": stall["ms"], "kind": stall["kind"], "n": len(samples), "at": stall["start"]}
+        out["gc"] = [(gen, (b - a) * 1000, name) for a, b, gen, name in stall.get("gc", [])]
+        if stall.get("around"):
+            (t0, s0), (t1, s1) = stall["around"]
+            threads = {}
+            for tid, (run, wait) in s1.items():
+                r0, w0 = s0.get(tid, (run, wait))
+                threads[f"{self._names.get(tid, '?')} {tid}"] = (run - r0, wait - w0)
+            out["around_ms"] = (t1 - t0) * 1000
+            out["around"] = sorted(threads.items(), key=lambda kv: -kv[1][0])
         if len(samples) < 2:
             return out
         first, last = samples[0], samples[-1]
@@ -564,6 +628,24 @@ class StallSampler:
         out["sleeps"] = sleeps
         return out
 
+    @staticmethod
+    def _report_around(s: dict, file) -> None:
+        """The garbage collector's passes in a stall, and the threads that used a
+        core (or waited for one) from the last full read before it to its end."""
+        for gen, ms, name in s.get("gc", []):
+            print(f"           gc pass of generation {gen}: {ms:.0f} ms on {name}", file=file)
+        if "around" in s:
+            busy = ", ".join(
+                f"{name} {run / 1e6:.0f}/{wait / 1e6:.0f}"
+                for name, (run, wait) in s["around"][:6]
+                if run + wait > 1e6
+            )
+            print(
+                f"           over {s['around_ms']:.0f} ms to its end, threads' ms on a core / "
+                f"waiting for one: {busy or '-'}",
+                file=file,
+            )
+
     def report(self, file=sys.stdout, top: int = 12, frames: int = 5) -> None:
         stalls = sorted(self.kept, key=lambda s: -s["ms"])
         print(f"\nstall sampler: {len(stalls)} stalls over {self.threshold_ms:g} ms", file=file)
@@ -588,11 +670,14 @@ class StallSampler:
         for stall in stalls[:top]:
             s = self.summary(stall)
             if "span_ms" not in s:
-                print(f"{s['ms']:6.0f} ms  {s['kind']}: {s['n']} samples", file=file)
+                print(
+                    f"{s['ms']:6.0f} ms  {s['kind']} at {s['at']:.3f}: {s['n']} samples", file=file
+                )
+                self._report_around(s, file)
                 continue
             others = ", ".join(f"{name} {ms:.0f}" for ms, name in s["others_cpu_ms"])
             print(
-                f"{s['ms']:6.0f} ms  {s['kind']}: {s['n']} samples, longest gap "
+                f"{s['ms']:6.0f} ms  {s['kind']} at {s['at']:.3f}: {s['n']} samples, longest gap "
                 f"{s['max_gap_ms']:.0f} ms; GUI thread on a core {s['gui_cpu']:.0%}, "
                 f"waiting for one {s['gui_runq']:.0%}, blocked {s['gui_blocked']:.0%}; "
                 f"other threads' CPU ms: {others}",
@@ -611,12 +696,18 @@ class StallSampler:
                 before, after = s["gap_sides"]
                 print(f"           before the gap: {'; '.join(before) or '-'}", file=file)
                 print(f"           after the gap:  {'; '.join(after) or '-'}", file=file)
+            self._report_around(s, file)
         print("all stalls: where the GUI thread was in the kernel, by samples", file=file)
         for where, k in sleeps.most_common(10):
             print(f"  {k:5d}  {where}", file=file)
         print("all stalls: the editor's innermost GUI-thread frame, by samples", file=file)
         for where, k in totals.most_common(15):
             print(f"  {k:5d}  {where}", file=file)
+        print("garbage collector passes, by thread and generation: passes, ms, longest", file=file)
+        for (name, gen), (n, ms, longest) in sorted(
+            self.gc_totals.items(), key=lambda kv: -kv[1][1]
+        ):
+            print(f"  {name} gen {gen}: {n}, {ms:.0f} ms, {longest:.1f} ms", file=file)
         cpu = self.threads_cpu
         threads = ", ".join(f"{k} (x{n}, {cpu[k]:.1f} s)" for k, n in sorted(self.threads.items()))
         print(f"threads at the end, name/nice (how many, CPU): {threads}", file=file)

@@ -3,6 +3,7 @@
 undoing everything against the first drawing, after redoing everything against the
 final one. No exception, no Qt warning, every drawing within one 8-bit level."""
 
+import gc
 import importlib.util
 import io
 import sys
@@ -81,7 +82,9 @@ def test_the_stall_sampler_names_what_the_gui_thread_did(soak):
     sampler.start()
     try:
         start = time.perf_counter()
-        _busy_on_the_gui_thread(0.3)
+        _busy_on_the_gui_thread(0.15)
+        gc.collect()  # (a pass holds the GIL: the table names it)
+        _busy_on_the_gui_thread(0.15)
         end = time.perf_counter()
         sampler.stall(start, end, (end - start) * 1000, "busy")
         sampler.stall(end, end + 0.01, 10.0, "short")  # under the threshold: not kept
@@ -94,3 +97,8 @@ def test_the_stall_sampler_names_what_the_gui_thread_did(soak):
     out = io.StringIO()
     sampler.report(out)
     assert "busy" in out.getvalue() and "GUI thread on a core" in out.getvalue()
+    assert 2 in [gen for gen, _, _ in summary["gc"]]
+    assert "gc pass of generation 2" in out.getvalue()
+    # every thread's CPU through the stall: the GUI thread's busy loop most of it
+    name, (run, _) = summary["around"][0]
+    assert name.startswith("GUI/") and run > 0.2e9
