@@ -217,6 +217,7 @@ class StallMeter(QObject):
         self.longest = 0.0
         self.longest_kind = ""
         self.stalls: list[tuple[float, str]] = []  # the five longest, longest first
+        self.over = collections.Counter()  # stalls longer than 30 / 50 ms: how many
         self._last = 0.0
         self._timer = QTimer(self, interval=TICK_MS)
         self._timer.setTimerType(Qt.TimerType.PreciseTimer)
@@ -237,6 +238,7 @@ class StallMeter(QObject):
         self._last = now
         if late > self.longest:
             self.longest, self.longest_kind = late, self.kind
+        self.over.update(limit for limit in (30, 50) if late > limit)
         if late > 50 and (len(self.stalls) < 5 or late > self.stalls[-1][0]):
             self.stalls = sorted([*self.stalls, (late, self.kind)], reverse=True)[:5]
 
@@ -791,6 +793,7 @@ class Summary:
     stall_ms: float
     stall_kind: str
     stalls: list  # the five longest (ms, edit kind)
+    stalls_over: dict  # how many stalls were longer than 30 and 50 ms
     kinds: dict  # edit kind -> how many were made
     seconds: float
     limits_exceeded: list = dataclasses.field(default_factory=list)
@@ -824,6 +827,7 @@ class Summary:
             f"problems={len(self.problems)} peak_rss_mb={self.peak_rss_mb:.0f} ({self.peak_kind})"
             f"{' (with the checks)' if self.peak_has_checks else ''} "
             f"rss_mb_25/50/75/100={rss} stall_ms={self.stall_ms:.0f} ({self.stall_kind}) "
+            f"stalls_over_30/50_ms={self.stalls_over.get(30, 0)}/{self.stalls_over.get(50, 0)} "
             f"undo_mb={self.undo_mb:.0f} dropped={self.dropped} time_s={self.seconds:.0f}"
             + (f" LIMITS: {'; '.join(self.limits_exceeded)}" if self.limits_exceeded else "")
         )
@@ -1659,6 +1663,7 @@ def run(
         stall_ms=meter.longest,
         stall_kind=meter.longest_kind,
         stalls=meter.stalls,
+        stalls_over=dict(meter.over),
         kinds=driver.kinds,
         seconds=time.perf_counter() - started,
         sampler=sampler,

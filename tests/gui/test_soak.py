@@ -102,3 +102,13 @@ def test_the_stall_sampler_names_what_the_gui_thread_did(soak):
     # every thread's CPU through the stall: the GUI thread's busy loop most of it
     name, (run, _) = summary["around"][0]
     assert name.startswith("GUI/") and run > 0.2e9
+
+
+def test_the_stall_meter_counts_the_stalls_over_30_and_50_ms(soak, qapp):
+    """Besides the five longest, the meter counts every stall past 30 and 50 ms."""
+    meter = soak.StallMeter()
+    for late_ms in (45, 65, 5, 120):
+        meter._last = time.perf_counter() - (late_ms + soak.TICK_MS) / 1000
+        meter._tick()
+    assert meter.over == {30: 3, 50: 2}
+    assert [kind for _, kind in meter.stalls] == ["start", "start"]
