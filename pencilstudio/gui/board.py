@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from PySide6.QtCore import QObject, Signal
@@ -113,7 +114,7 @@ class Tile:
             "before": _qimage(self.before, rgb),
         }
 
-    @property
+    @cached_property
     def nbytes(self) -> int:
         arrays = (self.image, self.overlay, self.tint, self.before)
         return sum(a.nbytes for a in arrays if a is not None)
@@ -127,6 +128,8 @@ class Board(QObject):
     level : int or None
         The level the view wants (None: none, the preview suffices); the canvas
         draws tiles of this level only.
+    nbytes : int
+        What the tiles held take, kept as they come and go (a put walks no tile).
 
     Signals
     -------
@@ -140,13 +143,14 @@ class Board(QObject):
         self.budget = budget
         self.level: int | None = None
         self.tiles: dict[Key, Tile] = {}
+        self.nbytes = 0
 
-    @property
-    def nbytes(self) -> int:
-        return sum(t.nbytes for t in self.tiles.values())
+    def _drop(self, key: Key) -> None:
+        self.nbytes -= self.tiles.pop(key).nbytes
 
     def clear(self) -> None:
         self.tiles.clear()
+        self.nbytes = 0
         self.changed.emit(None)
 
     def set_level(self, level: int | None) -> None:
@@ -154,7 +158,8 @@ class Board(QObject):
         if level == self.level:
             return
         self.level = level
-        self.tiles = {k: t for k, t in self.tiles.items() if k[0] == level}
+        for key in [k for k in self.tiles if k[0] != level]:
+            self._drop(key)
         self.changed.emit(None)
 
     def current(self, key: Key, generation: int) -> bool:
@@ -165,10 +170,12 @@ class Board(QObject):
     def put(self, tile: Tile, keep=()) -> None:
         """Hold ``tile``; past the budget, the tiles farthest from those of ``keep``
         (the view's) go first, and never those."""
+        if tile.key in self.tiles:
+            self._drop(tile.key)
         self.tiles[tile.key] = tile
+        self.nbytes += tile.nbytes
         self.changed.emit(tile.box)
-        total = self.nbytes
-        if total <= self.budget:
+        if self.nbytes <= self.budget:
             return
         keep = set(keep)
         near = [k for k in keep if k[0] == tile.key[0]] or [tile.key]
@@ -179,9 +186,9 @@ class Board(QObject):
             key=lambda k: (k[0] == tile.key[0], -((k[1] - cy) ** 2 + (k[2] - cx) ** 2)),
         )
         for key in far:
-            if total <= self.budget:
+            if self.nbytes <= self.budget:
                 break
-            total -= self.tiles.pop(key).nbytes
+            self._drop(key)
 
     def advance(self, generation: int, region: Box | None) -> None:
         """An edit made ``generation`` (the one after the last), changing the drawing
@@ -197,7 +204,7 @@ class Board(QObject):
         again: let go of them."""
         old = [k for k, t in self.tiles.items() if t.generation < generation]
         for key in old:
-            del self.tiles[key]
+            self._drop(key)
 
     def shown(self, generation: int, box: Box) -> list[Tile]:
         """The tiles to draw over ``box`` (photo pixels): of the view's level and at
