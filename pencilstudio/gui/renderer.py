@@ -92,6 +92,7 @@ class Renderer(QObject):
         self._box: tuple[int, int, int, int] = (0, 0, 0, 0)
         self._changes: deque = deque(maxlen=CHANGES_KEPT)  # (generation, region)
         self._asked: tuple | None = None  # the last tile request: (generation, view, keys)
+        self._wanted: tuple = (None, [])  # (shape, box, level) -> its tiles (wanted())
         self._photo = 0  # the first generation of the photo open
         self._previewed = 0  # the generation of the last preview passed on
         self._gesture = False  # a drag or stroke under way
@@ -178,11 +179,15 @@ class Renderer(QObject):
         return level_for(self._scale)
 
     def wanted(self) -> list:
-        """The tiles of the view, nearest its centre first (none at Fit)."""
+        """The tiles of the view, nearest its centre first (none at Fit); worked out
+        once per view (asked as each tile lands)."""
         level = self.level
         if level is None:
             return []
-        return keys_in(self.document.shape, self._box, level)
+        view = (self.document.shape, self._box, level)
+        if self._wanted[0] != view:
+            self._wanted = (view, keys_in(*view))
+        return list(self._wanted[1])
 
     def shows(self, generation: int, shown_preview: int) -> bool:
         """Whether the view shows ``generation`` throughout: zoomed in, every tile

@@ -111,3 +111,25 @@ def test_a_stroke_elsewhere_leaves_the_tiles_a_slider_made_stale_stale(
     ui.wait_frames(qtbot, w, lambda: None, edit=False)
     assert all(r.board.current(k, r.generation) for k in wanted)
     assert ui.assert_tiles_are_the_drawing(w) >= 4
+
+
+def test_the_tiles_of_a_view_are_worked_out_once_not_as_each_lands(opened, qtbot, ui, monkeypatch):
+    """At 100 %, an edit's tiles land one by one, and each asks which tiles the view
+    wants (to keep them on the board): the view's list is worked out once for the
+    view, not again for each tile; a pan works it out anew."""
+    from pencilstudio.gui import board, renderer
+
+    w, r = opened, opened.renderer
+    ui.look_at(qtbot, w, 300, 225)
+    calls = []
+
+    def counted(*args):
+        calls.append(args)
+        return board.keys_in(*args)
+
+    monkeypatch.setattr(renderer, "keys_in", counted)
+    ui.wait_frames(qtbot, w, lambda: w._edit("gamma", "Change γ", gamma=2.1))
+    assert len(r.wanted()) >= 4 and len(calls) <= 1
+    w.canvas.pan(-300, -200)
+    assert r.wanted() == board.keys_in(w.document.shape, w.canvas.view_box(), 0)
+    assert len(calls) <= 2
