@@ -192,8 +192,8 @@ class Canvas(QWidget):
     def _on_board(self, box) -> None:
         if box is None:
             self._redraw()
-        elif self.image_size is not None:
-            self._redraw(self._widget_rect(box, 1))
+        elif self.image_size is not None:  # (a tile draws within its rect, clipped to it)
+            self._redraw(self._widget_rect(box))
 
     def _emit_view(self) -> None:
         box = self.view_box()
@@ -289,7 +289,7 @@ class Canvas(QWidget):
             q = QPainter(picture)
             try:
                 q.setClipRegion(stale)
-                self._paint_picture(q, stale.boundingRect())
+                self._paint_picture(q, stale)
             finally:
                 q.end()
             self._stale -= stale
@@ -339,17 +339,23 @@ class Canvas(QWidget):
             self._stale += QRegion(rect).intersected(self.rect())  # (none left off it)
             self.update(rect)
 
-    def _paint_picture(self, p: QPainter, rect) -> None:
-        """The preview and the tiles over ``rect`` (clipped by the painter)."""
+    def _paint_picture(self, p: QPainter, stale: QRegion) -> None:
+        """The preview and the tiles over ``stale`` (the painter clipped to it)."""
+        rect = stale.boundingRect()
         p.fillRect(rect, BACKGROUND)
         if self.image_size is None:
             return
         region = self.image_rect().intersected(QRectF(rect))
         if region.isEmpty():
             return
-        # (only the tiles that meet the rect: a tile landing repaints its own)
+        # (only the tiles that meet the region, not all in its bounding rectangle: the
+        # tiles landing together are scattered round the view's centre)
         intersect = Qt.ClipOperation.IntersectClip
-        tiles = [(self._widget_rect(t.box), t) for t in self.shown_tiles(region)]
+        tiles = [
+            (place, t)
+            for t in self.shown_tiles(region)
+            if stale.intersects(place := self._widget_rect(t.box))
+        ]
         under = QRegion(region.toAlignedRect())
         for place, _ in tiles:
             under -= QRegion(place)

@@ -458,3 +458,28 @@ def test_a_brush_cursor_move_repaints_from_the_picture_not_the_tiles(
     canvas._redraw()
     canvas.repaint()
     assert _on_screen(canvas) == shown
+
+
+def test_tiles_landing_together_repaint_those_tiles_only(opened, qtbot, ui, monkeypatch):
+    """Zoomed in, tiles that land between two paints (an edit's, passed on together,
+    round the view's centre) are drawn again, and no tile between them; the screen
+    is what a whole repaint draws."""
+    canvas = opened.canvas
+    ui.wait_frames(qtbot, opened, lambda: canvas.set_zoom(1.0), edit=False)
+    tiles = sorted(canvas.shown_tiles(), key=lambda t: t.box)
+    assert len(tiles) >= 4
+    canvas.repaint()
+    drawn = []
+    draw = type(canvas)._draw_picture
+    monkeypatch.setattr(canvas, "_draw_picture", lambda *a: (drawn.append(a[3]), draw(canvas, *a)))
+    first, last = tiles[0], tiles[-1]  # (opposite corners of the view)
+    canvas.board.put(first)
+    canvas.board.put(last)
+    qtbot.waitUntil(lambda: bool(drawn))
+    shown = [a for a in drawn if not isinstance(a, type(canvas.preview))]
+    assert {id(a) for a in shown} == {id(first.images["image"]), id(last.images["image"])}
+    painted = _on_screen(canvas)
+    canvas._redraw()
+    canvas.repaint()
+    assert _on_screen(canvas) == painted
+
