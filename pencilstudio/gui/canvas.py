@@ -124,24 +124,35 @@ class Canvas(QWidget):
         """The preview's view (BGRX) and its rho overlay (premultiplied BGRA).
 
         ``box`` (y0, y1, x0, x1) in the preview's pixels: the only part that differs
-        from the previous preview; only it is repainted then, and the tiles its
-        generation hides or shows (drawn over one preview and not the other): a
-        stroke's previews zoomed in do not redraw every tile in view.
+        from the previous preview (None: any). What is repainted is that part and
+        the tiles its generation hides or shows (drawn over one preview and not the
+        other), never the tiles drawn over both: a stroke's previews zoomed in do
+        not redraw every tile in view, nor does an edit's preview landing under its
+        tiles.
         """
         old = self.preview
         self.preview = _Level(bgrx, QImage.Format.Format_RGB32, generation)
         self._overlay = _Level(overlay, QImage.Format.Format_ARGB32_Premultiplied, generation)
-        if box is None or old is None:
+        if old is None:
             self._redraw()
             return
-        scale = self.image_size[0] / bgrx.shape[1]
-        y0, y1, x0, x1 = box
-        region = QRegion(self._widget_rect((y0 * scale, y1 * scale, x0 * scale, x1 * scale), 2))
+        if box is None:
+            region = QRegion(self.rect())
+        else:
+            scale = self.image_size[0] / bgrx.shape[1]
+            y0, y1, x0, x1 = box
+            box = (y0 * scale, y1 * scale, x0 * scale, x1 * scale)
+            region = QRegion(self._widget_rect(box, 2))
         lo, hi = sorted((old.generation, generation))
+        both = QRegion()  # (the tiles drawn over both: as they were)
         for key, tile in self.board.tiles.items():
-            if key[0] == self.board.level and lo <= tile.generation < hi:
+            if key[0] != self.board.level or tile.generation < lo:
+                continue
+            if tile.generation < hi:
                 region += self._widget_rect(tile.box, 1)
-        self._redraw(region)
+            else:
+                both += self._widget_rect(tile.box)
+        self._redraw(region - both)
 
     def set_tint(self, bgra: np.ndarray | None) -> None:
         """The object masks in their colours (premultiplied BGRA), any size."""

@@ -483,3 +483,29 @@ def test_tiles_landing_together_repaint_those_tiles_only(opened, qtbot, ui, monk
     canvas.repaint()
     assert _on_screen(canvas) == painted
 
+
+def test_a_whole_preview_landing_under_its_tiles_draws_none_of_them_again(
+    opened, qtbot, ui, monkeypatch
+):
+    """Zoomed in, an edit's tiles land before its preview (of the whole photo); the
+    preview landing under them repaints what they leave of the view (here a tile
+    the edit has not made yet: the preview shows there now), not the tiles drawn
+    over the old preview and the new; the screen is what a whole repaint draws."""
+    canvas = opened.canvas
+    ui.wait_frames(qtbot, opened, lambda: canvas.set_zoom(1.0), edit=False)
+    tiles = canvas.shown_tiles()
+    assert len(tiles) >= 4
+    preview, overlay = canvas.preview, canvas._overlay
+    for tile in tiles[1:]:
+        tile.generation = preview.generation + 1  # (the edit's, landed)
+    canvas.repaint()
+    drawn = []
+    draw = type(canvas)._draw_picture
+    monkeypatch.setattr(canvas, "_draw_picture", lambda *a: (drawn.append(a[3]), draw(canvas, *a)))
+    canvas.set_preview(preview.generation + 1, preview.array, overlay.array)
+    canvas.repaint()
+    assert drawn and all(isinstance(a, type(canvas.preview)) for a in drawn)  # (the preview's)
+    painted = _on_screen(canvas)
+    canvas._redraw()
+    canvas.repaint()
+    assert _on_screen(canvas) == painted
