@@ -32,7 +32,15 @@ os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
 
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
-from PySide6.QtCore import QEvent, QPointF, QSettings, Qt, QTimer, qInstallMessageHandler  # noqa: E402
+from PySide6.QtCore import (  # noqa: E402
+    QEvent,
+    QEventLoop,
+    QPointF,
+    QSettings,
+    Qt,
+    QTimer,
+    qInstallMessageHandler,
+)
 from PySide6.QtGui import QMouseEvent  # noqa: E402
 from PySide6.QtWidgets import QApplication  # noqa: E402
 
@@ -110,6 +118,8 @@ class Bench:
         self.full: float | None = None  # when the canvas first painted it throughout
 
         canvas.paintEvent = timed_paint
+        # wakes the event loop spin() waits in, so that it asks at least every ASK_S
+        self._wake = QTimer(interval=round(ASK_S * 1000))
 
     def _on_frame(self, frame) -> None:
         # (not its layers: held, they would cost a stroke's box update a full copy)
@@ -117,32 +127,40 @@ class Bench:
         self.arrived = self.arrived_at[frame.channel] = time.perf_counter()
 
     def spin(self, until, timeout=120.0, every: float | None = None) -> float:
-        """Serve events until ``until()``; between turns the core is left to the
-        renders (a busy loop would take one of the two).
+        """Serve events until ``until()``, waiting for them as the editor's own loop
+        does: the cores are left to the renders.
 
         ``until`` is asked after each paint of the canvas and each frame, else every
         ``every`` s (:data:`ASK_S`): asked at every turn, 2,000 times a second, the
         view's tiles walked by :meth:`showing` (55 us a time at 48 MP, idle) took
         40-60 ms of the GUI thread's CPU per kappa edit, beside the renders it times.
-        What is timed is taken in the paint itself (:attr:`painted`), so asking
-        later changes no figure."""
+        The loop sleeps until an event or a wake every :data:`ASK_S` s: turned 2,000
+        times a second instead, it alone took 65-75 ms of the GUI thread's CPU a
+        second. What is timed is taken in the paint itself (:attr:`painted`), so
+        asking later changes no figure."""
         every = ASK_S if every is None else every
         start = time.perf_counter()
         seen, asked = None, 0.0
-        while True:
-            now = time.perf_counter()
-            if (self.painted, self.arrived) != seen or now - asked >= every:
-                seen, asked = (self.painted, self.arrived), now
-                if until():
-                    break
-            if now - start > timeout:
-                raise TimeoutError("the editor did not answer in time")
-            self.app.processEvents()
-            time.sleep(0.0005)
+        self._wake.start()
+        try:
+            while True:
+                now = time.perf_counter()
+                if (self.painted, self.arrived) != seen or now - asked >= every:
+                    seen, asked = (self.painted, self.arrived), now
+                    if until():
+                        break
+                if now - start > timeout:
+                    raise TimeoutError("the editor did not answer in time")
+                self.app.processEvents(QEventLoop.ProcessEventsFlag.WaitForMoreEvents)
+                time.sleep(0.0005)  # (a timer of 0 ms, always due, does not take a core)
+        finally:
+            self._wake.stop()
         return time.perf_counter() - start
 
     def pause(self, seconds: float) -> None:
         end = time.perf_counter() + seconds
+        wake = QTimer(singleShot=True, timerType=Qt.TimerType.PreciseTimer)  # (at the end)
+        wake.start(math.ceil(seconds * 1000))
         self.spin(lambda: time.perf_counter() >= end, every=0.0)
 
     def preview_at(self, generation: int) -> bool:
