@@ -43,6 +43,8 @@ from pencilstudio.paths import data_dir
 AUTOSAVE_MS = 60_000
 #: The first autosave after a save (or the start): once edits pause this long (ms).
 AUTOSAVE_PAUSE_MS = 3_000
+#: An autosave due while a render is in flight waits for it, at most this long (ms).
+AUTOSAVE_WAIT_MS = 10_000
 _SIDECAR = ".json"  # SESSION.json: which project the autosave is of
 _PEEK_BYTES = 4 << 20  # the most the restore offer reads of a manifest or thumbnail
 
@@ -87,10 +89,14 @@ class Autosave(QObject):
         Time between autosaves (:meth:`set_interval` changes it).
     pause_ms : int
         How long edits pause before the first autosave since the last save.
+    renders : Renderer, optional
+        While it is rendering (``rendering``), an autosave the timer makes due
+        waits for its ``idle`` signal (at most :data:`AUTOSAVE_WAIT_MS`): the
+        cores go to the drawing the user waits for, the write comes after.
 
     Signals
     -------
-    ticked()        the timer fired (whether or not it saved)
+    ticked()        the timer fired (whether or not it saved, or waits for the renders)
     saved(str)      an autosave was written to this path
     failed(str)     an autosave failed, for this reason
     """
@@ -110,6 +116,7 @@ class Autosave(QObject):
         folder=None,
         interval_ms: int = AUTOSAVE_MS,
         pause_ms: int = AUTOSAVE_PAUSE_MS,
+        renders=None,
     ) -> None:
         super().__init__(window)
         self.document = document
@@ -131,11 +138,18 @@ class Autosave(QObject):
         self.undo.cleanChanged.connect(self._on_clean)
         self.timer = QTimer(self)
         self.timer.setInterval(interval_ms)
-        self.timer.timeout.connect(self.tick)
+        self.timer.timeout.connect(self._due)
         self.timer.start()
         # the first autosave: soon, not a whole interval after the first edit
         self.soon = QTimer(self, singleShot=True, interval=pause_ms)
-        self.soon.timeout.connect(self.tick)
+        self.soon.timeout.connect(self._due)
+        # an autosave due while a render is in flight: when it settles, or this late
+        self._renders = renders
+        self._waiting = False  # an autosave due, waiting for the renders
+        self.late = QTimer(self, singleShot=True, interval=AUTOSAVE_WAIT_MS)
+        self.late.timeout.connect(self._waited)
+        if renders is not None:
+            renders.idle.connect(self._waited)
         QTimer.singleShot(0, self.offer_restore)
 
     def set_interval(self, ms: int) -> None:
@@ -174,9 +188,24 @@ class Autosave(QObject):
             self._remove()
 
     # -- autosaving -------------------------------------------------------------------------
+    def _due(self) -> None:
+        """The timer fired: autosave now, or once the render in flight settles."""
+        self.ticked.emit()
+        if self._renders is not None and self._renders.rendering and not self._finished:
+            if not self._waiting:
+                self._waiting = True
+                self.late.start()
+            return
+        self.tick()
+
+    def _waited(self) -> None:
+        if self._waiting:
+            self._waiting = False
+            self.late.stop()
+            self.tick()
+
     def tick(self) -> None:
         """Autosave now if there are changes since the last autosave and none is running."""
-        self.ticked.emit()
         if self._finished or self.busy or not self.files.unsaved or self.up_to_date:
             return
         from pencilstudio.io.project import save_project
@@ -235,6 +264,7 @@ class Autosave(QObject):
         """The window closes cleanly: wait for a running autosave, then delete it."""
         self._finished = True
         self.timer.stop()
+        self.late.stop()
         self._settle()
         self._remove()
         self._forget_offer()

@@ -140,7 +140,14 @@ class MainWindow(QMainWindow):
         if autosave_ms is None:
             autosave_ms = autosave_minutes(self.store) * 60_000
         self.autosave = Autosave(
-            doc, undo, self.jobs, self.files, self, folder=autosave_dir, interval_ms=autosave_ms
+            doc,
+            undo,
+            self.jobs,
+            self.files,
+            self,
+            folder=autosave_dir,
+            interval_ms=autosave_ms,
+            renders=self.renderer,
         )
 
         self.canvas = Canvas(self.renderer.board)

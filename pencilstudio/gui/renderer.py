@@ -63,7 +63,8 @@ class Renderer(QObject):
     beforeReady(BGRX array) with the photo at the preview's size,
     histogramReady(ndarray) with the photo's lightness histogram,
     noiseReady(float) with the photo's measured noise (the tile pipeline's, cached),
-    tintReady(BGRA array or None) with the objects in their colours (preview size).
+    tintReady(BGRA array or None) with the objects in their colours (preview size),
+    idle() when the last render in flight settled, none held back (:attr:`rendering`).
 
     :attr:`board` holds the tiles of the view (:class:`~pencilstudio.gui.board.Board`),
     for the canvas to draw."""
@@ -75,6 +76,7 @@ class Renderer(QObject):
     histogramReady = Signal(object)
     noiseReady = Signal(object)
     tintReady = Signal(object)
+    idle = Signal()
 
     def __init__(self, document: Document, jobs: Jobs, parent=None):
         super().__init__(parent)
@@ -189,6 +191,11 @@ class Renderer(QObject):
             self._wanted = (view, keys_in(*view))
         return list(self._wanted[1])
 
+    @property
+    def rendering(self) -> bool:
+        """Whether a render is in flight (the preview's or the tiles')."""
+        return any(self._busy.values())
+
     def shows(self, generation: int, shown_preview: int) -> bool:
         """Whether the view shows ``generation`` throughout: zoomed in, every tile
         the view wants is of it (they cover the view); else the preview on screen
@@ -289,6 +296,8 @@ class Renderer(QObject):
         if generation == self.latest[channel]:
             self._busy[channel] = False
             self._flush()
+            if not self.rendering:
+                self.idle.emit()
 
     def _flush(self, *, now: bool = False) -> None:
         """Send what is held back and may go: to a busy worker only ``now`` (an

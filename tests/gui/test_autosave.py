@@ -463,3 +463,60 @@ def test_the_settings_go_to_the_data_folder_when_it_is_given(data_dir):
     from pencilstudio.gui.settings import default_settings
 
     assert default_settings().fileName() == str(data_dir / "settings.ini")
+
+
+def _held_renders(window, monkeypatch):
+    """Hold the preview worker at its next render until the returned event is set;
+    the event it sets once a render is held comes second."""
+    import threading
+
+    thread = window.renderer.threads["preview"]
+    render, gate, entered = thread._render, threading.Event(), threading.Event()
+
+    def held(*args):
+        entered.set()
+        assert gate.wait(30)
+        return render(*args)
+
+    monkeypatch.setattr(thread, "_render", held)
+    return gate, entered
+
+
+def test_an_autosave_the_timer_makes_due_waits_for_the_render_in_flight(edited, qtbot, monkeypatch):
+    """An autosave that falls due while an edit renders waits until the render has
+    settled (the cores go to the drawing first), then writes the edit."""
+    window = edited(autosave_ms=FAST)
+    wait_autosaved(qtbot, window)
+    gate, entered = _held_renders(window, monkeypatch)
+    saved, ticks = [], []
+    window.autosave.saved.connect(saved.append)
+    window.autosave.ticked.connect(lambda: ticks.append(1))
+    try:
+        window.tone.kappa.setValue(0.35)
+        qtbot.waitUntil(entered.is_set)  # (the edit's preview, held)
+        qtbot.waitUntil(lambda: len(ticks) >= 3)  # (due, and due again)
+        assert saved == [] and not window.autosave.busy
+    finally:
+        gate.set()
+    qtbot.waitUntil(lambda: bool(saved), timeout=10000)
+    assert not window.renderer.rendering
+    assert load_project(saved[0]).params.kappa == 0.35
+
+
+def test_an_autosave_waits_for_the_renders_no_longer_than_its_limit(edited, qtbot, monkeypatch):
+    """Renders that go on and on (a long drag) do not keep the edits from being
+    autosaved: past its wait, the autosave is written while they run."""
+    window = edited(autosave_ms=FAST)
+    wait_autosaved(qtbot, window)
+    window.autosave.late.setInterval(300)  # (AUTOSAVE_WAIT_MS)
+    gate, entered = _held_renders(window, monkeypatch)
+    saved = []
+    window.autosave.saved.connect(saved.append)
+    try:
+        window.tone.kappa.setValue(0.35)
+        qtbot.waitUntil(entered.is_set)
+        qtbot.waitUntil(lambda: bool(saved), timeout=10000)
+        assert window.renderer.rendering
+        assert load_project(saved[0]).params.kappa == 0.35
+    finally:
+        gate.set()
