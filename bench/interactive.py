@@ -163,6 +163,11 @@ class Bench:
         wake.start(math.ceil(seconds * 1000))
         self.spin(lambda: time.perf_counter() >= end, every=0.0)
 
+    def drawn(self) -> bool:
+        """Whether the canvas has painted all that landed: no part of its picture
+        waits for a paint (a frame that changes nothing on screen asks for none)."""
+        return self.painted > 0 and not self.w.canvas.pending
+
     def preview_at(self, generation: int) -> bool:
         frame = self.shown.get("preview")
         return frame is not None and frame.generation >= generation
@@ -197,7 +202,7 @@ class Bench:
         preview of its generation, through the ordinary event loop."""
         start = time.perf_counter()
         generation = self._edited(action)
-        self.spin(lambda: self.preview_at(generation) and self.painted > self.arrived)
+        self.spin(lambda: self.preview_at(generation) and self.drawn())
         return max(0.0, self.painted - start) * 1000  # (0: on screen before the input)
 
     def _edited(self, action, wait: float = 1.0) -> int:
@@ -218,7 +223,7 @@ class Bench:
         its generation), not only a pan."""
         start = time.perf_counter()
         generation = self._edited(end, wait=1.0 if edit else 0.0)
-        self.spin(lambda: self.showing(generation) and self.painted > self.arrived)
+        self.spin(lambda: self.showing(generation) and self.drawn())
         # 0: on screen before the input ended (a stroke's tiles, painted while it was drawn)
         return max(0.0, self.painted - start) * 1000
 

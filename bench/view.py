@@ -78,7 +78,7 @@ def stroke(window, bench, i: int) -> float:
     # (a released stroke may still be painting: its generation comes with its undo step)
     bench.spin(lambda: window.undo.count() > steps and not window.painter.busy)
     generation = window.renderer.generation
-    bench.spin(lambda: bench.showing(generation) and bench.painted > bench.arrived)
+    bench.spin(lambda: bench.showing(generation) and bench.drawn())
     ms = max(bench.painted - t0, 0.0) * 1000  # (0: its tiles were on screen at the release)
     window.set_tool("navigate")
     return ms

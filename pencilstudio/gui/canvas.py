@@ -183,6 +183,13 @@ class Canvas(QWidget):
             return []
         return self.board.shown(0 if self.preview is None else self.preview.generation, box)
 
+    @property
+    def pending(self) -> bool:
+        """Whether part of the picture waits for the next paint to be drawn again
+        (an image or a tile changed since); a preview landing under tiles that hide
+        it waits for none."""
+        return self._drawn_for != self._picture_key() or not self._stale.isEmpty()
+
     def view_box(self) -> tuple[int, int, int, int] | None:
         """The photo pixels (y0, y1, x0, x1) in view, within the photo."""
         if self.image_size is None:

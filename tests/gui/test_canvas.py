@@ -509,3 +509,25 @@ def test_a_whole_preview_landing_under_its_tiles_draws_none_of_them_again(
     canvas._redraw()
     canvas.repaint()
     assert _on_screen(canvas) == painted
+
+
+def test_the_canvas_is_pending_until_what_landed_is_painted(opened, qtbot, ui):
+    """A tile landing leaves part of the picture waiting for a paint (pending) until
+    the canvas paints; a preview landing under tiles that cover the view asks for
+    none, so nothing waits for a paint that never comes."""
+    canvas = opened.canvas
+    ui.wait_frames(qtbot, opened, lambda: canvas.set_zoom(1.0), edit=False)
+    canvas.repaint()
+    assert not canvas.pending
+    tiles = canvas.shown_tiles()
+    canvas.board.put(tiles[0])
+    assert canvas.pending
+    qtbot.waitUntil(lambda: not canvas.pending)
+    covered = QRegion()
+    for tile in tiles:
+        tile.generation = canvas.preview.generation + 1  # (an edit's, landed)
+        covered += canvas._widget_rect(tile.box)
+    assert covered.contains(canvas.rect())  # (the view within the photo)
+    preview, overlay = canvas.preview, canvas._overlay
+    canvas.set_preview(preview.generation + 1, preview.array, overlay.array)
+    assert not canvas.pending
