@@ -145,11 +145,10 @@ class Autosave(QObject):
         self.soon.timeout.connect(self._due)
         # an autosave due while a render is in flight: when it settles, or this late
         self._renders = renders
-        self._waiting = False  # an autosave due, waiting for the renders
-        self.late = QTimer(self, singleShot=True, interval=AUTOSAVE_WAIT_MS)
-        self.late.timeout.connect(self._waited)
+        self.late = QTimer(self, singleShot=True, interval=AUTOSAVE_WAIT_MS)  # (active: waiting)
+        self.late.timeout.connect(self.tick)
         if renders is not None:
-            renders.idle.connect(self._waited)
+            renders.idle.connect(self._on_idle)
         QTimer.singleShot(0, self.offer_restore)
 
     def set_interval(self, ms: int) -> None:
@@ -192,15 +191,13 @@ class Autosave(QObject):
         """The timer fired: autosave now, or once the render in flight settles."""
         self.ticked.emit()
         if self._renders is not None and self._renders.rendering and not self._finished:
-            if not self._waiting:
-                self._waiting = True
+            if not self.late.isActive():
                 self.late.start()
             return
         self.tick()
 
-    def _waited(self) -> None:
-        if self._waiting:
-            self._waiting = False
+    def _on_idle(self) -> None:
+        if self.late.isActive():  # (an autosave waits for the renders)
             self.late.stop()
             self.tick()
 

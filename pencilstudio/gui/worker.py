@@ -380,7 +380,7 @@ class RenderThread(QThread):
             while True:
                 if self._release:  # an emptied cache's memory goes back to the system
                     self._release, self._trimmed = False, True
-                    self._release_unlocked(0)
+                    self._unlocked(release_freed, 0)
                     continue
                 if self._stopping or not (self._pending is None or self._borrowers or self._lent):
                     break
@@ -396,7 +396,7 @@ class RenderThread(QThread):
                     # renders paused: what they freed goes back to the system (while
                     # they go on, the next one reuses it without faulting pages in)
                     self._trimmed = True
-                    self._release_unlocked(KEEP_FREED)
+                    self._unlocked(release_freed, KEEP_FREED)
             self._trimmed = False
             if self._stopping:
                 return False
@@ -415,13 +415,8 @@ class RenderThread(QThread):
         self.settled.emit(request.generation)
         return True
 
-    def _release_unlocked(self, keep: int) -> None:
-        """``release_freed(keep)`` with ``_cond`` let go meanwhile (submit must not
-        wait for it)."""
-        self._unlocked(release_freed, keep)
-
     def _unlocked(self, func, *args) -> None:
-        """``func(*args)`` with ``_cond`` let go meanwhile."""
+        """``func(*args)`` with ``_cond`` let go meanwhile (submit must not wait for it)."""
         self._cond.release()
         try:
             func(*args)
