@@ -149,28 +149,24 @@ def _area_taps(size: int, dsize: int) -> tuple[np.ndarray, np.ndarray]:
     have weight 0 (adding ``0 * x`` leaves a float sum as it is).
     """
     scale = 1.0 / (dsize / size)  # as OpenCV: 1 / inv_scale
-    taps: list[list[tuple[int, np.float32]]] = []
-    for d in range(dsize):
-        start = d * scale
-        end = start + scale
-        cell = min(scale, size - start)
-        first, last = math.ceil(start), math.floor(end)
-        last = min(last, size - 1)
-        first = min(first, last)
-        row = []
-        if first - start > 1e-3:
-            row.append((first - 1, np.float32((first - start) / cell)))
-        row.extend((s, np.float32(1.0 / cell)) for s in range(first, last))
-        if end - last > 1e-3:
-            row.append((last, np.float32(min(min(end - last, 1.0), cell) / cell)))
-        taps.append(row)
-    n = max(len(row) for row in taps)
-    index = np.zeros((n, dsize), np.intp)
-    weight = np.zeros((n, dsize), np.float32)
-    for d, row in enumerate(taps):
-        for k, (s, a) in enumerate(row):
-            index[k, d], weight[k, d] = s, a
-        index[len(row) :, d] = row[-1][0]  # (weight 0)
+    # in doubles, as OpenCV (and Python's floats) compute them: the same bits
+    start = np.arange(dsize) * scale
+    end = start + scale
+    cell = np.minimum(scale, size - start)
+    last = np.minimum(np.floor(end), size - 1)
+    first = np.minimum(np.ceil(start), last)
+    # a cell reads the inputs first - 1 (its part, if any), first .. last - 1 (whole)
+    # and last (its part, if any): consecutive ones
+    lead = first - start > 1e-3
+    trail = end - last > 1e-3
+    count = (last - first).astype(np.intp) + lead + trail
+    k, cells = np.arange(count.max())[:, None], np.arange(dsize)
+    index = (first - lead).astype(np.intp) + np.minimum(k, count - 1)  # (unused: weight 0)
+    weight = np.where(k < count, 1.0 / cell, 0.0)
+    weight[0, lead] = ((first - start) / cell)[lead]
+    tail = np.minimum(np.minimum(end - last, 1.0), cell) / cell
+    weight[count[trail] - 1, cells[trail]] = tail[trail]
+    weight = weight.astype(np.float32)
     index.flags.writeable = weight.flags.writeable = False
     return index, weight
 

@@ -78,3 +78,22 @@ def test_a_photo_whose_pixel_edges_meet_nowhere_is_shrunk_from_strips_of_rows(ch
     got, peak = shrink_with_peak(photo, small)
     assert np.array_equal(got, expected)
     assert peak < plane  # (it was two channels of it and a copy)
+
+
+def test_a_box_of_the_area_average_has_opencvs_bits_at_any_sizes():
+    """shrink_box (its table of taps per grid cell) gives cv2.resize's numbers for
+    every pair of sizes where neither scale is whole, on boxes anywhere."""
+    from pencilstudio.core.grid import _integral, shrink_box
+
+    rng = np.random.default_rng(4)
+    for _ in range(300):
+        h, w = (int(s) for s in rng.integers(3, 400, 2))
+        gh, gw = int(rng.integers(2, h)), int(rng.integers(2, w))
+        if _integral(h / gh) or _integral(w / gw):
+            continue
+        photo = rng.random((h, w), dtype=np.float32)
+        whole = cv2.resize(photo, (gw, gh), interpolation=cv2.INTER_AREA)
+        y0, x0 = int(rng.integers(0, gh)), int(rng.integers(0, gw))
+        y1, x1 = int(rng.integers(y0, gh)) + 1, int(rng.integers(x0, gw)) + 1
+        got = shrink_box(photo, (0, 0), (h, w), (gh, gw), (y0, y1, x0, x1))
+        assert got.tobytes() == whole[y0:y1, x0:x1].tobytes(), (h, w, gh, gw)
