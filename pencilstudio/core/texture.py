@@ -352,8 +352,7 @@ def _shrunk(texture: np.ndarray, scale: float) -> np.ndarray:
             np.tile(texture, (3, 3)), (3 * sw, 3 * sh), interpolation=cv2.INTER_AREA
         )
         return np.ascontiguousarray(copies[sh : 2 * sh, sw : 2 * sw])
-    rows, cols = np.arange(h - 2, 2 * h + 2) % h, np.arange(w - 2, 2 * w + 2) % w
-    crop = texture[rows[:, None], cols]
+    crop = cv2.copyMakeBorder(texture, 2, 2, 2, 2, cv2.BORDER_WRAP)  # (wrapped: periodic)
     return shrink_box(
         crop, (h - 2, w - 2), (3 * h, 3 * w), (3 * sh, 3 * sw), (sh, 2 * sh, sw, 2 * sw)
     )
