@@ -96,9 +96,31 @@ def _no_such_photo(word: str) -> int:
     return 2
 
 
+class _Help(argparse.HelpFormatter):
+    """argparse's help at the terminal's width, found as argparse finds it but
+    without shutil: argparse imports shutil (and with it bz2 and lzma) for every
+    parser it adds an argument to, 6 ms of each render's start."""
+
+    def __init__(self, prog: str) -> None:
+        super().__init__(prog, width=_columns() - 2)
+
+
+def _columns() -> int:
+    """The terminal's width as shutil.get_terminal_size gives it: $COLUMNS, else
+    the terminal's, else 80."""
+    with contextlib.suppress(KeyError, ValueError):
+        if (columns := int(os.environ["COLUMNS"])) > 0:
+            return columns
+    with contextlib.suppress(AttributeError, ValueError, OSError):
+        if (columns := os.get_terminal_size(sys.__stdout__.fileno()).columns) > 0:
+            return columns
+    return 80
+
+
 def _editor_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog=PROG,
+        formatter_class=_Help,
         description="Turn photographs into colour pencil drawings (Wang et al., CVM 2023).",
         epilog=(
             "Batch rendering without the editor: pencilstudio render --help; "
@@ -152,6 +174,7 @@ def render_parser() -> argparse.ArgumentParser:
 
     p = argparse.ArgumentParser(
         prog=f"{PROG} render",
+        formatter_class=_Help,
         description="Render photographs (or .pencil projects) as colour pencil drawings.",
         epilog=(
             "Paths of outputs and masks may contain {stem}, replaced by each input's name "
@@ -804,6 +827,7 @@ def _prepare_folders(jobs: list[Job]) -> None:
 def _presets_command(argv: list[str]) -> int:
     p = argparse.ArgumentParser(
         prog=f"{PROG} presets",
+        formatter_class=_Help,
         description="List the drawing styles: the bundled presets, then your own.",
         epilog=f"Use one with '{PROG} render --preset NAME' (or --preset FILE.json).",
     )
@@ -1038,10 +1062,15 @@ class _Staged:
 
 def _discard(job: Job) -> None:
     """Remove a job's staging folders and what they hold (after a kill too)."""
-    import shutil
-
     for staging in job.staging():
-        shutil.rmtree(staging, ignore_errors=True)
+        try:
+            staging.rmdir()  # (empty once its files are in place)
+        except FileNotFoundError:
+            pass
+        except OSError:
+            import shutil  # (what a failure left there; shutil costs a render 6 ms)
+
+            shutil.rmtree(staging, ignore_errors=True)
 
 
 @contextlib.contextmanager

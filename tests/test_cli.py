@@ -1179,6 +1179,22 @@ def test_help_and_version(capsys):
     assert capsys.readouterr().out.startswith("pencilstudio ")
 
 
+@pytest.mark.parametrize("columns", [None, "40", "132", "0", "wide"])
+def test_help_is_laid_out_at_the_terminals_width_as_argparse_lays_it_out(monkeypatch, columns):
+    """The help of each command is argparse's own layout at the width argparse
+    would find ($COLUMNS; without it, or unusable, 80 here: no terminal)."""
+    import argparse
+
+    if columns is None:
+        monkeypatch.delenv("COLUMNS", raising=False)
+    else:
+        monkeypatch.setenv("COLUMNS", columns)
+    for parser in (cli._editor_parser(), cli.render_parser()):
+        ours = parser.format_help()
+        parser.formatter_class = argparse.HelpFormatter
+        assert ours == parser.format_help()
+
+
 # ---------------------------------------------------------------------------
 # the real thing
 
@@ -1237,6 +1253,11 @@ def test_a_plain_render_imports_only_what_it_uses(tmp_path):
         "secrets",
         "uuid",
         "tempfile",  # (the folder's write probe is os.open)
+        # (argparse's help width and the staging folder's removal need no shutil,
+        # which imports bz2 and lzma: 6 ms)
+        "shutil",
+        "bz2",
+        "lzma",
         "ctypes.util",  # (the allocator: only layered files trim the heap)
         "numpy.ma",  # (np.quantile's np.unique imports it)
         "numpy.random",  # (the noise gate's unit is a constant)
