@@ -213,8 +213,24 @@ def map_photo_lightness(rgb: np.ndarray, kappa: float) -> np.ndarray:
     """
     if rgb.dtype != np.uint8 or rgb.size == 0:
         return map_lightness(color.lightness(rgb), kappa)
+    codes, table = _pair_codes(*color.extremes(rgb)), _eight_bit_curve(kappa)
+    if _looks_up_sixteen_bits():
+        return cv2.LUT(codes, table)
     # (mode "wrap": a code is always within the table, and numpy checks none then)
-    return np.take(_eight_bit_curve(kappa), _pair_codes(*color.extremes(rgb)), mode="wrap")
+    return np.take(table, codes, mode="wrap")
+
+
+@functools.cache
+def _looks_up_sixteen_bits() -> bool:
+    """Whether ``cv2.LUT`` takes 16-bit codes and a table of 65,536 (OpenCV's
+    releases since late 2025; 4.12 takes 8-bit codes only): numpy's take first widens every code to a 64-bit index, 8 bytes a pixel
+    more to write and read again (a strip of a 48 MP photo's 2 MB of them, past a
+    core's cache), where OpenCV reads the codes as they are."""
+    try:
+        cv2.LUT(np.zeros((1, 1), np.uint16), np.zeros(1 << 16, np.float32))
+    except cv2.error:
+        return False
+    return True
 
 
 def _channel_max(x: np.ndarray) -> np.ndarray:

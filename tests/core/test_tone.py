@@ -4,6 +4,7 @@ import cv2
 import numpy as np
 import pytest
 
+from pencilstudio.core import tone
 from pencilstudio.core.params import KAPPA_MAX
 from pencilstudio.core.tone import (
     curve_coefficients,
@@ -83,12 +84,17 @@ def test_map_lightness_float32_and_bounds():
     assert np.all(out >= l - 1e-6) and out.max() <= 1
 
 
+@pytest.mark.parametrize("lookup", ["as found", "numpy"])
 @pytest.mark.parametrize("kappa", [*KAPPAS, 0.1113, KAPPA_MAX * 0.999])
-def test_the_mapped_lightness_of_a_photo_is_its_lightness_mapped(kappa):
+def test_the_mapped_lightness_of_a_photo_is_its_lightness_mapped(kappa, lookup, monkeypatch):
     """Straight from an 8-bit photo (a table of every pair of its channels'
     extremes, in any order of the channels, in boxes of any size), a 16-bit and a
-    float one: the bits of the curve over the photo's lightness."""
+    float one: the bits of the curve over the photo's lightness, looked up by
+    OpenCV (where it takes 16-bit codes) or by numpy."""
     from pencilstudio.core.color import lightness
+
+    if lookup == "numpy":
+        monkeypatch.setattr(tone, "_looks_up_sixteen_bits", lambda: False)
 
     v = np.arange(256, dtype=np.uint8)
     high, low = np.meshgrid(v, v, indexing="ij")
@@ -103,6 +109,29 @@ def test_the_mapped_lightness_of_a_photo_is_its_lightness_mapped(kappa):
         got = map_photo_lightness(photo, kappa)
         assert got.dtype == np.float32 and got.shape == photo.shape[:2]
         assert np.array_equal(got.view(np.uint32), expect.view(np.uint32))
+
+
+@pytest.mark.skipif(
+    not tone._looks_up_sixteen_bits(),
+    reason="this OpenCV looks up 8-bit codes only: numpy's take widens them",
+)
+def test_an_8_bit_photo_s_mapped_lightness_makes_no_wide_index_per_pixel():
+    """The look-up reads the photo's 16-bit codes as they are: numpy's take made
+    a 64-bit index of each first (8 bytes a pixel, with the codes and the result
+    14 bytes a pixel at its peak; now 6)."""
+    import tracemalloc
+
+    rng = np.random.default_rng(5)
+    photo = rng.integers(0, 256, (256, 256, 3), dtype=np.uint8)
+    expect = map_photo_lightness(photo, 0.2)  # (the curve's table, made and kept)
+    tracemalloc.start()
+    try:
+        got = map_photo_lightness(photo, 0.2)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert np.array_equal(got, expect)
+    assert peak < 8 * photo.shape[0] * photo.shape[1]
 
 
 def test_saturation_mapping_eq6(reference):
