@@ -54,11 +54,13 @@ import argparse
 import collections
 import contextlib
 import dataclasses
+import faulthandler
 import gc
 import logging
 import math
 import os
 import random
+import re
 import sys
 import tempfile
 import time
@@ -298,6 +300,42 @@ class RssByKind:
                 print(f"          {name}: {' < '.join(frames)}", file=out)
 
 
+#: faulthandler's lines: a thread's header, and one frame
+THREAD_LINE = re.compile(r"(?:Current thread|Thread) 0x([0-9a-f]+)")
+FRAME_LINE = re.compile(r'^  File "(.*)", line (\S+) in (.*)$', re.M)
+
+
+def stacks(fd: int | None = None) -> dict[int, tuple[str, ...]]:
+    """Every thread's Python frames at one moment, by thread ident, innermost first,
+    each frame one string (``file\\0line\\0function``; line ``???`` unknown), at
+    most 100 a thread. (Strings, which the garbage collector does not track: a
+    tuple a frame, hundreds a sample, made it run a pass at almost every sample.)
+
+    :func:`faulthandler.dump_traceback` writes them to ``fd`` (a memory file; one
+    is made for the call when none is given) in one C call that keeps the GIL
+    throughout: no thread runs Python while the frames are read, and no frame
+    object is made or kept. Walking ``f_back`` from ``sys._current_frames()``
+    runs Python between the reads, so a thread may take the GIL and leave the
+    frames being walked: following such a frame crashed CPython 3.11 (a
+    segmentation fault in the walk), and a frame kept alive keeps its locals."""
+    own = fd is None
+    if own:
+        fd = os.memfd_create("stacks")
+    try:
+        os.lseek(fd, 0, os.SEEK_SET)
+        faulthandler.dump_traceback(fd, all_threads=True)
+        text = os.pread(fd, os.lseek(fd, 0, os.SEEK_CUR), 0).decode("ascii", "replace")
+    finally:
+        if own:
+            os.close(fd)
+    found = {}
+    for block in text.split("\n\n"):
+        thread = THREAD_LINE.match(block.lstrip("\n"))
+        if thread:
+            found[int(thread[1], 16)] = tuple("\0".join(f) for f in FRAME_LINE.findall(block))
+    return found
+
+
 def where(skip: int | None, depth: int = 3) -> list[tuple[str, list[str]]]:
     """Each thread's innermost ``depth`` frames in the editor's code (``module:line
     function``), but thread ``skip``'s and those not in it now."""
@@ -305,14 +343,12 @@ def where(skip: int | None, depth: int = 3) -> list[tuple[str, list[str]]]:
 
     names = {t.ident: t.name for t in threading.enumerate()}
     found = []
-    for ident, frame in sys._current_frames().items():
-        frames = []
-        while frame is not None and len(frames) < depth:
-            code = frame.f_code
-            if "pencilstudio" in code.co_filename and ident != skip:
-                module = Path(code.co_filename).stem
-                frames.append(f"{module}:{frame.f_lineno} {code.co_name}")
-            frame = frame.f_back
+    for ident, stack in stacks().items():
+        frames = [
+            f"{Path(path).stem}:{line} {name}"
+            for path, line, name in StallSampler._frames(stack)
+            if "pencilstudio" in path and ident != skip
+        ][:depth]
         if frames:
             found.append((names.get(ident, str(ident)), frames))
     return found
@@ -332,8 +368,8 @@ def heap() -> tuple[float, float, float]:
 class StallSampler:
     """What the GUI thread was doing during each stall (``--sample-stalls``).
 
-    A daemon thread takes, every ``period_s``, the GUI thread's Python stack
-    (``sys._current_frames``), the other threads' innermost frames, and the CPU
+    A daemon thread takes, every ``period_s``, every thread's Python stack
+    (:func:`stacks`: the GUI thread's innermost 40 frames, the others' 60), and the CPU
     and run-queue times of every thread of the process
     (``/proc/self/task/*/schedstat``), into a ring of the last few seconds. When
     the :class:`StallMeter` sees a stall longer than ``threshold_ms`` it keeps the
@@ -342,7 +378,8 @@ class StallSampler:
     or blocked (waiting for the GIL, a lock, or idle) --, which threads used the
     cores meanwhile, the longest gap between samples (the sampler needs the GIL
     too: a long gap is a C call that kept it), and the GUI thread's frames by
-    sample count. The sampler holds the GIL for a few microseconds a sample.
+    sample count, and how long its reads of the stacks took (``took``: the dump
+    holds the GIL, some microseconds a frame of every thread).
     """
 
     def __init__(self, period_s: float = 0.005, threshold_ms: float = 80.0, keep_s: float = 4.0):
@@ -356,6 +393,8 @@ class StallSampler:
         self._stop = threading.Event()
         self._started = threading.Event()
         self._fds: dict[int, int] = {}  # tid -> open schedstat
+        self._fd = os.memfd_create("stall-sampler")  # the stacks' text
+        self.took: list[float] = []  # s a read of the stacks took
         self._names: dict[int, str] = {}
         self.kept: list[dict] = []
         self.threads: collections.Counter = collections.Counter()
@@ -383,10 +422,9 @@ class StallSampler:
             total[0], total[1], total[2] = total[0] + 1, total[1] + ms, max(total[2], ms)
 
     def start(self) -> None:
-        import faulthandler
         import gc
 
-        faulthandler.enable()  # (reading other threads' frames: say where, should it crash)
+        faulthandler.enable()  # (say where, should it crash)
         gc.callbacks.append(self._on_gc)
         self._thread.start()
         self._started.wait(5)  # (its first sample is taken)
@@ -412,6 +450,7 @@ class StallSampler:
         for fd in self._fds.values():
             os.close(fd)
         self._fds.clear()
+        os.close(self._fd)
 
     # -- the sampler thread ----------------------------------------------------------------
     def _tasks(self) -> None:
@@ -444,20 +483,8 @@ class StallSampler:
         return out
 
     @staticmethod
-    def _stack(frame, depth: int = 40) -> tuple:
-        """A thread's frames, innermost first, each one string (strings are not the
-        garbage collector's: a tuple a frame, hundreds a sample, made the sampler run
-        a collection pass, holding the GIL, at almost every sample)."""
-        stack = []
-        while frame is not None and len(stack) < depth:
-            code = frame.f_code
-            stack.append(f"{code.co_filename}\0{frame.f_lineno}\0{code.co_name}")
-            frame = frame.f_back
-        return tuple(stack)
-
-    @staticmethod
     def _frames(stack: tuple) -> tuple:
-        """A :meth:`_stack` as (file, line, function) tuples."""
+        """A stack of :func:`stacks` as (file, line, function) tuples."""
         entries = (e.split("\0") for e in stack)
         return tuple(
             (path, int(line) if line.isdigit() else 0, name) for path, line, name in entries
@@ -475,20 +502,12 @@ class StallSampler:
             if now - last_tasks > 0.5:
                 self._tasks()
                 last_tasks = now
-            # (let go of the frames before a read lets go of the GIL, and of the GUI
-            # thread's first: a frame kept alive keeps its locals, and a painter
-            # outliving its paint event is a Qt warning; at a 1 ms switch interval the
-            # GUI thread may take the GIL back while the others' frames are read)
-            frames = sys._current_frames()
-            gui_frame = frames.pop(self.gui_ident, None)
-            gui = self._stack(gui_frame)
-            del gui_frame
-            others = {
-                ident: self._stack(frame, 60)
-                for ident, frame in frames.items()
-                if ident != threading.get_ident()
-            }
-            del frames
+            began = time.perf_counter()
+            others = stacks(self._fd)
+            self.took.append(time.perf_counter() - began)
+            others.pop(threading.get_ident(), None)
+            gui = others.pop(self.gui_ident, ())[:40]
+            others = {ident: stack[:60] for ident, stack in others.items()}
             sleep = os.pread(wchan, 64, 0).decode() or "0"
             # every thread's times every 4th sample only: each read lets go of the
             # GIL, and getting it back can take a switch interval (5 ms) while the
@@ -651,6 +670,13 @@ class StallSampler:
     def report(self, file=sys.stdout, top: int = 12, frames: int = 5) -> None:
         stalls = sorted(self.kept, key=lambda s: -s["ms"])
         print(f"\nstall sampler: {len(stalls)} stalls over {self.threshold_ms:g} ms", file=file)
+        if self.took:
+            took = sorted(self.took)
+            print(
+                f"its reads of the stacks (their dump holds the GIL): {len(took)}, median "
+                f"{took[len(took) // 2] * 1000:.2f} ms, longest {took[-1] * 1000:.2f} ms",
+                file=file,
+            )
         totals, kinds = collections.Counter(), collections.Counter()
         spent = collections.Counter()  # GUI-thread ms over all stalls: on a core, ...
         sleeps = collections.Counter()

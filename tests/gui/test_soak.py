@@ -104,6 +104,78 @@ def test_the_stall_sampler_names_what_the_gui_thread_did(soak):
     assert name.startswith("GUI/") and run > 0.2e9
 
 
+def _parked(event, levels=2):
+    """A thread's frames, at a known place: waiting on ``event``."""
+    if levels:
+        return _parked(event, levels - 1)
+    return event.wait()  # (the line the sampler names)
+
+
+def _parked_thread():
+    import threading
+
+    event, ready = threading.Event(), threading.Event()
+    thread = threading.Thread(target=lambda: (ready.set(), _parked(event)), name="parked")
+    thread.start()
+    ready.wait()
+    return thread, event
+
+
+def test_stacks_reads_every_threads_frames_innermost_first(soak):
+    """Every thread's frames, read by one dump: the parked thread's innermost frames
+    of this file are _parked, three deep, at the line of its wait, under its
+    target; the calling thread's innermost frame is stacks itself."""
+    import inspect
+    import threading
+
+    thread, event = _parked_thread()
+    try:
+        found = soak.stacks()
+    finally:
+        event.set()
+        thread.join()
+    frames = soak.StallSampler._frames(found[thread.ident])
+    mine = [(line, name) for path, line, name in frames if path == __file__]
+    source, first = inspect.getsourcelines(_parked)
+    wait = first + next(i for i, text in enumerate(source) if "event.wait()" in text)
+    assert mine[:3] == [(wait, "_parked")] + [(wait - 1, "_parked")] * 2
+    assert mine[3][1] == "<lambda>"
+    assert frames[-1][2] == "_bootstrap"  # (outermost last)
+    assert soak.StallSampler._frames(found[threading.get_ident()])[0][2] == "stacks"
+
+
+def test_the_stall_sampler_names_what_the_other_threads_did(soak):
+    """--sample-stalls: each sample of a stall holds the other threads' stacks (a
+    parked thread's, where it waits), never the sampler's own; the report says how
+    long the sampler's reads of the stacks took."""
+    thread, event = _parked_thread()
+    sampler = soak.StallSampler(threshold_ms=80)
+    sampler.start()
+    try:
+        start = time.perf_counter()
+        _busy_on_the_gui_thread(0.15)
+        end = time.perf_counter()
+        sampler.stall(start, end, (end - start) * 1000, "busy")
+    finally:
+        sampler.stop()
+        event.set()
+        thread.join()
+    samples = sampler.kept[0]["samples"]
+    assert len(samples) >= 2
+    for _, gui, others, _, _ in samples:
+        assert sampler._thread.ident not in others
+        parked = [n for path, _, n in sampler._frames(others[thread.ident]) if path == __file__]
+        assert parked[0] == "_parked"
+        assert "test_the_stall_sampler_names_what_the_other_threads_did" in {
+            name for _, _, name in sampler._frames(gui)
+        }
+    out = io.StringIO()
+    sampler.report(out)
+    assert f"its reads of the stacks (their dump holds the GIL): {len(sampler.took)}, median" in (
+        out.getvalue()
+    )
+
+
 def test_the_stall_meter_counts_the_stalls_over_30_and_50_ms(soak, qapp):
     """Besides the five longest, the meter counts every stall past 30 and 50 ms."""
     meter = soak.StallMeter()
