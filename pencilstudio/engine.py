@@ -19,6 +19,7 @@ drawing is made the same way whichever face asked for it::
 
 from __future__ import annotations
 
+import functools
 import os
 from collections.abc import Callable, Hashable, Iterator, Mapping, Sequence
 from typing import TYPE_CHECKING
@@ -186,6 +187,12 @@ class Drawing:
         """(H, W) of the drawing."""
         return self.sources.image.shape[:2]
 
+    @functools.cached_property
+    def keys(self) -> dict[str, str]:
+        """The stage keys of this state (:meth:`Pipeline.stage_keys`): worked out
+        once, for all its boxes."""
+        return Pipeline.stage_keys(self.sources, self.params)
+
     def reach(self, source: str) -> int | None:
         """How far beyond a box where ``source`` ("rho_paint", "labels", "image",
         "texture") changed this drawing changes, px; None: all of it. A stroke's
@@ -213,6 +220,7 @@ class Drawing:
             outputs,
             region=box,
             shared=self.shared,
+            keys=self.keys,
             cancelled=cancelled,
             progress=progress,
         )

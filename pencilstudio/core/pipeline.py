@@ -782,6 +782,7 @@ class Pipeline:
         box: tuple[int, int, int, int] | None = None,
         region: tuple[int, int, int, int] | None = None,
         shared: dict | None = None,
+        keys: Mapping[str, str] | None = None,
         hold: bool = True,
     ) -> dict[str, np.ndarray | None]:
         """Compute the requested layers, reusing cached stages.
@@ -811,6 +812,9 @@ class Pipeline:
             Stage key -> value of global stages, read and filled: a caller rendering
             many boxes of one state keeps their global stages here, whatever the
             cache keeps.
+        keys : mapping, optional
+            :meth:`stage_keys` of ``sources`` and ``params``, when the caller has
+            them (one state's many boxes: worked out once, not per box).
         hold : bool
             Whether the caller may hold the results past its next run (they are then
             never written again); False promises to let go of them before it, so a
@@ -831,7 +835,7 @@ class Pipeline:
         target = full if region is None else _checked(region, shape)
         whole = target == full
         shared = {} if shared is None else shared
-        keys = self.stage_keys(sources, params)
+        keys = self.stage_keys(sources, params) if keys is None else keys
         if not self._boxes:
             state = set(keys.values())
             self._drop(lambda key: key not in state)

@@ -150,6 +150,27 @@ def test_the_global_stages_are_computed_once_for_all_regions():
     assert not set(cached.last_computed) & GLOBAL
 
 
+def test_a_drawing_works_out_its_stage_keys_once_for_all_its_regions(monkeypatch):
+    """The editor's tiles of one state: the stage keys (a hash per stage) once, not
+    per tile; each tile's stages are cached under the same keys as a run's own."""
+    sources = engine.sources_from(photo((900, 600)), "hatching")
+    tiles = [(y, y + 150, x, x + 300) for y in range(0, 600, 150) for x in range(0, 900, 300)]
+    by_run = Pipeline()
+    for box in tiles:
+        by_run.run(sources, Params(), LAYERS, region=box)
+    calls = []
+    worked_out = Pipeline.stage_keys
+    monkeypatch.setattr(
+        Pipeline, "stage_keys", staticmethod(lambda *a: calls.append(a) or worked_out(*a))
+    )
+    by_drawing = Pipeline()
+    drawing = engine.Drawing(sources, Params(), pipeline=by_drawing)
+    for box in tiles:
+        drawing.region(box, LAYERS)
+    assert len(calls) == 1  # (12 before: one per tile)
+    assert sorted(by_drawing._cache) == sorted(by_run._cache)
+
+
 def test_a_cached_region_of_a_new_state_recomputes_only_what_changed():
     """The editor's tiles: with a cache, a box's local stages are kept by their keys
     and their box, so after a gamma edit the same tile recomputes the fusion only,
