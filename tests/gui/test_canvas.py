@@ -355,6 +355,8 @@ def test_a_preview_of_a_box_repaints_the_box_and_the_tiles_its_generation_hides(
     the view it now shows through (stale for it), not every tile in view."""
     canvas = opened.canvas
     ui.wait_frames(qtbot, opened, lambda: canvas.set_zoom(1.0), edit=False)
+    # (nothing else in flight to paint the canvas: a late tile, the photo's picture)
+    qtbot.waitUntil(lambda: not opened.renderer.rendering and not canvas.pending)
     tiles = sorted(canvas.shown_tiles(), key=lambda t: t.box)
     assert len(tiles) >= 4
     regions = _paint_regions(qtbot, canvas)
