@@ -1266,6 +1266,9 @@ def test_a_plain_render_imports_only_what_it_uses(tmp_path):
         "PIL",
         "subprocess",
         "fractions",
+        # (the caches' keys are blake2b's, from _blake2: hashlib loads OpenSSL, 5 ms)
+        "hashlib",
+        "_hashlib",
     ]
     code = (
         "import sys\n"

@@ -45,7 +45,6 @@ one state's global stages for all its boxes, whatever the cache keeps.
 
 from __future__ import annotations
 
-import hashlib
 import itertools
 import math
 import threading
@@ -60,6 +59,7 @@ import cv2
 import numpy as np
 
 from pencilstudio.core import color, fusion, lanes, mask, noise, orientation, outline, texture, tone
+from pencilstudio.core.digest import blake2b
 from pencilstudio.core.grid import Region, Shrink, image_box, texture_grid, tile_scale
 from pencilstudio.core.params import Params
 from pencilstudio.core.threads import budget as thread_budget
@@ -366,7 +366,7 @@ def array_key(a: np.ndarray | None) -> Hashable:
     """A content hash of an array (None for None)."""
     if a is None:
         return None
-    h = hashlib.blake2b(digest_size=16)
+    h = blake2b(digest_size=16)
     h.update(repr((a.shape, a.dtype.str)).encode())
     h.update(np.ascontiguousarray(a).data)
     return h.hexdigest()
@@ -714,7 +714,7 @@ class Pipeline:
         keys["image"] = keys["source:image"]
         for stage in STAGES:
             material = (stage.name, tuple(keys[i] for i in stage.inputs), params.pick(stage.params))
-            keys[stage.name] = hashlib.blake2b(repr(material).encode(), digest_size=16).hexdigest()
+            keys[stage.name] = blake2b(repr(material).encode(), digest_size=16).hexdigest()
         return keys
 
     def clear(self) -> None:

@@ -30,7 +30,6 @@ What this module adds to the method is how H is laid over the picture:
 from __future__ import annotations
 
 import functools
-import hashlib
 import itertools
 import struct
 import threading
@@ -41,6 +40,7 @@ from typing import TYPE_CHECKING, NamedTuple, Protocol
 import cv2
 import numpy as np
 
+from pencilstudio.core.digest import blake2b
 from pencilstudio.core.grid import Region, _integral, cubic_box, resample, shrink_box
 from pencilstudio.core.stats import quantile, wrap
 from pencilstudio.core.threads import budget as thread_budget
@@ -375,7 +375,7 @@ def _tile(texture: np.ndarray, smoothness: float, scale: float = 1.0) -> _Tile:
     content, lambda and scale: in this process, and in the store of
     :func:`keep_tiles` (a stored tile that does not read back is prepared again)."""
     key = (  # (the digest of its bytes in place: no copy of a C-ordered tile)
-        hashlib.blake2b(np.ascontiguousarray(texture), digest_size=16).digest(),
+        blake2b(np.ascontiguousarray(texture), digest_size=16).digest(),
         texture.shape,
         smoothness,
         scale,
@@ -413,7 +413,7 @@ def _stored_name(key: tuple) -> str:
     versions of the libraries whose arithmetic it holds."""
     digest, shape, smoothness, scale = key
     text = f"{PREPARATION} {shape} {smoothness!r} {scale!r} {cv2.__version__} {np.__version__}"
-    return hashlib.blake2b(digest + text.encode(), digest_size=16).hexdigest()
+    return blake2b(digest + text.encode(), digest_size=16).hexdigest()
 
 
 #: a stored tile: (h, w), whether it has a corrector, angle, smoothness, radius,

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import contextlib
 import functools
-import hashlib
 import os
 import time
 from pathlib import Path
@@ -19,6 +18,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from pencilstudio.core.digest import blake2b
 from pencilstudio.core.lanes import LANES
 from pencilstudio.core.texture import TEXTURE_FLOOR
 from pencilstudio.errors import PencilError
@@ -201,6 +201,6 @@ class TileCache:
 
 
 def _digest(key: str, data: bytes) -> bytes:
-    h = hashlib.blake2b(key.encode(), digest_size=_DIGEST)
+    h = blake2b(key.encode(), digest_size=_DIGEST)
     h.update(data)
     return h.digest()
