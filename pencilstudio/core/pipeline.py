@@ -902,6 +902,9 @@ class Pipeline:
             if stage.kind != "reduce" or whole:  # (a region's reductions read bands)
                 stack.extend(reads[name])
         order = [s for s in STAGES if s.name in todo]
+        if "canvas" in todo and sources.texture is not None:  # (as _canvas will lay it)
+            scale = tile_scale(texture_grid(shape))
+            texture.start_tile(sources.texture, params.smoothness, scale)
         if not whole and "image" in boxes:
             # the photo's floats over what the stages computed read (a kappa edit's tone
             # reads its box; the outline's stages, cached, would read margins more)

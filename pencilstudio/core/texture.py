@@ -130,6 +130,8 @@ _LOCK = threading.Lock()  # guards the caches and _POOL: renders may run on seve
 _POOL: ThreadPoolExecutor | None = None
 _TILES: OrderedDict[tuple, _Tile] = OrderedDict()
 _STORE: TileStore | None = None
+#: the tile :func:`start_tile` last began: (texture, smoothness, scale, its future)
+_STARTED: tuple | None = None
 
 
 def _pool() -> ThreadPoolExecutor:
@@ -369,6 +371,33 @@ def keep_tiles(store: TileStore | None) -> None:
     _STORE = store
 
 
+def start_tile(texture: np.ndarray, smoothness: float, scale: float = 1.0) -> None:
+    """Begin the tile :func:`pencil_canvas` will lay (``texture``, ``smoothness``
+    and ``scale`` as it will be given them) on the pool's threads: its next call
+    with this array waits for it instead. A render starts it before its first
+    stages, whose work then hides the tile's reading from the store, or its
+    preparation (12 ms of a 0.3 MP photo's render on an empty cache folder).
+    Nothing is started where the pool has one thread (the caller's core is the
+    process's only one)."""
+    global _STARTED
+    if thread_budget(8) == 1:
+        return
+    future = _pool().submit(_tile, texture, float(smoothness), float(scale))
+    with _LOCK:  # (one at a time: a tile not taken is not kept)
+        _STARTED = (texture, float(smoothness), float(scale), future)
+
+
+def _started(texture: np.ndarray, smoothness: float, scale: float) -> _Tile | None:
+    """The tile :func:`start_tile` began for this array, lambda and scale, or None."""
+    global _STARTED
+    with _LOCK:
+        started = _STARTED
+        if started is None or started[0] is not texture or started[1:3] != (smoothness, scale):
+            return None
+        _STARTED = None
+    return started[3].result()
+
+
 def _tile(texture: np.ndarray, smoothness: float, scale: float = 1.0) -> _Tile:
     """ln h, its corrector and its direction, at ``scale`` of the tile's size (its
     lambda scaled with it, ``lambda scale^SHRUNK_LAMBDA``), cached per texture
@@ -536,7 +565,9 @@ def pencil_canvas(
         return None
     if texture.ndim != 2:
         raise ValueError(f"a texture is a 2-D array, not shape {texture.shape}")
-    tile = _tile(texture, float(smoothness), float(scale))
+    tile = _started(texture, float(smoothness), float(scale))
+    if tile is None:
+        tile = _tile(texture, float(smoothness), float(scale))
     if tile.corrector is None:  # blank paper
         return None
     shape = field.angle.shape

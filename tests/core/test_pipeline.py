@@ -1,4 +1,5 @@
 import gc
+import threading
 
 import numpy as np
 import pytest
@@ -341,3 +342,33 @@ def test_turning_the_auto_mask_on_reads_the_photo_for_its_saliency(image, textur
             assert out[name] is None
         else:
             np.testing.assert_array_equal(out[name], fresh[name])
+
+
+def test_a_render_begins_its_tile_before_its_stages_and_lays_that_one(
+    monkeypatch, image, texture
+):
+    """The texture's tile is read or prepared on the pool's threads while the first
+    stages run, and that tile is the one laid: the drawing has the bits of one
+    whose tile was prepared where it is laid (a pool of one thread starts none)."""
+    from pencilstudio.core import texture as tiles
+
+    monkeypatch.setattr(tiles, "_TILES", tiles.OrderedDict())
+    monkeypatch.setattr(tiles, "_STORE", None)
+    began = []
+    prepare = tiles._tile
+
+    def tile(*args):
+        began.append(threading.current_thread().name)
+        return prepare(*args)
+
+    monkeypatch.setattr(tiles, "_tile", tile)
+    monkeypatch.setattr(tiles, "thread_budget", lambda cap: 2)
+    drawing = Pipeline().run(Sources(image, texture), Params(), ("drawing",))["drawing"]
+    assert len(began) == 1 and began[0].startswith("pencilstudio-texture")
+    assert tiles._STARTED is None  # (taken)
+    tiles._TILES.clear()
+    began.clear()
+    monkeypatch.setattr(tiles, "thread_budget", lambda cap: 1)
+    alone = Pipeline().run(Sources(image, texture), Params(), ("drawing",))["drawing"]
+    assert began == [threading.current_thread().name]
+    assert np.array_equal(drawing, alone)
