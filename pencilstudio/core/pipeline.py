@@ -25,7 +25,8 @@ noise estimate's sampled rows. Those of every row over pointwise stages (the
 texture grid's lightness and target) read strips of rows on all cores, each
 strip's stages and its average across in one go; a stage read alone of its chain
 (the target after a kappa edit, at 48 MP most of what a tile waits for) straight
-from the photo where it has a way to (:attr:`Stage.from_photo`).
+from the photo where it has a way to (:attr:`Stage.from_photo`), or from an 8-bit
+photo's channel extremes kept since the first such read (:attr:`Stage.from_codes`).
 
 ``run(..., region=box)`` computes the requested layers over any box of the
 picture, at full resolution, each of its pixels with the bits of the same pixel
@@ -121,6 +122,11 @@ class Stage:
         ``from_photo(photo_box, **params)``: a pointwise stage's values straight from
         the photo (as decoded), the same numbers, in one pass: what a reduction
         reading this stage alone of its chain computes its strips with.
+    from_codes : callable, optional
+        ``from_codes(codes_box, **params)``: the same values of an 8-bit photo from
+        its :func:`~pencilstudio.core.tone.photo_codes` (which no parameter
+        changes): a caching pipeline keeps the photo's codes from the first such
+        read, and the next reads (a kappa edit's) start from them.
     """
 
     name: str
@@ -134,6 +140,7 @@ class Stage:
     needs: Callable[[Params, Sources], tuple[str, ...]] | None = None
     presence: tuple[str, ...] = ()
     from_photo: Callable | None = None
+    from_codes: Callable | None = None
 
 
 # --------------------------------------------------------------------------- the stages
@@ -258,6 +265,7 @@ STAGES: tuple[Stage, ...] = (
         ("kappa",),
         pointwise=True,
         from_photo=tone.map_photo_lightness,
+        from_codes=tone.map_codes,
     ),
     Stage("lightness_grid", _on_grid, ("photo_lightness",), kind="reduce"),
     Stage(
@@ -657,6 +665,8 @@ def _bands(shape: tuple[int, int]) -> list[tuple[int, int]]:
 
 #: what joins a region's local stage's key and its box in the cache
 _BOXED = "@"
+#: the stage keys' entry of an 8-bit photo's codes (:attr:`Stage.from_codes`)
+_CODES = "photo_codes"
 
 
 class Pipeline:
@@ -712,6 +722,8 @@ class Pipeline:
     def stage_keys(sources: Sources, params: Params) -> dict[str, str]:
         keys: dict[str, Hashable] = {f"source:{n}": k for n, k in sources.source_keys.items()}
         keys["image"] = keys["source:image"]
+        codes = repr((_CODES, keys["image"])).encode()
+        keys[_CODES] = hashlib.blake2b(codes, digest_size=16).hexdigest()
         for stage in STAGES:
             material = (stage.name, tuple(keys[i] for i in stage.inputs), params.pick(stage.params))
             keys[stage.name] = blake2b(repr(material).encode(), digest_size=16).hexdigest()
@@ -847,9 +859,9 @@ class Pipeline:
         # (a kappa edit stops at the cached outline, but the next stroke's update needs
         # what the outline came from): the least recently used are other states'
         with self._lock:
-            for stage in STAGES:
-                if keys[stage.name] in self._cache:
-                    self._cache.move_to_end(keys[stage.name])
+            for name in (_CODES, *(stage.name for stage in STAGES)):
+                if keys[name] in self._cache:
+                    self._cache.move_to_end(keys[name])
 
         values: dict[str, object] = {f"source:{n}": getattr(sources, n) for n in SOURCES}
         reads = {s.name: _reads(s, params, sources) for s in STAGES}
@@ -927,7 +939,7 @@ class Pipeline:
             kwargs = dict(params.pick(stage.params))
             if stage.kind == "reduce":
                 result = self._reduce(
-                    stage, order, values, boxes, reads, params, sources, cancelled
+                    stage, order, values, boxes, reads, params, sources, cancelled, keys[_CODES]
                 )
             elif stage.kind == "global":
                 args = [values[inp] if inp in reads[stage.name] else None for inp in stage.inputs]
@@ -980,10 +992,12 @@ class Pipeline:
         result[y0:y1, x0:x1] = stage.func(*[arg(i, box) for i in stage.inputs], **kwargs)
         return result
 
-    def _reduce(self, stage, order, values, boxes, reads, params, sources, cancelled):
+    def _reduce(self, stage, order, values, boxes, reads, params, sources, cancelled, codes_key):
         """A reduction's result: from its input over the whole picture when this run
         computed it so, else from bands (or strips) of rows read for it (with the
-        other reductions of the run that read every row, in one pass)."""
+        other reductions of the run that read every row, in one pass). A stage read
+        alone of its chain from an 8-bit photo's codes (:attr:`Stage.from_codes`)
+        reads those kept under ``codes_key``, or keeps them."""
         shape = sources.image.shape[:2]
         full = (0, shape[0], 0, shape[1])
         if not reads[stage.name]:
@@ -1025,6 +1039,12 @@ class Pipeline:
             sub = [direct]
         else:
             direct = None
+        codes = making = None
+        if direct is not None and direct.from_codes is not None and sources.image.dtype == np.uint8:
+            with self._lock:
+                codes = self._cache.get(codes_key)
+            if codes is None and 0 < shape[0] * shape[1] * 2 <= self.cache_bytes:
+                making = np.empty(shape, np.uint16)  # (filled strip by strip, then kept)
         fixed = {  # the sources and global stages (the photo's floats per box)
             k: v
             for k, v in values.items()
@@ -1036,7 +1056,13 @@ class Pipeline:
             box_values = dict(fixed)
             if direct is not None:
                 kwargs = dict(params.pick(direct.params))
-                box_values[direct.name] = direct.from_photo(_crop(sources.image, box), **kwargs)
+                if codes is None and making is None:
+                    box_values[direct.name] = direct.from_photo(_crop(sources.image, box), **kwargs)
+                    return box_values
+                if codes is None:
+                    _crop(making, box)[...] = tone.photo_codes(_crop(sources.image, box))
+                part = _crop(making if codes is None else codes, box)
+                box_values[direct.name] = direct.from_codes(part, **kwargs)
                 return box_values
             box_boxes = _plan(sub, {n: box for n in inputs}, reads, params, shape)
             if "image" in box_boxes:
@@ -1056,6 +1082,8 @@ class Pipeline:
                 band_values = rows_of((y0, y1, 0, shape[1]))
                 for s in group:
                     reducers[s.name].add(y0, band_values[s.inputs[0]])
+        if making is not None:  # (every row read: the pass was not cancelled)
+            self._remember(codes_key, _freeze(making))
         for s in group[1:]:
             values[s.name] = reducers[s.name].result()
         return reducer.result()

@@ -213,7 +213,32 @@ def map_photo_lightness(rgb: np.ndarray, kappa: float) -> np.ndarray:
     """
     if rgb.dtype != np.uint8 or rgb.size == 0:
         return map_lightness(color.lightness(rgb), kappa)
-    codes, table = _pair_codes(*color.extremes(rgb)), _eight_bit_curve(kappa)
+    return map_codes(photo_codes(rgb), kappa)
+
+
+def photo_codes(rgb: np.ndarray) -> np.ndarray:
+    """An 8-bit photo's pairs of channel extremes, one uint16 per pixel: what
+    :func:`map_codes` maps (they hold the photo's I_L, and no kappa).
+
+    Parameters
+    ----------
+    rgb : (H, W, 3) uint8 ndarray, not empty
+
+    Returns
+    -------
+    (H, W) uint16 ndarray
+    """
+    return _pair_codes(*color.extremes(rgb))
+
+
+def map_codes(codes: np.ndarray, kappa: float) -> np.ndarray:
+    """:func:`map_photo_lightness` of an 8-bit photo from its :func:`photo_codes`.
+
+    Returns
+    -------
+    (H, W) float32 ndarray
+    """
+    table = _eight_bit_curve(kappa)
     if _looks_up_sixteen_bits():
         return cv2.LUT(codes, table)
     # (mode "wrap": a code is always within the table, and numpy checks none then)

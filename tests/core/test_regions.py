@@ -258,6 +258,33 @@ def test_a_kappa_edit_of_a_cached_region_is_the_crop_of_the_whole_drawing(dtype)
             assert np.array_equal(tile[name], whole[name][380:636, 640:1152]), (kappa, name)
 
 
+def test_kappa_edits_read_an_8_bit_photo_s_codes_kept_from_the_first(monkeypatch):
+    """The target's read after a kappa edit starts from the photo's pair codes,
+    which no parameter changes: the first edit keeps them (in the cache's budget),
+    the next ones read them, and each tile is still the whole drawing's crop."""
+    from pencilstudio.core import pipeline as pipe
+
+    image = (photo((1700, 1013)) * 255).round().astype(np.uint8)
+    sources = engine.sources_from(image, "hatching")
+    made = []
+    real = pipe.tone.photo_codes
+    monkeypatch.setattr(pipe.tone, "photo_codes", lambda rgb: made.append(rgb.shape) or real(rgb))
+    cache = Pipeline()
+    box = (380, 636, 640, 896)
+    engine.Drawing(sources, Params(), pipeline=cache).region(box)
+    assert made == []  # (the first read of a photo makes its lightness on the grid too)
+    before = cache.cached_bytes
+    for i, kappa in enumerate((0.1, 0.31, 0.2)):
+        params = Params(kappa=kappa)
+        tile = engine.Drawing(sources, params, pipeline=cache).region(box, LAYERS)
+        assert "target_grid" in cache.last_computed
+        assert sum(rows for rows, _, _ in made) == 1013  # (every row, once)
+        whole = Pipeline(cache_bytes=0).run(sources, params)
+        assert np.array_equal(tile["drawing"], whole["drawing"][380:636, 640:896]), kappa
+        if i == 0:
+            assert cache.cached_bytes >= before + image.shape[0] * image.shape[1] * 2
+
+
 def test_a_kappa_edit_converts_the_photo_over_the_tile_alone(monkeypatch):
     """A cached tile's kappa edit recomputes the tone, the one stage it computes
     that reads the photo's floats: they are converted over its box, not over the
