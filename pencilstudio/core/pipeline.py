@@ -767,6 +767,11 @@ class Pipeline:
                 self._cached_bytes -= _nbytes(old)
                 self._lent.discard(gone)
 
+    def _kept(self, key: str):
+        """The cached value of ``key``, or None."""
+        with self._lock:
+            return self._cache.get(key)
+
     def _base_for_patch(self, key: str, old: np.ndarray) -> np.ndarray:
         """What a box update of a pointwise stage writes its box into: the stage's
         previous result itself when no caller holds it (it was only ever returned
@@ -949,6 +954,11 @@ class Pipeline:
                 if old_key is not None and old_key in self._cache:
                     # (the previous result may have been evicted by the stages computed before)
                     result = self._patch(stage, old_key, values, sources, box, kwargs)
+                elif (
+                    stage.from_codes is not None and (codes := self._kept(keys[_CODES])) is not None
+                ):
+                    # (an 8-bit photo's kept codes: a look-up a pixel, the same numbers)
+                    result = stage.from_codes(_crop(codes, boxes[stage.name]), **kwargs)
                 else:
                     result = _local(stage, values, boxes, reads, params, sources)
             values[stage.name] = _freeze(result)
@@ -1041,8 +1051,7 @@ class Pipeline:
             direct = None
         codes = making = None
         if direct is not None and direct.from_codes is not None and sources.image.dtype == np.uint8:
-            with self._lock:
-                codes = self._cache.get(codes_key)
+            codes = self._kept(codes_key)
             if codes is None and 0 < shape[0] * shape[1] * 2 <= self.cache_bytes:
                 making = np.empty(shape, np.uint16)  # (filled strip by strip, then kept)
         fixed = {  # the sources and global stages (the photo's floats per box)
