@@ -126,7 +126,8 @@ class Stage:
         ``from_codes(codes_box, **params)``: the same values of an 8-bit photo from
         its :func:`~pencilstudio.core.tone.photo_codes` (which no parameter
         changes): a caching pipeline keeps the photo's codes from the first such
-        read, and the next reads (a kappa edit's) start from them.
+        read (if they take at most :data:`CODES_SHARE` of its budget), and the next
+        reads (a kappa edit's) start from them.
     """
 
     name: str
@@ -667,6 +668,10 @@ def _bands(shape: tuple[int, int]) -> list[tuple[int, int]]:
 _BOXED = "@"
 #: the stage keys' entry of an 8-bit photo's codes (:attr:`Stage.from_codes`)
 _CODES = "photo_codes"
+#: the largest share of a cache's budget an 8-bit photo's codes are kept in (2 bytes
+#: a pixel: the editor's tile cache for a 1600 x 1000 view is 460 MB, the codes of a
+#: 48 MP photo 96 MB, of a 100 MP one 200 MB, which would crowd out the tiles' stages)
+CODES_SHARE = 0.25
 
 
 class Pipeline:
@@ -1052,7 +1057,7 @@ class Pipeline:
         codes = making = None
         if direct is not None and direct.from_codes is not None and sources.image.dtype == np.uint8:
             codes = self._kept(codes_key)
-            if codes is None and 0 < shape[0] * shape[1] * 2 <= self.cache_bytes:
+            if codes is None and 0 < shape[0] * shape[1] * 2 <= self.cache_bytes * CODES_SHARE:
                 making = np.empty(shape, np.uint16)  # (filled strip by strip, then kept)
         fixed = {  # the sources and global stages (the photo's floats per box)
             k: v

@@ -260,8 +260,9 @@ def test_a_kappa_edit_of_a_cached_region_is_the_crop_of_the_whole_drawing(dtype)
 
 def test_kappa_edits_read_an_8_bit_photo_s_codes_kept_from_the_first(monkeypatch):
     """The target's read after a kappa edit starts from the photo's pair codes,
-    which no parameter changes: the first edit keeps them (in the cache's budget),
-    the next ones read them, and each tile is still the whole drawing's crop."""
+    which no parameter changes: the first edit keeps them (in the cache's budget,
+    if they take at most CODES_SHARE of it), the next ones read them, and each tile
+    is still the whole drawing's crop."""
     from pencilstudio.core import pipeline as pipe
 
     image = (photo((1700, 1013)) * 255).round().astype(np.uint8)
@@ -283,6 +284,17 @@ def test_kappa_edits_read_an_8_bit_photo_s_codes_kept_from_the_first(monkeypatch
         assert np.array_equal(tile["drawing"], whole["drawing"][380:636, 640:896]), kappa
         if i == 0:
             assert cache.cached_bytes >= before + image.shape[0] * image.shape[1] * 2
+    # a cache that they would take more than CODES_SHARE of keeps none (nor makes them)
+    made.clear()
+    small = Pipeline()
+    monkeypatch.setattr(pipe, "CODES_SHARE", (image.shape[0] * image.shape[1] * 2 - 1) / (2 << 30))
+    engine.Drawing(sources, Params(), pipeline=small).region(box)
+    for kappa in (0.2, 0.31):
+        tile = engine.Drawing(sources, Params(kappa=kappa), pipeline=small).region(box, LAYERS)
+        assert "target_grid" in small.last_computed and "lightness_grid" not in small.last_computed
+    assert sum(rows for rows, _, _ in made) == 2 * 1013  # (every row, each time)
+    whole = Pipeline(cache_bytes=0).run(sources, Params(kappa=0.31))
+    assert np.array_equal(tile["drawing"], whole["drawing"][380:636, 640:896])
 
 
 def test_a_kappa_edit_converts_the_photo_over_the_tile_alone(monkeypatch):
