@@ -117,8 +117,8 @@ def test_past_100_percent_and_at_fit_the_tile_cache_keeps_no_tiles_stages(
     """A view of level 1 covers four times its pixels at full resolution: its tiles'
     stages would overflow the tile cache before the next edit could reuse them, so
     from 100 % to Fit the cache lets go of them and keeps the global stages of the
-    drawing shown only (an edit there replaces them); back at 100 % it keeps the
-    tiles' stages again."""
+    drawing shown only (an edit there replaces them; a kappa edit's read keeps the
+    8-bit photo's codes too); back at 100 % it keeps the tiles' stages again."""
     window = make_window(size=(700, 500))
     ui.wait_frames(qtbot, window, lambda: window.open_photo(photo))
     canvas, full = window.canvas, window.renderer.threads["full"].pipeline
@@ -135,7 +135,8 @@ def test_past_100_percent_and_at_fit_the_tile_cache_keeps_no_tiles_stages(
     assert {t.key[0] for t in canvas.shown_tiles()} == {1}
     assert full.cached_bytes == globals_only  # (gamma changes no global stage)
     ui.wait_frames(qtbot, window, lambda: window.tone.kappa.setValue(0.3))
-    assert full.cached_bytes == globals_only  # (the exponent of kappa 0.3, not both)
+    codes = 2 * window.document.shape[0] * window.document.shape[1]  # (its first kappa edit's)
+    assert full.cached_bytes == globals_only + codes  # (the exponent of kappa 0.3, not both)
     ui.look_at(qtbot, window, 600, 450)
     ui.wait_frames(qtbot, window, lambda: gamma.setValue(1.8))
     assert full.cached_bytes - globals_only > (at_100 - globals_only) / 2
