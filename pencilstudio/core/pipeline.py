@@ -728,7 +728,7 @@ class Pipeline:
         keys: dict[str, Hashable] = {f"source:{n}": k for n, k in sources.source_keys.items()}
         keys["image"] = keys["source:image"]
         codes = repr((_CODES, keys["image"])).encode()
-        keys[_CODES] = hashlib.blake2b(codes, digest_size=16).hexdigest()
+        keys[_CODES] = blake2b(codes, digest_size=16).hexdigest()
         for stage in STAGES:
             material = (stage.name, tuple(keys[i] for i in stage.inputs), params.pick(stage.params))
             keys[stage.name] = blake2b(repr(material).encode(), digest_size=16).hexdigest()
