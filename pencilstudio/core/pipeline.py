@@ -924,7 +924,8 @@ class Pipeline:
             if stage.kind != "reduce" or whole:  # (a region's reductions read bands)
                 stack.extend(reads[name])
         order = [s for s in STAGES if s.name in todo]
-        if "canvas" in todo and sources.texture is not None:  # (as _canvas will lay it)
+        if whole and "canvas" in todo and sources.texture is not None:
+            # (as _canvas will lay it; a region's, the editor's tiles', lays it cached)
             scale = tile_scale(texture_grid(shape))
             texture.start_tile(sources.texture, params.smoothness, scale)
         if not whole and "image" in boxes:

@@ -372,3 +372,23 @@ def test_a_render_begins_its_tile_before_its_stages_and_lays_that_one(
     alone = Pipeline().run(Sources(image, texture), Params(), ("drawing",))["drawing"]
     assert began == [threading.current_thread().name]
     assert np.array_equal(drawing, alone)
+
+
+def test_a_region_lays_its_tile_on_its_own_thread(monkeypatch, image, texture):
+    """A region's render (an editor's tile: many at once, each the tile cached)
+    begins no tile on the pool; it lays the one it looks up itself."""
+    from pencilstudio.core import texture as tiles
+
+    began = []
+    prepare = tiles._tile
+
+    def tile(*args):
+        began.append(threading.current_thread().name)
+        return prepare(*args)
+
+    monkeypatch.setattr(tiles, "_tile", tile)
+    monkeypatch.setattr(tiles, "thread_budget", lambda cap: 2)
+    h, w = image.shape[:2]
+    box = (h // 4, h // 2, w // 4, w // 2)
+    Pipeline().run(Sources(image, texture), Params(), ("drawing",), region=box)
+    assert began == [threading.current_thread().name]
