@@ -248,9 +248,10 @@ def map_codes(codes: np.ndarray, kappa: float) -> np.ndarray:
 @functools.cache
 def _looks_up_sixteen_bits() -> bool:
     """Whether ``cv2.LUT`` takes 16-bit codes and a table of 65,536 (OpenCV's
-    releases since late 2025; 4.12 takes 8-bit codes only): numpy's take first widens every code to a 64-bit index, 8 bytes a pixel
-    more to write and read again (a strip of a 48 MP photo's 2 MB of them, past a
-    core's cache), where OpenCV reads the codes as they are."""
+    releases since late 2025; 4.12 takes 8-bit codes only): numpy's take first
+    widens every code to a 64-bit index, 8 bytes a pixel more to write and read
+    again (a strip of a 48 MP photo's 2 MB of them, past a core's cache), where
+    OpenCV reads the codes as they are."""
     try:
         cv2.LUT(np.zeros((1, 1), np.uint16), np.zeros(1 << 16, np.float32))
     except cv2.error:

@@ -344,9 +344,7 @@ def test_turning_the_auto_mask_on_reads_the_photo_for_its_saliency(image, textur
             np.testing.assert_array_equal(out[name], fresh[name])
 
 
-def test_a_render_begins_its_tile_before_its_stages_and_lays_that_one(
-    monkeypatch, image, texture
-):
+def test_a_render_begins_its_tile_before_its_stages_and_lays_that_one(monkeypatch, image, texture):
     """The texture's tile is read or prepared on the pool's threads while the first
     stages run, and that tile is the one laid: the drawing has the bits of one
     whose tile was prepared where it is laid (a pool of one thread starts none)."""
