@@ -344,49 +344,49 @@ def test_turning_the_auto_mask_on_reads_the_photo_for_its_saliency(image, textur
             np.testing.assert_array_equal(out[name], fresh[name])
 
 
-def test_a_render_begins_its_tile_before_its_stages_and_lays_that_one(monkeypatch, image, texture):
+@pytest.fixture
+def tile_threads(monkeypatch):
+    """The names of the threads the texture's tile is looked up or prepared on, in
+    order (the tile caches empty, a pool of two threads)."""
+    from pencilstudio.core import texture as tiles
+
+    monkeypatch.setattr(tiles, "_TILES", tiles.OrderedDict())
+    monkeypatch.setattr(tiles, "_STORE", None)
+    monkeypatch.setattr(tiles, "thread_budget", lambda cap: 2)
+    began = []
+    prepare = tiles._tile
+
+    def tile(*args):
+        began.append(threading.current_thread().name)
+        return prepare(*args)
+
+    monkeypatch.setattr(tiles, "_tile", tile)
+    return began
+
+
+def test_a_render_begins_its_tile_before_its_stages_and_lays_that_one(
+    monkeypatch, image, texture, tile_threads
+):
     """The texture's tile is read or prepared on the pool's threads while the first
     stages run, and that tile is the one laid: the drawing has the bits of one
     whose tile was prepared where it is laid (a pool of one thread starts none)."""
     from pencilstudio.core import texture as tiles
 
-    monkeypatch.setattr(tiles, "_TILES", tiles.OrderedDict())
-    monkeypatch.setattr(tiles, "_STORE", None)
-    began = []
-    prepare = tiles._tile
-
-    def tile(*args):
-        began.append(threading.current_thread().name)
-        return prepare(*args)
-
-    monkeypatch.setattr(tiles, "_tile", tile)
-    monkeypatch.setattr(tiles, "thread_budget", lambda cap: 2)
     drawing = Pipeline().run(Sources(image, texture), Params(), ("drawing",))["drawing"]
-    assert len(began) == 1 and began[0].startswith("pencilstudio-texture")
+    assert len(tile_threads) == 1 and tile_threads[0].startswith("pencilstudio-texture")
     assert tiles._STARTED is None  # (taken)
     tiles._TILES.clear()
-    began.clear()
+    tile_threads.clear()
     monkeypatch.setattr(tiles, "thread_budget", lambda cap: 1)
     alone = Pipeline().run(Sources(image, texture), Params(), ("drawing",))["drawing"]
-    assert began == [threading.current_thread().name]
+    assert tile_threads == [threading.current_thread().name]
     assert np.array_equal(drawing, alone)
 
 
-def test_a_region_lays_its_tile_on_its_own_thread(monkeypatch, image, texture):
-    """A region's render (an editor's tile: many at once, each the tile cached)
-    begins no tile on the pool; it lays the one it looks up itself."""
-    from pencilstudio.core import texture as tiles
-
-    began = []
-    prepare = tiles._tile
-
-    def tile(*args):
-        began.append(threading.current_thread().name)
-        return prepare(*args)
-
-    monkeypatch.setattr(tiles, "_tile", tile)
-    monkeypatch.setattr(tiles, "thread_budget", lambda cap: 2)
+def test_a_region_lays_its_tile_on_its_own_thread(image, texture, tile_threads):
+    """A region's render (an editor's tile: many at once, each finding the tile
+    cached) begins no tile on the pool; it looks up the one it lays itself."""
     h, w = image.shape[:2]
     box = (h // 4, h // 2, w // 4, w // 2)
     Pipeline().run(Sources(image, texture), Params(), ("drawing",), region=box)
-    assert began == [threading.current_thread().name]
+    assert tile_threads == [threading.current_thread().name]
