@@ -194,6 +194,10 @@ def paper_tooth(rows: range, columns: range) -> np.ndarray:
     """
     tile = _tooth_tile()
     th, tw = tile.shape
+    y0, x0 = rows.start % th, columns.start % tw
+    if y0 + len(rows) <= th and x0 + len(columns) <= tw:
+        # within one period (the editor's tiles: the whole tile): a read-only view of it
+        return tile[y0 : y0 + len(rows), x0 : x0 + len(columns)]
     band = tile[np.arange(rows.start, rows.stop) % th]
     band = np.roll(band, -(columns.start % tw), axis=1)  # (its first column, the box's)
     return np.tile(band, (1, -(-len(columns) // tw)))[:, : len(columns)]
