@@ -381,7 +381,8 @@ def tone_map(
     np.subtract(1.0, l_mapped, out=dark)
     num *= dark
     flat = den <= 1e-7
-    k = np.divide(num, den, out=num, where=~flat)
+    with np.errstate(divide="ignore", invalid="ignore"):  # (the flat pixels: 0 below)
+        k = np.divide(num, den, out=num)
     k[flat] = 0.0
     # T = k I + (T_L - k I_L): one multiply and one add over three channels
     offset = np.multiply(k, l, out=den)
