@@ -128,6 +128,8 @@ class TileStore(Protocol):
 
 _LOCK = threading.Lock()  # guards the caches and _POOL: renders may run on several threads
 _POOL: ThreadPoolExecutor | None = None
+#: the most threads _POOL has (fewer on a machine with fewer cores)
+_POOL_CAP = 8
 _TILES: OrderedDict[tuple, _Tile] = OrderedDict()
 _STORE: TileStore | None = None
 #: the tile :func:`start_tile` last began: (texture, smoothness, scale, its future)
@@ -138,7 +140,9 @@ def _pool() -> ThreadPoolExecutor:
     global _POOL
     with _LOCK:
         if _POOL is None:
-            _POOL = ThreadPoolExecutor(thread_budget(8), thread_name_prefix="pencilstudio-texture")
+            _POOL = ThreadPoolExecutor(
+                thread_budget(_POOL_CAP), thread_name_prefix="pencilstudio-texture"
+            )
     return _POOL
 
 
@@ -384,7 +388,7 @@ def start_tile(texture: np.ndarray, smoothness: float, scale: float = 1.0) -> No
     Nothing is started where the pool has one thread (the caller's core is the
     process's only one)."""
     global _STARTED
-    if thread_budget(8) == 1:
+    if thread_budget(_POOL_CAP) == 1:
         return
     future = _pool().submit(_tile, texture, float(smoothness), float(scale))
     with _LOCK:  # (one at a time: a tile not taken is not kept)
@@ -848,7 +852,7 @@ def _start_solve(
         return iterations
 
     blocks = [(0, rows, 0, cols)] if halo > BLOCK // 4 else _blocks(rows, cols)
-    if len(blocks) == 1 or thread_budget(8) == 1:
+    if len(blocks) == 1 or thread_budget(_POOL_CAP) == 1:
         return lambda: (beta, [render(block) for block in blocks])
     solving = [_pool().submit(render, block) for block in blocks]
     return lambda: (beta, [block.result() for block in solving])
